@@ -1,0 +1,72 @@
+"""Exceptions raised by :mod:`retarget`.
+
+``InputError`` names the file and, where known, the line, frame and joint, so
+that the CLI can print one clear line instead of a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class RetargetError(Exception):
+    """Base class of every error raised by :mod:`retarget`."""
+
+
+class InputError(RetargetError):
+    """A recording or motion file that cannot be read as it is.
+
+    Args:
+        message: what is wrong, in a few words.
+        file: the path of the offending file, if any.
+        line: 1-based line number in that file.
+        frame: 0-based frame index.
+        joint: canonical (or source) joint name.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        line: int | None = None,
+        frame: int | None = None,
+        joint: str | None = None,
+    ) -> None:
+        self.message = message
+        self.file = file
+        self.line = line
+        self.frame = frame
+        self.joint = joint
+        where = []
+        if file is not None:
+            where.append(str(file))
+        if line is not None:
+            where.append(f"line {line}")
+        if frame is not None:
+            where.append(f"frame {frame}")
+        if joint is not None:
+            where.append(f"joint {joint}")
+        prefix = ", ".join(where)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class UnknownNameError(RetargetError, KeyError):
+    """A format, preset, method, joint or motion name that does not exist."""
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = tuple(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+class DegenerateSkeletonError(InputError):
+    """A link has zero length or non-finite coordinates, so an angle is undefined."""
+
+
+class VerificationError(RetargetError):
+    """An output failed its checks (joint limits, clearance, velocity, acceleration)."""

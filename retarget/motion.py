@@ -1,0 +1,221 @@
+"""Robot motions in joint space: :class:`JointPath` and its JSON file format.
+
+A motion file is one JSON object::
+
+    {"format": "retarget.motion", "version": 1,
+     "joint_names": [...8 names...], "times": [s...], "positions": [[rad x 8]...],
+     "method": "linear", "source": "path/to/recording", "robot": "qtrobot-v1",
+     "diagnostics": {...},
+     # present once timed (see retarget time):
+     "velocity_limits": [rad/s x 8], "acceleration_limits": [rad/s^2 x 8]}
+
+Positions are radians in ``joint_names`` order; times are seconds from 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import InputError, UnknownNameError
+
+MOTION_FORMAT = "retarget.motion"
+MOTION_VERSION = 1
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """A sequence of robot joint configurations.
+
+    Attributes:
+        joint_names: robot joint names, the column order of ``positions``.
+        times: ``(frames,)`` seconds from the start.
+        positions: ``(frames, joints)`` radians.
+        method: how it was made (``"linear"``, ``"optimised"``, ``"timed"``...).
+        diagnostics: per-method facts (clipped values, solve status per frame...),
+            JSON-serialisable.
+        source: recording the motion came from ("" if none).
+        robot: robot variant name the motion was made for.
+        velocity_limits / acceleration_limits: per joint (rad/s, rad/s^2) the
+            motion was timed under, or None if it has not been timed.
+        labels: per-frame labels (e.g. key poses), or None.
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    method: str = ""
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+    robot: str = "qtrobot-v1"
+    velocity_limits: np.ndarray | None = None
+    acceleration_limits: np.ndarray | None = None
+    labels: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        q = np.asarray(self.positions, dtype=float)
+        if q.ndim != 2 or q.shape[1] != len(self.joint_names):
+            raise ValueError(f"positions must be (frames, {len(self.joint_names)}), got {q.shape}")
+        object.__setattr__(self, "joint_names", tuple(self.joint_names))
+        object.__setattr__(self, "positions", q)
+        object.__setattr__(self, "times", np.asarray(self.times, dtype=float).reshape(q.shape[0]))
+        for name in ("velocity_limits", "acceleration_limits"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, np.asarray(v, dtype=float).reshape(q.shape[1]))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times[-1] - self.times[0]) if self.n_frames > 1 else 0.0
+
+    @property
+    def is_timed(self) -> bool:
+        return self.velocity_limits is not None and self.acceleration_limits is not None
+
+    def index(self, joint: str) -> int:
+        try:
+            return self.joint_names.index(joint)
+        except ValueError:
+            raise UnknownNameError("joint", joint, self.joint_names) from None
+
+    def column(self, joint: str) -> np.ndarray:
+        return self.positions[:, self.index(joint)]
+
+    def replace(self, **changes: Any) -> "JointPath":
+        return dataclasses.replace(self, **changes)
+
+    def reordered(self, joint_names: tuple[str, ...] | list[str]) -> "JointPath":
+        """The same motion with columns in another joint order."""
+        cols = [self.index(n) for n in joint_names]
+        pick = (lambda v: None if v is None else v[cols])
+        return self.replace(
+            joint_names=tuple(joint_names),
+            positions=self.positions[:, cols],
+            velocity_limits=pick(self.velocity_limits),
+            acceleration_limits=pick(self.acceleration_limits),
+        )
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "format": MOTION_FORMAT,
+            "version": MOTION_VERSION,
+            "joint_names": list(self.joint_names),
+            "times": self.times.tolist(),
+            "positions": self.positions.tolist(),
+            "method": self.method,
+            "source": self.source,
+            "robot": self.robot,
+            "diagnostics": _jsonable(self.diagnostics),
+        }
+        if self.velocity_limits is not None:
+            d["velocity_limits"] = self.velocity_limits.tolist()
+        if self.acceleration_limits is not None:
+            d["acceleration_limits"] = self.acceleration_limits.tolist()
+        if self.labels is not None:
+            d["labels"] = list(self.labels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], *, file: str | None = None) -> "JointPath":
+        if not isinstance(d, dict) or d.get("format") != MOTION_FORMAT:
+            raise InputError(f"not a motion file (expected \"format\": \"{MOTION_FORMAT}\")", file=file)
+        for key in ("joint_names", "times", "positions"):
+            if key not in d:
+                raise InputError(f"motion file lacks the key {key!r}", file=file)
+        try:
+            q = np.asarray(d["positions"], dtype=float)
+            t = np.asarray(d["times"], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"non-numeric times or positions ({exc})", file=file) from None
+        names = tuple(d["joint_names"])
+        if q.ndim != 2 or q.shape[1] != len(names):
+            raise InputError(f"positions must be frames x {len(names)}, got shape {q.shape}", file=file)
+        if t.shape != (q.shape[0],):
+            raise InputError(f"{t.size} times for {q.shape[0]} frames", file=file)
+        if q.shape[0] == 0:
+            raise InputError("motion has zero frames", file=file)
+        bad = np.argwhere(~np.isfinite(q))
+        if bad.size:
+            f, j = bad[0]
+            raise InputError("non-finite joint value", file=file, frame=int(f), joint=names[j])
+        if np.any(~np.isfinite(t)) or np.any(np.diff(t) < 0):
+            raise InputError("times must be finite and non-decreasing", file=file)
+        return cls(
+            joint_names=names,
+            times=t,
+            positions=q,
+            method=str(d.get("method", "")),
+            diagnostics=dict(d.get("diagnostics", {})),
+            source=str(d.get("source", "")),
+            robot=str(d.get("robot", "qtrobot-v1")),
+            velocity_limits=d.get("velocity_limits"),
+            acceleration_limits=d.get("acceleration_limits"),
+            labels=tuple(d["labels"]) if d.get("labels") is not None else None,
+        )
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write atomically (temporary file, then rename) and return the path."""
+        path = Path(path)
+        write_atomic(path, json.dumps(self.to_dict(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "JointPath":
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InputError(f"cannot read motion file ({exc.strerror})", file=str(path)) from None
+        if not text.strip():
+            raise InputError("motion file is empty", file=str(path))
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"invalid JSON ({exc.msg})", file=str(path), line=exc.lineno) from None
+        return cls.from_dict(d, file=str(path))
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a crash leaves either the old or the new file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _jsonable(x: Any) -> Any:
+    """Convert numpy scalars/arrays and NaN/inf inside nested containers for JSON."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
