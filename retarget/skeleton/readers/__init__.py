@@ -1,0 +1,105 @@
+"""Readers: every supported recording format becomes a :class:`Demonstration`.
+
+>>> from retarget.skeleton.readers import load
+>>> demo = load("Ges01_wavehand.csv")            # format detected from the content
+>>> demo = load("take.txt", format="msr_action3d")  # or named explicitly
+
+All readers return ``frame="performer"`` (x forward, y the performer's left,
+z up, metres), times in seconds from 0, and per-joint ``valid``/``confidence``.
+Joint names are mapped by name from each source's joint table.
+
+Formats (:data:`FORMATS`):
+
+``msr_action3d``  MSR Action3D ``.txt`` (20 lines of ``x y z c`` per frame, 15 Hz)
+``msrc12``        MSRC-12 Kinect v1 ``.csv`` (+ ``.tagstream`` action points)
+``kinect_v2``     Kinect v2 joint ``.csv`` (LabanotationSuite KinectReader)
+``bvh``           Biovision hierarchy (mocap), full forward kinematics
+``nuitrack_paper`` the paper authors' key-pose CSV (``"[ x y z]"`` cells)
+``nuitrack_csv``  Nuitrack App CSV Recorder (``JOINT_<NAME>.x/.y/.z``)
+``canonical``     this project's ``.skel.json`` (lossless; see :mod:`.canonical`)
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from retarget.errors import InputError, UnknownNameError
+
+if TYPE_CHECKING:
+    from retarget.skeleton.demonstration import Demonstration
+
+#: Format name -> reader module (each has ``read(path)`` and ``looks_like(head)``).
+FORMATS: dict[str, str] = {
+    "canonical": "retarget.skeleton.readers.canonical",
+    "kinect_v2": "retarget.skeleton.readers.kinect_v2",
+}
+
+#: Bytes read from the start of a file to detect its format.
+_HEAD_BYTES = 16384
+
+
+def _module(name: str):  # noqa: ANN202 - module type
+    try:
+        target = FORMATS[name]
+    except KeyError:
+        raise UnknownNameError("format", name, FORMATS) from None
+    return importlib.import_module(target)
+
+
+def detect_format(path: str | Path) -> str:
+    """Format name of a recording, from its content (the extension breaks no ties).
+
+    Raises:
+        InputError: empty/unreadable file, or no reader recognises it.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read(_HEAD_BYTES)
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc.strerror or exc})", file=str(p)) from None
+    if not raw.strip():
+        raise InputError("file is empty", file=str(p))
+    if raw[:2] == b"\x1f\x8b":  # gzip: only the canonical format is written compressed
+        return "canonical"
+    head = raw.decode("utf-8", errors="replace")
+    if len(raw) == _HEAD_BYTES:  # drop a partial last line
+        head = head[: head.rfind("\n") + 1] or head
+    if p.suffix.lower() == ".tagstream":
+        raise InputError("this is an MSRC-12 annotation file; load the .csv beside it",
+                         file=str(p))
+    for name in FORMATS:
+        if _module(name).looks_like(head):
+            return name
+    raise InputError(f"unrecognised recording format; valid formats: {', '.join(FORMATS)}",
+                     file=str(p))
+
+
+def load(path: str | Path, format: str | None = None) -> "Demonstration":  # noqa: A002
+    """Read a recording into a performer-frame :class:`Demonstration`.
+
+    Args:
+        path: the recording.
+        format: one of :data:`FORMATS`, or None to detect it from the content.
+
+    Raises:
+        UnknownNameError: ``format`` is not a known name (the message lists them).
+        InputError: the file is empty, truncated, non-numeric, has NaN, wrong
+            column counts, or a skeleton without arms; the message names the
+            file and where known the line, frame and joint.
+    """
+    name = detect_format(path) if format is None else format
+    module = _module(name)
+    return module.read(path)
+
+
+def save_canonical(demo: "Demonstration", path: str | Path) -> Path:
+    """Write ``demo`` losslessly as canonical ``.skel.json`` (atomically); returns the path."""
+    from retarget.skeleton.readers.canonical import write
+
+    return write(demo, path)
+
+
+__all__ = ["FORMATS", "detect_format", "load", "save_canonical"]

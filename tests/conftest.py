@@ -1,0 +1,35 @@
+"""Shared test helpers: where the shared datasets live, and the bundled sample.
+
+``SHARED`` is ``$RETARGET_SHARED`` if set, else ``<repo>/../shared``. Tests that
+need it use the ``requires_shared`` marker (skipped when the folder is absent).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+SHARED: Path = Path(os.environ.get("RETARGET_SHARED") or Path(__file__).resolve().parents[2] / "shared")
+DATA: Path = SHARED / "data"
+PAPER_DATA: Path = SHARED / "reference" / "paper_data"
+
+#: Bundled Kinect v2 sample (MIT, LabanotationSuite): right hand raised and waved.
+SAMPLE: Path = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
+
+requires_shared = pytest.mark.skipif(not DATA.exists(), reason=f"shared data not found at {SHARED}")
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """The shared folder (tests using it must also carry ``requires_shared``)."""
+    if not SHARED.exists():
+        pytest.skip(f"shared data not found at {SHARED}")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def sample_path() -> Path:
+    """Path of the bundled Kinect v2 sample recording (Ges01_wavehand.csv)."""
+    return SAMPLE
