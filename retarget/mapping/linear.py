@@ -1,0 +1,210 @@
+"""The paper's linear joint mapping (Eq. human_to_robot_joint_angle_conversion).
+
+Per robot joint ``j`` driven by the Table I human angle ``theta_H``::
+
+    theta_R = min_R + (max_R - min_R) / (max_H - min_H) * (theta_H - min_H)
+
+with human ranges ``[min_H, max_H]`` and robot ranges ``[min_R, max_R]`` taken from
+a named preset (``retarget/mapping/presets.yaml``) or a user YAML/JSON file of the
+same layout. A reversed range (``min_R > max_R``) flips the direction. The result
+is clipped to the robot model's joint limits and clipped values are counted.
+
+Presets: ``calibrated`` (default; robot ranges oriented to QTrobot's real joint
+signs, so the robot pose matches the human pose), ``paper`` (Tables II/III
+literally) and ``code`` (the ranges of the authors' released code).
+HeadYaw is not observed by this method and is held at ``head_yaw`` (radians).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retarget.angles import HUMAN_ANGLE_NAMES, HumanAngles, human_angles
+from retarget.errors import InputError, UnknownNameError
+from retarget.execution.limits import joint_limits
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES
+from retarget.skeleton.demonstration import Demonstration
+
+DEFAULT_PRESET = "calibrated"
+
+#: The robot joints the linear method drives (all but HeadYaw).
+MAPPED_JOINTS: tuple[str, ...] = tuple(n for n in QT_JOINT_NAMES if n != "HeadYaw")
+
+
+@dataclass(frozen=True)
+class JointRange:
+    """One joint's mapping: human angle name, human and robot ranges (degrees)."""
+
+    angle: str
+    human: tuple[float, float]
+    robot: tuple[float, float]
+
+    def map(self, theta_h_deg: np.ndarray, *, clamp_human: bool = False) -> np.ndarray:
+        """Robot angle (deg) for human angles (deg) by the paper's linear equation."""
+        h0, h1 = self.human
+        r0, r1 = self.robot
+        th = np.asarray(theta_h_deg, dtype=float)
+        if clamp_human:
+            th = np.clip(th, min(h0, h1), max(h0, h1))
+        return r0 + (r1 - r0) / (h1 - h0) * (th - h0)
+
+
+@dataclass(frozen=True)
+class MappingPreset:
+    """A complete set of joint ranges, by robot joint name."""
+
+    name: str
+    joints: dict[str, JointRange]
+    clamp_human: bool = False
+    description: str = ""
+
+
+def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
+    if not isinstance(data, dict) or not data:
+        raise InputError("a ranges file must map preset names to presets", file=source)
+    out = {}
+    for name, body in data.items():
+        if not isinstance(body, dict) or "joints" not in body:
+            raise InputError(f"preset {name!r} lacks 'joints'", file=source)
+        joints: dict[str, JointRange] = {}
+        for joint, spec in body["joints"].items():
+            if joint not in MAPPED_JOINTS:
+                raise UnknownNameError("mapped joint", str(joint), MAPPED_JOINTS)
+            try:
+                angle = str(spec["angle"])
+                human = (float(spec["human"][0]), float(spec["human"][1]))
+                robot = (float(spec["robot"][0]), float(spec["robot"][1]))
+            except (KeyError, TypeError, ValueError, IndexError):
+                raise InputError(f"preset {name!r}: joint {joint} needs angle, human [lo, hi], "
+                                 f"robot [lo, hi]", file=source, joint=str(joint)) from None
+            if angle not in HUMAN_ANGLE_NAMES:
+                raise UnknownNameError("human angle", angle, HUMAN_ANGLE_NAMES)
+            if human[0] == human[1] or not all(np.isfinite(human + robot)):
+                raise InputError(f"preset {name!r}: empty or non-finite human range",
+                                 file=source, joint=str(joint))
+            joints[str(joint)] = JointRange(angle, human, robot)
+        missing = [j for j in MAPPED_JOINTS if j not in joints]
+        if missing:
+            raise InputError(f"preset {name!r} lacks joints {', '.join(missing)}", file=source)
+        out[str(name)] = MappingPreset(str(name), joints, bool(body.get("clamp_human", False)),
+                                       str(body.get("description", "")).strip())
+    return out
+
+
+def _load_file(path: str | os.PathLike[str]) -> dict[str, MappingPreset]:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise InputError(f"cannot read ranges file ({exc.strerror})", file=str(p)) from None
+    if p.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"invalid JSON ({exc.msg})", file=str(p), line=exc.lineno) from None
+    else:
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise InputError(f"invalid YAML ({exc})", file=str(p)) from None
+    return _parse_presets(data, str(p))
+
+
+@lru_cache(maxsize=1)
+def builtin_presets() -> dict[str, MappingPreset]:
+    """The presets bundled in ``presets.yaml``."""
+    return _load_file(Path(str(resources.files("retarget.mapping").joinpath("presets.yaml"))))
+
+
+def get_preset(name: str = DEFAULT_PRESET, ranges_file: str | os.PathLike[str] | None = None) -> MappingPreset:
+    """A preset by name; with ``ranges_file`` the file's presets are searched first.
+
+    A ranges file holding a single preset is used whatever ``name`` is.
+    """
+    if ranges_file is not None:
+        user = _load_file(ranges_file)
+        if name in user:
+            return user[name]
+        if len(user) == 1:
+            return next(iter(user.values()))
+        raise UnknownNameError("preset", name, user)
+    presets = builtin_presets()
+    if name not in presets:
+        raise UnknownNameError("preset", name, presets)
+    return presets[name]
+
+
+def map_angles(angles: HumanAngles, preset: MappingPreset, *, head_yaw: float = 0.0,
+               lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, dict[str, int]]:
+    """``(frames, 8)`` robot angles (rad, QT_JOINT_NAMES order) and clipped counts per joint."""
+    q = np.empty((angles.values.shape[0], len(QT_JOINT_NAMES)))
+    for k, joint in enumerate(QT_JOINT_NAMES):
+        if joint == "HeadYaw":
+            q[:, k] = head_yaw
+        else:
+            r = preset.joints[joint]
+            q[:, k] = np.radians(r.map(angles.column(r.angle), clamp_human=preset.clamp_human))
+    clipped_mask = (q < lower) | (q > upper)
+    clipped = {n: int(c) for n, c in zip(QT_JOINT_NAMES, clipped_mask.sum(axis=0))}
+    return np.clip(q, lower, upper), clipped
+
+
+def retarget_linear(demo: Demonstration, *, preset: str = DEFAULT_PRESET, mirror: bool = False,
+                    head_yaw: float = 0.0, ranges_file: str | os.PathLike[str] | None = None,
+                    model: Any = None) -> JointPath:
+    """The paper's method: Table I angles, then the linear mapping, clipped to the limits.
+
+    Args:
+        demo: a cleaned demonstration (performer or torso frame).
+        preset: ``"calibrated"`` (default), ``"paper"`` or ``"code"``, or a preset
+            name in ``ranges_file``.
+        mirror: reflect the performer first (robot's left arm follows their right).
+        head_yaw: constant HeadYaw in radians (not observed by this method).
+        ranges_file: YAML/JSON file with presets in the layout of ``presets.yaml``.
+        model: a robot model with ``joint_names``, ``lower``, ``upper`` (rad);
+            default: the v1 limits of ``retarget.robot``.
+    Returns:
+        A :class:`JointPath` in radians, QT_JOINT_NAMES order, ``method="linear"``;
+        diagnostics: preset, ranges, clipped counts, held pitch frames, head-pitch source.
+    """
+    chosen = get_preset(preset, ranges_file)
+    if demo.frame != "torso":
+        from retarget.skeleton.body_frame import to_torso_frame
+
+        demo = to_torso_frame(demo)
+    if mirror:
+        from retarget.skeleton.body_frame import mirror as mirror_demo
+
+        demo = mirror_demo(demo)
+    lower, upper = joint_limits(model)
+    if not lower[0] <= head_yaw <= upper[0]:
+        raise InputError(f"head_yaw {head_yaw:.3f} rad outside HeadYaw limits "
+                         f"[{lower[0]:.3f}, {upper[0]:.3f}]")
+    angles = human_angles(demo)
+    q, clipped = map_angles(angles, chosen, head_yaw=head_yaw, lower=lower, upper=upper)
+    diagnostics = {
+        "preset": chosen.name,
+        "ranges_deg": {j: {"angle": r.angle, "human": list(r.human), "robot": list(r.robot)}
+                       for j, r in chosen.joints.items()},
+        "clipped": clipped,
+        "clipped_total": int(sum(clipped.values())),
+        "pitch_held_frames": {k: len(v) for k, v in angles.pitch_held.items()},
+        "head_pitch_source": angles.head_pitch_source,
+        "mirrored": bool(mirror),
+        "head_yaw_rad": float(head_yaw),
+        "observed_joints": list(MAPPED_JOINTS),
+        "human_angle_names": list(HUMAN_ANGLE_NAMES),
+    }
+    return JointPath(joint_names=QT_JOINT_NAMES, times=angles.times, positions=q, method="linear",
+                     diagnostics=diagnostics, source=demo.source, labels=demo.labels)
