@@ -1,0 +1,59 @@
+"""``retarget time``: time-parameterise a motion under the servo limits and verify it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("time", help="time a motion under the servo limits (TOPPRA) and verify it",
+                       description="Time-parameterise a motion file within the robot's velocity and "
+                                   "acceleration limits; the result is verified on 5 ms samples.")
+    p.add_argument("motion", help="motion JSON (from retarget run)")
+    p.add_argument("--policy", choices=("optimal", "demonstrated"), default="optimal",
+                   help="optimal: shortest time; demonstrated: keep the human's timing, slowed only "
+                        "where the servos cannot follow (default: optimal)")
+    p.add_argument("--out", required=True, help="timed motion JSON to write")
+    p.add_argument("--dt", type=float, default=0.005, help="sample step of the timed motion, s (default 0.005)")
+    p.add_argument("--smooth", type=float, default=2.0, metavar="SIGMA",
+                   help="Gaussian smoothing of noisy paths before timing, in frames (default 2; 0: off)")
+    p.add_argument("--transitions", action="store_true",
+                   help="add a timed move from home to the first frame and back home at the end")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.errors import InputError
+    from retarget.motion import JointPath
+    from retarget.timing import time_motion, verify_motion, with_transitions
+
+    if not (0 < args.dt <= 0.05):
+        raise InputError(f"--dt must be in (0, 0.05] s, got {args.dt}")
+    path = JointPath.load(args.motion)
+    timed = time_motion(path, policy=args.policy, dt=args.dt, smooth_sigma=args.smooth)
+    if args.transitions:
+        cm = None
+        try:
+            from retarget.robot import load_collision_model, load_model
+
+            cm = load_collision_model(load_model(variant=path.robot.split("-")[-1]))
+        except ImportError:
+            pass
+        timed = with_transitions(timed, collision_model=cm)
+    check = verify_motion(timed)
+    timed.save(args.out)
+    tim = timed.diagnostics["timing"]
+    result = {"out": args.out, "policy": args.policy, "duration_s": timed.duration_s,
+              "source_duration_s": path.duration_s, "samples": timed.n_frames,
+              "method": tim.get("method"), "report": tim.get("report", []), **check.as_dict()}
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"{args.out}: {timed.duration_s:.3f} s ({args.policy}; source {path.duration_s:.3f} s), "
+              f"{timed.n_frames} samples, velocity ratio {check.max_velocity_ratio:.4f}, "
+              f"acceleration ratio {check.max_acceleration_ratio:.4f}, ok={check.ok}")
+        for line in result["report"]:
+            print(f"  {line}")
+    return 0 if check.ok else 1

@@ -1,0 +1,620 @@
+"""Time-parameterisation of joint paths under velocity and acceleration limits.
+
+Generic numerics: waypoints are an ``(N, n)`` array of joint positions (radians,
+in an order the caller names), limits are per joint (rad/s, rad/s^2).
+
+The geometric path through the waypoints is a shape-preserving piecewise cubic
+(PCHIP) in a path parameter ``s``: unlike a C2 cubic spline it never overshoots
+the waypoints, so a motion that rests on a joint limit stays on it. The time law
+``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
+evaluated as constant path acceleration between gridpoints (TOPPRA's
+``ParametrizeConstAccel`` rule; the default spline parametrizer overshoots the
+limits, toppra#150). Even the constant-acceleration rule overshoots by about
+0.1 %, so we plan with slightly lowered limits and, if the dense check still
+fails, stretch time uniformly until it holds.
+
+The contract of every timed path is its dense samples: :meth:`TimedPath.dense`
+samples at a uniform step ``dt <= control period`` and :func:`verify_samples`
+checks velocities as first divided differences and accelerations as second
+divided differences of those samples. Those are the quantities a position
+servo commanded at the control rate sees, and anyone holding only the samples
+(a motion file) reproduces the same numbers. Divided differences are weighted
+averages of the continuous derivatives, so the continuous bounds imply them.
+
+Policies:
+    ``"optimal"``: shortest time within the limits (path parameter = a
+        velocity-limited arc length).
+    ``"demonstrated"``: path parameter = the demonstration's time, with the
+        extra bound ``ds/dt <= 1``: the human's timing is kept where the servos
+        can follow and slowed only where they cannot; never sped up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from solvers.errors import TimingError
+
+Policy = Literal["optimal", "demonstrated"]
+POLICIES: tuple[str, ...] = ("optimal", "demonstrated")
+
+#: Bound of the strict check: ratios up to this count as within the limits.
+RATIO_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class TimingOptions:
+    """Knobs of :func:`time_parameterise`.
+
+    Attributes:
+        dt: dense sampling step (s) of the verification and of the stored motion.
+        dedupe_tolerance: waypoints closer than this (rad, max over joints) to the
+            previous kept one are dropped (optimal policy).
+        smooth_sigma: Gaussian smoothing of the waypoints (in frames) before
+            timing; 0 disables. Endpoints are kept exactly.
+        smooth_max_change: smoothing moves no waypoint by more than this (rad), so
+            a real jump in the path is not smeared over its neighbours.
+        grid_edge_fraction: TOPPRA gridpoints sit this fraction of a segment
+            inside each end (chosen by measurement, see benchmarks/timing_speed.py).
+        retry_edge_fraction: the same on the retry after a controllability failure.
+        max_gridpoints: cap on gridpoints; longer paths use a uniform grid.
+        limit_margin: plan with limits scaled by ``1 - limit_margin``.
+        max_rescales: uniform time stretches tried before giving up.
+    """
+
+    dt: float = 0.005
+    dedupe_tolerance: float = 1e-6
+    smooth_sigma: float = 0.0
+    smooth_max_change: float = 0.25
+    grid_edge_fraction: float = 0.01
+    retry_edge_fraction: float = 0.1
+    max_gridpoints: int = 6000
+    limit_margin: float = 2e-3
+    max_rescales: int = 8
+
+
+@dataclass(frozen=True)
+class TimingCheck:
+    """Dense check of a timed trajectory.
+
+    Attributes:
+        max_velocity_ratio: max over samples and joints of |q̇| / v_max.
+        max_acceleration_ratio: max over samples and joints of |q̈| / a_max.
+        position_violation: largest excursion (rad) outside [lower, upper]; 0 if inside.
+        worst_velocity_joint / worst_acceleration_joint: column index of the worst joint.
+        n_samples: samples checked.
+        ok: both ratios <= 1 + 1e-6 and no position violation (> 1e-9 rad).
+    """
+
+    max_velocity_ratio: float
+    max_acceleration_ratio: float
+    position_violation: float
+    worst_velocity_joint: int
+    worst_acceleration_joint: int
+    n_samples: int
+
+    @property
+    def ok(self) -> bool:
+        return (
+            self.max_velocity_ratio <= 1.0 + RATIO_TOLERANCE
+            and self.max_acceleration_ratio <= 1.0 + RATIO_TOLERANCE
+            and self.position_violation <= 1e-9
+        )
+
+    def as_dict(self) -> dict[str, float | int | bool]:
+        return {
+            "max_velocity_ratio": self.max_velocity_ratio,
+            "max_acceleration_ratio": self.max_acceleration_ratio,
+            "position_violation": self.position_violation,
+            "worst_velocity_joint": self.worst_velocity_joint,
+            "worst_acceleration_joint": self.worst_acceleration_joint,
+            "n_samples": self.n_samples,
+            "ok": self.ok,
+        }
+
+
+@dataclass(frozen=True)
+class TimeLaw:
+    """Piecewise-quadratic ``s(t)``: on ``[t[i], t[i+1]]`` the path acceleration is ``sdd[i]``."""
+
+    t: np.ndarray  # (K,) knot times, s
+    s: np.ndarray  # (K,) path parameter at the knots
+    sd: np.ndarray  # (K,) ds/dt at the knots
+    sdd: np.ndarray  # (K-1,) d2s/dt2 on each interval
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        if self.t.size == 1:
+            z = np.zeros_like(t)
+            return z + self.s[0], z, z
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        tau = t - self.t[i]
+        a = self.sdd[i]
+        sd = self.sd[i] + a * tau
+        s = self.s[i] + self.sd[i] * tau + 0.5 * a * tau**2
+        return np.minimum(s, self.s[-1]), sd, a
+
+    def stretched(self, factor: float) -> "TimeLaw":
+        """The same law run ``factor`` times slower."""
+        return TimeLaw(self.t * factor, self.s, self.sd / factor, self.sdd / factor**2)
+
+    def time_at(self, s_query: np.ndarray) -> np.ndarray:
+        """Earliest time at which the path parameter reaches each ``s_query``."""
+        s_query = np.asarray(s_query, dtype=float)
+        if self.t.size == 1:
+            return np.zeros_like(s_query)
+        i = np.clip(np.searchsorted(self.s, s_query, side="right") - 1, 0, self.t.size - 2)
+        ds = s_query - self.s[i]
+        a, v0 = self.sdd[i], self.sd[i]
+        # solve s_i + v0 tau + a tau^2 / 2 = s_query for the smallest tau >= 0
+        disc = np.maximum(v0**2 + 2 * a * ds, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = np.where(np.abs(a) > 1e-12, (-v0 + np.sqrt(disc)) / np.where(a == 0, 1, a),
+                           ds / np.where(v0 > 0, v0, np.inf))
+        tau = np.nan_to_num(tau, nan=0.0, posinf=0.0)
+        return np.clip(self.t[i] + np.maximum(tau, 0.0), 0.0, self.duration)
+
+
+class ShapePreservingPath:
+    """PCHIP through ``(s_i, q_i)``; the geometric path TOPPRA sees (its
+    ``AbstractGeometricPath`` protocol: ``__call__(s, order)``, ``dof``, ``path_interval``)."""
+
+    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
+        from scipy.interpolate import PchipInterpolator
+
+        self.s = np.asarray(s, dtype=float)
+        self.q = np.asarray(q, dtype=float)
+        self._pp = [PchipInterpolator(self.s, self.q, axis=0)]
+        self._pp += [self._pp[0].derivative(1), self._pp[0].derivative(2)]
+
+    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
+        return self._pp[order](np.clip(ss, self.s[0], self.s[-1]))
+
+    def eval(self, ss):  # noqa: D102 - toppra protocol
+        return self(ss, 0)
+
+    def evald(self, ss):  # noqa: D102
+        return self(ss, 1)
+
+    def evaldd(self, ss):  # noqa: D102
+        return self(ss, 2)
+
+    @property
+    def dof(self) -> int:
+        return int(self.q.shape[1])
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.s[0], self.s[-1]])
+
+    @property
+    def waypoints(self):
+        return self.s, self.q
+
+
+@dataclass(frozen=True)
+class TimedPath:
+    """A joint path with a time law, within the limits it was timed under.
+
+    Attributes:
+        path_s / path_q: knots of the PCHIP geometric path (after dedupe/smoothing).
+        law: the time law ``s(t)``.
+        waypoint_times: ``(N,)`` time (s) at which each input waypoint is reached.
+        velocity_limits / acceleration_limits: the limits (rad/s, rad/s^2) it satisfies.
+        policy: ``"optimal"`` or ``"demonstrated"``.
+        method: ``"toppra"``, ``"uniform-fallback"`` or ``"stationary"``.
+        report: what was repaired or retried, in words.
+        check: the dense check at ``dt``.
+        dt: sampling step (s) of ``dense``.
+    """
+
+    path_s: np.ndarray
+    path_q: np.ndarray
+    law: TimeLaw
+    waypoint_times: np.ndarray
+    velocity_limits: np.ndarray
+    acceleration_limits: np.ndarray
+    policy: str
+    method: str
+    report: tuple[str, ...]
+    check: TimingCheck
+    dt: float
+    _path: ShapePreservingPath | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def duration(self) -> float:
+        return self.law.duration
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.path_q.shape[1])
+
+    def sample(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities, accelerations at times ``t`` (s); analytic, per joint."""
+        scalar = np.ndim(t) == 0
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.path_q.shape[0] == 1 or self._path is None:
+            q = np.repeat(self.path_q[:1], t.size, axis=0)
+            z = np.zeros_like(q)
+            out = (q, z, z.copy())
+        else:
+            s, sd, sdd = self.law(t)
+            p0, p1, p2 = self._path(s, 0), self._path(s, 1), self._path(s, 2)
+            out = (p0, p1 * sd[:, None], p2 * sd[:, None] ** 2 + p1 * sdd[:, None])
+        return tuple(o[0] for o in out) if scalar else out  # type: ignore[return-value]
+
+    def dense(self, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Uniform samples ``(times (K,), positions (K, n))`` with step ``<= dt``."""
+        return dense_samples(self, self.dt if dt is None else dt)
+
+
+def dense_times(duration: float, dt: float) -> np.ndarray:
+    """Uniform times from 0 to ``duration`` inclusive, step ``duration / ceil(duration / dt) <= dt``."""
+    if duration <= 0:
+        return np.zeros(1)
+    k = max(1, int(math.ceil(duration / dt - 1e-9)))
+    return np.linspace(0.0, duration, k + 1)
+
+
+def dense_samples(timed: TimedPath, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    t = dense_times(timed.duration, dt)
+    return t, timed.sample(t)[0]
+
+
+def finite_differences(times: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First divided differences ``(K-1, n)`` and twice the second ``(K-2, n)``.
+
+    ``2 q[t0, t1, t2]`` is the acceleration of the quadratic through three samples.
+    """
+    t = np.asarray(times, dtype=float)
+    q = np.asarray(positions, dtype=float)
+    if t.size < 2:
+        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
+    h = np.diff(t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.diff(q, axis=0) / h[:, None]
+        a = 2.0 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None] if t.size > 2 else np.zeros((0, q.shape[1]))
+    return v, a
+
+
+def verify_samples(
+    times: np.ndarray,
+    positions: np.ndarray,
+    velocity_limits: np.ndarray,
+    acceleration_limits: np.ndarray,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+) -> TimingCheck:
+    """Check dense samples: divided-difference velocity/acceleration ratios and position limits.
+
+    Velocities are first divided differences, accelerations twice the second
+    divided differences (exact for piecewise-quadratic motion, and averages of
+    the continuous values otherwise).
+    """
+    t = np.asarray(times, dtype=float)
+    q = np.asarray(positions, dtype=float)
+    vmax = np.asarray(velocity_limits, dtype=float)
+    amax = np.asarray(acceleration_limits, dtype=float)
+    if t.size and np.any(np.diff(t) <= 0):
+        raise TimingError("sample times must be strictly increasing")
+    v, a = finite_differences(t, q)
+    vr = np.abs(v) / vmax if v.size else np.zeros((1, q.shape[1]))
+    ar = np.abs(a) / amax if a.size else np.zeros((1, q.shape[1]))
+    viol = 0.0
+    if lower is not None:
+        viol = max(viol, float(np.max(np.asarray(lower) - q, initial=0.0)))
+    if upper is not None:
+        viol = max(viol, float(np.max(q - np.asarray(upper), initial=0.0)))
+    return TimingCheck(
+        max_velocity_ratio=float(vr.max()),
+        max_acceleration_ratio=float(ar.max()),
+        position_violation=viol,
+        worst_velocity_joint=int(np.unravel_index(np.argmax(vr), vr.shape)[1]),
+        worst_acceleration_joint=int(np.unravel_index(np.argmax(ar), ar.shape)[1]),
+        n_samples=int(t.size),
+    )
+
+
+def verify_timed(
+    timed: TimedPath,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    *,
+    dt: float | None = None,
+) -> TimingCheck:
+    """Dense check of ``timed`` at step ``dt`` (default: its own) against its limits."""
+    t, q = timed.dense(dt)
+    return verify_samples(t, q, timed.velocity_limits, timed.acceleration_limits, lower, upper)
+
+
+# --------------------------------------------------------------------------- planning
+def _dedupe(q: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices kept and, for every input waypoint, the index of its kept representative."""
+    keep = [0]
+    owner = np.zeros(q.shape[0], dtype=int)
+    for i in range(1, q.shape[0]):
+        if np.max(np.abs(q[i] - q[keep[-1]])) > tol:
+            keep.append(i)
+        owner[i] = len(keep) - 1
+    return np.array(keep), owner
+
+
+def _smooth(q: np.ndarray, sigma: float) -> np.ndarray:
+    from scipy.ndimage import gaussian_filter1d
+
+    out = gaussian_filter1d(q, sigma, axis=0, mode="nearest")
+    out[0], out[-1] = q[0], q[-1]
+    return out
+
+
+def _gridpoints(s: np.ndarray, edge_fraction: float, cap: int) -> np.ndarray:
+    """Three gridpoints per segment: just inside each end, and the middle.
+
+    PCHIP is C1: its second derivative jumps at the knots, and TOPPRA evaluates
+    one value per gridpoint, so gridpoints a small fraction inside each segment
+    see both one-sided values; the midpoint bounds the interior. Measured on
+    recordings (benchmarks/timing_speed.py): gridpoints at the knots only
+    overshoot the acceleration limit 3-5x before the final stretch; this grid
+    gives 1-1.3x and the shortest durations after it.
+    """
+    d = np.diff(s)
+    inner = np.column_stack([s[:-1] + edge_fraction * d, s[:-1] + 0.5 * d, s[1:] - edge_fraction * d]).ravel()
+    grid = np.concatenate([[s[0]], inner, [s[-1]]])
+    if grid.size > cap:
+        grid = np.linspace(s[0], s[-1], cap)
+    return grid
+
+
+def _toppra_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
+                grid: np.ndarray, sd_max: float | None) -> TimeLaw | None:
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    cons = [
+        constraint.JointVelocityConstraint(np.vstack([-vmax, vmax]).T),
+        constraint.JointAccelerationConstraint(np.vstack([-amax, amax]).T),
+    ]
+    if sd_max is not None:
+        # ds/dt <= sd_max as the velocity limit of a virtual joint q_v(s) = s
+        cons.append(_path_speed_constraint(sd_max))
+    inst = algo.TOPPRA(cons, path, gridpoints=grid, solver_wrapper="seidel")
+    sdd_vec, sd_vec, _ = inst.compute_parameterization(0.0, 0.0)
+    if sd_vec is None or np.any(~np.isfinite(sd_vec)):
+        return None
+    sd_vec = np.maximum(np.asarray(sd_vec, dtype=float), 0.0)
+    return _const_accel_law(grid, sd_vec)
+
+
+def _path_speed_constraint(sd_max: float):
+    """``ds/dt <= sd_max``: toppra's second-order form with a_i = 0, b_i = 1 bounding x = sd^2."""
+    import toppra.constraint as constraint
+
+    class PathSpeed(constraint.LinearConstraint):
+        def __init__(self) -> None:
+            super().__init__()
+            self.dof = 1
+            self.discretization_type = constraint.DiscretizationType.Collocation
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            n = len(gridpoints)
+            xbound = np.zeros((n, 2))
+            xbound[:, 0] = 0.0
+            xbound[:, 1] = sd_max**2
+            return None, None, None, None, None, None, xbound
+
+    return PathSpeed()
+
+
+def _const_accel_law(grid: np.ndarray, sd: np.ndarray) -> TimeLaw | None:
+    ds = np.diff(grid)
+    denom = sd[:-1] + sd[1:]
+    if np.any(denom <= 1e-12):
+        return None
+    dt = 2.0 * ds / denom
+    sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    return TimeLaw(t=t, s=grid.copy(), sd=sd.copy(), sdd=sdd)
+
+
+def _uniform_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
+                 sd_max: float | None) -> TimeLaw:
+    """A slow, always-feasible law: trapezoidal-in-s speed sized from the path's
+    largest derivatives (accelerate, cruise, decelerate)."""
+    ss = np.linspace(path.s[0], path.s[-1], max(200, 4 * path.s.size))
+    d1 = np.max(np.abs(path(ss, 1)) / vmax)
+    d2 = np.max(np.abs(path(ss, 2)) / amax)
+    d1a = np.max(np.abs(path(ss, 1)) / amax)
+    L = float(path.s[-1] - path.s[0])
+    # cruise speed c: |q'| c <= v, |q''| c^2 + |q'| b <= a with b the path acceleration
+    c = 1.0 / max(d1, math.sqrt(2.0 * d2), 1e-9)
+    if sd_max is not None:
+        c = min(c, sd_max)
+    b = 0.5 / max(d1a, 1e-9)  # half the budget for path acceleration, half for curvature
+    ta_ = c / b
+    if b * ta_**2 > L:  # triangle profile
+        ta_ = math.sqrt(L / b)
+        c = b * ta_
+    sa = 0.5 * b * ta_**2
+    tc = (L - 2 * sa) / c
+    t = np.array([0.0, ta_, ta_ + tc, 2 * ta_ + tc])
+    s = path.s[0] + np.array([0.0, sa, L - sa, L])
+    sd = np.array([0.0, c, c, 0.0])
+    sdd = np.array([b, 0.0, -b])
+    if tc <= 1e-12:
+        t, s, sd, sdd = t[[0, 1, 3]], s[[0, 1, 3]], sd[[0, 1, 3]], sdd[[0, 2]]
+    return TimeLaw(t, s, sd, sdd)
+
+
+def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float) -> TimingCheck:
+    timed = _assemble(path, law, np.zeros(1), vmax, amax, "", "", (), dt)
+    return verify_timed(timed)
+
+
+def _assemble(path, law, wp_times, vmax, amax, policy, method, report, dt, check=None) -> TimedPath:
+    dummy = TimingCheck(0.0, 0.0, 0.0, 0, 0, 0)
+    return TimedPath(
+        path_s=path.s, path_q=path.q, law=law, waypoint_times=wp_times,
+        velocity_limits=vmax, acceleration_limits=amax, policy=policy, method=method,
+        report=tuple(report), check=check or dummy, dt=dt, _path=path,
+    )
+
+
+def time_parameterise(
+    waypoints: np.ndarray,
+    velocity_limits: Sequence[float] | np.ndarray,
+    acceleration_limits: Sequence[float] | np.ndarray,
+    *,
+    policy: Policy = "optimal",
+    demo_times: np.ndarray | None = None,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    options: TimingOptions | None = None,
+) -> TimedPath:
+    """Time a path through ``waypoints`` (N, n) within the limits; starts and ends at rest.
+
+    Args:
+        waypoints: joint positions, radians.
+        velocity_limits / acceleration_limits: (n,) positive, rad/s and rad/s^2.
+        policy: ``"optimal"`` or ``"demonstrated"`` (needs ``demo_times``).
+        demo_times: (N,) seconds, non-decreasing: the demonstration's timing.
+        lower / upper: position limits (rad) checked on the dense samples.
+        options: :class:`TimingOptions`.
+
+    Returns:
+        A :class:`TimedPath` whose ``check.ok`` holds. Repairs (dedupe, smoothing,
+        retries, fallback, rescaling) are listed in ``report``.
+
+    Raises:
+        TimingError: bad input (shapes, non-finite values, non-positive limits,
+            unknown policy) or a path that no timing could bring within limits
+            (e.g. waypoints outside the position limits).
+    """
+    opt = options or TimingOptions()
+    q = np.asarray(waypoints, dtype=float)
+    if q.ndim != 2 or q.shape[0] == 0:
+        raise TimingError(f"waypoints must be (N>=1, joints), got shape {q.shape}")
+    n = q.shape[1]
+    vmax = np.asarray(velocity_limits, dtype=float).reshape(-1)
+    amax = np.asarray(acceleration_limits, dtype=float).reshape(-1)
+    if vmax.size != n or amax.size != n:
+        raise TimingError(f"need {n} velocity and acceleration limits, got {vmax.size} and {amax.size}")
+    if not (np.all(np.isfinite(vmax)) and np.all(vmax > 0) and np.all(np.isfinite(amax)) and np.all(amax > 0)):
+        raise TimingError("velocity and acceleration limits must be finite and > 0")
+    bad = np.argwhere(~np.isfinite(q))
+    if bad.size:
+        raise TimingError(f"non-finite waypoint at index {bad[0][0]}, joint column {bad[0][1]}")
+    if policy not in POLICIES:
+        raise TimingError(f"unknown timing policy {policy!r}; valid: {', '.join(POLICIES)}")
+    if lower is not None and upper is not None:
+        out = np.maximum(np.asarray(lower) - q, q - np.asarray(upper)).max()
+        if out > 1e-9:
+            i, j = np.unravel_index(np.argmax(np.maximum(np.asarray(lower) - q, q - np.asarray(upper))), q.shape)
+            raise TimingError(f"waypoint {i} is {out:.3g} rad outside the position limits (joint column {j})")
+    report: list[str] = []
+    N = q.shape[0]
+
+    if policy == "demonstrated":
+        if demo_times is None:
+            raise TimingError("policy 'demonstrated' needs demo_times")
+        td = np.asarray(demo_times, dtype=float).reshape(-1)
+        if td.size != N or np.any(~np.isfinite(td)) or np.any(np.diff(td) < 0):
+            raise TimingError("demo_times must be finite, non-decreasing, one per waypoint")
+        td = td - td[0]
+        keep = np.concatenate([[0], np.flatnonzero(np.diff(td) > 1e-9) + 1])
+        owner = np.cumsum(np.isin(np.arange(N), keep)) - 1
+        if keep.size < N:
+            report.append(f"dropped {N - keep.size} waypoints with repeated timestamps")
+        s = td[keep]
+        sd_max: float | None = 1.0
+    else:
+        keep, owner = _dedupe(q, opt.dedupe_tolerance)
+        if keep.size < N:
+            report.append(f"merged {N - keep.size} repeated or near-zero-motion waypoints")
+        sd_max = None
+        s = None
+
+    qk = q[keep]
+    if qk.shape[0] == 1 or np.ptp(qk, axis=0).max() <= opt.dedupe_tolerance:
+        dur = float(s[-1]) if s is not None and s.size > 1 else 0.0
+        if dur > 0:  # demonstrated stillness: hold the pose for the demonstrated time
+            law = TimeLaw(np.array([0.0, dur]), np.array([0.0, dur]), np.array([1.0, 1.0]), np.array([0.0]))
+            path = ShapePreservingPath(np.array([0.0, dur]), np.vstack([qk[0], qk[0]]))
+            wp = np.asarray(demo_times, dtype=float) - float(np.asarray(demo_times)[0])
+        else:
+            law = TimeLaw(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(0))
+            path = None
+            wp = np.zeros(N)
+        report.append("no motion: stationary trajectory")
+        tp = TimedPath(np.zeros(1) if path is None else path.s, qk[:1] if path is None else path.q, law, wp,
+                       vmax, amax, policy, "stationary", tuple(report), TimingCheck(0, 0, 0, 0, 0, 1), opt.dt, path)
+        return _finalise(tp, lower, upper)
+
+    if opt.smooth_sigma > 0 and qk.shape[0] > 4:
+        sm = qk + np.clip(_smooth(qk, opt.smooth_sigma) - qk, -opt.smooth_max_change, opt.smooth_max_change)
+        if lower is not None and upper is not None:
+            sm = np.clip(sm, lower, upper)
+        report.append(f"smoothed (sigma {opt.smooth_sigma:g} frames, max change {np.abs(sm - qk).max():.3g} rad)")
+        qk = sm
+    if s is None:
+        # arc length in velocity-scaled joint space (~ time at the velocity limit)
+        seg = np.linalg.norm(np.diff(qk, axis=0) / vmax, axis=1)
+        s = np.concatenate([[0.0], np.cumsum(np.maximum(seg, 1e-9))])
+    path = ShapePreservingPath(s, qk)
+    plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
+
+    law = None
+    method = "toppra"
+    attempts = [(opt.grid_edge_fraction, opt.max_gridpoints), (opt.retry_edge_fraction, 2 * opt.max_gridpoints)]
+    for k, (frac, cap) in enumerate(attempts):
+        grid = _gridpoints(s, frac, cap)
+        try:
+            law = _toppra_law(path, plan_v, plan_a, grid, sd_max)
+        except Exception as exc:  # toppra raises assorted errors on degenerate input
+            report.append(f"TOPPRA failed with {len(grid)} gridpoints ({type(exc).__name__}: {exc})")
+            law = None
+        if law is not None:
+            if k:
+                report.append(f"TOPPRA succeeded on retry with {len(grid)} gridpoints")
+            break
+        report.append(f"TOPPRA not controllable with {len(grid)} gridpoints")
+    if law is None:
+        law = _uniform_law(path, plan_v, plan_a, sd_max)
+        method = "uniform-fallback"
+        report.append("fell back to a safe uniform (trapezoidal) timing")
+
+    check = _check_law(path, law, vmax, amax, opt.dt)
+    for k in range(opt.max_rescales):
+        if check.max_velocity_ratio <= 1.0 and check.max_acceleration_ratio <= 1.0:
+            break
+        # resampling moves the samples, so grow the safety factor with each try
+        factor = max(check.max_velocity_ratio, math.sqrt(check.max_acceleration_ratio)) * (1 + 1e-3 * 4**k)
+        law = law.stretched(factor)
+        report.append(f"stretched time by {factor:.6f} (dense check: velocity ratio "
+                      f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f})")
+        check = _check_law(path, law, vmax, amax, opt.dt)
+    wp_times = law.time_at(s)[owner]
+    tp = _assemble(path, law, wp_times, vmax, amax, policy, method, report, opt.dt)
+    return _finalise(tp, lower, upper)
+
+
+def _finalise(tp: TimedPath, lower, upper) -> TimedPath:
+    check = verify_timed(tp, lower, upper)
+    if not check.ok:
+        raise TimingError(
+            "timed path fails its dense check: velocity ratio "
+            f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f}, "
+            f"position violation {check.position_violation:.3g} rad"
+        )
+    from dataclasses import replace
+
+    return replace(tp, check=check)
