@@ -1,0 +1,86 @@
+"""Execution tracking errors: the paper's E_t (Eq. avg_tracking_error) and per-joint errors.
+
+The printed equation averages the *signed* differences ``theta_R - theta_bar`` over
+the joints, so errors of opposite sign cancel; the paper's figures show
+magnitudes. Here E_t averages the **absolute** differences; the signed version
+is reported alongside for fidelity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+def tracking_errors(targets: np.ndarray, achieved: np.ndarray, *, signed: bool = False) -> np.ndarray:
+    """E_t per target: mean over joints of ``|target - achieved|`` (same units as the input).
+
+    Args:
+        targets, achieved: ``(T, n)`` joint values.
+        signed: average the signed differences instead (the printed equation).
+    """
+    d = np.asarray(targets, float) - np.asarray(achieved, float)
+    if d.ndim != 2:
+        raise ValueError(f"targets and achieved must be (T, n), got {d.shape}")
+    return d.mean(axis=1) if signed else np.abs(d).mean(axis=1)
+
+
+@dataclass(frozen=True)
+class TrackingReport:
+    """Tracking errors of one execution, in degrees.
+
+    Attributes:
+        joint_names: the joints averaged over (n).
+        e_t_deg: ``(T,)`` E_t per target (absolute).
+        e_t_signed_deg: ``(T,)`` E_t with signed differences, as printed in the paper.
+        mean_deg / std_deg / max_deg: statistics of ``e_t_deg`` over the targets.
+        per_joint_mean_abs_deg / per_joint_max_abs_deg: per joint over the targets.
+    """
+
+    joint_names: tuple[str, ...]
+    e_t_deg: np.ndarray
+    e_t_signed_deg: np.ndarray
+    mean_deg: float
+    std_deg: float
+    max_deg: float
+    per_joint_mean_abs_deg: dict[str, float]
+    per_joint_max_abs_deg: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "joints": list(self.joint_names),
+            "tracking_error_deg_mean": self.mean_deg,
+            "tracking_error_deg_std": self.std_deg,
+            "tracking_error_deg_max": self.max_deg,
+            "tracking_error_signed_deg_mean": float(np.mean(self.e_t_signed_deg)),
+            "per_joint_mean_abs_deg": self.per_joint_mean_abs_deg,
+            "per_joint_max_abs_deg": self.per_joint_max_abs_deg,
+        }
+
+
+def tracking_report(targets: np.ndarray, achieved: np.ndarray, joint_names: Sequence[str],
+                    joints: Sequence[str] | None = None) -> TrackingReport:
+    """E_t statistics and per-joint errors from radians ``(T, n)`` arrays.
+
+    Args:
+        joint_names: column names of ``targets`` / ``achieved``.
+        joints: subset to average over (default all; the paper's n = 7 excludes HeadYaw).
+    """
+    names = tuple(joint_names)
+    use = names if joints is None else tuple(joints)
+    cols = [names.index(j) for j in use]
+    t = np.degrees(np.asarray(targets, float)[:, cols])
+    a = np.degrees(np.asarray(achieved, float)[:, cols])
+    if t.shape[0] == 0:
+        raise ValueError("no targets to evaluate")
+    e = tracking_errors(t, a)
+    d = np.abs(t - a)
+    return TrackingReport(
+        joint_names=use, e_t_deg=e, e_t_signed_deg=tracking_errors(t, a, signed=True),
+        mean_deg=float(e.mean()), std_deg=float(e.std()), max_deg=float(e.max()),
+        per_joint_mean_abs_deg={j: float(v) for j, v in zip(use, d.mean(axis=0))},
+        per_joint_max_abs_deg={j: float(v) for j, v in zip(use, d.max(axis=0))},
+    )
