@@ -1,0 +1,98 @@
+"""Exports round-trip through our readers; colliding motions are refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.errors import InputError, UnknownNameError, VerificationError
+from retarget.exports import (COMMAND_TOPICS, FORMATS, command_stream, export, read_export, ros_trajectories)
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES, QT_PARTS
+from retarget.timing import Limits, time_motion
+
+V = np.full(8, 2.0)
+A = np.full(8, 8.0)
+LIMITS = Limits(QT_JOINT_NAMES, np.full(8, -2.5), np.full(8, 2.5), V, A)
+
+
+@pytest.fixture(scope="module")
+def timed() -> JointPath:
+    rng = np.random.default_rng(0)
+    q = np.clip(np.cumsum(rng.normal(0, 0.03, (40, 8)), axis=0), -2, 2)
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"), limits=LIMITS)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_round_trip(fmt: str, timed: JointPath, tmp_path: Path) -> None:
+    out = export(timed, fmt, tmp_path / f"m.{fmt}")
+    back = read_export(out, fmt).reordered(QT_JOINT_NAMES)
+    if fmt == "stream":  # resampled at 30 Hz: compare with the motion at the ticks
+        ref = np.column_stack([np.interp(back.times, timed.times, timed.positions[:, j]) for j in range(8)])
+        np.testing.assert_allclose(back.positions, ref, atol=1e-12)
+        assert back.times[-1] == pytest.approx(timed.duration_s)
+    else:
+        np.testing.assert_allclose(back.times, timed.times, atol=1e-9)
+        np.testing.assert_allclose(back.positions, timed.positions, atol=1e-12)
+
+
+def test_csv_radians_and_header(timed: JointPath, tmp_path: Path) -> None:
+    out = export(timed, "csv", tmp_path / "m.csv", units="rad")
+    header = out.read_text().splitlines()[0].split(",")
+    assert header == ["time_s"] + [f"{n}_rad" for n in QT_JOINT_NAMES]
+    np.testing.assert_allclose(read_export(out, "csv").positions, timed.positions)
+    with pytest.raises(UnknownNameError, match="valid: deg, rad"):
+        export(timed, "csv", tmp_path / "x.csv", units="grad")
+
+
+def test_ros_shape_and_joint_order(timed: JointPath) -> None:
+    trajs = ros_trajectories(timed)
+    assert list(trajs) == ["head", "right_arm", "left_arm"]
+    assert trajs["right_arm"]["joint_names"] == ["RightShoulderPitch", "RightShoulderRoll", "RightElbowRoll"]
+    p0, pk = trajs["head"]["points"][0], trajs["head"]["points"][-1]
+    assert p0["velocities"] == [0.0, 0.0] and pk["velocities"] == [0.0, 0.0]
+    t = pk["time_from_start"]
+    assert t["secs"] + 1e-9 * t["nsecs"] == pytest.approx(timed.duration_s, abs=1e-9)
+    assert 0 <= t["nsecs"] < 1_000_000_000
+
+
+def test_command_stream_degrees_and_topics(timed: JointPath) -> None:
+    cs = command_stream(timed, rate_hz=20)
+    assert np.allclose(np.diff(cs.times[:-1]), 0.05)
+    t, msg = next(cs.messages())
+    assert t == 0.0 and set(msg) == {"/qt_robot/head_position/command", "/qt_robot/right_arm_position/command",
+                                     "/qt_robot/left_arm_position/command"}
+    np.testing.assert_allclose(msg[COMMAND_TOPICS["left_arm"]],
+                               np.degrees(timed.positions[0, [timed.index(j) for j in QT_PARTS["left_arm"]]]))
+    with pytest.raises(InputError, match="rate"):
+        command_stream(timed, 0)
+
+
+def test_colliding_motion_is_refused_unless_forced(timed: JointPath, tmp_path: Path) -> None:
+    bad = timed.replace(diagnostics={**timed.diagnostics, "playback": {
+        "collision_samples": 3, "first_contact_pair": ["RightHand", "torso"]}})
+    with pytest.raises(VerificationError, match="collides at 3 samples"):
+        export(bad, "json", tmp_path / "bad.json")
+    assert not (tmp_path / "bad.json").exists()
+    assert export(bad, "json", tmp_path / "bad.json", force=True).exists()
+
+
+def test_untimed_motion_cannot_be_streamed(tmp_path: Path) -> None:
+    m = JointPath(QT_JOINT_NAMES, [0.0, 1.0], np.zeros((2, 8)))
+    with pytest.raises(InputError, match="timed"):
+        export(m, "ros", tmp_path / "r.json")
+    with pytest.raises(UnknownNameError, match="valid: json, csv, ros, stream"):
+        export(m, "bvh", tmp_path / "r.bvh")
+
+
+def test_bad_csv_is_a_clear_error(tmp_path: Path) -> None:
+    p = tmp_path / "bad.csv"
+    p.write_text("time_s,HeadYaw_deg\n0.0,1.0\n0.1,abc\n")
+    with pytest.raises(InputError, match="line 3"):
+        read_export(p, "csv")
+    p.write_text(json.dumps({"format": "other"}))
+    with pytest.raises(InputError, match="not a retarget.ros"):
+        read_export(p, "ros")
