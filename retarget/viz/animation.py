@@ -1,0 +1,114 @@
+"""Playback sampling and MeshCat animation tracks.
+
+MeshCat (three.js) animations are keyframe tracks per scene node. Motions and
+skeletons are first resampled onto one uniform clock (``fps``), so that the robot(s)
+and the performer stay in step and the file size is bounded by duration, not by
+the recording's frame rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+def playback_times(duration_s: float, fps: float) -> np.ndarray:
+    """Uniform sample times ``0, 1/fps, ...`` covering ``[0, duration_s]`` (at least one)."""
+    if not np.isfinite(duration_s) or duration_s <= 0:
+        return np.zeros(1)
+    n = int(np.floor(duration_s * fps + 1e-9)) + 1
+    t = np.arange(n) / fps
+    if t[-1] < duration_s - 1e-9:
+        t = np.append(t, duration_s)
+    return t
+
+
+def resample_rows(times: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``values`` (frames, ...) at times ``at``; ends are held.
+
+    Non-finite entries are ignored per column (filled from their finite
+    neighbours); a column with no finite value stays NaN.
+    """
+    times = np.asarray(times, dtype=float)
+    values = np.asarray(values, dtype=float)
+    flat = values.reshape(values.shape[0], -1)
+    out = np.full((len(at), flat.shape[1]), np.nan)
+    for c in range(flat.shape[1]):
+        ok = np.isfinite(flat[:, c])
+        if ok.any():
+            out[:, c] = np.interp(at, times[ok], flat[ok, c])
+    return out.reshape((len(at),) + values.shape[1:])
+
+
+def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` quaternions (x, y, z, w), as three.js wants."""
+    from scipy.spatial.transform import Rotation
+
+    r = np.asarray(rotations, dtype=float)
+    return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat().reshape(r.shape[:-2] + (4,))
+
+
+def rotation_y_to(directions: np.ndarray) -> np.ndarray:
+    """Rotations ``(n, 3, 3)`` taking the local y axis onto each unit direction ``(n, 3)``.
+
+    Used for bones drawn as three.js cylinders (whose axis is y). The rotation
+    is the shortest arc; the antiparallel case turns about x.
+    """
+    d = np.asarray(directions, dtype=float)
+    y = np.array([0.0, 1.0, 0.0])
+    out = np.empty((len(d), 3, 3))
+    for i, v in enumerate(d):
+        axis = np.cross(y, v)
+        s, c = np.linalg.norm(axis), float(np.dot(y, v))
+        if s < 1e-9:
+            out[i] = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+            continue
+        k = axis / s
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        out[i] = np.eye(3) + s * K + (1 - c) * (K @ K)
+    return out
+
+
+@dataclass
+class AnimationTracks:
+    """Keyframe tracks per scene path, lowered to one MeshCat ``set_animation`` command.
+
+    Times are seconds; they are stored as (fractional) frames of ``fps`` as
+    MeshCat's clip format expects.
+    """
+
+    fps: float = 30.0
+    tracks: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+
+    def add(self, path: str, prop: str, jstype: str, times: np.ndarray, values: Any) -> None:
+        """One track: ``values[i]`` at ``times[i]`` (seconds) for property ``prop`` of ``path``."""
+        values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        keys = [{"time": float(t) * self.fps, "value": v} for t, v in zip(np.asarray(times).tolist(), values)]
+        self.tracks.setdefault(path, []).append({"name": "." + prop, "type": jstype, "keys": keys})
+
+    def add_pose(self, path: str, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
+        """Position and orientation tracks from ``(n, 3)`` positions and ``(n, 3, 3)`` rotations."""
+        self.add(path, "position", "vector3", times, np.asarray(positions, dtype=float))
+        self.add(path, "quaternion", "quaternion", times, quaternions_xyzw(rotations))
+
+    def add_visibility(self, path: str, times: np.ndarray, visible: np.ndarray) -> None:
+        """A boolean track keyed only where visibility changes (and at the first frame)."""
+        visible = np.asarray(visible, dtype=bool)
+        if visible.size == 0:
+            return
+        change = np.flatnonzero(np.r_[True, visible[1:] != visible[:-1]])
+        self.add(path, "visible", "boolean", np.asarray(times)[change], [bool(v) for v in visible[change]])
+
+    def lower(self, repetitions: int = 1000, play: bool = True) -> dict[str, Any]:
+        """The MeshCat ``set_animation`` command (a plain dict)."""
+        return {
+            "type": "set_animation",
+            "path": "",
+            "animations": [
+                {"path": path, "clip": {"fps": float(self.fps), "name": "default", "tracks": tracks}}
+                for path, tracks in self.tracks.items()
+            ],
+            "options": {"play": bool(play), "repetitions": int(repetitions)},
+        }

@@ -1,0 +1,46 @@
+"""The offline scene HTML opens in real headless Chromium (no network) and draws the robot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES
+from retarget.viz.browser import find_chromium, screenshot_html
+from retarget.viz.html import scene_html
+from retarget.viz.scene import build_scene
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(find_chromium() is None, reason="Debian chromium not installed"),
+]
+
+
+def _pixels(path):
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"), dtype=float)
+
+
+def test_scene_html_draws_the_robot_in_chromium(tmp_path):
+    t = np.linspace(0, 2, 21)
+    q = np.zeros((21, 8))
+    q[:, QT_JOINT_NAMES.index("RightShoulderPitch")] = np.linspace(0, -1.0, 21)
+    scene = build_scene(JointPath(QT_JOINT_NAMES, t, q, method="linear"), collision_model=None)
+    page = scene.write_html(tmp_path / "scene.html")
+    empty = tmp_path / "empty.html"
+    empty.write_text(scene_html([c for c in scene.commands if not c["path"].startswith("/meshcat")]))
+
+    shot = _pixels(screenshot_html(page, tmp_path / "scene.png", size=(800, 600), virtual_time_ms=1500))
+    blank = _pixels(screenshot_html(empty, tmp_path / "empty.png", size=(800, 600), virtual_time_ms=1500))
+    assert shot.shape == blank.shape == (600, 800, 3)
+    # The viewer itself rendered (sky gradient, not a black or white page).
+    assert blank.std(axis=(0, 1)).max() > 10
+    # The robot covers a real patch of the image...
+    changed = np.abs(shot - blank).max(axis=2) > 40
+    assert changed.mean() > 0.01, f"only {changed.mean():.4f} of the pixels differ from the empty scene"
+    # ...in its own colour: the shell is near-white grey, the background is blue.
+    r, g, b = shot[..., 0], shot[..., 1], shot[..., 2]
+    shell = (r > 140) & (np.abs(r - b) < 35) & (np.abs(r - g) < 35)
+    assert (shell & changed).sum() > 2000
