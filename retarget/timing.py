@@ -85,7 +85,8 @@ def _variant(robot_name: str) -> str:
     return robot_name.split("-")[-1] if "-" in robot_name else robot_name
 
 
-def _limits_for(path: JointPath, limits: Limits | None) -> Limits:
+def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
+    """``limits`` (default: the motion's robot variant's servo limits) in the motion's joint order."""
     lim = limits if limits is not None else robot_limits(_variant(path.robot))
     return lim.reordered(path.joint_names)
 
@@ -135,7 +136,7 @@ def time_motion(
     from solvers.errors import TimingError
     from solvers.timing import TimingOptions, time_parameterise
 
-    lim = _limits_for(path, limits)
+    lim = motion_limits(path, limits)
     q = np.clip(path.positions, lim.lower, lim.upper)
     extra: dict[str, Any] = {}
     clipped = int(np.count_nonzero(np.abs(q - path.positions) > 1e-12))
@@ -166,7 +167,7 @@ def verify_motion(path: JointPath, limits: Limits | None = None):
         raise InputError("motion is not timed (no velocity_limits / acceleration_limits)", file=path.source or None)
     lower = upper = None
     try:
-        lim = _limits_for(path, limits)
+        lim = motion_limits(path, limits)
         lower, upper = lim.lower, lim.upper
     except RetargetError:
         pass
@@ -194,7 +195,7 @@ def transition(
     """
     names = tuple(joint_names)
     base = JointPath(names, np.array([0.0, 1.0]), np.vstack([q_from, q_to]), method="transition", robot=robot)
-    lim = _limits_for(base, limits)
+    lim = motion_limits(base, limits)
     slow = Limits(lim.names, lim.lower, lim.upper, lim.velocity * speed_fraction, lim.acceleration * speed_fraction)
     out = time_motion(base, policy="optimal", limits=slow, dt=dt, smooth_sigma=0.0)
     out = out.replace(method="transition", velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
