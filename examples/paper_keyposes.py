@@ -1,0 +1,48 @@
+"""The paper's method on the authors' published key poses (shared/reference/paper_data).
+
+Prints (1) per joint the mean absolute difference between each linear preset and
+the authors' robot targets, (2) how well the robot arm segments (by forward
+kinematics) follow the performer's own segments, and (3) E_t of Alg. 1 per
+participant x action on the simulated QTrobot.
+
+    python examples/paper_keyposes.py [--paper-dir DIR] [--preset calibrated] [--open-loop]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from retarget.paper_eval import (default_paper_dir, preset_differences, segment_direction_errors,
+                                 tracking_table)
+from retarget.robot import QT_JOINT_NAMES
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--paper-dir", default=str(default_paper_dir()))
+    ap.add_argument("--preset", default="calibrated")
+    ap.add_argument("--open-loop", action="store_true")
+    args = ap.parse_args()
+
+    print("Mean |ours - authors' target| per joint, deg (mirrored, as the authors' targets are)")
+    diffs = preset_differences(args.paper_dir)
+    print(f"{'preset':12s}" + "".join(f"{j[:12]:>13s}" for j in QT_JOINT_NAMES))
+    for name, row in diffs.items():
+        print(f"{name:12s}" + "".join(f"{row[j]:13.1f}" for j in QT_JOINT_NAMES))
+
+    print("\nMean angle between robot segment (FK) and the performer's segment, deg")
+    seg = segment_direction_errors(args.paper_dir, against="human")
+    names = next(iter(seg.values())).keys()
+    print(f"{'targets':12s}" + "".join(f"{n:>17s}" for n in names))
+    for name, row in seg.items():
+        print(f"{name:12s}" + "".join(f"{v:17.1f}" for v in row.values()))
+
+    loop = "open" if args.open_loop else "closed"
+    print(f"\nE_t (deg) of Alg. 1, {loop} loop, preset {args.preset}, per participant x action")
+    table = tracking_table(args.paper_dir, preset=args.preset, open_loop=args.open_loop)
+    print(table.format())
+    print(f"loops stopped at the iteration cap: {table.iterations_capped}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,162 @@
+"""``retarget execute``: run a motion through the paper's executor (Alg. 1) and report E_t.
+
+Untimed motions (``retarget run`` output) go through Alg. 1, either against the
+simulated QTrobot servo (closed loop, default) or in the paper's open-loop
+evaluation (``--open-loop``: the control output is the measurement). Timed
+motions (``retarget time`` output) are routed to
+``retarget.execution.tracking.execute_timed(path, args)`` when that module
+exists; ``--alg1`` forces Alg. 1 over their samples instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("execute", help="execute a motion with the PID executor and report tracking errors",
+                       description="Execute a motion file with the paper's PID executor (Alg. 1) on a "
+                                   "simulated QTrobot, or open loop, and print E_t statistics.")
+    p.add_argument("motion", help="motion JSON (from retarget run / retarget time)")
+    p.add_argument("--open-loop", action="store_true",
+                   help="the paper's open-loop evaluation: control output taken as the measurement")
+    p.add_argument("--alg1", action="store_true", help="use Alg. 1 even for a timed motion")
+    g = p.add_argument_group("controller (Alg. 1)")
+    g.add_argument("--gains", default="angle_qt_publisher",
+                   help="named gain set: angle_qt_publisher (default), angle_qt_publisher_online, publish_action")
+    g.add_argument("--kp", type=float, default=None)
+    g.add_argument("--ki", type=float, default=None)
+    g.add_argument("--kd", type=float, default=None)
+    g.add_argument("--dt", type=float, default=None,
+                   help="PID dt in s (default: the gain set's in open loop, the control period in closed loop)")
+    g.add_argument("--epsilon-deg", type=float, default=None, help="per-joint tolerance, deg (default 1)")
+    g.add_argument("--max-iterations", type=int, default=None, help="cap per joint and target (default 20)")
+    g.add_argument("--start", choices=("authors", "home", "current"), default="authors",
+                   help="start pose: the authors' (default), the robot's home, or none")
+    s = p.add_argument_group("simulated servo (closed loop)")
+    s.add_argument("--rate", type=float, default=30.0, help="control rate, Hz (QTrobot advanced mode: 30)")
+    s.add_argument("--tau", type=float, default=None, help="servo first-order lag, s")
+    s.add_argument("--vmax", type=float, default=None, help="servo rate limit, rad/s")
+    s.add_argument("--deadband-deg", type=float, default=0.0)
+    s.add_argument("--noise-deg", type=float, default=0.0, help="measurement noise std, deg")
+    s.add_argument("--seed", type=int, default=0)
+    p.add_argument("--plot", default=None, metavar="PNG", help="write a target-vs-executed plot (Fig. 4 style)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def _timed_hook():
+    """``retarget.execution.tracking.execute_timed`` if it exists, else None."""
+    try:
+        module = importlib.import_module("retarget.execution.tracking")
+    except ModuleNotFoundError as exc:
+        if exc.name == "retarget.execution.tracking":
+            return None
+        raise
+    return getattr(module, "execute_timed", None)
+
+
+def execute_untimed(path, args: argparse.Namespace):
+    """Alg. 1 on ``path`` with the options of ``args``; returns (ExecutionResult, config dict)."""
+    import numpy as np
+
+    from retarget.errors import InputError
+    from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
+    from retarget.execution.limits import joint_limits
+    from retarget.execution.pid import gain_set, reproduce_motion
+    from retarget.execution.servo import ServoConfig
+    from retarget.robot import QT_JOINT_NAMES
+
+    if not args.rate > 0:
+        raise InputError(f"--rate must be > 0 Hz, got {args.rate}")
+    overrides = {k: v for k, v in (("kp", args.kp), ("ki", args.ki), ("kd", args.kd),
+                                   ("max_iterations", args.max_iterations)) if v is not None}
+    if args.epsilon_deg is not None:
+        if not args.epsilon_deg > 0:
+            raise InputError("--epsilon-deg must be > 0")
+        overrides["epsilon_rad"] = float(np.radians(args.epsilon_deg))
+    if args.dt is not None:
+        if not args.dt > 0:
+            raise InputError("--dt must be > 0")
+        overrides["dt_s"] = args.dt
+    elif not args.open_loop:
+        overrides["dt_s"] = None  # the control period: the derivative needs the real time step
+    try:
+        config = gain_set(args.gains, **overrides)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    lower, upper = joint_limits(None, QT_JOINT_NAMES)
+    if args.start == "authors":
+        start = AUTHORS_START_POSE
+    elif args.start == "home":
+        from retarget.robot import home_pose
+
+        start = np.asarray(home_pose(), float)
+    else:
+        start = None
+    if args.open_loop:
+        robot = OpenLoopRobot(start=AUTHORS_START_POSE if start is None else start,
+                              control_rate_hz=args.rate, lower=lower, upper=upper)
+    else:
+        servo_kw = {"lower": tuple(lower), "upper": tuple(upper), "deadband_rad": float(np.radians(args.deadband_deg)),
+                    "noise_std_rad": float(np.radians(args.noise_deg))}
+        if args.tau is not None:
+            servo_kw["time_constant_s"] = args.tau
+        if args.vmax is not None:
+            servo_kw["max_velocity"] = args.vmax
+        try:
+            servo = ServoConfig(**servo_kw)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+        robot = SimulatedRobot(servo, control_rate_hz=args.rate, start=start, seed=args.seed)
+    result = reproduce_motion(path.reordered(QT_JOINT_NAMES), robot, config, lower=lower, upper=upper, start=start)
+    return result
+
+
+def summarise(result, path, args: argparse.Namespace) -> dict:
+    rep = result.report()
+    cfg = result.config
+    return {
+        "motion": args.motion, "method": path.method, "targets": int(result.targets.shape[0]),
+        "loop": "open" if args.open_loop else "closed",
+        **rep.to_dict(),
+        "iterations_capped": result.iterations_capped,
+        "iterations_total": int(result.iterations.sum()),
+        "clipped_commands": result.clipped_commands,
+        "control_cycles": int(result.trace_times.size),
+        "execution_time_s": float(result.trace_times[-1]) if result.trace_times.size else 0.0,
+        "gains": {"name": args.gains, "kp": cfg.kp, "ki": cfg.ki, "kd": cfg.kd, "dt_s": cfg.dt_s,
+                  "epsilon_deg": float(__import__("math").degrees(cfg.epsilon_rad)),
+                  "max_iterations": cfg.max_iterations, "derivative_start": cfg.derivative_start},
+        "control_rate_hz": args.rate,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.motion import JointPath
+
+    path = JointPath.load(args.motion)
+    if path.is_timed and not args.alg1:
+        hook = _timed_hook()
+        if hook is not None:
+            return int(hook(path, args) or 0)
+    result = execute_untimed(path, args)
+    summary = summarise(result, path, args)
+    if args.plot:
+        from retarget.plots import plot_tracking
+
+        summary["plot"] = str(plot_tracking(result, args.plot, title=f"{args.motion} ({summary['loop']} loop)"))
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{args.motion}: {summary['targets']} targets, {summary['loop']} loop, "
+              f"E_t {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
+              f"(max {summary['tracking_error_deg_max']:.2f}), {summary['iterations_capped']} loops capped, "
+              f"{summary['clipped_commands']} commands clipped")
+        for j, v in summary["per_joint_mean_abs_deg"].items():
+            print(f"  {j:20s} {v:6.2f} deg")
+        if args.plot:
+            print(f"  plot: {summary['plot']}")
+    return 0

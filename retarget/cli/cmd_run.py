@@ -1,0 +1,67 @@
+"""``retarget run``: recording -> clean -> mapping method -> motion JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+METHOD_CHOICES = ("linear", "volumetric", "optimised")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="retarget a recording to a QTrobot motion file",
+                       description="Load a skeleton recording, clean it, map it to QTrobot's joints "
+                                   "and write the motion (JSON, radians).")
+    p.add_argument("file", help="skeleton recording (format detected from the content)")
+    p.add_argument("--format", default=None, help="reader name, if detection is not wanted")
+    p.add_argument("--method", choices=METHOD_CHOICES, default="linear",
+                   help="mapping method (default: linear, the paper's)")
+    p.add_argument("--preset", default=None,
+                   help="linear ranges preset: calibrated (default), paper, code, or a name in --ranges")
+    p.add_argument("--ranges", default=None, metavar="FILE", help="YAML/JSON file of user ranges presets")
+    p.add_argument("--mode", choices=("streaming", "trajectory"), default=None,
+                   help="optimised method only: per-frame streaming or whole-trajectory solve")
+    p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    p.add_argument("--out", required=True, help="motion JSON to write")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON")
+    p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace) -> dict:
+    opts: dict = {"mirror": bool(args.mirror)}
+    if args.method in ("linear", "volumetric"):
+        if args.preset is not None:
+            opts["preset"] = args.preset
+        if args.ranges is not None:
+            opts["ranges_file"] = args.ranges
+    if args.method == "optimised" and args.mode is not None:
+        opts["mode"] = args.mode
+    return opts
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.errors import InputError
+    from retarget.mapping import get_method
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    if args.method != "optimised" and args.mode is not None:
+        raise InputError(f"--mode applies to --method optimised only (got --method {args.method})")
+    if args.method == "optimised" and (args.preset or args.ranges):
+        raise InputError("--preset/--ranges apply to the linear methods only")
+    demo = clean(load(args.file, format=args.format))
+    path = get_method(args.method)(demo, **_options(args))
+    path.save(args.out)
+    diag = path.diagnostics
+    summary = {"out": args.out, "method": path.method, "frames": path.n_frames,
+               "duration_s": path.duration_s, "source": path.source, "repairs": len(demo.repairs),
+               "preset": diag.get("preset"), "clipped_total": diag.get("clipped_total"),
+               "mirrored": bool(args.mirror)}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        extra = f", preset {summary['preset']}" if summary["preset"] else ""
+        clip = f", {summary['clipped_total']} values clipped to limits" if summary["clipped_total"] is not None else ""
+        print(f"{args.out}: {path.n_frames} frames, {path.duration_s:.2f} s, method {path.method}{extra}"
+              f"{clip}, {len(demo.repairs)} repairs")
+    return 0

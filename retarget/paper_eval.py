@@ -1,0 +1,319 @@
+"""Evaluation on the paper authors' published key poses (``shared/reference/paper_data``).
+
+``combined_actions_filtered.csv`` holds one Nuitrack key pose per participant and
+action (257 rows, 19 participants x 14 actions); ``robot_angles_qt.csv`` holds the
+authors' QTrobot targets for the same rows (radians). Their targets are mirrored:
+the robot's left arm follows the performer's right, so the comparison runs our
+mapping with ``mirror=True``.
+
+* :func:`preset_differences`: per joint, the mean absolute difference (deg)
+  between each linear preset and the authors' targets.
+* :func:`tracking_table`: E_t (Eq. avg_tracking_error, absolute, deg) of executing
+  our targets with Alg. 1, per participant x action. Each participant's poses run
+  back to back in the file's order, from the authors' start pose, as the paper's
+  executions ran actions in sequence.
+
+File layout (see ``paper_data/README.md``): joint cells ``"[ x y z]"`` in metres,
+camera-centred with x = depth away from the robot, y = the robot's left, z = up.
+The performer faces the robot, so performer axes are ``(-x, -y, z)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from retarget.errors import InputError
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES
+from retarget.skeleton.demonstration import Demonstration
+
+KEY_POSES_FILE = "combined_actions_filtered.csv"
+TARGETS_FILE = "robot_angles_qt.csv"
+
+#: Nuitrack column -> canonical joint name.
+NUITRACK_COLUMNS: dict[str, str] = {
+    "JOINT_HEAD": "head", "JOINT_NECK": "neck", "JOINT_TORSO": "torso", "JOINT_WAIST": "pelvis",
+    "JOINT_LEFT_COLLAR": "collar",
+    "JOINT_LEFT_SHOULDER": "left_shoulder", "JOINT_LEFT_ELBOW": "left_elbow",
+    "JOINT_LEFT_WRIST": "left_wrist", "JOINT_LEFT_HAND": "left_hand",
+    "JOINT_RIGHT_SHOULDER": "right_shoulder", "JOINT_RIGHT_ELBOW": "right_elbow",
+    "JOINT_RIGHT_WRIST": "right_wrist", "JOINT_RIGHT_HAND": "right_hand",
+    "JOINT_LEFT_HIP": "left_hip", "JOINT_LEFT_KNEE": "left_knee", "JOINT_LEFT_ANKLE": "left_ankle",
+    "JOINT_RIGHT_HIP": "right_hip", "JOINT_RIGHT_KNEE": "right_knee", "JOINT_RIGHT_ANKLE": "right_ankle",
+}
+
+#: File axes (x away from the robot, y robot-left, z up) -> performer axes.
+FILE_TO_PERFORMER = np.diag([-1.0, -1.0, 1.0])
+
+_NUM = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def default_paper_dir() -> Path:
+    """``$RETARGET_SHARED/reference/paper_data``, else ``<repo>/../shared/reference/paper_data``."""
+    shared = os.environ.get("RETARGET_SHARED") or Path(__file__).resolve().parents[2] / "shared"
+    return Path(shared) / "reference" / "paper_data"
+
+
+def _vector(cell: str, n: int, *, file: str, line: int, joint: str) -> np.ndarray:
+    nums = _NUM.findall(cell)
+    if len(nums) != n:
+        raise InputError(f"expected {n} numbers in {cell!r}", file=file, line=line, joint=joint)
+    v = np.array([float(x) for x in nums])
+    if not np.all(np.isfinite(v)):
+        raise InputError("non-finite value", file=file, line=line, joint=joint)
+    return v
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror})", file=str(path)) from None
+    if not rows:
+        raise InputError("no rows", file=str(path))
+    return rows
+
+
+def _label(row: dict[str, str]) -> str:
+    return f"p{int(row['participant_id'])}/{row['action']}"
+
+
+def load_key_poses(paper_dir: str | os.PathLike[str] | None = None) -> Demonstration:
+    """The authors' key poses as a performer-frame ``kind="key_poses"`` Demonstration.
+
+    Labels are ``"p<participant>/<action>"``; times are the row index in seconds.
+    """
+    path = Path(paper_dir or default_paper_dir()) / KEY_POSES_FILE
+    rows = _rows(path)
+    missing = [c for c in NUITRACK_COLUMNS if c not in rows[0]]
+    if missing:
+        raise InputError(f"missing columns {', '.join(missing)}", file=str(path))
+    names = tuple(NUITRACK_COLUMNS.values())
+    pos = np.empty((len(rows), len(names), 3))
+    for i, row in enumerate(rows):
+        for k, (col, name) in enumerate(NUITRACK_COLUMNS.items()):
+            pos[i, k] = FILE_TO_PERFORMER @ _vector(row[col], 3, file=str(path), line=i + 2, joint=name)
+    ones = np.ones(pos.shape[:2])
+    return Demonstration(positions=pos, joint_names=names, times=np.arange(len(rows), dtype=float),
+                         valid=ones.astype(bool), confidence=ones, source=str(path), format="nuitrack_paper",
+                         kind="key_poses", labels=tuple(_label(r) for r in rows),
+                         metadata={"participant": [int(r["participant_id"]) for r in rows],
+                                   "action": [r["action"] for r in rows]})
+
+
+def load_author_targets(paper_dir: str | os.PathLike[str] | None = None) -> JointPath:
+    """The authors' robot targets (radians, QT_JOINT_NAMES order), one row per key pose."""
+    path = Path(paper_dir or default_paper_dir()) / TARGETS_FILE
+    rows = _rows(path)
+    q = np.empty((len(rows), len(QT_JOINT_NAMES)))
+    for i, row in enumerate(rows):
+        head = _vector(row["head_robot"], 2, file=str(path), line=i + 2, joint="head_robot")
+        left = _vector(row["left_arm_robot"], 3, file=str(path), line=i + 2, joint="left_arm_robot")
+        right = _vector(row["right_arm_robot"], 3, file=str(path), line=i + 2, joint="right_arm_robot")
+        q[i] = np.concatenate([head, right, left])  # HeadYaw, HeadPitch, Right x3, Left x3
+    return JointPath(QT_JOINT_NAMES, np.arange(len(rows), dtype=float), q, method="authors",
+                     source=str(path), labels=tuple(_label(r) for r in rows))
+
+
+def _aligned(demo: Demonstration, targets: JointPath) -> tuple[Demonstration, JointPath]:
+    if demo.labels != targets.labels:
+        index = {lab: i for i, lab in enumerate(targets.labels or ())}
+        missing = [lab for lab in demo.labels or () if lab not in index]
+        if missing:
+            raise InputError(f"key poses without authors' targets: {', '.join(missing[:5])}")
+        order = [index[lab] for lab in demo.labels]
+        targets = targets.replace(positions=targets.positions[order], times=targets.times[order],
+                                  labels=tuple(demo.labels))
+    return demo, targets
+
+
+def our_targets(demo: Demonstration, preset: str = "calibrated", *, mirror: bool = True) -> JointPath:
+    """Our linear mapping of the key poses (no cleaning: the poses are independent)."""
+    from retarget.mapping.linear import retarget_linear
+
+    return retarget_linear(demo, preset=preset, mirror=mirror)
+
+
+def preset_differences(paper_dir: str | os.PathLike[str] | None = None,
+                       presets: Sequence[str] = ("calibrated", "paper", "code"), *,
+                       mirror: bool = True) -> dict[str, dict[str, float]]:
+    """Per preset and joint, the mean absolute difference (deg) to the authors' targets.
+
+    HeadYaw is included for completeness (ours is held at 0; theirs varies).
+    """
+    demo, authors = _aligned(load_key_poses(paper_dir), load_author_targets(paper_dir))
+    out: dict[str, dict[str, float]] = {}
+    for name in presets:
+        ours = our_targets(demo, name, mirror=mirror)
+        d = np.degrees(np.abs(ours.positions - authors.positions)).mean(axis=0)
+        out[name] = {j: float(v) for j, v in zip(QT_JOINT_NAMES, d)}
+    return out
+
+
+@dataclass(frozen=True)
+class TrackingTable:
+    """E_t (deg) per participant x action; NaN where a participant has no pose for an action."""
+
+    participants: tuple[int, ...]
+    actions: tuple[str, ...]
+    e_t_deg: np.ndarray  # (participants, actions)
+    iterations_capped: int
+
+    def format(self, width: int = 7) -> str:
+        """A plain-text table, actions as columns (names shortened to ``width`` - 1)."""
+        head = "part." + "".join(f"{a[: width - 1]:>{width}}" for a in self.actions) + f"{'mean':>{width}}"
+        lines = [head]
+        for p, row in zip(self.participants, self.e_t_deg):
+            cells = "".join(f"{'-':>{width}}" if np.isnan(v) else f"{v:>{width}.2f}" for v in row)
+            lines.append(f"{p:>5d}{cells}{np.nanmean(row):>{width}.2f}")
+        col = np.nanmean(self.e_t_deg, axis=0)
+        lines.append(" mean" + "".join(f"{v:>{width}.2f}" for v in col) + f"{np.nanmean(self.e_t_deg):>{width}.2f}")
+        return "\n".join(lines)
+
+
+def tracking_table(paper_dir: str | os.PathLike[str] | None = None, *, preset: str = "calibrated",
+                   mirror: bool = True, open_loop: bool = False, config=None) -> TrackingTable:
+    """E_t of Alg. 1 per participant x action (closed loop on the simulated servo by default)."""
+    from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
+    from retarget.execution.pid import PIDConfig, reproduce_motion
+
+    demo = load_key_poses(paper_dir)
+    ours = our_targets(demo, preset, mirror=mirror)
+    parts = np.asarray(demo.metadata["participant"])
+    acts = list(demo.metadata["action"])
+    participants = tuple(sorted(set(parts.tolist())))
+    actions = tuple(dict.fromkeys(acts))
+    table = np.full((len(participants), len(actions)), np.nan)
+    cfg = config or PIDConfig(dt_s=None if not open_loop else 0.01)
+    capped = 0
+    for pi, p in enumerate(participants):
+        rows = np.flatnonzero(parts == p)
+        path = ours.replace(positions=ours.positions[rows], times=ours.times[rows],
+                            labels=tuple(ours.labels[i] for i in rows))
+        robot = OpenLoopRobot() if open_loop else SimulatedRobot(seed=int(p))
+        res = reproduce_motion(path, robot, cfg, start=AUTHORS_START_POSE)
+        capped += res.iterations_capped
+        e = res.report().e_t_deg
+        for k, i in enumerate(rows):
+            table[pi, actions.index(acts[i])] = e[k]
+    return TrackingTable(participants, actions, table, capped)
+
+
+def _segment_directions(model, q: np.ndarray) -> np.ndarray:
+    """``(frames, 4, 3)`` unit upper-arm and forearm directions (right, left) by FK."""
+    frames = []
+    for side in ("Right", "Left"):
+        frames += [f"{side}ShoulderRoll_link", f"{side}ElbowRoll_link", f"{side}Hand_link"]
+    out = np.empty((q.shape[0], 4, 3))
+    for i, qi in enumerate(q):
+        p = model.positions(qi, frames)
+        segs = np.stack([p[1] - p[0], p[2] - p[1], p[4] - p[3], p[5] - p[4]])
+        out[i] = segs / np.linalg.norm(segs, axis=1, keepdims=True)
+    return out
+
+
+SEGMENTS: tuple[str, ...] = ("right_upper_arm", "right_forearm", "left_upper_arm", "left_forearm")
+
+
+def _human_directions(demo: Demonstration, mirror: bool) -> np.ndarray:
+    """``(frames, 4, 3)`` unit human segment directions in the torso frame (mirrored if asked)."""
+    from retarget.skeleton.body_frame import mirror as mirror_demo
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    t = to_torso_frame(demo)
+    t = mirror_demo(t) if mirror else t
+    segs = []
+    for side in ("right", "left"):
+        s, e, w = (t.joint(f"{side}_{j}") for j in ("shoulder", "elbow", "wrist"))
+        segs += [e - s, w - e]
+    v = np.stack(segs, axis=1)
+    return v / np.linalg.norm(v, axis=2, keepdims=True)
+
+
+def segment_direction_errors(paper_dir: str | os.PathLike[str] | None = None,
+                             presets: Sequence[str] = ("calibrated", "paper", "code"), *,
+                             against: str = "human", mirror: bool = True) -> dict[str, dict[str, float]]:
+    """Mean angle (deg) between robot arm segments (by FK) and a reference, per segment.
+
+    Args:
+        against: ``"human"`` (the performer's own segments, torso frame; the
+            authors' targets are included as the row ``"authors"``) or
+            ``"authors"`` (the robot segments of the authors' targets).
+
+    Joint-space differences overstate disagreement where the arm points along
+    the shoulder line (roll near 0), where shoulder pitch barely moves the arm;
+    directions do not.
+    """
+    from retarget.robot import load_model
+
+    if against not in ("human", "authors"):
+        raise ValueError("against must be 'human' or 'authors'")
+    model = load_model()
+    demo, authors = _aligned(load_key_poses(paper_dir), load_author_targets(paper_dir))
+    rows = {p: our_targets(demo, p, mirror=mirror).positions for p in presets}
+    if against == "human":
+        ref = _human_directions(demo, mirror)
+        rows = {"authors": authors.positions, **rows}
+    else:
+        ref = _segment_directions(model, authors.positions)
+    out: dict[str, dict[str, float]] = {}
+    for name, q in rows.items():
+        mine = _segment_directions(model, q)
+        ang = np.degrees(np.arccos(np.clip(np.einsum("tsk,tsk->ts", mine, ref), -1.0, 1.0))).mean(axis=0)
+        out[name] = {n: float(v) for n, v in zip(SEGMENTS, ang)}
+    return out
+
+
+def sample_recording() -> Path:
+    """The bundled Kinect v2 sample (right hand raised and waved)."""
+    from importlib import resources
+
+    return Path(str(resources.files("retarget.data").joinpath("samples", "Ges01_wavehand.csv")))
+
+
+def run_paper_pipeline(recording: str | os.PathLike[str] | None = None, out_dir: str | os.PathLike[str] | None = None,
+                       *, preset: str = "calibrated", mirror: bool = False, open_loop: bool = False,
+                       seed: int = 0) -> dict:
+    """The paper's method end to end: load, clean, Table I angles + linear mapping, Alg. 1.
+
+    Args:
+        recording: a skeleton recording (default: the bundled sample).
+        out_dir: if given, ``motion.json`` and ``tracking.png`` (Fig. 4 style) are written there.
+        open_loop: the paper's open-loop evaluation instead of the simulated 30 Hz servo.
+    Returns:
+        A JSON-ready summary: frames, clipped values, E_t mean/std/max (deg),
+        per-joint errors, capped loops and the written paths.
+    """
+    from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
+    from retarget.execution.pid import PIDConfig, reproduce_motion
+    from retarget.mapping.linear import retarget_linear
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    src = Path(recording) if recording is not None else sample_recording()
+    demo = clean(load(src))
+    path = retarget_linear(demo, preset=preset, mirror=mirror)
+    robot = OpenLoopRobot() if open_loop else SimulatedRobot(seed=seed)
+    config = PIDConfig() if open_loop else PIDConfig(dt_s=None)
+    result = reproduce_motion(path, robot, config, start=AUTHORS_START_POSE)
+    report = result.report()
+    summary = {"recording": str(src), "frames": path.n_frames, "repairs": len(demo.repairs),
+               "preset": preset, "mirrored": mirror, "loop": "open" if open_loop else "closed",
+               "clipped_values": path.diagnostics["clipped_total"], **report.to_dict(),
+               "iterations_capped": result.iterations_capped, "clipped_commands": result.clipped_commands}
+    if out_dir is not None:
+        from retarget.plots import plot_tracking
+
+        out = Path(out_dir)
+        summary["motion"] = str(path.save(out / "motion.json"))
+        summary["plot"] = str(plot_tracking(result, out / "tracking.png",
+                                            title=f"{src.name}: target vs executed ({summary['loop']} loop)"))
+    return summary

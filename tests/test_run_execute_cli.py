@@ -1,0 +1,98 @@
+"""``retarget run`` and ``retarget execute`` through the CLI entry point."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.cli.main import main
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES
+
+SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
+
+
+@pytest.fixture(scope="module")
+def motion(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "motion.json"
+    assert main(["run", str(SAMPLE), "--method", "linear", "--out", str(out)]) == 0
+    return out
+
+
+def test_run_writes_canonical_motion(motion: Path) -> None:
+    d = json.loads(motion.read_text())
+    for key in ("joint_names", "times", "positions", "method", "diagnostics"):
+        assert key in d
+    assert d["joint_names"] == list(QT_JOINT_NAMES) and d["method"] == "linear"
+    assert d["diagnostics"]["preset"] == "calibrated"
+    q = np.asarray(d["positions"])
+    assert q.shape == (len(d["times"]), 8) and np.all(np.abs(q) < 2.5)  # radians
+
+
+@pytest.mark.parametrize("preset", ["paper", "code"])
+def test_run_presets_and_mirror_json(tmp_path, capsys, preset: str) -> None:
+    out = tmp_path / "m.json"
+    assert main(["run", str(SAMPLE), "--preset", preset, "--mirror", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["preset"] == preset and s["mirrored"] and s["frames"] > 0
+    assert JointPath.load(out).diagnostics["mirrored"]
+
+
+def test_execute_json_closed_and_open_loop(motion: Path, capsys, tmp_path) -> None:
+    png = tmp_path / "fig4.png"
+    assert main(["execute", str(motion), "--json", "--plot", str(png)]) == 0
+    closed = json.loads(capsys.readouterr().out)
+    for key in ("tracking_error_deg_mean", "tracking_error_deg_std", "iterations_capped", "per_joint_mean_abs_deg"):
+        assert key in closed
+    assert closed["loop"] == "closed" and closed["gains"]["dt_s"] == pytest.approx(1 / 30)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["execute", str(motion), "--open-loop", "--json"]) == 0
+    opened = json.loads(capsys.readouterr().out)
+    assert opened["loop"] == "open" and opened["gains"]["dt_s"] == 0.01
+    assert opened["tracking_error_deg_mean"] < 1.0
+
+
+def test_execute_text_output_and_gain_sets(motion: Path, capsys) -> None:
+    assert main(["execute", str(motion), "--gains", "publish_action", "--noise-deg", "0.2", "--seed", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "E_t" in out and "RightElbowRoll" in out
+
+
+def test_execute_errors_are_one_line(tmp_path, capsys, motion: Path) -> None:
+    assert main(["execute", str(tmp_path / "missing.json")]) == 2
+    assert "cannot read motion file" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    assert main(["execute", str(bad)]) == 2
+    assert main(["execute", str(motion), "--gains", "nope"]) == 2
+    assert "publish_action" in capsys.readouterr().err
+    assert main(["execute", str(motion), "--rate", "0"]) == 2
+
+
+def test_run_rejects_mode_for_linear_and_bad_file(tmp_path, capsys) -> None:
+    assert main(["run", str(SAMPLE), "--mode", "streaming", "--out", str(tmp_path / "x.json")]) == 2
+    assert "--mode" in capsys.readouterr().err
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    assert main(["run", str(empty), "--out", str(tmp_path / "y.json")]) == 2
+    assert "empty" in capsys.readouterr().err
+    assert main(["run", str(SAMPLE), "--preset", "nope", "--out", str(tmp_path / "z.json")]) == 2
+
+
+def test_timed_motion_is_routed_to_tracking_hook(motion: Path, tmp_path, monkeypatch) -> None:
+    path = JointPath.load(motion)
+    timed = path.replace(velocity_limits=np.ones(8), acceleration_limits=np.ones(8))
+    f = timed.save(tmp_path / "timed.json")
+    calls = []
+    fake = types.ModuleType("retarget.execution.tracking")
+    fake.execute_timed = lambda p, args: calls.append((p.is_timed, args.open_loop)) or 0
+    monkeypatch.setitem(sys.modules, "retarget.execution.tracking", fake)
+    assert main(["execute", str(f), "--open-loop"]) == 0
+    assert calls == [(True, True)]
+    assert main(["execute", str(f), "--alg1", "--open-loop"]) == 0  # forced Alg. 1: hook not called
+    assert len(calls) == 1
