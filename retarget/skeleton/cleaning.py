@@ -1,0 +1,547 @@
+"""Cleaning of recorded skeletons: find untracked and noisy samples, repair them, report.
+
+The raw :class:`~retarget.skeleton.demonstration.Demonstration` is never modified:
+:func:`clean` returns a new one whose ``repairs`` list every change.
+
+What counts as bad (per joint and frame):
+
+``"nan"``
+    a non-finite coordinate.
+``"untracked"``
+    the position is exactly ``(0, 0, 0)`` (Kinect/Nuitrack write zeros when no
+    skeleton is found; a whole all-zero frame is reported once with joint ``None``).
+``"low_confidence"`` / ``"invalid"``
+    the position is present but the tracker only inferred it (confidence below
+    :attr:`CleaningOptions.min_confidence`, or ``valid`` False). Such samples are only
+    replaced where the joint is reliably tracked most of the time
+    (:attr:`CleaningOptions.min_reliable_fraction`): some trackers *always* infer some
+    joints (MSR Action3D's spine), and then the inferred position is all there is.
+``"jump"``
+    a joint that leaves its own recent trajectory by far more than its usual motion
+    (change detection, see :func:`detect_jumps`) or whose bone to its parent suddenly
+    changes length (an occluded hand snapping onto the body).
+
+How bad samples are repaired (per joint, per run of consecutive bad frames):
+
+``"interpolated"``
+    linear in time between the good samples on both sides, for gaps up to
+    :attr:`CleaningOptions.max_gap_s`.
+``"dropped"``
+    the frames are removed: runs at the start/end of the recording, or longer gaps, of
+    an *essential* joint (arms and trunk). Times of the kept frames are the original
+    times (re-based to start at 0), so speeds stay true across a dropped gap.
+``"held"`` / long ``"interpolated"``
+    non-essential joints (legs, hands...) are never a reason to drop a frame: their
+    long gaps are interpolated and their start/end gaps hold the nearest good value.
+``"kept"`` is never used: a long run of *inferred* samples (position present) keeps the
+tracker's estimate without a repair entry.
+``"scaled"``
+    wrong units (mm or cm instead of m) are detected from the median shoulder width and
+    fixed by scaling: one ``Repair(-1, None, "units", "scaled x0.001")``.
+``"removed"``
+    a non-required joint that is never tracked is removed from the Demonstration.
+
+``Repair.frame`` always indexes the frames of the *input* Demonstration; ``-1`` means the
+whole recording. When frames are dropped, the output's ``metadata["source_frames"]`` maps
+each output frame to its input frame, and ``metadata["action_points"]`` and ``segments``
+are re-indexed onto the kept frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from retarget.errors import InputError
+from retarget.skeleton.demonstration import (
+    REQUIRED_ARM_JOINTS,
+    Demonstration,
+    Repair,
+    Segment,
+)
+
+__all__ = [
+    "CleaningOptions",
+    "ESSENTIAL_JOINTS",
+    "PARENT",
+    "clean",
+    "detect_jumps",
+    "detect_units",
+    "summarise",
+]
+
+#: Joints whose loss makes a frame unusable (arm angles and the torso frame need them).
+ESSENTIAL_JOINTS: tuple[str, ...] = REQUIRED_ARM_JOINTS + ("collar", "neck", "pelvis", "torso")
+
+#: Parent of each canonical joint in the kinematic tree (``None`` for the root).
+PARENT: dict[str, str | None] = {
+    "pelvis": None,
+    "torso": "pelvis",
+    "collar": "torso",
+    "neck": "collar",
+    "head": "neck",
+    "right_collar": "collar",
+    "right_shoulder": "right_collar",
+    "right_elbow": "right_shoulder",
+    "right_wrist": "right_elbow",
+    "right_hand": "right_wrist",
+    "left_collar": "collar",
+    "left_shoulder": "left_collar",
+    "left_elbow": "left_shoulder",
+    "left_wrist": "left_elbow",
+    "left_hand": "left_wrist",
+    "right_hip": "pelvis",
+    "right_knee": "right_hip",
+    "right_ankle": "right_knee",
+    "right_foot": "right_ankle",
+    "left_hip": "pelvis",
+    "left_knee": "left_hip",
+    "left_ankle": "left_knee",
+    "left_foot": "left_ankle",
+}
+
+Units = Literal["auto", "m", "cm", "mm"]
+_UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+#: A typical adult shoulder width (m); auto-detected units bring the median closest to it.
+_TYPICAL_SHOULDER_WIDTH_M = 0.35
+
+# Reasons, ordered by precedence when several apply to one sample.
+_NAN, _ZERO, _LOWCONF, _INVALID, _JUMP = 1, 2, 3, 4, 5
+_REASON = {_NAN: "nan", _ZERO: "untracked", _LOWCONF: "low_confidence", _INVALID: "invalid", _JUMP: "jump"}
+
+
+@dataclass(frozen=True)
+class CleaningOptions:
+    """Thresholds of :func:`clean` (defaults tuned on Kinect v1/v2 recordings at 15–30 Hz).
+
+    Attributes:
+        min_confidence: samples with confidence strictly below this (in [0, 1]) are
+            inferred. 0.3 keeps Kinect v2 "inferred = 0.5"-style encodings and rejects
+            trackers' near-zero confidences.
+        use_valid: treat ``valid == False`` samples (with a position) as inferred.
+        min_reliable_fraction: inferred samples of a joint are replaced only if the joint
+            is reliable (tracked, confident) in at least this fraction of the frames.
+        max_gap_s: longest gap (s, from the last good sample before to the first good
+            sample after) that is bridged by linear interpolation. 0.5 s is about the
+            duration of the fastest arm strokes in the paper's moves; longer gaps could
+            hide a whole stroke, so essential joints' frames are dropped instead.
+        jump_window_s: half-width (s) of the rolling median that defines a joint's
+            recent trajectory. 0.15 s (±4–5 frames at 30 Hz) tolerates tracker spikes of
+            up to about 4 frames while following real arm motion closely.
+        jump_z: robust z-score (deviation / (1.4826 · MAD) of the joint's own
+            deviations) above which a deviation is a jump.
+        jump_min_m: a jump must also move the joint by more than this (m): Kinect
+            jitter is 1–3 cm, occlusion jumps 10–50 cm.
+        jump_limb_fraction: ... and by more than this fraction of the joint's bone
+            length to its parent (median over the recording), so that short bones
+            (wrist → hand) and long bones are judged alike.
+        jump_speed_factor: the allowance also grows by this × (half-window frames) ×
+            the median per-frame travel (m) of the joint or its parent around the
+            sample: a median filter lags real fast motion by up to about that much.
+        bone_length_tolerance: a bone whose length departs from its median by more than
+            this fraction (and by more than ``jump_min_m``) marks its joint as jumped.
+            Real bones do not stretch; Kinect bone lengths vary by ~10–20 %.
+        jump_passes: detection is repeated on the remaining samples so that a big
+            spike cannot mask a smaller one next to it.
+        units: ``"auto"`` (detect from shoulder width) or the units the data are in.
+        max_shoulder_width_m: auto-detection rescales when the median shoulder width
+            exceeds this (m); an adult's is 0.3–0.45 m.
+        essential_joints: joints whose long gaps drop frames; ``None`` =
+            :data:`ESSENTIAL_JOINTS`.
+    """
+
+    min_confidence: float = 0.3
+    use_valid: bool = True
+    min_reliable_fraction: float = 0.5
+    max_gap_s: float = 0.5
+    jump_window_s: float = 0.15
+    jump_z: float = 6.0
+    jump_min_m: float = 0.10
+    jump_limb_fraction: float = 0.5
+    bone_length_tolerance: float = 0.5
+    jump_speed_factor: float = 1.0
+    jump_passes: int = 2
+    units: Units = "auto"
+    max_shoulder_width_m: float = 1.0
+    essential_joints: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.units not in ("auto", *_UNIT_SCALE):
+            raise ValueError(f"units must be one of auto, m, cm, mm; got {self.units!r}")
+        for name in ("max_gap_s", "jump_window_s", "jump_z", "jump_min_m", "max_shoulder_width_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+# --------------------------------------------------------------------------- helpers
+def _parent_index(names: Sequence[str]) -> list[int]:
+    """Index of each joint's nearest present ancestor (-1 for none)."""
+    out = []
+    for name in names:
+        parent = PARENT.get(name)
+        while parent is not None and parent not in names:
+            parent = PARENT.get(parent)
+        out.append(names.index(parent) if parent is not None else -1)
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of each run of True in a 1-D boolean array."""
+    m = np.concatenate(([False], mask.astype(bool), [False]))
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _rolling_nanmedian(x: np.ndarray, half: int) -> np.ndarray:
+    """Centred rolling median along axis 0, ignoring NaN (window ``2 half + 1``)."""
+    pad = np.full((half,) + x.shape[1:], np.nan)
+    xp = np.concatenate((pad, x, pad), axis=0)
+    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(win, axis=-1)
+
+
+def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
+    """Centred robust local-linear estimate along axis 0, ignoring NaN.
+
+    Per window: velocity = median of the steps, level = median of the samples moved
+    back to the centre along that velocity. Exact for linear motion, even in the
+    one-sided windows at the ends; a few outliers in the window do not move it.
+    """
+    n = x.shape[0]
+    pad = np.full((half,) + x.shape[1:], np.nan)
+    xp = np.concatenate((pad, x, pad), axis=0)
+    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)  # (n, ..., W)
+    steps = np.diff(win, axis=-1)
+    offsets = np.arange(-half, half + 1, dtype=float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        v = np.nanmedian(steps, axis=-1)
+        v = np.where(np.isfinite(v), v, 0.0)
+        ref = np.nanmedian(win - v[..., None] * offsets, axis=-1)
+    assert ref.shape[0] == n
+    return ref
+
+
+def detect_units(positions: np.ndarray, names: Sequence[str], good: np.ndarray, *,
+                 max_shoulder_width_m: float = 1.0) -> tuple[float, float]:
+    """``(scale, width)``: factor that converts ``positions`` to metres, and the measure used.
+
+    The measure is the median shoulder width over frames where both shoulders are good
+    (or, lacking shoulders, the median bone length × 1.4). ``scale`` is 1 unless the
+    measure exceeds ``max_shoulder_width_m``; then it is 0.01 or 0.001, whichever
+    brings the width closest (in log scale) to a typical 0.35 m.
+    """
+    width = np.nan
+    if "right_shoulder" in names and "left_shoulder" in names:
+        r, l = names.index("right_shoulder"), names.index("left_shoulder")
+        ok = good[:, r] & good[:, l]
+        if ok.any():
+            width = float(np.median(np.linalg.norm(positions[ok, r] - positions[ok, l], axis=-1)))
+    if not np.isfinite(width):
+        lengths = []
+        for j, p in enumerate(_parent_index(names)):
+            ok = good[:, j] & good[:, p] if p >= 0 else np.zeros(len(positions), bool)
+            if ok.any():
+                lengths.append(np.median(np.linalg.norm(positions[ok, j] - positions[ok, p], axis=-1)))
+        if lengths:
+            width = 1.4 * float(np.median(lengths))
+    if not np.isfinite(width) or width <= max_shoulder_width_m:
+        return 1.0, width
+    scale = min((0.01, 0.001), key=lambda s: abs(np.log(width * s / _TYPICAL_SHOULDER_WIDTH_M)))
+    return scale, width
+
+
+def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str], good: np.ndarray,
+                 options: CleaningOptions) -> np.ndarray:
+    """``(frames, joints)`` True where a good sample is a jump (see :class:`CleaningOptions`).
+
+    Two detectors, both robust (medians, not means):
+
+    * Hampel-style change detection: the deviation of each sample from the rolling
+      median of its own joint's trajectory, turned into a z-score with the MAD of that
+      joint's deviations; a jump must also exceed ``jump_min_m`` and
+      ``jump_limb_fraction`` × the bone length. Whole-body motion is smooth, so it
+      follows the median and is not flagged.
+    * Bone length: a bone whose length departs from its median blames the end that left
+      its own trajectory more clearly, else the end all of whose bones are off (an inner
+      joint drags both its bones), else the distal end (an occluded hand stuck on the body).
+
+    Args:
+        positions: ``(frames, joints, 3)`` metres; bad samples may hold anything.
+        times: ``(frames,)`` seconds.
+        good: samples to judge (the others are ignored and never flagged).
+    """
+    n, nj = good.shape
+    jumps = np.zeros_like(good)
+    if n < 3:
+        return jumps
+    dt = np.diff(times)
+    dt = dt[dt > 0]
+    fps = 1.0 / float(np.median(dt)) if dt.size else 30.0
+    half = max(1, int(round(options.jump_window_s * fps)))
+    parents = _parent_index(names)
+    x = np.where(good[..., None], positions, np.nan)
+
+    # Bone lengths to the parent, median over the recording.
+    bone = np.full((n, nj), np.nan)
+    for j, p in enumerate(parents):
+        if p >= 0:
+            bone[:, j] = np.linalg.norm(x[:, j] - x[:, p], axis=-1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        bone_median = np.nanmedian(bone, axis=0)
+    limb = np.where(np.isfinite(bone_median), bone_median, 0.0)
+
+    # Hampel on positions, around the robust local linear trend (so that real motion,
+    # also at the first and last frames where the window is one-sided, does not lag).
+    ref = _rolling_trend(x, half)
+    dev = np.linalg.norm(x - ref, axis=-1)  # NaN where not good
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mad = 1.4826 * np.nanmedian(np.abs(dev - np.nanmedian(dev, axis=0)), axis=0)
+    floor = np.maximum(options.jump_min_m, options.jump_limb_fraction * limb)
+    # A median filter lags real fast motion by up to ~half a window of travel, so the
+    # allowance grows with the typical (median) per-frame travel of the joint and its
+    # parent around t: a throw is allowed, a hand leaving a still wrist is not.
+    step = np.full((n, nj), np.nan)
+    step[1:] = np.linalg.norm(np.diff(x, axis=0), axis=-1)
+    local = _rolling_nanmedian(step, half)
+    local = np.where(np.isfinite(local), local, 0.0)
+    moving = np.maximum(local, np.where(np.array(parents) >= 0, local[:, parents], 0.0))
+    allowance = floor + options.jump_speed_factor * half * moving
+    with np.errstate(invalid="ignore", divide="ignore"):
+        jumps |= (dev > allowance) & (dev > options.jump_z * np.maximum(mad, 1e-3))
+
+    # Bone length: each bone that suddenly changes length blames one of its two ends.
+    off = np.abs(bone - bone_median) > np.maximum(options.bone_length_tolerance * limb, options.jump_min_m)
+    off &= np.isfinite(bone)
+    bones_of: list[list[int]] = [[j] if parents[j] >= 0 else [] for j in range(nj)]  # bone j = (j, parent j)
+    for j, p in enumerate(parents):
+        if p >= 0:
+            bones_of[p].append(j)
+    # An inner joint (two or more bones) all of whose bones are off; for a leaf this is no evidence.
+    all_off = np.stack([np.logical_and.reduce([off[:, b] for b in bones_of[j]]) if len(bones_of[j]) >= 2
+                        else np.zeros(n, bool) for j in range(nj)], axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        score = np.where(np.isfinite(dev), dev / allowance, 0.0)
+    hampel = jumps.copy()
+    for j, p in enumerate(parents):
+        if p < 0:
+            continue
+        todo = off[:, j] & ~hampel[:, j] & ~hampel[:, p]
+        sj, sp = score[:, j], score[:, p]
+        # 1. The end that clearly left its own trajectory; 2. the end whose every bone is off
+        # (an inner joint that moved drags both its bones); 3. the distal end.
+        child_clear = (sj > 2 * sp) & (sj > 0.5)
+        parent_clear = (sp > 2 * sj) & (sp > 0.5)
+        parent_blamed = parent_clear | (~child_clear & all_off[:, p] & ~all_off[:, j])
+        jumps[:, p] |= todo & parent_blamed
+        jumps[:, j] |= todo & ~parent_blamed
+    return jumps & good
+
+
+# --------------------------------------------------------------------------- clean
+def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Demonstration:
+    """A cleaned copy of ``demo`` with ``repairs`` listing every change (see module docs).
+
+    Raises:
+        InputError: an arm joint is missing or never tracked, times are not finite,
+            or no usable frame remains; the message names the file and the joint.
+    """
+    opt = options or CleaningOptions()
+    src = demo.source or "<generated>"
+    names = tuple(demo.joint_names)
+    for joint in REQUIRED_ARM_JOINTS:
+        if joint not in names:
+            raise InputError(
+                f"arm joint missing from the recording (has: {', '.join(names) or 'none'})",
+                file=src, joint=joint)
+    if demo.n_frames == 0:
+        raise InputError("recording has zero frames", file=src)
+    if not np.all(np.isfinite(demo.times)):
+        bad = int(np.flatnonzero(~np.isfinite(demo.times))[0])
+        raise InputError("timestamp is not finite", file=src, frame=bad)
+
+    pos = np.array(demo.positions, dtype=float, copy=True)
+    times = np.array(demo.times, dtype=float, copy=True)
+    n, nj = pos.shape[:2]
+    essential = set(opt.essential_joints if opt.essential_joints is not None else ESSENTIAL_JOINTS)
+    repairs: list[Repair] = []
+
+    # 1. Missing samples, inferred samples.
+    reason = np.zeros((n, nj), dtype=np.int8)
+    finite = np.all(np.isfinite(pos), axis=-1)
+    zero = finite & np.all(pos == 0.0, axis=-1)
+    reason[~finite] = _NAN
+    reason[zero] = _ZERO
+    missing = reason > 0
+    lowconf = ~missing & (demo.confidence < opt.min_confidence)
+    invalid = ~missing & ~lowconf & (~demo.valid if opt.use_valid else False)
+    reliable = ~missing & ~lowconf & ~invalid
+    replace_inferred = reliable.mean(axis=0) >= opt.min_reliable_fraction
+    reason[lowconf & replace_inferred] = _LOWCONF
+    reason[invalid & replace_inferred] = _INVALID
+
+    # 2. Joints never present.
+    keep_joint = np.ones(nj, dtype=bool)
+    for j, name in enumerate(names):
+        if missing[:, j].all():
+            if name in REQUIRED_ARM_JOINTS:
+                why = "NaN" if (~finite[:, j]).all() else "untracked (zero)"
+                raise InputError(f"arm joint is {why} in every frame", file=src, joint=name)
+            keep_joint[j] = False
+            repairs.append(Repair(-1, name, _REASON[int(reason[0, j])], "removed"))
+    if not keep_joint.all():
+        names = tuple(nm for nm, k in zip(names, keep_joint) if k)
+        pos, reason, missing = pos[:, keep_joint], reason[:, keep_joint], missing[:, keep_joint]
+        confidence = np.array(demo.confidence[:, keep_joint], dtype=float)
+        valid = np.array(demo.valid[:, keep_joint], dtype=bool)
+        nj = len(names)
+    else:
+        confidence = np.array(demo.confidence, dtype=float, copy=True)
+        valid = np.array(demo.valid, dtype=bool, copy=True)
+
+    # 3. Units.
+    if opt.units == "auto":
+        scale, _ = detect_units(pos, names, ~missing, max_shoulder_width_m=opt.max_shoulder_width_m)
+    else:
+        scale = _UNIT_SCALE[opt.units]
+    if scale != 1.0:
+        pos[~missing] *= scale
+        repairs.append(Repair(-1, None, "units", f"scaled x{scale:g}"))
+
+    # 4. Jumps (time series only: key poses are independent of each other).
+    if demo.kind == "motion":
+        for _ in range(max(1, opt.jump_passes)):
+            judged = reason == 0
+            jumps = detect_jumps(pos, times, names, judged, opt)
+            if not jumps.any():
+                break
+            reason[jumps] = _JUMP
+    bad = reason > 0
+
+    # 5. Repair, per joint and run of bad samples.
+    action = np.zeros((n, nj), dtype=object)  # "" = untouched
+    action[:] = ""
+    drop = np.zeros(n, dtype=bool)
+    for j, name in enumerate(names):
+        good_idx = np.flatnonzero(~bad[:, j])
+        for a, b in _runs(bad[:, j]):
+            interior = a > 0 and b < n
+            if demo.kind != "motion":
+                drop[a:b] = True
+                action[a:b, j] = "dropped"
+                continue
+            short = interior and (times[b] - times[a - 1]) <= opt.max_gap_s
+            all_inferred = np.all(np.isin(reason[a:b, j], (_LOWCONF, _INVALID)))
+            if short or (interior and name not in essential):
+                pos[a:b, j] = np.stack(
+                    [np.interp(times[a:b], times[good_idx], pos[good_idx, j, k]) for k in range(3)], axis=-1)
+                action[a:b, j] = "interpolated"
+            elif all_inferred:
+                reason[a:b, j] = 0  # long inferred run: the tracker's estimate is all there is
+            elif name in essential:
+                drop[a:b] = True
+                action[a:b, j] = "dropped"
+            else:  # non-essential joint at the start or end: hold the nearest good value
+                pos[a:b, j] = pos[good_idx[0] if a == 0 else good_idx[-1], j]
+                action[a:b, j] = "held"
+    # Samples in dropped frames are reported as dropped, whatever else happened to them.
+    bad = reason > 0
+    action[drop[:, None] & bad] = "dropped"
+    touched = bad & ~drop[:, None]
+    valid[touched] = True
+    confidence[touched] = np.maximum(confidence[touched], opt.min_confidence)
+
+    for f in np.flatnonzero(bad.any(axis=1)):
+        js = np.flatnonzero(bad[f])
+        reasons = {int(reason[f, j]) for j in js}
+        actions = {action[f, j] for j in js}
+        if len(js) == nj and len(reasons) == 1 and len(actions) == 1:
+            repairs.append(Repair(int(f), None, _REASON[reasons.pop()], actions.pop()))
+        else:
+            repairs.extend(Repair(int(f), names[j], _REASON[int(reason[f, j])], action[f, j]) for j in js)
+
+    kept = np.flatnonzero(~drop)
+    if kept.size == 0:
+        worst = Counter(names[j] for f, j in zip(*np.nonzero(bad)) if names[j] in essential)
+        joint = worst.most_common(1)[0][0] if worst else None
+        raise InputError(f"no usable frame after cleaning ({len(repairs)} repairs, "
+                         f"{n} frames all dropped)", file=src, joint=joint)
+
+    metadata = dict(demo.metadata)
+    segments = demo.segments
+    if drop.any():
+        metadata["source_frames"] = tuple(int(i) for i in kept) if "source_frames" not in demo.metadata \
+            else tuple(demo.metadata["source_frames"][i] for i in kept)
+        if "action_points" in metadata:
+            metadata["action_points"] = _reindex_points(metadata["action_points"], kept)
+        segments = _reindex_segments(segments, kept)
+    t = times[kept]
+    return dataclasses.replace(
+        demo,
+        positions=pos[kept],
+        joint_names=names,
+        times=t - t[0],
+        valid=valid[kept],
+        confidence=confidence[kept],
+        labels=None if demo.labels is None else tuple(demo.labels[i] for i in kept),
+        segments=segments,
+        repairs=tuple(demo.repairs) + tuple(repairs),
+        metadata=metadata,
+    )
+
+
+def _reindex_points(points: Iterable[tuple[int, Any]], kept: np.ndarray) -> list[tuple[int, Any]]:
+    """Action points moved to the nearest kept frame (points outside the kept span dropped)."""
+    out = []
+    for frame, tag in points:
+        if frame < kept[0] or frame > kept[-1]:
+            continue
+        k = int(np.searchsorted(kept, frame))
+        if k > 0 and (k == len(kept) or frame - kept[k - 1] <= kept[k] - frame):
+            k -= 1
+        out.append((k, tag))
+    return out
+
+
+def _reindex_segments(segments: Iterable[Segment], kept: np.ndarray) -> tuple[Segment, ...]:
+    out = []
+    for s in segments:
+        a, b = int(np.searchsorted(kept, s.start)), int(np.searchsorted(kept, s.stop))
+        if b > a:
+            out.append(Segment(s.label, a, b))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- report
+def summarise(repairs: Iterable[Repair]) -> dict[str, Any]:
+    """A compact, JSON-friendly summary of repairs for reports.
+
+    Returns:
+        ``{"total": int, "by_reason": {reason: n}, "by_action": {action: n},
+        "by_joint": {joint or "(frame)": n}, "frames": sorted repaired frame indices
+        (whole-recording repairs, frame -1, excluded), "dropped_frames": [...],
+        "whole_recording": ["units: scaled x0.001", ...]}``
+    """
+    repairs = list(repairs)
+    frames = sorted({r.frame for r in repairs if r.frame >= 0})
+    dropped = sorted({r.frame for r in repairs if r.frame >= 0 and r.action == "dropped"})
+    return {
+        "total": len(repairs),
+        "by_reason": dict(Counter(r.reason for r in repairs)),
+        "by_action": dict(Counter(r.action for r in repairs)),
+        "by_joint": dict(Counter(r.joint or "(frame)" for r in repairs)),
+        "frames": frames,
+        "dropped_frames": dropped,
+        "whole_recording": [f"{r.joint + ' ' if r.joint else ''}{r.reason}: {r.action}"
+                            for r in repairs if r.frame < 0],
+    }
