@@ -1,0 +1,57 @@
+"""``retarget live``: the robot imitates the person Nuitrack tracks, in real time."""
+
+from __future__ import annotations
+
+import argparse
+
+from retarget.cli._ros_common import add_master_option, apply_master
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "live",
+        help="imitate /qt_nuitrack_app/skeletons on the robot (streaming retargeting)",
+        description="Subscribe to /qt_nuitrack_app/skeletons, retarget every frame in streaming mode and "
+        "command the robot with the joint limits and velocity bounds enforced. Ctrl-C holds the pose.",
+    )
+    p.add_argument("--robot", choices=("ros",), default="ros", help="robot backend (default ros)")
+    add_master_option(p)
+    p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    p.add_argument("--person", type=int, help="Nuitrack person id to follow (default: lowest id)")
+    p.add_argument("--velocity-scale", type=float, default=1.0,
+                   help="per-command step bound as a fraction of the joint velocity limits (default 1)")
+    p.add_argument("--record", metavar="OUT", help="also save the demonstration to OUT")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    apply_master(args)
+    from retarget.ros.backend import RosRobot
+    from retarget.ros.live import LiveSession, save_demonstration
+
+    robot = RosRobot(node_name="retarget_live", max_velocity_scale=args.velocity_scale)
+    robot.wait_for_state()
+    robot.guard.reset(robot.read(), robot.now())  # the first step is bounded from the measured pose
+    session = LiveSession(robot, person=args.person)
+    print(f"live: following /qt_nuitrack_app/skeletons with the {session.method} retargeter; Ctrl-C to stop")
+    interrupted = False
+    try:
+        end = None if args.duration is None else time.monotonic() + args.duration
+        while end is None or time.monotonic() < end:
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        session.close()
+        robot.hold()
+    s = session.stats
+    lat = np.asarray(s.latency_s) * 1000
+    print(f"live: {s.messages} messages, {s.commanded} commands, skipped {s.skipped or 0}; "
+          + (f"latency median {np.median(lat):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms" if lat.size else ""))
+    if args.record:
+        print(f"live: demonstration saved to {save_demonstration(session.demonstration(), args.record)}")
+    return 130 if interrupted else 0

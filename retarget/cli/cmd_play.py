@@ -1,0 +1,93 @@
+"""``retarget play``: execute a checked motion on QTrobot (ROS) or record what would be sent."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from retarget.cli._ros_common import add_master_option, apply_master
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "play",
+        help="execute a motion on the robot (checked, safe transition, hold on Ctrl-C)",
+        description="Refuse a motion failing the limit/collision checks (unless --force), move from the "
+        "measured pose to its first frame with a minimum-jerk transition, stream whole-part commands at "
+        "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states.",
+    )
+    p.add_argument("motion", help="motion JSON (retarget.motion)")
+    p.add_argument("--robot", choices=("ros",), default="ros", help="robot backend (default ros)")
+    add_master_option(p)
+    p.add_argument("--velocity", type=int, metavar="PCT", help="call setVelocity with this percent first (1-100)")
+    p.add_argument("--dry-run", nargs="?", const="play-dry-run.json", metavar="OUT",
+                   help="send nothing; write the commands that would be sent to OUT (default play-dry-run.json)")
+    p.add_argument("--home-after", action="store_true", help="call /qt_robot/motors/home when done")
+    p.add_argument("--force", action="store_true", help="play even if the checks fail (commands stay clipped)")
+    p.add_argument("--pid", action="store_true", help="close a PID loop on the measured joint states")
+    p.add_argument("--rate", type=float, default=30.0, help="command rate, Hz (default 30)")
+    p.add_argument("--transition-speed", type=float, default=0.5,
+                   help="transition peak speed as a fraction of the joint limits (default 0.5)")
+    p.add_argument("--report", metavar="OUT", help="write the playback summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.errors import VerificationError
+    from retarget.motion import JointPath
+    from retarget.ros.backend import DryRunRobot
+    from retarget.ros.driver_sim import home_pose
+    from retarget.ros.limits import command_limits
+    from retarget.ros.player import PidGains, check_motion, model_clearance, play, worst_clearance
+
+    path = JointPath.load(args.motion)
+    limits = command_limits()
+    clearance = model_clearance()
+    check = check_motion(path, limits, clearance=clearance)
+    for note in check.notes:
+        print(f"check: {note}")
+    if not check.ok:
+        for problem in check.problems:
+            print(f"check: FAIL {problem}")
+        if not args.force:
+            raise VerificationError(f"{args.motion} fails its checks; fix it or pass --force")
+        print("check: --force given, playing anyway (commands are still clipped to the limits)")
+    if args.dry_run:
+        robot = DryRunRobot(home_pose(), limits=limits, control_rate_hz=args.rate)
+    else:
+        apply_master(args)
+        from retarget.ros.backend import RosRobot
+
+        robot = RosRobot(node_name="retarget_play", limits=limits, control_rate_hz=args.rate)
+        robot.wait_for_state()
+    if args.velocity is not None:
+        robot.set_velocity(args.velocity)
+
+    def check_transition(samples):  # noqa: ANN001, ANN202
+        if clearance is None or args.force:
+            return
+        worst, pair, row = worst_clearance(samples, clearance)
+        if worst < 0:
+            raise VerificationError(
+                f"the move from the current pose to the first frame collides ({pair}, "
+                f"{worst * 1000:.1f} mm at {row / args.rate:.2f} s); move the robot home first (--force to override)")
+
+    report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
+                  transition_speed=args.transition_speed, check_transition=check_transition)
+    summary = report.summary()
+    if report.interrupted:
+        print("play: interrupted, holding the current pose")
+    elif args.home_after:
+        robot.home()
+    print(f"play: {summary['ticks']} commands in {summary['duration_s']:.2f} s; "
+          f"tracking RMS {summary.get('tracking_rms_deg', float('nan')):.2f} deg, "
+          f"max {summary.get('tracking_max_deg', float('nan')):.2f} deg; "
+          f"clipped {summary['guard'].get('clipped_position', 0)} commands")
+    if args.report:
+        from retarget.motion import write_atomic
+        from pathlib import Path
+
+        write_atomic(Path(args.report), json.dumps(summary, indent=1))
+    if args.dry_run:
+        print(f"play: dry run written to {robot.save(args.dry_run)}")
+    return 130 if report.interrupted else 0

@@ -1,0 +1,364 @@
+"""QTrobot over ROS 1: :class:`RosRobot`, and :class:`DryRunRobot` that records instead of sending.
+
+Both implement :class:`retarget.execution.interface.RobotInterface` — ``read()``
+returns the measured joint positions, ``command(q)`` sends a set-point (radians,
+``QT_JOINT_NAMES`` order), ``tick()`` waits for the next control cycle and
+``time_s`` is the time since start — so playback (:mod:`retarget.ros.player`)
+and the PID executor (:mod:`retarget.execution.pid`) are the same code for the
+simulated, dry-run and real robot.
+
+Safety: every command passes through a :class:`CommandGuard` that refuses
+non-finite values (the robot keeps its last safe command), clips positions to
+the model limits and, optionally, the step from the previous command to the
+velocity bound. Every intervention is counted in :attr:`CommandGuard.report`.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from retarget.errors import RetargetError, VerificationError
+from retarget.motion import write_atomic
+from retarget.robot import QT_JOINT_NAMES, QT_PARTS
+from retarget.ros.limits import CommandLimits, command_limits
+from retarget.ros.messages import part_commands_deg
+
+ALL_PARTS: tuple[str, ...] = tuple(QT_PARTS)
+
+
+class RobotConnectionError(RetargetError):
+    """The robot (its topics or services) did not answer in time."""
+
+
+@dataclass
+class GuardReport:
+    """What :class:`CommandGuard` changed, over all commands so far."""
+
+    commands: int = 0
+    clipped_position: int = 0
+    clipped_velocity: int = 0
+    refused_nonfinite: int = 0
+    worst_excess_rad: float = 0.0
+    joints_clipped: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+class CommandGuard:
+    """Validates every command against the model limits.
+
+    Args:
+        limits: position/velocity bounds (radians).
+        max_velocity_scale: if not None, the step from the previous command is
+            clipped to ``scale * velocity * dt`` (``dt`` = time since that command,
+            at least ``min_dt``); None leaves velocity to the caller (timed paths).
+        min_dt: seconds; the smallest interval assumed between commands.
+    """
+
+    def __init__(
+        self, limits: CommandLimits, *, max_velocity_scale: float | None = None, min_dt: float = 1.0 / 30.0
+    ) -> None:
+        self.limits = limits
+        self.max_velocity_scale = max_velocity_scale
+        self.min_dt = min_dt
+        self.report = GuardReport()
+        self._last: np.ndarray | None = None
+        self._last_t: float | None = None
+
+    def reset(self, q: np.ndarray | None = None, t: float | None = None) -> None:
+        """Forget the previous command (or set it, e.g. to the measured pose)."""
+        self._last = None if q is None else self.limits.clip(q)
+        self._last_t = t
+
+    def __call__(self, q: Sequence[float], t: float | None = None) -> np.ndarray | None:
+        """The command to send, or None if ``q`` must be refused."""
+        q = np.asarray(q, dtype=float).reshape(len(self.limits.names))
+        self.report.commands += 1
+        if not np.all(np.isfinite(q)):
+            self.report.refused_nonfinite += 1
+            return None
+        excess = np.maximum(self.limits.lower - q, q - self.limits.upper)
+        if np.any(excess > 1e-9):
+            self.report.clipped_position += 1
+            self.report.worst_excess_rad = max(self.report.worst_excess_rad, float(excess.max()))
+            for n in np.asarray(self.limits.names)[excess > 1e-9]:
+                self.report.joints_clipped[str(n)] = self.report.joints_clipped.get(str(n), 0) + 1
+            q = self.limits.clip(q)
+        if self.max_velocity_scale is not None and self._last is not None:
+            dt = self.min_dt if t is None or self._last_t is None else max(t - self._last_t, self.min_dt)
+            step = self.max_velocity_scale * self.limits.velocity * dt
+            limited = np.clip(q, self._last - step, self._last + step)
+            if np.any(np.abs(limited - q) > 1e-12):
+                self.report.clipped_velocity += 1
+                q = limited
+        self._last, self._last_t = q.copy(), t
+        return q
+
+
+# ------------------------------------------------------------------ dry run
+class DryRunRobot:
+    """Records what would be sent, without a robot; ``read()`` returns the last command.
+
+    Args:
+        initial: starting pose (radians, ``QT_JOINT_NAMES`` order).
+        limits: command limits (default: the model's).
+    """
+
+    joint_names: tuple[str, ...] = QT_JOINT_NAMES
+
+    def __init__(
+        self, initial: Sequence[float], *, limits: CommandLimits | None = None, control_rate_hz: float = 30.0
+    ) -> None:
+        self.limits = limits or command_limits()
+        self.guard = CommandGuard(self.limits, min_dt=1.0 / control_rate_hz)
+        self.control_rate_hz = float(control_rate_hz)
+        self._q = np.asarray(initial, dtype=float).copy()
+        self._t = 0.0  # virtual clock: a dry run does not wait
+        self.sent: list[dict[str, Any]] = []
+        self.services: list[dict[str, Any]] = []
+
+    def now(self) -> float:
+        return self._t
+
+    @property
+    def time_s(self) -> float:
+        return self._t
+
+    def tick(self) -> None:
+        self._t += 1.0 / self.control_rate_hz
+
+    def read(self) -> np.ndarray:
+        return self._q.copy()
+
+    def command(self, q: Sequence[float]) -> np.ndarray:
+        safe = self.guard(q, self.now())
+        if safe is None:
+            return self._q.copy()
+        self._q = safe
+        self.sent.append({"t": self.now(), "topics": part_commands_deg(safe)})
+        return safe.copy()
+
+    def hold(self) -> np.ndarray:
+        return self.command(self.read())
+
+    def set_velocity(self, percent: int, parts: Sequence[str] = ALL_PARTS) -> bool:
+        self.services.append({"service": "setVelocity", "parts": list(parts), "velocity": int(percent)})
+        return True
+
+    def home(self, parts: Sequence[str] = ALL_PARTS) -> bool:
+        self.services.append({"service": "home", "parts": list(parts)})
+        return True
+
+    def save(self, path: str | Path) -> Path:
+        """Write the recorded commands (degrees per topic, seconds) as JSON."""
+        from retarget.ros.messages import COMMAND_TOPICS
+
+        doc = {
+            "format": "retarget.ros.dry_run",
+            "topics": COMMAND_TOPICS,
+            "units": "degrees",
+            "services": self.services,
+            "commands": self.sent,
+            "guard": self.guard.report.to_dict(),
+        }
+        path = Path(path)
+        write_atomic(path, json.dumps(doc, indent=1))
+        return path
+
+
+# --------------------------------------------------------------------- ROS
+class RosRobot:
+    """QTrobot's standard-mode ROS 1 interface (degrees on the wire, radians here).
+
+    Subscribes to ``/qt_robot/joints/state`` and publishes whole-part
+    ``std_msgs/Float64MultiArray`` commands on ``/qt_robot/<part>_position/command``.
+    Calls ``rospy.init_node`` once per process unless a node already exists.
+
+    Args:
+        node_name: ROS node name (made anonymous).
+        limits: command limits (default: the model's).
+        policy: ``"clip"`` sends the clipped command; ``"refuse"`` raises
+            :class:`~retarget.errors.VerificationError` for an out-of-limit command.
+        max_velocity_scale: see :class:`CommandGuard` (None: no step clipping).
+        connect_timeout: seconds to wait for the first joint state and for
+            the command topics' subscribers.
+        control_rate_hz: rate :meth:`tick` paces the caller to (commands per second).
+    """
+
+    joint_names: tuple[str, ...] = QT_JOINT_NAMES
+
+    def __init__(
+        self,
+        *,
+        node_name: str = "retarget",
+        control_rate_hz: float = 30.0,
+        limits: CommandLimits | None = None,
+        policy: Literal["clip", "refuse"] = "clip",
+        max_velocity_scale: float | None = None,
+        connect_timeout: float = 5.0,
+        wait_for_subscribers: bool = True,
+    ) -> None:
+        from retarget.ros.env import import_rospy
+        from retarget.ros.messages import COMMAND_TOPICS, JOINT_STATE_TOPIC, std_msgs
+
+        self.rospy = rospy = import_rospy()
+        Float64MultiArray, JointState = std_msgs()
+        self._Float64MultiArray = Float64MultiArray
+        self.limits = limits or command_limits()
+        self.policy = policy
+        self.control_rate_hz = float(control_rate_hz)
+        self.guard = CommandGuard(self.limits, max_velocity_scale=max_velocity_scale, min_dt=1.0 / control_rate_hz)
+        self.connect_timeout = connect_timeout
+        self._t0 = time.monotonic()
+        self._next_tick = self._t0
+        if not rospy.core.is_initialized():
+            rospy.init_node(node_name, anonymous=True, disable_signals=True)
+        self._lock = threading.Lock()
+        self._q: np.ndarray | None = None
+        self._stamp = float("nan")
+        self._received = float("nan")
+        self._state_event = threading.Event()
+        self.state_count = 0
+        self._pubs = {
+            part: rospy.Publisher(topic, Float64MultiArray, queue_size=1) for part, topic in COMMAND_TOPICS.items()
+        }
+        self._sub = rospy.Subscriber(JOINT_STATE_TOPIC, JointState, self._on_state, queue_size=1)
+        self.last_command: np.ndarray | None = None
+        if wait_for_subscribers:
+            self._wait_for_subscribers()
+
+    # -------------------------------------------------------------- state
+    def _on_state(self, msg: Any) -> None:
+        from retarget.ros.messages import parse_joint_state
+
+        try:
+            q = parse_joint_state(msg.name, msg.position, previous=self._q)
+        except Exception:  # noqa: BLE001 - a malformed message must not kill the subscriber thread
+            return
+        with self._lock:
+            self._q = q
+            self._stamp = msg.header.stamp.to_sec()
+            self._received = time.monotonic()
+            self.state_count += 1
+        self._state_event.set()
+
+    def _wait_for_subscribers(self) -> None:
+        deadline = time.monotonic() + self.connect_timeout
+        while any(p.get_num_connections() == 0 for p in self._pubs.values()):
+            if time.monotonic() > deadline or self.rospy.is_shutdown():
+                missing = [p.name for p in self._pubs.values() if p.get_num_connections() == 0]
+                raise RobotConnectionError(f"no robot subscribes to {', '.join(missing)} (is qt_motor running?)")
+            time.sleep(0.02)
+
+    def wait_for_state(self, timeout: float | None = None) -> np.ndarray:
+        """The first (or latest) measured pose, waiting up to ``timeout`` seconds."""
+        timeout = self.connect_timeout if timeout is None else timeout
+        if not self._state_event.wait(timeout):
+            raise RobotConnectionError(f"no message on /qt_robot/joints/state within {timeout:g} s")
+        q = self.read()
+        if not np.all(np.isfinite(q)):
+            missing = [n for n, v in zip(QT_JOINT_NAMES, q) if not np.isfinite(v)]
+            raise RobotConnectionError(f"/qt_robot/joints/state lacks joints {', '.join(missing)}")
+        return q
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    @property
+    def time_s(self) -> float:
+        """Seconds since this interface was created (monotonic clock)."""
+        return time.monotonic() - self._t0
+
+    def tick(self) -> None:
+        """Sleep until the next control cycle (fixed schedule; no catch-up bursts after a stall)."""
+        period = 1.0 / self.control_rate_hz
+        now = time.monotonic()
+        self._next_tick = max(self._next_tick + period, now)
+        if self.rospy.is_shutdown():
+            raise RobotConnectionError("ROS is shutting down")
+        time.sleep(max(0.0, self._next_tick - now))
+
+    def read(self) -> np.ndarray:
+        """Latest measured positions (radians, ``QT_JOINT_NAMES`` order)."""
+        with self._lock:
+            if self._q is None:
+                raise RobotConnectionError("no joint state received yet (call wait_for_state)")
+            return self._q.copy()
+
+    def read_stamped(self) -> tuple[float, float, np.ndarray]:
+        """``(header stamp s, local receive time s (monotonic), positions rad)``."""
+        with self._lock:
+            if self._q is None:
+                raise RobotConnectionError("no joint state received yet (call wait_for_state)")
+            return self._stamp, self._received, self._q.copy()
+
+    # ------------------------------------------------------------ command
+    def command(self, q: Sequence[float]) -> np.ndarray | None:
+        """Send ``q`` (radians) as three whole-part commands in degrees; returns what was sent."""
+        q_in = np.asarray(q, dtype=float)
+        if self.policy == "refuse":
+            bad = self.limits.violations(q_in)
+            if bad:
+                raise VerificationError(f"command outside the joint limits at {', '.join(bad)}")
+        safe = self.guard(q_in, self.now())
+        if safe is None:
+            return None
+        for part, values in part_commands_deg(safe).items():
+            self._pubs[part].publish(self._Float64MultiArray(data=values))
+        self.last_command = safe
+        return safe
+
+    def hold(self) -> np.ndarray | None:
+        """Command the measured pose, so the robot stops where it is."""
+        q = self.read()
+        self.guard.reset()  # holding must never be velocity-limited away from the pose
+        return self.command(q)
+
+    # ----------------------------------------------------------- services
+    def _call(self, name: str, srv: type, **kwargs: Any) -> bool:
+        try:
+            self.rospy.wait_for_service(name, timeout=self.connect_timeout)
+            return bool(self.rospy.ServiceProxy(name, srv)(**kwargs).status)
+        except self.rospy.ROSException as exc:
+            raise RobotConnectionError(f"service {name} unavailable ({exc})") from None
+        except self.rospy.ServiceException as exc:
+            raise RobotConnectionError(f"service {name} failed ({exc})") from None
+
+    def set_velocity(self, percent: int, parts: Sequence[str] = ALL_PARTS) -> bool:
+        """``/qt_robot/motors/setVelocity`` (percent of each motor's maximum, 1..100)."""
+        from retarget.ros.messages import VELOCITY_SERVICE, motor_srvs
+
+        if not 1 <= int(percent) <= 100:
+            raise VerificationError(f"velocity must be 1..100 percent, got {percent}")
+        return self._call(VELOCITY_SERVICE, motor_srvs().set_velocity, parts=list(parts), velocity=int(percent))
+
+    def set_control_mode(self, mode: Literal["on", "off", "brake"], parts: Sequence[str] = ALL_PARTS) -> bool:
+        """``/qt_robot/motors/setControlMode``."""
+        from retarget.ros.messages import CONTROL_MODE_SERVICE, motor_srvs
+
+        modes = {"on": 0, "off": 1, "brake": 2}
+        if mode not in modes:
+            from retarget.errors import UnknownNameError
+
+            raise UnknownNameError("control mode", mode, modes)
+        return self._call(CONTROL_MODE_SERVICE, motor_srvs().set_control_mode, parts=list(parts), mode=modes[mode])
+
+    def home(self, parts: Sequence[str] = ALL_PARTS) -> bool:
+        """``/qt_robot/motors/home``."""
+        from retarget.ros.messages import HOME_SERVICE, motor_srvs
+
+        return self._call(HOME_SERVICE, motor_srvs().home, parts=list(parts))
+
+    def close(self) -> None:
+        self._sub.unregister()
+        for p in self._pubs.values():
+            p.unregister()

@@ -1,0 +1,326 @@
+"""Live teaching: ``/qt_nuitrack_app/skeletons`` in, safe joint commands out; and recording.
+
+:class:`LiveSession` converts each ``qt_nuitrack_app/Skeletons`` message to
+the performer frame (metres), retargets it in streaming mode and commands the
+robot through :class:`~retarget.ros.backend.RosRobot` (limits clipped,
+velocity bounded). It also keeps every frame it saw, so the same session can
+save the demonstration (``retarget record``).
+
+Streaming retargeting is the optimised (QP) mapping's ``mode="streaming"``
+when installed; otherwise :class:`AnalyticArmRetargeter`, a closed-form
+inverse of QTrobot's arm kinematics (QTROBOT_FACTS.md §1), is used.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from retarget.errors import InputError
+from retarget.robot import QT_JOINT_NAMES
+from retarget.ros.limits import CommandLimits, command_limits
+from retarget.skeleton.demonstration import Demonstration
+
+#: Joints the live path needs in every frame.
+LIVE_JOINTS: tuple[str, ...] = (
+    "head", "neck", "collar", "torso", "pelvis",
+    "right_shoulder", "right_elbow", "right_wrist", "right_hand",
+    "left_shoulder", "left_elbow", "left_wrist", "left_hand",
+)  # fmt: skip
+REQUIRED: tuple[str, ...] = ("right_shoulder", "right_elbow", "left_shoulder", "left_elbow")
+
+
+class StreamingRetargeter(Protocol):
+    """One frame in, one configuration out (called in time order)."""
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        """``positions`` ``(joints, 3)`` performer-frame metres (NaN = missing) -> radians, QT_JOINT_NAMES order."""
+        ...
+
+
+# ------------------------------------------------------------ analytic arms
+def _unit(v: np.ndarray) -> np.ndarray | None:
+    n = float(np.linalg.norm(v))
+    return None if not np.isfinite(n) or n < 1e-9 else v / n
+
+
+def torso_rotation(pos: dict[str, np.ndarray]) -> np.ndarray:
+    """Columns = torso axes (x forward, y left, z up) in the performer frame.
+
+    y from the right to the left shoulder; z the spine (pelvis/torso to collar/neck)
+    made orthogonal to y; x = y × z.
+    """
+    y = _unit(pos["left_shoulder"] - pos["right_shoulder"])
+    if y is None:
+        raise InputError("shoulders coincide", joint="left_shoulder")
+    top = next((pos[n] for n in ("collar", "neck") if n in pos), (pos["left_shoulder"] + pos["right_shoulder"]) / 2)
+    bottom = next((pos[n] for n in ("pelvis", "torso") if n in pos), None)
+    spine = np.array([0.0, 0.0, 1.0]) if bottom is None else top - bottom
+    z = _unit(spine - np.dot(spine, y) * y)
+    if z is None:
+        z = _unit(np.array([0.0, 0.0, 1.0]) - y[2] * y)
+    x = np.cross(y, z)
+    return np.column_stack([x, y, z])
+
+
+def arm_angles(upper: np.ndarray, fore: np.ndarray, side: str, previous_pitch: float = 0.0) -> tuple[float, float, float]:
+    """(ShoulderPitch, ShoulderRoll, ElbowRoll) in radians from unit arm directions in the torso frame.
+
+    Inverts QTrobot's FK: the left upper arm points along
+    ``(-sin r cos p, cos r, sin r sin p)``; the right arm along ``(-sin r cos p, -cos r, -sin r sin p)``.
+    The roll ≤ 0 branch is taken (the joint range is [-75°, 7°]). With the arm
+    lateral (roll ≈ 0) pitch is undefined and ``previous_pitch`` is kept.
+    """
+    ux, uy, uz = upper
+    if side == "right":
+        uy, uz = -uy, -uz
+    roll = -float(np.arccos(np.clip(uy, -1.0, 1.0)))
+    pitch = float(np.arctan2(-uz, ux)) if np.hypot(ux, uz) > 1e-6 else previous_pitch
+    elbow = -float(np.arccos(np.clip(np.dot(upper, fore), -1.0, 1.0)))
+    return pitch, roll, elbow
+
+
+class AnalyticArmRetargeter:
+    """Closed-form streaming retargeting (arms by direction, head pitch by the neck-head line).
+
+    Args:
+        limits: the result is clipped to these (radians).
+    """
+
+    def __init__(self, limits: CommandLimits | None = None) -> None:
+        self.limits = limits or command_limits()
+        self._prev = np.zeros(len(QT_JOINT_NAMES))
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        pos = {n: p for n, p in zip(joint_names, np.asarray(positions, dtype=float)) if np.all(np.isfinite(p))}
+        for name in REQUIRED:
+            if name not in pos:
+                raise InputError("joint missing from the skeleton", joint=name)
+        R = torso_rotation(pos)
+        q = self._prev.copy()
+        idx = {n: i for i, n in enumerate(QT_JOINT_NAMES)}
+        for side, prefix in (("right", "Right"), ("left", "Left")):
+            end = next((pos[f"{side}_{n}"] for n in ("wrist", "hand") if f"{side}_{n}" in pos), None)
+            upper = _unit(R.T @ (pos[f"{side}_elbow"] - pos[f"{side}_shoulder"]))
+            fore = None if end is None else _unit(R.T @ (end - pos[f"{side}_elbow"]))
+            if upper is None:
+                continue
+            if fore is None:
+                fore = upper
+            p, r, e = arm_angles(upper, fore, side, self._prev[idx[f"{prefix}ShoulderPitch"]])
+            q[idx[f"{prefix}ShoulderPitch"]], q[idx[f"{prefix}ShoulderRoll"]], q[idx[f"{prefix}ElbowRoll"]] = p, r, e
+        if "head" in pos and "neck" in pos:
+            h = _unit(R.T @ (pos["head"] - pos["neck"]))
+            if h is not None:
+                q[idx["HeadPitch"]] = float(np.arctan2(h[0], h[2]))  # leaning forward = look down = +pitch
+        q[idx["HeadYaw"]] = 0.0  # Nuitrack reports no head orientation
+        q = self.limits.clip(q)
+        self._prev = q
+        return q
+
+
+class CollisionFilter:
+    """Keeps every streamed configuration, and the joint-space step to it, clear of self-collision.
+
+    Wraps a retargeter: a target whose pose or step from the previous output
+    collides is replaced by the nearest safe configuration on that step
+    (:func:`retarget.mapping.optimised.streaming.safe_along_segment`).
+
+    Args:
+        inner: the retargeter whose outputs are filtered.
+        collision: ``solvers.collision.CollisionModel`` (default: the robot's).
+    """
+
+    def __init__(self, inner: StreamingRetargeter, collision: Any | None = None) -> None:
+        from retarget.mapping.optimised.constraints import CollisionChecker
+
+        if collision is None:
+            from retarget.robot import load_collision_model, load_model
+
+            collision = load_collision_model(load_model())
+        self.inner = inner
+        self.checker = CollisionChecker(collision)
+        self.previous: np.ndarray | None = None
+        self.filtered = 0
+
+    def reset(self, q: np.ndarray | None) -> None:
+        """Start from ``q`` (e.g. the measured pose), which must be collision-free."""
+        self.previous = None if q is None else np.asarray(q, dtype=float)
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        from retarget.mapping.optimised.streaming import safe_along_segment
+
+        q = np.asarray(self.inner(positions, joint_names, t), dtype=float)
+        if self.previous is None:
+            if self.checker.clearance(q) < 0.0:
+                raise InputError("first streamed pose collides and there is no safe pose to fall back to")
+        else:
+            q_safe, fraction = safe_along_segment(self.checker, self.previous, q)
+            if fraction < 1.0:
+                self.filtered += 1
+            q = q_safe
+        self.previous = q
+        return q
+
+
+def default_retargeter(limits: CommandLimits | None = None, *, collision: bool = True) -> tuple[StreamingRetargeter, str]:
+    """The optimised mapping's live mode if it offers one, else :class:`AnalyticArmRetargeter`;
+    wrapped in a :class:`CollisionFilter` when ``collision``."""
+    inner: StreamingRetargeter | None = None
+    name = "analytic"
+    try:
+        from retarget.mapping import optimised
+
+        make = getattr(optimised, "live_retargeter", None)  # planned per-frame API of the QP mapping
+        if make is not None:
+            inner, name = make(), "optimised (streaming)"
+    except ImportError:
+        pass
+    if inner is None:
+        inner = AnalyticArmRetargeter(limits)
+    if collision:
+        return CollisionFilter(inner), f"{name} + collision filter"
+    return inner, name
+
+
+# ------------------------------------------------------- demonstration files
+def save_demonstration(demo: Demonstration, path: str | Path) -> Path:
+    """Save a recorded demonstration in the canonical ``.skel.json`` format (lossless, atomic)."""
+    from retarget.skeleton.readers import save_canonical
+
+    return save_canonical(demo, path)
+
+
+def load_demonstration(path: str | Path) -> Demonstration:
+    """Read a demonstration in any format the skeleton readers know (canonical included)."""
+    from retarget.skeleton.readers import load
+
+    return load(path)
+
+
+# ------------------------------------------------------------------ session
+@dataclass
+class LiveStats:
+    """Counters and latencies (seconds, message receive -> command published)."""
+
+    messages: int = 0
+    commanded: int = 0
+    skipped: dict[str, int] = field(default_factory=dict)
+    latency_s: list[float] = field(default_factory=list)
+
+    def skip(self, reason: str) -> None:
+        self.skipped[reason] = self.skipped.get(reason, 0) + 1
+
+
+class LiveSession:
+    """Subscribes to the skeletons; imitates (if a robot is given) and records.
+
+    Args:
+        robot: a :class:`~retarget.ros.backend.RosRobot` (or any ``command(q)``), or None to only record.
+        retargeter: streaming retargeter (default: :func:`default_retargeter`).
+        person: Nuitrack person id to follow (None: the lowest id in each message).
+        on_command: called with ``(t, q_sent)`` after each command (tests, plots).
+    """
+
+    def __init__(
+        self,
+        robot: Any | None = None,
+        *,
+        retargeter: StreamingRetargeter | None = None,
+        person: int | None = None,
+        on_command: Callable[[float, np.ndarray], None] | None = None,
+        limits: CommandLimits | None = None,
+    ) -> None:
+        from retarget.ros.env import import_rospy
+        from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
+
+        self.rospy = rospy = import_rospy()
+        if not rospy.core.is_initialized():
+            rospy.init_node("retarget_live", anonymous=True, disable_signals=True)
+        self.robot = robot
+        self.limits = limits or command_limits()
+        if retargeter is None:
+            retargeter, self.method = default_retargeter(self.limits)
+        else:
+            self.method = type(retargeter).__name__
+        self.retargeter = retargeter
+        if robot is not None and hasattr(retargeter, "reset") and hasattr(robot, "read"):
+            retargeter.reset(robot.read())  # the first step starts from where the robot is
+        self.person = person
+        self.on_command = on_command
+        self.stats = LiveStats()
+        self._lock = threading.Lock()
+        self._t0: float | None = None
+        self.times: list[float] = []
+        self.frames: list[np.ndarray] = []
+        self.confidences: list[np.ndarray] = []
+        self.commands: list[np.ndarray] = []
+        self._sub = rospy.Subscriber(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, self._on_skeletons, queue_size=1)
+
+    def _on_skeletons(self, msg: Any) -> None:
+        from retarget.ros.messages import skeleton_frames
+
+        received = time.monotonic()
+        with self._lock:
+            self.stats.messages += 1
+            try:
+                people = skeleton_frames(msg, LIVE_JOINTS)
+            except InputError:
+                self.stats.skip("malformed")
+                return
+            if self.person is not None:
+                people = [p for p in people if p.person_id == self.person]
+            if not people:
+                self.stats.skip("nobody")
+                return
+            frame = min(people, key=lambda p: p.person_id)
+            positions = np.where(frame.valid[:, None], frame.positions, np.nan)
+            if self._t0 is None:
+                self._t0 = received
+            t = received - self._t0
+            self.times.append(t)
+            self.frames.append(positions)
+            self.confidences.append(frame.confidence)
+            if self.robot is None:
+                return
+            try:
+                q = self.retargeter(positions, LIVE_JOINTS, t)
+            except InputError:
+                self.stats.skip("missing_joints")
+                return
+            sent = self.robot.command(q)
+            if sent is None:
+                self.stats.skip("refused")
+                return
+            self.stats.latency_s.append(time.monotonic() - received)
+            self.stats.commanded += 1
+            self.commands.append(np.asarray(sent, dtype=float))
+            if self.on_command is not None:
+                self.on_command(t, np.asarray(sent))
+
+    def demonstration(self) -> Demonstration:
+        """Every frame seen so far as a performer-frame :class:`Demonstration`.
+
+        Raises:
+            InputError: no frame was received.
+        """
+        with self._lock:
+            if not self.frames:
+                raise InputError(f"no skeleton received on /qt_nuitrack_app/skeletons ({self.stats.messages} messages)")
+            pos = np.asarray(self.frames)
+            valid = np.isfinite(pos).all(axis=2)
+            return Demonstration(
+                positions=pos, joint_names=LIVE_JOINTS, times=np.asarray(self.times), valid=valid,
+                confidence=np.asarray(self.confidences), source="ros:/qt_nuitrack_app/skeletons",
+                format="qt_nuitrack_app", frame="performer",
+                metadata={"units_on_wire": "mm, Nuitrack sensor frame", "messages": self.stats.messages},
+            )
+
+    def close(self) -> None:
+        self._sub.unregister()

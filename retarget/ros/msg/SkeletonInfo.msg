@@ -1,0 +1,3 @@
+# One tracked person.
+int32 id
+JointInfo[] joints

@@ -1,0 +1,354 @@
+"""ROS backend pieces that need rospy/genpy but no running master: messages, guard, player, live maths."""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from retarget.errors import InputError
+from retarget.robot import QT_JOINT_NAMES
+from retarget.ros.env import ros_available
+
+pytestmark = [pytest.mark.ros, pytest.mark.skipif(not ros_available(), reason="ROS 1 (rospy, genpy) not importable")]
+
+
+# ----------------------------------------------------------------- helpers
+def arm_direction(pitch: float, roll: float, side: str) -> np.ndarray:
+    """QTrobot FK of the upper-arm direction (QTROBOT_FACTS.md §1 chain, derived by hand)."""
+    v = np.array([-math.sin(roll) * math.cos(pitch), math.cos(roll), math.sin(roll) * math.sin(pitch)])
+    return v if side == "left" else v * np.array([1.0, -1.0, -1.0])
+
+
+def skeleton_from_angles(q: np.ndarray, yaw: float = 0.0, offset=(2.0, 0.3, 0.0)) -> tuple[np.ndarray, tuple[str, ...]]:
+    """A human-proportioned skeleton (performer frame, metres) whose arms point as QTrobot's would at ``q``."""
+    from retarget.ros.live import LIVE_JOINTS
+
+    idx = {n: i for i, n in enumerate(QT_JOINT_NAMES)}
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    pts = {
+        "pelvis": np.array([0, 0, 1.0]), "torso": np.array([0, 0, 1.2]), "collar": np.array([0, 0, 1.45]),
+        "neck": np.array([0, 0, 1.5]),
+        "right_shoulder": np.array([0, -0.18, 1.45]), "left_shoulder": np.array([0, 0.18, 1.45]),
+    }  # fmt: skip
+    hp = q[idx["HeadPitch"]]
+    pts["head"] = pts["neck"] + 0.2 * np.array([math.sin(hp), 0, math.cos(hp)])
+    for side, prefix in (("right", "Right"), ("left", "Left")):
+        p, r, e = (q[idx[f"{prefix}{j}"]] for j in ("ShoulderPitch", "ShoulderRoll", "ElbowRoll"))
+        elbow = pts[f"{side}_shoulder"] + 0.30 * arm_direction(p, r, side)
+        wrist = elbow + 0.25 * arm_direction(p, r + e, side)
+        pts[f"{side}_elbow"], pts[f"{side}_wrist"] = elbow, wrist
+        pts[f"{side}_hand"] = elbow + 0.33 * arm_direction(p, r + e, side)
+    P = np.array([Rz @ pts[n] + np.asarray(offset) for n in LIVE_JOINTS])
+    return P, LIVE_JOINTS
+
+
+angle = st.floats(min_value=-1.0, max_value=1.0)
+
+
+def reachable_q(draw_vals) -> np.ndarray:
+    """Map unit draws to joint values inside the limits, away from the roll≈0 singularity."""
+    hp, rp, rr, re, lp, lr, le = draw_vals
+    return np.array([
+        0.0, 0.1 + 0.15 * hp,
+        2.2 * rp, -0.75 - 0.5 * rr, -0.85 - 0.6 * re,
+        2.2 * lp, -0.75 - 0.5 * lr, -0.85 - 0.6 * le,
+    ])  # fmt: skip
+
+
+# ----------------------------------------------------------------- messages
+def test_generated_md5_matches_debian_for_the_same_definition(tmp_path: Path) -> None:
+    """Our genpy path gives Debian's md5 for std_msgs/MultiArrayLayout (nested, arrays) and ColorRGBA."""
+    import std_msgs.msg as real
+
+    from retarget.ros.messages import generate_package
+
+    d = tmp_path / "msg"
+    d.mkdir()
+    (d / "MultiArrayDimension.msg").write_text("string label\nuint32 size\nuint32 stride\n")
+    (d / "MultiArrayLayout.msg").write_text("# comment\nMultiArrayDimension[] dim\nuint32 data_offset\n")
+    (d / "ColorRGBA.msg").write_text("float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n")
+    ours = generate_package("retarget_md5_probe", d, None, register=True)
+    assert ours["MultiArrayLayout"]._md5sum == real.MultiArrayLayout._md5sum
+    assert ours["ColorRGBA"]._md5sum == real.ColorRGBA._md5sum
+    assert ours["MultiArrayLayout"]._type == "retarget_md5_probe/MultiArrayLayout"
+
+
+def test_nuitrack_and_motor_types() -> None:
+    from retarget.ros.messages import motor_srvs, nuitrack_msgs
+
+    m, s = nuitrack_msgs(), motor_srvs()
+    assert m.Skeletons._type == "qt_nuitrack_app/Skeletons"
+    assert m.JointInfo.__slots__ == ["type", "confidence", "real", "projection", "orientation"]
+    assert m.JointInfo._slot_types == ["uint8", "float32", "float32[]", "float32[]", "float32[]"]
+    assert s.set_control_mode._type == "qt_motors_controller/set_control_mode"
+    assert (s.set_control_modeRequest.M_ON, s.set_control_modeRequest.M_OFF, s.set_control_modeRequest.M_BREAK) == (0, 1, 2)
+    assert s.set_velocityRequest._slot_types == ["string[]", "uint8"]
+    assert s.homeResponse._slot_types == ["bool"]
+
+
+def test_skeleton_message_round_trip_through_bytes() -> None:
+    """performer m -> Nuitrack mm sensor frame -> wire bytes -> performer m."""
+    from retarget.ros.live import LIVE_JOINTS
+    from retarget.ros.messages import nuitrack_msgs, skeleton_frames, skeleton_message
+
+    P, names = skeleton_from_angles(np.zeros(8) + np.array([0, 0.1, 1, -0.8, -1, -1, -0.8, -1]))
+    msg = skeleton_message(P, names)
+    buf = io.BytesIO()
+    msg.serialize(buf)
+    back = nuitrack_msgs().Skeletons()
+    back.deserialize(buf.getvalue())
+    (frame,) = skeleton_frames(back, LIVE_JOINTS)
+    np.testing.assert_allclose(frame.positions, P, atol=1e-6)  # float32 mm: < 1 µm here
+
+
+def test_sensor_axes_follow_nuitrack_conventions() -> None:
+    """Nuitrack: +y up, +z away from the sensor, the performer's left shoulder at larger x."""
+    from retarget.ros.messages import NUITRACK_TYPES, performer_from_sensor_mm, skeleton_message
+
+    left_mm, right_mm = np.array([-55.0, 1400.0, 3300.0]), np.array([-377.0, 1400.0, 3300.0])
+    left, right = performer_from_sensor_mm(left_mm), performer_from_sensor_mm(right_mm)
+    assert left[1] > right[1]  # performer's left = +y
+    assert performer_from_sensor_mm(np.array([0, 1000.0, 0]))[2] == pytest.approx(1.0)  # up
+    assert performer_from_sensor_mm(np.array([0, 0, 1000.0]))[0] == pytest.approx(-1.0)  # away = backward
+    msg = skeleton_message(np.array([left]), ["left_shoulder"])
+    (j,) = msg.skeletons[0].joints
+    assert j.type == NUITRACK_TYPES["left_shoulder"] == 6
+    np.testing.assert_allclose(j.real, left_mm, atol=1e-9)
+
+
+def test_malformed_joint_is_an_input_error() -> None:
+    from retarget.ros.messages import nuitrack_msgs, skeleton_frames
+
+    m = nuitrack_msgs()
+    msg = m.Skeletons(skeletons=[m.SkeletonInfo(id=1, joints=[m.JointInfo(type=7, real=[1.0, 2.0])])])
+    with pytest.raises(InputError, match="left_elbow"):
+        skeleton_frames(msg)
+
+
+def test_joint_state_parsed_by_name_in_any_order() -> None:
+    from retarget.ros.messages import JOINT_STATE_ORDER, joint_state_message, parse_joint_state
+
+    q = np.radians([10, -5, -80, -50, -30, 70, -40, -20])
+    msg = joint_state_message(q)
+    assert list(msg.name) == list(JOINT_STATE_ORDER)
+    np.testing.assert_allclose(parse_joint_state(msg.name, msg.position), q, atol=1e-12)
+    perm = np.random.default_rng(0).permutation(8)
+    names = [msg.name[i] for i in perm] + ["SomeOtherJoint"]
+    pos = [msg.position[i] for i in perm] + [123.0]
+    np.testing.assert_allclose(parse_joint_state(names, pos), q, atol=1e-12)
+    assert msg.position[JOINT_STATE_ORDER.index("LeftShoulderPitch")] == pytest.approx(70.0)  # degrees on the wire
+    with pytest.raises(InputError, match="HeadYaw"):
+        parse_joint_state(["HeadYaw"], [float("nan")])
+    partial = parse_joint_state(["HeadYaw"], [20.0])
+    assert partial[0] == pytest.approx(math.radians(20)) and np.isnan(partial[1:]).all()
+
+
+def test_part_commands_are_whole_parts_in_degrees() -> None:
+    from retarget.ros.messages import part_commands_deg
+
+    q = np.radians([1, 2, 3, 4, 5, 6, 7, 8])
+    cmd = part_commands_deg(q)
+    assert list(cmd) == ["head", "right_arm", "left_arm"]
+    for part, expected in {"head": [1, 2], "right_arm": [3, 4, 5], "left_arm": [6, 7, 8]}.items():
+        assert cmd[part] == pytest.approx(expected)
+
+
+# -------------------------------------------------------------------- guard
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(min_value=-10, max_value=10), min_size=8, max_size=8))
+def test_guard_output_is_always_inside_the_limits(values: list[float]) -> None:
+    from retarget.ros.backend import CommandGuard
+    from retarget.ros.limits import command_limits
+
+    lim = command_limits()
+    g = CommandGuard(lim)
+    out = g(values)
+    assert out is not None and not lim.violations(out)
+    inside = not lim.violations(np.asarray(values))
+    assert (g.report.clipped_position == 0) == inside
+
+
+def test_guard_refuses_nan_and_bounds_steps() -> None:
+    from retarget.ros.backend import CommandGuard
+    from retarget.ros.limits import command_limits
+
+    lim = command_limits()
+    g = CommandGuard(lim, max_velocity_scale=0.5)
+    q0 = np.array([0, 0, -1.5, -0.9, -0.6, 1.5, -0.9, -0.6])
+    assert g(q0, t=0.0) is not None
+    assert g(np.full(8, np.nan), t=0.01) is None and g.report.refused_nonfinite == 1
+    q1 = q0.copy()
+    q1[2] += 1.0
+    out = g(q1, t=0.1)
+    assert out[2] - q0[2] == pytest.approx(0.5 * lim.velocity[2] * 0.1)
+    assert g.report.clipped_velocity == 1
+
+
+def test_dry_run_records_what_would_be_sent(tmp_path: Path) -> None:
+    import json
+
+    from retarget.robot import home_pose
+    from retarget.ros.backend import DryRunRobot
+
+    r = DryRunRobot(home_pose())
+    upper = r.limits.upper[0]
+    q = home_pose().copy()
+    q[0] = 5.0  # far outside HeadYaw's range
+    sent = r.command(q)
+    assert sent[0] == pytest.approx(upper)
+    doc = json.loads(r.save(tmp_path / "dry.json").read_text())
+    assert doc["commands"][0]["topics"]["head"][0] == pytest.approx(math.degrees(upper))
+    assert doc["guard"]["clipped_position"] == 1 and doc["guard"]["joints_clipped"] == {"HeadYaw": 1}
+
+
+# ------------------------------------------------------------------- player
+@settings(max_examples=40, deadline=None)
+@given(st.lists(angle, min_size=7, max_size=7), st.lists(angle, min_size=7, max_size=7), st.floats(0.1, 1.0))
+def test_transition_respects_speed_and_ends_exactly(a: list[float], b: list[float], scale: float) -> None:
+    from retarget.ros.limits import command_limits
+    from retarget.ros.player import transition
+
+    lim = command_limits()
+    q0, q1 = reachable_q(a), reachable_q(b)
+    rate = 30.0
+    path = transition(q0, q1, lim, rate_hz=rate, speed_scale=scale)
+    np.testing.assert_allclose(path[0], q0, atol=1e-12)
+    np.testing.assert_allclose(path[-1], q1, atol=1e-12)
+    v = np.abs(np.diff(path, axis=0)) * rate
+    assert np.all(v <= scale * lim.velocity + 1e-9)
+    assert all(not lim.violations(q) for q in path)  # convex combination of in-limit poses
+
+
+def test_check_motion_reports_limits_and_speed() -> None:
+    from retarget.motion import JointPath
+    from retarget.ros.player import check_motion
+
+    q = np.tile(np.array([0, 0, -1.5, -0.9, -0.6, 1.5, -0.9, -0.6]), (3, 1))
+    clear = lambda q: (0.05, "A-B")  # noqa: E731 - stand-in collision model
+    ok = check_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], q), clearance=clear)
+    assert ok.ok and ok.collision_checked, ok.problems
+    bad = q.copy()
+    bad[1, 3] = 0.5  # RightShoulderRoll above +7°
+    res = check_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], bad), clearance=clear)
+    assert not res.ok and "RightShoulderRoll" in res.problems[0] and "frame 1" in res.problems[0]
+    fast = q.copy()
+    fast[1, 2] = 1.5  # 3 rad in 10 ms
+    res = check_motion(JointPath(QT_JOINT_NAMES, [0, 0.01, 2], fast), clearance=clear)
+    assert any("deg/s" in p for p in res.problems)
+    hit = lambda q: (-0.01 if q[4] < -1.0 else 0.02, "Torso-RightForearm")  # noqa: E731
+    bent = q.copy()
+    bent[2, 4] = -1.2
+    res = check_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], bent), clearance=hit)
+    assert not res.ok and "frame 2" in res.problems[0] and "Torso-RightForearm" in res.problems[0]
+    assert not check_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], q), clearance=None).collision_checked
+
+
+def test_check_motion_with_the_robot_collision_model() -> None:
+    """Arms hanging at home are clear; the right forearm folded into the torso is not."""
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose
+    from retarget.ros.player import check_motion, model_clearance
+
+    clearance = model_clearance()
+    home = np.asarray(home_pose())
+    assert check_motion(JointPath(QT_JOINT_NAMES, [0], [home]), clearance=clearance).ok
+    inward = home.copy()
+    inward[2:5] = np.radians([-30.0, -75.0, -90.0])  # right arm low and forward, elbow folded in
+    res = check_motion(JointPath(QT_JOINT_NAMES, [0, 1], [home, inward]), clearance=clearance)
+    assert not res.ok and res.min_clearance_m < 0 and "frame 1" in res.problems[-1]
+
+
+class IdealRobot:
+    """Reaches every command after one tick (for exercising the loop without ROS)."""
+
+    joint_names = QT_JOINT_NAMES
+    control_rate_hz = 50.0
+
+    def __init__(self, q0: np.ndarray) -> None:
+        self.q = q0.copy()
+        self.pending = q0.copy()
+        self.time_s = 0.0
+
+    def tick(self) -> None:
+        self.time_s += 1.0 / self.control_rate_hz
+
+    def read(self) -> np.ndarray:
+        self.q = self.pending.copy()
+        return self.q.copy()
+
+    def command(self, q: np.ndarray) -> np.ndarray:
+        self.pending = np.asarray(q, dtype=float).copy()
+        return self.pending
+
+
+def test_play_loop_with_a_one_tick_delay_tracks_exactly() -> None:
+    from retarget.motion import JointPath
+    from retarget.ros.player import play
+
+    q0 = np.array([0, 0, -1.5, -0.9, -0.6, 1.5, -0.9, -0.6])
+    q1 = q0 + np.array([0.2, 0.1, 0.5, 0.2, -0.3, -0.5, 0.2, -0.3])
+    path = JointPath(QT_JOINT_NAMES, [0, 1], [q0, q1])
+    rep = play(IdealRobot(q0 - 0.1), path)
+    assert np.max(np.abs(rep.tracking_error)) < 1e-12
+    np.testing.assert_allclose(rep.final_measured, q1, atol=1e-12)
+    assert set(np.unique(rep.phase)) == {0, 1, 2}
+
+
+# --------------------------------------------------------------------- live
+@settings(max_examples=60, deadline=None)
+@given(st.lists(angle, min_size=7, max_size=7), st.floats(-0.6, 0.6))
+def test_analytic_retargeter_inverts_the_arm_kinematics(vals: list[float], yaw: float) -> None:
+    """Known answer: skeleton built from q (body turned by yaw) -> the same q."""
+    from retarget.ros.live import AnalyticArmRetargeter
+
+    q = reachable_q(vals)
+    P, names = skeleton_from_angles(q, yaw=yaw)
+    out = AnalyticArmRetargeter()(P, names, 0.0)
+    np.testing.assert_allclose(out, q, atol=1e-9)
+
+
+def test_analytic_retargeter_needs_shoulders_and_elbows() -> None:
+    from retarget.ros.live import AnalyticArmRetargeter
+
+    P, names = skeleton_from_angles(np.array([0, 0.1, 1, -0.8, -1, -1, -0.8, -1]))
+    P[names.index("left_elbow")] = np.nan
+    with pytest.raises(InputError, match="left_elbow"):
+        AnalyticArmRetargeter()(P, names, 0.0)
+
+
+def test_demonstration_file_round_trip(tmp_path: Path) -> None:
+    from retarget.ros.live import load_demonstration, save_demonstration
+    from retarget.skeleton.demonstration import Demonstration
+
+    P, names = skeleton_from_angles(np.array([0, 0.1, 1, -0.8, -1, -1, -0.8, -1]))
+    demo = Demonstration(positions=np.stack([P, P + 0.01]), joint_names=names, times=[0, 0.033],
+                         valid=np.ones((2, len(names))), confidence=np.full((2, len(names)), 0.75))
+    back = load_demonstration(save_demonstration(demo, tmp_path / "d.skel.json"))
+    np.testing.assert_allclose(back.positions, demo.positions, atol=1e-6)
+    assert back.joint_names == names and back.frame == "performer"
+    (tmp_path / "empty.skel.json").write_text("")
+    with pytest.raises(InputError, match="empty.skel.json"):
+        load_demonstration(tmp_path / "empty.skel.json")
+
+
+def test_play_is_shared_with_the_simulated_robot() -> None:
+    """The same loop drives retarget.execution's SimulatedRobot (servo model, simulated clock)."""
+    from retarget.execution.interface import SimulatedRobot
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose
+    from retarget.ros.player import PidGains, play
+
+    q0 = np.asarray(home_pose())
+    q1 = q0 + np.radians([20, 10, 30, 10, -20, -30, 10, -20])
+    path = JointPath(QT_JOINT_NAMES, [0, 2], [q0, q1])
+    for pid in (None, PidGains()):
+        rep = play(SimulatedRobot(start=q0), path, pid=pid, settle_s=1.0)
+        assert not rep.interrupted
+        assert np.max(np.abs(np.degrees(rep.final_target - rep.final_measured))) < 0.5
