@@ -245,3 +245,472 @@ def test_canonical_bad_content(tmp_path) -> None:
         load(write(tmp_path, "d.skel.json", '{"format": "retarget.skeleton", "version": 1, '
                    '"joint_names": ["head"], "times": [0], "positions": [[1, 2, 3]], '
                    '"valid": [[true]], "confidence": [[1]]}'))
+
+
+# ----------------------------------------------------------------- writers for synthetic files
+from retarget.skeleton.readers import bvh, msr_action3d, msrc12, nuitrack  # noqa: E402
+
+
+def msr_text(xyzc: np.ndarray) -> str:
+    return "".join(" ".join(repr(float(v)) for v in row) + "\n" for row in xyzc.reshape(-1, 4))
+
+
+def msrc12_text(t_us: np.ndarray, xyzw: np.ndarray) -> str:
+    return "".join(str(int(t)) + " " + " ".join(repr(float(v)) for v in f.ravel()) + "\n"
+                   for t, f in zip(t_us, xyzw))
+
+
+# ----------------------------------------------------------------- MSR Action3D
+def test_msr_action3d_known_answer_and_validity(tmp_path) -> None:
+    xyzc = np.zeros((3, 20, 4))
+    xyzc[:2, :, :3] = np.random.default_rng(0).uniform(-1, 3, (2, 20, 3))
+    xyzc[:2, :, 3] = 1.0
+    hr = msr_action3d.MSR_JOINTS.index("HandRight")
+    xyzc[0, hr] = (0.4, 0.5, 2.0, 0.25)
+    xyzc[1, msr_action3d.MSR_JOINTS.index("Spine"), 3] = 0.0  # inferred
+    demo = load(write(tmp_path, "a01_s02_e03_skeleton3D.txt", msr_text(xyzc)))
+    assert demo.format == "msr_action3d"
+    np.testing.assert_allclose(demo.times, [0, 1 / 15, 2 / 15])
+    np.testing.assert_allclose(demo.joint("right_hand")[0], (-2.0, -0.4, 0.5))
+    assert demo.confidence[0, demo.index("right_hand")] == 0.25
+    assert not demo.valid[1, demo.index("torso")] and demo.valid[0, demo.index("torso")]
+    assert not demo.valid[2].any()  # all-zero frame = untracked
+    assert demo.metadata["untracked_frames"] == [2]
+    assert (demo.metadata["action"], demo.metadata["subject"], demo.metadata["repetition"]) == (1, 2, 3)
+
+
+def test_msr_action3d_truncated_frame_names_frame_and_joint(tmp_path) -> None:
+    xyzc = np.ones((2, 20, 4))
+    text = msr_text(xyzc).splitlines(keepends=True)[:33]  # frame 1 stops after 13 joints
+    with pytest.raises(InputError, match="not a multiple of 20") as err:
+        load(write(tmp_path, "a.txt", "".join(text)), format="msr_action3d")
+    assert err.value.frame == 1 and err.value.joint == msr_action3d.MSR_JOINTS[13]
+    assert err.value.line == 33
+
+
+def test_msr_action3d_bad_cells(tmp_path) -> None:
+    lines = msr_text(np.ones((2, 20, 4))).splitlines(keepends=True)
+    bad = list(lines)
+    bad[24] = "1 2 3\n"
+    with pytest.raises(InputError, match="expected 4") as err:
+        load(write(tmp_path, "a.txt", "".join(bad)), format="msr_action3d")
+    assert (err.value.line, err.value.frame, err.value.joint) == (25, 1, msr_action3d.MSR_JOINTS[4])
+    bad = list(lines)
+    bad[21] = "1 nan 3 1\n"
+    with pytest.raises(InputError, match="y is nan") as err:
+        load(write(tmp_path, "b.txt", "".join(bad)), format="msr_action3d")
+    assert (err.value.line, err.value.frame, err.value.joint) == (22, 1, "ShoulderRight")
+    bad = list(lines)
+    bad[0] = "1 2 3 1.5\n"
+    with pytest.raises(InputError, match="confidence"):
+        load(write(tmp_path, "c.txt", "".join(bad)), format="msr_action3d")
+
+
+@requires_shared
+def test_msr_action3d_high_arm_wave_uses_right_arm() -> None:
+    files = sorted((DATA / "msr_action3d").glob("a01_*.txt"))
+    right = 0
+    for path in files:
+        demo = load(path)
+        rh, lh = demo.joint("right_hand"), demo.joint("left_hand")
+        top = np.argmax(rh[:, 2])
+        right += (np.ptp(rh[:, 2]) > 2 * np.ptp(lh[:, 2])  # the right arm does the moving
+                  and rh[top, 2] > demo.joint("right_shoulder")[top, 2]
+                  and rh[top, 1] < demo.joint("left_shoulder")[top, 1])
+        width = np.median(demo.joint("left_shoulder")[:, 1] - demo.joint("right_shoulder")[:, 1])
+        # a01_s02_e02 is the one file of 387 whose tracker swapped left and right
+        assert (width < 0) if path.name == "a01_s02_e02_skeleton3D.txt" else (width > 0.2), path.name
+    # 16 of 18: s02_e02/e03 are tracker glitches in which the left hand also flies up
+    assert len(files) == 18 and right >= 16
+
+
+# ----------------------------------------------------------------- MSRC-12
+def test_msrc12_known_answer_and_tagstream(tmp_path) -> None:
+    n = 6
+    t_us = 1_000_000 + 33_333 * np.arange(n)
+    xyzw = np.zeros((n, 20, 4))
+    xyzw[2:, :, :3] = np.random.default_rng(1).uniform(-1, 3, (n - 2, 20, 3))
+    xyzw[2:, :, 3] = 1.0
+    hr = msrc12.KINECT_V1_JOINTS.index("HandRight")
+    xyzw[3, hr, :3] = (0.3, 0.2, 2.5)
+    csv_path = write(tmp_path, "P1_1_3_p19.csv", msrc12_text(t_us, xyzw))
+    # a tick whose time is 10 µs after frame 4
+    tick = float(((t_us[4] + 10) * 49875 - 49875 / 2) / 1000)
+    write(tmp_path, "P1_1_3_p19.tagstream", f"XQPCTick;Tag\r\n{tick!r};G3  Push right\r\n")
+    demo = load(csv_path)
+    assert demo.format == "msrc12"
+    np.testing.assert_allclose(demo.times, np.arange(n) * 0.033333)
+    np.testing.assert_allclose(demo.joint("right_hand")[3], (-2.5, -0.3, 0.2))
+    assert not demo.valid[:2].any() and demo.valid[2:].all()
+    assert demo.metadata["action_points"] == [(4, "G3  Push right")]
+    assert demo.metadata["gesture"] == 3 and demo.metadata["participant"] == 19
+    assert msrc12.tick_to_us(tick) == pytest.approx(t_us[4] + 10)
+
+
+def test_msrc12_bad_tagstream(tmp_path) -> None:
+    xyzw = np.ones((2, 20, 4))
+    csv_path = write(tmp_path, "x.csv", msrc12_text(np.array([0, 33333]), xyzw))
+    write(tmp_path, "x.tagstream", "XQPCTick;Tag\n123abc;G1\n")
+    with pytest.raises(InputError, match="XQPCTick") as err:
+        load(csv_path)
+    assert err.value.line == 2 and err.value.file.endswith("x.tagstream")
+    with pytest.raises(InputError, match="annotation file"):
+        load(tmp_path / "x.tagstream")
+
+
+@requires_shared
+def test_msrc12_push_right_moves_right_hand_to_performer_right() -> None:
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    demo = load(DATA / "msrc12" / "P1_1_3_p19.csv")
+    assert len(demo.metadata["action_points"]) == 12
+    tracked = np.flatnonzero(demo.valid.all(axis=1))
+    torso = to_torso_frame(demo.select_frames(tracked))
+    rh, lh = torso.joint("right_hand"), torso.joint("left_hand")
+    assert rh.std(axis=0).sum() > 5 * lh.std(axis=0).sum()  # only the right hand works
+    assert rh[:, 1].min() < -0.6  # pushes out to the performer's right (-y)
+    assert lh[:, 1].min() > 0.0  # left hand stays on the left
+
+
+# ----------------------------------------------------------------- BVH
+BVH_TEMPLATE = """HIERARCHY
+ROOT Hips
+{{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {{
+    OFFSET 0 30 0
+    CHANNELS 3 {order}
+    JOINT Neck
+    {{
+      OFFSET 0 20 0
+      CHANNELS 0
+      JOINT Head
+      {{
+        OFFSET 0 10 0
+        CHANNELS 0
+        End Site
+        {{
+          OFFSET 0 10 0
+        }}
+      }}
+    }}
+{arms}
+  }}
+}}
+MOTION
+Frames: {n}
+Frame Time: 0.04
+{motion}"""
+
+ARM = """    JOINT {side}Arm
+    {{
+      OFFSET {sx} 20 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {side}ForeArm
+      {{
+        OFFSET {sx} 0 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT {side}Hand
+        {{
+          OFFSET {sx} 0 0
+          CHANNELS 0
+          End Site
+          {{
+            OFFSET {ex} 0 0
+          }}
+        }}
+      }}
+    }}"""
+
+
+def bvh_text(motion: np.ndarray, order: str = "Zrotation Xrotation Yrotation") -> str:
+    arms = "\n".join(ARM.format(side=s, sx=sx, ex=sx / 2) for s, sx in (("Left", 15), ("Right", -15)))
+    lines = "\n".join(" ".join(repr(float(v)) for v in row) for row in motion)
+    return BVH_TEMPLATE.format(order=order, arms=arms, n=len(motion), motion=lines + "\n")
+
+
+def test_bvh_known_answer_forward_kinematics(tmp_path) -> None:
+    from scipy.spatial.transform import Rotation
+
+    # hips at (10, 90, 5) cm turned 90 deg about +Y (Y up): +Z (forward) -> +X
+    motion = np.zeros((2, 21))
+    motion[:, :3] = (10, 90, 5)
+    motion[1, 5] = 90.0  # Hips Yrotation
+    motion[1, 6:9] = (0.0, 30.0, 0.0)  # Chest, channels in order Y X Z below
+    demo = load(write(tmp_path, "a.bvh", bvh_text(motion, order="Yrotation Xrotation Zrotation")))
+    assert demo.format == "bvh" and demo.fps == pytest.approx(25)
+    assert set(("left_hand", "right_hand", "head", "neck", "torso")) <= set(demo.joint_names)
+    assert "collar" not in demo.joint_names  # derived only from clavicle joints
+    to_perf = bvh.BVH_TO_PERFORMER
+    hips = np.array([10, 90, 5.0])
+    # frame 0, zero rotations: neck at hips + (0, 50, 0)
+    np.testing.assert_allclose(demo.joint("neck")[0], to_perf @ (hips + (0, 50, 0)) / 100, atol=1e-12)
+    np.testing.assert_allclose(demo.joint("left_hand")[0], to_perf @ (hips + (52.5, 50, 0)) / 100, atol=1e-12)
+    # frame 1: R_hips = Ry(90); R_chest = Ry(0) Rx(30) Rz(0) in channel order
+    r_h = Rotation.from_euler("ZXY", [0, 0, 90], degrees=True).as_matrix()
+    r_c = r_h @ Rotation.from_euler("YXZ", [0, 30, 0], degrees=True).as_matrix()
+    chest = hips + r_h @ (0, 30, 0)
+    expect_lw = chest + r_c @ (15 + 15 + 15, 20, 0)
+    np.testing.assert_allclose(demo.joint("left_wrist")[1], to_perf @ expect_lw / 100, atol=1e-12)
+    np.testing.assert_allclose(demo.joint("head")[1], to_perf @ (chest + r_c @ (0, 30, 0)) / 100, atol=1e-12)
+    # left is +X in BVH = performer +y
+    assert demo.joint("left_shoulder")[0, 1] > demo.joint("right_shoulder")[0, 1]
+
+
+def test_bvh_rotation_composition_matches_intrinsic_euler() -> None:
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(2)
+    angles = rng.uniform(-180, 180, (5, 3))
+    joint = bvh.BvhJoint("J", -1, np.zeros(3), ["zrotation", "xrotation", "yrotation"])
+    child = bvh.BvhJoint("C", 0, np.array([1.0, 2.0, 3.0]))
+    pos = bvh.forward_kinematics([joint, child], angles)
+    r = Rotation.from_euler("ZXY", angles, degrees=True).as_matrix()  # = Rz @ Rx @ Ry
+    np.testing.assert_allclose(pos[:, 1], r @ np.array([1.0, 2.0, 3.0]), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda s: s.replace("Frames: 2", "Frames: 3"), "header says 3 frames"),
+        (lambda s: s.replace("HIERARCHY", "HIERARCHX"), "HIERARCHY|unrecognised"),
+        (lambda s: s.rsplit("\n", 2)[0] + "\n1 2\n", "expected 21 channel values"),
+        (lambda s: s.replace("CHANNELS 3 Z", "CHANNELS 3 Q", 1), "valid channels"),
+        (lambda s: s.replace("MOTION", ""), "MOTION|unexpected"),
+        (lambda s: s.replace("OFFSET 0 30 0", "OFFSET 0 x 0"), "not numeric"),
+        (lambda s: s[: s.index("MOTION")], "no MOTION"),
+    ],
+)
+def test_bvh_bad_input(tmp_path, edit, match) -> None:
+    good = bvh_text(np.zeros((2, 21)))
+    with pytest.raises(InputError, match=match) as err:
+        load(write(tmp_path, "b.bvh", edit(good)))
+    assert err.value.file is not None and err.value.line is not None
+
+
+def test_bvh_nan_names_joint_and_channel(tmp_path) -> None:
+    motion = np.zeros((2, 21))
+    motion[0, 7] = 12345.0  # Chest, second channel (Xrotation)
+    text = bvh_text(motion).replace("12345.0", "nan")
+    with pytest.raises(InputError, match="xrotation is nan") as err:
+        load(write(tmp_path, "n.bvh", text))
+    assert err.value.joint == "Chest" and err.value.frame == 0
+
+
+def test_skeleton_without_arms_is_rejected(tmp_path) -> None:
+    text = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n" \
+           " JOINT Head\n {\n  OFFSET 0 60 0\n  CHANNELS 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n"
+    with pytest.raises(InputError, match="no right_shoulder") as err:
+        load(write(tmp_path, "noarms.bvh", text))
+    assert err.value.joint == "right_shoulder"
+
+
+@requires_shared
+@pytest.mark.parametrize("content, side", [("wave-right-hand", "right"), ("raise-up-right-hand", "right"),
+                                           ("wave-left-hand", "left"), ("raise-up-left-hand", "left")])
+def test_bvh_only_the_named_hand_rises(content, side) -> None:
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    other = "left" if side == "right" else "right"
+    for path in sorted((DATA / "bandai_namco_bvh").glob(f"dataset-2_{content}_*.bvh")):
+        demo = load(path)
+        rise = np.ptp(demo.joint(f"{side}_wrist")[:, 2])
+        assert rise > 0.3 and rise > 2 * np.ptp(demo.joint(f"{other}_wrist")[:, 2]), path.name
+        assert demo.joint(f"{other}_wrist")[:, 2].max() < demo.joint(f"{other}_shoulder")[:, 2].max()
+        # chirality: with y = right->left shoulder and z = up, x = y x z must be where the
+        # actor faces, i.e. the toes are in front of the ankles (fails if L/R were swapped)
+        torso = to_torso_frame(demo)
+        for foot in ("left", "right"):
+            assert np.median(torso.joint(f"{foot}_foot")[:, 0] - torso.joint(f"{foot}_ankle")[:, 0]) > 0.05
+        assert 29.9 < demo.fps < 30.1
+        assert 1.2 < np.median(demo.joint("head")[:, 2]) < 2.0  # metres (skull base), standing actor
+
+
+# ----------------------------------------------------------------- Nuitrack (paper CSV, recorder, ROS helper)
+@requires_shared
+def test_paper_key_poses_load_with_labels_and_metadata() -> None:
+    demo = load(PAPER_DATA / "combined_actions_filtered.csv")
+    assert demo.format == "nuitrack_paper" and demo.kind == "key_poses" and demo.n_frames == 257
+    assert demo.labels[0] == "p16/teacup"
+    assert demo.metadata["participant"][0] == 16 and demo.metadata["action"][0] == "teacup"
+    assert demo.metadata["timestamp_ns"][0] == pytest.approx(1.64986450074555e18)
+    # first row: JOINT_LEFT_SHOULDER [2.13024536 -0.28706671 0.24106433] -> (-x, -y, z)
+    np.testing.assert_allclose(demo.joint("left_shoulder")[0], (-2.13024536, 0.28706671, 0.24106433))
+    np.testing.assert_array_equal(demo.joint("collar"), demo.joint("left_collar"))
+    small = load(PAPER_DATA / "human_pose.csv")
+    assert small.n_frames == 109 and set(small.metadata["participant"]) == {2, 10, 12, 13, 16, 17, 18, 19}
+
+
+def _mirror_details() -> dict[str, dict[str, set[int]]]:
+    out: dict[str, dict[str, set[int]]] = {}
+    action = None
+    for line in (PAPER_DATA / "actions_mirror_details.txt").read_text().splitlines():
+        s = line.split("#")[0].strip()
+        if s and ":" not in s and " " not in s:
+            action = s
+        elif action and s.startswith(("blue users", "green users")):
+            users = {int(u) for u in s.split("[")[1].split("]")[0].split(",")}
+            out.setdefault(action, {})["left" if s.startswith("blue") else "right"] = users
+    return out
+
+
+@requires_shared
+def test_paper_key_poses_raised_arm_matches_authors_notes() -> None:
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    demo = to_torso_frame(load(PAPER_DATA / "combined_actions_filtered.csv"))
+    details = _mirror_details()
+    assert set(details) == {"teacup", "teapot", "knife"}
+    for action, sides in details.items():
+        rows = demo.metadata["action"] == action
+        part = demo.metadata["participant"][rows]
+        dz = demo.joint("right_hand")[rows, 2] - demo.joint("left_hand")[rows, 2]
+        for side, users in sides.items():
+            for p in users & set(part):
+                d = dz[part == p][0]
+                assert (d > 0.05) if side == "right" else (d < -0.05), (action, p, side, d)
+    for action, side in (("salt_shaker_right", 1), ("salt_shaker_left", -1)):
+        rows = demo.metadata["action"] == action
+        dz = side * (demo.joint("right_hand")[rows, 2] - demo.joint("left_hand")[rows, 2])
+        assert np.mean(dz > 0.05) > 0.9, action
+
+
+@requires_shared
+def test_paper_robot_angles_file_is_not_a_skeleton() -> None:
+    for name in ("robot_angles_qt.csv", "GMR_150_spoon.csv"):
+        with pytest.raises(InputError):
+            load(PAPER_DATA / name)
+
+
+def test_paper_csv_bad_cells(tmp_path) -> None:
+    header = ",participant_id,frame_id,timestamp,action," + ",".join(nuitrack.NUITRACK_TO_CANONICAL) + "\n"
+    cells = ['"[ 1. 2. 3.]"'] * len(nuitrack.NUITRACK_TO_CANONICAL)
+    good = '0,7,12,"1,5E+018",teacup,' + ",".join(cells) + "\n"
+    demo = load(write(tmp_path, "ok.csv", header + good + good))
+    assert demo.labels == ("p7/teacup", "p7/teacup")
+    bad = good.replace('"[ 1. 2. 3.]"', '"[ 1. 2.]"', 3)
+    with pytest.raises(InputError, match="3 numbers") as err:
+        load(write(tmp_path, "bad.csv", header + good + bad))
+    assert err.value.line == 3 and err.value.joint == "JOINT_HEAD"
+    with pytest.raises(InputError, match="not a number"):
+        load(write(tmp_path, "bad2.csv", header + good.replace("3.]", "x]", 1)))
+    with pytest.raises(InputError, match="columns"):
+        load(write(tmp_path, "bad3.csv", header + good.rsplit(",", 1)[0] + "\n"))
+
+
+NUITRACK_CSV_HEADER = "timestamp,serial,id," + ",".join(
+    f"{j}.{a}" for j in nuitrack.NUITRACK_TO_CANONICAL if "FOOT" not in j for a in ("x", "y", "z"))
+
+
+def nuitrack_csv_row(t: int, user: int, p: dict[str, tuple[float, float, float]]) -> str:
+    cells = [str(t), "AS3M323001D", str(user)]
+    for j in nuitrack.NUITRACK_TO_CANONICAL:
+        if "FOOT" in j:
+            continue
+        xyz = p.get(j)  # None = not tracked in this frame: empty cells
+        cells += ["", "", ""] if xyz is None else [repr(float(v)) for v in xyz]
+    return ",".join(cells)
+
+
+def test_nuitrack_csv_recorder_sample_handedness(tmp_path) -> None:
+    # numbers from the CSV Recorder sample: a user facing the sensor
+    base = {j: (0.0, 0.5, 3.3) for j in nuitrack.NUITRACK_TO_CANONICAL}
+    base["JOINT_LEFT_SHOULDER"] = (-0.0546909, 0.692625, 3.29895)
+    base["JOINT_RIGHT_SHOULDER"] = (-0.377219, 0.707108, 3.32351)
+    base["JOINT_HEAD"] = (-0.223263, 0.910348, 3.2771)
+    base["JOINT_WAIST"] = (-0.232471, 0.264446, 3.3839)
+    f1 = dict(base, JOINT_LEFT_ELBOW=None)
+    text = "\n".join([NUITRACK_CSV_HEADER, nuitrack_csv_row(1715151474879921, 1, base),
+                      nuitrack_csv_row(1715151474913237, 1, f1),
+                      nuitrack_csv_row(1715151474913237, 2, base)]) + "\n"
+    demo = load(write(tmp_path, "SkeletonData.csv", text))
+    assert demo.format == "nuitrack_csv" and demo.n_frames == 2 and demo.metadata["user"] == "1"
+    np.testing.assert_allclose(demo.times, [0, 0.033316])
+    ls, rs = demo.joint("left_shoulder")[0], demo.joint("right_shoulder")[0]
+    np.testing.assert_allclose(ls, (-3.29895, -0.0546909, 0.692625))
+    assert ls[1] > rs[1]  # the performer's left shoulder is on the performer's left
+    assert demo.joint("head")[0, 2] > demo.joint("pelvis")[0, 2]
+    assert not demo.valid[1, demo.index("left_elbow")] and demo.valid[0, demo.index("left_elbow")]
+    assert load(write(tmp_path, "u2.csv", text), format="nuitrack_csv").n_frames == 2
+    from retarget.skeleton.readers.nuitrack_csv import read as read_nuitrack_csv
+
+    assert read_nuitrack_csv(tmp_path / "u2.csv", user="2").n_frames == 1
+
+
+def test_nuitrack_joint_array_helper() -> None:
+    types = [1, 6, 12, 4]
+    real_mm = np.array([[-223.263, 910.348, 3277.1], [-54.6909, 692.625, 3298.95],
+                        [-377.219, 707.108, 3323.51], [-232.471, 264.446, 3383.9]])
+    p = nuitrack.nuitrack_joint_array_to_performer(types, real_mm)
+    np.testing.assert_allclose(p[1], (-3.29895, -0.0546909, 0.692625))
+    assert p[1, 1] > p[2, 1] and p[0, 2] > p[3, 2]
+    assert nuitrack.nuitrack_canonical_names(types) == ("head", "left_shoulder", "right_shoulder", "pelvis")
+    with pytest.raises(InputError, match="unknown Nuitrack joint type 99"):
+        nuitrack.nuitrack_joint_array_to_performer([99], np.zeros((1, 3)))
+    with pytest.raises(InputError, match="must be"):
+        nuitrack.nuitrack_joint_array_to_performer([1, 2], np.zeros((1, 3)))
+    with pytest.raises(InputError, match="non-finite") as err:
+        nuitrack.nuitrack_joint_array_to_performer([1, 2], np.array([[0, 0, 0], [0, np.nan, 0]]))
+    assert err.value.joint == "JOINT_NECK"
+    # the recorder and the paper axes agree: paper = (z, -x, y) of raw
+    raw = real_mm * 1e-3
+    paper = np.stack([raw[:, 2], -raw[:, 0], raw[:, 1]], axis=1)
+    np.testing.assert_allclose(paper @ nuitrack.NUITRACK_ROBOT_AXES_TO_PERFORMER.T, p)
+
+
+# ----------------------------------------------------------------- random valid data round trips, every format
+def _random_file(fmt: str, rng: np.random.Generator, n: int, tmp_path: Path):
+    """Write a random valid file; return (path, {canonical: expected (n, 3) performer positions})."""
+    if fmt == "msr_action3d":
+        a = rng.uniform(-3, 3, (n, 20, 4)); a[..., 3] = rng.uniform(0.01, 1, (n, 20))
+        x, y, z = a[:, 12, :3].T
+        return write(tmp_path, "r.txt", msr_text(a)), {"right_hand": np.stack([-z, -x, y], 1)}
+    if fmt == "msrc12":
+        a = rng.uniform(-3, 3, (n, 20, 4)); a[..., 3] = 1.0
+        x, y, z = a[:, 7, :3].T
+        return (write(tmp_path, "r.csv", msrc12_text(np.arange(n) * 33333, a)),
+                {"left_hand": np.stack([-z, -x, y], 1)})
+    if fmt == "bvh":
+        m = rng.uniform(-180, 180, (n, 21)); m[:, :3] = rng.uniform(-100, 100, (n, 3))
+        return write(tmp_path, "r.bvh", bvh_text(m)), {"pelvis": m[:, [2, 0, 1]] / 100}
+    if fmt == "nuitrack_csv":
+        p = {j: tuple(rng.uniform(-3, 3, 3)) for j in nuitrack.NUITRACK_TO_CANONICAL}
+        rows = [nuitrack_csv_row(1000 + 33000 * i, 1, p) for i in range(n)]
+        x, y, z = p["JOINT_RIGHT_ELBOW"]
+        return (write(tmp_path, "r.csv", "\n".join([NUITRACK_CSV_HEADER, *rows]) + "\n"),
+                {"right_elbow": np.tile((-z, x, y), (n, 1))})
+    raise AssertionError(fmt)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(fmt=st.sampled_from(["msr_action3d", "msrc12", "bvh", "nuitrack_csv"]), seed=st.integers(0, 2**32 - 1),
+       n=st.integers(1, 6))
+def test_random_valid_files_load_and_round_trip(tmp_path, fmt, seed, n) -> None:
+    path, expected = _random_file(fmt, np.random.default_rng(seed), n, tmp_path)
+    demo = load(path)
+    assert demo.format == fmt and demo.n_frames == n
+    for joint, value in expected.items():
+        np.testing.assert_allclose(demo.joint(joint), value, atol=1e-12)
+    assert_same(load(save_canonical(demo, tmp_path / "r.skel.json")), demo)
+
+
+# ----------------------------------------------------------------- every shared recording
+@requires_shared
+@pytest.mark.slow
+def test_every_shared_recording_loads() -> None:
+    files = sorted(p for p in DATA.glob("*/*") if p.suffix not in (".md", ".tagstream"))
+    assert len(files) == 441
+    frames = 0
+    expected_format = {"msr_action3d": "msr_action3d", "msrc12": "msrc12",
+                       "laban_kinect_v2": "kinect_v2", "bandai_namco_bvh": "bvh"}
+    for path in files:
+        demo = load(path)
+        assert demo.format == expected_format[path.parent.name], path
+        assert demo.n_frames > 0 and np.isfinite(demo.positions).all(), path
+        assert np.all(np.diff(demo.times) >= 0) and demo.times[0] == 0
+        frames += demo.n_frames
+    assert frames == 15809 + 14207 + 1421 + 6618  # the counts in FORMATS.md
+    for name in ("combined_actions_filtered.csv", "human_pose.csv"):
+        assert load(PAPER_DATA / name).kind == "key_poses"

@@ -8,7 +8,7 @@ All readers return ``frame="performer"`` (x forward, y the performer's left,
 z up, metres), times in seconds from 0, and per-joint ``valid``/``confidence``.
 Joint names are mapped by name from each source's joint table.
 
-Formats (:data:`FORMATS`):
+Formats (:data:`FORMATS`, tried in this order by :func:`detect_format`):
 
 ``msr_action3d``  MSR Action3D ``.txt`` (20 lines of ``x y z c`` per frame, 15 Hz)
 ``msrc12``        MSRC-12 Kinect v1 ``.csv`` (+ ``.tagstream`` action points)
@@ -17,6 +17,9 @@ Formats (:data:`FORMATS`):
 ``nuitrack_paper`` the paper authors' key-pose CSV (``"[ x y z]"`` cells)
 ``nuitrack_csv``  Nuitrack App CSV Recorder (``JOINT_<NAME>.x/.y/.z``)
 ``canonical``     this project's ``.skel.json`` (lossless; see :mod:`.canonical`)
+
+For live Nuitrack messages (ROS, millimetres) see
+:func:`retarget.skeleton.readers.nuitrack.nuitrack_joint_array_to_performer`.
 """
 
 from __future__ import annotations
@@ -33,8 +36,17 @@ if TYPE_CHECKING:
 #: Format name -> reader module (each has ``read(path)`` and ``looks_like(head)``).
 FORMATS: dict[str, str] = {
     "canonical": "retarget.skeleton.readers.canonical",
+    "bvh": "retarget.skeleton.readers.bvh",
+    "nuitrack_paper": "retarget.skeleton.readers.nuitrack_paper",
+    "nuitrack_csv": "retarget.skeleton.readers.nuitrack_csv",
     "kinect_v2": "retarget.skeleton.readers.kinect_v2",
+    "msrc12": "retarget.skeleton.readers.msrc12",
+    "msr_action3d": "retarget.skeleton.readers.msr_action3d",
 }
+
+#: Extensions that name one format; used when the content matches no reader, so
+#: that a damaged file gets that reader's precise error instead of "unrecognised".
+EXTENSIONS: dict[str, str] = {".bvh": "bvh", ".json": "canonical", ".gz": "canonical"}
 
 #: Bytes read from the start of a file to detect its format.
 _HEAD_BYTES = 16384
@@ -49,7 +61,7 @@ def _module(name: str):  # noqa: ANN202 - module type
 
 
 def detect_format(path: str | Path) -> str:
-    """Format name of a recording, from its content (the extension breaks no ties).
+    """Format name of a recording, from its content (else from a telling extension).
 
     Raises:
         InputError: empty/unreadable file, or no reader recognises it.
@@ -73,6 +85,8 @@ def detect_format(path: str | Path) -> str:
     for name in FORMATS:
         if _module(name).looks_like(head):
             return name
+    if p.suffix.lower() in EXTENSIONS:
+        return EXTENSIONS[p.suffix.lower()]
     raise InputError(f"unrecognised recording format; valid formats: {', '.join(FORMATS)}",
                      file=str(p))
 
@@ -102,4 +116,13 @@ def save_canonical(demo: "Demonstration", path: str | Path) -> Path:
     return write(demo, path)
 
 
-__all__ = ["FORMATS", "detect_format", "load", "save_canonical"]
+def __getattr__(name: str):  # noqa: ANN202 - lazy re-export of the Nuitrack helpers
+    if name in ("nuitrack_joint_array_to_performer", "nuitrack_canonical_names"):
+        from retarget.skeleton.readers import nuitrack
+
+        return getattr(nuitrack, name)
+    raise AttributeError(name)
+
+
+__all__ = ["FORMATS", "detect_format", "load", "nuitrack_canonical_names",
+           "nuitrack_joint_array_to_performer", "save_canonical"]

@@ -80,8 +80,11 @@ def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Seque
     raise AssertionError("unreachable: a bad cell must have been found")  # pragma: no cover
 
 
-def check_times(times: np.ndarray, *, file: str, line_of: Any) -> np.ndarray:
-    """Re-base to 0 and insist on non-decreasing times."""
+def check_times(times: np.ndarray, *, file: str, line_of: Any, scale: float = 1.0) -> np.ndarray:
+    """Seconds from 0: ``(times - times[0]) * scale``; times must not decrease.
+
+    Re-basing before scaling keeps sub-microsecond precision for large epoch stamps.
+    """
     if times.size == 0:
         return times
     d = np.diff(times)
@@ -90,7 +93,7 @@ def check_times(times: np.ndarray, *, file: str, line_of: Any) -> np.ndarray:
         f = int(bad[0]) + 1
         raise InputError(f"timestamp goes backwards ({times[f - 1]!r} -> {times[f]!r})",
                          file=file, line=line_of(f), frame=f)
-    return times - times[0]
+    return (times - times[0]) * scale
 
 
 def build_demonstration(

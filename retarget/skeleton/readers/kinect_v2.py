@@ -99,7 +99,7 @@ def read(path: str | Path) -> Demonstration:
                          line=line_numbers[f], frame=f, joint=KINECT_V2_JOINTS[j])
     xyz = joints[:, :, :3]
     untracked = np.all(xyz == 0.0, axis=2)
-    times = check_times(data[:, 0] / TICKS_PER_SECOND, file=file,
+    times = check_times(data[:, 0], scale=1.0 / TICKS_PER_SECOND, file=file,
                         line_of=lambda f: line_numbers[f])
     return build_demonstration(
         path=file,
