@@ -152,3 +152,22 @@ def test_registered_as_method() -> None:
 def test_default_model_limits_used_when_none() -> None:
     path = retarget_linear(skeleton(right_upper="behind"))
     assert np.isfinite(path.positions).all()
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_vec = st.tuples(*(st.floats(-1, 1) for _ in range(3))).filter(lambda v: np.linalg.norm(v) > 0.2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(_vec, _vec, _vec, _vec, st.tuples(st.floats(-1, 1), st.floats(-0.3, 0.3), st.floats(0.2, 1)),
+       st.sampled_from(PRESETS), st.booleans())
+def test_random_skeletons_stay_within_limits(ru, rf, lu, lf, head, name, mirror) -> None:
+    from retarget.execution.limits import joint_limits
+
+    lower, upper = joint_limits()
+    path = retarget_linear(skeleton(right_upper=ru, right_fore=rf, left_upper=lu, left_fore=lf, head=head),
+                           preset=name, mirror=mirror)
+    assert np.all(np.isfinite(path.positions))
+    assert np.all(path.positions >= lower) and np.all(path.positions <= upper)

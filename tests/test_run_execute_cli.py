@@ -96,3 +96,12 @@ def test_timed_motion_is_routed_to_tracking_hook(motion: Path, tmp_path, monkeyp
     assert calls == [(True, True)]
     assert main(["execute", str(f), "--alg1", "--open-loop"]) == 0  # forced Alg. 1: hook not called
     assert len(calls) == 1
+
+
+def test_execute_back_to_back(motion: Path, capsys, tmp_path) -> None:
+    assert main(["execute", str(motion), str(motion), "--json", "--plot", str(tmp_path / "f.png")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["motions"]) == 2 and out["targets"] == 2 * out["motions"][0]["targets"]
+    assert (tmp_path / "f_0.png").exists() and (tmp_path / "f_1.png").exists()
+    # the second run continues from where the first ended (no start pose), so it is no worse
+    assert out["motions"][1]["tracking_error_deg_max"] <= out["motions"][0]["tracking_error_deg_max"] + 0.5

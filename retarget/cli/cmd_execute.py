@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("execute", help="execute a motion with the PID executor and report tracking errors",
                        description="Execute a motion file with the paper's PID executor (Alg. 1) on a "
                                    "simulated QTrobot, or open loop, and print E_t statistics.")
-    p.add_argument("motion", help="motion JSON (from retarget run / retarget time)")
+    p.add_argument("motion", nargs="+",
+                   help="motion JSON (from retarget run / retarget time); several run back to back, "
+                        "each from wherever the previous one left the robot")
     p.add_argument("--open-loop", action="store_true",
                    help="the paper's open-loop evaluation: control output taken as the measurement")
     p.add_argument("--alg1", action="store_true", help="use Alg. 1 even for a timed motion")
@@ -58,8 +60,11 @@ def _timed_hook():
     return getattr(module, "execute_timed", None)
 
 
-def execute_untimed(path, args: argparse.Namespace):
-    """Alg. 1 on ``path`` with the options of ``args``; returns (ExecutionResult, config dict)."""
+def execute_untimed(path, args: argparse.Namespace, robot=None):
+    """Alg. 1 on ``path`` with the options of ``args``; returns ``(ExecutionResult, robot)``.
+
+    With ``robot`` given (a previous run's), execution continues from where it is.
+    """
     import numpy as np
 
     from retarget.errors import InputError
@@ -96,7 +101,9 @@ def execute_untimed(path, args: argparse.Namespace):
         start = np.asarray(home_pose(), float)
     else:
         start = None
-    if args.open_loop:
+    if robot is not None:
+        start = None
+    elif args.open_loop:
         robot = OpenLoopRobot(start=AUTHORS_START_POSE if start is None else start,
                               control_rate_hz=args.rate, lower=lower, upper=upper)
     else:
@@ -112,14 +119,14 @@ def execute_untimed(path, args: argparse.Namespace):
             raise InputError(str(exc)) from None
         robot = SimulatedRobot(servo, control_rate_hz=args.rate, start=start, seed=args.seed)
     result = reproduce_motion(path.reordered(QT_JOINT_NAMES), robot, config, lower=lower, upper=upper, start=start)
-    return result
+    return result, robot
 
 
-def summarise(result, path, args: argparse.Namespace) -> dict:
+def summarise(result, path, args: argparse.Namespace, name: str) -> dict:
     rep = result.report()
     cfg = result.config
     return {
-        "motion": args.motion, "method": path.method, "targets": int(result.targets.shape[0]),
+        "motion": name, "method": path.method, "targets": int(result.targets.shape[0]),
         "loop": "open" if args.open_loop else "closed",
         **rep.to_dict(),
         "iterations_capped": result.iterations_capped,
@@ -134,29 +141,58 @@ def summarise(result, path, args: argparse.Namespace) -> dict:
     }
 
 
+def _print(summary: dict) -> None:
+    print(f"{summary['motion']}: {summary['targets']} targets, {summary['loop']} loop, "
+          f"E_t {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
+          f"(max {summary['tracking_error_deg_max']:.2f}), {summary['iterations_capped']} loops capped, "
+          f"{summary['clipped_commands']} commands clipped")
+    for j, v in summary["per_joint_mean_abs_deg"].items():
+        print(f"  {j:20s} {v:6.2f} deg")
+    if "plot" in summary:
+        print(f"  plot: {summary['plot']}")
+
+
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
     from retarget.motion import JointPath
 
-    path = JointPath.load(args.motion)
-    if path.is_timed and not args.alg1:
+    paths = [JointPath.load(m) for m in args.motion]
+    if len(paths) == 1 and paths[0].is_timed and not args.alg1:
         hook = _timed_hook()
         if hook is not None:
-            return int(hook(path, args) or 0)
-    result = execute_untimed(path, args)
-    summary = summarise(result, path, args)
-    if args.plot:
-        from retarget.plots import plot_tracking
-
-        summary["plot"] = str(plot_tracking(result, args.plot, title=f"{args.motion} ({summary['loop']} loop)"))
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
-        print(f"{args.motion}: {summary['targets']} targets, {summary['loop']} loop, "
-              f"E_t {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
-              f"(max {summary['tracking_error_deg_max']:.2f}), {summary['iterations_capped']} loops capped, "
-              f"{summary['clipped_commands']} commands clipped")
-        for j, v in summary["per_joint_mean_abs_deg"].items():
-            print(f"  {j:20s} {v:6.2f} deg")
+            args.motion = args.motion[0]
+            return int(hook(paths[0], args) or 0)
+    summaries, robot, e_all = [], None, []
+    for k, (name, path) in enumerate(zip(args.motion, paths)):
+        result, robot = execute_untimed(path, args, robot)
+        summary = summarise(result, path, args, name)
+        e_all.append(result.report().e_t_deg)
         if args.plot:
-            print(f"  plot: {summary['plot']}")
+            from retarget.plots import plot_tracking
+
+            png = Path(args.plot)
+            if len(paths) > 1:
+                png = png.with_name(f"{png.stem}_{k}{png.suffix or '.png'}")
+            summary["plot"] = str(plot_tracking(result, png, title=f"{name} ({summary['loop']} loop)"))
+        summaries.append(summary)
+    if len(summaries) == 1:
+        out = summaries[0]
+    else:
+        e = np.concatenate(e_all)
+        out = {"motions": summaries, "loop": summaries[0]["loop"], "targets": int(e.size),
+               "tracking_error_deg_mean": float(e.mean()), "tracking_error_deg_std": float(e.std()),
+               "tracking_error_deg_max": float(e.max()),
+               "iterations_capped": sum(s["iterations_capped"] for s in summaries),
+               "clipped_commands": sum(s["clipped_commands"] for s in summaries)}
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        for s_ in summaries:
+            _print(s_)
+        if len(summaries) > 1:
+            print(f"all {out['targets']} targets: E_t {out['tracking_error_deg_mean']:.2f} +- "
+                  f"{out['tracking_error_deg_std']:.2f} deg, {out['iterations_capped']} loops capped")
     return 0
