@@ -142,3 +142,12 @@ def test_tracking_error_absolute_and_signed() -> None:
     assert rep.mean_deg == pytest.approx(0.5) and rep.std_deg == pytest.approx(0.5)
     assert rep.per_joint_mean_abs_deg == pytest.approx({"x": 0.5, "y": 0.5})
     assert tracking_report(np.radians(t), np.radians(a), ("x", "y"), joints=("y",)).mean_deg == pytest.approx(0.5)
+
+
+def test_non_finite_target_is_input_error() -> None:
+    from retarget.errors import InputError
+
+    q = np.tile(AUTHORS_START_POSE, (3, 1))
+    q[1, 4] = np.nan
+    with pytest.raises(InputError, match="frame 1, joint RightElbowRoll"):
+        reproduce_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], q), OpenLoopRobot())

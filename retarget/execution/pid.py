@@ -39,7 +39,7 @@ from typing import Literal
 
 import numpy as np
 
-from retarget.errors import UnknownNameError
+from retarget.errors import InputError, UnknownNameError
 from retarget.execution.interface import RobotInterface
 from retarget.metrics.tracking import TrackingReport, tracking_report
 from retarget.motion import JointPath
@@ -169,6 +169,12 @@ def reproduce_motion(path: JointPath, robot: RobotInterface, config: PIDConfig =
     observed = tuple(path.diagnostics.get("observed_joints") or names)
     observed = tuple(j for j in observed if j in names)
 
+    bad = np.argwhere(~np.isfinite(path.positions))
+    if bad.size:
+        raise InputError("non-finite target", file=path.source or None, frame=int(bad[0][0]),
+                         joint=names[int(bad[0][1])])
+    if path.n_frames == 0:
+        raise InputError("motion has zero frames", file=path.source or None)
     if start is not None:
         move_to(robot, np.clip(start, lower, upper), settle_s=settle_s)
     targets = path.positions

@@ -25,7 +25,8 @@ code:
     The ranges of the authors' released code (natalialqp/SBDL transform_ranges; QTROBOT_FACTS.md
     section 3), re-expressed in this project's angle conventions: their elbow angle is 180 - ours,
     their roll is ~90 - ours (exact for arms in the frontal plane), their pitch is ~ours - 90
-    below the horizontal (their formula folds it above), their neck angle is 180 - |head pitch|.
+    below the horizontal (their formula folds it above), their neck angle is 180 - |head pitch|
+    (so this matches them for forward bows; they treat tilting back like bowing).
     Human angles are clamped to the human range first, as their code does.
   clamp_human: true
   joints:
