@@ -3,9 +3,12 @@
 Generic numerics: waypoints are an ``(N, n)`` array of joint positions (radians,
 in an order the caller names), limits are per joint (rad/s, rad/s^2).
 
-The geometric path through the waypoints is a shape-preserving piecewise cubic
-(PCHIP) in a path parameter ``s``: unlike a C2 cubic spline it never overshoots
-the waypoints, so a motion that rests on a joint limit stays on it. The time law
+The geometric path through the waypoints is a natural cubic spline (C2) in a
+path parameter ``s``; where it would leave the position limits (a motion that
+rests on a joint limit), a shape-preserving piecewise cubic (PCHIP), which
+never overshoots the waypoints, is used instead. Measured on noisy paths the
+spline times about 1.6x shorter than PCHIP, whose second derivative jumps at
+every knot (benchmarks/timing_speed.py). The time law
 ``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
 evaluated as constant path acceleration between gridpoints (TOPPRA's
 ``ParametrizeConstAccel`` rule; the default spline parametrizer overshoots the
@@ -53,6 +56,9 @@ class TimingOptions:
 
     Attributes:
         dt: dense sampling step (s) of the verification and of the stored motion.
+        path: geometric path through the waypoints: ``"spline"`` (natural cubic, C2),
+            ``"pchip"`` (shape-preserving, never overshoots the waypoints) or
+            ``"auto"``: the spline unless it leaves the position limits.
         dedupe_tolerance: waypoints closer than this (rad, max over joints) to the
             previous kept one are dropped (optimal policy).
         smooth_sigma: Gaussian smoothing of the waypoints (in frames) before
@@ -68,6 +74,7 @@ class TimingOptions:
     """
 
     dt: float = 0.005
+    path: str = "auto"
     dedupe_tolerance: float = 1e-6
     smooth_sigma: float = 0.0
     smooth_max_change: float = 0.25
@@ -199,6 +206,28 @@ class ShapePreservingPath:
     @property
     def waypoints(self):
         return self.s, self.q
+
+
+class SplinePath(ShapePreservingPath):
+    """Natural cubic spline through ``(s_i, q_i)`` (C2): continuous path acceleration, so
+    TOPPRA's gridpoint constraints bound it between gridpoints too. May overshoot
+    the waypoints slightly (about 1 mrad on noisy recordings)."""
+
+    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
+        from scipy.interpolate import CubicSpline
+
+        self.s = np.asarray(s, dtype=float)
+        self.q = np.asarray(q, dtype=float)
+        spline = CubicSpline(self.s, self.q, axis=0, bc_type="natural")
+        self._pp = [spline, spline.derivative(1), spline.derivative(2)]
+
+
+def _leaves_limits(path: ShapePreservingPath, lower, upper) -> bool:
+    if lower is None or upper is None:
+        return False
+    ss = np.linspace(path.s[0], path.s[-1], 8 * path.s.size)
+    q = path(ss)
+    return bool(np.any(q < np.asarray(lower) - 1e-9) or np.any(q > np.asarray(upper) + 1e-9))
 
 
 @dataclass(frozen=True)
@@ -356,15 +385,21 @@ def _smooth(q: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
+def _spline_gridpoints(s: np.ndarray, cap: int) -> np.ndarray:
+    """Knots and segment midpoints (C2 spline; measured in benchmarks/timing_speed.py:
+    knots alone need a 1.3-1.8x stretch at the end, knots + midpoints <= 1.2x)."""
+    grid = np.sort(np.concatenate([s, 0.5 * (s[1:] + s[:-1])]))
+    return np.linspace(s[0], s[-1], cap) if grid.size > cap else grid
+
+
 def _gridpoints(s: np.ndarray, edge_fraction: float, cap: int) -> np.ndarray:
-    """Three gridpoints per segment: just inside each end, and the middle.
+    """PCHIP: three gridpoints per segment, just inside each end and the middle.
 
     PCHIP is C1: its second derivative jumps at the knots, and TOPPRA evaluates
     one value per gridpoint, so gridpoints a small fraction inside each segment
-    see both one-sided values; the midpoint bounds the interior. Measured on
-    recordings (benchmarks/timing_speed.py): gridpoints at the knots only
-    overshoot the acceleration limit 3-5x before the final stretch; this grid
-    gives 1-1.3x and the shortest durations after it.
+    see both one-sided values; the midpoint bounds the interior. Measured
+    (benchmarks/timing_speed.py): gridpoints at the knots only overshoot the
+    acceleration limit 3-5x before the final stretch; this grid 1-1.6x.
     """
     d = np.diff(s)
     inner = np.column_stack([s[:-1] + edge_fraction * d, s[:-1] + 0.5 * d, s[1:] - edge_fraction * d]).ravel()
@@ -569,14 +604,22 @@ def time_parameterise(
         # arc length in velocity-scaled joint space (~ time at the velocity limit)
         seg = np.linalg.norm(np.diff(qk, axis=0) / vmax, axis=1)
         s = np.concatenate([[0.0], np.cumsum(np.maximum(seg, 1e-9))])
-    path = ShapePreservingPath(s, qk)
+    path: ShapePreservingPath = SplinePath(s, qk)
+    shape_preserving = opt.path == "pchip" or (opt.path == "auto" and _leaves_limits(path, lower, upper))
+    if shape_preserving:
+        if opt.path == "auto":
+            report.append("cubic spline leaves the position limits: used a shape-preserving (PCHIP) path")
+        path = ShapePreservingPath(s, qk)
+    elif opt.path not in ("auto", "spline"):
+        raise TimingError(f"unknown path kind {opt.path!r}; valid: auto, spline, pchip")
     plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
 
     law = None
     method = "toppra"
     attempts = [(opt.grid_edge_fraction, opt.max_gridpoints), (opt.retry_edge_fraction, 2 * opt.max_gridpoints)]
     for k, (frac, cap) in enumerate(attempts):
-        grid = _gridpoints(s, frac, cap)
+        grid = _gridpoints(s, frac, cap) if shape_preserving else (
+            _spline_gridpoints(s, cap) if k == 0 else _gridpoints(s, frac, cap))
         try:
             law = _toppra_law(path, plan_v, plan_a, grid, sd_max)
         except Exception as exc:  # toppra raises assorted errors on degenerate input
