@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,41 @@ def _pixels(path):
     from PIL import Image
 
     return np.asarray(Image.open(path).convert("RGB"), dtype=float)
+
+
+def _red(px):
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    return (r > 150) & (g < 90) & (b < 90)
+
+
+class _Pair(NamedTuple):
+    a: str
+    b: str
+    margin: float
+
+
+class _PD(NamedTuple):
+    pair: _Pair
+    distance: float
+
+
+class _ForearmHitsTorso:
+    """Right forearm vs base_link closer than the margin once RightShoulderPitch < -0.5 rad."""
+
+    def distances(self, q):
+        return [_PD(_Pair("RightForearm", "base_link", 0.0), 0.5 + q[QT_JOINT_NAMES.index("RightShoulderPitch")])]
+
+
+def test_collision_highlight_follows_the_animation_in_chromium(tmp_path):
+    t = np.linspace(0, 2, 21)
+    q = np.zeros((21, 8))
+    q[:, QT_JOINT_NAMES.index("RightShoulderPitch")] = np.linspace(0, -1.0, 21)
+    scene = build_scene(JointPath(QT_JOINT_NAMES, t, q, method="linear"), collision_model=_ForearmHitsTorso())
+    page = scene.write_html(tmp_path / "scene.html")
+    before = _pixels(screenshot_html(page, tmp_path / "before.png", at_time_s=0.4))
+    during = _pixels(screenshot_html(page, tmp_path / "during.png", at_time_s=1.8))
+    assert _red(before).sum() < 50
+    assert _red(during).sum() > 500
 
 
 def test_scene_html_draws_the_robot_in_chromium(tmp_path):

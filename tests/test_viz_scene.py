@@ -163,6 +163,15 @@ def test_visibility_track_keys_only_changes():
     assert [(round(k["time"]), k["value"]) for k in keys] == [(0, False), (2, True), (4, False)]
 
 
+def test_every_track_is_held_to_the_common_end():
+    tr = AnimationTracks(fps=10)
+    tr.add_visibility("/a", np.arange(5) / 10, np.array([False, True, True, True, True]))
+    tr.add("/b", "position", "vector3", np.array([0.0, 0.6]), np.zeros((2, 3)))
+    clips = {a["path"]: a["clip"]["tracks"][0]["keys"] for a in tr.lower()["animations"]}
+    assert clips["/a"][-1] == {"time": 6.0, "value": True}
+    assert clips["/b"][-1]["time"] == 6.0 and len(clips["/b"]) == 2
+
+
 # ------------------------------------------------------------------ robot tracks
 def test_link_tracks_follow_forward_kinematics(model, shapes):
     motion = _motion(n=11, duration=1.0)
@@ -242,9 +251,11 @@ def test_collision_pairs_below_margin_light_up(model, shapes):
     tracks = _anim(scene)
     forearm = tracks[f"{ROOT}/robot_0/RightElbowRoll_link/hit_RightForearm"][".visible"]["keys"]
     first_on = int(np.argmax(expected))
-    assert [(round(k["time"]), k["value"]) for k in forearm] == [(0, False), (first_on, True)]
+    # keyed at changes only, held to the end (every clip lasts the whole animation)
+    assert [(round(k["time"]), k["value"]) for k in forearm] == [(0, False), (first_on, True), (30, True)]
     # a link name lights every collision shape of that link
-    assert f"{ROOT}/robot_0/base_link/hit_Torso" in tracks
+    base = [s.name for s in shapes if s.role == "collision" and s.link == "base_link"]
+    assert base and all(f"{ROOT}/robot_0/base_link/hit_{n}" in tracks for n in base)
     # shapes never in collision get no highlight at all
     assert not any("hit_LeftHand" in p for p in tracks)
 

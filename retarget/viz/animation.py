@@ -102,7 +102,17 @@ class AnimationTracks:
         self.add(path, "visible", "boolean", np.asarray(times)[change], [bool(v) for v in visible[change]])
 
     def lower(self, repetitions: int = 1000, play: bool = True) -> dict[str, Any]:
-        """The MeshCat ``set_animation`` command (a plain dict)."""
+        """The MeshCat ``set_animation`` command (a plain dict).
+
+        Every track is extended (holding its last value) to the end of the longest
+        one: three.js loops each clip over its own duration, so clips of different
+        lengths would drift apart on repeat.
+        """
+        end = max((tr["keys"][-1]["time"] for trs in self.tracks.values() for tr in trs if tr["keys"]), default=0.0)
+        for trs in self.tracks.values():
+            for tr in trs:
+                if tr["keys"] and tr["keys"][-1]["time"] < end:
+                    tr["keys"].append({"time": end, "value": tr["keys"][-1]["value"]})
         return {
             "type": "set_animation",
             "path": "",

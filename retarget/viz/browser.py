@@ -34,6 +34,7 @@ def screenshot_html(
     virtual_time_ms: int = 2000,
     timeout_s: float = 90.0,
     offline: bool = True,
+    at_time_s: float | None = None,
 ) -> Path:
     """Render a local HTML file in headless Chromium (software WebGL) and save a PNG.
 
@@ -43,6 +44,8 @@ def screenshot_html(
         size: window width, height in pixels.
         virtual_time_ms: page time allowed before the shot (animations advance).
         offline: make every host name unresolvable, so the page cannot use the network.
+        at_time_s: show a scene's animation paused at this time (``#t=`` of
+            :mod:`retarget.viz.html`), instead of wherever playback got to.
 
     Raises:
         RetargetError: no Chromium, or it failed / wrote no image.
@@ -63,7 +66,8 @@ def screenshot_html(
         ]
         if offline:
             args.append("--host-resolver-rules=MAP * ~NOTFOUND")
-        args.append(Path(html_path).resolve().as_uri())
+        uri = Path(html_path).resolve().as_uri()
+        args.append(uri if at_time_s is None else f"{uri}#t={float(at_time_s):.4f}")
         try:
             proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:

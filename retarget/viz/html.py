@@ -4,6 +4,7 @@ meshcat-python's own ``static_html()`` needs a running server and replays the
 commands through asynchronous ``fetch`` calls, whose order is not guaranteed.
 Here the commands are msgpack-encoded, embedded as base64 strings and replayed
 synchronously, in order, as soon as the page loads; nothing is fetched.
+Opening ``scene.html#t=1.5`` shows the animation paused at 1.5 s.
 """
 
 from __future__ import annotations
@@ -60,6 +61,12 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     viewer.handle_command_bytearray(bytes);
   }}
   document.body.setAttribute("data-commands-replayed", String(commands.length));
+  // "scene.html#t=1.5" opens paused at 1.5 s (shareable moments, deterministic screenshots).
+  var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
+  if (m && viewer.animator && viewer.animator.actions.length) {{
+    viewer.animator.pause();
+    viewer.animator.seek(parseFloat(m[1]));
+  }}
 }})();
 </script>
 </body>

@@ -176,8 +176,8 @@ def default_shapes() -> tuple[Shape, ...]:
     return load_shapes(description_dir() / "qtrobot.urdf")
 
 
-def default_model() -> Any:
-    """``retarget.robot.load_model()``, or the bundled URDF directly if that is not available."""
+def default_model(variant: str = "v1") -> Any:
+    """``retarget.robot.load_model(variant)``, or the bundled URDF directly if that is not available."""
     try:
         from retarget.robot import load_model  # type: ignore[attr-defined]
     except ImportError:
@@ -185,7 +185,7 @@ def default_model() -> Any:
         from solvers.robot_model import RobotModel
 
         return RobotModel(description_dir() / "qtrobot.urdf", QT_JOINT_NAMES)
-    return load_model()
+    return load_model(variant=variant)
 
 
 def default_collision_model(model: Any) -> Any | None:
@@ -363,7 +363,8 @@ def build_scene(
         motion: the robot motion (radians; any joint order naming the model's joints).
         compare: a second motion (e.g. the other method), drawn beside or as a ghost.
         skeleton: the performer's demonstration (any frame; expressed in the torso
-            frame, scaled by robot arm / human arm length and set beside the robot).
+            frame, scaled by robot arm / human arm length and set beside the robot;
+            mirrored when ``motion.diagnostics["mirrored"]``).
         labels: names of ``motion`` and ``compare`` (default: their ``method``).
         model: kinematic model with ``frame_names``, ``joint_names`` and
             ``frame_pose(q, frame) -> (R, p)`` (default: :func:`default_model`).
@@ -383,7 +384,9 @@ def build_scene(
         raise UnknownNameError("layout", layout, LAYOUTS)
     from retarget.skeleton.body_frame import to_torso_frame
 
-    model = default_model() if model is None else model
+    if model is None:
+        variant = motion.robot.rsplit("-", 1)[-1] if motion.robot.startswith("qtrobot-") else "v1"
+        model = default_model(variant)
     if isinstance(collision_model, str) and collision_model == "auto":
         collision_model = default_collision_model(model)
     shapes = tuple(default_shapes() if shapes is None else shapes)
@@ -434,6 +437,11 @@ def build_scene(
     scale = None
     if skeleton is not None:
         demo = skeleton if skeleton.frame == "torso" else to_torso_frame(skeleton)
+        mirrored = bool(motion.diagnostics.get("mirrored", False))
+        if mirrored:  # the robot mirrored the performer: show the mirror image it followed
+            from retarget.skeleton.body_frame import mirror
+
+            demo = mirror(demo)
         arm = human_arm_length(demo)
         scale = ROBOT_ARM_LENGTH_M / arm if np.isfinite(arm) and arm > 0 else 1.0
         shoulders = [f for f in ("RightShoulderPitch_link", "LeftShoulderPitch_link") if f in model.frame_names]
@@ -442,7 +450,7 @@ def build_scene(
         prefix = f"{ROOT}/performer"
         cmds.append(set_transform_cmd(prefix, _translation(collar + [0.0, -spacing_m, 0.0])))
         cmds += _skeleton_commands(prefix, demo, times, tracks, scale)
-        legend.append(f"left: performer (orange, scaled x{scale:.2f})")
+        legend.append(f"left: performer (orange, scaled x{scale:.2f}{', mirrored' if mirrored else ''})")
     if collision_model is not None:
         legend.append("red: collision pair closer than its margin")
     cmds.append(tracks.lower())
