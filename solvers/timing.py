@@ -4,9 +4,9 @@ Generic numerics: waypoints are an ``(N, n)`` array of joint positions (radians,
 in an order the caller names), limits are per joint (rad/s, rad/s^2).
 
 The geometric path through the waypoints is a natural cubic spline (C2) in a
-path parameter ``s``; where it would leave the position limits (a motion that
-rests on a joint limit), a shape-preserving piecewise cubic (PCHIP), which
-never overshoots the waypoints, is used instead. Measured on noisy paths the
+path parameter ``s``; for joints where it would leave the position limits (a
+motion that rests on a joint limit), a shape-preserving piecewise cubic (PCHIP),
+which never overshoots the waypoints, is used instead. Measured on noisy paths the
 spline times about 1.6x shorter than PCHIP, whose second derivative jumps at
 every knot (benchmarks/timing_speed.py). The time law
 ``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
@@ -58,7 +58,8 @@ class TimingOptions:
         dt: dense sampling step (s) of the verification and of the stored motion.
         path: geometric path through the waypoints: ``"spline"`` (natural cubic, C2),
             ``"pchip"`` (shape-preserving, never overshoots the waypoints) or
-            ``"auto"``: the spline unless it leaves the position limits.
+            ``"auto"``: the spline, with PCHIP for the joints where it would leave
+            the position limits.
         dedupe_tolerance: waypoints closer than this (rad, max over joints) to the
             previous kept one are dropped (optimal policy).
         smooth_sigma: Gaussian smoothing of the waypoints (in frames) before
@@ -222,12 +223,29 @@ class SplinePath(ShapePreservingPath):
         self._pp = [spline, spline.derivative(1), spline.derivative(2)]
 
 
-def _leaves_limits(path: ShapePreservingPath, lower, upper) -> bool:
+class MixedPath(ShapePreservingPath):
+    """The natural spline for most joints, PCHIP for the joints in ``pchip_columns``
+    (those whose spline would leave the position limits)."""
+
+    def __init__(self, s: np.ndarray, q: np.ndarray, pchip_columns: np.ndarray) -> None:
+        self.s = np.asarray(s, dtype=float)
+        self.q = np.asarray(q, dtype=float)
+        self.mask = np.asarray(pchip_columns, dtype=bool)
+        self._spline = SplinePath(s, q)
+        self._pchip = ShapePreservingPath(s, q[:, self.mask])
+
+    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
+        out = np.array(self._spline(ss, order), copy=True)
+        out[..., self.mask] = self._pchip(ss, order)
+        return out
+
+
+def _columns_leaving_limits(path: ShapePreservingPath, lower, upper) -> np.ndarray:
     if lower is None or upper is None:
-        return False
+        return np.zeros(path.dof, dtype=bool)
     ss = np.linspace(path.s[0], path.s[-1], 8 * path.s.size)
     q = path(ss)
-    return bool(np.any(q < np.asarray(lower) - 1e-9) or np.any(q > np.asarray(upper) + 1e-9))
+    return np.any(q < np.asarray(lower) - 1e-9, axis=0) | np.any(q > np.asarray(upper) + 1e-9, axis=0)
 
 
 @dataclass(frozen=True)
@@ -604,14 +622,19 @@ def time_parameterise(
         # arc length in velocity-scaled joint space (~ time at the velocity limit)
         seg = np.linalg.norm(np.diff(qk, axis=0) / vmax, axis=1)
         s = np.concatenate([[0.0], np.cumsum(np.maximum(seg, 1e-9))])
-    path: ShapePreservingPath = SplinePath(s, qk)
-    shape_preserving = opt.path == "pchip" or (opt.path == "auto" and _leaves_limits(path, lower, upper))
-    if shape_preserving:
-        if opt.path == "auto":
-            report.append("cubic spline leaves the position limits: used a shape-preserving (PCHIP) path")
-        path = ShapePreservingPath(s, qk)
-    elif opt.path not in ("auto", "spline"):
+    if opt.path not in ("auto", "spline", "pchip"):
         raise TimingError(f"unknown path kind {opt.path!r}; valid: auto, spline, pchip")
+    path: ShapePreservingPath = SplinePath(s, qk)
+    shape_preserving = opt.path == "pchip"
+    if shape_preserving:
+        path = ShapePreservingPath(s, qk)
+    elif opt.path == "auto":
+        leave = _columns_leaving_limits(path, lower, upper)
+        if leave.any():
+            shape_preserving = True
+            path = MixedPath(s, qk, leave)
+            report.append(f"cubic spline leaves the position limits in joint columns {np.flatnonzero(leave).tolist()}: "
+                          "shape-preserving (PCHIP) interpolation there")
     plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
 
     law = None
