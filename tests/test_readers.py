@@ -441,12 +441,13 @@ def test_bvh_known_answer_forward_kinematics(tmp_path) -> None:
     motion[1, 6:9] = (0.0, 30.0, 0.0)  # Chest, channels in order Y X Z below
     demo = load(write(tmp_path, "a.bvh", bvh_text(motion, order="Yrotation Xrotation Zrotation")))
     assert demo.format == "bvh" and demo.fps == pytest.approx(25)
-    assert set(("left_hand", "right_hand", "head", "neck", "torso")) <= set(demo.joint_names)
-    assert "collar" not in demo.joint_names  # derived only from clavicle joints
+    assert set(("left_hand", "right_hand", "head", "neck", "collar", "torso")) <= set(demo.joint_names)
+    src = demo.metadata["source_joints"]
+    assert (src["collar"], src["neck"], src["head"]) == ("Neck", "Head", "Head_end")
     to_perf = bvh.BVH_TO_PERFORMER
     hips = np.array([10, 90, 5.0])
-    # frame 0, zero rotations: neck at hips + (0, 50, 0)
-    np.testing.assert_allclose(demo.joint("neck")[0], to_perf @ (hips + (0, 50, 0)) / 100, atol=1e-12)
+    # frame 0, zero rotations: the Neck joint (neck base = collar) at hips + (0, 50, 0)
+    np.testing.assert_allclose(demo.joint("collar")[0], to_perf @ (hips + (0, 50, 0)) / 100, atol=1e-12)
     np.testing.assert_allclose(demo.joint("left_hand")[0], to_perf @ (hips + (52.5, 50, 0)) / 100, atol=1e-12)
     # frame 1: R_hips = Ry(90); R_chest = Ry(0) Rx(30) Rz(0) in channel order
     r_h = Rotation.from_euler("ZXY", [0, 0, 90], degrees=True).as_matrix()
@@ -454,9 +455,28 @@ def test_bvh_known_answer_forward_kinematics(tmp_path) -> None:
     chest = hips + r_h @ (0, 30, 0)
     expect_lw = chest + r_c @ (15 + 15 + 15, 20, 0)
     np.testing.assert_allclose(demo.joint("left_wrist")[1], to_perf @ expect_lw / 100, atol=1e-12)
-    np.testing.assert_allclose(demo.joint("head")[1], to_perf @ (chest + r_c @ (0, 30, 0)) / 100, atol=1e-12)
+    np.testing.assert_allclose(demo.joint("neck")[1], to_perf @ (chest + r_c @ (0, 30, 0)) / 100, atol=1e-12)
+    np.testing.assert_allclose(demo.joint("head")[1], to_perf @ (chest + r_c @ (0, 40, 0)) / 100, atol=1e-12)
     # left is +X in BVH = performer +y
     assert demo.joint("left_shoulder")[0, 1] > demo.joint("right_shoulder")[0, 1]
+
+
+def test_bvh_head_centre_follows_head_rotation_when_end_site_is_zero(tmp_path) -> None:
+    from scipy.spatial.transform import Rotation
+
+    text = bvh_text(np.zeros((2, 21))).replace("        End Site\n        {\n          OFFSET 0 10 0", "        End Site\n        {\n          OFFSET 0 0 0")
+    text = text.replace("      JOINT Head\n      {\n        OFFSET 0 10 0\n        CHANNELS 0",
+                        "      JOINT Head\n      {\n        OFFSET 0 10 0\n        CHANNELS 1 Xrotation")
+    lines = text.splitlines()
+    frames = [i for i, ln in enumerate(lines) if ln.startswith("0.0 ")]
+    lines[frames[1]] = " ".join(["0.0"] * 9 + ["90.0"] + ["0.0"] * 12)  # nod the head 90 deg about X
+    lines[frames[0]] = " ".join(["0.0"] * 22)
+    demo = load(write(tmp_path, "h.bvh", "\n".join(lines) + "\n"))
+    assert demo.metadata["source_joints"]["head"] == "Head_centre"
+    neck = demo.joint("neck")  # the Head joint
+    r = Rotation.from_euler("X", 90, degrees=True).as_matrix()
+    np.testing.assert_allclose(demo.joint("head")[0] - neck[0], bvh.BVH_TO_PERFORMER @ (0, 8, 0) / 100, atol=1e-12)
+    np.testing.assert_allclose(demo.joint("head")[1] - neck[1], bvh.BVH_TO_PERFORMER @ r @ (0, 8, 0) / 100, atol=1e-12)
 
 
 def test_bvh_rotation_composition_matches_intrinsic_euler() -> None:

@@ -42,8 +42,13 @@ CM_TO_M = 0.01
 BVH_NAME_CANDIDATES: dict[str, tuple[str, ...]] = {
     "pelvis": ("hips", "hip", "pelvis"),
     "torso": ("chest", "spine1", "spine2", "spine"),
-    "neck": ("neck", "neck1"),
-    "head": ("head",),
+    # a BVH "Neck" joint sits at the base of the neck and "Head" at the top of the
+    # neck (skull base); the canonical head point (centre of the head, as depth
+    # trackers give it) is the Head end site, or if that has zero length, a point
+    # synthesised from the Head joint's rotation (see HEAD_CENTRE_CM)
+    "collar": ("neck",),
+    "neck": ("head",),
+    "head": ("head_end", "head_centre"),
     "left_collar": ("shoulder_l", "leftshoulder", "lcollar", "l_collar", "leftcollar"),
     "left_shoulder": ("upperarm_l", "leftarm", "leftupperarm", "lshoulder", "l_shoulder"),
     "left_elbow": ("lowerarm_l", "leftforearm", "leftlowerarm", "lelbow", "l_elbow"),
@@ -64,7 +69,12 @@ BVH_NAME_CANDIDATES: dict[str, tuple[str, ...]] = {
     "right_foot": ("toes_r", "righttoebase", "righttoe", "rtoe", "r_toe"),
 }
 
-#: collar (neck base) = midpoint of the clavicle roots when the file has no such joint.
+#: Distance (cm) from the skull base (BVH ``Head`` joint) to the synthesised head
+#: centre, along the neck direction turned by the Head joint's own rotation, so
+#: that nodding the head moves the canonical ``head`` point. Approximate anatomy.
+HEAD_CENTRE_CM = 8.0
+
+#: collar (neck base) = midpoint of the clavicle roots when the file has no Neck joint.
 DERIVED = {"collar": ("left_collar", "right_collar")}
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -178,6 +188,12 @@ def _elementary(axis: int, deg: np.ndarray) -> np.ndarray:
 
 def forward_kinematics(joints: list[BvhJoint], motion: np.ndarray) -> np.ndarray:
     """``(frames, joints, 3)`` world positions (source units and axes)."""
+    return forward_kinematics_with_rotations(joints, motion)[0]
+
+
+def forward_kinematics_with_rotations(joints: list[BvhJoint],
+                                      motion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions ``(frames, joints, 3)`` and rotations ``(frames, joints, 3, 3)``."""
     t = motion.shape[0]
     rot_w = np.empty((len(joints), t, 3, 3))
     pos_w = np.empty((len(joints), t, 3))
@@ -197,7 +213,7 @@ def forward_kinematics(joints: list[BvhJoint], motion: np.ndarray) -> np.ndarray
             rp = rot_w[j.parent]
             rot_w[k] = rp @ rot
             pos_w[k] = pos_w[j.parent] + np.einsum("tij,tj->ti", rp, trans)
-    return pos_w.transpose(1, 0, 2)
+    return pos_w.transpose(1, 0, 2), rot_w.transpose(1, 0, 2, 3)
 
 
 def read(path: str | Path, *, to_performer: np.ndarray = BVH_TO_PERFORMER,
@@ -243,17 +259,24 @@ def read(path: str | Path, *, to_performer: np.ndarray = BVH_TO_PERFORMER,
     motion = rows_to_array(rows, file=file, first_line=numbers,
                            describe=lambda r, c: (owner[c].channels[c - owner[c].first_channel],
                                                   owner[c].name, r))
-    positions = forward_kinematics(joints, motion)
+    positions, rotations = forward_kinematics_with_rotations(joints, motion)
     # end sites at their joint (zero offset) would duplicate it: drop them
     keep = [k for k, j in enumerate(joints) if not (j.end_site and not np.any(j.offset))]
     source_names = [joints[k].name for k in keep]
+    pos = positions[:, keep]
+    head = next((k for k, j in enumerate(joints) if _key(j.name) == "head" and not j.end_site), None)
+    has_end = any(j.end_site and j.parent == head and np.any(j.offset) for j in joints)
+    if head is not None and not has_end and np.linalg.norm(joints[head].offset) > 0:
+        u = joints[head].offset / np.linalg.norm(joints[head].offset)
+        centre = positions[:, head] + rotations[:, head] @ (u * HEAD_CENTRE_CM * CM_TO_M / scale)
+        pos = np.concatenate([pos, centre[:, None]], axis=1)
+        source_names.append("Head_centre")
     by_key = {_key(n): n for n in source_names}
     name_map = {}
     for canon, candidates in BVH_NAME_CANDIDATES.items():
         hit = next((by_key[c] for c in candidates if c in by_key), None)
         if hit is not None and hit not in name_map:
             name_map[hit] = canon
-    pos = positions[:, keep]
     ones = np.ones(pos.shape[:2])
     return build_demonstration(
         path=file, fmt=FORMAT, source_names=source_names, name_map=name_map, positions=pos,
