@@ -352,3 +352,48 @@ def test_play_is_shared_with_the_simulated_robot() -> None:
         rep = play(SimulatedRobot(start=q0), path, pid=pid, settle_s=1.0)
         assert not rep.interrupted
         assert np.max(np.abs(np.degrees(rep.final_target - rep.final_measured))) < 0.5
+
+
+class WallAtZero:
+    """Stand-in collision model: HeadYaw above 0.3 rad collides."""
+
+    def min_clearance(self, q: np.ndarray) -> tuple[float, str]:
+        return 0.3 - float(q[0]), "Wall-Head"
+
+
+def test_collision_filter_stops_at_the_last_safe_point() -> None:
+    from retarget.ros.live import CollisionFilter
+
+    targets = iter([np.r_[0.0, np.zeros(7)], np.r_[0.2, np.zeros(7)], np.r_[0.6, np.zeros(7)], np.r_[0.1, np.zeros(7)]])
+    f = CollisionFilter(lambda p, n, t: next(targets), collision=WallAtZero(), step_rad=0.01)
+    outs = [f(None, (), 0.0)[0] for _ in range(4)]
+    assert outs[0] == 0.0 and outs[1] == pytest.approx(0.2)
+    assert 0.29 < outs[2] <= 0.3  # the wall, approached by bisection, never crossed
+    assert outs[3] == pytest.approx(0.1) and f.filtered == 1
+    g = CollisionFilter(lambda p, n, t: np.r_[0.5, np.zeros(7)], collision=WallAtZero())
+    with pytest.raises(InputError, match="collides"):
+        g(None, (), 0.0)
+
+
+def test_play_refuses_a_failing_motion_and_dry_runs_a_good_one(tmp_path: Path, capsys) -> None:
+    import json
+
+    from retarget.cli.main import main
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose
+
+    home = np.asarray(home_pose())
+    bad = home.copy()
+    bad[QT_JOINT_NAMES.index("LeftElbowRoll")] = 0.3  # elbow bent backwards, beyond -7 deg
+    JointPath(QT_JOINT_NAMES, [0, 2], [home, bad]).save(tmp_path / "bad.json")
+    assert main(["play", str(tmp_path / "bad.json"), "--dry-run", str(tmp_path / "bad-dry.json")]) == 2
+    assert "LeftElbowRoll" in capsys.readouterr().err and not (tmp_path / "bad-dry.json").exists()
+
+    good = home.copy()
+    good[QT_JOINT_NAMES.index("HeadYaw")] = 0.5
+    JointPath(QT_JOINT_NAMES, [0, 2], [home, good]).save(tmp_path / "good.json")
+    assert main(["play", str(tmp_path / "good.json"), "--dry-run", str(tmp_path / "dry.json"), "--home-after"]) == 0
+    doc = json.loads((tmp_path / "dry.json").read_text())
+    heads = np.array([c["topics"]["head"] for c in doc["commands"]])
+    assert heads[-1, 0] == pytest.approx(math.degrees(0.5)) and heads.shape[1] == 2
+    assert doc["services"] == [{"service": "home", "parts": ["head", "right_arm", "left_arm"]}]

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         for problem in check.problems:
             print(f"check: FAIL {problem}")
         if not args.force:
-            raise VerificationError(f"{args.motion} fails its checks; fix it or pass --force")
+            raise VerificationError(f"{args.motion} fails its checks ({check.problems[0]}); fix it or pass --force")
         print("check: --force given, playing anyway (commands are still clipped to the limits)")
     if args.dry_run:
         robot = DryRunRobot(home_pose(), limits=limits, control_rate_hz=args.rate)

@@ -128,43 +128,54 @@ class AnalyticArmRetargeter:
 class CollisionFilter:
     """Keeps every streamed configuration, and the joint-space step to it, clear of self-collision.
 
-    Wraps a retargeter: a target whose pose or step from the previous output
-    collides is replaced by the nearest safe configuration on that step
-    (:func:`retarget.mapping.optimised.streaming.safe_along_segment`).
+    Wraps a retargeter: when a target, or the straight joint-space step from the
+    previous output to it, has clearance < 0 (checked every ``step_rad``), the
+    output is the furthest collision-free point of that step (bisection); 0 = hold.
 
     Args:
         inner: the retargeter whose outputs are filtered.
-        collision: ``solvers.collision.CollisionModel`` (default: the robot's).
+        collision: ``solvers.collision.CollisionModel`` (default: the robot's); only
+            its ``min_clearance(q)`` is used.
+        step_rad: largest joint-space spacing of the checks along a step.
     """
 
-    def __init__(self, inner: StreamingRetargeter, collision: Any | None = None) -> None:
-        from retarget.mapping.optimised.constraints import CollisionChecker
-
+    def __init__(self, inner: StreamingRetargeter, collision: Any | None = None, *, step_rad: float = 0.02,
+                 bisections: int = 8) -> None:
         if collision is None:
             from retarget.robot import load_collision_model, load_model
 
             collision = load_collision_model(load_model())
         self.inner = inner
-        self.checker = CollisionChecker(collision)
+        self.collision = collision
+        self.step_rad = step_rad
+        self.bisections = bisections
         self.previous: np.ndarray | None = None
         self.filtered = 0
 
+    def clearance(self, q: np.ndarray) -> float:
+        c = self.collision.min_clearance(np.asarray(q, dtype=float))
+        return float(c[0] if isinstance(c, tuple) else c)
+
+    def segment_clear(self, q0: np.ndarray, q1: np.ndarray) -> bool:
+        n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / self.step_rad)))
+        return all(self.clearance(q0 + (q1 - q0) * k / n) >= 0.0 for k in range(1, n + 1))
+
     def reset(self, q: np.ndarray | None) -> None:
-        """Start from ``q`` (e.g. the measured pose), which must be collision-free."""
+        """Start from ``q`` (e.g. the measured pose)."""
         self.previous = None if q is None else np.asarray(q, dtype=float)
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
-        from retarget.mapping.optimised.streaming import safe_along_segment
-
         q = np.asarray(self.inner(positions, joint_names, t), dtype=float)
         if self.previous is None:
-            if self.checker.clearance(q) < 0.0:
+            if self.clearance(q) < 0.0:
                 raise InputError("first streamed pose collides and there is no safe pose to fall back to")
-        else:
-            q_safe, fraction = safe_along_segment(self.checker, self.previous, q)
-            if fraction < 1.0:
-                self.filtered += 1
-            q = q_safe
+        elif not self.segment_clear(self.previous, q):
+            lo, hi = 0.0, 1.0
+            for _ in range(self.bisections):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if self.segment_clear(self.previous, self.previous + mid * (q - self.previous)) else (lo, mid)
+            q = self.previous + lo * (q - self.previous)
+            self.filtered += 1
         self.previous = q
         return q
 

@@ -1,0 +1,306 @@
+"""End to end on the real middleware: roscore, the simulated QTrobot driver node, a skeleton publisher.
+
+One ``roscore`` on a free loopback port serves the whole module; this test
+process is one rospy node (``init_node`` can run once per process), every
+other node is a subprocess, and all of them are killed at the end even when a
+test fails.
+
+Tolerances (justified, not tuned):
+* final pose: 1.0 deg after a 1 s settle — the authors' PID stops at
+  epsilon = 1 deg (SBDL ``PID_online``), and the servo model's lag decays as
+  exp(-t / 0.08 s), i.e. to nothing in 1 s;
+* tracking while moving: ``v_peak * (tau + 2 / rate) + 0.5 deg`` — a
+  first-order servo with time constant tau trails a ramp by ``v * tau``; the
+  measurement is up to one joint-state period old and the command one
+  control period, so two periods of ``v`` more; 0.5 deg for transport jitter.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.robot import QT_JOINT_NAMES
+from retarget.ros.env import ros_available
+
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.skipif(not ros_available(), reason="ROS 1 (rospy, roscore) not available"),
+    pytest.mark.filterwarnings("ignore:notifyAll:DeprecationWarning"),  # inside Debian rospy
+]
+
+TAU = 0.08  # DriverServos time constant (s)
+RATE = 30.0
+
+
+def idx(name: str) -> int:
+    return QT_JOINT_NAMES.index(name)
+
+
+def there_and_back(q_a: np.ndarray, q_b: np.ndarray, half_s: float, rate: float = 30.0):
+    """A timed JointPath q_a -> q_b -> q_a, cosine blends (at rest at both ends)."""
+    from retarget.motion import JointPath
+
+    t = np.arange(0.0, 2 * half_s + 1e-9, 1.0 / rate)
+    s = (1 - np.cos(np.pi * t / half_s)) / 2  # 0 -> 1 -> 0
+    q = q_a + (q_b - q_a) * s[:, None]
+    return JointPath(QT_JOINT_NAMES, t, q, method="test")
+
+
+def peak_speed(path) -> float:
+    return float(np.max(np.abs(np.diff(path.positions, axis=0)) / np.diff(path.times)[:, None]))
+
+
+def read_log(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def wait_for(cond, timeout: float = 10.0, step: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(step)
+    return False
+
+
+# ------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="module")
+def graph():
+    from retarget.ros.harness import RosGraph
+
+    saved = {k: os.environ.get(k) for k in ("ROS_MASTER_URI", "ROS_HOSTNAME", "ROS_HOME", "ROS_LOG_DIR")}
+    with RosGraph() as g:
+        g.command_log = g.home / "driver_commands.jsonl"
+        g.start("retarget.ros.driver_sim", "--log", str(g.command_log), name="driver",
+                wait_topic="/qt_robot/joints/state", wait_service="/qt_robot/motors/setVelocity")
+        for k in saved:
+            os.environ[k] = g.env[k]
+        try:
+            yield g
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+
+@pytest.fixture(scope="module")
+def robot(graph):
+    from retarget.ros.backend import RosRobot
+
+    r = RosRobot(node_name="retarget_test", control_rate_hz=RATE)
+    r.wait_for_state()
+    yield r
+
+
+def go_home(robot) -> np.ndarray:
+    from retarget.robot import home_pose
+
+    assert robot.set_velocity(100)
+    assert robot.home()
+    home = np.asarray(home_pose())
+    assert wait_for(lambda: np.max(np.abs(robot.read() - home)) < math.radians(0.2), timeout=15)
+    return home
+
+
+def assert_log_within_limits(entries: list[dict], limits) -> int:
+    from retarget.robot import QT_PARTS
+
+    lo, hi = dict(zip(QT_JOINT_NAMES, np.degrees(limits.lower))), dict(zip(QT_JOINT_NAMES, np.degrees(limits.upper)))
+    n = 0
+    for e in entries:
+        if "part" not in e:
+            continue
+        for joint, value in zip(QT_PARTS[e["part"]], e["deg"]):
+            assert lo[joint] - 1e-6 <= value <= hi[joint] + 1e-6, f"{joint} command {value} deg out of limits"
+            n += 1
+    return n
+
+
+# --------------------------------------------------------------------- tests
+def test_types_on_the_wire_are_the_robots(graph, robot) -> None:
+    """The master sees our topics with QTrobot's message types (checked via rostopic's XML-RPC)."""
+    import xmlrpc.client
+
+    _, _, types = xmlrpc.client.ServerProxy(graph.master_uri).getTopicTypes("/test")
+    types = dict(types)
+    assert types["/qt_robot/joints/state"] == "sensor_msgs/JointState"
+    for part in ("head", "right_arm", "left_arm"):
+        assert types[f"/qt_robot/{part}_position/command"] == "std_msgs/Float64MultiArray"
+    q = robot.read()
+    assert q.shape == (8,) and np.all(np.isfinite(q))
+
+
+@pytest.mark.parametrize("pid", [False, True], ids=["open", "pid"])
+def test_playback_reaches_targets_and_never_sends_out_of_limits(graph, robot, pid: bool) -> None:
+    from retarget.ros.player import PidGains, check_motion, play
+
+    home = go_home(robot)
+    target = home.copy()
+    target[idx("RightShoulderPitch")] = math.radians(-20)  # arm forward
+    target[idx("RightShoulderRoll")] = math.radians(6.5)  # 0.5 deg below the +7 deg limit
+    target[idx("LeftShoulderPitch")] = math.radians(40)
+    target[idx("HeadYaw")] = math.radians(25)
+    full = there_and_back(home, target, half_s=2.0)  # peak 55 deg/s < 60
+    half = len(full.times) // 2 + 1  # end at the target, not back home
+    path = full.replace(times=full.times[:half], positions=full.positions[:half])
+    check = check_motion(path)
+    assert check.ok, check.problems
+
+    before = len(read_log(graph.command_log))
+    report = play(robot, path, pid=PidGains() if pid else None, settle_s=1.0)
+    assert not report.interrupted
+
+    final_err = np.degrees(np.abs(report.final_target - report.final_measured))
+    assert final_err.max() < 1.0, dict(zip(QT_JOINT_NAMES, final_err.round(2)))
+    bound = math.degrees(peak_speed(path)) * (TAU + 2 / RATE) + 0.5
+    assert np.degrees(np.abs(report.tracking_error)).max() < bound
+
+    time.sleep(0.2)
+    entries = read_log(graph.command_log)[before:]
+    assert assert_log_within_limits(entries, robot.limits) >= 3 * report.times.size
+    if pid:  # the PID pushes past the reference near +7 deg; the guard must have caught it
+        assert report.guard["clipped_position"] > 0
+
+
+def test_out_of_limit_and_nan_commands_never_reach_the_wire(graph, robot) -> None:
+    go_home(robot)
+    before = len(read_log(graph.command_log))
+    q = robot.read()
+    q[idx("HeadYaw")] = 3.0  # ~172 deg
+    q[idx("LeftElbowRoll")] = 0.5  # elbow hyper-extended
+    sent = robot.command(q)
+    assert sent[idx("HeadYaw")] == pytest.approx(robot.limits.upper[idx("HeadYaw")])
+    assert robot.command(np.full(8, np.nan)) is None
+    assert wait_for(lambda: len(read_log(graph.command_log)) >= before + 3)
+    time.sleep(0.2)
+    entries = read_log(graph.command_log)[before:]
+    assert len([e for e in entries if "part" in e]) == 3  # the NaN command sent nothing
+    assert_log_within_limits(entries, robot.limits)
+    head = next(e for e in entries if e.get("part") == "head")
+    assert head["deg"][0] == pytest.approx(math.degrees(robot.limits.upper[idx("HeadYaw")]))
+
+
+def test_motor_services(graph, robot) -> None:
+    from retarget.errors import VerificationError
+
+    go_home(robot)
+    assert robot.set_velocity(20, ["right_arm"])
+    q = robot.read()
+    q[idx("RightShoulderPitch")] += math.radians(30)
+    robot.command(q)
+    time.sleep(0.5)  # 20 % of 60 deg/s for 0.5 s: at most 6 deg
+    moved = math.degrees(robot.read()[idx("RightShoulderPitch")] - (q[idx("RightShoulderPitch")] - math.radians(30)))
+    assert 0.5 < moved < 6.0 + 0.5
+    with pytest.raises(VerificationError):
+        robot.set_velocity(0)
+    assert robot.set_control_mode("brake", ["right_arm"])
+    held = robot.read()
+    time.sleep(0.3)
+    assert np.degrees(np.abs(robot.read() - held)).max() < 0.2
+    assert robot.set_control_mode("on", ["right_arm"])
+    go_home(robot)
+    services = [e["service"] for e in read_log(graph.command_log) if "service" in e]
+    assert {"home", "setVelocity", "setControlMode"} <= set(services)
+
+
+def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path: Path) -> None:
+    """Known answer: a demonstration built from a robot trajectory q(t), replayed as Nuitrack
+    messages (mm, sensor frame), retargeted live, gives back q(t) on the command topics."""
+    from test_ros_units import skeleton_from_angles
+
+    from retarget.ros.live import LiveSession, load_demonstration, save_demonstration
+    from retarget.ros.player import model_clearance, worst_clearance
+    from retarget.skeleton.demonstration import Demonstration
+
+    home = go_home(robot)
+    target = home.copy()
+    target[[idx("RightShoulderPitch"), idx("RightShoulderRoll"), idx("RightElbowRoll")]] = np.radians([-40, -40, -60])
+    target[[idx("LeftShoulderPitch"), idx("LeftShoulderRoll"), idx("LeftElbowRoll")]] = np.radians([60, -30, -20])
+    target[idx("HeadPitch")] = math.radians(10)
+    truth = there_and_back(home, target, half_s=1.5)  # 3 s at 30 Hz, peak 52 deg/s < 60 deg/s
+    assert worst_clearance(truth.positions, model_clearance())[0] > 0  # the demonstration is collision-free
+    frames = [skeleton_from_angles(q, yaw=0.3)[0] for q in truth.positions]
+    names = skeleton_from_angles(home)[1]
+    demo = Demonstration(positions=np.asarray(frames), joint_names=names, times=truth.times,
+                         valid=np.ones((len(frames), len(names))), confidence=np.ones((len(frames), len(names))))
+    recording = save_demonstration(demo, tmp_path / "wave.skel.json")
+
+    robot.guard.max_velocity_scale = 1.0
+    robot.guard.reset(robot.read(), robot.now())
+    stamps: list[float] = []
+    live = LiveSession(robot, on_command=lambda t, q: stamps.append(t))
+    recorder = LiveSession(None)
+    try:
+        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "2",
+                             "--start-delay", "0.3", name="replay")
+        assert replay.wait(20) == 0, graph.log("replay")
+        time.sleep(1.0)  # the robot settles on the last frame
+    finally:
+        live.close()
+        recorder.close()
+        robot.guard.max_velocity_scale = None
+
+    assert live.stats.commanded >= 0.9 * demo.n_frames, live.stats
+    cmds = np.degrees(np.asarray(live.commands))
+    ref = np.degrees(truth.positions)
+    dist = np.abs(cmds[:, None, :] - ref[None, :, :]).max(axis=2)  # (commands, frames)
+    assert dist.min(axis=1).max() < 0.1  # every command is a frame of q(t) ...
+    assert dist.min(axis=0).max() < 3.0  # ... and q(t) is covered (dropped frames: one 30 Hz step ≤ 1.8 deg)
+    assert np.degrees(np.abs(robot.read() - truth.positions[-1])).max() < 1.0
+
+    saved = load_demonstration(save_demonstration(recorder.demonstration(), tmp_path / "rec.skel.json"))
+    assert saved.n_frames >= 0.9 * demo.n_frames
+    got = saved.positions[:, [saved.joint_names.index(n) for n in ("left_elbow", "right_wrist")]]
+    want = demo.positions[:, [names.index(n) for n in ("left_elbow", "right_wrist")]]
+    err = np.abs(got[:, None] - want[None]).max(axis=(2, 3)).min(axis=1)  # each recorded frame is a demo frame
+    assert err.max() < 1e-4  # float32 millimetres on the wire
+
+
+def test_ctrl_c_mid_motion_leaves_the_robot_holding(graph, robot, tmp_path: Path) -> None:
+    home = go_home(robot)
+    target = home.copy()
+    target[idx("RightShoulderPitch")] = math.radians(20)  # right arm forward-up
+    target[idx("LeftShoulderPitch")] = math.radians(-20)
+    path = there_and_back(home, target, half_s=3.5)  # peak 49 deg/s
+    motion = tmp_path / "long.json"
+    path.save(motion)
+    before = len(read_log(graph.command_log))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "retarget.cli.main", "play", str(motion), "--robot", "ros", "--master", graph.master_uri],
+        env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+    )
+    try:
+        # interrupt once the arm has travelled 15 deg of its 110 deg
+        assert wait_for(lambda: abs(math.degrees(robot.read()[idx("RightShoulderPitch")] - home[idx("RightShoulderPitch")])) > 15,
+                        timeout=30), proc.stdout.read().decode() if proc.poll() is not None else "no motion"
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+    finally:
+        graph.stop(proc)
+    text = out.decode()
+    assert proc.returncode == 130, text
+    assert "holding" in text, text
+    time.sleep(0.4)  # let the servos converge on the hold command
+    held = robot.read()
+    time.sleep(1.0)
+    still = robot.read()
+    assert np.degrees(np.abs(still - held)).max() < 0.2  # holding, not drifting on toward the target
+    assert abs(math.degrees(still[idx("RightShoulderPitch")] - target[idx("RightShoulderPitch")])) > 30
+    entries = [e for e in read_log(graph.command_log)[before:] if "part" in e]
+    assert_log_within_limits(entries, robot.limits)
+    last_right = [e for e in entries if e["part"] == "right_arm"][-1]["deg"]
+    assert np.abs(np.array(last_right) - np.degrees(still[2:5])).max() < 2.0  # the last command was "stay here"
