@@ -209,10 +209,20 @@ def test_cli_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytes
     rng = np.random.default_rng(7)
     src = motion(random_path(rng, 50)).save(tmp_path / "m.json")
     out = tmp_path / "timed.json"
-    assert main(["time", str(src), "--policy", "demonstrated", "--out", str(out), "--json"]) == 0
+    assert main(["time", str(src), "--policy", "demonstrated", "--out", str(out), "--json",
+                 "--no-collision-check"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["ok"] and result["duration_s"] >= result["source_duration_s"] - 1e-9
     assert JointPath.load(out).is_timed
+    start = ",".join(["0", "0", "-90", "-60", "-35", "90", "-60", "-35"])
+    assert main(["time", str(src), "--out", str(out), "--transitions", "--start", start,
+                 "--no-collision-check"]) == 0
+    full = JointPath.load(out)
+    np.testing.assert_allclose(np.degrees(full.positions[0]), [float(x) for x in start.split(",")], atol=1e-9)
+    np.testing.assert_allclose(full.positions[-1], home(), atol=1e-9)
+    capsys.readouterr()
+    assert main(["time", str(src), "--out", str(out), "--transitions", "--start", "1,2"]) == 2
+    assert "needs 8 angles" in capsys.readouterr().err
     assert main(["time", str(tmp_path / "missing.json"), "--out", str(out)]) == 2
     assert "cannot read motion file" in capsys.readouterr().err
 

@@ -20,6 +20,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Gaussian smoothing of noisy paths before timing, in frames (default 2; 0: off)")
     p.add_argument("--transitions", action="store_true",
                    help="add a timed move from home to the first frame and back home at the end")
+    p.add_argument("--start", default="home", metavar="POSE",
+                   help="with --transitions: start pose, 'home' or 8 comma-separated joint angles in degrees "
+                        "(QT_JOINT_NAMES order, e.g. the robot's current pose); default home")
+    p.add_argument("--no-collision-check", action="store_true",
+                   help="skip the collision-checked playback (5 ms samples) of the timed motion")
+    p.add_argument("--plot", metavar="PNG", help="write the clearance curve as a PNG")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -33,21 +39,42 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--dt must be in (0, 0.05] s, got {args.dt}")
     path = JointPath.load(args.motion)
     timed = time_motion(path, policy=args.policy, dt=args.dt, smooth_sigma=args.smooth)
-    if args.transitions:
-        cm = None
-        try:
-            from retarget.robot import load_collision_model, load_model
+    cm = None
+    if not args.no_collision_check:
+        from retarget.robot import load_collision_model, load_model
 
-            cm = load_collision_model(load_model(variant=path.robot.split("-")[-1]))
-        except ImportError:
-            pass
-        timed = with_transitions(timed, collision_model=cm)
+        cm = load_collision_model(load_model(variant=path.robot.split("-")[-1]))
+    if args.transitions:
+        start = None
+        if args.start != "home":
+            import numpy as np
+
+            from retarget.robot import QT_JOINT_NAMES
+
+            try:
+                deg = [float(x) for x in args.start.split(",")]
+            except ValueError:
+                raise InputError(f"--start must be 'home' or {len(QT_JOINT_NAMES)} numbers, got {args.start!r}") from None
+            if len(deg) != len(QT_JOINT_NAMES):
+                raise InputError(f"--start needs {len(QT_JOINT_NAMES)} angles ({', '.join(QT_JOINT_NAMES)})")
+            order = {n: v for n, v in zip(QT_JOINT_NAMES, np.radians(deg))}
+            start = np.array([order[n] for n in timed.joint_names])
+        timed = with_transitions(timed, start=start, collision_model=cm)
     check = verify_motion(timed)
+    playback = None
+    if cm is not None:
+        from retarget.playback import plot_clearance, with_playback_check
+
+        timed, rep = with_playback_check(timed, cm)
+        playback = rep.summary()
+        if args.plot:
+            plot_clearance(rep, args.plot)
     timed.save(args.out)
     tim = timed.diagnostics["timing"]
     result = {"out": args.out, "policy": args.policy, "duration_s": timed.duration_s,
               "source_duration_s": path.duration_s, "samples": timed.n_frames,
-              "method": tim.get("method"), "report": tim.get("report", []), **check.as_dict()}
+              "method": tim.get("method"), "report": tim.get("report", []), **check.as_dict(),
+              "playback": playback}
     if args.json:
         print(json.dumps(result, indent=1))
     else:
@@ -56,4 +83,9 @@ def run(args: argparse.Namespace) -> int:
               f"acceleration ratio {check.max_acceleration_ratio:.4f}, ok={check.ok}")
         for line in result["report"]:
             print(f"  {line}")
+        if playback is not None:
+            print(f"  min clearance {100 * playback['min_clearance_m']:.1f} cm ({playback['min_clearance_pair']}), "
+                  f"{playback['collision_samples']} colliding samples"
+                  + (f", first contact at {playback['first_contact_time_s']:.3f} s {playback['first_contact_pair']}"
+                     if playback["first_contact_time_s"] is not None else ""))
     return 0 if check.ok else 1
