@@ -231,16 +231,18 @@ def test_cli_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytes
 def _shared_files() -> list[Path]:
     data = SHARED / "data"
     picks: list[Path] = []
-    for folder, pattern, k in [("laban_kinect_v2", "Ges*.csv", 3), ("msr_action3d", "*skeleton3D.txt", 4),
-                               ("bandai_namco_bvh", "*.bvh", 2), ("msrc12", "*.csv", 1)]:
-        picks += sorted((data / folder).glob(pattern))[:k]
+    for folder, pattern, k in [("laban_kinect_v2", "Ges*.csv", 6), ("msr_action3d", "*skeleton3D.txt", 12),
+                               ("bandai_namco_bvh", "*.bvh", 8), ("msrc12", "*.csv", 2)]:
+        files = sorted((data / folder).glob(pattern))
+        picks += files[:: max(1, len(files) // k)][:k]  # spread over the folder
     return picks
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not (SHARED / "data").exists(), reason="shared data not found")
 def test_limits_hold_on_shared_recordings() -> None:
-    """Subsample of ../shared/data (10 files over the 4 datasets), linear mapping, both policies."""
+    """Subsample of ../shared/data (28 files spread over the 4 datasets; all 457 would take
+    minutes), linear mapping with the real v1 servo limits, both policies."""
     try:
         from retarget.mapping import get_method
         from retarget.skeleton.cleaning import clean
@@ -258,10 +260,10 @@ def test_limits_hold_on_shared_recordings() -> None:
                 continue
             raise
         for policy in ("optimal", "demonstrated"):
-            timed = time_motion(path, policy=policy, limits=LIMITS)
-            chk = verify_motion(timed, LIMITS)
+            timed = time_motion(path, policy=policy)
+            chk = verify_motion(timed)
             assert chk.ok, (f, policy, chk)
             if policy == "demonstrated":
                 assert timed.duration_s >= path.duration_s - 1e-6
         checked += 1
-    assert checked >= 1
+    assert checked >= 20
