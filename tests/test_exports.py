@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.exports import (COMMAND_TOPICS, FORMATS, command_stream, export, read_export, ros_trajectories)
@@ -96,3 +99,16 @@ def test_bad_csv_is_a_clear_error(tmp_path: Path) -> None:
     p.write_text(json.dumps({"format": "other"}))
     with pytest.raises(InputError, match="not a retarget.ros"):
         read_export(p, "ros")
+
+
+@settings(max_examples=25, deadline=None)
+@given(q=hnp.arrays(np.float64, st.tuples(st.integers(1, 12), st.just(8)),
+                    elements=st.floats(-3.0, 3.0, allow_nan=False)),
+       fmt=st.sampled_from(["csv", "ros", "json"]), units=st.sampled_from(["deg", "rad"]))
+def test_round_trip_property(q: np.ndarray, fmt: str, units: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    t = np.arange(q.shape[0]) * 0.005
+    m = JointPath(QT_JOINT_NAMES, t, q, velocity_limits=np.ones(8), acceleration_limits=np.ones(8))
+    out = export(m, fmt, tmp_path_factory.mktemp("rt") / f"m.{fmt}", units=units)
+    back = read_export(out, fmt).reordered(QT_JOINT_NAMES)
+    np.testing.assert_allclose(back.positions, q, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(back.times, t, atol=1e-9)
