@@ -151,3 +151,24 @@ def test_mirror_commutes_with_torso_frame() -> None:
     # mirrored pose: the LEFT arm now points forward
     i = NAMES.index("left_wrist")
     np.testing.assert_allclose(b.positions[0, i], [0.55, 0.18, 0.0], atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 5))
+def test_random_poses_are_invariant_to_rigid_motion(seed, n) -> None:
+    rng = np.random.default_rng(seed)
+    local = rng.normal(0, 0.3, (n, len(NAMES), 3))
+    local[:, NAMES.index("left_shoulder")] += (0, 0.4, 0)  # keep the shoulders apart
+    local[:, NAMES.index("pelvis")] += (0, 0, -0.6)  # and the spine long
+    q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    r = q * np.sign(np.linalg.det(q))  # a proper rotation
+    a = to_torso_frame(make_demo(local))
+    b = to_torso_frame(make_demo(local @ r.T + rng.normal(0, 3, 3)))
+    np.testing.assert_allclose(a.positions, b.positions, atol=1e-9)
+    # the collar is the origin; the left shoulder is to the left of the right one, at equal x
+    np.testing.assert_allclose(a.joint("collar"), 0, atol=1e-12)
+    across = a.joint("left_shoulder") - a.joint("right_shoulder")
+    assert np.all(across[:, 1] > 0)
+    np.testing.assert_allclose(across[:, 0], 0, atol=1e-9)
+    np.testing.assert_allclose(a.joint("pelvis")[:, :2], 0, atol=1e-9)  # spine along -z
+    assert np.all(a.joint("pelvis")[:, 2] < 0)

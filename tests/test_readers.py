@@ -318,7 +318,8 @@ def test_msr_action3d_high_arm_wave_uses_right_arm() -> None:
                   and rh[top, 2] > demo.joint("right_shoulder")[top, 2]
                   and rh[top, 1] < demo.joint("left_shoulder")[top, 1])
         width = np.median(demo.joint("left_shoulder")[:, 1] - demo.joint("right_shoulder")[:, 1])
-        # a01_s02_e02 is the one file of 387 whose tracker swapped left and right
+        # a01_s02_e02 is the one file of 387 whose skeleton is turned away from the sensor
+        # (torso forward axis ~100 deg off) and whose left-labelled hand does the waving
         assert (width < 0) if path.name == "a01_s02_e02_skeleton3D.txt" else (width > 0.2), path.name
     # 16 of 18: s02_e02/e03 are tracker glitches in which the left hand also flies up
     assert len(files) == 18 and right >= 16
@@ -519,6 +520,14 @@ def test_bvh_nan_names_joint_and_channel(tmp_path) -> None:
     assert err.value.joint == "Chest" and err.value.frame == 0
 
 
+def test_nuitrack_csv_without_arm_columns_is_rejected(tmp_path) -> None:
+    header = ",".join(c for c in NUITRACK_CSV_HEADER.split(",") if "LEFT_ELBOW" not in c)
+    row = ",".join(["1", "S", "1"] + ["0.5"] * (len(header.split(",")) - 3))
+    with pytest.raises(InputError, match="no left_elbow") as err:
+        load(write(tmp_path, "n.csv", header + "\n" + row + "\n"))
+    assert err.value.joint == "left_elbow"
+
+
 def test_skeleton_without_arms_is_rejected(tmp_path) -> None:
     text = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n" \
            " JOINT Head\n {\n  OFFSET 0 60 0\n  CHANNELS 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n"
@@ -701,11 +710,22 @@ def _random_file(fmt: str, rng: np.random.Generator, n: int, tmp_path: Path):
         x, y, z = p["JOINT_RIGHT_ELBOW"]
         return (write(tmp_path, "r.csv", "\n".join([NUITRACK_CSV_HEADER, *rows]) + "\n"),
                 {"right_elbow": np.tile((-z, x, y), (n, 1))})
+    if fmt == "nuitrack_paper":
+        names = ["JOINT_NONE", *nuitrack.NUITRACK_TO_CANONICAL]
+        header = ",participant_id,frame_id,timestamp,action," + ",".join(names)
+        xyz = rng.uniform(-3, 3, (n, len(names), 3))
+        rows = [f'{i},{i + 1},{7 * i},"1,{i}E+018",act{i},' + ",".join(
+            '"[' + " ".join(f"{v:.8e}" for v in p) + ']"' for p in xyz[i]) for i in range(n)]
+        x, y, z = xyz[:, names.index("JOINT_LEFT_WRIST")].T
+        return (write(tmp_path, "r.csv", "\n".join([header, *rows]) + "\n"),
+                {"left_wrist": np.stack([-np.array([float(f"{v:.8e}") for v in x]),
+                                         -np.array([float(f"{v:.8e}") for v in y]),
+                                         np.array([float(f"{v:.8e}") for v in z])], 1)})
     raise AssertionError(fmt)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(fmt=st.sampled_from(["msr_action3d", "msrc12", "bvh", "nuitrack_csv"]), seed=st.integers(0, 2**32 - 1),
+@given(fmt=st.sampled_from(["msr_action3d", "msrc12", "bvh", "nuitrack_csv", "nuitrack_paper"]), seed=st.integers(0, 2**32 - 1),
        n=st.integers(1, 6))
 def test_random_valid_files_load_and_round_trip(tmp_path, fmt, seed, n) -> None:
     path, expected = _random_file(fmt, np.random.default_rng(seed), n, tmp_path)
@@ -720,6 +740,11 @@ def test_random_valid_files_load_and_round_trip(tmp_path, fmt, seed, n) -> None:
 @requires_shared
 @pytest.mark.slow
 def test_every_shared_recording_loads() -> None:
+    """All 441 recordings load; and in every one the chirality is right: in the torso frame
+    (y toward the LEFT-labelled shoulder, z up the spine, x = y x z) the toes are in front of
+    the ankles. Swapping left and right labels, or a reflected axis conversion, flips x."""
+    from retarget.skeleton.body_frame import to_torso_frame
+
     files = sorted(p for p in DATA.glob("*/*") if p.suffix not in (".md", ".tagstream"))
     assert len(files) == 441
     frames = 0
@@ -731,6 +756,11 @@ def test_every_shared_recording_loads() -> None:
         assert demo.n_frames > 0 and np.isfinite(demo.positions).all(), path
         assert np.all(np.diff(demo.times) >= 0) and demo.times[0] == 0
         frames += demo.n_frames
+        shoulders = [demo.index("left_shoulder"), demo.index("right_shoulder")]
+        torso = to_torso_frame(demo.select_frames(np.flatnonzero(demo.valid[:, shoulders].all(axis=1))))
+        toes_ahead = np.r_[torso.joint("left_foot")[:, 0] - torso.joint("left_ankle")[:, 0],
+                           torso.joint("right_foot")[:, 0] - torso.joint("right_ankle")[:, 0]]
+        assert np.median(toes_ahead) > 0.0, path
     assert frames == 15809 + 14207 + 1421 + 6618  # the counts in FORMATS.md
     for name in ("combined_actions_filtered.csv", "human_pose.csv"):
         assert load(PAPER_DATA / name).kind == "key_poses"

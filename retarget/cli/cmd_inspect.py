@@ -48,8 +48,13 @@ def _segments(demo: Any) -> tuple[list[dict[str, Any]], str]:
         from retarget.skeleton.segmentation import segment
     except ImportError as exc:
         return [], f"unavailable ({exc})"
+    from retarget.errors import RetargetError
+
     method = "labels" if demo.metadata.get("action_points") else "auto"
-    segmented = segment(demo, method)
+    try:
+        segmented = segment(demo, method)
+    except RetargetError as exc:  # e.g. action points outside the cleaned recording
+        return [], f"none ({method} segmentation failed: {exc})"
     return [_segment_dict(s) for s in segmented.segments], method
 
 
