@@ -1,0 +1,334 @@
+"""Comparison reports over many recordings: a parallel runner and ``report.md``/``report.json``.
+
+:func:`compare_many` runs every method on every recording in a process pool (one
+worker per core by default, a tqdm progress bar) and gathers one record per file::
+
+    {"file": str, "dataset": str, "methods": {method: {metric: value}}, "error": None | str}
+
+plus ``summary`` (per method: mean, std, count of each numeric metric over the
+files that succeeded) and ``datasets`` (the same per dataset). :func:`write_report`
+turns that into a folder: ``report.json`` (everything), ``report.md`` (tables and
+figures) and ``figures/*.png``.
+
+The per-file work is :func:`retarget.compare.compare_files` (called with one path);
+its JSON is kept as it is under each record (``methods`` is taken from it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from retarget.errors import InputError
+
+DEFAULT_METHODS: tuple[str, ...] = ("linear", "optimised")
+#: Metrics of the bar charts and the headline table, when present.
+HEADLINE_METRICS: tuple[str, ...] = ("pose_error_deg_mean", "collision_frames", "min_clearance_m",
+                                     "hand_error_norm", "jerk_rms", "ms_per_frame")
+#: Files never taken for recordings when a folder is expanded.
+_SKIP_SUFFIXES = {".md", ".tagstream", ".png", ".html", ".yaml", ".yml", ".py", ".pdf"}
+
+
+# --------------------------------------------------------------------------- inputs
+def collect_recordings(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[Path, str]]:
+    """Files to compare, each with its dataset name, in a stable order.
+
+    A file argument is taken as it is (dataset: its folder's name). A folder is
+    searched recursively for files a reader recognises; the dataset is the first
+    sub-folder below it (or the folder's own name for files directly inside).
+
+    Raises:
+        InputError: an argument that does not exist, or no recording found at all.
+    """
+    from retarget.skeleton.readers import detect_format
+
+    out: list[tuple[Path, str]] = []
+    for arg in inputs:
+        p = Path(arg)
+        if p.is_file():
+            out.append((p, p.parent.name or "."))
+        elif p.is_dir():
+            for f in sorted(x for x in p.rglob("*") if x.is_file()):
+                rel = f.relative_to(p)
+                if f.suffix.lower() in _SKIP_SUFFIXES or any(part.startswith(".") for part in rel.parts):
+                    continue
+                try:
+                    detect_format(f)
+                except InputError:
+                    continue
+                out.append((f, rel.parts[0] if len(rel.parts) > 1 else (p.resolve().name or ".")))
+        else:
+            raise InputError("no such file or folder", file=str(p))
+    if not out:
+        raise InputError(f"no recordings found in {', '.join(str(a) for a in inputs)}")
+    return out
+
+
+# --------------------------------------------------------------------------- per file
+def compare_one(path: str, methods: Sequence[str], options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """All ``methods`` on one recording via :func:`retarget.compare.compare_files`.
+
+    Returns the record ``{"file", "methods", "error", "detail"}``; errors of the
+    project (bad input, solver failure) become ``error`` instead of raising, so
+    one bad file does not stop a batch.
+    """
+    from retarget.errors import RetargetError
+    from solvers.errors import SolverError
+
+    try:
+        from retarget.compare import compare_files
+
+        result = compare_files([path], methods=list(methods), **dict(options or {}))
+        return {"file": path, "error": None, **_methods_of(result, path)}
+    except (RetargetError, SolverError) as exc:
+        return {"file": path, "methods": {}, "error": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - a batch reports a crash per file and goes on
+        return {"file": path, "methods": {}, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _methods_of(result: Any, path: str) -> dict[str, Any]:
+    """Pull ``{"methods": {m: metrics}}`` (and the rest as ``detail``) out of compare_files' JSON."""
+    if hasattr(result, "to_dict"):
+        result = result.to_dict()
+    rec = result
+    if isinstance(result, Mapping) and isinstance(result.get("files"), list) and result["files"]:
+        rec = result["files"][0]
+    elif isinstance(result, list) and result:
+        rec = result[0]
+    if not isinstance(rec, Mapping) or not isinstance(rec.get("methods"), Mapping):
+        raise InputError(f"retarget.compare.compare_files returned no per-method metrics for {path}")
+    methods = {m: dict(v) for m, v in rec["methods"].items()}
+    detail = {k: v for k, v in rec.items() if k not in ("methods", "file")}
+    return {"methods": methods, "detail": detail}
+
+
+# --------------------------------------------------------------------------- batch
+def compare_many(
+    paths: Iterable[str | os.PathLike[str]],
+    methods: Sequence[str] = DEFAULT_METHODS,
+    *,
+    workers: int | None = None,
+    progress: bool = True,
+    options: Mapping[str, Any] | None = None,
+    per_file: Callable[[str, Sequence[str], Mapping[str, Any] | None], dict[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """Run ``methods`` on every recording (files and folders) in parallel.
+
+    Args:
+        paths: recording files and/or folders (searched recursively).
+        methods: mapping method names (see :data:`retarget.mapping.METHODS`).
+        workers: processes (default: ``os.cpu_count()``); 1 runs in this process.
+        progress: show a tqdm bar on stderr.
+        options: keyword options passed to the per-file comparison.
+        per_file: replaces :func:`compare_one` (a picklable top-level function).
+
+    Returns:
+        ``{"methods", "files": [records in input order], "summary", "datasets", "failed"}``.
+    """
+    from retarget.mapping import METHODS
+    from retarget.errors import UnknownNameError
+
+    for m in methods:
+        if m not in METHODS:
+            raise UnknownNameError("method", m, METHODS)
+    items = collect_recordings(paths)
+    func = per_file or compare_one
+    workers = max(1, int(workers or os.cpu_count() or 1))
+    workers = min(workers, len(items))
+    records: list[dict[str, Any] | None] = [None] * len(items)
+    bar = _bar(len(items), progress)
+    try:
+        if workers == 1:
+            for i, (f, _) in enumerate(items):
+                records[i] = func(str(f), tuple(methods), options)
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = {pool.submit(func, str(f), tuple(methods), options): i for i, (f, _) in enumerate(items)}
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    try:
+                        records[i] = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
+                        records[i] = {"file": str(items[i][0]), "methods": {}, "error": f"{type(exc).__name__}: {exc}"}
+                    bar.update(1)
+    finally:
+        bar.close()
+    files = []
+    for (f, ds), rec in zip(items, records):
+        assert rec is not None
+        files.append({**rec, "file": str(f), "dataset": ds})
+    return summarise(files, methods)
+
+
+def _bar(total: int, enabled: bool):  # noqa: ANN202 - tqdm or a stand-in
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="compare", unit="file", disable=not enabled, dynamic_ncols=True)
+
+
+def _stats(values: list[float]) -> dict[str, float | int | None]:
+    n = len(values)
+    if n == 0:
+        return {"mean": None, "std": None, "n": 0}
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / n)
+    return {"mean": mean, "std": std, "n": n}
+
+
+def _numeric(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def method_stats(files: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per method and numeric metric: mean, std and count over the files without error."""
+    out: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        values: dict[str, list[float]] = {}
+        for rec in files:
+            if rec.get("error"):
+                continue
+            for k, v in (rec.get("methods", {}).get(m) or {}).items():
+                if _numeric(v):
+                    values.setdefault(k, []).append(float(v))
+        out[m] = {k: _stats(v) for k, v in values.items()}
+    return out
+
+
+def summarise(files: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
+    """The whole comparison result from per-file records (see the module docstring)."""
+    datasets: dict[str, list[dict[str, Any]]] = {}
+    for rec in files:
+        datasets.setdefault(rec.get("dataset", "."), []).append(rec)
+    return {
+        "methods": list(methods),
+        "files": files,
+        "summary": method_stats(files, methods),
+        "datasets": {ds: method_stats(recs, methods) for ds, recs in datasets.items()},
+        "failed": [{"file": r["file"], "error": r["error"]} for r in files if r.get("error")],
+    }
+
+
+# --------------------------------------------------------------------------- report
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}" if abs(v) < 1e4 else f"{v:.3e}"
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
+    return lines
+
+
+def _means(stats: Mapping[str, Mapping[str, Mapping[str, Any]]], key: str) -> dict[str, dict[str, Any]]:
+    return {m: {k: s.get(key) for k, s in per.items()} for m, per in stats.items()}
+
+
+def write_report(
+    result: Mapping[str, Any],
+    out_dir: str | os.PathLike[str],
+    *,
+    title: str = "Linear vs optimised retargeting",
+    figures: bool = True,
+    extra_figures: Mapping[str, str | os.PathLike[str]] | None = None,
+    notes: Sequence[str] = (),
+) -> Path:
+    """Write ``report.json``, ``report.md`` and ``figures/`` into ``out_dir``; return the ``.md`` path.
+
+    Args:
+        result: :func:`compare_many`'s result (or any dict with ``methods``,
+            ``files``; ``summary``/``datasets`` are recomputed if absent).
+        figures: draw the bar charts (overall and per dataset).
+        extra_figures: caption -> existing image file to link (copied into ``figures/``
+            unless already inside ``out_dir``), e.g. joint angle plots or a scene screenshot.
+        notes: free lines written under the title (e.g. the demo's headline numbers).
+    """
+    import shutil
+
+    from retarget.motion import _jsonable, write_atomic
+
+    out = Path(out_dir)
+    fig_dir = out / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    methods = list(result.get("methods") or DEFAULT_METHODS)
+    if "summary" not in result or "datasets" not in result:
+        result = summarise(list(result.get("files", [])), methods)
+    summary, datasets = result["summary"], result["datasets"]
+    write_atomic(out / "report.json", json.dumps(_jsonable(dict(result)), indent=1))
+
+    images: list[tuple[str, Path]] = []
+    if figures and result["files"]:
+        from retarget.viz.figures import dataset_bars_figure, save_figure
+
+        metrics = [m for m in ("pose_error_deg_mean", "collision_frames")
+                   if any(m in summary.get(meth, {}) for meth in methods)]
+        if metrics:
+            overall = {"all files": _means(summary, "mean")}
+            spread = {"all files": _means(summary, "std")}
+            images.append(("Pose error and collisions, all files (mean ± std over files)",
+                           save_figure(dataset_bars_figure(overall, metrics=metrics, spread=spread,
+                                                           title="linear vs optimised, all files"),
+                                       fig_dir / "bars_overall.png")))
+            per_ds = {ds: _means(st, "mean") for ds, st in datasets.items()}
+            per_ds_std = {ds: _means(st, "std") for ds, st in datasets.items()}
+            images.append(("Pose error and collisions per dataset (mean ± std over files)",
+                           save_figure(dataset_bars_figure(per_ds, metrics=metrics, spread=per_ds_std),
+                                       fig_dir / "bars_per_dataset.png")))
+    for caption, src in (extra_figures or {}).items():
+        src = Path(src)
+        if not src.is_file():
+            continue
+        dst = src if out.resolve() in src.resolve().parents else fig_dir / src.name
+        if dst != src:
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+        images.append((caption, dst))
+
+    n_files, n_failed = len(result["files"]), len(result["failed"])
+    md = [f"# {title}", ""]
+    md += [f"{n_files} recording(s), {n_failed} failed; methods: {', '.join(methods)}.", ""]
+    md += list(notes) + ([""] if notes else [])
+    metric_names: list[str] = []
+    for m in methods:
+        metric_names += [k for k in summary.get(m, {}) if k not in metric_names]
+    ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
+    md += ["## Summary (mean ± std over files)", ""]
+    rows = []
+    for k in ordered:
+        row = [k]
+        for m in methods:
+            s = summary.get(m, {}).get(k)
+            row.append("–" if not s or s["mean"] is None else f"{_fmt(s['mean'])} ± {_fmt(s['std'])} (n={s['n']})")
+        rows.append(row)
+    md += _table(["metric", *methods], rows) + [""]
+    if len(datasets) > 1 or figures:
+        head = [k for k in ("pose_error_deg_mean", "collision_frames") if k in metric_names]
+        md += ["## Per dataset", ""]
+        rows = []
+        for ds, st in datasets.items():
+            n = max((s.get("n", 0) for per in st.values() for s in per.values()), default=0)
+            rows.append([ds, n, *[(st.get(m, {}).get(k) or {}).get("mean") for k in head for m in methods]])
+        md += _table(["dataset", "files", *[f"{k} {m}" for k in head for m in methods]], rows) + [""]
+    if images:
+        md += ["## Figures", ""]
+        for caption, p in images:
+            md += [f"**{caption}**", "", f"![{caption}]({p.resolve().relative_to(out.resolve()).as_posix()})", ""]
+    md += ["## Files", ""]
+    head = [k for k in ("pose_error_deg_mean", "collision_frames", "min_clearance_m") if k in metric_names]
+    rows = []
+    for rec in result["files"]:
+        cells = [(rec.get("methods", {}).get(m) or {}).get(k) for k in head for m in methods]
+        rows.append([Path(rec["file"]).name, rec.get("dataset", ""), *cells, rec.get("error") or ""])
+    md += _table(["file", "dataset", *[f"{k} {m}" for k in head for m in methods], "error"], rows) + [""]
+    path = out / "report.md"
+    write_atomic(path, "\n".join(md))
+    return path
