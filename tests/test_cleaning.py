@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from retarget.errors import InputError
@@ -326,6 +326,7 @@ def corrupted_demos(draw):
     demo = make_demo(n=60, amplitude=draw(st.floats(0.1, 1.0)), freq=draw(st.floats(0.2, 1.0)),
                      phase=draw(st.floats(0, 6.3)), seed=seed)
     events = draw(st.lists(corruption, max_size=5, unique_by=lambda e: (e[1], e[2])))
+    note(f"demo seed={seed} amplitude/freq/phase as drawn, events={events}")
     pos, conf = demo.positions.copy(), demo.confidence.copy()
     rng = np.random.default_rng(seed)
     injected = set()

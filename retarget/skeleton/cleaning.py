@@ -33,8 +33,9 @@ How bad samples are repaired (per joint, per run of consecutive bad frames):
 ``"held"`` / long ``"interpolated"``
     non-essential joints (legs, hands...) are never a reason to drop a frame: their
     long gaps are interpolated and their start/end gaps hold the nearest good value.
-``"kept"`` is never used: a long run of *inferred* samples (position present) keeps the
-tracker's estimate without a repair entry.
+A long interior gap of *inferred* samples (position present) keeps the tracker's
+estimate without a repair entry: it beats dropping seconds of motion. Inferred samples at
+the start or end are treated like untracked ones.
 ``"scaled"``
     wrong units (mm or cm instead of m) are detected from the median shoulder width and
     fixed by scaling: one ``Repair(-1, None, "units", "scaled x0.001")``.
@@ -198,14 +199,21 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
+def _nanmedian_last(a: np.ndarray) -> np.ndarray:
+    """Median over the last axis ignoring NaN (NaN where all are NaN); faster than np.nanmedian."""
+    srt = np.sort(a, axis=-1)  # NaN sort last
+    k = np.sum(~np.isnan(a), axis=-1)
+    lo = np.take_along_axis(srt, np.maximum((k - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(srt, np.maximum(k // 2, 0)[..., None], axis=-1)[..., 0]
+    return np.where(k > 0, 0.5 * (lo + hi), np.nan)
+
+
 def _rolling_nanmedian(x: np.ndarray, half: int) -> np.ndarray:
     """Centred rolling median along axis 0, ignoring NaN (window ``2 half + 1``)."""
     pad = np.full((half,) + x.shape[1:], np.nan)
     xp = np.concatenate((pad, x, pad), axis=0)
     win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmedian(win, axis=-1)
+    return _nanmedian_last(win)
 
 
 def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
@@ -221,11 +229,9 @@ def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
     win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)  # (n, ..., W)
     steps = np.diff(win, axis=-1)
     offsets = np.arange(-half, half + 1, dtype=float)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        v = np.nanmedian(steps, axis=-1)
-        v = np.where(np.isfinite(v), v, 0.0)
-        ref = np.nanmedian(win - v[..., None] * offsets, axis=-1)
+    v = _nanmedian_last(steps)
+    v = np.where(np.isfinite(v), v, 0.0)
+    ref = _nanmedian_last(win - v[..., None] * offsets)
     assert ref.shape[0] == n
     return ref
 
@@ -446,8 +452,8 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
                 pos[a:b, j] = np.stack(
                     [np.interp(times[a:b], times[good_idx], pos[good_idx, j, k]) for k in range(3)], axis=-1)
                 action[a:b, j] = "interpolated"
-            elif all_inferred:
-                reason[a:b, j] = 0  # long inferred run: the tracker's estimate is all there is
+            elif all_inferred and interior:
+                reason[a:b, j] = 0  # long inferred gap: the tracker's estimate beats a hole
             elif name in essential:
                 drop[a:b] = True
                 action[a:b, j] = "dropped"
