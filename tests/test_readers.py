@@ -241,6 +241,12 @@ def test_canonical_bad_content(tmp_path) -> None:
         load(write(tmp_path, "b.skel.json", "[1, 2]"), format="canonical")
     with pytest.raises(InputError, match="missing field"):
         load(write(tmp_path, "c.skel.json", '{"format": "retarget.skeleton", "version": 1}'))
+    with pytest.raises(InputError, match="frame 'camera' is not one of performer, torso"):
+        load(write(tmp_path, "e.skel.json", '{"format": "retarget.skeleton", "version": 1, "frame": "camera", '
+                   '"joint_names": [], "times": [], "positions": [], "valid": [], "confidence": []}'))
+    with pytest.raises(InputError, match="no frames"):
+        load(write(tmp_path, "f.skel.json", '{"format": "retarget.skeleton", "version": 1, '
+                   '"joint_names": ["head"], "times": [], "positions": [], "valid": [], "confidence": []}'))
     with pytest.raises(InputError, match="shape"):
         load(write(tmp_path, "d.skel.json", '{"format": "retarget.skeleton", "version": 1, '
                    '"joint_names": ["head"], "times": [0], "positions": [[1, 2, 3]], '

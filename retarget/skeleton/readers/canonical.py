@@ -147,6 +147,9 @@ def from_dict(d: Any, *, file: str | None = None) -> Demonstration:
     for key in required:
         if key not in d:
             raise InputError(f"missing field {key!r}", file=file)
+    for key, allowed in (("frame", ("performer", "torso")), ("kind", ("motion", "key_poses"))):
+        if d.get(key, allowed[0]) not in allowed:
+            raise InputError(f"{key} {d.get(key)!r} is not one of {', '.join(allowed)}", file=file)
     try:
         names = tuple(str(n) for n in d["joint_names"])
         times = np.array(_dec(d["times"]), dtype=float)
@@ -165,6 +168,8 @@ def from_dict(d: Any, *, file: str | None = None) -> Demonstration:
         if valid.shape != (n, len(names)) or confidence.shape != (n, len(names)):
             raise InputError(f"valid/confidence have shapes {valid.shape}/{confidence.shape}, "
                              f"expected ({n}, {len(names)})", file=file)
+        if n == 0:
+            raise InputError("no frames", file=file)
         labels = d.get("labels")
         return Demonstration(
             positions=positions,
