@@ -333,3 +333,19 @@ def test_live_server_receives_the_scene(model, shapes):
         vis.window.server_proc.wait(timeout=10)
     n_objects = sum(c["type"] == "set_object" for c in scene.commands)
     assert page.count("handle_command_bytearray") >= n_objects
+
+
+def test_cli_view_writes_offline_html(tmp_path, capsys):
+    from retarget.cli.main import main
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    _motion(method="linear").save(a)
+    _motion(method="optimised").save(b)
+    out = tmp_path / "scene.html"
+    assert main(["view", str(a), "--compare", str(b), "--html", str(out), "--no-collision", "--fps", "10"]) == 0
+    page = out.read_text()
+    assert "handle_command_bytearray" in page and "optimised (blue)" in page
+    assert str(out) in capsys.readouterr().out
+    assert main(["view", str(tmp_path / "missing.json"), "--html", str(out)]) == 2
+    assert "missing.json" in capsys.readouterr().err
+    assert main(["view", str(a), "--html", str(out), "--fps", "0"]) == 2

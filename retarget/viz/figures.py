@@ -188,7 +188,8 @@ def execution_error_figure(
             mean, std = error_band(data)
             x = np.arange(len(mean)) * (dt_s or 1.0)
             ax.plot(x, mean, color=f"C{i % 10}", lw=1.2, label=label)
-            ax.fill_between(x, mean - std, mean + std, color=f"C{i % 10}", alpha=0.2, lw=0)
+            # errors are magnitudes: the band stops at 0
+            ax.fill_between(x, np.maximum(mean - std, 0.0), mean + std, color=f"C{i % 10}", alpha=0.2, lw=0)
         ax.set_title(panel, fontsize=9)
         ax.set_ylabel("E_t (deg)", fontsize=8)
         ax.set_xlabel("time (s)" if dt_s else "tracking frame", fontsize=8)

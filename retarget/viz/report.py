@@ -280,9 +280,10 @@ def write_report(
                                        fig_dir / "bars_overall.png")))
             per_ds = {ds: _means(st, "mean") for ds, st in datasets.items()}
             per_ds_std = {ds: _means(st, "std") for ds, st in datasets.items()}
-            images.append(("Pose error and collisions per dataset (mean ± std over files)",
-                           save_figure(dataset_bars_figure(per_ds, metrics=metrics, spread=per_ds_std),
-                                       fig_dir / "bars_per_dataset.png")))
+            if len(datasets) > 1:
+                images.append(("Pose error and collisions per dataset (mean ± std over files)",
+                              save_figure(dataset_bars_figure(per_ds, metrics=metrics, spread=per_ds_std),
+                                          fig_dir / "bars_per_dataset.png")))
     for caption, src in (extra_figures or {}).items():
         src = Path(src)
         if not src.is_file():
@@ -301,13 +302,18 @@ def write_report(
     for m in methods:
         metric_names += [k for k in summary.get(m, {}) if k not in metric_names]
     ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
-    md += ["## Summary (mean ± std over files)", ""]
+    md += ["## Summary" + (" (mean ± std over files)" if n_files > 1 else ""), ""]
     rows = []
     for k in ordered:
         row = [k]
         for m in methods:
             s = summary.get(m, {}).get(k)
-            row.append("–" if not s or s["mean"] is None else f"{_fmt(s['mean'])} ± {_fmt(s['std'])} (n={s['n']})")
+            if not s or s["mean"] is None:
+                row.append("–")
+            elif s["n"] == 1:
+                row.append(_fmt(s["mean"]))
+            else:
+                row.append(f"{_fmt(s['mean'])} ± {_fmt(s['std'])} (n={s['n']})")
         rows.append(row)
     md += _table(["metric", *methods], rows) + [""]
     if len(datasets) > 1 or figures:
