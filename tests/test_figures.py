@@ -119,3 +119,20 @@ def test_dataset_bars_grouped_by_dataset(tmp_path):
     assert [t.get_text() for t in pose.get_xticklabels()] == ["kinect", "bvh"]
     assert [p.get_height() for p in coll.patches][:1] == [12.0]
     assert _png_ok(save_figure(fig, tmp_path / "bars.png"))
+
+
+def test_executed_on_source_clock_uses_waypoint_times():
+    from types import SimpleNamespace
+
+    from retarget.viz.figures import executed_on_source_clock
+
+    source = JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0, 2.0]), np.zeros((3, 8)), method="linear")
+    # the timed motion reaches the source frames at 0, 3 and 4 s; the robot's angle equals the clock time
+    t_exec = np.linspace(10.0, 15.0, 51)  # robot clock starts at 10 s
+    execution = SimpleNamespace(times=t_exec, measured=np.tile((t_exec - 10.0)[:, None], (1, 8)),
+                                joint_names=QT_JOINT_NAMES)
+    timed = SimpleNamespace(diagnostics={"timing": {"waypoint_times": [0.0, 3.0, 4.0]}}, duration_s=4.0)
+    out = executed_on_source_clock(execution, timed, source)
+    assert np.allclose(out.times, source.times) and np.allclose(out.positions[:, 0], [0.0, 3.0, 4.0])
+    timed = SimpleNamespace(diagnostics={}, duration_s=4.0)  # no waypoint times: uniform stretch
+    assert np.allclose(executed_on_source_clock(execution, timed, source).positions[:, 3], [0.0, 2.0, 4.0])

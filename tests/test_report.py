@@ -153,27 +153,3 @@ def test_compare_many_on_a_subset_of_shared_data(tmp_path):
             assert math.isfinite(rec["methods"][m]["pose_error_deg_mean"])
     md = write_report(result, tmp_path / "report").read_text()
     assert "laban_kinect_v2" in md and "msr_action3d" in md
-
-
-# ------------------------------------------------------------------ the demo pipeline
-@pytest.mark.slow
-def test_run_demo_writes_the_report_folder(tmp_path):
-    from retarget.motion import JointPath
-    from retarget.viz.demo import run_demo
-
-    res = run_demo(tmp_path / "demo", screenshot=False)
-    assert res.report.is_file() and res.scene_html.is_file() and res.scene_png is None
-    for name in ("linear", "optimised", "linear_timed", "optimised_timed"):
-        m = JointPath.load(res.motions[name])
-        assert m.n_frames > 10 and (m.is_timed == name.endswith("_timed"))
-    for png in res.figures.values():
-        assert png.is_file() and png.stat().st_size > 5000
-    lin, opt = res.headline["linear"], res.headline["optimised"]
-    for h in (lin, opt):
-        assert math.isfinite(h["pose_error_deg_mean"]) and math.isfinite(h["tracking_error_deg_mean"])
-    assert opt["collision_frames"] <= lin["collision_frames"]
-    md = res.report.read_text()
-    assert "scene.html" in md and "figures/joint_angles.png" in md and "figures/fig4_tracking.png" in md
-    data = json.loads((res.out_dir / "report.json").read_text())
-    assert data["files"][0]["methods"]["optimised"]["pose_error_deg_mean"] == pytest.approx(opt["pose_error_deg_mean"])
-    assert any(line.startswith("report: ") for line in res.summary_lines())

@@ -8,4 +8,5 @@ Modules (all import their heavy packages lazily):
 - :mod:`retarget.viz.html`: self-contained offline HTML from a command stream.
 - :mod:`retarget.viz.figures`: paper-style figures (joint angles, Fig. 4, Fig. 5, clearance, bars).
 - :mod:`retarget.viz.report`: parallel comparison over many files and ``report.md``/``report.json``.
+- :mod:`retarget.viz.browser`: headless Chromium screenshots of offline scenes.
 """

@@ -10,6 +10,7 @@ Angles are plotted in degrees, clearances in centimetres, times in seconds.
 - :func:`execution_error_figure`: the paper's Fig. 5: E_t mean ± std over tracking frames.
 - :func:`clearance_figure`: clearance over time per method, contact line at 0.
 - :func:`dataset_bars_figure`: per-dataset bars of metrics (pose error, collisions) per method.
+- :func:`executed_on_source_clock`: an execution (robot clock) resampled onto the untimed motion's clock.
 """
 
 from __future__ import annotations
@@ -266,3 +267,23 @@ def dataset_bars_figure(
 def _value(table: Mapping[str, Mapping[str, Mapping[str, Any]]], ds: str, method: str, metric: str) -> float:
     v = table.get(ds, {}).get(method, {}).get(metric)
     return float(v) if isinstance(v, (int, float)) and v is not None else np.nan
+
+
+def executed_on_source_clock(execution: Any, timed: Any, source: Any) -> Any:
+    """The executed joint angles at the instants the timed motion passed each source frame.
+
+    Timing stretches the human's clock non-uniformly; ``diagnostics["timing"]["waypoint_times"]``
+    says when each source frame is reached, so the execution can be drawn on the source's
+    time axis next to the untimed methods. Falls back to a uniform stretch.
+    """
+    from retarget.motion import JointPath
+    from retarget.viz.animation import resample_rows
+
+    t_exec = execution.times - execution.times[0]
+    wt = (timed.diagnostics.get("timing") or {}).get("waypoint_times")
+    wt = np.asarray([] if wt is None else wt, float)
+    if wt.shape != (source.n_frames,):
+        span = source.duration_s or 1.0
+        wt = (source.times - source.times[0]) / span * timed.duration_s
+    q = resample_rows(t_exec, execution.measured, wt)
+    return JointPath(tuple(execution.joint_names), source.times, q, method="executed")
