@@ -2,8 +2,8 @@
 
     python benchmarks/cleaning_segmentation.py [--shared PATH] [--plot out.png]
 
-Prints, per dataset, how much cleaning repaired (and how long it took), and for
-MSRC-12 the agreement of automatic segmentation with the annotated action points
+Prints, per dataset, how much cleaning repaired (and how long it took), how many
+injected spikes of known size it finds in (cleaned) real recordings, and for MSRC-12 the agreement of automatic segmentation with the annotated action points
 (one-to-one matching, a point may lie up to 0.5 s outside its segment).
 """
 
@@ -44,6 +44,39 @@ def cleaning_report(data: Path) -> None:
             frames, kept, repairs = frames + raw.n_frames, kept + out.n_frames, repairs + s["total"]
         print(f"{folder:18s} {len(files):5d} {frames:7d} {kept:6d} {repairs / frames:14.3f} "
               f"{1e3 * elapsed / len(files):8.1f}  {dict(reasons)}")
+
+
+INJECT_JOINTS = ("right_shoulder", "right_elbow", "right_wrist", "right_hand", "left_shoulder", "left_elbow",
+                 "left_wrist", "left_hand", "head")
+
+
+def injection_report(data: Path, seed: int = 0) -> None:
+    """Spikes of known size injected into cleaned recordings: how many are found."""
+    print("\ninjected spikes (1-3 frames, random direction) into cleaned recordings")
+    print("dataset            size_m  injected  found  recall  other jump repairs")
+    for folder, pattern, per_file in (("bandai_namco_bvh", "*.bvh", 6), ("msrc12", "*.csv", 20)):
+        files = sorted((data / folder).glob(pattern))
+        if not files:
+            continue
+        base = [clean(load(p)) for p in files]
+        for size in (0.1, 0.15, 0.2, 0.3, 0.5):
+            rng = np.random.default_rng(seed)
+            found = total = extra = 0
+            for demo in base:
+                pos = demo.positions.copy()
+                injected = set()
+                joints = [j for j in INJECT_JOINTS if demo.has(j)]
+                for _ in range(per_file):
+                    j = demo.index(str(rng.choice(joints)))
+                    length = int(rng.integers(1, 4))
+                    t0 = int(rng.integers(5, demo.n_frames - 5 - length))
+                    v = rng.normal(size=3)
+                    pos[t0:t0 + length, j] += size * v / np.linalg.norm(v)
+                    injected |= {(t, demo.joint_names[j]) for t in range(t0, t0 + length)}
+                out = clean(demo.replace(positions=pos, repairs=()))
+                hits = {(r.frame, r.joint) for r in out.repairs if r.reason == "jump"}
+                found, total, extra = found + len(hits & injected), total + len(injected), extra + len(hits - injected)
+            print(f"{folder:18s} {size:6.2f} {total:9d} {found:6d} {found / total:7.3f} {extra:10d}")
 
 
 def segmentation_report(data: Path, plot: Path | None) -> None:
@@ -97,6 +130,7 @@ def main() -> None:
     args = parser.parse_args()
     data = args.shared / "data"
     cleaning_report(data)
+    injection_report(data)
     segmentation_report(data, args.plot)
 
 

@@ -99,23 +99,38 @@ def test_raw_arrays_are_never_modified():
 
 
 # ----------------------------------------------------------------- untracked
-def test_short_nan_gap_is_interpolated_linearly_in_time():
+def test_short_nan_gap_is_interpolated_linearly_in_time_relative_to_the_parent():
     demo = make_demo()
     pos = demo.positions.copy()
-    j = J("right_wrist")
+    j, parent = J("right_wrist"), J("right_elbow")
     pos[50:53, j] = np.nan
     out = clean(with_positions(demo, pos))
     assert out.n_frames == demo.n_frames
     assert [(r.frame, r.joint, r.reason, r.action) for r in out.repairs] == [
         (f, "right_wrist", "nan", "interpolated") for f in (50, 51, 52)]
     t = demo.times
+    offset = demo.positions[:, j] - demo.positions[:, parent]
     for k in range(3):
-        expected = np.interp(t[50:53], t[[49, 53]], demo.positions[[49, 53], j, k])
+        expected = demo.positions[50:53, parent, k] + np.interp(t[50:53], t[[49, 53]], offset[[49, 53], k])
         np.testing.assert_allclose(out.positions[50:53, j, k], expected, atol=1e-12)
+    # The forearm keeps its length to within the chord of a 0.13 s rotation.
+    forearm = np.linalg.norm(out.positions[50:53, j] - out.positions[50:53, parent], axis=-1)
+    np.testing.assert_allclose(forearm, 0.25, atol=0.01)
     # Other joints in those frames untouched.
     mask = np.ones(len(CANONICAL_JOINTS), bool)
     mask[j] = False
     np.testing.assert_array_equal(out.positions[50:53, mask], demo.positions[50:53, mask])
+
+
+def test_whole_frame_gap_root_is_interpolated_linearly_in_time():
+    demo = make_demo()
+    pos = demo.positions.copy()
+    pos[50:53] = np.nan
+    out = clean(with_positions(demo, pos))
+    t, root = demo.times, J("pelvis")
+    for k in range(3):
+        expected = np.interp(t[50:53], t[[49, 53]], demo.positions[[49, 53], root, k])
+        np.testing.assert_allclose(out.positions[50:53, root, k], expected, atol=1e-12)
 
 
 def test_leading_and_trailing_zero_frames_are_dropped_and_indices_remapped():
@@ -168,8 +183,9 @@ def test_long_gap_of_a_leg_joint_is_interpolated_and_edge_gap_held():
     assert out.n_frames == demo.n_frames
     acts = {(r.joint, r.action) for r in out.repairs}
     assert acts == {("right_knee", "interpolated"), ("left_foot", "held")}
-    np.testing.assert_array_equal(out.positions[:30, J("left_foot")],
-                                  np.repeat(demo.positions[30:31, J("left_foot")], 30, axis=0))
+    ankle, foot = J("left_ankle"), J("left_foot")
+    np.testing.assert_allclose(out.positions[:30, foot] - out.positions[:30, ankle],
+                               np.repeat(demo.positions[30:31, foot] - demo.positions[30:31, ankle], 30, axis=0))
 
 
 def test_low_confidence_samples_are_replaced_only_when_the_joint_is_mostly_reliable():
@@ -401,3 +417,41 @@ def test_msrc12_leading_zero_frames_are_dropped_and_result_is_finite():
         dropped = summarise(out.repairs)["dropped_frames"]
         assert len(dropped) >= zero_frames
         assert out.n_frames >= raw.n_frames - 2 * zero_frames - 30
+
+
+@pytest.mark.shared
+@pytest.mark.skipif(_reader() is None or not DATA.exists(), reason="needs shared data and readers")
+@pytest.mark.parametrize("folder, pattern", [("msr_action3d", "a0[12]_s0[12]_*.txt"), ("laban_kinect_v2", "Ges*.csv"),
+                                             ("bandai_namco_bvh", "*.bvh")])
+def test_real_recordings_clean_to_finite_data_and_clean_mocap_needs_no_repair(folder, pattern):
+    load = _reader()
+    files = sorted((DATA / folder).glob(pattern))[:8]
+    if not files:
+        pytest.skip(f"no {folder} files")
+    for path in files:
+        out = clean(load(path))
+        assert np.all(np.isfinite(out.positions)) and out.n_frames > 0
+        if folder == "bandai_namco_bvh":  # optical mocap: nothing to repair
+            assert out.repairs == (), (path.name, out.repairs[:5])
+
+
+@pytest.mark.shared
+@pytest.mark.skipif(_reader() is None or not (DATA / "bandai_namco_bvh").exists(), reason="needs shared data")
+def test_spikes_injected_into_mocap_are_found():
+    """Measured over all 35 files: recall 0.97 for 0.3 m spikes, 0.998 for 0.5 m."""
+    load = _reader()
+    rng = np.random.default_rng(7)
+    found = total = extra = 0
+    for path in sorted((DATA / "bandai_namco_bvh").glob("*.bvh"))[::5]:
+        demo = load(path)
+        pos = demo.positions.copy()
+        injected = set()
+        for _ in range(6):
+            j = demo.index(str(rng.choice(["right_elbow", "right_wrist", "left_elbow", "left_wrist", "head"])))
+            t0, length = int(rng.integers(5, demo.n_frames - 8)), int(rng.integers(1, 4))
+            v = rng.normal(size=3)
+            pos[t0:t0 + length, j] += 0.4 * v / np.linalg.norm(v)
+            injected |= {(t, demo.joint_names[j]) for t in range(t0, t0 + length)}
+        hits = {(r.frame, r.joint) for r in clean(demo.replace(positions=pos)).repairs if r.reason == "jump"}
+        found, total, extra = found + len(hits & injected), total + len(injected), extra + len(hits - injected)
+    assert found / total >= 0.95 and extra <= 2, (found, total, extra)

@@ -25,7 +25,8 @@ How bad samples are repaired (per joint, per run of consecutive bad frames):
 
 ``"interpolated"``
     linear in time between the good samples on both sides, for gaps up to
-    :attr:`CleaningOptions.max_gap_s`.
+    :attr:`CleaningOptions.max_gap_s`; of the offset to the parent joint where the parent
+    is usable (an occluded hand follows its wrist), else of the position.
 ``"dropped"``
     the frames are removed: runs at the start/end of the recording, or longer gaps, of
     an *essential* joint (arms and trunk). Times of the kept frames are the original
@@ -192,6 +193,13 @@ def _parent_index(names: Sequence[str]) -> list[int]:
     return out
 
 
+def _depth(j: int, parents: Sequence[int]) -> int:
+    d = 0
+    while parents[j] >= 0:
+        j, d = parents[j], d + 1
+    return d
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """``[start, stop)`` of each run of True in a 1-D boolean array."""
     m = np.concatenate(([False], mask.astype(bool), [False]))
@@ -266,7 +274,7 @@ def detect_units(positions: np.ndarray, names: Sequence[str], good: np.ndarray, 
 
 
 def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str], good: np.ndarray,
-                 options: CleaningOptions) -> np.ndarray:
+                 options: CleaningOptions, *, judge: np.ndarray | None = None) -> np.ndarray:
     """``(frames, joints)`` True where a good sample is a jump (see :class:`CleaningOptions`).
 
     Two detectors, both robust (medians, not means):
@@ -283,7 +291,8 @@ def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str],
     Args:
         positions: ``(frames, joints, 3)`` metres; bad samples may hold anything.
         times: ``(frames,)`` seconds.
-        good: samples to judge (the others are ignored and never flagged).
+        good: samples to trust as context (the others are ignored and never flagged).
+        judge: samples that may be flagged (default ``good``).
     """
     n, nj = good.shape
     jumps = np.zeros_like(good)
@@ -351,7 +360,7 @@ def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str],
         parent_blamed = parent_clear | (~child_clear & all_off[:, p] & ~all_off[:, j])
         jumps[:, p] |= todo & parent_blamed
         jumps[:, j] |= todo & ~parent_blamed
-    return jumps & good
+    return jumps & good & (good if judge is None else judge)
 
 
 # --------------------------------------------------------------------------- clean
@@ -434,32 +443,18 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
             reason[jumps] = _JUMP
     bad = reason > 0
 
-    # 5. Repair, per joint and run of bad samples.
-    action = np.zeros((n, nj), dtype=object)  # "" = untouched
-    action[:] = ""
-    drop = np.zeros(n, dtype=bool)
-    for j, name in enumerate(names):
-        good_idx = np.flatnonzero(~bad[:, j])
-        for a, b in _runs(bad[:, j]):
-            interior = a > 0 and b < n
-            if demo.kind != "motion":
-                drop[a:b] = True
-                action[a:b, j] = "dropped"
-                continue
-            short = interior and (times[b] - times[a - 1]) <= opt.max_gap_s
-            all_inferred = np.all(np.isin(reason[a:b, j], (_LOWCONF, _INVALID)))
-            if short or (interior and name not in essential):
-                pos[a:b, j] = np.stack(
-                    [np.interp(times[a:b], times[good_idx], pos[good_idx, j, k]) for k in range(3)], axis=-1)
-                action[a:b, j] = "interpolated"
-            elif all_inferred and interior:
-                reason[a:b, j] = 0  # long inferred gap: the tracker's estimate beats a hole
-            elif name in essential:
-                drop[a:b] = True
-                action[a:b, j] = "dropped"
-            else:  # non-essential joint at the start or end: hold the nearest good value
-                pos[a:b, j] = pos[good_idx[0] if a == 0 else good_idx[-1], j]
-                action[a:b, j] = "held"
+    # 5. Repair; then look for jumps again on the repaired data (a glitch next to a gap
+    # is only judged once the gap is filled) until nothing new turns up.
+    pos0 = pos
+    pos, action, drop, reason_r = _repair(pos0, times, names, reason, demo.kind, essential, opt)
+    for _ in range(opt.jump_passes if demo.kind == "motion" else 0):
+        context = np.broadcast_to(~drop[:, None], reason.shape)
+        new = detect_jumps(pos, times, names, context, opt, judge=context & (reason_r == 0))
+        if not new.any():
+            break
+        reason[new] = _JUMP
+        pos, action, drop, reason_r = _repair(pos0, times, names, reason, demo.kind, essential, opt)
+    reason = reason_r
     # Samples in dropped frames are reported as dropped, whatever else happened to them.
     bad = reason > 0
     action[drop[:, None] & bad] = "dropped"
@@ -504,6 +499,56 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
         repairs=tuple(demo.repairs) + tuple(repairs),
         metadata=metadata,
     )
+
+
+def _repair(pos0: np.ndarray, times: np.ndarray, names: Sequence[str], reason: np.ndarray, kind: str,
+            essential: set[str], opt: CleaningOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Fill or drop every bad sample; returns ``(positions, action, drop, reason)`` (new arrays)."""
+    pos, reason = pos0.copy(), reason.copy()
+    n, nj = reason.shape
+    bad = reason > 0
+    # 5. Repair, per joint and run of bad samples. Parents first: a child is filled in
+    # relative to its (already repaired) parent, so an occluded hand follows its wrist and
+    # keeps its bone length instead of cutting a straight line through space.
+    action = np.zeros((n, nj), dtype=object)  # "" = untouched
+    action[:] = ""
+    drop = np.zeros(n, dtype=bool)
+    usable = ~bad
+    parents = _parent_index(names)
+    for j in sorted(range(nj), key=lambda k: _depth(k, parents)):
+        name, par = names[j], parents[j]
+        good_idx = np.flatnonzero(~bad[:, j])
+        for a, b in _runs(bad[:, j]):
+            interior = a > 0 and b < n
+            if kind != "motion":
+                drop[a:b] = True
+                action[a:b, j] = "dropped"
+                continue
+            short = interior and (times[b] - times[a - 1]) <= opt.max_gap_s
+            all_inferred = np.all(np.isin(reason[a:b, j], (_LOWCONF, _INVALID)))
+            anchors = good_idx if par < 0 else good_idx[usable[good_idx, par]]
+            relative = par >= 0 and usable[a:b, par].all() and anchors.size > 0
+            base = pos[:, par] if relative else np.zeros((n, 3))
+            if not relative:
+                anchors = good_idx
+            if short or (interior and name not in essential):
+                offset = pos[anchors, j] - base[anchors]
+                pos[a:b, j] = base[a:b] + np.stack(
+                    [np.interp(times[a:b], times[anchors], offset[:, k]) for k in range(3)], axis=-1)
+                action[a:b, j] = "interpolated"
+                usable[a:b, j] = True
+            elif all_inferred and interior:
+                reason[a:b, j] = 0  # long inferred gap: the tracker's estimate beats a hole
+                usable[a:b, j] = True
+            elif name in essential:
+                drop[a:b] = True
+                action[a:b, j] = "dropped"
+            else:  # non-essential joint at the start or end: hold the nearest good offset
+                k = anchors[0] if a == 0 else anchors[-1]
+                pos[a:b, j] = base[a:b] + (pos[k, j] - base[k])
+                action[a:b, j] = "held"
+                usable[a:b, j] = True
+    return pos, action, drop, reason
 
 
 def _reindex_points(points: Iterable[tuple[int, Any]], kept: np.ndarray) -> list[tuple[int, Any]]:
