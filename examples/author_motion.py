@@ -1,0 +1,78 @@
+"""Author a library motion from a demonstration: retarget, time, trim, check, store.
+
+The recording is cleaned, retargeted with the collision-aware optimised mapping,
+timed within the servo limits (keeping the performer's pace where the servos can
+follow; unsmoothed if smoothing would touch the body), optionally trimmed, bracketed by safe moves from and back to the home
+pose, checked for self-collision on 5 ms samples, and stored in a motion library.
+
+    python examples/author_motion.py [RECORDING] [--name wave] [--library DIR]
+                                     [--start S] [--end S] [--overwrite]
+
+Then play it back: ``python examples/playback_library_motion.py wave``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from importlib import resources
+from pathlib import Path
+
+from retarget.authoring import trim
+from retarget.library import Library
+from retarget.mapping import get_method
+from retarget.playback import with_playback_check
+from retarget.robot import load_collision_model, load_model
+from retarget.skeleton.cleaning import clean
+from retarget.skeleton.readers import load
+from retarget.timing import time_motion, with_transitions
+
+
+def main() -> int:
+    sample = Path(str(resources.files("retarget.data").joinpath("samples", "Ges01_wavehand.csv")))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("recording", nargs="?", default=str(sample))
+    ap.add_argument("--name", default="wave", help="library name (default: wave)")
+    ap.add_argument("--library", default="motion-library", help="library folder (default: ./motion-library)")
+    ap.add_argument("--start", type=float, help="keep from this time (s, on the timed motion)")
+    ap.add_argument("--end", type=float, help="keep until this time (s, on the timed motion)")
+    ap.add_argument("--overwrite", action="store_true")
+    args = ap.parse_args()
+
+    demo = clean(load(args.recording))
+    print(f"{Path(args.recording).name}: {demo.n_frames} frames, {demo.duration_s:.2f} s, "
+          f"{len(demo.repairs)} repairs by cleaning")
+    collision = load_collision_model(load_model())
+    motion = get_method("optimised")(demo)
+    # Timing smooths noisy paths first (shorter, gentler motions), but smoothing can cut a
+    # corner the optimiser kept clear of the body: if the check fails, re-time unsmoothed.
+    for sigma in (2.0, 0.0):
+        timed = time_motion(motion, policy="demonstrated", smooth_sigma=sigma)
+        print(f"optimised mapping, timed (smoothing {sigma:g} frames): {timed.duration_s:.2f} s")
+        if args.start is not None or args.end is not None:
+            timed = trim(timed, args.start or 0.0, args.end if args.end is not None else timed.duration_s,
+                         collision_model=collision, allow_collision=True)
+            print(f"trimmed to {timed.duration_s:.2f} s")
+        safe = with_transitions(timed, collision_model=collision)
+        checked, report = with_playback_check(safe, collision)
+        if not report.collides:
+            break
+        print(f"  contact at {report.first_contact_time_s:.2f} s {report.first_contact_pair}: re-timing")
+    print(f"with home transitions: {checked.duration_s:.2f} s; min clearance {100 * report.min_clearance_m:.1f} cm "
+          f"({' - '.join(report.min_clearance_pair)}), {report.collision_samples} colliding samples")
+    if report.collides:
+        print("refusing to store a colliding motion")
+        return 1
+    entry = Library(args.library).add(args.name, checked, method="optimised", source_demonstration=args.recording,
+                                      parameters={"policy": "demonstrated", "start": args.start, "end": args.end},
+                                      overwrite=args.overwrite)
+    print(f"stored {entry.name!r} in {Path(args.library).resolve()} (hash {entry.content_hash[:12]})")
+    return 0
+
+
+if __name__ == "__main__":
+    from retarget.errors import RetargetError
+
+    try:
+        raise SystemExit(main())
+    except RetargetError as exc:  # bad input, unknown name, failed check: one line, no traceback
+        raise SystemExit(f"error: {exc}") from None

@@ -1,0 +1,67 @@
+"""Collision-checked playback of a library motion (simulated QTrobot), with a 3-D scene.
+
+The motion is re-checked against self-collision on 5 ms samples before anything
+moves; a colliding motion is refused. It is then executed on the simulated servos
+by the tracking controller, and the tracking error, the clearance plot and an
+offline MeshCat scene (``scene.html``) are written to OUT. On the real robot use
+``retarget play NAME`` (ROS).
+
+    python examples/playback_library_motion.py [NAME] [--library DIR] [--out DIR]
+
+Store a motion first: ``python examples/author_motion.py`` (stores ``wave``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from retarget.execution.tracking import execute_timed
+from retarget.library import Library
+from retarget.playback import check_playback
+from retarget.robot import load_collision_model, load_model
+from retarget.viz.figures import clearance_figure, joint_angles_figure, save_figure
+from retarget.viz.scene import build_scene
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("name", nargs="?", default="wave")
+    ap.add_argument("--library", default="motion-library", help="library folder (default: ./motion-library)")
+    ap.add_argument("--out", default="playback-out")
+    args = ap.parse_args()
+    out = Path(args.out)
+
+    entry = Library(args.library).get(args.name)  # lists the stored names if absent
+    motion = entry.motion
+    collision = load_collision_model(load_model())
+    report = check_playback(motion, collision)
+    print(f"{entry.name}: {motion.duration_s:.2f} s, made by {entry.method} from {entry.source_demonstration or '-'}")
+    print(f"checked {report.times.size} samples (step {1000 * report.max_step_s:.1f} ms): min clearance "
+          f"{100 * report.min_clearance_m:.1f} cm at {report.min_clearance_time_s:.2f} s "
+          f"({' - '.join(report.min_clearance_pair)})")
+    if report.collides:
+        print(f"refusing to play: contact at {report.first_contact_time_s:.2f} s {report.first_contact_pair}")
+        return 1
+
+    result = execute_timed(motion)  # already collision-checked above
+    print(f"executed on the simulated servos: E_t {result.tracking_error_deg_mean:.2f} ± "
+          f"{result.tracking_error_deg_std:.2f} deg (max {result.tracking_error_deg_max:.2f})")
+    from retarget.motion import JointPath
+
+    executed = JointPath(result.joint_names, result.times - result.times[0], result.measured, method="executed")
+    save_figure(joint_angles_figure({"target": motion, "executed": executed}, title=entry.name),
+                out / "joint_angles.png")
+    save_figure(clearance_figure({entry.name: (report.times, report.clearance_m)}), out / "clearance.png")
+    html = build_scene(motion, collision_model=collision).write_html(out / "scene.html", title=entry.name)
+    print(f"wrote {out}/: joint_angles.png clearance.png {html.name}")
+    return 0
+
+
+if __name__ == "__main__":
+    from retarget.errors import RetargetError
+
+    try:
+        raise SystemExit(main())
+    except RetargetError as exc:  # bad input, unknown name, failed check: one line, no traceback
+        raise SystemExit(f"error: {exc}") from None
