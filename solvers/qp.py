@@ -202,9 +202,10 @@ class ConicQP:
         a_vals = self._values(A, self._a_rows, self._a_cols, (self.m, self.n), "A")
         g = self._vector(g, self.n, 0.0, "g")
         args: dict[str, Any] = {
-            "h": ca.DM(self.h_sparsity, h_vals),
+            # (lists convert to DM several times faster than numpy arrays)
+            "h": ca.DM(self.h_sparsity, h_vals.tolist()),
             "g": g,
-            "a": ca.DM(self.a_sparsity, a_vals),
+            "a": ca.DM(self.a_sparsity, a_vals.tolist()),
             "lba": self._vector(lba, self.m, -INF, "lba"),
             "uba": self._vector(uba, self.m, INF, "uba"),
             "lbx": self._vector(lbx, self.n, -INF, "lbx"),

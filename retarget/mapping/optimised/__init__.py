@@ -1,0 +1,134 @@
+"""Optimised, collision-aware retargeting (SQP over CasADi conic QPs + python-fcl).
+
+:func:`retarget_optimised` turns a demonstration into a robot motion whose link
+directions follow the performer's (see :mod:`.costs`), inside the joint limits
+and with every non-allowed collision pair at least its margin apart, at every
+frame and along the path between frames (see :mod:`.constraints`). Two modes:
+
+* ``"trajectory"`` (default, offline): all frames in one sparse QP per SQP
+  iteration, with velocity and acceleration smoothing (:mod:`.trajectory`).
+* ``"streaming"`` (live): one frame at a time, warm-started, with per-step
+  velocity bounds from the servo limits (:mod:`.streaming`).
+
+Per-frame diagnostics go into ``JointPath.diagnostics["frames"]``: solve status
+(``solved``, ``max_iterations``, ``qp_failed``, ``fallback``), SQP iterations,
+minimum clearance (m), active collision pairs and time (ms); frames that fell back
+to the nearest safe configuration are listed with the reason under ``"fallbacks"``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import InputError, UnknownNameError, VerificationError
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES
+from retarget.skeleton.demonstration import Demonstration
+
+MODES: tuple[str, ...] = ("trajectory", "streaming")
+
+
+def _linear_guess(demo: Demonstration, model: Any) -> np.ndarray:
+    from retarget.mapping.linear import retarget_linear
+
+    lin = retarget_linear(demo, model=model)  # demo is already torso-frame and mirrored
+    return lin.reordered(tuple(model.joint_names)).positions
+
+
+def retarget_optimised(
+    demo: Demonstration,
+    *,
+    mode: str = "trajectory",
+    mirror: bool = False,
+    weights: dict[str, float] | Any = None,
+    model: Any = None,
+    collision: Any = None,
+    options: dict[str, Any] | Any = None,
+) -> JointPath:
+    """Collision-free robot motion whose link directions follow the demonstration.
+
+    Args:
+        demo: a cleaned demonstration (any frame; expressed in its torso frame here).
+        mode: ``"trajectory"`` or ``"streaming"``.
+        mirror: reflect the performer first (robot's left arm follows their right).
+        weights: cost weights overriding :class:`~.costs.Weights` (mapping or instance).
+        model: ``solvers.robot_model.RobotModel`` (default ``retarget.robot.load_model()``).
+        collision: ``solvers.collision.CollisionModel`` (default: loaded for ``model``).
+        options: solver options overriding :class:`~.problem.Options`.
+
+    Returns:
+        A :class:`JointPath` (radians, QT_JOINT_NAMES order, ``method="optimised"``), every
+        frame inside the limits and clear of self-collision, with per-frame diagnostics.
+
+    Raises:
+        InputError: an empty demonstration.
+        UnknownNameError: unknown mode, weight or option name.
+        VerificationError: only if the safety net itself is broken (never expected).
+    """
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.problem import Options, Problem
+    from retarget.metrics.pose import prepare
+
+    if mode not in MODES:
+        raise UnknownNameError("optimised mode", mode, MODES)
+    if demo.n_frames == 0:
+        raise InputError("demonstration has zero frames", file=demo.source or None)
+    if model is None:
+        from retarget.robot import load_model
+
+        model = load_model()
+    if collision is None:
+        from retarget.robot import load_collision_model
+
+        collision = load_collision_model(model)
+    from retarget.robot import home_pose, load_limits
+
+    w = Weights.from_mapping(weights)
+    opt = Options.from_mapping(options)
+    t0 = time.perf_counter()
+    torso = prepare(demo, mirror=mirror)
+    q_home = np.asarray(home_pose(), dtype=float)
+    q_home = q_home[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
+    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
+    problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
+                      q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits)
+    if mode == "streaming":
+        from retarget.mapping.optimised.streaming import StreamingSolver
+
+        Q, reports = StreamingSolver(problem).run()
+        summary: dict[str, Any] = {"qp_solver": opt.streaming_solver}
+    else:
+        from retarget.mapping.optimised.trajectory import TrajectorySolver
+
+        Q, reports, summary = TrajectorySolver(problem).run()
+    elapsed_ms = (time.perf_counter() - t0) * 1e3
+
+    # Final net: nothing leaves unchecked.
+    if not model.within_limits(Q):
+        raise VerificationError("optimised motion left the joint limits (solver bug)")
+    clearances = np.array([r.min_clearance_m for r in reports])
+    if np.any(clearances < 0):
+        raise VerificationError(f"optimised motion collides at frames {np.flatnonzero(clearances < 0)[:10]}")
+    fallbacks = [{"frame": k, "reason": r.reason} for k, r in enumerate(reports) if r.status == "fallback"]
+    statuses: dict[str, int] = {}
+    for r in reports:
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+    diagnostics = {
+        "mode": mode,
+        "mirrored": bool(mirror),
+        "weights": {k: getattr(w, k) for k in w.__dataclass_fields__},
+        "options": {k: getattr(opt, k) for k in opt.__dataclass_fields__},
+        **summary,
+        "status_counts": statuses,
+        "fallbacks": fallbacks,
+        "min_clearance_m": float(np.min(clearances)),
+        "time_ms": elapsed_ms,
+        "ms_per_frame": elapsed_ms / problem.N,
+        "frames": [r.as_dict() for r in reports],
+    }
+    path = JointPath(joint_names=tuple(model.joint_names), times=torso.times, positions=Q,
+                     method="optimised", diagnostics=diagnostics, source=demo.source, labels=demo.labels)
+    return path.reordered(QT_JOINT_NAMES)

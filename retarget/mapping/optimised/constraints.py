@@ -1,0 +1,405 @@
+"""Constraints of the optimised mapping, and the safety checks of its output.
+
+* :class:`Box` — bounds on each step ``Δq`` (joint limits, streaming velocity
+  bounds and the SQP trust region all become one box, by intersection).
+* :class:`DistanceRow` — one linearised self-collision constraint
+  ``d + ∇d · Δq ≥ margin`` (``∇d`` from FCL witness points and Pinocchio Jacobians),
+  either at a frame or at an interpolated configuration between two frames.
+* :class:`CollisionChecker` — broad phase (bounding spheres within a trigger
+  distance), exact distances with gradients for the near pairs, and the exact
+  clearance of configurations and of the straight joint-space segments between
+  them, certified by bisection with a motion bound (the path itself must be clear,
+  not only its samples).
+
+Clearance = distance − margin (metres); a configuration is safe when every
+non-allowed pair has clearance ≥ 0.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+#: Elastic-mode penalty on each distance row's slack s >= 0 (metres): cost SLACK_LINEAR * s
+#: + SLACK_QUADRATIC/2 * s^2. Large against the direction costs (~1 per rad^2), so a slack is
+#: non-zero only when the linearised rows cannot all hold within the trust region.
+SLACK_LINEAR = 1e3
+SLACK_QUADRATIC = 1e5
+
+
+class Box(NamedTuple):
+    """Elementwise bounds ``lower ≤ Δq ≤ upper`` (rad)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def intersect(self, other: "Box") -> "Box":
+        return Box(np.maximum(self.lower, other.lower), np.minimum(self.upper, other.upper))
+
+
+def limit_box(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> Box:
+    """Steps that keep ``q + Δq`` inside the position limits."""
+    return Box(lower - q, upper - q)
+
+
+def trust_box(q: np.ndarray, radius: float) -> Box:
+    """Steps of at most ``radius`` rad per joint (SQP trust region)."""
+    r = np.full_like(q, radius)
+    return Box(-r, r)
+
+
+def velocity_box(q: np.ndarray, q_previous: np.ndarray, max_velocity: np.ndarray, dt: float) -> Box:
+    """Streaming only: ``|q + Δq − q_previous| ≤ v_max · dt``."""
+    reach = np.asarray(max_velocity) * dt
+    return Box(q_previous - reach - q, q_previous + reach - q)
+
+
+class DistanceRow(NamedTuple):
+    """``distance + gradient · (t_a Δq_k + t_b Δq_{k+1}) ≥ margin + buffer``.
+
+    At a frame: ``t_a = 1, t_b = 0``. At the configuration interpolated at
+    fraction ``t`` between frames k and k+1: ``t_a = 1 − t, t_b = t``.
+    """
+
+    frame: int
+    pair: int
+    distance: float
+    margin: float
+    gradient: np.ndarray
+    t_a: float = 1.0
+    t_b: float = 0.0
+
+
+class Contact(NamedTuple):
+    """Exact distance of one pair in one configuration, with its gradient."""
+
+    pair: int
+    distance: float
+    margin: float
+    gradient: np.ndarray
+
+    @property
+    def clearance(self) -> float:
+        return self.distance - self.margin
+
+
+_NO_POINT = np.zeros(3)
+
+
+def _enclosing_capsules(geometries: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per geometry: local half-axis ``(G, 3)`` and radius ``(G,)`` of a capsule enclosing it."""
+    half = np.zeros((len(geometries), 3))
+    radius = np.zeros(len(geometries))
+    for i, g in enumerate(geometries):
+        if g.shape == "sphere":
+            radius[i] = g.size[0]
+        elif g.shape in ("capsule", "cylinder"):  # axis = local z
+            radius[i], half[i, 2] = g.size[0], 0.5 * g.size[1]
+        else:  # box: segment along the longest edge, radius = half-diagonal of the other two
+            size = np.asarray(g.size, dtype=float)
+            k = int(np.argmax(size))
+            half[i, k] = 0.5 * size[k]
+            radius[i] = 0.5 * float(np.linalg.norm(np.delete(size, k)))
+    return half, radius
+
+
+def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Distances between segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised.
+
+    Closest points by the clamped parametric method (Ericson, *Real-Time Collision
+    Detection*, §5.1.9); degenerate segments (points) are handled.
+    """
+    eps = 1e-12
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    denom = a * e - b * b
+    a_ok, e_ok = a > eps, e > eps
+    safe_a = np.where(a_ok, a, 1.0)
+    safe_e = np.where(e_ok, e, 1.0)
+    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate cases
+    s = np.where(~a_ok, 0.0, s)
+    t = np.where(~a_ok, np.clip(f / safe_e, 0.0, 1.0), t)
+    t = np.where(~e_ok, 0.0, t)
+    s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
+    c1 = p1 + s[..., None] * d1
+    c2 = p2 + t[..., None] * d2
+    return np.linalg.norm(c1 - c2, axis=-1)
+
+
+class CollisionChecker:
+    """Distances, gradients and exact clearance of many configurations.
+
+    Works on a ``solvers.collision.CollisionModel``: its geometries (link, shape,
+    placement, bounding radius) and checked pairs (with margins). Geometry poses
+    come from :class:`~retarget.mapping.optimised.kinematics.BatchKinematics` for
+    all configurations at once; the broad phase (bounding spheres, vectorised) then
+    sends only the pairs that can be near to python-fcl. Distances follow the
+    collision model's conventions (signed; penetrations re-queried with signed
+    distance), and the gradient of a distance is ``n · (J_b(p_b) − J_a(p_a))`` with
+    the witness points held fixed to their links.
+
+    Exactness: a pair whose bounding spheres are at least its margin apart has
+    clearance ≥ 0, which is a proof, not an estimate; every other pair is queried
+    exactly. :meth:`clearances` queries pairs in increasing lower-bound order until
+    the bound exceeds the smallest exact value found, so it returns the exact minimum.
+
+    Args:
+        collision: the collision model (``geometries``, ``pairs``).
+        joint_names: configuration order (the model's).
+        pin_model: ``pinocchio.Model`` of the robot.
+        segment_tolerance_m: the continuous check between frames is exact to this
+            distance (see :meth:`segments_clearance`).
+        reach_m: override the lever bound of every joint (m per rad); default from the
+            model (``BatchKinematics.lever_bounds``).
+    """
+
+    def __init__(self, collision: Any, joint_names: tuple[str, ...], pin_model: Any, *,
+                 segment_tolerance_m: float = 1e-4, reach_m: float | None = None) -> None:
+        import fcl
+
+        from retarget.mapping.optimised.kinematics import BatchKinematics
+
+        self._fcl = fcl
+        self.collision = collision
+        self.geometries = tuple(collision.geometries)
+        self.pairs = tuple(collision.pairs)
+        names = [g.name for g in self.geometries]
+        self.links = tuple(dict.fromkeys(g.link for g in self.geometries))
+        self.kin = BatchKinematics(pin_model, joint_names, self.links)
+        self._link_of = np.array([self.links.index(g.link) for g in self.geometries])
+        self._R_local = np.array([np.asarray(g.placement)[:3, :3] for g in self.geometries])
+        self._t_local = np.array([np.asarray(g.placement)[:3, 3] for g in self.geometries])
+        self._radius = np.array([g.bounding_radius for g in self.geometries])
+        self._half_axis, self._capsule_radius = _enclosing_capsules(self.geometries)
+        self._objects = [fcl.CollisionObject(g.fcl_geometry(), fcl.Transform()) for g in self.geometries]
+        self.pa = np.array([names.index(p.a) for p in self.pairs])
+        self.pb = np.array([names.index(p.b) for p in self.pairs])
+        self.margins = np.array([float(p.margin) for p in self.pairs])
+        self._request = fcl.DistanceRequest(enable_nearest_points=True)
+        self._signed = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
+        self.segment_tolerance_m = segment_tolerance_m
+        levers = np.array([self.kin.lever_bounds(g.link, self._t_local[i], self._radius[i])
+                           for i, g in enumerate(self.geometries)])
+        #: per joint, how far (m) a geometry point can move per radian of that joint
+        self.levers = levers.max(axis=0) if reach_m is None else np.full(self.kin.nq, reach_m)
+        self.distance_queries = 0
+        self._is_sphere = [g.shape == "sphere" for g in self.geometries]
+        self._posed: list[tuple[int, int]] = [(-1, -1)] * len(self.geometries)
+        self._batch = 0
+
+    def pair_name(self, i: int) -> str:
+        return f"{self.pairs[i].a}|{self.pairs[i].b}"
+
+    # ------------------------------------------------------------ geometry poses
+    def _poses(self, Q: np.ndarray):
+        self._batch += 1
+        kin = self.kin.compute(Q)
+        Rl = kin.rotations[:, self._link_of]  # (N, G, 3, 3)
+        pl = kin.positions[:, self._link_of]
+        R = Rl @ self._R_local
+        p = pl + np.einsum("ngij,gj->ngi", Rl, self._t_local)
+        return kin, R, p
+
+    def _lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``(N, P)`` lower bounds of each pair's clearance, metres.
+
+        Each geometry is enclosed in a capsule (spheres and capsules are their own,
+        a cylinder its capsule of the same radius and axis, a box the capsule along its
+        longest edge); the capsule-capsule distance is a lower bound of the true distance
+        (equal to it for sphere and capsule pairs).
+        """
+        h = np.einsum("ngij,gj->ngi", R, self._half_axis)
+        a0, a1 = p[:, self.pa] - h[:, self.pa], p[:, self.pa] + h[:, self.pa]
+        b0, b1 = p[:, self.pb] - h[:, self.pb], p[:, self.pb] + h[:, self.pb]
+        gap = segment_distances(a0, a1, b0, b1)
+        return gap - self._capsule_radius[self.pa] - self._capsule_radius[self.pb] - self.margins
+
+    def _place(self, R: np.ndarray, p: np.ndarray, n: int, g: int) -> None:
+        """Pose geometry ``g`` as in configuration ``n`` of the current batch (cached)."""
+        if self._posed[g] == (self._batch, n):
+            return
+        obj = self._objects[g]
+        if not self._is_sphere[g]:  # a sphere's distance ignores its orientation
+            obj.setRotation(R[n, g])
+        obj.setTranslation(p[n, g])
+        self._posed[g] = (self._batch, n)
+
+    def _query(self, R: np.ndarray, p: np.ndarray, n: int, i: int, *, sign_only: bool = False
+               ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """Signed distance of pair ``i`` in configuration ``n``: (d, point_a, point_b, normal).
+
+        With ``sign_only`` a penetration is reported by FCL's unsigned ``d <= 0`` (then not
+        its depth) and no witness points are computed.
+        """
+        fcl = self._fcl
+        a, b = self.pa[i], self.pb[i]
+        self._place(R, p, n, a)
+        self._place(R, p, n, b)
+        oa, ob = self._objects[a], self._objects[b]
+        self.distance_queries += 1
+        result = fcl.DistanceResult()
+        d = fcl.distance(oa, ob, self._request, result)
+        if sign_only:
+            return float(d), _NO_POINT, _NO_POINT, _NO_POINT
+        if d <= 0.0:
+            result = fcl.DistanceResult()
+            d = fcl.distance(oa, ob, self._signed, result)
+        wa = np.array(result.nearest_points[0], dtype=float)
+        wb = np.array(result.nearest_points[1], dtype=float)
+        delta = wb - wa if d > 0 else wa - wb
+        norm = float(np.linalg.norm(delta))
+        if norm > 1e-9:
+            normal = delta / norm
+        else:
+            centre = p[n, b] - p[n, a]
+            c = float(np.linalg.norm(centre))
+            normal = centre / c if c > 1e-12 else np.zeros(3)
+        return float(d), wa, wb, normal
+
+    def _gradients(self, kin: Any, n: np.ndarray, i: np.ndarray, wa: np.ndarray, wb: np.ndarray,
+                   normal: np.ndarray) -> np.ndarray:
+        """``(M, nq)`` distance gradients ``n · (J_b(w_b) − J_a(w_a))`` for M queries at once."""
+        from retarget.mapping.optimised.kinematics import _cross_matrix_apply
+
+        la = self._link_of[self.pa[i]]
+        lb = self._link_of[self.pb[i]]
+
+        def point_jac(link: np.ndarray, w: np.ndarray) -> np.ndarray:
+            r = w - kin.positions[n, link]
+            return kin.jac_linear[n, link] - _cross_matrix_apply(r, kin.jac_angular[n, link])
+
+        return np.einsum("mi,mij->mj", normal, point_jac(lb, wb) - point_jac(la, wa))
+
+    # ------------------------------------------------------------ near pairs
+    def contacts_batch(self, Q: np.ndarray, trigger_m: float) -> list[list[Contact]]:
+        """Per configuration, every pair whose clearance is below ``trigger_m`` (exact distances)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        kin, R, p = self._poses(Q)
+        lb = self._lower_bounds(R, p)
+        out: list[list[Contact]] = [[] for _ in range(Q.shape[0])]
+        hits = []
+        for n, i in zip(*np.nonzero(lb < trigger_m)):
+            d, wa, wb, normal = self._query(R, p, n, i)
+            if d - self.margins[i] < trigger_m:
+                hits.append((n, i, d, wa, wb, normal))
+        if not hits:
+            return out
+        n_arr = np.array([h[0] for h in hits])
+        i_arr = np.array([h[1] for h in hits])
+        grads = self._gradients(kin, n_arr, i_arr, np.array([h[3] for h in hits]),
+                                np.array([h[4] for h in hits]), np.array([h[5] for h in hits]))
+        for (n, i, d, *_rest), g in zip(hits, grads):
+            out[n].append(Contact(int(i), d, float(self.margins[i]), g))
+        return out
+
+    def contacts(self, q: np.ndarray, trigger_m: float) -> list[Contact]:
+        return self.contacts_batch(np.asarray(q, dtype=float)[None], trigger_m)[0]
+
+    # ------------------------------------------------------------ exact checks
+    def clearances(self, Q: np.ndarray, *, exact: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(N,)`` smallest clearance per configuration and ``(N,)`` index of that pair.
+
+        With ``exact=False`` only the sign is guaranteed (faster): configurations whose
+        every lower bound is ≥ 0 report the smallest bound, the search stops at the first
+        negative clearance, and penetration depths are not computed.
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        _kin, R, p = self._poses(Q)
+        lb = self._lower_bounds(R, p)
+        best = np.min(lb, axis=1)
+        arg = np.argmin(lb, axis=1)
+        for n in range(Q.shape[0]):
+            if not exact and best[n] >= 0.0:
+                continue
+            order = np.argsort(lb[n])
+            found = np.inf
+            for i in order:
+                if lb[n, i] >= found or (not exact and found < 0.0):
+                    break
+                c = self._query(R, p, n, i, sign_only=not exact)[0] - self.margins[i]
+                if c < found:
+                    found, arg[n] = c, i
+            best[n] = found
+        return best, arg
+
+    def clearance(self, q: np.ndarray) -> float:
+        """Exact smallest clearance at ``q`` (metres)."""
+        return float(self.clearances(np.asarray(q, dtype=float)[None])[0][0])
+
+    def clearance_with_pair(self, q: np.ndarray) -> tuple[float, str]:
+        c, i = self.clearances(np.asarray(q, dtype=float)[None])
+        return float(c[0]), self.pair_name(int(i[0]))
+
+    def motion_bound(self, dQ: np.ndarray) -> np.ndarray:
+        """Upper bound (m) on how far any robot point moves along joint steps ``dQ (..., nq)``."""
+        return np.abs(np.asarray(dQ, dtype=float)) @ self.levers
+
+    def segments_clearance(self, Q: np.ndarray, *, tolerance_m: float | None = None,
+                           endpoint_clearance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Certify the straight joint-space segments between consecutive rows of ``Q``.
+
+        Along a segment whose points move at most ``M`` (see :meth:`motion_bound`), two
+        bodies approach by at most ``2M``; so with clearances ``c_a, c_b`` at its ends
+        every pair keeps clearance ≥ ``(c_a + c_b)/2 − M`` everywhere on it. Segments
+        where that bound is negative are bisected (clearances at the midpoints) until
+        certified, until a configuration with negative clearance is found, or until
+        ``M < tolerance_m`` (then the ends decide: sub-``tolerance_m`` accuracy).
+
+        Returns:
+            ``(K-1,)`` per segment: ``+inf`` if certified clear, else the (negative)
+            clearance found; and the fraction of the segment where it was found (NaN).
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        tolerance_m = self.segment_tolerance_m if tolerance_m is None else tolerance_m
+        K = Q.shape[0]
+        worst = np.full(max(K - 1, 0), np.inf)
+        where = np.full(worst.shape, np.nan)
+        if K < 2:
+            return worst, where
+        c = (np.asarray(endpoint_clearance, dtype=float) if endpoint_clearance is not None
+             else self.clearances(Q, exact=False)[0])
+        # open intervals: owner segment, fractions, end configurations and clearances
+        owner = np.arange(K - 1)
+        ta, tb = np.zeros(K - 1), np.ones(K - 1)
+        qa, qb = Q[:-1], Q[1:]
+        ca, cb = c[:-1], c[1:]
+        for k in np.flatnonzero(ca < 0):
+            worst[k], where[k] = ca[k], 0.0
+        for k in np.flatnonzero(cb < 0):
+            if cb[k] < worst[k]:
+                worst[k], where[k] = cb[k], 1.0
+        for _depth in range(40):
+            M = self.motion_bound(qb - qa)
+            open_ = (0.5 * (ca + cb) < M) & (M >= tolerance_m) & (ca >= 0) & (cb >= 0)
+            open_ &= ~np.isfinite(worst[owner]) | (worst[owner] >= 0)
+            if not open_.any():
+                break
+            owner, ta, tb, qa, qb, ca, cb = (x[open_] for x in (owner, ta, tb, qa, qb, ca, cb))
+            qm = 0.5 * (qa + qb)
+            tm = 0.5 * (ta + tb)
+            cm = self.clearances(qm, exact=False)[0]
+            for j in np.flatnonzero(cm < 0):
+                k = owner[j]
+                if cm[j] < worst[k]:
+                    worst[k], where[k] = cm[j], tm[j]
+            owner = np.concatenate([owner, owner])
+            ta, tb = np.concatenate([ta, tm]), np.concatenate([tm, tb])
+            qa, qb = np.concatenate([qa, qm]), np.concatenate([qm, qb])
+            ca, cb = np.concatenate([ca, cm]), np.concatenate([cm, cb])
+        return worst, where
+
+    def segment_clearance(self, qa: np.ndarray, qb: np.ndarray) -> tuple[float, float]:
+        """:meth:`segments_clearance` of one segment: ``(+inf or negative clearance, fraction)``."""
+        w, t = self.segments_clearance(np.stack([np.asarray(qa, float), np.asarray(qb, float)]))
+        return float(w[0]), float(t[0])

@@ -1,0 +1,293 @@
+"""Cost terms of the optimised mapping, each a small class with one protocol.
+
+Every term is a weighted least-squares residual, linearised at the current
+configurations (Gauss-Newton): ``cost = weight · ‖r + J Δq‖²``. Two kinds:
+
+* :class:`FrameCost` terms act on each frame separately and return, for the
+  frames being solved, ``r (n, m)`` and ``J (n, m, nq)`` from a
+  :class:`~retarget.mapping.optimised.kinematics.KinematicState`.
+* :class:`PathCost` terms couple neighbouring frames and are linear in ``q``; they
+  return a constant sparse operator ``D`` with ``r = D q`` over the stacked path.
+
+The solvers only stack what the terms return. Residual units are given per term;
+:class:`Weights` documents the default weights. The smoothing defaults were chosen on
+round trips (robot motion → skeleton with 1 cm tracker noise → robot): they halve the
+noise-induced direction error of trajectory mode while biasing noise-free motions by
+< 0.01°; streaming's previous-frame weight trades lag for smoothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from retarget.metrics.pose import (
+    ALL_LINKS,
+    HUMAN_ARM_JOINTS,
+    ROBOT_ARM_FRAMES,
+    SAGITTAL,
+    LinkCorrespondence,
+    _pick,
+    arm_length,
+)
+from retarget.skeleton.demonstration import Demonstration
+
+#: Frame interval (s) in which velocity/acceleration residuals are expressed, so
+#: that the weights do not depend on the recording rate.
+REFERENCE_DT_S = 1.0 / 30.0
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Weights of the cost terms (dimensionless unless stated).
+
+    Attributes:
+        upper_arm: direction of each upper arm (residual: unit-vector difference ≈ angle, rad).
+        forearm: direction of each forearm.
+        head: direction of the head's up axis against neck→head (pitch only: yaw is not observed).
+        keypoints: scaled elbow and hand positions relative to the shoulder (residual: metres,
+            human offsets scaled by robot/human arm length). 0 = off.
+        linear_pull: pull toward the paper's linear mapping (residual: rad). Also fixes the
+            head yaw, which no direction observes.
+        previous_frame: streaming only: distance to the previous output frame (rad).
+        velocity: trajectory only: joint velocity in rad per reference frame (1/30 s).
+        acceleration: trajectory only: joint acceleration in rad per reference frame².
+        damping: Levenberg-Marquardt damping on each step Δq (rad), keeps every QP strictly convex.
+    """
+
+    upper_arm: float = 1.0
+    forearm: float = 1.0
+    head: float = 0.3
+    keypoints: float = 0.0
+    linear_pull: float = 0.002
+    previous_frame: float = 0.1
+    velocity: float = 0.03
+    acceleration: float = 1.0
+    damping: float = 1e-4
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, float] | None) -> "Weights":
+        """Defaults overridden by ``values``; unknown names raise listing the valid ones."""
+        from retarget.errors import UnknownNameError
+
+        if not values:
+            return cls()
+        if isinstance(values, Weights):
+            return values
+        names = [f.name for f in fields(cls)]
+        for key, value in values.items():
+            if key not in names:
+                raise UnknownNameError("cost weight", key, names)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"weight {key!r} must be a finite number >= 0, got {value!r}")
+        return cls(**{**{n: getattr(cls(), n) for n in names}, **values})
+
+
+@runtime_checkable
+class FrameCost(Protocol):
+    """A per-frame residual."""
+
+    name: str
+    weight: float
+
+    def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``r (n, m)`` and ``J (n, m, nq)`` at ``kin`` for demonstration frames ``frames (n,)``."""
+        ...
+
+
+@runtime_checkable
+class PathCost(Protocol):
+    """A residual ``r = D q`` over a stacked path (frames × nq, row-major)."""
+
+    name: str
+    weight: float
+
+    def operator(self, times: np.ndarray, nq: int) -> Any:
+        """Sparse ``D (rows, len(times)·nq)``."""
+        ...
+
+
+# --------------------------------------------------------------------------- direction
+
+
+def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``u = v/|v|`` and ``du/dq = (I − u uᵀ) Jv / |v|`` for ``v (n, 3)``, ``Jv (n, 3, nq)``."""
+    norm = np.linalg.norm(v, axis=1)
+    u = v / norm[:, None]
+    P = np.eye(3) - u[:, :, None] * u[:, None, :]
+    return u, (P @ Jv) / norm[:, None, None]
+
+
+class DirectionCost:
+    """Robot link directions (base_link) match human segment directions (torso frame).
+
+    Residual (n, 3·L): ``u_robot(q) − u_human`` per link, scaled by √(link weight) and
+    zero where the human link is untracked. Unit-vector differences are dimensionless
+    (≈ the angle in radians for small errors).
+    """
+
+    name = "direction"
+
+    def __init__(self, targets: np.ndarray, valid: np.ndarray, link_weights: np.ndarray,
+                 links: tuple[LinkCorrespondence, ...] = ALL_LINKS, weight: float = 1.0) -> None:
+        self.targets = np.nan_to_num(np.asarray(targets, dtype=float))  # (N, L, 3)
+        self.scale = np.sqrt(np.asarray(link_weights, dtype=float))[None, :] * np.asarray(valid, dtype=float)
+        self.links = links
+        self.weight = weight
+
+    def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, nq = kin.q.shape
+        L = len(self.links)
+        r = np.empty((n, L, 3))
+        J = np.empty((n, L, 3, nq))
+        for k, link in enumerate(self.links):
+            a = kin.index(link.robot_from)
+            if link.robot_axis is not None:
+                v = kin.rotations[:, a, :, link.robot_axis]
+                # d(axis)/dt = ω × axis = −[axis]× ω
+                Jv = -_cross_apply(v, kin.jac_angular[:, a])
+            else:
+                b = kin.index(link.robot_to)
+                v = kin.positions[:, b] - kin.positions[:, a]
+                Jv = kin.jac_linear[:, b] - kin.jac_linear[:, a]
+            if link.sagittal:
+                v, Jv = v * SAGITTAL, Jv * SAGITTAL[:, None]
+            u, Ju = _unit_jacobian(v, Jv)
+            r[:, k] = u - self.targets[frames, k]
+            J[:, k] = Ju
+        s = self.scale[frames][:, :, None]
+        return (r * s).reshape(n, 3 * L), (J * s[..., None]).reshape(n, 3 * L, nq)
+
+
+def _cross_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``[r]× @ J`` for ``r (n, 3)`` and ``J (n, 3, k)``."""
+    out = np.empty_like(J)
+    out[:, 0] = r[:, 1, None] * J[:, 2] - r[:, 2, None] * J[:, 1]
+    out[:, 1] = r[:, 2, None] * J[:, 0] - r[:, 0, None] * J[:, 2]
+    out[:, 2] = r[:, 0, None] * J[:, 1] - r[:, 1, None] * J[:, 0]
+    return out
+
+
+# --------------------------------------------------------------------------- keypoints
+
+
+class KeypointCost:
+    """Elbow and hand positions relative to the shoulder, human offsets scaled to the robot.
+
+    Residual (n, 12), metres: ``(p_robot − p_robot_shoulder) − s·(p_human − p_human_shoulder)``
+    for (right elbow, right hand, left elbow, left hand), with ``s`` = robot arm length /
+    the performer's median arm length (per side). Zero where untracked.
+    """
+
+    name = "keypoints"
+
+    def __init__(self, demo_torso: Demonstration, robot_arm_lengths: dict[str, float], weight: float) -> None:
+        N = demo_torso.n_frames
+        self.weight = weight
+        self.targets = np.zeros((N, 4, 3))
+        self.mask = np.zeros((N, 4))
+        self.frames: list[tuple[str, str]] = []
+        for c, side in enumerate(("right", "left")):
+            s, e, h = (_pick(demo_torso, names) for names in HUMAN_ARM_JOINTS[side])
+            fs, fe, fh = ROBOT_ARM_FRAMES[side]
+            self.frames += [(fs, fe), (fs, fh)]
+            length = arm_length(demo_torso, side)
+            if s is None or e is None or h is None or not np.isfinite(length) or length <= 0:
+                continue
+            scale = robot_arm_lengths[side] / length
+            for j, point in enumerate((e, h)):
+                ok = s[1] & point[1]
+                self.targets[ok, 2 * c + j] = scale * (point[0] - s[0])[ok]
+                self.mask[:, 2 * c + j] = ok
+
+    def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, nq = kin.q.shape
+        r = np.empty((n, 4, 3))
+        J = np.empty((n, 4, 3, nq))
+        for k, (fs, fp) in enumerate(self.frames):
+            a, b = kin.index(fs), kin.index(fp)
+            r[:, k] = kin.positions[:, b] - kin.positions[:, a] - self.targets[frames, k]
+            J[:, k] = kin.jac_linear[:, b] - kin.jac_linear[:, a]
+        m = self.mask[frames][:, :, None]
+        return (r * m).reshape(n, 12), (J * m[..., None]).reshape(n, 12, nq)
+
+
+# --------------------------------------------------------------------------- postures
+
+
+class PostureCost:
+    """Distance to a reference configuration per frame (rad): ``q − q_ref``.
+
+    Used for the pull toward the linear mapping (reference = its output) and, in
+    streaming mode, for smoothness (reference = the previous output, set each step
+    with :meth:`set_reference`).
+    """
+
+    def __init__(self, name: str, reference: np.ndarray, weight: float) -> None:
+        self.name = name
+        self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
+        self.weight = weight
+
+    def set_reference(self, reference: np.ndarray) -> None:
+        self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
+
+    def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, nq = kin.q.shape
+        ref = self.reference if self.reference.shape[0] == 1 else self.reference[frames]
+        return kin.q - ref, np.broadcast_to(np.eye(nq), (n, nq, nq))
+
+
+# --------------------------------------------------------------------------- path terms
+
+
+def _difference_operator(times: np.ndarray, nq: int, order: int):
+    import scipy.sparse as sps
+
+    N = len(times)
+    if N <= order:
+        return sps.csr_matrix((0, N * nq))
+    D = sps.eye(N, format="csr")
+    for _ in range(order):
+        D = (sps.eye(D.shape[0] - 1, D.shape[0], 1) - sps.eye(D.shape[0] - 1, D.shape[0])) @ D
+    dt = np.diff(np.asarray(times, dtype=float))
+    dt = np.where(dt > 0, dt, np.median(dt[dt > 0]) if np.any(dt > 0) else REFERENCE_DT_S)
+    # rows k use the interval(s) starting at frame k; residual in rad per reference frame^order
+    step = np.array([np.mean(dt[k:k + order]) for k in range(N - order)])
+    S = sps.diags((REFERENCE_DT_S / step) ** order)
+    return sps.kron(S @ D, sps.eye(nq), format="csr")
+
+
+class VelocityCost:
+    """Finite-difference joint velocity, rad per reference frame (1/30 s)."""
+
+    name = "velocity"
+
+    def __init__(self, weight: float) -> None:
+        self.weight = weight
+
+    def operator(self, times: np.ndarray, nq: int):
+        return _difference_operator(times, nq, 1)
+
+
+class AccelerationCost:
+    """Finite-difference joint acceleration, rad per reference frame²."""
+
+    name = "acceleration"
+
+    def __init__(self, weight: float) -> None:
+        self.weight = weight
+
+    def operator(self, times: np.ndarray, nq: int):
+        return _difference_operator(times, nq, 2)
+
+
+def link_weights(weights: Weights, links: tuple[LinkCorrespondence, ...] = ALL_LINKS) -> np.ndarray:
+    """Per-link direction weights from :class:`Weights`."""
+    table = {"upper_arm": weights.upper_arm, "forearm": weights.forearm, "head": weights.head}
+    out = []
+    for link in links:
+        key = "head" if link.name == "head" else ("upper_arm" if "upper_arm" in link.name else "forearm")
+        out.append(table[key])
+    return np.asarray(out)

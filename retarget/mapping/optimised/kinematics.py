@@ -1,0 +1,215 @@
+"""Forward kinematics and Jacobians of many configurations at once.
+
+The optimiser needs, for every frame of a motion, the positions, rotations and
+world-aligned Jacobians of a dozen frames. Calling Pinocchio once per frame costs
+Python overhead per call, so for whole trajectories the same quantities are
+computed here with NumPy over all configurations at once, from the joint
+placements and axes of the Pinocchio model (revolute joints only). For one
+configuration (streaming) Pinocchio itself is faster and is used instead. Both
+paths return the same :class:`KinematicState`, and the tests check them against
+each other and against finite differences.
+
+All quantities are in the model's root frame (QTrobot: ``base_link``, metres).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import UnknownNameError
+
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class KinematicState:
+    """Kinematics of ``N`` configurations at ``F`` frames.
+
+    Attributes:
+        q: ``(N, nq)`` configurations, radians, in ``joint_names`` order.
+        frame_names: the ``F`` frames, axis 1 of the arrays below.
+        positions: ``(N, F, 3)`` frame origins, metres.
+        rotations: ``(N, F, 3, 3)`` frame orientations (columns = frame axes).
+        jac_linear: ``(N, F, 3, nq)`` d(origin)/dq, metres/radian.
+        jac_angular: ``(N, F, 3, nq)`` angular velocity per joint velocity (world axes).
+    """
+
+    q: np.ndarray
+    frame_names: tuple[str, ...]
+    positions: np.ndarray
+    rotations: np.ndarray
+    jac_linear: np.ndarray
+    jac_angular: np.ndarray
+
+    def index(self, frame: str) -> int:
+        try:
+            return self.frame_names.index(frame)
+        except ValueError:
+            raise UnknownNameError("frame", frame, self.frame_names) from None
+
+    def point_jacobian(self, frame: str, points: np.ndarray) -> np.ndarray:
+        """``(N, 3, nq)`` Jacobians of world points ``(N, 3)`` rigidly attached to ``frame``."""
+        f = self.index(frame)
+        r = points - self.positions[:, f]
+        # v_point = v_origin + ω × r  ->  J = J_lin - [r]× J_ang
+        return self.jac_linear[:, f] - _cross_matrix_apply(r, self.jac_angular[:, f])
+
+
+def _cross_matrix_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``[r]× @ J`` for ``r (N, 3)`` and ``J (N, 3, k)``."""
+    out = np.empty_like(J)
+    out[:, 0] = r[:, 1, None] * J[:, 2] - r[:, 2, None] * J[:, 1]
+    out[:, 1] = r[:, 2, None] * J[:, 0] - r[:, 0, None] * J[:, 2]
+    out[:, 2] = r[:, 0, None] * J[:, 1] - r[:, 1, None] * J[:, 0]
+    return out
+
+
+def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """``(N, 3, 3)`` rotations about a unit ``axis`` by ``angle (N,)``."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+class BatchKinematics:
+    """FK and Jacobians of selected frames, for one or many configurations.
+
+    Args:
+        pin_model: a ``pinocchio.Model`` whose movable joints are all revolute.
+        joint_names: the order of the configuration vectors passed in (every
+            movable joint of ``pin_model`` exactly once).
+        frame_names: frames to compute (Pinocchio frame names).
+    """
+
+    def __init__(self, pin_model: Any, joint_names: Sequence[str], frame_names: Sequence[str]) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model = pin_model
+        self.data = pin_model.createData()
+        self.joint_names = tuple(joint_names)
+        self.frame_names = tuple(frame_names)
+        self.nq = len(self.joint_names)
+        names = list(pin_model.names)
+        self._joints: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+        # our column of each pinocchio joint, and pinocchio's q index of each of our columns
+        self._col_of_joint: dict[int, int] = {}
+        self._pin_q_of_col = np.zeros(self.nq, dtype=int)
+        for name in self.joint_names:
+            if name not in names:
+                raise UnknownNameError("joint", name, names[1:])
+        for jid in range(1, pin_model.njoints):
+            jm = pin_model.joints[jid]
+            short = jm.shortname()
+            if short in _AXES:
+                axis = np.array(_AXES[short])
+            elif short == "JointModelRevoluteUnaligned":
+                axis = np.asarray(jm.extract().axis, dtype=float)
+            else:
+                raise ValueError(f"joint {names[jid]!r} is {short}; only revolute joints are supported")
+            col = self.joint_names.index(names[jid]) if names[jid] in self.joint_names else None
+            if col is None:
+                raise ValueError(f"joint {names[jid]!r} of the model is not in joint_names")
+            self._col_of_joint[jid] = col
+            self._pin_q_of_col[col] = jm.idx_q
+            M = pin_model.jointPlacements[jid]
+            self._joints.append((jid, int(pin_model.parents[jid]), M.rotation.copy(), M.translation.copy(), axis))
+        self._frames: list[tuple[int, int, np.ndarray, np.ndarray, list[int]]] = []
+        for fname in self.frame_names:
+            if not pin_model.existFrame(fname):
+                raise UnknownNameError("frame", fname, [f.name for f in pin_model.frames])
+            fid = pin_model.getFrameId(fname)
+            fr = pin_model.frames[fid]
+            parent = int(fr.parentJoint)
+            ancestors, j = [], parent
+            while j > 0:
+                ancestors.append(j)
+                j = int(pin_model.parents[j])
+            self._frames.append((fid, parent, fr.placement.rotation.copy(), fr.placement.translation.copy(),
+                                 ancestors))
+
+    # ------------------------------------------------------------------ public
+    def compute(self, q: np.ndarray) -> KinematicState:
+        """Kinematics of ``q`` (``(nq,)`` or ``(N, nq)``, radians, in ``joint_names`` order)."""
+        Q = np.atleast_2d(np.asarray(q, dtype=float))
+        if Q.shape[1] != self.nq:
+            raise ValueError(f"configurations must have {self.nq} columns, got {Q.shape}")
+        if Q.shape[0] <= 2:
+            return self._compute_pinocchio(Q)
+        return self._compute_numpy(Q)
+
+    # ----------------------------------------------------------------- helpers
+    def _compute_numpy(self, Q: np.ndarray) -> KinematicState:
+        N = Q.shape[0]
+        R = {0: np.broadcast_to(np.eye(3), (N, 3, 3))}
+        o = {0: np.zeros((N, 3))}
+        axis_world: dict[int, np.ndarray] = {}
+        for jid, parent, Rp, tp, axis in self._joints:
+            Rpar = R[parent]
+            Rbase = Rpar @ Rp
+            o[jid] = o[parent] + Rpar @ tp
+            R[jid] = Rbase @ _rodrigues(axis, Q[:, self._col_of_joint[jid]])
+            axis_world[jid] = Rbase @ axis
+        F = len(self._frames)
+        pos = np.empty((N, F, 3))
+        rot = np.empty((N, F, 3, 3))
+        jl = np.zeros((N, F, 3, self.nq))
+        ja = np.zeros((N, F, 3, self.nq))
+        for k, (_fid, parent, Rf, tf, ancestors) in enumerate(self._frames):
+            rot[:, k] = R[parent] @ Rf
+            pos[:, k] = o[parent] + R[parent] @ tf
+            for j in ancestors:
+                a = axis_world[j]
+                col = self._col_of_joint[j]
+                ja[:, k, :, col] = a
+                r = pos[:, k] - o[j]
+                jl[:, k, 0, col] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]
+                jl[:, k, 1, col] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
+                jl[:, k, 2, col] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
+        return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
+
+    def _compute_pinocchio(self, Q: np.ndarray) -> KinematicState:
+        pin, model, data = self._pin, self.model, self.data
+        N, F = Q.shape[0], len(self._frames)
+        pos = np.empty((N, F, 3))
+        rot = np.empty((N, F, 3, 3))
+        jl = np.empty((N, F, 3, self.nq))
+        ja = np.empty((N, F, 3, self.nq))
+        qp = np.zeros(model.nq)
+        cols = self._pin_q_of_col
+        for n in range(N):
+            qp[cols] = Q[n]
+            pin.computeJointJacobians(model, data, qp)
+            pin.updateFramePlacements(model, data)
+            for k, (fid, *_rest) in enumerate(self._frames):
+                M = data.oMf[fid]
+                pos[n, k] = M.translation
+                rot[n, k] = M.rotation
+                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+                jl[n, k] = J[:3, cols]
+                ja[n, k] = J[3:, cols]
+        return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
+
+    def lever_bounds(self, frame: str, local_point: np.ndarray, radius: float) -> np.ndarray:
+        """``(nq,)`` upper bounds, over every configuration, of the distance between each
+        joint's origin and a ball (``local_point`` in ``frame``, ``radius``) it moves, metres.
+
+        Zero for joints that do not move the ball. By the triangle inequality along the
+        chain: joint offsets between the joint and the ball's link, plus the ball's offset
+        in its link, plus its radius. A joint step ``Δq`` then moves no point of the ball
+        by more than ``Σ_j |Δq_j| · bound_j``.
+        """
+        k = self.frame_names.index(frame)
+        _fid, parent, Rf, tf, ancestors = self._frames[k]
+        offsets = {jid: float(np.linalg.norm(tp)) for jid, _par, _R, tp, _ax in self._joints}
+        tail = float(np.linalg.norm(tf + Rf @ np.asarray(local_point, dtype=float))) + radius
+        out = np.zeros(self.nq)
+        between = 0.0
+        for j in ancestors:  # from the link's own joint upward
+            out[self._col_of_joint[j]] = between + tail
+            between += offsets[j]
+        return out

@@ -1,0 +1,223 @@
+"""Streaming mode: one frame at a time, warm-started from the previous output.
+
+Per frame, an SQP: linearise the cost terms (Gauss-Newton) and the near
+collision pairs at the current guess, solve one 8-variable QP (built once, fixed
+pattern: dense H, ``max_rows_per_frame`` distance rows), step, repeat until the
+step is small and the *true* distances hold — at the frame and along the
+joint-space segment from the previous output. A frame that does not get there
+falls back to the nearest safe configuration on that segment (see
+:func:`safe_along_segment`). Live use: :class:`StreamingSolver` keeps its state
+between calls of :meth:`StreamingSolver.step`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from retarget.mapping.optimised.constraints import (
+    SLACK_LINEAR,
+    SLACK_QUADRATIC,
+    Box,
+    Contact,
+    limit_box,
+    trust_box,
+    velocity_box,
+)
+from retarget.mapping.optimised.costs import PostureCost
+from retarget.mapping.optimised.problem import FrameReport, Problem, violation
+from solvers.errors import QPError
+from solvers.qp import INF, ConicQP
+
+
+def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
+                       iterations: int = 12) -> tuple[np.ndarray, float]:
+    """The configuration closest to ``q_target`` on ``q_safe → q_target`` whose segment is clear.
+
+    ``q_safe`` must be safe. Bisection on the fraction ``t``: ``q(t)`` is accepted when
+    it and the segment ``q_safe → q(t)`` have clearance ≥ 0. Returns ``(q, t)``; ``t = 0``
+    (holding ``q_safe``) when nothing better is found.
+    """
+    q_safe = np.asarray(q_safe, dtype=float)
+    d = np.asarray(q_target, dtype=float) - q_safe
+
+    def ok(t: float) -> bool:
+        q = q_safe + t * d
+        return checker.clearance(q) >= 0.0 and checker.segment_clearance(q_safe, q)[0] >= 0.0
+
+    if ok(1.0):
+        return q_safe + d, 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return q_safe + lo * d, lo
+
+
+def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) -> tuple[bool, float, str]:
+    """Exact check of one output frame and of the segment from the previous one."""
+    c, pair = checker.clearance_with_pair(q)
+    if c < 0.0:
+        return False, c, f"clearance {c * 1000:.1f} mm at {pair}"
+    if q_previous is not None:
+        cs, t = checker.segment_clearance(q_previous, q)
+        if cs < 0.0:
+            return False, c, f"clearance {cs * 1000:.1f} mm between frames (t={t:.2f})"
+    return True, c, ""
+
+
+class StreamingSolver:
+    """Frame-by-frame retargeting with one pre-built QP.
+
+    Args:
+        problem: the :class:`~retarget.mapping.optimised.problem.Problem`.
+    """
+
+    def __init__(self, problem: Problem, *, respect_velocity: bool | None = None) -> None:
+        self.p = problem
+        self.respect_velocity = (problem.options.respect_velocity if respect_velocity is None
+                                 else respect_velocity)
+        nq, S = problem.nq, problem.options.max_rows_per_frame
+        self.rows = S
+        # variables: Δq (nq) and one elastic slack per distance row (see trajectory.SLACK_*)
+        h_pattern = np.zeros((nq + S, nq + S), dtype=bool)
+        h_pattern[:nq, :nq] = True
+        h_pattern[range(nq, nq + S), range(nq, nq + S)] = True
+        a_pattern = np.hstack([np.ones((S, nq), dtype=bool), np.eye(S, dtype=bool)])
+        self.qp = ConicQP(h_pattern, a_pattern, solver=problem.options.streaming_solver)
+        self._H = np.zeros((nq + S, nq + S))
+        self._H[range(nq, nq + S), range(nq, nq + S)] = SLACK_QUADRATIC
+        self._A = np.hstack([np.zeros((S, nq)), np.eye(S)])
+        self.smooth = PostureCost("previous_frame", problem.q_home, problem.weights.previous_frame)
+        self.q_previous: np.ndarray | None = None
+        self.t_previous: float | None = None
+
+    def _dt(self, k: int) -> float:
+        t = self.p.times
+        if self.t_previous is None:
+            return math.inf
+        dt = float(t[k] - self.t_previous)
+        if dt <= 0:
+            dts = np.diff(t)
+            dt = float(np.median(dts[dts > 0])) if np.any(dts > 0) else 1.0 / 30.0
+        return dt
+
+    def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
+                   segment_rows: list[tuple[float, Contact]]) -> dict[str, Any]:
+        """QP numbers at ``q`` and the merit (frame costs + collision penalty)."""
+        p, opt = self.p, self.p.options
+        kin = p.kin.compute(q[None])
+        Hk, gk, cost = p.frame_blocks(kin, np.array([k]), extra)
+        contacts = p.checker.contacts(q, opt.trigger_m)
+        rows = sorted([(1.0, c) for c in contacts] + segment_rows, key=lambda tc: tc[1].clearance)
+        rows = rows[: self.rows]
+        A = self._A.copy()
+        lba = np.full(self.rows, -INF)
+        for s, (tfrac, c) in enumerate(rows):
+            A[s, : p.nq] = tfrac * c.gradient
+            lba[s] = c.margin + opt.buffer_m - c.distance
+        H = self._H.copy()
+        H[: p.nq, : p.nq] = Hk[0]
+        g = np.concatenate([gk[0], np.full(self.rows, SLACK_LINEAR)])
+        merit = float(cost[0]) + SLACK_LINEAR * violation(contacts, opt.buffer_m)
+        return {"H": H, "g": g, "A": A, "lba": lba, "merit": merit, "Hk": Hk[0], "gk": gk[0],
+                "cost": float(cost[0]), "active": {p.checker.pair_name(c.pair) for c in contacts}}
+
+    def step(self, k: int, guess: np.ndarray | None = None) -> tuple[np.ndarray, FrameReport]:
+        """Solve frame ``k`` of the problem; returns the configuration and its report.
+
+        SQP with a trust region that shrinks when the merit (frame costs + collision
+        penalty) does not drop as the QP predicted, and grows when it does.
+        """
+        p, opt = self.p, self.p.options
+        t0 = time.perf_counter()
+        report = FrameReport()
+        q_prev = self.q_previous
+        if guess is not None:
+            q = np.clip(np.asarray(guess, dtype=float), p.lower, p.upper)
+        else:
+            q = q_prev.copy() if q_prev is not None else p.initial_guess()[k]
+        extra = []
+        if q_prev is not None and self.smooth.weight > 0:
+            self.smooth.set_reference(q_prev)
+            extra = [self.smooth]
+        dt = self._dt(k)
+        segment_rows: list[tuple[float, Contact]] = []
+        active: set[str] = set()
+        status = "max_iterations"
+        verified: tuple[bool, float, str] | None = None
+        radius = opt.trust_region_rad
+        lin = self._linearise(k, q, extra, segment_rows)
+        for it in range(opt.max_iterations):
+            report.iterations = it + 1
+            active |= lin["active"]
+            box = limit_box(q, p.lower, p.upper).intersect(trust_box(q, radius))
+            if q_prev is not None and self.respect_velocity and math.isfinite(dt):
+                box = box.intersect(velocity_box(q, q_prev, p.velocity, dt))
+            box = Box(np.minimum(box.lower, 0.0), np.maximum(box.upper, 0.0))  # Δq = 0 always allowed
+            lbx = np.concatenate([box.lower, np.zeros(self.rows)])
+            ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
+            try:
+                res = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx)
+            except QPError as exc:
+                status, report.reason = "qp_failed", str(exc)
+                break
+            dq = res.x[: p.nq]
+            step = float(np.max(np.abs(dq)))
+            q_new = np.clip(q + dq, p.lower, p.upper)
+            if step < opt.step_tolerance_rad:
+                q = q_new
+                verified = frame_is_safe(p.checker, q, q_prev)
+                if verified[0]:
+                    status = "solved"
+                    break
+                # a violation the rows did not see (between frames or out of slots)
+                if q_prev is not None:
+                    cs, tfrac = p.checker.segment_clearance(q_prev, q)
+                    if cs < 0.0 and 0.0 < tfrac < 1.0:
+                        q_t = q_prev + tfrac * (q - q_prev)
+                        segment_rows = [(tfrac, c) for c in p.checker.contacts(q_t, 0.0)]
+                lin = self._linearise(k, q, extra, segment_rows)
+                continue
+            lin_new = self._linearise(k, q_new, extra, segment_rows)
+            predicted = lin["merit"] - (lin["cost"] + lin["gk"] @ dq + 0.5 * dq @ lin["Hk"] @ dq
+                                        + SLACK_LINEAR * float(np.sum(res.x[p.nq:])))
+            actual = lin["merit"] - lin_new["merit"]
+            if actual >= 0.0:
+                q, lin = q_new, lin_new
+                if actual < 0.25 * predicted:
+                    radius = 0.5 * step
+                elif actual > 0.75 * predicted and step > 0.9 * radius:
+                    radius = min(2.0 * radius, opt.trust_region_rad)
+            else:
+                radius = 0.25 * step
+            radius = max(radius, 0.5 * opt.step_tolerance_rad)
+        report.status = status
+        report.active_pairs = sorted(active)
+        safe, c, why = verified if status == "solved" and verified else frame_is_safe(p.checker, q, q_prev)
+        if not safe:
+            base = q_prev if q_prev is not None else p.q_home
+            q, tfrac = safe_along_segment(p.checker, base, q)
+            report.status = "fallback"
+            report.reason = (report.reason + "; " if report.reason else "") + why + f"; held at t={tfrac:.3f}"
+            c = p.checker.clearance(q)
+        report.min_clearance_m = float(c)
+        self.q_previous = q.copy()
+        self.t_previous = float(p.times[k])
+        report.time_ms = (time.perf_counter() - t0) * 1e3
+        return q, report
+
+    def run(self) -> tuple[np.ndarray, list[FrameReport]]:
+        """Every frame in order."""
+        Q = np.empty((self.p.N, self.p.nq))
+        reports = []
+        for k in range(self.p.N):
+            Q[k], rep = self.step(k)
+            reports.append(rep)
+        return Q, reports

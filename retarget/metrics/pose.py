@@ -1,0 +1,286 @@
+"""How well a robot motion reproduces a human demonstration, and whether it is safe.
+
+Every pose metric of the project is defined here once:
+
+* **link directions** (:data:`ARM_LINKS`, :data:`HEAD_LINK`): the human segment
+  directions in the torso frame against the robot's link directions in
+  ``base_link`` (both frames have x forward, y left, z up, so directions compare
+  directly). Upper arm = shoulder→elbow vs ``*ShoulderRoll_link``→``*ElbowRoll_link``;
+  forearm = elbow→wrist (hand if there is no wrist) vs ``*ElbowRoll_link``→``*Hand_link``;
+  head = neck→head (collar→head) vs the z axis of ``HeadPitch_link``, both projected
+  onto the sagittal (x-z) plane: head pitch is matched, sideways tilt is not chased.
+* :func:`pose_error_deg`: angle between robot and human directions of the upper
+  arms and forearms, degrees, per frame and link.
+* :func:`hand_error_norm`: hand position relative to the shoulder, each divided by
+  its own arm length (upper arm + forearm), robot minus human, norm — in arm
+  lengths. The optimiser matches directions, not this, so it is an independent check.
+* :func:`frame_clearance`: per frame, the smallest (distance − margin) over all
+  collision pairs, metres; a frame with clearance < 0 counts in ``collision_frames``.
+* :func:`limit_violations`: joint values outside the position limits (count of
+  frame × joint entries beyond a 1e-6 rad tolerance).
+* :func:`jerk_rms`: RMS over frames and joints of the third time derivative,
+  rad/s³ (finite differences on the median frame interval).
+
+"Mirror-aware": with ``mirror=True`` the demonstration is reflected first
+(:func:`retarget.skeleton.body_frame.mirror`), exactly as the mappings do, so
+the robot's left arm is compared with the performer's right arm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from retarget.motion import JointPath
+from retarget.skeleton.demonstration import Demonstration
+
+
+class LinkCorrespondence(NamedTuple):
+    """One human segment and the robot link that should point the same way.
+
+    ``human_from``/``human_to`` list canonical joints by preference (first present
+    one is used). The robot direction is ``robot_to − robot_from`` (frame origins),
+    or, when ``robot_axis`` is set, that axis (0 = x, 1 = y, 2 = z) of ``robot_from``.
+    """
+
+    name: str
+    human_from: tuple[str, ...]
+    human_to: tuple[str, ...]
+    robot_from: str
+    robot_to: str | None = None
+    robot_axis: int | None = None
+    sagittal: bool = False  # compare only the x-z (forward-up) components of both directions
+
+
+ARM_LINKS: tuple[LinkCorrespondence, ...] = (
+    LinkCorrespondence("right_upper_arm", ("right_shoulder",), ("right_elbow",),
+                       "RightShoulderRoll_link", "RightElbowRoll_link"),
+    LinkCorrespondence("right_forearm", ("right_elbow",), ("right_wrist", "right_hand"),
+                       "RightElbowRoll_link", "RightHand_link"),
+    LinkCorrespondence("left_upper_arm", ("left_shoulder",), ("left_elbow",),
+                       "LeftShoulderRoll_link", "LeftElbowRoll_link"),
+    LinkCorrespondence("left_forearm", ("left_elbow",), ("left_wrist", "left_hand"),
+                       "LeftElbowRoll_link", "LeftHand_link"),
+)
+# The head is compared in the sagittal plane: QTrobot's head can pitch (nod) and yaw but not
+# roll, and a skeleton's neck->head vector carries no yaw, so its sideways tilt must not be
+# chased with yaw (which the optimiser would otherwise do, swinging the head on tracker noise).
+HEAD_LINK = LinkCorrespondence("head", ("neck", "collar"), ("head",), "HeadPitch_link", robot_axis=2,
+                               sagittal=True)
+ALL_LINKS: tuple[LinkCorrespondence, ...] = ARM_LINKS + (HEAD_LINK,)
+
+#: Robot frames of the arm chains (shoulder, elbow, hand) per side.
+ROBOT_ARM_FRAMES = {
+    "right": ("RightShoulderRoll_link", "RightElbowRoll_link", "RightHand_link"),
+    "left": ("LeftShoulderRoll_link", "LeftElbowRoll_link", "LeftHand_link"),
+}
+#: Human joints of the arm chains (shoulder, elbow, hand end of the forearm) per side.
+HUMAN_ARM_JOINTS = {
+    "right": (("right_shoulder",), ("right_elbow",), ("right_wrist", "right_hand")),
+    "left": (("left_shoulder",), ("left_elbow",), ("left_wrist", "left_hand")),
+}
+
+LIMIT_TOLERANCE_RAD = 1e-6
+SAGITTAL = np.array([1.0, 0.0, 1.0])  # projection onto the x-z plane
+MIN_SEGMENT_M = 1e-6
+
+
+def robot_frames(links: Sequence[LinkCorrespondence] = ALL_LINKS) -> tuple[str, ...]:
+    """Every robot frame the link directions need, each once."""
+    out: list[str] = []
+    for link in links:
+        for f in (link.robot_from, link.robot_to):
+            if f is not None and f not in out:
+                out.append(f)
+    for frames in ROBOT_ARM_FRAMES.values():
+        for f in frames:
+            if f not in out:
+                out.append(f)
+    return tuple(out)
+
+
+def prepare(demo: Demonstration, *, mirror: bool = False) -> Demonstration:
+    """The demonstration in its torso frame, mirrored if asked (what every mapping sees)."""
+    from retarget.skeleton.body_frame import mirror as mirror_demo
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    demo = to_torso_frame(demo)
+    return mirror_demo(demo) if mirror else demo
+
+
+def _pick(demo: Demonstration, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray] | None:
+    for name in names:
+        if demo.has(name):
+            i = demo.index(name)
+            return demo.positions[:, i], demo.valid[:, i]
+    return None
+
+
+def human_directions(
+    demo: Demonstration, links: Sequence[LinkCorrespondence] = ALL_LINKS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit human segment directions ``(N, L, 3)`` and validity ``(N, L)``.
+
+    ``demo`` must already be in the torso frame (see :func:`prepare`). A link is
+    invalid in a frame where either joint is untracked, absent or the segment has
+    zero length; its direction is then NaN.
+    """
+    if demo.frame != "torso":
+        raise ValueError("human_directions needs a torso-frame demonstration (use prepare())")
+    N = demo.n_frames
+    dirs = np.full((N, len(links), 3), np.nan)
+    valid = np.zeros((N, len(links)), dtype=bool)
+    for k, link in enumerate(links):
+        a, b = _pick(demo, link.human_from), _pick(demo, link.human_to)
+        if a is None or b is None:
+            continue
+        v = b[0] - a[0]
+        if link.sagittal:
+            v = v * SAGITTAL
+        n = np.linalg.norm(v, axis=1)
+        ok = a[1] & b[1] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=1)
+        dirs[ok, k] = v[ok] / n[ok, None]
+        valid[:, k] = ok
+    return dirs, valid
+
+
+def robot_directions(kin: Any, links: Sequence[LinkCorrespondence] = ALL_LINKS) -> np.ndarray:
+    """Unit robot link directions ``(N, L, 3)`` in base_link from a KinematicState."""
+    out = np.empty((kin.positions.shape[0], len(links), 3))
+    for k, link in enumerate(links):
+        a = kin.index(link.robot_from)
+        if link.robot_axis is not None:
+            v = kin.rotations[:, a, :, link.robot_axis]
+        else:
+            v = kin.positions[:, kin.index(link.robot_to)] - kin.positions[:, a]
+        if link.sagittal:
+            v = v * SAGITTAL
+        out[:, k] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return out
+
+
+def _kinematics(model: Any, q: np.ndarray):
+    from retarget.mapping.optimised.kinematics import BatchKinematics
+
+    kin = BatchKinematics(model.pinocchio_model, model.joint_names, robot_frames())
+    return kin.compute(q)
+
+
+def _path_q(path: JointPath, model: Any) -> np.ndarray:
+    return path.reordered(tuple(model.joint_names)).positions
+
+
+def _check_frames(demo: Demonstration, path: JointPath) -> None:
+    if demo.n_frames != path.n_frames:
+        raise ValueError(f"demonstration has {demo.n_frames} frames, motion has {path.n_frames}")
+
+
+def pose_error_deg(demo: Demonstration, path: JointPath, *, model: Any, mirror: bool = False) -> np.ndarray:
+    """``(N, 4)`` angle (deg) between robot and human directions of the arm links.
+
+    Order of :data:`ARM_LINKS`; NaN where the human link is invalid.
+    """
+    _check_frames(demo, path)
+    human, valid = human_directions(prepare(demo, mirror=mirror), ARM_LINKS)
+    robot = robot_directions(_kinematics(model, _path_q(path, model)), ARM_LINKS)
+    cos = np.clip(np.sum(human * robot, axis=2), -1.0, 1.0)
+    err = np.degrees(np.arccos(cos))
+    return np.where(valid, err, np.nan)
+
+
+def arm_length(demo: Demonstration, side: str) -> float:
+    """Median upper-arm + forearm length (m) of a torso-frame demonstration."""
+    s, e, h = (_pick(demo, names) for names in HUMAN_ARM_JOINTS[side])
+    if s is None or e is None or h is None:
+        return float("nan")
+    ok = s[1] & e[1] & h[1]
+    if not ok.any():
+        return float("nan")
+    lengths = (np.linalg.norm(e[0] - s[0], axis=1) + np.linalg.norm(h[0] - e[0], axis=1))[ok]
+    return float(np.median(lengths))
+
+
+def robot_arm_length(model: Any, side: str) -> float:
+    """Upper arm + forearm length of the robot (m), from the model at q = 0."""
+    kin = _kinematics(model, np.zeros((1, len(model.joint_names))))
+    s, e, h = (kin.positions[0, kin.index(f)] for f in ROBOT_ARM_FRAMES[side])
+    return float(np.linalg.norm(e - s) + np.linalg.norm(h - e))
+
+
+def hand_error_norm(demo: Demonstration, path: JointPath, *, model: Any, mirror: bool = False) -> np.ndarray:
+    """``(N, 2)`` hand error in arm lengths, columns (right, left); NaN where untracked."""
+    _check_frames(demo, path)
+    human = prepare(demo, mirror=mirror)
+    kin = _kinematics(model, _path_q(path, model))
+    out = np.full((human.n_frames, 2), np.nan)
+    for c, side in enumerate(("right", "left")):
+        s, _e, h = (_pick(human, names) for names in HUMAN_ARM_JOINTS[side])
+        length_h = arm_length(human, side)
+        if s is None or h is None or not np.isfinite(length_h):
+            continue
+        fs, _fe, fh = ROBOT_ARM_FRAMES[side]
+        rel_r = (kin.positions[:, kin.index(fh)] - kin.positions[:, kin.index(fs)]) / robot_arm_length(model, side)
+        rel_h = (h[0] - s[0]) / length_h
+        ok = s[1] & h[1]
+        out[ok, c] = np.linalg.norm(rel_r - rel_h, axis=1)[ok]
+    return out
+
+
+def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
+    """``(N,)`` smallest (distance − margin) over every collision pair per configuration, m."""
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.empty(Q.shape[0])
+    for k, qk in enumerate(Q):
+        c = collision.min_clearance(qk)
+        out[k] = float(c[0] if isinstance(c, tuple) else getattr(c, "clearance", c))
+    return out
+
+
+def limit_violations(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                     tol: float = LIMIT_TOLERANCE_RAD) -> int:
+    """Number of (frame, joint) values outside ``[lower − tol, upper + tol]`` (radians)."""
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    return int(np.sum((Q < np.asarray(lower) - tol) | (Q > np.asarray(upper) + tol)))
+
+
+def jerk_rms(path: JointPath) -> float:
+    """RMS third derivative of the joint positions, rad/s³ (0 for fewer than 4 frames)."""
+    if path.n_frames < 4:
+        return 0.0
+    dt = np.diff(path.times)
+    dt = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 0.0
+    if dt <= 0:
+        return 0.0
+    jerk = np.diff(path.positions, n=3, axis=0) / dt**3
+    return float(np.sqrt(np.mean(jerk**2)))
+
+
+def summarise(
+    demo: Demonstration,
+    path: JointPath,
+    *,
+    model: Any,
+    collision: Any,
+    mirror: bool = False,
+    ms_per_frame: float | None = None,
+) -> dict[str, float | int | None]:
+    """Every pose metric of one motion against its demonstration (the compare JSON object)."""
+    err = pose_error_deg(demo, path, model=model, mirror=mirror)
+    errs = err[np.isfinite(err)]
+    hand = hand_error_norm(demo, path, model=model, mirror=mirror)
+    hands = hand[np.isfinite(hand)]
+    q = _path_q(path, model)
+    clearance = frame_clearance(q, collision)
+    return {
+        "frames": int(path.n_frames),
+        "pose_error_deg_mean": float(np.mean(errs)) if errs.size else None,
+        "pose_error_deg_p95": float(np.percentile(errs, 95)) if errs.size else None,
+        "hand_error_norm": float(np.mean(hands)) if hands.size else None,
+        "collision_frames": int(np.sum(clearance < 0.0)),
+        "min_clearance_m": float(np.min(clearance)),
+        "limit_violations": limit_violations(q, model.lower, model.upper),
+        "jerk_rms": jerk_rms(path),
+        "ms_per_frame": ms_per_frame,
+    }

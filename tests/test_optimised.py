@@ -1,0 +1,325 @@
+"""Optimised retargeting: kinematics, cost Jacobians, collision checks, round trips, safety."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from retarget.errors import InputError, UnknownNameError
+from retarget.robot import QT_JOINT_NAMES, load_collision_model, load_model
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def collision(model):
+    return load_collision_model(model)
+
+
+@pytest.fixture(scope="module")
+def checker(model, collision):
+    from retarget.mapping.optimised.constraints import CollisionChecker
+
+    return CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model)
+
+
+@pytest.fixture(scope="module")
+def kin(model):
+    from retarget.mapping.optimised.kinematics import BatchKinematics
+    from retarget.metrics.pose import robot_frames
+
+    return BatchKinematics(model.pinocchio_model, model.joint_names, robot_frames() + ("Camera_link",))
+
+
+def _random_q(model, rng, n):
+    return rng.uniform(model.lower, model.upper, size=(n, model.nq))
+
+
+# ----------------------------------------------------------------------------- kinematics
+
+
+def test_batch_kinematics_matches_robot_model(model, kin):
+    Q = _random_q(model, np.random.default_rng(1), 6)
+    batch = kin.compute(Q)  # numpy path (N > 2)
+    single = kin._compute_pinocchio(Q)
+    for k, q in enumerate(Q):
+        for f, name in enumerate(kin.frame_names):
+            R, p = model.frame_pose(q, name)
+            J = model.frame_jacobian(q, name)
+            np.testing.assert_allclose(batch.positions[k, f], p, atol=1e-12)
+            np.testing.assert_allclose(batch.rotations[k, f], R, atol=1e-12)
+            np.testing.assert_allclose(batch.jac_linear[k, f], J[:3], atol=1e-12)
+            np.testing.assert_allclose(batch.jac_angular[k, f], J[3:], atol=1e-12)
+            np.testing.assert_allclose(single.jac_linear[k, f], J[:3], atol=1e-12)
+
+
+def test_batch_kinematics_jacobian_finite_differences(model, kin):
+    q = _random_q(model, np.random.default_rng(2), 1)[0]
+    base = kin.compute(np.tile(q, (3, 1)))
+    eps = 1e-6
+    for j in range(model.nq):
+        dq = np.zeros(model.nq)
+        dq[j] = eps
+        plus, minus = kin.compute(np.tile(q + dq, (3, 1))), kin.compute(np.tile(q - dq, (3, 1)))
+        fd = (plus.positions[0] - minus.positions[0]) / (2 * eps)
+        np.testing.assert_allclose(base.jac_linear[0, :, :, j], fd, atol=1e-7)
+        dR = (plus.rotations[0] - minus.rotations[0]) / (2 * eps)
+        omega_hat = dR @ np.transpose(base.rotations[0], (0, 2, 1))
+        omega = np.stack([omega_hat[:, 2, 1], omega_hat[:, 0, 2], omega_hat[:, 1, 0]], axis=1)
+        np.testing.assert_allclose(base.jac_angular[0, :, :, j], omega, atol=1e-7)
+
+
+def test_lever_bounds_bound_point_motion(model, checker):
+    rng = np.random.default_rng(3)
+    Q = _random_q(model, rng, 50)
+    dQ = rng.normal(0, 0.05, Q.shape)
+    _k, _R, p0 = checker._poses(Q)
+    _k, _R, p1 = checker._poses(np.clip(Q + dQ, model.lower, model.upper))
+    moved = np.linalg.norm(p1 - p0, axis=2).max(axis=1)
+    bound = checker.motion_bound(np.clip(Q + dQ, model.lower, model.upper) - Q)
+    assert np.all(moved <= bound + 1e-12)
+
+
+# ----------------------------------------------------------------------------- costs
+
+
+def _fd_check(term, kin_obj, q, frames, atol=1e-6):
+    r0, J = term.residuals(kin_obj.compute(np.tile(q, (3, 1))), np.repeat(frames, 3))
+    eps = 1e-6
+    for j in range(len(q)):
+        dq = np.zeros(len(q))
+        dq[j] = eps
+        rp, _ = term.residuals(kin_obj.compute(np.tile(q + dq, (3, 1))), np.repeat(frames, 3))
+        rm, _ = term.residuals(kin_obj.compute(np.tile(q - dq, (3, 1))), np.repeat(frames, 3))
+        np.testing.assert_allclose(J[0, :, j], (rp[0] - rm[0]) / (2 * eps), atol=atol)
+
+
+def test_direction_cost_jacobian_finite_differences(model, kin):
+    from retarget.mapping.optimised.costs import DirectionCost, Weights, link_weights
+    from retarget.metrics.pose import ALL_LINKS
+
+    rng = np.random.default_rng(4)
+    targets = rng.normal(size=(1, len(ALL_LINKS), 3))
+    targets /= np.linalg.norm(targets, axis=2, keepdims=True)
+    term = DirectionCost(targets, np.ones((1, len(ALL_LINKS)), bool), link_weights(Weights()))
+    for q in _random_q(model, rng, 3):
+        _fd_check(term, kin, q, np.array([0]))
+
+
+def test_keypoint_cost_jacobian_and_known_answer(model, kin):
+    from retarget.mapping.optimised.costs import KeypointCost
+    from retarget.metrics.pose import robot_arm_length
+    from retarget.skeleton.demonstration import Demonstration
+
+    rng = np.random.default_rng(5)
+    Q = _random_q(model, rng, 2)
+    # A performer exactly twice the robot's size in the robot's pose: zero residual.
+    st_ = kin.compute(np.vstack([Q, Q[:1]]))
+    frames = {"right_shoulder": "RightShoulderRoll_link", "right_elbow": "RightElbowRoll_link",
+              "right_wrist": "RightHand_link", "left_shoulder": "LeftShoulderRoll_link",
+              "left_elbow": "LeftElbowRoll_link", "left_wrist": "LeftHand_link"}
+    pos = np.stack([2.0 * st_.positions[:2, st_.index(f)] for f in frames.values()], axis=1)
+    demo = Demonstration(pos, tuple(frames), [0.0, 0.1], np.ones((2, 6), bool), np.ones((2, 6)), frame="torso")
+    lengths = {s: robot_arm_length(model, s) for s in ("right", "left")}
+    term = KeypointCost(demo, lengths, weight=1.0)
+    r, _ = term.residuals(kin.compute(np.vstack([Q, Q[:1]])), np.array([0, 1, 0]))
+    np.testing.assert_allclose(r, 0.0, atol=1e-12)
+    _fd_check(term, kin, Q[0], np.array([0]))
+    # and a different pose is penalised
+    r_other, _ = term.residuals(kin.compute(np.vstack([Q[::-1], Q[:1]])), np.array([0, 1, 0]))
+    assert np.linalg.norm(r_other[0]) > 1e-3
+
+
+def test_weights_reject_unknown_and_negative():
+    from retarget.mapping.optimised.costs import Weights
+
+    with pytest.raises(UnknownNameError, match="upper_arm"):
+        Weights.from_mapping({"elbow": 1.0})
+    with pytest.raises(ValueError):
+        Weights.from_mapping({"head": -1.0})
+    assert Weights.from_mapping({"head": 0.0}).head == 0.0
+
+
+# ----------------------------------------------------------------------------- collision
+
+
+@settings(max_examples=60, deadline=None)
+@given(pts=st.lists(st.floats(-1, 1), min_size=12, max_size=12))
+def test_segment_distances_against_dense_sampling(pts):
+    from retarget.mapping.optimised.constraints import segment_distances
+
+    p = np.array(pts).reshape(4, 3)
+    d = segment_distances(p[0], p[1], p[2], p[3])
+    s = np.linspace(0, 1, 201)
+    a = p[0] + s[:, None] * (p[1] - p[0])
+    b = p[2] + s[:, None] * (p[3] - p[2])
+    sampled = np.min(np.linalg.norm(a[:, None] - b[None], axis=2))
+    assert d <= sampled + 1e-12
+    assert d >= sampled - 0.02 * (np.linalg.norm(p[1] - p[0]) + np.linalg.norm(p[3] - p[2])) - 1e-12
+
+
+def test_checker_matches_collision_model(model, collision, checker):
+    Q = _random_q(model, np.random.default_rng(6), 80)
+    c, idx = checker.clearances(Q)
+    ref = [collision.min_clearance(q) for q in Q]
+    np.testing.assert_allclose(c, [r.clearance for r in ref], atol=1e-9)
+    assert np.any(c < 0) and np.any(c > 0)  # the sample covers both cases
+    sign, _ = checker.clearances(Q, exact=False)
+    assert np.array_equal(sign < 0, c < 0)
+    _k, R, p = checker._poses(Q)
+    lb = checker._lower_bounds(R, p)
+    exact = np.array([collision.clearances(q) for q in Q])
+    assert np.all(lb <= exact + 1e-9)
+
+
+def test_contact_gradients_finite_differences(model, collision, checker):
+    rng = np.random.default_rng(7)
+    checked = 0
+    for q in _random_q(model, rng, 40):
+        for con in checker.contacts(q, 0.05):
+            if con.distance <= 0.002:
+                continue  # finite differences of a penetration depth are not this test's subject
+            pair = checker.pairs[con.pair]
+            eps = 1e-6
+            fd = np.zeros(model.nq)
+            for j in range(model.nq):
+                dq = np.zeros(model.nq)
+                dq[j] = eps
+                dp = collision.distance(q + dq, pair.a, pair.b).distance
+                dm = collision.distance(q - dq, pair.a, pair.b).distance
+                fd[j] = (dp - dm) / (2 * eps)
+            np.testing.assert_allclose(con.gradient, fd, atol=2e-4)
+            checked += 1
+    assert checked > 10
+
+
+def test_segment_certificate_is_sound(model, checker):
+    rng = np.random.default_rng(8)
+    Q = np.clip(load_home() + rng.normal(0, 0.25, (30, model.nq)), model.lower, model.upper)
+    c, _ = checker.clearances(Q)
+    seg, where = checker.segments_clearance(Q)
+    certified = 0
+    for k in range(len(Q) - 1):
+        if np.isinf(seg[k]):  # certified clear: dense sampling must agree
+            t = np.linspace(0, 1, 60)[:, None]
+            dense, _ = checker.clearances(Q[k] + t * (Q[k + 1] - Q[k]))
+            assert dense.min() >= -checker.segment_tolerance_m - 1e-9
+            certified += 1
+        else:
+            assert seg[k] < 0 and 0.0 <= where[k] <= 1.0
+    assert certified > 0
+
+
+def load_home():
+    from retarget.robot import home_pose
+
+    return np.asarray(home_pose())
+
+
+# ----------------------------------------------------------------------------- whole mapping
+
+
+def _assert_safe(path, model, collision):
+    Q = path.reordered(tuple(model.joint_names)).positions
+    assert model.within_limits(Q)
+    assert min(collision.min_clearance(q).clearance for q in Q) >= 0.0
+    assert path.diagnostics["min_clearance_m"] >= 0.0
+    json.dumps(path.to_dict())  # diagnostics are JSON-serialisable
+
+
+@pytest.mark.parametrize(("mode", "noise"), [("trajectory", 0.0), ("trajectory", 0.01),
+                                             ("streaming", 0.0), ("streaming", 0.005)])
+def test_round_trip_from_robot_motion(model, collision, mode, noise):
+    """Robot motion -> FK -> human-sized skeleton (+ tracker noise) -> robot: directions recovered.
+
+    Streaming respects the servo velocity limits, so its motion is drawn slower (speed 0.3),
+    and its one-sided smoothing is tested with 5 mm noise (trajectory mode: 1 cm).
+    """
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from retarget.metrics.pose import pose_error_deg
+
+    Q = random_joint_path(model, collision, 45, seed=11, speed=0.3 if mode == "streaming" else 1.0)
+    clean = demonstration_from_robot(model, Q)
+    demo = demonstration_from_robot(model, Q, noise_m=noise, seed=3)
+    path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+    assert path.method == "optimised" and path.joint_names == QT_JOINT_NAMES
+    err = pose_error_deg(clean, path, model=model)  # against the true, noise-free directions
+    assert np.nanmean(err) < 3.0, np.nanmean(err)
+    _assert_safe(path, model, collision)
+    frames = path.diagnostics["frames"]
+    assert len(frames) == path.n_frames
+    assert {"status", "iterations", "min_clearance_m", "active_pairs", "time_ms"} <= set(frames[0])
+
+
+@pytest.mark.parametrize("kind", ["torso", "head"])
+def test_hand_through_body_collides_linear_not_optimised(model, collision, kind):
+    from retarget.mapping.linear import retarget_linear
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+    from retarget.metrics.pose import frame_clearance
+
+    demo = demonstration_through_body(kind, n_frames=30)
+    lin = retarget_linear(demo, model=model)
+    lin_c = frame_clearance(lin.reordered(tuple(model.joint_names)).positions, collision)
+    assert np.sum(lin_c < 0) > 5
+    for mode in ("trajectory", "streaming"):
+        path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+        _assert_safe(path, model, collision)
+
+
+def test_starved_solver_still_returns_a_safe_motion_and_says_why(model, collision):
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("head", n_frames=20)
+    path = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
+                              options={"max_iterations": 1})
+    _assert_safe(path, model, collision)
+    statuses = {f["status"] for f in path.diagnostics["frames"]}
+    assert statuses <= {"solved", "max_iterations", "repaired", "fallback", "qp_failed"}
+    assert path.diagnostics["sqp_status"] == "max_iterations"
+    for fb in path.diagnostics["fallbacks"]:
+        assert fb["reason"]
+
+
+def test_mirror_drives_the_other_arm(model, collision):
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from retarget.metrics.pose import pose_error_deg
+    from retarget.skeleton.body_frame import mirror
+
+    Q = random_joint_path(model, collision, 20, seed=5)
+    demo = mirror(demonstration_from_robot(model, Q))
+    path = retarget_optimised(demo, mirror=True, model=model, collision=collision)
+    assert np.nanmean(pose_error_deg(demo, path, model=model, mirror=True)) < 1.0
+    assert np.nanmean(pose_error_deg(demo, path, model=model, mirror=False)) > 5.0
+
+
+def test_bad_inputs(model, collision):
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("torso", n_frames=5)
+    with pytest.raises(UnknownNameError, match="trajectory"):
+        retarget_optimised(demo, mode="batch", model=model, collision=collision)
+    with pytest.raises(UnknownNameError, match="trust_region_rad"):
+        retarget_optimised(demo, model=model, collision=collision, options={"trust": 1})
+    with pytest.raises(UnknownNameError, match="forearm"):
+        retarget_optimised(demo, model=model, collision=collision, weights={"hands": 1})
+    with pytest.raises(InputError, match="zero frames"):
+        retarget_optimised(demo.select_frames(slice(0, 0)), model=model, collision=collision)
+
+
+def test_registry_reaches_the_optimiser():
+    from retarget.mapping import get_method
+    from retarget.mapping.optimised import retarget_optimised
+
+    assert get_method("optimised") is retarget_optimised
