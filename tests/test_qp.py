@@ -58,8 +58,8 @@ def test_value_vector_and_scipy_inputs_match_dense():
     ar, ac = qp.a_index()
     vals = qp.solve(H[rows, cols], [1, -1, 2], A[ar, ac], 0.5, 1.0).x
     spm = qp.solve(sps.csc_matrix(H), [1, -1, 2], sps.csr_matrix(A), 0.5, 1.0).x
-    np.testing.assert_allclose(dense, vals, atol=1e-8)
-    np.testing.assert_allclose(dense, spm, atol=1e-8)
+    np.testing.assert_allclose(dense, vals, atol=1e-5)  # OSQP tolerance 1e-6, warm-started
+    np.testing.assert_allclose(dense, spm, atol=1e-5)
 
 
 def test_wrong_value_count_rejected():
