@@ -62,14 +62,12 @@ def swing_demo(moves: list[tuple[float, float, float]], total_s: float, *, jitte
     pos = np.zeros((n, len(NAMES), 3))
     for name, p in body.items():
         pos[:, NAMES.index(name)] = p
-    down_dir = np.array([0.0, 0.0, -1.0])
     for side, ang in (("right", theta), ("left", np.zeros(n))):
         d = np.stack([np.sin(ang), np.zeros(n), -np.cos(ang)], -1)
         sh = pos[:, NAMES.index(f"{side}_shoulder")]
         pos[:, NAMES.index(f"{side}_elbow")] = sh + 0.28 * d
         pos[:, NAMES.index(f"{side}_wrist")] = sh + 0.53 * d
         pos[:, NAMES.index(f"{side}_hand")] = sh + 0.61 * d
-    del down_dir
     pos += np.asarray(drift)[None, None, :] * t[:, None, None]
     pos += np.random.default_rng(seed).normal(0, jitter, pos.shape)
     return Demonstration(positions=pos, joint_names=NAMES, times=t, valid=np.ones((n, len(NAMES)), bool),
@@ -119,18 +117,21 @@ def test_walking_is_not_a_move_in_the_body_reference():
     assert np.median(motion_energy(demo, world)) > 0.5 > np.median(motion_energy(demo))
 
 
-def test_energy_units_and_thresholds():
+def test_energy_is_the_mean_speed_relative_to_the_trunk():
     demo = swing_demo([(1.0, 2.0, 0.0)], 4.0, jitter=0.0)
-    e = motion_energy(demo, SegmentationOptions(smooth_s=0.0))
-    # The hand moves along a 0.61 m arc: peak angular speed 1.4·pi/2.0·... → compare with finite differences.
-    hand = demo.joint("right_hand") - demo.joint("pelvis")
-    v = np.linalg.norm(np.gradient(hand, demo.times, axis=0), axis=-1)
-    assert e.max() == pytest.approx(np.max(
-        np.mean([np.linalg.norm(np.gradient(demo.joint(j) - demo.positions[:, [0, 1, 2, 3, 4, 8]].mean(1),
-                                            demo.times, axis=0), axis=-1)
-                 for j in ("right_elbow", "right_wrist", "right_hand", "left_elbow", "left_wrist", "left_hand",
-                           "head")], axis=0)), rel=1e-9)
-    assert v.max() > e.max()
+    raw = SegmentationOptions(smooth_s=0.0)
+    e = motion_energy(demo, raw)
+    trunk = demo.positions[:, [NAMES.index(j) for j in ("pelvis", "torso", "collar", "right_shoulder",
+                                                          "left_shoulder")]].mean(axis=1)
+    speeds = [np.linalg.norm(np.gradient(demo.joint(j) - trunk, demo.times, axis=0), axis=-1)
+              for j in ("right_elbow", "right_wrist", "right_hand", "left_elbow", "left_wrist", "left_hand", "head")]
+    expected = np.mean(speeds, axis=0)
+    np.testing.assert_allclose(e[1:-1], expected[1:-1], atol=1e-12)
+    # Peak: the hand on a 0.61 m radius at 1.4 pi / 2 s peak angular speed, averaged over 7 joints.
+    assert e.max() == pytest.approx((0.28 + 0.53 + 0.61) * 1.4 * np.pi / 2.0 / 7, rel=1e-2)
+    # A walking performer has the same energy in the body reference.
+    walking = swing_demo([(1.0, 2.0, 0.0)], 4.0, jitter=0.0, drift=(0.6, 0.2, 0.0))
+    np.testing.assert_allclose(motion_energy(walking, raw), e, atol=1e-9)
     on, off = thresholds(e)
     assert on > off > 0 and on >= np.percentile(e, 10) + SegmentationOptions().min_on_speed
 

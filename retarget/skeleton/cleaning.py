@@ -133,9 +133,10 @@ class CleaningOptions:
             sample after) that is bridged by linear interpolation. 0.5 s is about the
             duration of the fastest arm strokes in the paper's moves; longer gaps could
             hide a whole stroke, so essential joints' frames are dropped instead.
-        jump_window_s: half-width (s) of the rolling median that defines a joint's
-            recent trajectory. 0.15 s (±4–5 frames at 30 Hz) tolerates tracker spikes of
-            up to about 4 frames while following real arm motion closely.
+        jump_window_s: half-width (s) of the window whose robust local linear trend
+            (median velocity, median level) defines a joint's recent trajectory.
+            0.15 s (±4–5 frames at 30 Hz, ±2 at 15 Hz) tolerates tracker spikes of up
+            to about 4 frames while following real arm motion closely.
         jump_z: robust z-score (deviation / (1.4826 · MAD) of the joint's own
             deviations) above which a deviation is a jump.
         jump_min_m: a jump must also move the joint by more than this (m): Kinect
@@ -145,12 +146,13 @@ class CleaningOptions:
             (wrist → hand) and long bones are judged alike.
         jump_speed_factor: the allowance also grows by this × (half-window frames) ×
             the median per-frame travel (m) of the joint or its parent around the
-            sample: a median filter lags real fast motion by up to about that much.
+            sample: a linear trend misses fast *curved* motion (a throw's turn) by up
+            to about that much. With 1.0 the clean mocap set gives no repair at all.
         bone_length_tolerance: a bone whose length departs from its median by more than
             this fraction (and by more than ``jump_min_m``) marks its joint as jumped.
             Real bones do not stretch; Kinect bone lengths vary by ~10–20 %.
-        jump_passes: detection is repeated on the remaining samples so that a big
-            spike cannot mask a smaller one next to it.
+        jump_passes: detection is repeated on the remaining samples, and again on the
+            repaired data, so that a big spike cannot mask a smaller one next to it.
         units: ``"auto"`` (detect from shoulder width) or the units the data are in.
         max_shoulder_width_m: auto-detection rescales when the median shoulder width
             exceeds this (m); an adult's is 0.3–0.45 m.
@@ -279,11 +281,12 @@ def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str],
 
     Two detectors, both robust (medians, not means):
 
-    * Hampel-style change detection: the deviation of each sample from the rolling
-      median of its own joint's trajectory, turned into a z-score with the MAD of that
-      joint's deviations; a jump must also exceed ``jump_min_m`` and
-      ``jump_limb_fraction`` × the bone length. Whole-body motion is smooth, so it
-      follows the median and is not flagged.
+    * Hampel-style change detection: the deviation of each sample from the robust
+      local linear trend of its own joint's trajectory (:func:`_rolling_trend`), as a
+      z-score with the MAD of that joint's deviations; a jump must also exceed
+      ``jump_min_m``, ``jump_limb_fraction`` × the bone length and an allowance for
+      fast motion of the joint or its parent (``jump_speed_factor``). Whole-body
+      motion is smooth, so it follows the trend and is not flagged.
     * Bone length: a bone whose length departs from its median blames the end that left
       its own trajectory more clearly, else the end all of whose bones are off (an inner
       joint drags both its bones), else the distal end (an occluded hand stuck on the body).
