@@ -209,6 +209,15 @@ def test_invalid_flag_counts_as_inferred_unless_disabled():
     assert clean(demo.replace(valid=valid), options=CleaningOptions(use_valid=False)).repairs == ()
 
 
+def test_torso_frame_origin_joint_is_not_untracked():
+    demo = make_demo()
+    pos = demo.positions - demo.positions[:, J("collar"):J("collar") + 1]  # collar at the origin
+    pos[0] = 0.0
+    out = clean(demo.replace(positions=pos, frame="torso"))
+    assert out.joint_names == CANONICAL_JOINTS
+    assert out.repairs == (Repair(0, None, "untracked", "dropped"),)
+
+
 def test_never_tracked_leg_joint_is_removed():
     demo = make_demo()
     pos = demo.positions.copy()

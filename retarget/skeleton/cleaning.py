@@ -9,7 +9,8 @@ What counts as bad (per joint and frame):
     a non-finite coordinate.
 ``"untracked"``
     the position is exactly ``(0, 0, 0)`` (Kinect/Nuitrack write zeros when no
-    skeleton is found; a whole all-zero frame is reported once with joint ``None``).
+    skeleton is found; a whole all-zero frame is reported once with joint ``None``). In
+    the torso frame, whose origin is the collar, only all-zero frames count.
 ``"low_confidence"`` / ``"invalid"``
     the position is present but the tracker only inferred it (confidence below
     :attr:`CleaningOptions.min_confidence`, or ``valid`` False). Such samples are only
@@ -398,6 +399,8 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
     reason = np.zeros((n, nj), dtype=np.int8)
     finite = np.all(np.isfinite(pos), axis=-1)
     zero = finite & np.all(pos == 0.0, axis=-1)
+    if demo.frame != "performer":  # the torso frame's origin *is* a joint (the collar)
+        zero &= zero.all(axis=1, keepdims=True)
     reason[~finite] = _NAN
     reason[zero] = _ZERO
     missing = reason > 0
