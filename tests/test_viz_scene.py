@@ -22,6 +22,7 @@ from retarget.viz.animation import (
     quaternions_xyzw,
     resample_rows,
     rotation_y_to,
+    track_keys,
 )
 from retarget.viz.scene import (
     ROBOT_ARM_LENGTH_M,
@@ -68,8 +69,10 @@ def _motion(n: int = 31, duration: float = 1.0, method: str = "linear") -> Joint
 
 
 def _anim(scene) -> dict:
+    """path -> track name -> {"keys": [{"time": frame, "value": v}]} of the scene's animation."""
     (cmd,) = [c for c in scene.commands if c["type"] == "set_animation"]
-    return {a["path"]: {tr["name"]: tr for tr in a["clip"]["tracks"]} for a in cmd["animations"]}
+    return {a["path"]: {tr["name"]: {**tr, "keys": track_keys(tr)} for tr in a["clip"]["tracks"]}
+            for a in cmd["animations"]}
 
 
 # ------------------------------------------------------------------ URDF shapes
@@ -159,17 +162,21 @@ def test_rotation_y_to_antiparallel():
 def test_visibility_track_keys_only_changes():
     tr = AnimationTracks(fps=10)
     tr.add_visibility("/p", np.arange(5) / 10, np.array([False, False, True, True, False]))
-    keys = tr.lower()["animations"][0]["clip"]["tracks"][0]["keys"]
-    assert [(round(k["time"]), k["value"]) for k in keys] == [(0, False), (2, True), (4, False)]
+    (track,) = tr.lower()["animations"][0]["clip"]["tracks"]
+    assert track["times"] == [0.0, 2.0, 4.0] and track["values"] == [False, True, False]
 
 
 def test_every_track_is_held_to_the_common_end():
     tr = AnimationTracks(fps=10)
     tr.add_visibility("/a", np.arange(5) / 10, np.array([False, True, True, True, True]))
     tr.add("/b", "position", "vector3", np.array([0.0, 0.6]), np.zeros((2, 3)))
-    clips = {a["path"]: a["clip"]["tracks"][0]["keys"] for a in tr.lower()["animations"]}
+    clips = {a["path"]: track_keys(a["clip"]["tracks"][0]) for a in tr.lower()["animations"]}
     assert clips["/a"][-1] == {"time": 6.0, "value": True}
     assert clips["/b"][-1]["time"] == 6.0 and len(clips["/b"]) == 2
+    flat = tr.lower()["animations"][1]["clip"]["tracks"][0]
+    assert flat["values"] == [0.0] * 6 and flat["times"] == [0.0, 6.0]  # vector3: 3 values per key
+    with pytest.raises(UnknownNameError, match="vector3"):
+        tr.add("/c", "color", "colour", np.zeros(1), [0])
 
 
 # ------------------------------------------------------------------ robot tracks

@@ -71,12 +71,18 @@ def rotation_y_to(directions: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Values per key of each three.js track type used here.
+TRACK_WIDTH: dict[str, int] = {"vector3": 3, "quaternion": 4, "boolean": 1, "number": 1}
+
+
 @dataclass
 class AnimationTracks:
     """Keyframe tracks per scene path, lowered to one MeshCat ``set_animation`` command.
 
-    Times are seconds; they are stored as (fractional) frames of ``fps`` as
-    MeshCat's clip format expects.
+    Times are given in seconds and stored as (fractional) frames of ``fps``, as
+    MeshCat's clip format expects. Tracks are lowered in three.js's compact form
+    (flat ``times`` and ``values`` arrays, which ``THREE.AnimationClip.parse``
+    reads as well as the per-key form meshcat-python writes), about half the size.
     """
 
     fps: float = 30.0
@@ -84,9 +90,16 @@ class AnimationTracks:
 
     def add(self, path: str, prop: str, jstype: str, times: np.ndarray, values: Any) -> None:
         """One track: ``values[i]`` at ``times[i]`` (seconds) for property ``prop`` of ``path``."""
+        if jstype not in TRACK_WIDTH:
+            from retarget.errors import UnknownNameError
+
+            raise UnknownNameError("track type", jstype, TRACK_WIDTH)
         values = values.tolist() if isinstance(values, np.ndarray) else list(values)
-        keys = [{"time": float(t) * self.fps, "value": v} for t, v in zip(np.asarray(times).tolist(), values)]
-        self.tracks.setdefault(path, []).append({"name": "." + prop, "type": jstype, "keys": keys})
+        frames = [float(t) * self.fps for t in np.asarray(times, dtype=float).tolist()]
+        if len(values) != len(frames):
+            raise ValueError(f"{path}.{prop}: {len(values)} values for {len(frames)} times")
+        self.tracks.setdefault(path, []).append({"name": "." + prop, "type": jstype, "times": frames,
+                                                 "values": values})
 
     def add_pose(self, path: str, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
         """Position and orientation tracks from ``(n, 3)`` positions and ``(n, 3, 3)`` rotations."""
@@ -108,17 +121,25 @@ class AnimationTracks:
         one: three.js loops each clip over its own duration, so clips of different
         lengths would drift apart on repeat.
         """
-        end = max((tr["keys"][-1]["time"] for trs in self.tracks.values() for tr in trs if tr["keys"]), default=0.0)
-        for trs in self.tracks.values():
+        end = max((tr["times"][-1] for trs in self.tracks.values() for tr in trs if tr["times"]), default=0.0)
+        animations = []
+        for path, trs in self.tracks.items():
+            lowered = []
             for tr in trs:
-                if tr["keys"] and tr["keys"][-1]["time"] < end:
-                    tr["keys"].append({"time": end, "value": tr["keys"][-1]["value"]})
-        return {
-            "type": "set_animation",
-            "path": "",
-            "animations": [
-                {"path": path, "clip": {"fps": float(self.fps), "name": "default", "tracks": tracks}}
-                for path, tracks in self.tracks.items()
-            ],
-            "options": {"play": bool(play), "repetitions": int(repetitions)},
-        }
+                times, values = list(tr["times"]), list(tr["values"])
+                if times and times[-1] < end:
+                    times.append(end)
+                    values.append(values[-1])
+                flat = values if TRACK_WIDTH[tr["type"]] == 1 else [x for v in values for x in v]
+                lowered.append({"name": tr["name"], "type": tr["type"], "times": times, "values": flat})
+            animations.append({"path": path, "clip": {"fps": float(self.fps), "name": "default", "tracks": lowered}})
+        return {"type": "set_animation", "path": "", "animations": animations,
+                "options": {"play": bool(play), "repetitions": int(repetitions)}}
+
+
+def track_keys(track: dict[str, Any]) -> list[dict[str, Any]]:
+    """``[{"time": frame, "value": v}, ...]`` of a lowered track (for inspection and tests)."""
+    w = TRACK_WIDTH[track["type"]]
+    vals = track["values"]
+    values = vals if w == 1 else [vals[i:i + w] for i in range(0, len(vals), w)]
+    return [{"time": t, "value": v} for t, v in zip(track["times"], values)]

@@ -26,10 +26,15 @@ def viewer_js() -> str:
 
 
 def encode_commands(commands: Iterable[dict[str, Any]]) -> list[str]:
-    """Each command as base64 of its msgpack bytes (what the viewer's websocket receives)."""
+    """Each command as base64 of its msgpack bytes (what the viewer's websocket receives).
+
+    Floats are packed in single precision: three.js keeps them as float32
+    anyway (0.1 mm at 1 km), and it halves the file.
+    """
     import umsgpack
 
-    return [base64.b64encode(umsgpack.packb(cmd)).decode("ascii") for cmd in commands]
+    return [base64.b64encode(umsgpack.packb(cmd, force_float_precision="single")).decode("ascii")
+            for cmd in commands]
 
 
 _TEMPLATE = """<!DOCTYPE html>
