@@ -222,7 +222,7 @@ def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path:
     messages (mm, sensor frame), retargeted live, gives back q(t) on the command topics."""
     from test_ros_units import skeleton_from_angles
 
-    from retarget.ros.live import LiveSession, load_demonstration, save_demonstration
+    from retarget.ros.live import LiveSession, load_demonstration, make_retargeter, save_demonstration
     from retarget.ros.player import model_clearance, worst_clearance
     from retarget.skeleton.demonstration import Demonstration
 
@@ -242,10 +242,11 @@ def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path:
     robot.guard.max_velocity_scale = 1.0
     robot.guard.reset(robot.read(), robot.now())
     stamps: list[float] = []
-    live = LiveSession(robot, on_command=lambda t, q: stamps.append(t))
+    live = LiveSession(robot, retargeter=make_retargeter("analytic")[0], on_command=lambda t, q: stamps.append(t))
     recorder = LiveSession(None)
     try:
-        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "2",
+        # one node, one connection per topic however many subscribers it has
+        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "1",
                              "--start-delay", "0.3", name="replay")
         assert replay.wait(20) == 0, graph.log("replay")
         time.sleep(1.0)  # the robot settles on the last frame
@@ -268,6 +269,108 @@ def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path:
     want = demo.positions[:, [names.index(n) for n in ("left_elbow", "right_wrist")]]
     err = np.abs(got[:, None] - want[None]).max(axis=(2, 3)).min(axis=1)  # each recorded frame is a demo frame
     assert err.max() < 1e-4  # float32 millimetres on the wire
+
+
+class InputRecorder:
+    """Passes commands to the robot, keeping what the live path asked for (before the guard)."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+        self.asked: list[np.ndarray] = []
+        self.sent: list[np.ndarray] = []
+        self.times: list[float] = []
+
+    def read(self) -> np.ndarray:
+        return self.robot.read()
+
+    def command(self, q):
+        self.asked.append(np.array(q, dtype=float))
+        sent = self.robot.command(q)
+        self.sent.append(sent)
+        self.times.append(self.robot.guard.last_time)
+        return sent
+
+
+def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
+    """A real Kinect v2 recording (wave) through the wire: what arrives is the recording, what
+    the live path commands is the offline retargeting of it, and the guard bounds every step."""
+    from retarget.data import __file__ as data_init
+    from retarget.robot import home_pose
+    from retarget.ros.live import LIVE_JOINTS, LiveSession, load_demonstration, make_retargeter
+
+    recording = Path(data_init).parent / "samples" / "Ges01_wavehand.csv"
+    demo = load_demonstration(recording)
+    go_home(robot)
+    robot.guard.max_velocity_scale = 1.0
+    robot.guard.reset(robot.read(), robot.now())
+    proxy = InputRecorder(robot)
+    live = LiveSession(proxy)  # default: the paper's linear mapping + collision filter
+    try:
+        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "1",
+                             "--start-delay", "0.3", "--all-joints", "--rate-scale", "1.5", name="replay_real")
+        assert replay.wait(30) == 0, graph.log("replay_real")
+        time.sleep(1.0)
+    finally:
+        live.close()
+        robot.guard.max_velocity_scale = None
+
+    # (a) the frames that arrived are the recording's, in order (float32 millimetres)
+    got = np.asarray(live.frames)
+    assert len(got) >= 0.9 * demo.n_frames, live.stats
+    cols = [demo.joint_names.index(n) for n in LIVE_JOINTS if n in demo.joint_names]
+    mine = [LIVE_JOINTS.index(n) for n in LIVE_JOINTS if n in demo.joint_names]
+    diff = np.abs(got[:, None, mine] - demo.positions[None, :, cols]).max(axis=(2, 3))
+    match = diff.argmin(axis=1)
+    assert diff.min(axis=1).max() < 1e-4 and np.all(np.diff(match) > 0)
+    # (b) the live commands are the offline retargeting of those frames (same code path, no drift)
+    offline, _ = make_retargeter("linear")
+    offline.reset(np.asarray(home_pose()))
+    expected = [offline(f, LIVE_JOINTS, 0.0) for f in got]
+    assert len(proxy.asked) == live.stats.commanded == len(expected)
+    np.testing.assert_allclose(np.asarray(proxy.asked), np.asarray(expected), atol=1e-9)
+    # (c) the guard kept every sent step within the velocity limits (the raw stream exceeds them)
+    sent, t = np.asarray(proxy.sent), np.asarray(proxy.times)
+    steps = np.abs(np.diff(sent, axis=0))
+    allowed = robot.limits.velocity * np.maximum(np.diff(t), robot.guard.min_dt)[:, None]
+    assert np.all(steps <= allowed + 1e-9)
+    assert all(not robot.limits.violations(q) for q in sent)
+    # (d) the robot ends where the last command put it
+    assert np.degrees(np.abs(robot.read() - sent[-1])).max() < 1.0
+
+
+def test_cli_live_and_record(graph, tmp_path: Path) -> None:
+    """``retarget live --record`` and ``retarget record`` as a user runs them."""
+    from retarget.data import __file__ as data_init
+    from retarget.ros.live import load_demonstration
+
+    recording = Path(data_init).parent / "samples" / "Ges02_balancinghands.csv"
+    demo = load_demonstration(recording)
+    out_live, out_rec = tmp_path / "live.skel.json", tmp_path / "rec.skel.json"
+    base = [sys.executable, "-m", "retarget.cli.main"]
+    live = subprocess.Popen(base + ["live", "--robot", "ros", "--master", graph.master_uri, "--duration", "6",
+                                    "--record", str(out_live)],
+                            env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    rec = subprocess.Popen(base + ["record", str(out_rec), "--master", graph.master_uri, "--duration", "5.5"],
+                           env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "2",
+                             "--start-delay", "0.2", "--rate-scale", "3", "--all-joints", name="replay_cli")
+        assert replay.wait(30) == 0, graph.log("replay_cli")
+        out_l, _ = live.communicate(timeout=30)
+        out_r, _ = rec.communicate(timeout=30)
+    finally:
+        graph.stop(live)
+        graph.stop(rec)
+    assert live.returncode == 0, out_l.decode()
+    assert rec.returncode == 0, out_r.decode()
+    assert "latency median" in out_l.decode()
+    # imitating keeps only the newest frame (stale ones are dropped at 90 Hz); recording keeps all
+    for path, share in ((out_live, 0.2), (out_rec, 0.9)):
+        got = load_demonstration(path)
+        assert got.n_frames >= share * demo.n_frames, (path.name, got.n_frames)
+        i, j = got.joint_names.index("right_hand"), demo.joint_names.index("right_hand")
+        err = np.abs(got.positions[:, None, i] - demo.positions[None, :, j]).max(axis=2).min(axis=1)
+        assert err.max() < 1e-4
 
 
 def test_ctrl_c_mid_motion_leaves_the_robot_holding(graph, robot, tmp_path: Path) -> None:

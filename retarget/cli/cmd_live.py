@@ -17,6 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", choices=("ros",), default="ros", help="robot backend (default ros)")
     add_master_option(p)
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    p.add_argument("--method", choices=("linear", "optimised", "analytic"), default="linear",
+                   help="frame-by-frame retargeting: linear (the paper's, default), optimised (QP), analytic")
     p.add_argument("--person", type=int, help="Nuitrack person id to follow (default: lowest id)")
     p.add_argument("--velocity-scale", type=float, default=1.0,
                    help="per-command step bound as a fraction of the joint velocity limits (default 1)")
@@ -36,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     robot = RosRobot(node_name="retarget_live", max_velocity_scale=args.velocity_scale)
     robot.wait_for_state()
     robot.guard.reset(robot.read(), robot.now())  # the first step is bounded from the measured pose
-    session = LiveSession(robot, person=args.person)
+    session = LiveSession(robot, method=args.method, person=args.person)
     print(f"live: following /qt_nuitrack_app/skeletons with the {session.method} retargeter; Ctrl-C to stop")
     interrupted = False
     try:

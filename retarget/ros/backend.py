@@ -74,6 +74,11 @@ class CommandGuard:
         self._last: np.ndarray | None = None
         self._last_t: float | None = None
 
+    @property
+    def last_time(self) -> float | None:
+        """Time (s, the caller's clock) of the last command that passed."""
+        return self._last_t
+
     def reset(self, q: np.ndarray | None = None, t: float | None = None) -> None:
         """Forget the previous command (or set it, e.g. to the measured pose)."""
         self._last = None if q is None else self.limits.clip(q)

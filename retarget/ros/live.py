@@ -6,9 +6,11 @@ robot through :class:`~retarget.ros.backend.RosRobot` (limits clipped,
 velocity bounded). It also keeps every frame it saw, so the same session can
 save the demonstration (``retarget record``).
 
-Streaming retargeting is the optimised (QP) mapping's ``mode="streaming"``
-when installed; otherwise :class:`AnalyticArmRetargeter`, a closed-form
-inverse of QTrobot's arm kinematics (QTROBOT_FACTS.md §1), is used.
+Retargeting runs frame by frame (:data:`LIVE_METHODS`): by default the paper's
+linear mapping, or the optimised QP mapping, or a closed-form inverse of
+QTrobot's arm kinematics (the known-answer reference of the tests) — always
+behind a :class:`CollisionFilter` that checks each pose and the step to it,
+with the robot backend bounding joint speed.
 """
 
 from __future__ import annotations
@@ -180,24 +182,100 @@ class CollisionFilter:
         return q
 
 
-def default_retargeter(limits: CommandLimits | None = None, *, collision: bool = True) -> tuple[StreamingRetargeter, str]:
-    """The optimised mapping's live mode if it offers one, else :class:`AnalyticArmRetargeter`;
-    wrapped in a :class:`CollisionFilter` when ``collision``."""
-    inner: StreamingRetargeter | None = None
-    name = "analytic"
-    try:
+def _one_frame_demo(positions: np.ndarray, joint_names: Sequence[str]) -> Demonstration:
+    positions = np.asarray(positions, dtype=float)[None]
+    valid = np.isfinite(positions).all(axis=2)
+    names = list(joint_names)
+    for name in REQUIRED:
+        if name not in names or not valid[0, names.index(name)]:
+            raise InputError("joint missing from the skeleton", joint=name)
+    return Demonstration(positions=np.where(valid[..., None], positions, 0.0), joint_names=tuple(joint_names),
+                         times=[0.0], valid=valid, confidence=valid.astype(float), format="live")
+
+
+class LinearFrameRetargeter:
+    """The paper's linear mapping (:func:`retarget.mapping.linear.retarget_linear`) on each frame.
+
+    Deterministic per frame (no state, no local minima); outputs are clipped to
+    the joint limits. Collisions are the job of the :class:`CollisionFilter` around it.
+    """
+
+    def __init__(self, preset: str | None = None, mirror: bool = False) -> None:
+        self.options: dict[str, Any] = {"mirror": mirror}
+        if preset is not None:
+            self.options["preset"] = preset
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        from retarget.mapping.linear import retarget_linear
+
+        path = retarget_linear(_one_frame_demo(positions, joint_names), **self.options)
+        return path.reordered(QT_JOINT_NAMES).positions[0]
+
+
+class OptimisedFrameRetargeter:
+    """The optimised (QP) mapping, ``mode="streaming"``, solved on each frame alone (cold start).
+
+    Every output is inside the joint limits and clear of self-collision (the
+    mapping verifies both), but consecutive frames may land in different local
+    optima, so prefer a stateful live API of the QP mapping when there is one.
+
+    Args:
+        model / collision: robot model and collision model (default: the robot's), loaded once.
+        options: solver options of :func:`retarget.mapping.optimised.retarget_optimised`.
+    """
+
+    def __init__(self, model: Any | None = None, collision: Any | None = None, options: dict[str, Any] | None = None) -> None:
+        from retarget.robot import load_collision_model, load_model
+
+        self.model = model if model is not None else load_model()
+        self.collision = collision if collision is not None else load_collision_model(self.model)
+        self.options = options
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        from retarget.mapping.optimised import retarget_optimised
+        from solvers.errors import SolverError
+
+        try:
+            path = retarget_optimised(_one_frame_demo(positions, joint_names), mode="streaming", model=self.model,
+                                      collision=self.collision, options=self.options)
+        except SolverError as exc:
+            raise InputError(f"optimised mapping failed on this frame ({exc})") from None
+        return path.reordered(QT_JOINT_NAMES).positions[0]
+
+
+#: ``retarget live --method``: name -> factory of the inner (unfiltered) retargeter.
+LIVE_METHODS: dict[str, str] = {
+    "linear": "the paper's linear mapping, frame by frame",
+    "optimised": "the optimised QP mapping: its live API if it has one, else solved per frame",
+    "analytic": "closed-form inverse of QTrobot's arm kinematics (no dependencies)",
+}
+
+
+def make_retargeter(method: str = "linear", limits: CommandLimits | None = None, *,
+                    collision: bool = True) -> tuple[StreamingRetargeter, str]:
+    """A streaming retargeter by name (see :data:`LIVE_METHODS`), wrapped in a :class:`CollisionFilter`."""
+    from retarget.errors import UnknownNameError
+
+    inner: StreamingRetargeter
+    if method == "linear":
+        inner, name = LinearFrameRetargeter(), "linear (per frame)"
+    elif method == "optimised":
         from retarget.mapping import optimised
 
-        make = getattr(optimised, "live_retargeter", None)  # planned per-frame API of the QP mapping
-        if make is not None:
-            inner, name = make(), "optimised (streaming)"
-    except ImportError:
-        pass
-    if inner is None:
-        inner = AnalyticArmRetargeter(limits)
+        make = getattr(optimised, "live_retargeter", None)  # a stateful live API, if the QP mapping grows one
+        inner, name = (make(), "optimised (live)") if make is not None else (OptimisedFrameRetargeter(), "optimised (per frame)")
+    elif method == "analytic":
+        inner, name = AnalyticArmRetargeter(limits), "analytic"
+    else:
+        raise UnknownNameError("live method", method, LIVE_METHODS)
     if collision:
         return CollisionFilter(inner), f"{name} + collision filter"
     return inner, name
+
+
+def default_retargeter(limits: CommandLimits | None = None, *, collision: bool = True) -> tuple[StreamingRetargeter, str]:
+    """:func:`make_retargeter` with the default method (``"linear"``)."""
+    return make_retargeter("linear", limits, collision=collision)
 
 
 # ------------------------------------------------------- demonstration files
@@ -234,7 +312,8 @@ class LiveSession:
 
     Args:
         robot: a :class:`~retarget.ros.backend.RosRobot` (or any ``command(q)``), or None to only record.
-        retargeter: streaming retargeter (default: :func:`default_retargeter`).
+        retargeter: streaming retargeter (default: :func:`make_retargeter` of ``method``).
+        method: see :data:`LIVE_METHODS` (used when ``retargeter`` is None).
         person: Nuitrack person id to follow (None: the lowest id in each message).
         on_command: called with ``(t, q_sent)`` after each command (tests, plots).
     """
@@ -244,6 +323,7 @@ class LiveSession:
         robot: Any | None = None,
         *,
         retargeter: StreamingRetargeter | None = None,
+        method: str = "linear",
         person: int | None = None,
         on_command: Callable[[float, np.ndarray], None] | None = None,
         limits: CommandLimits | None = None,
@@ -257,7 +337,7 @@ class LiveSession:
         self.robot = robot
         self.limits = limits or command_limits()
         if retargeter is None:
-            retargeter, self.method = default_retargeter(self.limits)
+            retargeter, self.method = make_retargeter(method, self.limits) if robot is not None else (None, "none")
         else:
             self.method = type(retargeter).__name__
         self.retargeter = retargeter
@@ -272,7 +352,9 @@ class LiveSession:
         self.frames: list[np.ndarray] = []
         self.confidences: list[np.ndarray] = []
         self.commands: list[np.ndarray] = []
-        self._sub = rospy.Subscriber(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, self._on_skeletons, queue_size=1)
+        # Imitating: only the newest frame matters (queue 1 drops stale ones). Recording: keep all.
+        queue = 1 if robot is not None else 1000
+        self._sub = rospy.Subscriber(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, self._on_skeletons, queue_size=queue)
 
     def _on_skeletons(self, msg: Any) -> None:
         from retarget.ros.messages import skeleton_frames

@@ -23,6 +23,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--start-delay", type=float, default=0.5, help="seconds to wait for subscribers")
     parser.add_argument("--wait-subscribers", type=int, default=0, help="wait for this many subscribers first")
     parser.add_argument("--loop", action="store_true", help="start again at the end")
+    parser.add_argument("--all-joints", action="store_true",
+                        help="send joints the recording marks untracked too (default: leave them out)")
     args = parser.parse_args(argv)
 
     from retarget.ros.env import import_rospy
@@ -37,7 +39,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rospy.init_node("qt_nuitrack_replay", disable_signals=True)
     pub = rospy.Publisher(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, queue_size=10)
     messages = [
-        skeleton_message(demo.positions[k], demo.joint_names, valid=demo.valid[k], confidence=demo.confidence[k])
+        skeleton_message(demo.positions[k], demo.joint_names, valid=None if args.all_joints else demo.valid[k],
+                         confidence=None if args.all_joints else demo.confidence[k])
         for k in range(demo.n_frames)
     ]
     deadline = time.monotonic() + 10.0
