@@ -159,6 +159,18 @@ def test_rotation_y_to_antiparallel():
     assert np.allclose(R @ [0, 1, 0], [0, -1, 0]) and np.linalg.det(R) == pytest.approx(1.0)
 
 
+def test_drop_held_keys_keeps_run_ends():
+    from retarget.viz.animation import drop_held_keys
+
+    times = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    values = [[0, 0], [1, 0], [1, 0], [1, 0], [1, 0], [2, 0]]
+    t, v = drop_held_keys(times, values)
+    assert t == [0.0, 1.0, 4.0, 5.0] and v == [[0, 0], [1, 0], [1, 0], [2, 0]]
+    # linear interpolation through the kept keys reproduces every dropped sample
+    assert np.allclose(np.interp(times, t, [x[0] for x in v]), [x[0] for x in values])
+    assert drop_held_keys([0.0, 1.0], [True, True]) == ([0.0, 1.0], [True, True])
+
+
 def test_visibility_track_keys_only_changes():
     tr = AnimationTracks(fps=10)
     tr.add_visibility("/p", np.arange(5) / 10, np.array([False, False, True, True, False]))
@@ -184,12 +196,15 @@ def test_link_tracks_follow_forward_kinematics(model, shapes):
     motion = _motion(n=11, duration=1.0)
     scene = build_scene(motion, model=model, shapes=shapes, collision_model=None, fps=20)
     assert scene.n_frames == 21 and scene.duration_s == pytest.approx(1.0)
-    tracks = _anim(scene)[f"{ROOT}/robot_0/RightElbowRoll_link"]
+    tracks = _anim(scene)[f"{ROOT}/robot_0/LeftHand_link"]  # moves with LeftElbowRoll
     keys = tracks[".position"]["keys"]
-    for k in (keys[0], keys[7], keys[-1]):
+    assert len(keys) == 21
+    for k in keys:
         t = k["time"] / 20
         q = np.array([np.interp(t, motion.times, motion.positions[:, j]) for j in range(8)])
-        assert np.allclose(k["value"], model.frame_position(q, "RightElbowRoll_link"), atol=1e-9)
+        assert np.allclose(k["value"], model.frame_position(q, "LeftHand_link"), atol=1e-9)
+    # a link that does not move (the torso) keeps only its first and last key
+    assert len(_anim(scene)[f"{ROOT}/robot_0/base_link"][".position"]["keys"]) == 2
     # every shape is drawn under its link and the HTML is msgpack-encodable
     drawn = {c["path"] for c in scene.commands if c["type"] == "set_object"}
     visual = [s for s in shapes if s.role == "visual"]

@@ -54,20 +54,20 @@ def rotation_y_to(directions: np.ndarray) -> np.ndarray:
     """Rotations ``(n, 3, 3)`` taking the local y axis onto each unit direction ``(n, 3)``.
 
     Used for bones drawn as three.js cylinders (whose axis is y). The rotation
-    is the shortest arc; the antiparallel case turns about x.
+    is the shortest arc, R = I + K + K^2 / (1 + cos) with K the cross-product
+    matrix of y x d; the antiparallel case turns half a turn about x.
     """
-    d = np.asarray(directions, dtype=float)
-    y = np.array([0.0, 1.0, 0.0])
-    out = np.empty((len(d), 3, 3))
-    for i, v in enumerate(d):
-        axis = np.cross(y, v)
-        s, c = np.linalg.norm(axis), float(np.dot(y, v))
-        if s < 1e-9:
-            out[i] = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-            continue
-        k = axis / s
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        out[i] = np.eye(3) + s * K + (1 - c) * (K @ K)
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    v = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0]])  # y x d
+    c = d[:, 1]
+    K = np.zeros((len(d), 3, 3))
+    K[:, 0, 1], K[:, 0, 2] = -v[:, 2], v[:, 1]
+    K[:, 1, 0], K[:, 1, 2] = v[:, 2], -v[:, 0]
+    K[:, 2, 0], K[:, 2, 1] = -v[:, 1], v[:, 0]
+    flipped = c < -1.0 + 1e-9
+    scale = np.where(flipped, 0.0, 1.0 / np.where(flipped, 1.0, 1.0 + c))
+    out = np.eye(3) + K + (K @ K) * scale[:, None, None]
+    out[flipped] = np.diag([1.0, -1.0, -1.0])
     return out
 
 
@@ -130,11 +130,29 @@ class AnimationTracks:
                 if times and times[-1] < end:
                     times.append(end)
                     values.append(values[-1])
+                times, values = drop_held_keys(times, values)
                 flat = values if TRACK_WIDTH[tr["type"]] == 1 else [x for v in values for x in v]
                 lowered.append({"name": tr["name"], "type": tr["type"], "times": times, "values": flat})
             animations.append({"path": path, "clip": {"fps": float(self.fps), "name": "default", "tracks": lowered}})
         return {"type": "set_animation", "path": "", "animations": animations,
                 "options": {"play": bool(play), "repetitions": int(repetitions)}}
+
+
+def drop_held_keys(times: list[float], values: list[Any], tol: float = 1e-6) -> tuple[list[float], list[Any]]:
+    """Drop keys inside runs of equal values (within ``tol``): interpolation gives the same motion.
+
+    The first and last keys of every run are kept, so both linear and discrete
+    (boolean) interpolation reproduce the original samples exactly (to ``tol``).
+    """
+    n = len(values)
+    if n < 3:
+        return times, values
+    arr = np.asarray(values, dtype=float).reshape(n, -1)
+    same_prev = np.r_[False, np.all(np.abs(arr[1:] - arr[:-1]) <= tol, axis=1)]
+    same_next = np.r_[same_prev[1:], False]
+    keep = ~(same_prev & same_next)
+    idx = np.flatnonzero(keep)
+    return [times[i] for i in idx], [values[i] for i in idx]
 
 
 def track_keys(track: dict[str, Any]) -> list[dict[str, Any]]:
