@@ -1,0 +1,42 @@
+"""``retarget demo``: the whole pipeline on the bundled sample (or FILE), into a report folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo", help="run the whole pipeline on the bundled sample and write a report folder",
+        description="Load -> clean -> linear (paper) and optimised (collision-aware) mapping -> Alg. 1 "
+                    "E_t -> timing with transitions -> timed execution -> compare. Writes motion files, "
+                    "figures, an offline 3-D scene (HTML), report.md and summary.json, and prints the "
+                    "headline numbers.")
+    p.add_argument("file", nargs="?", default=None,
+                   help="skeleton recording (default: the bundled Kinect v2 sample Ges01_wavehand.csv)")
+    p.add_argument("--out", default="retarget-demo", metavar="DIR",
+                   help="report folder (default: ./retarget-demo; files in it are overwritten)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON (progress goes to stderr)")
+    p.add_argument("--no-html", action="store_true", help="do not write the 3-D scene scene.html")
+    p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.demo import format_summary, run_demo
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    result = run_demo(args.file, args.out, mirror=bool(args.mirror), html=not args.no_html,
+                      progress=None if args.quiet else progress)
+    if args.json:
+        from retarget.motion import _jsonable
+
+        print(json.dumps(_jsonable(result.to_dict()), indent=1))
+    else:
+        print(format_summary(result))
+    return 0 if result.ok else 1

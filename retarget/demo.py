@@ -1,0 +1,603 @@
+"""``retarget demo``: the whole pipeline on one recording, in seconds, into a report folder.
+
+Stages (each timed, each output verified):
+
+1. **load**: read the recording (default: the bundled Kinect v2 sample
+   ``Ges01_wavehand.csv``, right hand raised above the head and waved) and clean it.
+2. **map**: the paper's linear mapping and the optimised, collision-aware
+   mapping (``mode="trajectory"``); the volumetric linear variant too when it
+   is installed (pose metrics only).
+3. **metrics**: pose error, hand error, collision frames, clearance and limit
+   violations of every mapping against the demonstration
+   (:func:`retarget.metrics.pose.summarise`).
+4. **Alg. 1**: the paper's PID executor on the simulated 30 Hz servo, from the
+   authors' start pose, for linear and optimised targets; E_t mean ± std
+   (the paper's Eq. of the average tracking error, degrees) and the per-joint
+   target-vs-executed figure of the paper's Fig. 4 (linear, the paper's method).
+5. **time**: TOPPRA under the servo limits, with safe transitions from and back
+   to home; each timed motion re-verified from its samples and played back
+   against the collision model every 5 ms. Timing smooths the path, which can
+   cut a corner into the body; for a collision-free motion the smoothing is
+   reduced until the playback is collision-free (reported in the notes).
+6. **execute**: time-indexed tracking (PID + velocity feedforward) of each
+   timed motion on the simulated servo; E_t over time.
+7. **figures / scene / report**: joint angles linear vs optimised, clearance
+   per frame and along the timed motions, the offline MeshCat HTML (performer,
+   linear and optimised side by side), ``report.md`` (via
+   :func:`retarget.viz.report.write_report`, which also writes ``report.json``)
+   and ``summary.json``.
+
+Files written into ``out_dir``: see :data:`OUTPUT_FILES`.
+
+Checks (``DemoResult.checks``): the optimised motion has no collision frame and
+no limit violation, both timed motions pass their limit check, the timed
+optimised motion plays back without a colliding sample, and every E_t is
+finite. The linear motion is allowed to collide: that is what the demo shows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from retarget.errors import RetargetError
+
+#: The report folder's files, key -> file name.
+OUTPUT_FILES: dict[str, str] = {
+    "linear": "linear.json",
+    "optimised": "optimised.json",
+    "linear_timed": "linear_timed.json",
+    "optimised_timed": "optimised_timed.json",
+    "scene": "scene.html",
+    "tracking_alg1": "tracking_alg1.png",
+    "tracking_timed": "tracking_timed.png",
+    "joint_angles": "joint_angles.png",
+    "clearance": "clearance.png",
+    "clearance_timed": "clearance_timed.png",
+    "report": "report.md",
+    "report_json": "report.json",
+    "summary": "summary.json",
+}
+
+#: Methods that are mapped, timed and executed.
+TIMED_METHODS: tuple[str, ...] = ("linear", "optimised")
+
+DEFAULT_OUT_DIR = "retarget-demo"
+
+#: Check name -> what it means (report and console).
+CHECK_TEXT: dict[str, str] = {
+    "optimised_collision_free": "optimised motion: no frame closer than a collision margin",
+    "optimised_within_limits": "optimised motion: every joint inside its position limits",
+    "timed_within_limits": "timed motions: position, velocity and acceleration limits on the dense samples",
+    "optimised_timed_playback_collision_free": "timed optimised motion: no colliding sample in the 5 ms playback",
+    "e_t_finite": "E_t (Alg. 1 and timed tracking) finite for both methods",
+}
+
+#: Stages in run order (for progress lines "[k/n] ...").
+STAGES: tuple[str, ...] = ("load", "map", "metrics", "alg1", "time", "execute", "figures", "scene", "report")
+
+Progress = Callable[[str], None]
+
+
+class DemoStageError(RetargetError):
+    """An unexpected failure inside one demo stage (the message names the stage)."""
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What :func:`run_demo` did.
+
+    Attributes:
+        out_dir: absolute path of the report folder.
+        recording: path of the recording that was used.
+        frames / duration_s / repairs: of the cleaned demonstration.
+        mirrored: whether the robot mirrored the performer.
+        methods: method -> headline metrics (angles deg, clearance m, durations s;
+            keys listed in :data:`HEADLINE_KEYS` and ``report.md``).
+        checks: name -> passed.
+        files: key of :data:`OUTPUT_FILES` -> absolute path written.
+        stage_seconds: stage -> wall time, s.
+        notes: facts worth a line (e.g. a method that is not installed).
+    """
+
+    out_dir: str
+    recording: str
+    frames: int
+    duration_s: float
+    repairs: int
+    mirrored: bool
+    methods: dict[str, dict[str, Any]]
+    checks: dict[str, bool]
+    files: dict[str, str]
+    stage_seconds: dict[str, float]
+    notes: tuple[str, ...] = ()
+    cleaning: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return all(self.checks.values())
+
+    @property
+    def total_seconds(self) -> float:
+        return float(sum(self.stage_seconds.values()))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``summary.json`` object (also what ``retarget demo --json`` prints)."""
+        return {
+            "out_dir": self.out_dir, "recording": self.recording, "frames": self.frames,
+            "duration_s": self.duration_s, "repairs": self.repairs, "mirrored": self.mirrored,
+            "ok": self.ok, "checks": self.checks, "methods": self.methods, "files": self.files,
+            "stage_seconds": self.stage_seconds, "total_seconds": self.total_seconds,
+            "notes": list(self.notes), "cleaning": self.cleaning,
+        }
+
+
+#: Headline keys, in table order: (key, column title, format).
+HEADLINE_KEYS: tuple[tuple[str, str, str], ...] = (
+    ("pose_error_deg_mean", "pose error (deg)", "{:.1f}"),
+    ("collision_frames", "collision frames", "{:d}"),
+    ("min_clearance_m", "min clearance (cm)", "cm"),
+    ("alg1_e_t_deg", "E_t Alg. 1 (deg)", "pm"),
+    ("timed_duration_s", "timed duration (s)", "{:.2f}"),
+    ("max_velocity_ratio", "max velocity ratio", "{:.3f}"),
+    ("tracking_e_t_deg", "E_t timed (deg)", "pm"),
+    ("timed_collision_samples", "timed colliding samples", "{:d}"),
+)
+
+
+def sample_recording() -> Path:
+    """The bundled default recording (package data, works from any directory)."""
+    from retarget.paper_eval import sample_recording as bundled
+
+    return bundled()
+
+
+@contextmanager
+def _stage(name: str, seconds: dict[str, float], progress: Progress | None, what: str) -> Iterator[None]:
+    """Time one stage, announce it, and turn an unexpected exception into one clear line."""
+    from solvers.errors import SolverError
+
+    k = STAGES.index(name) + 1
+    if progress is not None:
+        progress(f"[{k}/{len(STAGES)}] {what}")
+    t0 = time.perf_counter()
+    try:
+        yield
+    except (RetargetError, SolverError):
+        raise
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise DemoStageError(f"{name}: {exc.strerror or exc}{where}") from exc
+    except Exception as exc:  # the demo is a first contact: name the stage, not a traceback
+        raise DemoStageError(f"stage {name!r} failed unexpectedly: {type(exc).__name__}: {exc}") from exc
+    finally:
+        seconds[name] = time.perf_counter() - t0
+
+
+def _prepare_out_dir(out_dir: str | os.PathLike[str]) -> Path:
+    from retarget.errors import InputError
+
+    out = Path(out_dir).expanduser().resolve()
+    if out.exists() and not out.is_dir():
+        raise InputError("output path exists and is not a folder", file=str(out))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the output folder ({exc.strerror})", file=str(out)) from None
+    if not os.access(out, os.W_OK):
+        raise InputError("output folder is not writable", file=str(out))
+    return out
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(float(x))
+
+
+#: Gaussian smoothing (frames) tried in turn when timing a collision-free motion:
+#: smoothing cuts corners, so it can push an arm into the body (see ``_time_safely``).
+SMOOTHING_SIGMAS: tuple[float, ...] = (2.0, 1.0, 0.0)
+#: Sample step (s) of the cheap pre-check that rejects a smoothing which collides grossly.
+COARSE_CHECK_STEP_S = 0.02
+
+
+def _time_safely(path: Any, policy: str, collision: Any, *, collision_free: bool) -> tuple[Any, float, Any, list[str]]:
+    """Timed motion with transitions from/to home, playback-checked; collision-free stays collision-free.
+
+    ``time_motion`` smooths the waypoints (default sigma 2 frames) without looking at
+    clearance, which can make a collision-free path collide, and a timing can fail its
+    own dense check. The smoothing is then reduced (:data:`SMOOTHING_SIGMAS`): for a
+    collision-free ``path`` until the 5 ms playback has no colliding sample (a 20 ms
+    pre-check rejects gross collisions cheaply). Each rejected sigma is returned as a
+    note; at the last sigma, failures propagate (timing) or are reported by the checks
+    (collisions).
+
+    Returns:
+        (timed motion with ``diagnostics["playback"]``, sigma used, its
+        :class:`~retarget.playback.PlaybackReport`, notes on rejected sigmas).
+    """
+    from retarget.errors import VerificationError
+    from retarget.playback import check_playback, with_playback_check
+    from retarget.timing import time_motion, with_transitions
+
+    rejected: list[str] = []
+    for sigma in SMOOTHING_SIGMAS:
+        last = sigma == SMOOTHING_SIGMAS[-1]
+        try:
+            timed = with_transitions(time_motion(path, policy=policy, smooth_sigma=sigma),
+                                     collision_model=collision)
+        except VerificationError as exc:
+            if last:
+                raise
+            rejected.append(f"smoothing sigma {sigma:g} rejected: {exc}")
+            continue
+        if collision_free and not last:
+            every = max(1, int(round(COARSE_CHECK_STEP_S / float(timed.diagnostics["timing"]["dt"]))))
+            coarse = check_playback(timed.replace(times=timed.times[::every], positions=timed.positions[::every]),
+                                    collision, max_step_s=COARSE_CHECK_STEP_S)
+            if coarse.collision_samples:
+                rejected.append(_collision_note(sigma, coarse, COARSE_CHECK_STEP_S))
+                continue
+        timed, report = with_playback_check(timed, collision)
+        if not collision_free or report.collision_samples == 0 or last:
+            return timed, sigma, report, rejected
+        rejected.append(_collision_note(sigma, report, report.max_step_s))
+    raise AssertionError("unreachable: the last sigma returns or raises")
+
+
+def _collision_note(sigma: float, report: Any, step_s: float) -> str:
+    return (f"smoothing sigma {sigma:g} rejected: the timed motion collides although the mapped one does not "
+            f"({report.collision_samples} samples at {1e3 * step_s:.0f} ms, first contact "
+            f"{' / '.join(report.first_contact_pair or ())} at {report.first_contact_time_s:.2f} s)")
+
+
+def run_demo(
+    recording: str | os.PathLike[str] | None = None,
+    out_dir: str | os.PathLike[str] = DEFAULT_OUT_DIR,
+    *,
+    mirror: bool = False,
+    html: bool = True,
+    max_frames: int | None = None,
+    policy: str = "optimal",
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> DemoResult:
+    """Run the whole pipeline on ``recording`` and write the report folder ``out_dir``.
+
+    Args:
+        recording: a skeleton recording in any supported format (default: the bundled sample).
+        out_dir: report folder (created; files in it are overwritten).
+        mirror: the robot mirrors the performer (its left arm follows their right).
+        html: write ``scene.html`` (the MeshCat scene, offline).
+        max_frames: use only the first ``max_frames`` cleaned frames (quick runs, tests).
+        policy: timing policy, ``"optimal"`` or ``"demonstrated"``.
+        seed: seed of the simulated servo noise.
+        progress: called with one short line as each stage starts.
+
+    Raises:
+        InputError: unreadable recording, empty demonstration, unusable output folder.
+        RetargetError / SolverError: a stage failed (one-line message naming the stage).
+    """
+    from retarget.errors import InputError
+
+    seconds: dict[str, float] = {}
+    notes: list[str] = []
+    files: dict[str, str] = {}
+    out = _prepare_out_dir(out_dir)
+    src = Path(recording) if recording is not None else sample_recording()
+    if max_frames is not None and max_frames < 2:
+        raise InputError(f"max_frames must be at least 2, got {max_frames}")
+
+    with _stage("load", seconds, progress, f"load and clean {src.name}"):
+        from retarget.skeleton.cleaning import clean
+        from retarget.skeleton.cleaning import summarise as summarise_repairs
+        from retarget.skeleton.readers import load
+
+        demo = clean(load(src))
+        cleaning = summarise_repairs(demo.repairs)
+        cleaning.pop("frames", None)  # long index lists belong in `retarget inspect`, not here
+        if max_frames is not None and demo.n_frames > max_frames:
+            demo = demo.select_frames(slice(0, max_frames))
+            notes.append(f"first {max_frames} frames only")
+        if demo.n_frames < 2:
+            raise InputError(f"only {demo.n_frames} usable frame(s) after cleaning", file=str(src))
+
+    with _stage("map", seconds, progress, "map: linear (paper) and optimised (collision-aware QP)"):
+        from retarget.mapping import get_method
+        from retarget.robot import load_collision_model, load_model
+
+        model = load_model()
+        collision = load_collision_model(model)
+        paths: dict[str, Any] = {}
+        map_seconds: dict[str, float] = {}
+        method_options: dict[str, dict[str, Any]] = {
+            "linear": {}, "optimised": {"mode": "trajectory", "model": model, "collision": collision},
+            "volumetric": {"model": model},
+        }
+        for name, options in method_options.items():
+            try:
+                method = get_method(name)  # imports outside the timed call
+            except ModuleNotFoundError as exc:
+                if name in TIMED_METHODS or not (exc.name or "").startswith("retarget.mapping"):
+                    raise
+                notes.append(f"{name} mapping not installed: skipped")
+                continue
+            t0 = time.perf_counter()
+            paths[name] = method(demo, mirror=mirror, **options)
+            map_seconds[name] = time.perf_counter() - t0
+        for name in TIMED_METHODS:
+            files[name] = str(paths[name].save(out / OUTPUT_FILES[name]))
+
+    methods: dict[str, dict[str, Any]] = {}
+    with _stage("metrics", seconds, progress, "pose metrics and clearance per frame"):
+        from retarget.metrics.pose import evaluate, summarise_evaluations
+
+        clearances = {}
+        for name, path in paths.items():
+            evaluation = evaluate(demo, path, model=model, collision=collision, mirror=mirror,
+                                  seconds=map_seconds[name])
+            methods[name] = dict(summarise_evaluations([evaluation]))
+            clearances[name] = evaluation.clearance_m
+        diag = paths["optimised"].diagnostics
+        methods["optimised"]["solver_status"] = dict(diag.get("status_counts", {}))
+        methods["optimised"]["fallback_frames"] = len(diag.get("fallbacks", ()))
+
+    with _stage("alg1", seconds, progress, "execute Alg. 1 (paper PID, simulated 30 Hz servo)"):
+        from retarget.execution.interface import AUTHORS_START_POSE, SimulatedRobot
+        from retarget.execution.pid import PIDConfig, reproduce_motion
+        from retarget.plots import plot_tracking
+
+        # As retarget.paper_eval.run_paper_pipeline: closed loop, authors' start pose.
+        alg1 = {}
+        for name in TIMED_METHODS:
+            alg1[name] = reproduce_motion(paths[name], SimulatedRobot(seed=seed), PIDConfig(dt_s=None),
+                                          start=AUTHORS_START_POSE)
+            rep = alg1[name].report()
+            methods[name].update({
+                "alg1_e_t_deg_mean": rep.mean_deg, "alg1_e_t_deg_std": rep.std_deg,
+                "alg1_e_t_deg_max": rep.max_deg, "alg1_iterations_capped": alg1[name].iterations_capped,
+            })
+        files["tracking_alg1"] = str(plot_tracking(
+            alg1["linear"], out / OUTPUT_FILES["tracking_alg1"],
+            title=f"{src.name}, linear (paper): target vs executed, Alg. 1 closed loop, "
+                  f"E_t {methods['linear']['alg1_e_t_deg_mean']:.2f} ± {methods['linear']['alg1_e_t_deg_std']:.2f} deg"))
+
+    timed: dict[str, Any] = {}
+    reports: dict[str, Any] = {}
+    with _stage("time", seconds, progress, f"time under the servo limits ({policy}), transitions from/to home"):
+        from retarget.timing import verify_motion
+
+        for name in TIMED_METHODS:
+            timed[name], sigma, reports[name], rejected = _time_safely(
+                paths[name], policy, collision, collision_free=methods[name]["collision_frames"] == 0)
+            notes += [f"{name}: {r}; timed with sigma {sigma:g}" for r in rejected]
+            rep = reports[name]
+            methods[name].update({
+                "timed_collision_samples": rep.collision_samples,
+                "timed_margin_violation_samples": rep.margin_violation_samples,
+                "timed_min_clearance_m": rep.min_clearance_m,
+            })
+            check = verify_motion(timed[name])
+            parts = timed[name].diagnostics.get("parts") or []
+            methods[name].update({
+                "timed_duration_s": timed[name].duration_s, "timed_ok": bool(check.ok),
+                # the motion alone, without the transitions from and to home
+                "timed_motion_s": float(parts[1]["duration_s"]) if len(parts) == 3 else None,
+                "timing_smooth_sigma": sigma,
+                "max_velocity_ratio": float(check.max_velocity_ratio),
+                "max_acceleration_ratio": float(check.max_acceleration_ratio),
+            })
+            files[f"{name}_timed"] = str(timed[name].save(out / OUTPUT_FILES[f"{name}_timed"]))
+
+    with _stage("execute", seconds, progress, "execute timed motions (PID + velocity feedforward, 30 Hz)"):
+        from retarget.execution.tracking import execute_timed
+
+        for name in TIMED_METHODS:
+            plot = out / OUTPUT_FILES["tracking_timed"] if name == "optimised" else None
+            res = execute_timed(timed[name], plot=plot, seed=seed)  # clearance: checked in "time"
+            methods[name].update({
+                "tracking_e_t_deg_mean": res.tracking_error_deg_mean,
+                "tracking_e_t_deg_std": res.tracking_error_deg_std,
+                "tracking_e_t_deg_max": res.tracking_error_deg_max,
+            })
+            if res.plot:
+                files["tracking_timed"] = res.plot
+
+    with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
+        from retarget.viz.figures import clearance_figure, joint_angles_figure, save_figure
+
+        files["joint_angles"] = str(save_figure(
+            joint_angles_figure({n: paths[n] for n in TIMED_METHODS},
+                                title=f"{src.name}: joint angles, linear vs optimised"),
+            out / OUTPUT_FILES["joint_angles"]))
+        files["clearance"] = str(save_figure(
+            clearance_figure({n: (paths[n].times, clearances[n]) for n in TIMED_METHODS},
+                             title=f"{src.name}: self-collision clearance per frame"),
+            out / OUTPUT_FILES["clearance"]))
+        files["clearance_timed"] = str(save_figure(
+            clearance_figure({n: (reports[n].times, reports[n].clearance_m) for n in TIMED_METHODS},
+                             title=f"{src.name}: clearance of the timed motions (home, motion, home; 5 ms playback)"),
+            out / OUTPUT_FILES["clearance_timed"]))
+
+    with _stage("scene", seconds, progress, "3-D scene (offline MeshCat HTML)" if html else "3-D scene skipped (--no-html)"):
+        if html:
+            from retarget.viz.scene import build_scene
+
+            scene = build_scene(paths["linear"], compare=paths["optimised"], skeleton=demo,
+                                labels=("linear", "optimised"), model=model, collision_model=collision)
+            files["scene"] = str(scene.write_html(out / OUTPUT_FILES["scene"],
+                                                  title=f"retarget demo: {src.name}"))
+
+    checks = {
+        "optimised_collision_free": methods["optimised"]["collision_frames"] == 0,
+        "optimised_within_limits": methods["optimised"]["limit_violations"] == 0,
+        "timed_within_limits": all(methods[n]["timed_ok"] for n in TIMED_METHODS),
+        "optimised_timed_playback_collision_free": methods["optimised"]["timed_collision_samples"] == 0,
+        "e_t_finite": all(_finite(methods[n][k]) for n in TIMED_METHODS
+                          for k in ("alg1_e_t_deg_mean", "alg1_e_t_deg_std",
+                                    "tracking_e_t_deg_mean", "tracking_e_t_deg_std")),
+    }
+    result = DemoResult(
+        out_dir=str(out), recording=str(src), frames=demo.n_frames, duration_s=demo.duration_s,
+        repairs=len(demo.repairs), mirrored=bool(mirror), methods=methods, checks=checks,
+        files=files, stage_seconds=seconds, notes=tuple(notes), cleaning=cleaning,
+    )
+    from retarget.motion import _jsonable, write_atomic
+
+    with _stage("report", seconds, progress, "report.md and summary.json"):
+        files["summary"] = str(out / OUTPUT_FILES["summary"])
+        files["report_json"] = str(out / OUTPUT_FILES["report_json"])
+        files["report"] = str(out / OUTPUT_FILES["report"])
+        written = write_demo_report(result, {n: r.summary() for n, r in reports.items()}, out)
+        if written != {k: files[k] for k in written}:
+            raise DemoStageError(f"report written elsewhere than expected: {written}")
+    try:  # after the report stage, so that summary.json holds every stage time
+        write_atomic(Path(files["summary"]), json.dumps(_jsonable(result.to_dict()), indent=1))
+    except OSError as exc:
+        raise InputError(f"cannot write summary.json ({exc.strerror})", file=str(out)) from None
+    return result
+
+
+# --------------------------------------------------------------------------- formatting
+def _cell(m: dict[str, Any], key: str, fmt: str) -> str:
+    if fmt == "pm":
+        mean, std = m.get(f"{key}_mean"), m.get(f"{key}_std")
+        return f"{mean:.2f} ± {std:.2f}" if _finite(mean) and _finite(std) else "-"
+    v = m.get(key)
+    if v is None:
+        return "-"
+    if fmt == "cm":
+        return f"{100 * v:.1f}"
+    return fmt.format(v)
+
+
+def headline_table(result: DemoResult, *, markdown: bool = False) -> str:
+    """The headline numbers per timed method, as aligned text or a markdown table."""
+    cols = [("method", "method")] + [(k, title) for k, title, _ in HEADLINE_KEYS]
+    rows = [[name] + [_cell(result.methods[name], k, fmt) for k, _, fmt in HEADLINE_KEYS]
+            for name in TIMED_METHODS]
+    if markdown:
+        lines = ["| " + " | ".join(t for _, t in cols) + " |", "|" + "---|" * len(cols)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
+    # Text: one block per method, the terminal is narrower than the table.
+    width = max(len(t) for _, t in cols[1:])
+    out = []
+    for r in rows:
+        out.append(f"  {r[0]}:")
+        out += [f"    {t:<{width}}  {v}" for (_, t), v in zip(cols[1:], r[1:])]
+    return "\n".join(out)
+
+
+def report_notes(result: DemoResult, playback: dict[str, dict[str, Any]] | None = None) -> list[str]:
+    """The demo's part of ``report.md``: the headline table, checks, timed playback, notes, outputs.
+
+    :func:`retarget.viz.report.write_report` puts these lines under the title and
+    adds the table of every metric and the figures.
+    """
+    lines = [
+        f"Recording `{result.recording}`: {result.frames} frames, {result.duration_s:.2f} s, "
+        f"{result.repairs} repairs by cleaning{', robot mirrors the performer' if result.mirrored else ''}.",
+        "",
+        "## Headline",
+        "",
+        headline_table(result, markdown=True),
+        "",
+        "* pose error: angle between the robot's and the performer's upper-arm and forearm directions, "
+        "mean over frames and links (`retarget.metrics.pose`).",
+        "* collision frames / min clearance: frames of the mapped motion where a non-allowed pair is "
+        "closer than its margin; clearance = distance − margin.",
+        "* E_t Alg. 1: the paper's average tracking error (mean ± std over targets, degrees) of the "
+        "paper's PID executor on the simulated 30 Hz servo, over each method's observed joints.",
+        "* timed: TOPPRA under the servo limits with transitions from and back to home; velocity ratio = "
+        "max |velocity| / limit over the dense samples (≤ 1 within limits). E_t timed: time-indexed "
+        "tracking of the timed motion; colliding samples from the 5 ms collision-checked playback.",
+        "",
+    ]
+    others = [n for n in result.methods if n not in TIMED_METHODS]
+    if others:
+        lines += ["Untimed methods (pose metrics only):", ""]
+        for n in others:
+            m = result.methods[n]
+            lines.append(f"* {n}: pose error {_cell(m, 'pose_error_deg_mean', '{:.1f}')} deg, "
+                         f"{m.get('collision_frames')} collision frames, "
+                         f"min clearance {_cell(m, 'min_clearance_m', 'cm')} cm")
+        lines.append("")
+    opt = result.methods.get("optimised", {})
+    if opt.get("solver_status"):
+        lines += [f"Optimised solver status per frame: {opt['solver_status']} "
+                  f"({opt.get('fallback_frames', 0)} fallback frames).", ""]
+    lines += ["## Checks", ""]
+    lines += [f"* {'PASS' if ok else 'FAIL'}: {CHECK_TEXT.get(name, name)}" for name, ok in result.checks.items()]
+    if playback:
+        lines += ["", "## Timed playback", ""]
+        for name, pb in playback.items():
+            first = pb.get("first_contact_time_s")
+            contact = (f", first contact at {first:.2f} s between {' and '.join(pb.get('first_contact_pair') or ())}"
+                       if first is not None else "")
+            m = result.methods[name]
+            lines.append(f"* {name}: {m['timed_duration_s']:.2f} s ({_cell(m, 'timed_motion_s', '{:.2f}')} s motion "
+                         f"+ transitions; the human took {result.duration_s:.2f} s), "
+                         f"min clearance {100 * pb.get('min_clearance_m', float('nan')):.2f} cm "
+                         f"({' / '.join(pb.get('min_clearance_pair') or ())}), "
+                         f"{pb.get('collision_samples', 0)} colliding samples, "
+                         f"{pb.get('margin_violation_samples', 0)} inside a margin{contact}")
+    if result.notes:
+        lines += ["", "## Notes", ""] + [f"* {n}" for n in result.notes]
+    lines += ["", "## Outputs", ""]
+    lines += [f"* [`{Path(p).name}`]({Path(p).name})" for k, p in result.files.items()
+              if not p.endswith(".png") and k != "report"]
+    lines += ["", "Stage times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in result.stage_seconds.items())]
+    return lines
+
+
+#: Figure captions of report.md, by OUTPUT_FILES key.
+FIGURE_CAPTIONS: dict[str, str] = {
+    "tracking_alg1": "Target vs executed per joint, Alg. 1 on the linear (paper) targets, with E_t (paper's Fig. 4)",
+    "joint_angles": "Joint angles, linear vs optimised",
+    "clearance": "Self-collision clearance per frame (distance − margin; below 0: collision)",
+    "clearance_timed": "Clearance along the timed motions (5 ms playback)",
+    "tracking_timed": "E_t over time, timed optimised motion (PID + velocity feedforward)",
+}
+
+
+def write_demo_report(result: DemoResult, playback: dict[str, dict[str, Any]], out: Path) -> dict[str, str]:
+    """``report.md`` and ``report.json`` via :func:`retarget.viz.report.write_report`; returns their paths."""
+    from retarget.viz.report import write_report
+
+    record = {"file": result.recording, "dataset": Path(result.recording).parent.name or ".",
+              "methods": result.methods, "error": None}
+    md = write_report({"methods": list(result.methods), "files": [record]}, out,
+                      title=f"retarget demo: {Path(result.recording).name}", figures=False,
+                      extra_figures={cap: result.files[k] for k, cap in FIGURE_CAPTIONS.items() if k in result.files},
+                      notes=report_notes(result, playback))
+    return {"report": str(md), "report_json": str(out / "report.json")}
+
+
+def format_summary(result: DemoResult) -> str:
+    """What ``retarget demo`` prints: where the folder is and the headline numbers."""
+    lines = [
+        f"{Path(result.recording).name}: {result.frames} frames, {result.duration_s:.2f} s, "
+        f"{result.repairs} repairs{', mirrored' if result.mirrored else ''}",
+        headline_table(result),
+    ]
+    others = [n for n in result.methods if n not in TIMED_METHODS]
+    for n in others:
+        m = result.methods[n]
+        lines.append(f"  {n}: pose error {_cell(m, 'pose_error_deg_mean', '{:.1f}')} deg, "
+                     f"{m.get('collision_frames')} collision frames (not timed)")
+    failed = [k for k, ok in result.checks.items() if not ok]
+    lines.append("checks: all passed" if not failed else f"checks FAILED: {', '.join(failed)}")
+    lines += [f"note: {n}" for n in result.notes]
+    lines.append(f"report folder: {result.out_dir}  ({result.total_seconds:.1f} s)")
+    if "scene" in result.files:
+        lines.append(f"  open {result.files['scene']} in a browser (performer | linear | optimised)")
+    lines.append(f"  {result.files.get('report', '')}")
+    return "\n".join(lines)
+
