@@ -68,22 +68,32 @@ def load_skeleton(path: str):  # noqa: ANN201 - Demonstration
 
 
 def serve(scene, *, open_browser: bool = False) -> int:  # noqa: ANN001 - Scene
-    """Start a MeshCat server, send the scene, print the URL and wait for Ctrl-C."""
+    """Start a MeshCat server, send the scene, print the URL and wait for Ctrl-C (or SIGTERM).
+
+    The server subprocess is stopped on the way out either way.
+    """
+    import signal
     import time
 
     import meshcat
 
+    def stop(signum, frame):  # noqa: ANN001, ARG001 - signal handler signature
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
     vis = meshcat.Visualizer()  # prints the URL itself
-    scene.send(vis)
-    if open_browser:
-        vis.open()
-    print(f"MeshCat: {vis.url()}  (Ctrl-C to stop)", flush=True)
     try:
+        scene.send(vis)
+        if open_browser:
+            vis.open()
+        print(f"MeshCat: {vis.url()}  (Ctrl-C to stop)", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         return 0
     finally:
+        signal.signal(signal.SIGTERM, previous)
         proc = getattr(vis.window, "server_proc", None)
         if proc is not None:
             proc.kill()
+            proc.wait(timeout=10)
