@@ -407,3 +407,19 @@ def test_ctrl_c_mid_motion_leaves_the_robot_holding(graph, robot, tmp_path: Path
     assert_log_within_limits(entries, robot.limits)
     last_right = [e for e in entries if e["part"] == "right_arm"][-1]["deg"]
     assert np.abs(np.array(last_right) - np.degrees(still[2:5])).max() < 2.0  # the last command was "stay here"
+
+
+def test_paper_pid_executor_runs_unchanged_on_the_ros_robot(graph, robot) -> None:
+    """Alg. 1 (retarget.execution.pid) drives RosRobot through the same RobotInterface as the simulation."""
+    from retarget.execution.pid import PIDConfig, reproduce_motion
+    from retarget.motion import JointPath
+
+    home = go_home(robot)
+    t1 = home.copy()
+    t1[idx("HeadYaw")] = math.radians(10)
+    t1[idx("LeftElbowRoll")] = math.radians(-50)
+    path = JointPath(QT_JOINT_NAMES, [0.0], [t1])
+    result = reproduce_motion(path, robot, PIDConfig(dt_s=None, max_iterations=30))
+    err = np.degrees(np.abs(result.achieved[0] - t1))
+    assert err.max() < 1.0 + 0.5, dict(zip(QT_JOINT_NAMES, err.round(2)))  # epsilon 1 deg (+ one-step overshoot)
+    assert result.clipped_commands == 0

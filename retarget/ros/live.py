@@ -352,6 +352,7 @@ class LiveSession:
         self.frames: list[np.ndarray] = []
         self.confidences: list[np.ndarray] = []
         self.commands: list[np.ndarray] = []
+        self.command_frames: list[int] = []  # index into frames of the frame each command came from
         # Imitating: only the newest frame matters (queue 1 drops stale ones). Recording: keep all.
         queue = 1 if robot is not None else 1000
         self._sub = rospy.Subscriber(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, self._on_skeletons, queue_size=queue)
@@ -394,6 +395,7 @@ class LiveSession:
             self.stats.latency_s.append(time.monotonic() - received)
             self.stats.commanded += 1
             self.commands.append(np.asarray(sent, dtype=float))
+            self.command_frames.append(len(self.frames) - 1)
             if self.on_command is not None:
                 self.on_command(t, np.asarray(sent))
 

@@ -23,6 +23,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--start-delay", type=float, default=0.5, help="seconds to wait for subscribers")
     parser.add_argument("--wait-subscribers", type=int, default=0, help="wait for this many subscribers first")
     parser.add_argument("--loop", action="store_true", help="start again at the end")
+    parser.add_argument("--log", help="write the wall-clock publish time of every message (JSON lines)")
     parser.add_argument("--all-joints", action="store_true",
                         help="send joints the recording marks untracked too (default: leave them out)")
     args = parser.parse_args(argv)
@@ -48,6 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         time.sleep(0.02)
     time.sleep(args.start_delay)
     print(f"skeleton_replay: {demo.n_frames} frames, {demo.duration_s:.2f} s", flush=True)
+    log = open(args.log, "w", encoding="utf-8") if args.log else None  # noqa: SIM115
     try:
         while not rospy.is_shutdown():
             t0 = time.monotonic()
@@ -55,6 +57,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 wait = t0 + (demo.times[k] - demo.times[0]) / args.rate_scale - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
+                if log is not None:
+                    log.write(f'{{"frame": {k}, "t": {time.time()!r}}}\n')
                 pub.publish(msg)
             if not args.loop:
                 break
@@ -62,6 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if log is not None:
+            log.close()
         rospy.signal_shutdown("replay done")
     return 0
 
