@@ -230,8 +230,9 @@ def _time_safely(path: Any, policy: str, collision: Any, *, collision_free: bool
     for sigma in SMOOTHING_SIGMAS:
         last = sigma == SMOOTHING_SIGMAS[-1]
         try:
+            # A colliding motion is shown as it is: its transitions are not required to be clear.
             timed = with_transitions(time_motion(path, policy=policy, smooth_sigma=sigma),
-                                     collision_model=collision)
+                                     collision_model=collision if collision_free else None)
         except VerificationError as exc:
             if last:
                 raise
@@ -299,7 +300,11 @@ def run_demo(
         from retarget.skeleton.cleaning import summarise as summarise_repairs
         from retarget.skeleton.readers import load
 
-        demo = clean(load(src))
+        demo = load(src)
+        if demo.kind != "motion":
+            raise InputError(f"holds {demo.kind.replace('_', ' ')}, not a motion; the demo times and executes "
+                             "a motion (compare key poses with `retarget compare`)", file=str(src))
+        demo = clean(demo)
         cleaning = summarise_repairs(demo.repairs)
         cleaning.pop("frames", None)  # long index lists belong in `retarget inspect`, not here
         if max_frames is not None and demo.n_frames > max_frames:
@@ -371,11 +376,15 @@ def run_demo(
     timed: dict[str, Any] = {}
     reports: dict[str, Any] = {}
     with _stage("time", seconds, progress, f"time under the servo limits ({policy}), transitions from/to home"):
+        from retarget.errors import VerificationError
         from retarget.timing import verify_motion
 
         for name in TIMED_METHODS:
-            timed[name], sigma, reports[name], rejected = _time_safely(
-                paths[name], policy, collision, collision_free=methods[name]["collision_frames"] == 0)
+            try:
+                timed[name], sigma, reports[name], rejected = _time_safely(
+                    paths[name], policy, collision, collision_free=methods[name]["collision_frames"] == 0)
+            except VerificationError as exc:
+                raise VerificationError(f"timing the {name} motion: {exc}") from None
             notes += [f"{name}: {r}; timed with sigma {sigma:g}" for r in rejected]
             rep = reports[name]
             methods[name].update({

@@ -235,3 +235,30 @@ def test_help_does_not_import_heavy_packages() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+def _sample_slice(path: Path, frames: slice, **changes) -> Path:
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load, save_canonical
+
+    return save_canonical(clean(load(SAMPLE)).select_frames(frames).replace(**changes), path)
+
+
+def test_recording_that_starts_in_collision(tmp_path) -> None:
+    """Frames where the linear forearm is in the head from the first frame on: the
+    demo still runs (linear is shown colliding), the optimised motion stays clear."""
+    rec = _sample_slice(tmp_path / "hand_over_head.skel.json", slice(53, 73))
+    res = run_demo(rec, tmp_path / "out", html=False)
+    lin, opt = res.methods["linear"], res.methods["optimised"]
+    assert lin["collision_frames"] > 0 and lin["timed_collision_samples"] > 0
+    assert opt["collision_frames"] == 0 and opt["timed_collision_samples"] == 0
+    assert res.ok, res.checks
+
+
+def test_key_poses_are_refused_with_one_line(tmp_path, capsys) -> None:
+    from retarget.cli.main import main
+
+    rec = _sample_slice(tmp_path / "poses.skel.json", slice(0, 5), kind="key_poses")
+    assert main(["demo", str(rec), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "key poses, not a motion" in err
