@@ -16,14 +16,16 @@ from retarget.viz.report import collect_recordings, compare_many, method_stats, 
 
 
 def fake_compare(path: str, methods, options):
-    """Stand-in per-file comparison: metrics derived from the file name length (known answers)."""
+    """Stand-in for retarget.compare.compare_file: metrics from the file name length (known answers)."""
     name = Path(path).name
     if "broken" in name:
-        return {"file": path, "methods": {}, "error": f"{path}: frame 3: non-finite joint value"}
+        return {"file": path, "error": f"{path}: frame 3: non-finite joint value"}, {}
     n = len(name)
-    return {"file": path, "error": None, "pid": os.getpid(), "methods": {
-        "linear": {"pose_error_deg_mean": float(n), "collision_frames": 2, "status": "ok"},
-        "optimised": {"pose_error_deg_mean": n / 2, "collision_frames": 0, "min_clearance_m": None}}}
+    entry = {"file": path, "frames": 10, "pid": os.getpid(),
+             "linear": {"pose_error_deg_mean": float(n), "collision_frames": 2, "status": "ok"},
+             "optimised": {"pose_error_deg_mean": n / 2, "collision_frames": 0, "min_clearance_m": None,
+                           "target_diff_deg": {"HeadYaw": 1.0}}}
+    return entry, {}
 
 
 @pytest.fixture()
@@ -61,13 +63,16 @@ def test_compare_many_parallel_keeps_order_and_statistics(tree, workers):
         assert all(r.get("pid") != os.getpid() for r in result["files"] if r.get("pid"))
     assert result["failed"] == [{"file": str(tree / "other" / "broken.csv"),
                                  "error": f"{tree / 'other' / 'broken.csv'}: frame 3: non-finite joint value"}]
-    lin = result["summary"]["linear"]["pose_error_deg_mean"]
+    lin = result["file_stats"]["linear"]["pose_error_deg_mean"]
     lengths = [5.0, 6.0, 7.0]  # a.csv, bb.csv, ccc.csv; broken.csv excluded
     assert lin["n"] == 3 and lin["mean"] == pytest.approx(6.0)
     assert lin["std"] == pytest.approx(math.sqrt(2 / 3))
-    assert result["summary"]["optimised"]["pose_error_deg_mean"]["mean"] == pytest.approx(3.0)
-    assert "status" not in result["summary"]["linear"]  # non-numeric metrics are not averaged
-    assert "min_clearance_m" not in result["summary"]["optimised"]  # None everywhere
+    # without pooled evaluations the summary is the per-file mean
+    assert result["summary"]["optimised"]["pose_error_deg_mean"] == pytest.approx(3.0)
+    assert "status" not in result["file_stats"]["linear"]  # non-numeric metrics are not averaged
+    assert "min_clearance_m" not in result["file_stats"]["optimised"]  # None everywhere
+    assert "target_diff_deg" not in result["file_stats"]["optimised"]
+    assert result["files"][0]["linear"]["status"] == "ok"  # entries stay in compare --json form
     ds = result["datasets"]
     assert ds["kinect"]["linear"]["pose_error_deg_mean"]["mean"] == pytest.approx(5.5)
     assert ds["other"]["linear"]["pose_error_deg_mean"]["n"] == 1
@@ -81,8 +86,8 @@ def test_unknown_method_lists_valid_ones(tree):
 
 def test_worker_crash_fails_only_its_file(tree):
     result = compare_many([tree / "kinect"], ("linear",), workers=2, progress=False, per_file=_crash_on_bb)
-    errors = {Path(r["file"]).name: r["error"] for r in result["files"]}
-    assert errors["a.csv"] is None and "ZeroDivisionError" in errors["bb.csv"]
+    errors = {Path(r["file"]).name: r.get("error") for r in result["files"]}
+    assert errors["a.csv"] is None and "ZeroDivisionError: boom" in errors["bb.csv"]
 
 
 def _crash_on_bb(path, methods, options):
@@ -104,23 +109,29 @@ def test_write_report_folder(tree, tmp_path):
     assert md_path == out / "report.md"
     md = md_path.read_text()
     assert "headline: 3.0 deg" in md and "4 recording(s), 1 failed" in md
-    assert "| pose_error_deg_mean | 6 ± 0.816 (n=3) | 3 ± 0.408 (n=3) |" in md
+    assert "| pose_error_deg_mean | 6 | 3 |" in md  # summary
+    assert "| pose_error_deg_mean | 6 ± 0.816 (n=3) | 3 ± 0.408 (n=3) |" in md  # across files
     assert "| kinect | 2 | 5.5 | 2.75 | 2 | 0 |" in md  # per dataset: successful files, means
+    assert "## Summary (all frames of all files pooled" in md
     for img in ("figures/bars_overall.png", "figures/bars_per_dataset.png", "figures/angles.png"):
         assert f"]({img})" in md and (out / img).stat().st_size > 1000
     assert "missing" not in md
     assert "non-finite joint value" in md
     data = json.loads((out / "report.json").read_text())
-    assert data["summary"]["linear"]["pose_error_deg_mean"]["mean"] == pytest.approx(6.0)
+    assert data["file_stats"]["linear"]["pose_error_deg_mean"]["mean"] == pytest.approx(6.0)
     assert [Path(f["file"]).name for f in data["files"]] == ["a.csv", "bb.csv", "broken.csv", "ccc.csv"]
 
 
-def test_write_report_recomputes_summary_from_files(tmp_path):
-    files = [{"file": "x.csv", "dataset": "d", "error": None,
-              "methods": {"linear": {"pose_error_deg_mean": 2.0, "collision_frames": 1}}}]
-    md = write_report({"methods": ["linear"], "files": files}, tmp_path / "r", figures=False).read_text()
-    assert "| pose_error_deg_mean | 2 |" in md  # one file: no ± std
-    assert summarise(files, ["linear"])["summary"] == method_stats(files, ["linear"])
+def test_write_report_takes_compare_json(tmp_path):
+    """``retarget compare --json`` output (no file_stats/datasets) is accepted as it is."""
+    files = [{"file": "x.csv", "frames": 5, "linear": {"pose_error_deg_mean": 2.0, "collision_frames": 1}},
+             {"file": "y.csv", "error": "y.csv: file is empty"}]
+    pooled = {"linear": {"pose_error_deg_mean": 2.5, "collision_frames": 1}}
+    md = write_report({"methods": ["linear"], "files": files, "summary": pooled}, tmp_path / "r",
+                      figures=False).read_text()
+    assert "| pose_error_deg_mean | 2.5 |" in md and "Across files" not in md  # one good file
+    assert "y.csv: file is empty" in md
+    assert summarise(files, ["linear"])["file_stats"] == method_stats(files, ["linear"])
 
 
 def _motion(tmp_path):
@@ -146,10 +157,18 @@ def test_compare_many_on_a_subset_of_shared_data(tmp_path):
             shutil.copyfile(f, subset / ds / f.name)
     result = compare_many([subset], ("linear", "optimised"), workers=2, progress=False)
     assert len(result["files"]) == 4
-    ok = [r for r in result["files"] if not r["error"]]
+    ok = [r for r in result["files"] if not r.get("error")]
     assert ok, result["failed"]
     for rec in ok:
         for m in ("linear", "optimised"):
-            assert math.isfinite(rec["methods"][m]["pose_error_deg_mean"])
+            assert math.isfinite(rec[m]["pose_error_deg_mean"])
+    # the pooled summary is compare_files' own: same numbers as running it serially
+    from retarget.compare import compare_files
+
+    serial = compare_files([r["file"] for r in result["files"]], ("linear", "optimised"))
+    for m in ("linear", "optimised"):
+        for k in ("pose_error_deg_mean", "collision_frames", "frames"):
+            assert result["summary"][m][k] == pytest.approx(serial["summary"][m][k])
     md = write_report(result, tmp_path / "report").read_text()
     assert "laban_kinect_v2" in md and "msr_action3d" in md
+    assert (tmp_path / "report" / "figures" / "bars_per_dataset.png").is_file()

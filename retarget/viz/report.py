@@ -1,17 +1,17 @@
 """Comparison reports over many recordings: a parallel runner and ``report.md``/``report.json``.
 
-:func:`compare_many` runs every method on every recording in a process pool (one
-worker per core by default, a tqdm progress bar) and gathers one record per file::
+:func:`compare_many` runs :func:`retarget.compare.compare_file` on every recording in a
+process pool (one worker per core by default, a tqdm progress bar) and returns the
+JSON of ``retarget compare --json`` (:func:`retarget.compare.compare_files`)::
 
-    {"file": str, "dataset": str, "methods": {method: {metric: value}}, "error": None | str}
+    {"files": [{"file", "frames", ..., "<method>": {metrics}, "dataset"} | {"file", "error", "dataset"}],
+     "summary": {method: {metrics pooled over the frames of every file}},
+     "methods": [...], "settings": {...}}
 
-plus ``summary`` (per method: mean, std, count of each numeric metric over the
-files that succeeded) and ``datasets`` (the same per dataset). :func:`write_report`
-turns that into a folder: ``report.json`` (everything), ``report.md`` (tables and
-figures) and ``figures/*.png``.
-
-The per-file work is :func:`retarget.compare.compare_files` (called with one path);
-its JSON is kept as it is under each record (``methods`` is taken from it).
+extended with ``file_stats`` (per method and metric: mean, std and count of the
+per-file values), ``datasets`` (the same per dataset: the first sub-folder of a
+folder argument) and ``failed``. :func:`write_report` turns it into a folder:
+``report.json`` (all of it), ``report.md`` (tables and figures) and ``figures/*.png``.
 """
 
 from __future__ import annotations
@@ -70,41 +70,36 @@ def collect_recordings(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[P
 
 
 # --------------------------------------------------------------------------- per file
-def compare_one(path: str, methods: Sequence[str], options: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """All ``methods`` on one recording via :func:`retarget.compare.compare_files`.
+PerFileResult = tuple[dict[str, Any], dict[str, Any]]
 
-    Returns the record ``{"file", "methods", "error", "detail"}``; errors of the
-    project (bad input, solver failure) become ``error`` instead of raising, so
-    one bad file does not stop a batch.
+
+def compare_one(path: str, methods: Sequence[str], options: Mapping[str, Any] | None = None) -> PerFileResult:
+    """:func:`retarget.compare.compare_file` on one recording, never raising.
+
+    Returns ``(entry, evaluations)`` as ``compare_file`` does; a crash inside it
+    becomes ``({"file": path, "error": "..."}, {})`` so one file does not stop a batch.
     """
-    from retarget.errors import RetargetError
-    from solvers.errors import SolverError
+    from retarget.compare import compare_file
 
     try:
-        from retarget.compare import compare_files
-
-        result = compare_files([path], methods=list(methods), **dict(options or {}))
-        return {"file": path, "error": None, **_methods_of(result, path)}
-    except (RetargetError, SolverError) as exc:
-        return {"file": path, "methods": {}, "error": str(exc)}
+        return compare_file(path, tuple(methods), **dict(options or {}))
     except Exception as exc:  # noqa: BLE001 - a batch reports a crash per file and goes on
-        return {"file": path, "methods": {}, "error": f"{type(exc).__name__}: {exc}"}
+        return {"file": path, "error": f"{type(exc).__name__}: {exc}"}, {}
 
 
-def _methods_of(result: Any, path: str) -> dict[str, Any]:
-    """Pull ``{"methods": {m: metrics}}`` (and the rest as ``detail``) out of compare_files' JSON."""
-    if hasattr(result, "to_dict"):
-        result = result.to_dict()
-    rec = result
-    if isinstance(result, Mapping) and isinstance(result.get("files"), list) and result["files"]:
-        rec = result["files"][0]
-    elif isinstance(result, list) and result:
-        rec = result[0]
-    if not isinstance(rec, Mapping) or not isinstance(rec.get("methods"), Mapping):
-        raise InputError(f"retarget.compare.compare_files returned no per-method metrics for {path}")
-    methods = {m: dict(v) for m, v in rec["methods"].items()}
-    detail = {k: v for k, v in rec.items() if k not in ("methods", "file")}
-    return {"methods": methods, "detail": detail}
+def _split(result: Any, path: str) -> PerFileResult:
+    """A per-file function may return ``(entry, evaluations)`` or just the entry."""
+    if isinstance(result, tuple) and len(result) == 2:
+        return dict(result[0]), dict(result[1] or {})
+    if isinstance(result, Mapping):
+        return dict(result), {}
+    return {"file": path, "error": f"per-file comparison returned {type(result).__name__}"}, {}
+
+
+def method_metrics(entry: Mapping[str, Any], method: str) -> dict[str, Any]:
+    """The metrics object of ``method`` in a file entry (empty if absent or failed)."""
+    m = entry.get(method)
+    return dict(m) if isinstance(m, Mapping) and not entry.get("error") else {}
 
 
 # --------------------------------------------------------------------------- batch
@@ -115,7 +110,7 @@ def compare_many(
     workers: int | None = None,
     progress: bool = True,
     options: Mapping[str, Any] | None = None,
-    per_file: Callable[[str, Sequence[str], Mapping[str, Any] | None], dict[str, Any]] | None = None,
+    per_file: Callable[[str, Sequence[str], Mapping[str, Any] | None], Any] | None = None,
 ) -> dict[str, Any]:
     """Run ``methods`` on every recording (files and folders) in parallel.
 
@@ -124,11 +119,14 @@ def compare_many(
         methods: mapping method names (see :data:`retarget.mapping.METHODS`).
         workers: processes (default: ``os.cpu_count()``); 1 runs in this process.
         progress: show a tqdm bar on stderr.
-        options: keyword options passed to the per-file comparison.
-        per_file: replaces :func:`compare_one` (a picklable top-level function).
+        options: keyword options of :func:`retarget.compare.compare_file` (``mirror``,
+            ``mode``, ``max_frames``); recorded as ``settings``.
+        per_file: replaces :func:`compare_one` (a picklable top-level function
+            ``(path, methods, options) -> (entry, evaluations)`` or ``-> entry``).
 
     Returns:
-        ``{"methods", "files": [records in input order], "summary", "datasets", "failed"}``.
+        The ``retarget compare --json`` object plus ``file_stats``, ``datasets``, ``failed``
+        (see the module docstring); files in input order.
     """
     from retarget.mapping import METHODS
     from retarget.errors import UnknownNameError
@@ -140,12 +138,12 @@ def compare_many(
     func = per_file or compare_one
     workers = max(1, int(workers or os.cpu_count() or 1))
     workers = min(workers, len(items))
-    records: list[dict[str, Any] | None] = [None] * len(items)
+    records: list[PerFileResult | None] = [None] * len(items)
     bar = _bar(len(items), progress)
     try:
         if workers == 1:
             for i, (f, _) in enumerate(items):
-                records[i] = func(str(f), tuple(methods), options)
+                records[i] = _split(func(str(f), tuple(methods), options), str(f))
                 bar.update(1)
         else:
             with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -153,17 +151,25 @@ def compare_many(
                 for fut in as_completed(futures):
                     i = futures[fut]
                     try:
-                        records[i] = fut.result()
+                        records[i] = _split(fut.result(), str(items[i][0]))
                     except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
-                        records[i] = {"file": str(items[i][0]), "methods": {}, "error": f"{type(exc).__name__}: {exc}"}
+                        records[i] = ({"file": str(items[i][0]), "error": f"{type(exc).__name__}: {exc}"}, {})
                     bar.update(1)
     finally:
         bar.close()
-    files = []
+    files, pooled = [], {m: [] for m in methods}
     for (f, ds), rec in zip(items, records):
         assert rec is not None
-        files.append({**rec, "file": str(f), "dataset": ds})
-    return summarise(files, methods)
+        entry, evaluations = rec
+        files.append({**entry, "file": str(f), "dataset": ds})
+        for m, ev in evaluations.items():
+            pooled.setdefault(m, []).append(ev)
+    summary = None
+    if any(pooled.values()):
+        from retarget.metrics.pose import summarise_evaluations
+
+        summary = {m: summarise_evaluations(evs) for m, evs in pooled.items() if evs}
+    return summarise(files, methods, summary=summary, settings=dict(options or {}))
 
 
 def _bar(total: int, enabled: bool):  # noqa: ANN202 - tqdm or a stand-in
@@ -191,24 +197,32 @@ def method_stats(files: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> 
     for m in methods:
         values: dict[str, list[float]] = {}
         for rec in files:
-            if rec.get("error"):
-                continue
-            for k, v in (rec.get("methods", {}).get(m) or {}).items():
+            for k, v in method_metrics(rec, m).items():
                 if _numeric(v):
                     values.setdefault(k, []).append(float(v))
         out[m] = {k: _stats(v) for k, v in values.items()}
     return out
 
 
-def summarise(files: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
-    """The whole comparison result from per-file records (see the module docstring)."""
+def summarise(files: list[dict[str, Any]], methods: Sequence[str], *,
+              summary: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The whole comparison result from file entries (see the module docstring).
+
+    ``summary`` is the frame-pooled metrics per method (``compare_files``'); without
+    it, the per-file means stand in.
+    """
     datasets: dict[str, list[dict[str, Any]]] = {}
     for rec in files:
         datasets.setdefault(rec.get("dataset", "."), []).append(rec)
+    stats = method_stats(files, methods)
+    if summary is None:
+        summary = {m: {k: s["mean"] for k, s in per.items()} for m, per in stats.items()}
     return {
-        "methods": list(methods),
         "files": files,
-        "summary": method_stats(files, methods),
+        "summary": dict(summary),
+        "methods": list(methods),
+        "settings": dict(settings or {}),
+        "file_stats": stats,
         "datasets": {ds: method_stats(recs, methods) for ds, recs in datasets.items()},
         "failed": [{"file": r["file"], "error": r["error"]} for r in files if r.get("error")],
     }
@@ -245,12 +259,13 @@ def write_report(
     """Write ``report.json``, ``report.md`` and ``figures/`` into ``out_dir``; return the ``.md`` path.
 
     Args:
-        result: :func:`compare_many`'s result (or any dict with ``methods``,
-            ``files``; ``summary``/``datasets`` are recomputed if absent).
-        figures: draw the bar charts (overall and per dataset).
+        result: :func:`compare_many`'s result, or ``retarget compare --json``'s
+            (:func:`retarget.compare.compare_files`); ``file_stats``/``datasets`` are
+            computed if absent.
+        figures: draw the bar charts (all files; per dataset when there are several).
         extra_figures: caption -> existing image file to link (copied into ``figures/``
             unless already inside ``out_dir``), e.g. joint angle plots or a scene screenshot.
-        notes: free lines written under the title (e.g. the demo's headline numbers).
+        notes: free lines written under the title (e.g. headline numbers).
     """
     import shutil
 
@@ -260,30 +275,35 @@ def write_report(
     fig_dir = out / "figures"
     out.mkdir(parents=True, exist_ok=True)
     methods = list(result.get("methods") or DEFAULT_METHODS)
-    if "summary" not in result or "datasets" not in result:
-        result = summarise(list(result.get("files", [])), methods)
-    summary, datasets = result["summary"], result["datasets"]
+    if "file_stats" not in result or "datasets" not in result:
+        result = summarise(list(result.get("files", [])), methods, summary=result.get("summary"),
+                           settings=result.get("settings"))
+    summary, stats, datasets = result["summary"], result["file_stats"], result["datasets"]
     write_atomic(out / "report.json", json.dumps(_jsonable(dict(result)), indent=1))
+    n_files, n_failed = len(result["files"]), len(result["failed"])
+
+    metric_names: list[str] = []
+    for m in methods:
+        metric_names += [k for k, v in (summary.get(m) or {}).items() if k not in metric_names and _numeric(v)]
+    ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
+    bar_metrics = [k for k in ("pose_error_deg_mean", "collision_frames") if k in metric_names]
 
     images: list[tuple[str, Path]] = []
-    if figures and result["files"]:
+    if figures and bar_metrics and n_files > n_failed:
         from retarget.viz.figures import dataset_bars_figure, save_figure
 
-        metrics = [m for m in ("pose_error_deg_mean", "collision_frames")
-                   if any(m in summary.get(meth, {}) for meth in methods)]
-        if metrics:
-            overall = {"all files": _means(summary, "mean")}
-            spread = {"all files": _means(summary, "std")}
-            images.append(("Pose error and collisions, all files (mean ± std over files)",
-                           save_figure(dataset_bars_figure(overall, metrics=metrics, spread=spread,
-                                                           title="linear vs optimised, all files"),
-                                       fig_dir / "bars_overall.png")))
+        overall = {"all files": {m: dict(summary.get(m) or {}) for m in methods}}
+        spread = {"all files": _means(stats, "std")} if n_files > 1 else None
+        images.append(("Pose error and collision frames, all files (pooled; bars: std over files)",
+                       save_figure(dataset_bars_figure(overall, metrics=bar_metrics, spread=spread,
+                                                       title=" vs ".join(methods) + ", all files"),
+                                   fig_dir / "bars_overall.png")))
+        if len(datasets) > 1:
             per_ds = {ds: _means(st, "mean") for ds, st in datasets.items()}
             per_ds_std = {ds: _means(st, "std") for ds, st in datasets.items()}
-            if len(datasets) > 1:
-                images.append(("Pose error and collisions per dataset (mean ± std over files)",
-                              save_figure(dataset_bars_figure(per_ds, metrics=metrics, spread=per_ds_std),
-                                          fig_dir / "bars_per_dataset.png")))
+            images.append(("Pose error and collision frames per dataset (mean ± std over files)",
+                           save_figure(dataset_bars_figure(per_ds, metrics=bar_metrics, spread=per_ds_std),
+                                       fig_dir / "bars_per_dataset.png")))
     for caption, src in (extra_figures or {}).items():
         src = Path(src)
         if not src.is_file():
@@ -294,36 +314,30 @@ def write_report(
             shutil.copyfile(src, dst)
         images.append((caption, dst))
 
-    n_files, n_failed = len(result["files"]), len(result["failed"])
     md = [f"# {title}", ""]
     md += [f"{n_files} recording(s), {n_failed} failed; methods: {', '.join(methods)}.", ""]
     md += list(notes) + ([""] if notes else [])
-    metric_names: list[str] = []
-    for m in methods:
-        metric_names += [k for k in summary.get(m, {}) if k not in metric_names]
-    ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
-    md += ["## Summary" + (" (mean ± std over files)" if n_files > 1 else ""), ""]
-    rows = []
-    for k in ordered:
-        row = [k]
-        for m in methods:
-            s = summary.get(m, {}).get(k)
-            if not s or s["mean"] is None:
-                row.append("–")
-            elif s["n"] == 1:
-                row.append(_fmt(s["mean"]))
-            else:
-                row.append(f"{_fmt(s['mean'])} ± {_fmt(s['std'])} (n={s['n']})")
-        rows.append(row)
-    md += _table(["metric", *methods], rows) + [""]
-    if len(datasets) > 1 or figures:
-        head = [k for k in ("pose_error_deg_mean", "collision_frames") if k in metric_names]
-        md += ["## Per dataset", ""]
+    md += ["## Summary (all frames of all files pooled, as `retarget compare`)", ""]
+    md += _table(["metric", *methods], [[k, *[(summary.get(m) or {}).get(k) for m in methods]] for k in ordered])
+    md += [""]
+    if n_files - n_failed > 1:
+        md += ["## Across files (mean ± std of the per-file values)", ""]
+        rows = []
+        for k in ordered:
+            row = [k]
+            for m in methods:
+                st = stats.get(m, {}).get(k)
+                row.append("–" if not st or st["mean"] is None else
+                           f"{_fmt(st['mean'])} ± {_fmt(st['std'])} (n={st['n']})")
+            rows.append(row)
+        md += _table(["metric", *methods], rows) + [""]
+    if len(datasets) > 1:
+        md += ["## Per dataset (mean of the per-file values)", ""]
         rows = []
         for ds, st in datasets.items():
             n = max((s.get("n", 0) for per in st.values() for s in per.values()), default=0)
-            rows.append([ds, n, *[(st.get(m, {}).get(k) or {}).get("mean") for k in head for m in methods]])
-        md += _table(["dataset", "files", *[f"{k} {m}" for k in head for m in methods]], rows) + [""]
+            rows.append([ds, n, *[(st.get(m, {}).get(k) or {}).get("mean") for k in bar_metrics for m in methods]])
+        md += _table(["dataset", "files", *[f"{k} {m}" for k in bar_metrics for m in methods]], rows) + [""]
     if images:
         md += ["## Figures", ""]
         for caption, p in images:
@@ -332,7 +346,7 @@ def write_report(
     head = [k for k in ("pose_error_deg_mean", "collision_frames", "min_clearance_m") if k in metric_names]
     rows = []
     for rec in result["files"]:
-        cells = [(rec.get("methods", {}).get(m) or {}).get(k) for k in head for m in methods]
+        cells = [method_metrics(rec, m).get(k) for k in head for m in methods]
         rows.append([Path(rec["file"]).name, rec.get("dataset", ""), *cells, rec.get("error") or ""])
     md += _table(["file", "dataset", *[f"{k} {m}" for k in head for m in methods], "error"], rows) + [""]
     path = out / "report.md"
