@@ -154,9 +154,11 @@ def test_rotation_y_to_maps_y_onto_direction(v):
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) == pytest.approx(1.0)
 
 
-def test_rotation_y_to_antiparallel():
-    (R,) = rotation_y_to(np.array([[0.0, -1.0, 0.0]]))
-    assert np.allclose(R @ [0, 1, 0], [0, -1, 0]) and np.linalg.det(R) == pytest.approx(1.0)
+@pytest.mark.parametrize("d", [[0.0, -1.0, 0.0], [0.0, -1.0, 1.192092896e-07], [1e-12, -1.0, 0.0], [0.0, 1.0, 0.0]])
+def test_rotation_y_to_near_parallel_and_antiparallel(d):
+    d = np.array(d) / np.linalg.norm(d)
+    (R,) = rotation_y_to(d[None])
+    assert np.allclose(R @ [0, 1, 0], d, atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
 
 
 def test_drop_held_keys_keeps_run_ends():

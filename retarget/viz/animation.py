@@ -50,24 +50,30 @@ def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat().reshape(r.shape[:-2] + (4,))
 
 
-def rotation_y_to(directions: np.ndarray) -> np.ndarray:
-    """Rotations ``(n, 3, 3)`` taking the local y axis onto each unit direction ``(n, 3)``.
-
-    Used for bones drawn as three.js cylinders (whose axis is y). The rotation
-    is the shortest arc, R = I + K + K^2 / (1 + cos) with K the cross-product
-    matrix of y x d; the antiparallel case turns half a turn about x.
-    """
-    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+def _shortest_arc_from_y(d: np.ndarray) -> np.ndarray:
+    """R = I + K + K^2 / (1 + cos), K = cross-product matrix of y x d; stable for d_y >= 0."""
     v = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0]])  # y x d
-    c = d[:, 1]
     K = np.zeros((len(d), 3, 3))
     K[:, 0, 1], K[:, 0, 2] = -v[:, 2], v[:, 1]
     K[:, 1, 0], K[:, 1, 2] = v[:, 2], -v[:, 0]
     K[:, 2, 0], K[:, 2, 1] = -v[:, 1], v[:, 0]
-    flipped = c < -1.0 + 1e-9
-    scale = np.where(flipped, 0.0, 1.0 / np.where(flipped, 1.0, 1.0 + c))
-    out = np.eye(3) + K + (K @ K) * scale[:, None, None]
-    out[flipped] = np.diag([1.0, -1.0, -1.0])
+    return np.eye(3) + K + (K @ K) / (1.0 + d[:, 1])[:, None, None]
+
+
+def rotation_y_to(directions: np.ndarray) -> np.ndarray:
+    """Rotations ``(n, 3, 3)`` taking the local y axis onto each unit direction ``(n, 3)``.
+
+    Used for bones drawn as three.js cylinders (whose axis is y). Directions in
+    the upper half (d_y >= 0) use the shortest arc; the others a half turn about
+    x followed by the shortest arc to the reflected direction, which avoids the
+    1 / (1 + cos) blow-up near antiparallel.
+    """
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    flip = np.diag([1.0, -1.0, -1.0])  # half turn about x
+    lower = d[:, 1] < 0
+    out = np.empty((len(d), 3, 3))
+    out[~lower] = _shortest_arc_from_y(d[~lower])
+    out[lower] = flip @ _shortest_arc_from_y(d[lower] @ flip)
     return out
 
 
