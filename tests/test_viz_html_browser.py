@@ -81,3 +81,16 @@ def test_scene_html_draws_the_robot_in_chromium(tmp_path):
     r, g, b = shot[..., 0], shot[..., 1], shot[..., 2]
     shell = (r > 140) & (np.abs(r - b) < 35) & (np.abs(r - g) < 35)
     assert (shell & changed).sum() > 2000
+
+
+def test_cli_view_png_writes_scene_and_screenshot(tmp_path):
+    from retarget.cli.main import main
+
+    t = np.linspace(0, 1, 11)
+    motion = tmp_path / "m.json"
+    JointPath(QT_JOINT_NAMES, t, np.zeros((11, 8)), method="linear").save(motion)
+    png = tmp_path / "view.png"
+    assert main(["view", str(motion), "--png", str(png), "--no-collision"]) == 0
+    assert png.with_suffix(".html").is_file()
+    px = _pixels(png)
+    assert px.shape == (600, 800, 3) and px.std() > 10
