@@ -460,12 +460,8 @@ def run_demo(
     from retarget.motion import _jsonable, write_atomic
 
     with _stage("report", seconds, progress, "report.md and summary.json"):
-        files["summary"] = str(out / OUTPUT_FILES["summary"])
-        files["report_json"] = str(out / OUTPUT_FILES["report_json"])
-        files["report"] = str(out / OUTPUT_FILES["report"])
-        written = write_demo_report(result, {n: r.summary() for n, r in reports.items()}, out)
-        if written != {k: files[k] for k in written}:
-            raise DemoStageError(f"report written elsewhere than expected: {written}")
+        files["summary"] = str(out / OUTPUT_FILES["summary"])  # listed in report.md, written last
+        files.update(write_demo_report(result, {n: r.summary() for n, r in reports.items()}, out))
     try:  # after the report stage, so that summary.json holds every stage time
         write_atomic(Path(files["summary"]), json.dumps(_jsonable(result.to_dict()), indent=1))
     except OSError as exc:
