@@ -302,7 +302,6 @@ def _demo(arm: float = 0.5, frames: int = 4) -> Demonstration:
     base = np.array([[0, 0, 0], [0, -0.2, 0], [0, -0.2, -up], [0, -0.2, -up - fo],
                      [0, 0.2, 0], [up, 0.2, 0], [up + fo, 0.2, 0]], dtype=float)
     pos = np.repeat(base[None], frames, axis=0)
-    pos[:, 6, 2] += np.linspace(0, 0.0, frames)
     return Demonstration(pos, names, np.arange(frames) / 10, np.ones((frames, 7), bool), np.ones((frames, 7)),
                          frame="torso")
 
@@ -323,6 +322,19 @@ def test_skeleton_is_scaled_to_robot_arm_and_placed_beside(model, shapes):
     collar = placed[f"{ROOT}/performer"]
     assert collar[1] == pytest.approx(-0.8) and collar[2] == pytest.approx(0.396, abs=0.05)
     assert any("performer" in line for line in scene.legend)
+
+
+def test_mirrored_motion_shows_the_mirrored_performer(model, shapes):
+    motion = _motion()
+    mirrored = motion.replace(diagnostics={"mirrored": True})
+    plain = _anim(build_scene(motion, skeleton=_demo(), model=model, shapes=shapes, collision_model=None))
+    scene = build_scene(mirrored, skeleton=_demo(), model=model, shapes=shapes, collision_model=None)
+    flipped = _anim(scene)
+    # the performer's left wrist (y > 0) is drawn where their right would be, and vice versa
+    left = plain[f"{ROOT}/performer/joint_left_wrist"][".position"]["keys"][0]["value"]
+    right_m = flipped[f"{ROOT}/performer/joint_right_wrist"][".position"]["keys"][0]["value"]
+    assert np.allclose(right_m, np.array(left) * [1, -1, 1])
+    assert any("mirrored" in line for line in scene.legend)
 
 
 # ------------------------------------------------------------------ HTML
@@ -373,3 +385,17 @@ def test_cli_view_writes_offline_html(tmp_path, capsys):
     assert main(["view", str(tmp_path / "missing.json"), "--html", str(out)]) == 2
     assert "missing.json" in capsys.readouterr().err
     assert main(["view", str(a), "--html", str(out), "--fps", "0"]) == 2
+    assert main(["view", str(a), "--html", str(out), "--skeleton", "source"]) == 2  # a.json names no recording
+    assert "names no readable recording" in capsys.readouterr().err
+
+
+def test_cli_view_skeleton_from_motion_source(tmp_path, capsys):
+    from conftest import SAMPLE
+
+    from retarget.cli.main import main
+
+    m = tmp_path / "m.json"
+    _motion().replace(source=str(SAMPLE)).save(m)
+    out = tmp_path / "s.html"
+    assert main(["view", str(m), "--skeleton", "source", "--html", str(out), "--no-collision"]) == 0
+    assert "performer" in capsys.readouterr().out

@@ -14,7 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "is printed; stop it with Ctrl-C.")
     p.add_argument("motion", help="motion JSON (from retarget run / time)")
     p.add_argument("--compare", metavar="MOTION", help="a second motion JSON, shown beside (or as a ghost)")
-    p.add_argument("--skeleton", metavar="FILE", help="the recording to show beside the robot (any reader format)")
+    p.add_argument("--skeleton", metavar="FILE",
+                   help="the recording to show beside the robot (any reader format); "
+                        "'source' = the recording the motion file names")
     p.add_argument("--layout", choices=("side", "ghost"), default="side",
                    help="side: second robot beside the first; ghost: translucent on top (default side)")
     p.add_argument("--html", metavar="FILE", help="write one self-contained HTML file instead of serving")
@@ -37,7 +39,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--fps must be in [1, 240] Hz, got {args.fps}")
     motion = JointPath.load(args.motion)
     compare = JointPath.load(args.compare) if args.compare else None
-    skeleton = load_skeleton(args.skeleton) if args.skeleton else None
+    skeleton_file = args.skeleton
+    if skeleton_file == "source":
+        if not motion.source or not Path(motion.source).is_file():
+            raise InputError(f"--skeleton source: the motion names no readable recording ({motion.source!r})",
+                             file=args.motion)
+        skeleton_file = motion.source
+    skeleton = load_skeleton(skeleton_file) if skeleton_file else None
     scene = build_scene(motion, compare=compare, skeleton=skeleton, layout=args.layout, fps=args.fps,
                         collision_model=None if args.no_collision else "auto",
                         show_collision=args.show_collision)
