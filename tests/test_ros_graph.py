@@ -104,6 +104,8 @@ def robot(graph):
     r = RosRobot(node_name="retarget_test", control_rate_hz=RATE)
     r.wait_for_state()
     yield r
+    r.close()
+    r.rospy.signal_shutdown("ROS tests done")  # stop rospy's threads before roscore goes away
 
 
 def go_home(robot) -> np.ndarray:

@@ -65,9 +65,11 @@ def reachable_q(draw_vals) -> np.ndarray:
 # ----------------------------------------------------------------- messages
 def test_generated_md5_matches_debian_for_the_same_definition(tmp_path: Path) -> None:
     """Our genpy path gives Debian's md5 for std_msgs/MultiArrayLayout (nested, arrays) and ColorRGBA."""
-    import std_msgs.msg as real
-
+    from retarget.ros.env import import_rospy
     from retarget.ros.messages import generate_package
+
+    import_rospy()
+    import std_msgs.msg as real
 
     d = tmp_path / "msg"
     d.mkdir()
@@ -397,3 +399,26 @@ def test_play_refuses_a_failing_motion_and_dry_runs_a_good_one(tmp_path: Path, c
     heads = np.array([c["topics"]["head"] for c in doc["commands"]])
     assert heads[-1, 0] == pytest.approx(math.degrees(0.5)) and heads.shape[1] == 2
     assert doc["services"] == [{"service": "home", "parts": ["head", "right_arm", "left_arm"]}]
+
+
+def test_unreachable_master_is_a_clear_error_not_a_hang(monkeypatch) -> None:
+    from retarget.ros.env import MasterUnreachableError, check_master
+    from retarget.ros.harness import free_port
+
+    monkeypatch.setenv("ROS_MASTER_URI", f"http://127.0.0.1:{free_port()}")
+    with pytest.raises(MasterUnreachableError, match="--master"):
+        check_master(timeout=1.0)
+
+
+def test_ros_available_has_no_side_effects(monkeypatch) -> None:
+    import sys
+
+    from retarget.ros.env import ros_available
+
+    before = list(sys.path)
+    assert ros_available()
+    assert sys.path == before
+    monkeypatch.setenv("RETARGET_ROS_PYTHONPATH", "/nonexistent")
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if "dist-packages" not in p])
+    monkeypatch.delitem(sys.modules, "rospy", raising=False)
+    assert not ros_available()

@@ -225,8 +225,9 @@ class RosRobot:
         self.connect_timeout = connect_timeout
         self._t0 = time.monotonic()
         self._next_tick = self._t0
-        if not rospy.core.is_initialized():
-            rospy.init_node(node_name, anonymous=True, disable_signals=True)
+        from retarget.ros.env import init_node
+
+        init_node(node_name, timeout=connect_timeout)
         self._lock = threading.Lock()
         self._q: np.ndarray | None = None
         self._stamp = float("nan")

@@ -194,8 +194,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from retarget.ros.env import import_rospy
 
-    rospy = import_rospy()
-    rospy.init_node("qt_robot_sim", disable_signals=True)
+    from retarget.ros.env import init_node
+
+    rospy = init_node("qt_robot_sim", anonymous=False)
     q0 = np.radians(args.initial_deg) if args.initial_deg else home_pose()
     log = open(args.log, "a", encoding="utf-8") if args.log else None  # noqa: SIM115
     try:

@@ -71,12 +71,17 @@ def import_rospy() -> ModuleType:
 
 
 def ros_available() -> bool:
-    """True if :func:`import_rospy` succeeds (used by tests to skip)."""
-    try:
-        import_rospy()
-    except RosUnavailableError:
-        return False
-    return True
+    """True if rospy, genpy, std_msgs and sensor_msgs can be found (venv or ROS paths).
+
+    Only looks: it neither imports them nor changes ``sys.path``, so test
+    collection stays free of side effects (tests use it to skip).
+    """
+    from importlib.machinery import PathFinder
+
+    if "rospy" in sys.modules:
+        return True
+    paths = sys.path + [str(p) for p in ros_python_paths() if p.is_dir()]
+    return all(PathFinder.find_spec(name, paths) is not None for name in ("rospy", "genpy", "std_msgs", "sensor_msgs"))
 
 
 def ros_subprocess_env(master_uri: str, ros_home: str | os.PathLike[str] | None = None) -> dict[str, str]:
@@ -89,3 +94,47 @@ def ros_subprocess_env(master_uri: str, ros_home: str | os.PathLike[str] | None 
         env["ROS_HOME"] = str(ros_home)
         env["ROS_LOG_DIR"] = str(Path(ros_home) / "log")
     return env
+
+
+class MasterUnreachableError(RetargetError):
+    """No ROS master answers at ROS_MASTER_URI."""
+
+
+def master_uri() -> str:
+    return os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
+
+
+def check_master(timeout: float = 3.0) -> str:
+    """The master's URI if it answers within ``timeout`` seconds.
+
+    rospy.init_node would otherwise block forever retrying an unreachable master.
+
+    Raises:
+        MasterUnreachableError: naming the URI and how to point elsewhere.
+    """
+    import socket
+    import xmlrpc.client
+
+    uri = master_uri()
+    old = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(timeout)
+    try:
+        code, _, _ = xmlrpc.client.ServerProxy(uri).getPid("/retarget")
+    except (OSError, xmlrpc.client.Error) as exc:
+        raise MasterUnreachableError(
+            f"no ROS master at {uri} ({exc}); start roscore or pass --master http://HOST:11311"
+        ) from None
+    finally:
+        socket.setdefaulttimeout(old)
+    if code != 1:
+        raise MasterUnreachableError(f"ROS master at {uri} refused getPid (code {code})")
+    return uri
+
+
+def init_node(name: str, *, anonymous: bool = True, timeout: float = 3.0) -> ModuleType:
+    """``rospy.init_node`` once per process (signals left to Python), after checking the master."""
+    rospy = import_rospy()
+    if not rospy.core.is_initialized():
+        check_master(timeout)
+        rospy.init_node(name, anonymous=anonymous, disable_signals=True)
+    return rospy

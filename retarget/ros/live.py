@@ -328,12 +328,11 @@ class LiveSession:
         on_command: Callable[[float, np.ndarray], None] | None = None,
         limits: CommandLimits | None = None,
     ) -> None:
-        from retarget.ros.env import import_rospy
         from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
-        self.rospy = rospy = import_rospy()
-        if not rospy.core.is_initialized():
-            rospy.init_node("retarget_live", anonymous=True, disable_signals=True)
+        from retarget.ros.env import init_node
+
+        self.rospy = rospy = init_node("retarget_live")
         self.robot = robot
         self.limits = limits or command_limits()
         if retargeter is None:

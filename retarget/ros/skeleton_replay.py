@@ -36,8 +36,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if demo.frame != "performer":
         print(f"skeleton_replay: {args.recording} is in the {demo.frame!r} frame, need 'performer'", file=sys.stderr)
         return 2
-    rospy = import_rospy()
-    rospy.init_node("qt_nuitrack_replay", disable_signals=True)
+    from retarget.ros.env import init_node
+
+    rospy = init_node("qt_nuitrack_replay", anonymous=False)
     pub = rospy.Publisher(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, queue_size=10)
     messages = [
         skeleton_message(demo.positions[k], demo.joint_names, valid=None if args.all_joints else demo.valid[k],
