@@ -375,6 +375,10 @@ def test_collision_filter_stops_at_the_last_safe_point() -> None:
     g = CollisionFilter(lambda p, n, t: np.r_[0.5, np.zeros(7)], collision=WallAtZero())
     with pytest.raises(InputError, match="collides"):
         g(None, (), 0.0)
+    # started inside the wall: a clear target is taken at once, a colliding one refused
+    h = CollisionFilter(lambda p, n, t: np.r_[0.1, np.zeros(7)], collision=WallAtZero())
+    h.reset(np.r_[0.5, np.zeros(7)])
+    assert h(None, (), 0.0)[0] == pytest.approx(0.1)
 
 
 def test_play_refuses_a_failing_motion_and_dry_runs_a_good_one(tmp_path: Path, capsys) -> None:

@@ -130,19 +130,23 @@ class AnalyticArmRetargeter:
 class CollisionFilter:
     """Keeps every streamed configuration, and the joint-space step to it, clear of self-collision.
 
-    Wraps a retargeter: when a target, or the straight joint-space step from the
-    previous output to it, has clearance < 0 (checked every ``step_rad``), the
-    output is the furthest collision-free point of that step (bisection); 0 = hold.
+    Wraps a retargeter. The step from the previous output to the new target is
+    walked in joint-space increments of at most ``step_rad``; at the first
+    sample with clearance < 0 the output stops at the last clear sample (refined
+    by a few bisections), so the robot slides along, never into, the body.
+    If the previous pose itself collides (e.g. the robot was started there), a
+    clear target is accepted directly, so the filter can get out.
 
     Args:
         inner: the retargeter whose outputs are filtered.
         collision: ``solvers.collision.CollisionModel`` (default: the robot's); only
             its ``min_clearance(q)`` is used.
         step_rad: largest joint-space spacing of the checks along a step.
+        refinements: bisections between the last clear and the first colliding sample.
     """
 
     def __init__(self, inner: StreamingRetargeter, collision: Any | None = None, *, step_rad: float = 0.02,
-                 bisections: int = 8) -> None:
+                 refinements: int = 4) -> None:
         if collision is None:
             from retarget.robot import load_collision_model, load_model
 
@@ -150,34 +154,44 @@ class CollisionFilter:
         self.inner = inner
         self.collision = collision
         self.step_rad = step_rad
-        self.bisections = bisections
+        self.refinements = refinements
         self.previous: np.ndarray | None = None
         self.filtered = 0
+        self.checks = 0
 
     def clearance(self, q: np.ndarray) -> float:
+        self.checks += 1
         c = self.collision.min_clearance(np.asarray(q, dtype=float))
         return float(c[0] if isinstance(c, tuple) else c)
-
-    def segment_clear(self, q0: np.ndarray, q1: np.ndarray) -> bool:
-        n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / self.step_rad)))
-        return all(self.clearance(q0 + (q1 - q0) * k / n) >= 0.0 for k in range(1, n + 1))
 
     def reset(self, q: np.ndarray | None) -> None:
         """Start from ``q`` (e.g. the measured pose)."""
         self.previous = None if q is None else np.asarray(q, dtype=float)
 
+    def safe_step(self, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The furthest clear point of ``q0 -> q1`` reached without crossing a collision; True if it is ``q1``."""
+        d = q1 - q0
+        n = max(1, int(np.ceil(np.max(np.abs(d)) / self.step_rad)))
+        lo = 0.0
+        for k in range(1, n + 1):
+            f = k / n
+            if self.clearance(q0 + f * d) < 0.0:
+                hi = f
+                for _ in range(self.refinements):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if self.clearance(q0 + mid * d) >= 0.0 else (lo, mid)
+                return q0 + lo * d, False
+            lo = f
+        return q1, True
+
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         q = np.asarray(self.inner(positions, joint_names, t), dtype=float)
-        if self.previous is None:
+        if self.previous is None or self.clearance(self.previous) < 0.0:
             if self.clearance(q) < 0.0:
-                raise InputError("first streamed pose collides and there is no safe pose to fall back to")
-        elif not self.segment_clear(self.previous, q):
-            lo, hi = 0.0, 1.0
-            for _ in range(self.bisections):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if self.segment_clear(self.previous, self.previous + mid * (q - self.previous)) else (lo, mid)
-            q = self.previous + lo * (q - self.previous)
-            self.filtered += 1
+                raise InputError("streamed pose collides and there is no safe pose to fall back to")
+        else:
+            q, whole = self.safe_step(self.previous, q)
+            self.filtered += not whole
         self.previous = q
         return q
 
