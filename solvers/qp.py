@@ -39,7 +39,7 @@ def _default_options(solver: str) -> dict[str, Any]:
     if solver == "osqp":
         # Tighter than OSQP's 1e-3 defaults: SQP steps need accurate directions. (Polishing
         # is off: it prints even with verbose off, and these tolerances make it unnecessary.)
-        return {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False,
+        return {"osqp": {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5, "polish": False,
                          "max_iter": 20000}, "warm_start_primal": True, "warm_start_dual": True}
     if solver == "qpoases":
         return {"printLevel": "none", "sparse": False}

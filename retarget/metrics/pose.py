@@ -29,6 +29,7 @@ the robot's left arm is compared with the performer's right arm.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -245,16 +246,95 @@ def limit_violations(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     return int(np.sum((Q < np.asarray(lower) - tol) | (Q > np.asarray(upper) + tol)))
 
 
-def jerk_rms(path: JointPath) -> float:
-    """RMS third derivative of the joint positions, rad/s³ (0 for fewer than 4 frames)."""
+def _jerk(path: JointPath) -> np.ndarray:
+    """Third finite differences of the joint positions over the median frame interval, rad/s³.
+
+    Key-pose sets (independent poses) and paths of fewer than 4 frames have no jerk.
+    """
     if path.n_frames < 4:
-        return 0.0
+        return np.empty(0)
     dt = np.diff(path.times)
     dt = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 0.0
     if dt <= 0:
-        return 0.0
-    jerk = np.diff(path.positions, n=3, axis=0) / dt**3
-    return float(np.sqrt(np.mean(jerk**2)))
+        return np.empty(0)
+    return np.diff(path.positions, n=3, axis=0) / dt**3
+
+
+def jerk_rms(path: JointPath) -> float:
+    """RMS third derivative of the joint positions, rad/s³ (0 when there is none)."""
+    jerk = _jerk(path)
+    return float(np.sqrt(np.mean(jerk**2))) if jerk.size else 0.0
+
+
+@dataclass(frozen=True)
+class PoseEvaluation:
+    """Per-frame pose metrics of one motion (pooled over files by :func:`summarise_evaluations`).
+
+    Attributes:
+        pose_error_deg: ``(N, 4)`` arm link direction errors (NaN where untracked).
+        hand_error: ``(N, 2)`` hand errors in arm lengths (right, left).
+        clearance_m: ``(N,)`` smallest clearance per frame.
+        limit_violations: out-of-limit (frame, joint) values.
+        jerk_sq_sum: sum of squared jerk values (rad²/s⁶) and ``jerk_count`` their number.
+        seconds: time the mapping took (None if not measured).
+    """
+
+    pose_error_deg: np.ndarray
+    hand_error: np.ndarray
+    clearance_m: np.ndarray
+    limit_violations: int
+    jerk_sq_sum: float
+    jerk_count: int
+    seconds: float | None = None
+
+    @property
+    def frames(self) -> int:
+        return int(self.clearance_m.shape[0])
+
+
+def evaluate(demo: Demonstration, path: JointPath, *, model: Any, collision: Any, mirror: bool = False,
+             seconds: float | None = None) -> PoseEvaluation:
+    """Every per-frame pose metric of ``path`` against ``demo``."""
+    q = _path_q(path, model)
+    jerk = _jerk(path) if demo.kind != "key_poses" else np.empty(0)  # independent poses: no path
+    return PoseEvaluation(
+        pose_error_deg=pose_error_deg(demo, path, model=model, mirror=mirror),
+        hand_error=hand_error_norm(demo, path, model=model, mirror=mirror),
+        clearance_m=frame_clearance(q, collision),
+        limit_violations=limit_violations(q, model.lower, model.upper),
+        jerk_sq_sum=float(np.sum(jerk**2)),
+        jerk_count=int(jerk.size),
+        seconds=seconds,
+    )
+
+
+def summarise_evaluations(evaluations: Sequence[PoseEvaluation]) -> dict[str, float | int | None]:
+    """The metrics object of the compare JSON, pooled over frames of all ``evaluations``.
+
+    Keys: frames, pose_error_deg_mean, pose_error_deg_p95, hand_error_norm (mean),
+    collision_frames (clearance < 0), min_clearance_m, limit_violations, jerk_rms (rad/s³),
+    ms_per_frame (None unless every evaluation was timed).
+    """
+    evaluations = list(evaluations)
+    errs = np.concatenate([e.pose_error_deg.ravel() for e in evaluations]) if evaluations else np.empty(0)
+    errs = errs[np.isfinite(errs)]
+    hands = np.concatenate([e.hand_error.ravel() for e in evaluations]) if evaluations else np.empty(0)
+    hands = hands[np.isfinite(hands)]
+    clear = np.concatenate([e.clearance_m for e in evaluations]) if evaluations else np.empty(0)
+    frames = int(sum(e.frames for e in evaluations))
+    jerk_n = sum(e.jerk_count for e in evaluations)
+    timed = evaluations and all(e.seconds is not None for e in evaluations)
+    return {
+        "frames": frames,
+        "pose_error_deg_mean": float(np.mean(errs)) if errs.size else None,
+        "pose_error_deg_p95": float(np.percentile(errs, 95)) if errs.size else None,
+        "hand_error_norm": float(np.mean(hands)) if hands.size else None,
+        "collision_frames": int(np.sum(clear < 0.0)),
+        "min_clearance_m": float(np.min(clear)) if clear.size else None,
+        "limit_violations": int(sum(e.limit_violations for e in evaluations)),
+        "jerk_rms": float(np.sqrt(sum(e.jerk_sq_sum for e in evaluations) / jerk_n)) if jerk_n else 0.0,
+        "ms_per_frame": (1e3 * sum(e.seconds for e in evaluations) / frames) if timed and frames else None,
+    }
 
 
 def summarise(
@@ -264,23 +344,8 @@ def summarise(
     model: Any,
     collision: Any,
     mirror: bool = False,
-    ms_per_frame: float | None = None,
+    seconds: float | None = None,
 ) -> dict[str, float | int | None]:
     """Every pose metric of one motion against its demonstration (the compare JSON object)."""
-    err = pose_error_deg(demo, path, model=model, mirror=mirror)
-    errs = err[np.isfinite(err)]
-    hand = hand_error_norm(demo, path, model=model, mirror=mirror)
-    hands = hand[np.isfinite(hand)]
-    q = _path_q(path, model)
-    clearance = frame_clearance(q, collision)
-    return {
-        "frames": int(path.n_frames),
-        "pose_error_deg_mean": float(np.mean(errs)) if errs.size else None,
-        "pose_error_deg_p95": float(np.percentile(errs, 95)) if errs.size else None,
-        "hand_error_norm": float(np.mean(hands)) if hands.size else None,
-        "collision_frames": int(np.sum(clearance < 0.0)),
-        "min_clearance_m": float(np.min(clearance)),
-        "limit_violations": limit_violations(q, model.lower, model.upper),
-        "jerk_rms": jerk_rms(path),
-        "ms_per_frame": ms_per_frame,
-    }
+    return summarise_evaluations([evaluate(demo, path, model=model, collision=collision, mirror=mirror,
+                                           seconds=seconds)])

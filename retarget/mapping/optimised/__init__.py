@@ -10,6 +10,10 @@ frame and along the path between frames (see :mod:`.constraints`). Two modes:
 * ``"streaming"`` (live): one frame at a time, warm-started, with per-step
   velocity bounds from the servo limits (:mod:`.streaming`).
 
+Key-pose sets (``demo.kind == "key_poses"``, e.g. the paper authors' one pose per
+participant and action) are not paths: every pose is solved on its own, whatever
+the mode (``diagnostics["independent_poses"]``).
+
 Per-frame diagnostics go into ``JointPath.diagnostics["frames"]``: solve status
 (``solved``, ``max_iterations``, ``qp_failed``, ``fallback``), SQP iterations,
 minimum clearance (m), active collision pairs and time (ms); frames that fell back
@@ -95,11 +99,12 @@ def retarget_optimised(
     limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
                       q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits)
-    if mode == "streaming":
+    independent = demo.kind == "key_poses"
+    if mode == "streaming" or independent:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
-        Q, reports = StreamingSolver(problem).run()
-        summary: dict[str, Any] = {"qp_solver": opt.streaming_solver}
+        Q, reports = StreamingSolver(problem).run(independent=independent)
+        summary: dict[str, Any] = {"qp_solver": opt.streaming_solver, "independent_poses": independent}
     else:
         from retarget.mapping.optimised.trajectory import TrajectorySolver
 

@@ -107,7 +107,14 @@ def _enclosing_capsules(geometries: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Distances between segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised.
+    """Distances between segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised."""
+    c1, c2 = closest_segment_points(p1, q1, p2, q2)
+    return np.linalg.norm(c1 - c2, axis=-1)
+
+
+def closest_segment_points(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised.
 
     Closest points by the clamped parametric method (Ericson, *Real-Time Collision
     Detection*, §5.1.9); degenerate segments (points) are handled.
@@ -132,9 +139,7 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     t = np.where(~a_ok, np.clip(f / safe_e, 0.0, 1.0), t)
     t = np.where(~e_ok, 0.0, t)
     s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
-    c1 = p1 + s[..., None] * d1
-    c2 = p2 + t[..., None] * d2
-    return np.linalg.norm(c1 - c2, axis=-1)
+    return p1 + s[..., None] * d1, p2 + t[..., None] * d2
 
 
 class CollisionChecker:
@@ -162,10 +167,16 @@ class CollisionChecker:
             distance (see :meth:`segments_clearance`).
         reach_m: override the lever bound of every joint (m per rad); default from the
             model (``BatchKinematics.lever_bounds``).
+        fcl_everywhere: query FCL for every near pair. By default sphere and capsule pairs
+            (all of QTrobot's) get their distance, witness points and normal in closed form
+            (segment-segment closest points, vectorised over frames: identical to FCL's, see
+            the tests, and ~50× cheaper per pair from Python); FCL serves every other shape,
+            degenerate contacts and the exact clearance check of the output.
     """
 
     def __init__(self, collision: Any, joint_names: tuple[str, ...], pin_model: Any, *,
-                 segment_tolerance_m: float = 1e-4, reach_m: float | None = None) -> None:
+                 segment_tolerance_m: float = 1e-4, reach_m: float | None = None,
+                 fcl_everywhere: bool = False) -> None:
         import fcl
 
         from retarget.mapping.optimised.kinematics import BatchKinematics
@@ -186,13 +197,23 @@ class CollisionChecker:
         self.pa = np.array([names.index(p.a) for p in self.pairs])
         self.pb = np.array([names.index(p.b) for p in self.pairs])
         self.margins = np.array([float(p.margin) for p in self.pairs])
+        shapes = [g.shape for g in self.geometries]
+        #: pairs of spheres/capsules, whose capsule bound *is* their distance (no FCL needed
+        #: for a sign or a bound; FCL still gives witness points and the final exact check)
+        self.bound_is_exact = np.array([shapes[a] in ("sphere", "capsule") and shapes[b] in ("sphere", "capsule")
+                                        for a, b in zip(self.pa, self.pb)])
         self._request = fcl.DistanceRequest(enable_nearest_points=True)
         self._signed = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
         self.segment_tolerance_m = segment_tolerance_m
+        self.fcl_everywhere = fcl_everywhere
         levers = np.array([self.kin.lever_bounds(g.link, self._t_local[i], self._radius[i])
                            for i, g in enumerate(self.geometries)])
-        #: per joint, how far (m) a geometry point can move per radian of that joint
-        self.levers = levers.max(axis=0) if reach_m is None else np.full(self.kin.nq, reach_m)
+        if reach_m is not None:
+            levers = np.where(levers > 0, reach_m, 0.0)
+        #: (G, nq): how far (m) a point of each geometry can move per radian of each joint
+        self.geometry_levers = levers
+        #: (nq,): the same for any geometry
+        self.levers = levers.max(axis=0)
         self.distance_queries = 0
         self._is_sphere = [g.shape == "sphere" for g in self.geometries]
         self._posed: list[tuple[int, int]] = [(-1, -1)] * len(self.geometries)
@@ -202,14 +223,39 @@ class CollisionChecker:
         return f"{self.pairs[i].a}|{self.pairs[i].b}"
 
     # ------------------------------------------------------------ geometry poses
-    def _poses(self, Q: np.ndarray):
+    def _poses(self, Q: np.ndarray, kin: Any = None):
+        """Geometry poses ``R (N, G, 3, 3)``, ``p (N, G, 3)`` at ``Q``; ``kin`` may be a
+        KinematicState of ``Q`` (from a BatchKinematics covering :attr:`links`) to reuse."""
         self._batch += 1
-        kin = self.kin.compute(Q)
+        if kin is None:
+            kin = self.kin.compute(Q)
+        elif kin.frame_names != self.links:
+            idx = [kin.index(f) for f in self.links]
+            kin = type(kin)(kin.q, self.links, kin.positions[:, idx], kin.rotations[:, idx],
+                            kin.jac_linear[:, idx], kin.jac_angular[:, idx])
         Rl = kin.rotations[:, self._link_of]  # (N, G, 3, 3)
         pl = kin.positions[:, self._link_of]
         R = Rl @ self._R_local
         p = pl + np.einsum("ngij,gj->ngi", Rl, self._t_local)
         return kin, R, p
+
+    def _capsule_contacts(self, R: np.ndarray, p: np.ndarray, n: np.ndarray, i: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Exact distance, witness points and normal of sphere/capsule pairs, vectorised.
+
+        Returns ``(d, point_a, point_b, normal, ok)``; ``ok`` is False where the two core
+        segments (nearly) intersect, so no normal is defined (those go to FCL).
+        """
+        a, b = self.pa[i], self.pb[i]
+        ha = np.einsum("mij,mj->mi", R[n, a], self._half_axis[a])
+        hb = np.einsum("mij,mj->mi", R[n, b], self._half_axis[b])
+        c1, c2 = closest_segment_points(p[n, a] - ha, p[n, a] + ha, p[n, b] - hb, p[n, b] + hb)
+        v = c2 - c1
+        gap = np.linalg.norm(v, axis=1)
+        ok = gap > 1e-6
+        u = v / np.where(ok, gap, 1.0)[:, None]
+        ra, rb = self._capsule_radius[a], self._capsule_radius[b]
+        return gap - ra - rb, c1 + ra[:, None] * u, c2 - rb[:, None] * u, u, ok
 
     def _lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``(N, P)`` lower bounds of each pair's clearance, metres.
@@ -282,29 +328,60 @@ class CollisionChecker:
         return np.einsum("mi,mij->mj", normal, point_jac(lb, wb) - point_jac(la, wa))
 
     # ------------------------------------------------------------ near pairs
-    def contacts_batch(self, Q: np.ndarray, trigger_m: float) -> list[list[Contact]]:
-        """Per configuration, every pair whose clearance is below ``trigger_m`` (exact distances)."""
+    def contact_arrays(self, Q: np.ndarray, trigger_m: float, kin: Any = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Near pairs of every configuration as arrays: ``(frame, pair, distance, gradient)``.
+
+        Every pair whose clearance is below ``trigger_m``, with its exact distance (m) and
+        gradient ``(M, nq)``. ``kin``: optionally the KinematicState of ``Q`` (covering
+        :attr:`links`) to reuse.
+        """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        kin, R, p = self._poses(Q)
+        kin, R, p = self._poses(Q, kin)
         lb = self._lower_bounds(R, p)
+        near_n, near_i = np.nonzero(lb < trigger_m)
+        parts_n, parts_i, parts_d, parts_wa, parts_wb, parts_u = [], [], [], [], [], []
+        fcl_mask = np.ones(near_n.size, dtype=bool)
+        if not self.fcl_everywhere and near_n.size:
+            exact = np.flatnonzero(self.bound_is_exact[near_i])
+            if exact.size:
+                d, wa, wb, u, ok = self._capsule_contacts(R, p, near_n[exact], near_i[exact])
+                keep = exact[ok]
+                parts_n.append(near_n[keep])
+                parts_i.append(near_i[keep])
+                parts_d.append(d[ok])
+                parts_wa.append(wa[ok])
+                parts_wb.append(wb[ok])
+                parts_u.append(u[ok])
+                fcl_mask[keep] = False
+        rest = [self._query(R, p, n, i) + (n, i) for n, i in zip(near_n[fcl_mask], near_i[fcl_mask])]
+        rest = [r for r in rest if r[0] - self.margins[r[5]] < trigger_m]
+        if rest:
+            parts_d.append(np.array([r[0] for r in rest]))
+            parts_wa.append(np.array([r[1] for r in rest]))
+            parts_wb.append(np.array([r[2] for r in rest]))
+            parts_u.append(np.array([r[3] for r in rest]))
+            parts_n.append(np.array([r[4] for r in rest], dtype=int))
+            parts_i.append(np.array([r[5] for r in rest], dtype=int))
+        if not parts_n:
+            return np.empty(0, int), np.empty(0, int), np.empty(0), np.empty((0, self.kin.nq))
+        n_arr, i_arr = np.concatenate(parts_n), np.concatenate(parts_i)
+        grads = self._gradients(kin, n_arr, i_arr, np.concatenate(parts_wa), np.concatenate(parts_wb),
+                                np.concatenate(parts_u))
+        return n_arr, i_arr, np.concatenate(parts_d), grads
+
+    def contacts_batch(self, Q: np.ndarray, trigger_m: float, kin: Any = None) -> list[list[Contact]]:
+        """Per configuration, every pair whose clearance is below ``trigger_m`` (see
+        :meth:`contact_arrays`), as :class:`Contact` lists."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out: list[list[Contact]] = [[] for _ in range(Q.shape[0])]
-        hits = []
-        for n, i in zip(*np.nonzero(lb < trigger_m)):
-            d, wa, wb, normal = self._query(R, p, n, i)
-            if d - self.margins[i] < trigger_m:
-                hits.append((n, i, d, wa, wb, normal))
-        if not hits:
-            return out
-        n_arr = np.array([h[0] for h in hits])
-        i_arr = np.array([h[1] for h in hits])
-        grads = self._gradients(kin, n_arr, i_arr, np.array([h[3] for h in hits]),
-                                np.array([h[4] for h in hits]), np.array([h[5] for h in hits]))
-        for (n, i, d, *_rest), g in zip(hits, grads):
-            out[n].append(Contact(int(i), d, float(self.margins[i]), g))
+        n_arr, i_arr, d_arr, grads = self.contact_arrays(Q, trigger_m, kin)
+        for n, i, d, g in zip(n_arr.tolist(), i_arr.tolist(), d_arr.tolist(), grads):
+            out[n].append(Contact(i, d, float(self.margins[i]), g))
         return out
 
-    def contacts(self, q: np.ndarray, trigger_m: float) -> list[Contact]:
-        return self.contacts_batch(np.asarray(q, dtype=float)[None], trigger_m)[0]
+    def contacts(self, q: np.ndarray, trigger_m: float, kin: Any = None) -> list[Contact]:
+        return self.contacts_batch(np.asarray(q, dtype=float)[None], trigger_m, kin)[0]
 
     # ------------------------------------------------------------ exact checks
     def clearances(self, Q: np.ndarray, *, exact: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -320,8 +397,8 @@ class CollisionChecker:
         best = np.min(lb, axis=1)
         arg = np.argmin(lb, axis=1)
         for n in range(Q.shape[0]):
-            if not exact and best[n] >= 0.0:
-                continue
+            if not exact and (best[n] >= 0.0 or self.bound_is_exact[arg[n]]):
+                continue  # sign known: no bound negative, or the negative one is exact
             order = np.argsort(lb[n])
             found = np.inf
             for i in order:
@@ -345,16 +422,29 @@ class CollisionChecker:
         """Upper bound (m) on how far any robot point moves along joint steps ``dQ (..., nq)``."""
         return np.abs(np.asarray(dQ, dtype=float)) @ self.levers
 
+    def _pair_bounds(self, Q: np.ndarray, refine_below_m: float) -> np.ndarray:
+        """``(K, P)`` lower bounds of every pair's clearance; exact (FCL) where the capsule
+        bound is below ``refine_below_m`` (negative values there are true penetrations)."""
+        _kin, R, p = self._poses(Q)
+        lb = self._lower_bounds(R, p)
+        for n, i in zip(*np.nonzero((lb < refine_below_m) & ~self.bound_is_exact)):
+            lb[n, i] = self._query(R, p, n, i)[0] - self.margins[i]
+        return lb
+
     def segments_clearance(self, Q: np.ndarray, *, tolerance_m: float | None = None,
                            endpoint_clearance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Certify the straight joint-space segments between consecutive rows of ``Q``.
 
-        Along a segment whose points move at most ``M`` (see :meth:`motion_bound`), two
-        bodies approach by at most ``2M``; so with clearances ``c_a, c_b`` at its ends
-        every pair keeps clearance ≥ ``(c_a + c_b)/2 − M`` everywhere on it. Segments
-        where that bound is negative are bisected (clearances at the midpoints) until
-        certified, until a configuration with negative clearance is found, or until
-        ``M < tolerance_m`` (then the ends decide: sub-``tolerance_m`` accuracy).
+        Along a segment, a point of geometry g moves at most ``M_g = Σ_j |Δq_j| · lever_gj``
+        (see ``BatchKinematics.lever_bounds``), so the distance of a pair (a, b) changes by at
+        most ``M_ab = M_a + M_b`` over the segment (linearly bounded in the fraction t). With
+        clearance lower bounds ``c_0, c_1`` at the ends, the pair's clearance is at least
+        ``max(c_0 − M_ab·t, c_1 − M_ab·(1 − t)) ≥ (c_0 + c_1 − M_ab)/2`` everywhere on the
+        segment (capsule bounds, exact FCL values for near pairs). Segments with a pair whose bound
+        is negative are bisected (bounds at the midpoints) until certified, until a
+        configuration with negative clearance is found, or until ``M_ab < tolerance_m``
+        (then the ends decide). ``endpoint_clearance`` is accepted for interface
+        compatibility and ignored (per-pair bounds are computed here).
 
         Returns:
             ``(K-1,)`` per segment: ``+inf`` if certified clear, else the (negative)
@@ -367,32 +457,33 @@ class CollisionChecker:
         where = np.full(worst.shape, np.nan)
         if K < 2:
             return worst, where
-        c = (np.asarray(endpoint_clearance, dtype=float) if endpoint_clearance is not None
-             else self.clearances(Q, exact=False)[0])
-        # open intervals: owner segment, fractions, end configurations and clearances
+        pair_levers = self.geometry_levers[self.pa] + self.geometry_levers[self.pb]  # (P, nq)
+        refine = 0.02
+        c = self._pair_bounds(Q, refine)
         owner = np.arange(K - 1)
         ta, tb = np.zeros(K - 1), np.ones(K - 1)
         qa, qb = Q[:-1], Q[1:]
         ca, cb = c[:-1], c[1:]
-        for k in np.flatnonzero(ca < 0):
-            worst[k], where[k] = ca[k], 0.0
-        for k in np.flatnonzero(cb < 0):
-            if cb[k] < worst[k]:
-                worst[k], where[k] = cb[k], 1.0
+        for ends, t in ((ca, 0.0), (cb, 1.0)):
+            low = ends.min(axis=1)
+            for k in np.flatnonzero(low < 0):
+                if low[k] < worst[k]:
+                    worst[k], where[k] = low[k], t
         for _depth in range(40):
-            M = self.motion_bound(qb - qa)
-            open_ = (0.5 * (ca + cb) < M) & (M >= tolerance_m) & (ca >= 0) & (cb >= 0)
-            open_ &= ~np.isfinite(worst[owner]) | (worst[owner] >= 0)
+            M = np.abs(qb - qa) @ pair_levers.T  # (I, P)
+            uncertain = (0.5 * (ca + cb - M) < 0.0) & (M >= tolerance_m)
+            open_ = uncertain.any(axis=1) & (ca.min(axis=1) >= 0) & (cb.min(axis=1) >= 0)
+            open_ &= ~(worst[owner] < 0)
             if not open_.any():
                 break
             owner, ta, tb, qa, qb, ca, cb = (x[open_] for x in (owner, ta, tb, qa, qb, ca, cb))
-            qm = 0.5 * (qa + qb)
-            tm = 0.5 * (ta + tb)
-            cm = self.clearances(qm, exact=False)[0]
-            for j in np.flatnonzero(cm < 0):
+            qm, tm = 0.5 * (qa + qb), 0.5 * (ta + tb)
+            cm = self._pair_bounds(qm, refine)
+            low = cm.min(axis=1)
+            for j in np.flatnonzero(low < 0):
                 k = owner[j]
-                if cm[j] < worst[k]:
-                    worst[k], where[k] = cm[j], tm[j]
+                if low[j] < worst[k]:
+                    worst[k], where[k] = low[j], tm[j]
             owner = np.concatenate([owner, owner])
             ta, tb = np.concatenate([ta, tm]), np.concatenate([tm, tb])
             qa, qb = np.concatenate([qa, qm]), np.concatenate([qm, qb])

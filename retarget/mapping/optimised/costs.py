@@ -49,8 +49,10 @@ class Weights:
         head: direction of the head's up axis against neck→head (pitch only: yaw is not observed).
         keypoints: scaled elbow and hand positions relative to the shoulder (residual: metres,
             human offsets scaled by robot/human arm length). 0 = off.
-        linear_pull: pull toward the paper's linear mapping (residual: rad). Also fixes the
-            head yaw, which no direction observes.
+        linear_pull: pull toward the paper's linear mapping (residual: rad).
+        head_yaw_hold: HeadYaw toward the linear mapping's (constant) value, rad. No skeleton
+            direction observes head yaw (the head is matched in the sagittal plane), and left
+            free it trades off against pitch along a whole curve of equal cost.
         previous_frame: streaming only: distance to the previous output frame (rad).
         velocity: trajectory only: joint velocity in rad per reference frame (1/30 s).
         acceleration: trajectory only: joint acceleration in rad per reference frame².
@@ -62,6 +64,7 @@ class Weights:
     head: float = 0.3
     keypoints: float = 0.0
     linear_pull: float = 0.002
+    head_yaw_hold: float = 1.0
     previous_frame: float = 0.1
     velocity: float = 0.03
     acceleration: float = 1.0
@@ -225,10 +228,12 @@ class PostureCost:
     with :meth:`set_reference`).
     """
 
-    def __init__(self, name: str, reference: np.ndarray, weight: float) -> None:
+    def __init__(self, name: str, reference: np.ndarray, weight: float, joints: np.ndarray | None = None) -> None:
         self.name = name
         self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
         self.weight = weight
+        #: optional (nq,) 0/1 mask of the joints this term acts on (default: all)
+        self.joints = None if joints is None else np.asarray(joints, dtype=float)
 
     def set_reference(self, reference: np.ndarray) -> None:
         self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
@@ -236,7 +241,9 @@ class PostureCost:
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nq = kin.q.shape
         ref = self.reference if self.reference.shape[0] == 1 else self.reference[frames]
-        return kin.q - ref, np.broadcast_to(np.eye(nq), (n, nq, nq))
+        if self.joints is None:
+            return kin.q - ref, np.broadcast_to(np.eye(nq), (n, nq, nq))
+        return (kin.q - ref) * self.joints, np.broadcast_to(np.diag(self.joints), (n, nq, nq))
 
 
 # --------------------------------------------------------------------------- path terms

@@ -37,6 +37,8 @@ class Options:
         trust_region_rad: largest per-joint step of one SQP iteration.
         step_tolerance_rad: converged when the largest step is below this and every
             linearised distance holds at the true distances.
+        merit_rtol: trajectory mode: also converged when an accepted step lowers the merit
+            by less than this fraction (and the exact check passes).
         trigger_m: broad phase: pairs whose bounding spheres come within this distance
             (beyond their margin) get distance rows.
         buffer_m: distance rows ask for margin + buffer, so that linearisation error does
@@ -54,7 +56,8 @@ class Options:
     trajectory_solver: str = "osqp"
     max_iterations: int = 12
     trust_region_rad: float = 0.6
-    step_tolerance_rad: float = 2e-3
+    step_tolerance_rad: float = 5e-3
+    merit_rtol: float = 2e-2
     trigger_m: float = 0.04
     buffer_m: float = 0.004
     max_rows_per_frame: int = 4
@@ -127,9 +130,11 @@ class Problem:
         self.velocity = np.asarray(limits.velocity, dtype=float)
         self.q_linear = np.clip(np.asarray(q_linear, dtype=float), self.lower, self.upper)
         self.q_home = np.asarray(q_home, dtype=float)
-        self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, robot_frames())
         self.checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model,
                                         segment_tolerance_m=options.segment_tolerance_m)
+        # one kinematics pass serves the costs and the collision rows
+        frames = tuple(dict.fromkeys(robot_frames() + self.checker.links))
+        self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
 
         targets, valid = human_directions(demo, ALL_LINKS)
         self.frame_costs: list[Any] = [
@@ -139,11 +144,17 @@ class Problem:
             self.frame_costs.append(KeypointCost(demo, lengths, weights.keypoints))
         if weights.linear_pull > 0:
             self.frame_costs.append(PostureCost("linear_pull", self.q_linear, weights.linear_pull))
+        if weights.head_yaw_hold > 0 and "HeadYaw" in model.joint_names:
+            mask = np.array([n == "HeadYaw" for n in model.joint_names], dtype=float)
+            self.frame_costs.append(PostureCost("head_yaw_hold", self.q_linear, weights.head_yaw_hold, mask))
         self.path_costs: list[Any] = []
         if weights.velocity > 0:
             self.path_costs.append(VelocityCost(weights.velocity))
         if weights.acceleration > 0:
             self.path_costs.append(AccelerationCost(weights.acceleration))
+
+    def initial_guess_frame(self, k: int) -> np.ndarray:
+        return self.q_home.copy() if self.options.initial == "home" else self.q_linear[k].copy()
 
     def initial_guess(self) -> np.ndarray:
         if self.options.initial == "home":
@@ -171,3 +182,57 @@ class Problem:
 def violation(contacts: list[Any], buffer_m: float) -> float:
     """Σ max(0, margin + buffer − distance) over contacts, metres (the merit's penalty)."""
     return float(sum(max(0.0, c.margin + buffer_m - c.distance) for c in contacts))
+
+
+def _collision_blocks(problem: Problem, Q: np.ndarray, kin: Any, weight: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Soft collision penalty ``½ w Σ max(0, margin + buffer − d)²`` as Gauss-Newton blocks."""
+    N, nq = Q.shape
+    H = np.zeros((N, nq, nq))
+    g = np.zeros((N, nq))
+    cost = np.zeros(N)
+    buffer = problem.options.buffer_m
+    n, i, d, grad = problem.checker.contact_arrays(Q, buffer, kin)
+    r = problem.checker.margins[i] + buffer - d
+    on = r > 0
+    n, r, grad = n[on], r[on], grad[on]
+    np.add.at(H, n, weight * grad[:, :, None] * grad[:, None, :])
+    np.add.at(g, n, -weight * r[:, None] * grad)
+    np.add.at(cost, n, 0.5 * weight * r * r)
+    return H, g, cost
+
+
+def warm_start(problem: Problem, Q: np.ndarray, iterations: int = 6, collision_weight: float = 1e4) -> np.ndarray:
+    """Per-frame Levenberg-Marquardt on the frame costs plus a soft collision penalty.
+
+    No smoothing and no hard constraints: a cheap, vectorised way (one batched 8×8
+    solve per frame and iteration, closed-form capsule contacts) to bring the SQP's
+    starting point close to the collision-free direction optimum, so that the path QP
+    needs few iterations. Each frame keeps its own damping: raised ×10 when its step
+    made its cost worse (step undone), lowered ×3 when it helped. Steps stay within
+    the limits.
+    """
+    N, nq = Q.shape
+    frames = np.arange(N)
+    Q = np.clip(np.asarray(Q, dtype=float).copy(), problem.lower, problem.upper)
+    lam = np.full(N, 1e-3)
+
+    def blocks(Qx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        kin = problem.kin.compute(Qx)
+        H, g, cost = problem.frame_blocks(kin, frames)
+        Hc, gc, cc = _collision_blocks(problem, Qx, kin, collision_weight)
+        return H + Hc, g + gc, cost + cc
+
+    H, g, cost = blocks(Q)
+    eye = np.eye(nq)
+    for _ in range(iterations):
+        dQ = -np.linalg.solve(H + lam[:, None, None] * eye, g[..., None])[..., 0]
+        dQ = np.clip(dQ, -problem.options.trust_region_rad, problem.options.trust_region_rad)
+        Q_new = np.clip(Q + dQ, problem.lower, problem.upper)
+        H_new, g_new, cost_new = blocks(Q_new)
+        better = cost_new < cost
+        Q[better], H[better], g[better], cost[better] = Q_new[better], H_new[better], g_new[better], cost_new[better]
+        lam = np.where(better, lam / 3.0, lam * 10.0)
+        if np.max(np.abs(dQ[better]), initial=0.0) < problem.options.step_tolerance_rad:
+            break
+    return Q

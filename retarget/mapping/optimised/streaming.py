@@ -114,7 +114,7 @@ class StreamingSolver:
         p, opt = self.p, self.p.options
         kin = p.kin.compute(q[None])
         Hk, gk, cost = p.frame_blocks(kin, np.array([k]), extra)
-        contacts = p.checker.contacts(q, opt.trigger_m)
+        contacts = p.checker.contacts(q, opt.trigger_m, kin)
         rows = sorted([(1.0, c) for c in contacts] + segment_rows, key=lambda tc: tc[1].clearance)
         rows = rows[: self.rows]
         A = self._A.copy()
@@ -213,11 +213,20 @@ class StreamingSolver:
         report.time_ms = (time.perf_counter() - t0) * 1e3
         return q, report
 
-    def run(self) -> tuple[np.ndarray, list[FrameReport]]:
-        """Every frame in order."""
+    def run(self, *, independent: bool = False) -> tuple[np.ndarray, list[FrameReport]]:
+        """Every frame in order.
+
+        With ``independent`` (key-pose sets) each frame is solved on its own: no previous
+        frame (no smoothing, no velocity bound, no segment check), started from the
+        linear mapping, falling back toward the home pose.
+        """
         Q = np.empty((self.p.N, self.p.nq))
         reports = []
         for k in range(self.p.N):
-            Q[k], rep = self.step(k)
+            if independent:
+                self.q_previous = self.t_previous = None
+                Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
+            else:
+                Q[k], rep = self.step(k)
             reports.append(rep)
         return Q, reports

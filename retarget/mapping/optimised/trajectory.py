@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from retarget.mapping.optimised.constraints import SLACK_LINEAR, SLACK_QUADRATIC, Contact, DistanceRow
-from retarget.mapping.optimised.problem import FrameReport, Problem, violation
+from retarget.mapping.optimised.constraints import SLACK_LINEAR, SLACK_QUADRATIC, DistanceRow
+from retarget.mapping.optimised.problem import FrameReport, Problem, violation, warm_start
 from retarget.mapping.optimised.streaming import frame_is_safe, safe_along_segment
 from solvers.errors import QPError
 from solvers.qp import INF, ConicQP
@@ -124,9 +124,6 @@ class TrajectorySolver:
         self.n, self.m = n, m
 
     # ------------------------------------------------------------------ rows
-    def _contacts_all(self, Q: np.ndarray) -> list[list[Contact]]:
-        return self.p.checker.contacts_batch(Q, self.p.options.trigger_m)
-
     def _fill_rows(self, rows_per_frame: list[list[DistanceRow]]) -> tuple[np.ndarray, np.ndarray, set[tuple[int, int]]]:
         p, S = self.p, self.S
         A_vals = np.zeros(self.qp.a_nnz)
@@ -154,7 +151,8 @@ class TrajectorySolver:
         return A_vals, lba, active
 
     # ------------------------------------------------------------------ solve
-    def _linearise(self, Q: np.ndarray, extra_rows: list[list[DistanceRow]]) -> dict[str, Any]:
+    def _linearise(self, Q: np.ndarray, extra_rows: list[list[DistanceRow]], segments: bool = True
+                   ) -> dict[str, Any]:
         """QP numbers at the path ``Q`` and the values the trust-region test needs.
 
         ``value`` (per frame): the non-quadratic part of the merit, frame costs + the
@@ -168,14 +166,12 @@ class TrajectorySolver:
         g = np.concatenate([gb.ravel() + Hq, np.full(self.m, SLACK_LINEAR)])
         H_vals = self.h_path_vals.copy()
         np.add.at(H_vals, self.h_block_pos, Hb[:, self.block_ij[0], self.block_ij[1]].ravel())
-        contacts = self._contacts_all(Q)
+        contacts = p.checker.contacts_batch(Q, p.options.trigger_m, kin)
         rows = [[DistanceRow(k, c.pair, c.distance, c.margin, c.gradient) for c in contacts[k]]
                 + extra_rows[k] for k in range(N)]
-        # the path between frames: certified from the endpoint bounds, else linearised where it fails
-        trigger = p.options.trigger_m
-        ends = np.array([min([trigger] + [c.clearance for c in cs]) for cs in contacts])
-        for k, row in self._segment_rows(Q, ends):
-            rows[k].append(row)
+        if segments:  # the path between frames: certified, else linearised where it fails
+            for k, row in self._segment_rows(Q):
+                rows[k].append(row)
         A_vals, lba, active = self._fill_rows(rows)
         penalty = np.array([violation(c, p.options.buffer_m) for c in contacts])
         value = cost + SLACK_LINEAR * penalty
@@ -199,12 +195,13 @@ class TrajectorySolver:
         p, opt = self.p, self.p.options
         t0 = time.perf_counter()
         N, nq = p.N, p.nq
-        Q = p.initial_guess()
+        Q = warm_start(p, p.initial_guess())
         extra_rows: list[list[DistanceRow]] = [[] for _ in range(N)]
         active_pairs: list[set[str]] = [set() for _ in range(N)]
         status, iterations, reason = "max_iterations", 0, ""
         radius = np.full(N, opt.trust_region_rad)
-        lin = self._linearise(Q, extra_rows)
+        # the first linearisation skips the segment check: the first steps move the path a lot
+        lin = self._linearise(Q, extra_rows, segments=False)
         rejected = 0
         for it in range(opt.max_iterations):
             iterations = it + 1
@@ -240,7 +237,17 @@ class TrajectorySolver:
             poor = actual < 0.25 * predicted - 1e-12
             good = (actual > 0.75 * predicted) & (frame_step > 0.9 * radius)
             if lin_new["merit"] <= lin["merit"] + 1e-12 * abs(lin["merit"]):
+                stalled = lin["merit"] - lin_new["merit"] < opt.merit_rtol * abs(lin["merit"])
                 Q, lin = Q_new, lin_new
+                if stalled:  # creeping along a flat valley: the path no longer changes the cost
+                    violations = self._violations(Q)
+                    if not violations:
+                        status = "solved"
+                        break
+                    for k, row in violations:
+                        extra_rows[k].append(row)
+                    lin = self._linearise(Q, extra_rows)
+                    continue
                 radius = np.where(poor, 0.5 * frame_step, radius)
                 radius = np.where(good, np.minimum(2.0 * radius, opt.trust_region_rad), radius)
             else:

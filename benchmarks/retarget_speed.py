@@ -1,0 +1,155 @@
+"""Speed of the optimised retargeting (both modes, collision constraints on) against
+dex-retargeting's VectorOptimizer on the same frames and link vectors.
+
+    /work/venv/bin/python benchmarks/retarget_speed.py [--file REC] [--frames 600] [--solvers]
+
+Prints frames/s and ms/frame per method, the speed-up over the peer against the
+targets (streaming >= 3x, trajectory >= 15x per frame), and the quality of each result
+(mean arm direction error, collision frames). With ``--solvers`` it also times the
+streaming QP under every CasADi conic plugin and the trajectory QP under the sparse
+ones. The peer is optional (``pip install torch==2.13.0 dex-retargeting``, extra
+``bench``); without it the peer rows are skipped with a message.
+
+The peer minimises the Huber distance between robot and human link vectors (here the
+four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
+one frame at a time from the previous result, inside the joint limits; it has no
+collision model and no head term, so it solves a smaller problem than ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SHARED = Path(os.environ.get("RETARGET_SHARED") or Path(__file__).resolve().parents[2] / "shared")
+DEFAULT_FILE = SHARED / "data" / "msrc12" / "P1_1_1_p19.csv"
+
+
+def _load(file: Path, frames: int):
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = clean(load(file))
+    return demo.select_frames(slice(0, min(frames, demo.n_frames)))
+
+
+def _quality(demo, path, model, collision) -> str:
+    from retarget.metrics.pose import frame_clearance, pose_error_deg
+
+    err = np.nanmean(pose_error_deg(demo, path, model=model))
+    q = path.reordered(tuple(model.joint_names)).positions
+    hits = int(np.sum(frame_clearance(q, collision) < 0))
+    return f"pose error {err:5.2f} deg, collision frames {hits:4d}"
+
+
+def _time_ours(demo, mode, model, collision, options=None, repeats=1):
+    from retarget.mapping.optimised import retarget_optimised
+
+    best, path = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        path = retarget_optimised(demo, mode=mode, model=model, collision=collision, options=options)
+        best = min(best, time.perf_counter() - t0)
+    return best, path
+
+
+def _peer(demo, model):
+    """dex-retargeting VectorOptimizer on the arm link vectors, or None if not installed."""
+    try:
+        from dex_retargeting.optimizer import VectorOptimizer
+        from dex_retargeting.robot_wrapper import RobotWrapper
+    except ImportError as exc:
+        print(f"peer skipped: dex-retargeting not importable ({exc}); pip install torch==2.13.0 dex-retargeting")
+        return None
+    from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose, urdf_path
+
+    robot = RobotWrapper(str(urdf_path()))
+    opt = VectorOptimizer(robot, list(model.joint_names), [lk.robot_from for lk in ARM_LINKS],
+                          [lk.robot_to for lk in ARM_LINKS], np.zeros((2, len(ARM_LINKS)), dtype=int))
+    opt.set_joint_limit(np.stack([model.lower, model.upper], axis=1))
+    dirs, valid = human_directions(prepare(demo), ARM_LINKS)
+    lengths = []
+    q0 = np.zeros(model.nq)
+    for lk in ARM_LINKS:
+        a, b = model.frame_position(q0, lk.robot_from), model.frame_position(q0, lk.robot_to)
+        lengths.append(np.linalg.norm(b - a))
+    vectors = np.nan_to_num(dirs) * np.array(lengths)[None, :, None]
+    last = np.asarray(home_pose(), dtype=float)
+    out = np.empty((demo.n_frames, model.nq))
+    t0 = time.perf_counter()
+    for k in range(demo.n_frames):
+        last = np.clip(np.asarray(opt.retarget(vectors[k], np.array([]), last), dtype=float),
+                       model.lower, model.upper)
+        out[k] = last
+    seconds = time.perf_counter() - t0
+    return seconds, JointPath(tuple(model.joint_names), demo.times, out, method="dex-retargeting")
+
+
+def _solver_sweep(demo, model, collision) -> None:
+    print("\nQP solver sweep (same problem, collision constraints on):")
+    short = demo.select_frames(slice(0, min(150, demo.n_frames)))
+    for solver in ("daqp", "qpoases", "osqp", "proxqp", "qrqp", "highs"):
+        try:
+            s, _p = _time_ours(short, "streaming", model, collision, {"streaming_solver": solver})
+            print(f"  streaming  {solver:8s} {1e3 * s / short.n_frames:7.3f} ms/frame")
+        except Exception as exc:  # noqa: BLE001 - a solver failing is a result here
+            print(f"  streaming  {solver:8s} failed: {str(exc).splitlines()[0][:80]}")
+    for solver in ("osqp", "proxqp", "highs"):
+        n = short.n_frames if solver == "osqp" else min(40, short.n_frames)
+        clip = short.select_frames(slice(0, n))
+        try:
+            s, _p = _time_ours(clip, "trajectory", model, collision, {"trajectory_solver": solver})
+            print(f"  trajectory {solver:8s} {1e3 * s / n:7.3f} ms/frame ({n} frames)")
+        except Exception as exc:  # noqa: BLE001
+            print(f"  trajectory {solver:8s} failed: {str(exc).splitlines()[0][:80]}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--file", type=Path, default=DEFAULT_FILE, help="recording (default: an MSRC-12 file)")
+    parser.add_argument("--frames", type=int, default=600)
+    parser.add_argument("--repeats", type=int, default=2, help="best of N runs of our modes")
+    parser.add_argument("--solvers", action="store_true", help="also sweep the QP solvers")
+    args = parser.parse_args(argv)
+    if not args.file.exists():
+        print(f"recording not found: {args.file} (set RETARGET_SHARED or pass --file)")
+        return 1
+    from retarget.robot import load_collision_model, load_model
+
+    model = load_model()
+    collision = load_collision_model(model)
+    demo = _load(args.file, args.frames)
+    n = demo.n_frames
+    print(f"{args.file.name}: {n} frames, {demo.fps:.0f} Hz; collision pairs: {len(collision.pairs)}")
+    _time_ours(demo.select_frames(slice(0, 10)), "trajectory", model, collision)  # imports, first calls
+
+    rows = {}
+    for mode in ("streaming", "trajectory"):
+        s, path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
+        rows[mode] = s
+        extra = f", SQP iterations {path.diagnostics.get('sqp_iterations')}" if mode == "trajectory" else ""
+        print(f"optimised {mode:10s} {n / s:8.1f} frames/s {1e3 * s / n:8.3f} ms/frame  "
+              f"{_quality(demo, path, model, collision)}, fallbacks {len(path.diagnostics['fallbacks'])}{extra}")
+    peer = _peer(demo, model)
+    if peer is not None:
+        s, path = peer
+        print(f"dex-retargeting VectorOptimizer {n / s:8.1f} frames/s {1e3 * s / n:8.3f} ms/frame  "
+              f"{_quality(demo, path, model, collision)} (no collision model)")
+        for mode, target in (("streaming", 3.0), ("trajectory", 15.0)):
+            ratio = s / rows[mode]
+            verdict = "meets" if ratio >= target else "MISSES"
+            print(f"  {mode:10s} speed-up over peer: {ratio:5.1f}x per frame ({verdict} the {target:.0f}x target)")
+    if args.solvers:
+        _solver_sweep(demo, model, collision)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

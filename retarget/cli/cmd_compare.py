@@ -1,0 +1,47 @@
+"""``retarget compare``: the mapping methods side by side on the same recordings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+DEFAULT_METHODS = "linear,volumetric,optimised"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="compare mapping methods on recordings",
+                       description="Run the linear mapping (calibrated preset), the linear mapping with the "
+                                   "paper's volumetric collision fix, and the optimised mapping on the same "
+                                   "recordings; report pose error, hand error, collisions, clearance, limit "
+                                   "violations, jerk and speed.")
+    p.add_argument("files", nargs="+", metavar="FILE", help="recordings (a directory = its recordings)")
+    p.add_argument("--methods", default=DEFAULT_METHODS,
+                   help=f"comma-separated method names (default: {DEFAULT_METHODS})")
+    p.add_argument("--mode", choices=("trajectory", "streaming"), default="trajectory",
+                   help="mode of the optimised method (default: trajectory)")
+    p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="use only the first N frames of each file")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget.compare import compare_files, format_table
+    from retarget.errors import InputError
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise InputError("--methods names no method")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError("--max-frames must be at least 1")
+    result = compare_files(args.files, methods, mirror=args.mirror, mode=args.mode, max_frames=args.max_frames,
+                           progress=not args.json)
+    if args.json:
+        from retarget.motion import _jsonable
+
+        print(json.dumps(_jsonable(result), indent=1))
+    else:
+        print(format_table(result))
+    ok = [f for f in result["files"] if "error" not in f]
+    return 0 if ok else 2
