@@ -23,15 +23,20 @@ from retarget.ros.limits import CommandLimits, command_limits
 
 @dataclass(frozen=True)
 class PidGains:
-    """Outer position loop: ``u = ref + kp*e + ki*∫e dt + kd*de/dt`` with ``e = ref - measured``.
+    """Outer position loop: ``u = ref + kp*e + I + kd*de/dt``, ``I = clip(∫ ki*e dt, ±windup_rad)``, ``e = ref - measured``.
 
-    ``ki`` is in 1/s, ``kd`` in s; ``windup_rad`` bounds ``ki*∫e`` per joint.
+    QTrobot's servos already close a position loop, so this loop only removes
+    what they leave (lag, deadband, load). The integral is bounded to
+    ``windup_rad`` (1 deg): an inner loop that reaches its set-point leaves a
+    residual ``I / (1 + kp)`` that decays with time constant ``(1 + kp) / ki``
+    (0.75 s with the defaults), so the 1 s settle ends within a fraction of a degree.
+    ``ki`` in 1/s, ``kd`` in s.
     """
 
     kp: float = 0.5
-    ki: float = 1.0
+    ki: float = 2.0
     kd: float = 0.0
-    windup_rad: float = 0.1
+    windup_rad: float = 0.017453292519943295
 
 
 # ---------------------------------------------------------------- checking
