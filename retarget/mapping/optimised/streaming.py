@@ -191,6 +191,13 @@ class StreamingSolver:
             actual = lin["merit"] - lin_new["merit"]
             if actual >= 0.0:
                 q, lin = q_new, lin_new
+                if actual >= 0.9 * predicted and step < 0.9 * radius:
+                    # The Gauss-Newton model was accurate and the trust region did not bind:
+                    # the next step would be tiny. Converged, pending the exact check.
+                    verified = frame_is_safe(p.checker, q, q_prev)
+                    if verified[0]:
+                        status = "solved"
+                        break
                 if actual < 0.25 * predicted:
                     radius = 0.5 * step
                 elif actual > 0.75 * predicted and step > 0.9 * radius:
