@@ -323,3 +323,38 @@ def test_registry_reaches_the_optimiser():
     from retarget.mapping.optimised import retarget_optimised
 
     assert get_method("optimised") is retarget_optimised
+
+
+def test_closed_form_capsule_contacts_match_fcl(model, collision):
+    from retarget.mapping.optimised.constraints import CollisionChecker
+
+    fast = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model)
+    ref = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model, fcl_everywhere=True)
+    assert fast.bound_is_exact.all()  # QTrobot's body is spheres and capsules only
+    Q = _random_q(model, np.random.default_rng(9), 60)
+    a, b = fast.contacts_batch(Q, 0.05), ref.contacts_batch(Q, 0.05)
+    compared = 0
+    for ca_, cb_ in zip(a, b):
+        da = {c.pair: c for c in ca_}
+        db = {c.pair: c for c in cb_}
+        assert set(da) == set(db)
+        for i, c in da.items():
+            assert c.distance == pytest.approx(db[i].distance, abs=2e-3 if c.distance < 0 else 1e-9)
+            if c.distance > 1e-3:  # separated: identical witness points, identical gradients
+                np.testing.assert_allclose(c.gradient, db[i].gradient, atol=1e-7)
+                compared += 1
+    assert compared > 20
+
+
+def test_key_poses_are_solved_independently(model, collision):
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+
+    Q = random_joint_path(model, collision, 6, seed=2)
+    demo = demonstration_from_robot(model, Q[::-1]).replace(kind="key_poses")
+    path = retarget_optimised(demo, model=model, collision=collision)
+    assert path.diagnostics["independent_poses"] is True
+    _assert_safe(path, model, collision)
+    one = retarget_optimised(demo.select_frames(slice(3, 4)).replace(kind="key_poses"), model=model,
+                             collision=collision)
+    np.testing.assert_allclose(one.positions[0], path.positions[3], atol=1e-6)  # no coupling between poses

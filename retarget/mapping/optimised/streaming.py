@@ -164,7 +164,8 @@ class StreamingSolver:
             lbx = np.concatenate([box.lower, np.zeros(self.rows)])
             ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
             try:
-                res = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx)
+                # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
+                res = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx, warm_start=False)
             except QPError as exc:
                 status, report.reason = "qp_failed", str(exc)
                 break
