@@ -426,3 +426,24 @@ def test_ros_available_has_no_side_effects(monkeypatch) -> None:
     monkeypatch.setattr(sys, "path", [p for p in sys.path if "dist-packages" not in p])
     monkeypatch.delitem(sys.modules, "rospy", raising=False)
     assert not ros_available()
+
+
+def test_play_on_the_simulated_servos_reports_tracking(tmp_path: Path) -> None:
+    import json
+
+    from retarget.cli.main import main
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose
+
+    home = np.asarray(home_pose())
+    good = home.copy()
+    good[QT_JOINT_NAMES.index("HeadYaw")] = 0.5
+    JointPath(QT_JOINT_NAMES, np.linspace(0, 2, 61), np.linspace(home, good, 61)).save(tmp_path / "m.json")
+    rms = {}
+    for flag in ([], ["--pid"]):
+        out = tmp_path / f"r{len(flag)}.json"
+        assert main(["play", str(tmp_path / "m.json"), "--robot", "sim", "--report", str(out), *flag]) == 0
+        rep = json.loads(out.read_text())
+        assert max(abs(v) for v in rep["final_error_deg"].values()) < 0.5
+        rms[bool(flag)] = rep["tracking_rms_deg"]
+    assert rms[True] < rms[False]  # the outer loop removes part of the servo lag

@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states.",
     )
     p.add_argument("motion", help="motion JSON (retarget.motion)")
-    p.add_argument("--robot", choices=("ros",), default="ros", help="robot backend (default ros)")
+    p.add_argument("--robot", choices=("ros", "sim"), default="ros",
+                   help="ros: QTrobot over ROS 1 (default); sim: the servo model, in simulated time")
     add_master_option(p)
     p.add_argument("--velocity", type=int, metavar="PCT", help="call setVelocity with this percent first (1-100)")
     p.add_argument("--dry-run", nargs="?", const="play-dry-run.json", metavar="OUT",
@@ -54,6 +55,13 @@ def run(args: argparse.Namespace) -> int:
         print("check: --force given, playing anyway (commands are still clipped to the limits)")
     if args.dry_run:
         robot = DryRunRobot(home_pose(), limits=limits, control_rate_hz=args.rate)
+    elif args.robot == "sim":
+        from retarget.execution.interface import SimulatedRobot
+
+        robot = SimulatedRobot(start=home_pose(), control_rate_hz=args.rate)
+        if args.velocity is not None or args.home_after:
+            print("play: --velocity/--home-after are robot services; ignored with --robot sim")
+            args.velocity, args.home_after = None, False
     else:
         apply_master(args)
         from retarget.ros.backend import RosRobot
