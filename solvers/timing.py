@@ -6,7 +6,11 @@ in an order the caller names), limits are per joint (rad/s, rad/s^2).
 The geometric path through the waypoints is a natural cubic spline (C2) in a
 path parameter ``s``; for joints where it would leave the position limits (a
 motion that rests on a joint limit), a shape-preserving piecewise cubic (PCHIP),
-which never overshoots the waypoints, is used instead. Measured on noisy paths the
+which never overshoots the waypoints, is used instead. Whether the spline leaves
+the limits is decided exactly, from each segment's extremes (:func:`cubic_range`),
+and the dense samples are checked again: a column found outside is re-timed with
+PCHIP, so position limits hold by construction and an excursion is repaired,
+never raised. Measured on noisy paths the
 spline times about 1.6x shorter than PCHIP, whose second derivative jumps at
 every knot (benchmarks/timing_speed.py). The time law
 ``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
@@ -36,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -48,6 +52,8 @@ POLICIES: tuple[str, ...] = ("optimal", "demonstrated")
 
 #: Bound of the strict check: ratios up to this count as within the limits.
 RATIO_TOLERANCE = 1e-6
+#: Excursions (rad) outside the position limits up to this count as inside (round-off).
+POSITION_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,7 @@ class TimingCheck:
         position_violation: largest excursion (rad) outside [lower, upper]; 0 if inside.
         worst_velocity_joint / worst_acceleration_joint: column index of the worst joint.
         n_samples: samples checked.
-        ok: both ratios <= 1 + 1e-6 and no position violation (> 1e-9 rad).
+        ok: both ratios <= 1 + RATIO_TOLERANCE and no position violation (> POSITION_TOLERANCE rad).
     """
 
     max_velocity_ratio: float
@@ -111,7 +117,7 @@ class TimingCheck:
         return (
             self.max_velocity_ratio <= 1.0 + RATIO_TOLERANCE
             and self.max_acceleration_ratio <= 1.0 + RATIO_TOLERANCE
-            and self.position_violation <= 1e-9
+            and self.position_violation <= POSITION_TOLERANCE
         )
 
     def as_dict(self) -> dict[str, float | int | bool]:
@@ -208,6 +214,11 @@ class ShapePreservingPath:
     def waypoints(self):
         return self.s, self.q
 
+    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ``(min, max)`` per joint over the whole path (see :func:`cubic_range`)."""
+        pp = self._pp[0]
+        return cubic_range(pp.x, pp.c.reshape(4, pp.c.shape[1], -1))
+
 
 class SplinePath(ShapePreservingPath):
     """Natural cubic spline through ``(s_i, q_i)`` (C2): continuous path acceleration, so
@@ -239,13 +250,48 @@ class MixedPath(ShapePreservingPath):
         out[..., self.mask] = self._pchip(ss, order)
         return out
 
+    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self._spline.value_range()
+        lo[self.mask], hi[self.mask] = self._pchip.value_range()
+        return lo, hi
+
+
+def cubic_range(x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact smallest and largest value, per column, of a piecewise cubic.
+
+    Args:
+        x: ``(m+1,)`` breakpoints.
+        c: ``(4, m, n)`` coefficients in scipy's ``PPoly`` layout: on segment ``i``,
+            ``sum_k c[k, i] (s - x[i])^(3-k)``.
+
+    Each segment's extremes are at its ends or at the real roots of the
+    derivative inside it, so this sees excursions of any width (a sampled check
+    misses those in short segments, where a path that nearly stops puts them).
+    """
+    h = np.diff(np.asarray(x, dtype=float))[:, None]
+    a, b, cc, d = (np.asarray(c[k], dtype=float) for k in range(4))
+    cands = [d, ((a * h + b) * h + cc) * h + d]
+    # roots of 3a t^2 + 2b t + cc, with a linear fallback where the cubic term vanishes
+    disc = b * b - 3.0 * a * cc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cubic = np.abs(a) > 1e-300
+        roots = [np.where(cubic, (-b + root) / (3.0 * a), -cc / (2.0 * b)),
+                 np.where(cubic, (-b - root) / (3.0 * a), np.nan)]
+    for t in roots:
+        ok = np.isfinite(t) & (t > 0.0) & (t < h) & (disc >= 0.0)
+        t = np.where(ok, t, 0.0)
+        cands.append(np.where(ok, ((a * t + b) * t + cc) * t + d, d))
+    stack = np.stack(cands)
+    return stack.min(axis=(0, 1)), stack.max(axis=(0, 1))
+
 
 def _columns_leaving_limits(path: ShapePreservingPath, lower, upper) -> np.ndarray:
+    """Joint columns whose interpolant leaves ``[lower, upper]`` anywhere (exact, not sampled)."""
     if lower is None or upper is None:
         return np.zeros(path.dof, dtype=bool)
-    ss = np.linspace(path.s[0], path.s[-1], 8 * path.s.size)
-    q = path(ss)
-    return np.any(q < np.asarray(lower) - 1e-9, axis=0) | np.any(q > np.asarray(upper) + 1e-9, axis=0)
+    lo, hi = path.value_range()
+    return (lo < np.asarray(lower) - POSITION_TOLERANCE) | (hi > np.asarray(upper) + POSITION_TOLERANCE)
 
 
 @dataclass(frozen=True)
@@ -570,7 +616,7 @@ def time_parameterise(
         raise TimingError(f"unknown timing policy {policy!r}; valid: {', '.join(POLICIES)}")
     if lower is not None and upper is not None:
         out = np.maximum(np.asarray(lower) - q, q - np.asarray(upper)).max()
-        if out > 1e-9:
+        if out > POSITION_TOLERANCE:
             i, j = np.unravel_index(np.argmax(np.maximum(np.asarray(lower) - q, q - np.asarray(upper))), q.shape)
             raise TimingError(f"waypoint {i} is {out:.3g} rad outside the position limits (joint column {j})")
     report: list[str] = []
@@ -624,17 +670,47 @@ def time_parameterise(
         s = np.concatenate([[0.0], np.cumsum(np.maximum(seg, 1e-9))])
     if opt.path not in ("auto", "spline", "pchip"):
         raise TimingError(f"unknown path kind {opt.path!r}; valid: auto, spline, pchip")
-    path: ShapePreservingPath = SplinePath(s, qk)
-    shape_preserving = opt.path == "pchip"
-    if shape_preserving:
-        path = ShapePreservingPath(s, qk)
-    elif opt.path == "auto":
-        leave = _columns_leaving_limits(path, lower, upper)
-        if leave.any():
-            shape_preserving = True
-            path = MixedPath(s, qk, leave)
-            report.append(f"cubic spline leaves the position limits in joint columns {np.flatnonzero(leave).tolist()}: "
+    pchip = np.full(n, opt.path == "pchip")
+    if opt.path == "auto":
+        pchip = _columns_leaving_limits(SplinePath(s, qk), lower, upper)
+        if pchip.any():
+            report.append(f"cubic spline leaves the position limits in joint columns {np.flatnonzero(pchip).tolist()}: "
                           "shape-preserving (PCHIP) interpolation there")
+    # PCHIP keeps each segment between its two waypoints, which are inside the limits, so
+    # switching a column to PCHIP repairs any excursion by construction; at most one repair
+    # is needed per column (in practice none: the spline test above is exact).
+    while True:
+        tp = _plan(s, qk, pchip, owner, vmax, amax, sd_max, policy, report, opt)
+        leaving = _columns_outside(tp, lower, upper) & ~pchip
+        if not leaving.any():
+            break
+        pchip = pchip | leaving
+        report.append(f"dense samples left the position limits in joint columns {np.flatnonzero(leaving).tolist()}: "
+                      "re-timed with PCHIP interpolation there")
+    return _finalise(replace(tp, report=tuple(report)), lower, upper)
+
+
+def _path_for(s: np.ndarray, q: np.ndarray, pchip: np.ndarray) -> ShapePreservingPath:
+    if pchip.all():
+        return ShapePreservingPath(s, q)
+    return MixedPath(s, q, pchip) if pchip.any() else SplinePath(s, q)
+
+
+def _columns_outside(tp: TimedPath, lower, upper) -> np.ndarray:
+    """Joint columns whose dense samples leave ``[lower, upper]`` by more than the tolerance."""
+    if lower is None or upper is None:
+        return np.zeros(tp.n_joints, dtype=bool)
+    q = tp.dense()[1]
+    return np.any(q < np.asarray(lower) - POSITION_TOLERANCE, axis=0) | \
+        np.any(q > np.asarray(upper) + POSITION_TOLERANCE, axis=0)
+
+
+def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, vmax: np.ndarray,
+          amax: np.ndarray, sd_max: float | None, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
+    """TOPPRA (or the uniform fallback) on the path through ``(s, qk)``, stretched until the
+    dense velocity and acceleration checks hold. Appends what it did to ``report``."""
+    path = _path_for(s, qk, pchip)
+    shape_preserving = bool(pchip.any())
     plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
 
     law = None
@@ -669,8 +745,7 @@ def time_parameterise(
                       f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f})")
         check = _check_law(path, law, vmax, amax, opt.dt)
     wp_times = law.time_at(s)[owner]
-    tp = _assemble(path, law, wp_times, vmax, amax, policy, method, report, opt.dt)
-    return _finalise(tp, lower, upper)
+    return _assemble(path, law, wp_times, vmax, amax, policy, method, report, opt.dt)
 
 
 def _finalise(tp: TimedPath, lower, upper) -> TimedPath:
@@ -681,6 +756,4 @@ def _finalise(tp: TimedPath, lower, upper) -> TimedPath:
             f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f}, "
             f"position violation {check.position_violation:.3g} rad"
         )
-    from dataclasses import replace
-
     return replace(tp, check=check)
