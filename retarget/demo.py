@@ -17,8 +17,8 @@ Stages (each timed, each output verified):
 5. **time**: TOPPRA under the servo limits, with safe transitions from and back
    to home; each timed motion re-verified from its samples and played back
    against the collision model every 5 ms. Timing smooths the path, which can
-   cut a corner into the body; for a collision-free motion the smoothing is
-   reduced until the playback is collision-free (reported in the notes).
+   cut a corner into the body; for a collision-free motion the timing reduces
+   the smoothing until the playback is collision-free (reported in the notes).
 6. **execute**: time-indexed tracking (PID + velocity feedforward) of each
    timed motion on the simulated servo; E_t over time.
 7. **figures / scene / report**: joint angles linear vs optimised, clearance
@@ -200,62 +200,31 @@ def _finite(x: Any) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(float(x))
 
 
-#: Gaussian smoothing (frames) tried in turn when timing a collision-free motion:
-#: smoothing cuts corners, so it can push an arm into the body (see ``_time_safely``).
-SMOOTHING_SIGMAS: tuple[float, ...] = (2.0, 1.0, 0.0)
-#: Sample step (s) of the cheap pre-check that rejects a smoothing which collides grossly.
-COARSE_CHECK_STEP_S = 0.02
+def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any, Any]:
+    """Timed motion (collision-safe smoothing), transitions from/to home, 5 ms playback.
 
-
-def _time_safely(path: Any, policy: str, collision: Any, *, collision_free: bool) -> tuple[Any, float, Any, list[str]]:
-    """Timed motion with transitions from/to home, playback-checked; collision-free stays collision-free.
-
-    ``time_motion`` smooths the waypoints (default sigma 2 frames) without looking at
-    clearance, which can make a collision-free path collide, and a timing can fail its
-    own dense check. The smoothing is then reduced (:data:`SMOOTHING_SIGMAS`): for a
-    collision-free ``path`` until the 5 ms playback has no colliding sample (a 20 ms
-    pre-check rejects gross collisions cheaply). Each rejected sigma is returned as a
-    note; at the last sigma, failures propagate (timing) or are reported by the checks
-    (collisions).
+    :func:`retarget.timing.time_motion` reduces the smoothing where it would make a
+    collision-free motion collide (rejected sigmas in ``diagnostics["timing"]``), and
+    :func:`retarget.timing.with_transitions` checks only the moves it adds; whether the
+    motion collides is reported by the playback.
 
     Returns:
-        (timed motion with ``diagnostics["playback"]``, sigma used, its
-        :class:`~retarget.playback.PlaybackReport`, notes on rejected sigmas).
+        (timed motion with ``diagnostics["playback"]``, its :class:`~retarget.playback.PlaybackReport`).
     """
-    from retarget.errors import VerificationError
-    from retarget.playback import check_playback, with_playback_check
+    from retarget.playback import with_playback_check
     from retarget.timing import time_motion, with_transitions
 
-    rejected: list[str] = []
-    for sigma in SMOOTHING_SIGMAS:
-        last = sigma == SMOOTHING_SIGMAS[-1]
-        try:
-            # A colliding motion is shown as it is: its transitions are not required to be clear.
-            timed = with_transitions(time_motion(path, policy=policy, smooth_sigma=sigma),
-                                     collision_model=collision if collision_free else None)
-        except VerificationError as exc:
-            if last:
-                raise
-            rejected.append(f"smoothing sigma {sigma:g} rejected: {exc}")
-            continue
-        if collision_free and not last:
-            every = max(1, int(round(COARSE_CHECK_STEP_S / float(timed.diagnostics["timing"]["dt"]))))
-            coarse = check_playback(timed.replace(times=timed.times[::every], positions=timed.positions[::every]),
-                                    collision, max_step_s=COARSE_CHECK_STEP_S)
-            if coarse.collision_samples:
-                rejected.append(_collision_note(sigma, coarse, COARSE_CHECK_STEP_S))
-                continue
-        timed, report = with_playback_check(timed, collision)
-        if not collision_free or report.collision_samples == 0 or last:
-            return timed, sigma, report, rejected
-        rejected.append(_collision_note(sigma, report, report.max_step_s))
-    raise AssertionError("unreachable: the last sigma returns or raises")
+    timed = with_transitions(time_motion(path, policy=policy, collision_model=collision), collision_model=collision)
+    return with_playback_check(timed, collision)
 
 
-def _collision_note(sigma: float, report: Any, step_s: float) -> str:
-    return (f"smoothing sigma {sigma:g} rejected: the timed motion collides although the mapped one does not "
-            f"({report.collision_samples} samples at {1e3 * step_s:.0f} ms, first contact "
-            f"{' / '.join(report.first_contact_pair or ())} at {report.first_contact_time_s:.2f} s)")
+def _smoothing_notes(name: str, timed: Any) -> list[str]:
+    """One note per smoothing that :func:`~retarget.timing.time_motion` rejected for a collision."""
+    tim = timed.diagnostics.get("timing", {})
+    return [f"{name}: smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
+            f"mapped one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first contact "
+            f"{' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s); "
+            f"timed with sigma {tim['smooth_sigma']:g}" for r in tim.get("rejected_smoothing", ())]
 
 
 def run_demo(
@@ -381,11 +350,11 @@ def run_demo(
 
         for name in TIMED_METHODS:
             try:
-                timed[name], sigma, reports[name], rejected = _time_safely(
-                    paths[name], policy, collision, collision_free=methods[name]["collision_frames"] == 0)
+                timed[name], reports[name] = _time_with_transitions(paths[name], policy, collision)
             except VerificationError as exc:
                 raise VerificationError(f"timing the {name} motion: {exc}") from None
-            notes += [f"{name}: {r}; timed with sigma {sigma:g}" for r in rejected]
+            sigma = timed[name].diagnostics["timing"]["smooth_sigma"]
+            notes += _smoothing_notes(name, timed[name])
             rep = reports[name]
             methods[name].update({
                 "timed_collision_samples": rep.collision_samples,

@@ -8,9 +8,14 @@ samples and accelerations twice the second divided differences, so
 :func:`verify_motion` reproduces from the file exactly the numbers that
 :func:`time_motion` reported.
 
+Collisions: with a collision model, :func:`time_motion` plays the timed samples
+back and reduces the smoothing where smoothing alone brought a contact.
+
 Transitions: :func:`transition` is a timed move, at rest at both ends, between
-two poses; :func:`with_transitions` brackets a motion with a move from a start
+two poses (with a collision model: collision-free, through home if the straight
+move is not); :func:`with_transitions` brackets a motion with a move from a start
 pose (home, or the robot's current pose) to its first frame and back home.
+Limits and the home pose come from :mod:`retarget.robot` (one source).
 """
 
 from __future__ import annotations
@@ -32,14 +37,6 @@ INTERPOLATION_RULE = (
     "difference; acceleration = 2 x second divided difference"
 )
 
-#: SRDF home pose (QTROBOT_FACTS.md §1), used only when retarget.robot has no home_pose().
-_SRDF_HOME = {
-    "HeadYaw": 0.0, "HeadPitch": 0.0,
-    "RightShoulderPitch": -1.57, "RightShoulderRoll": -0.9599, "RightElbowRoll": -0.6108,
-    "LeftShoulderPitch": 1.57, "LeftShoulderRoll": -0.9599, "LeftElbowRoll": -0.6108,
-}
-
-
 @dataclass(frozen=True)
 class Limits:
     """Per-joint limits in ``names`` order: positions rad, velocity rad/s, acceleration rad/s^2."""
@@ -59,26 +56,23 @@ class Limits:
 
 
 def robot_limits(variant: str = "v1") -> Limits:
-    """Servo limits of a robot variant (from ``retarget.robot.load_limits``)."""
-    import retarget.robot as robot
+    """Servo limits of a robot variant: :func:`retarget.robot.load_limits`, as :class:`Limits`."""
+    from retarget.robot import load_limits
 
-    loader = getattr(robot, "load_limits", None)
-    if loader is None:
-        raise RetargetError("robot limits are not available (retarget.robot.load_limits missing)")
-    lim = loader(variant)
+    lim = load_limits(variant)
     return Limits(tuple(lim.names), np.asarray(lim.lower, float), np.asarray(lim.upper, float),
                   np.asarray(lim.velocity, float), np.asarray(lim.acceleration, float))
 
 
 def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
-    """The home pose (arms down), radians, in ``joint_names`` order."""
-    import retarget.robot as robot
+    """:func:`retarget.robot.home_pose` (arms down, radians) in ``joint_names`` order."""
+    from retarget.robot import home_pose
 
-    if hasattr(robot, "home_pose"):
-        q = dict(zip(QT_JOINT_NAMES, np.asarray(robot.home_pose(), dtype=float)))
-    else:
-        q = dict(_SRDF_HOME)
-    return np.array([q[n] for n in joint_names])
+    q = dict(zip(QT_JOINT_NAMES, np.asarray(home_pose(), dtype=float)))
+    try:
+        return np.array([q[n] for n in joint_names])
+    except KeyError as exc:
+        raise VerificationError(f"no home angle for joint {exc}; valid: {', '.join(QT_JOINT_NAMES)}") from None
 
 
 def _variant(robot_name: str) -> str:
@@ -94,6 +88,7 @@ def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
 def _timed_path(path: JointPath, timed, dt: float, lim: Limits, extra: dict[str, Any]) -> JointPath:
     times, q = timed.dense(dt)
     diag = dict(path.diagnostics)
+    diag.pop("playback", None)  # it described the untimed samples
     diag["timing"] = {
         "policy": timed.policy,
         "method": timed.method,
@@ -113,6 +108,13 @@ def _timed_path(path: JointPath, timed, dt: float, lim: Limits, extra: dict[str,
     )
 
 
+#: Smoothing (frames) tried in turn by :func:`time_motion` with a collision model when the
+#: smoothed motion collides and the unsmoothed one does not (values below the requested one).
+SMOOTHING_RETRY_SIGMAS: tuple[float, ...] = (1.0, 0.5, 0.0)
+#: Step (s) of the cheap pre-check that rejects a grossly colliding smoothing before the 5 ms check.
+COARSE_CHECK_STEP_S = 0.02
+
+
 def time_motion(
     path: JointPath,
     *,
@@ -120,6 +122,7 @@ def time_motion(
     limits: Limits | None = None,
     dt: float = 0.005,
     smooth_sigma: float = 2.0,
+    collision_model: Any | None = None,
 ) -> JointPath:
     """Time ``path`` under the servo limits; the result is verified (``diagnostics["timing"]``).
 
@@ -132,13 +135,85 @@ def time_motion(
         smooth_sigma: Gaussian smoothing (frames) before timing; recordings are noisy and
             every wiggle costs a slow-down (on ../shared data, sigma 2 makes optimal
             timings 2-4x shorter). 0 disables.
+        collision_model: a ``solvers.collision.CollisionModel``. Smoothing cuts corners and
+            can push an arm into the body, so with a model the timed samples are played
+            back (:func:`retarget.playback.check_playback`, 5 ms) and, if they collide
+            while ``path`` (its frames, linear in between) does not, the motion is re-timed
+            with less smoothing (:data:`SMOOTHING_RETRY_SIGMAS`, down to 0). Each rejected
+            sigma is listed in ``diagnostics["timing"]["rejected_smoothing"]``; the sigma
+            used is ``diagnostics["timing"]["smooth_sigma"]`` and the playback summary is
+            ``diagnostics["playback"]``. A colliding ``path`` is timed once, as asked, and
+            ``diagnostics["timing"]["source_collides"]`` says so.
+
+    Raises:
+        VerificationError: the timing fails its own check (names the motion).
     """
+    lim = motion_limits(path, limits)
+    if collision_model is None:
+        return _time_once(path, policy, lim, dt, smooth_sigma)
+    from retarget.playback import check_playback
+
+    source = check_playback(path, collision_model)
+    sigmas = [smooth_sigma]
+    if not source.collides:
+        sigmas += [s for s in SMOOTHING_RETRY_SIGMAS if s < smooth_sigma]
+    rejected: list[dict[str, Any]] = []
+    for k, sigma in enumerate(sigmas):
+        timed = _time_once(path, policy, lim, dt, sigma)
+        last = k == len(sigmas) - 1
+        if not last:
+            coarse = _coarse_playback(timed, collision_model)
+            if coarse.collides:
+                rejected.append(_rejection(sigma, coarse))
+                continue
+        report = check_playback(timed, collision_model)
+        if not report.collides or last:
+            break
+        rejected.append(_rejection(sigma, report))
+    tim = dict(timed.diagnostics["timing"])
+    tim["smooth_sigma"] = float(sigma)
+    tim["source_collides"] = source.collides
+    tim["rejected_smoothing"] = rejected
+    notes = [f"smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
+             f"untimed one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first "
+             f"contact {' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s)" for r in rejected]
+    if source.collides:
+        notes.append(f"the untimed motion itself collides ({source.collision_samples} samples, first contact "
+                     f"{' / '.join(source.first_contact_pair or ())} at {source.first_contact_time_s:.2f} s): "
+                     "smoothing not reduced")
+    elif report.collides:
+        notes.append(f"the timed motion collides even without smoothing ({report.collision_samples} samples, "
+                     f"first contact {' / '.join(report.first_contact_pair or ())} at "
+                     f"{report.first_contact_time_s:.2f} s)")
+    tim["report"] = list(tim["report"]) + notes
+    return timed.replace(diagnostics={**timed.diagnostics, "timing": tim, "playback": report.summary()})
+
+
+def _coarse_playback(timed: JointPath, collision_model: Any):
+    """Playback of every ``COARSE_CHECK_STEP_S`` only (a cheap filter; a pass proves nothing)."""
+    from retarget.playback import check_playback
+
+    step = float(timed.times[1] - timed.times[0]) if timed.n_frames > 1 else COARSE_CHECK_STEP_S
+    every = max(1, int(round(COARSE_CHECK_STEP_S / step)))
+    if every == 1 or timed.n_frames <= 2:
+        return check_playback(timed, collision_model)
+    idx = np.unique(np.r_[np.arange(0, timed.n_frames, every), timed.n_frames - 1])
+    thin = timed.replace(times=timed.times[idx], positions=timed.positions[idx])
+    return check_playback(thin, collision_model, max_step_s=COARSE_CHECK_STEP_S)
+
+
+def _rejection(sigma: float, report: Any) -> dict[str, Any]:
+    return {"smooth_sigma": float(sigma), "collision_samples": report.collision_samples,
+            "first_contact_time_s": report.first_contact_time_s,
+            "first_contact_pair": list(report.first_contact_pair or ()), "step_s": report.max_step_s}
+
+
+def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigma: float) -> JointPath:
     from solvers.errors import TimingError
     from solvers.timing import TimingOptions, time_parameterise
 
-    lim = motion_limits(path, limits)
     q = np.clip(path.positions, lim.lower, lim.upper)
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {"smooth_sigma": float(smooth_sigma)}
     clipped = int(np.count_nonzero(np.abs(q - path.positions) > 1e-12))
     if clipped:
         extra["clipped_to_position_limits"] = clipped
@@ -150,7 +225,8 @@ def time_motion(
             options=TimingOptions(dt=dt, smooth_sigma=smooth_sigma),
         )
     except TimingError as exc:
-        raise VerificationError(f"timing {path.source or 'motion'} failed: {exc}") from None
+        raise VerificationError(f"timing {path.source or 'motion'} failed (smoothing sigma {smooth_sigma:g}): "
+                                f"{exc}") from None
     if clipped:
         timed = dataclasses.replace(timed, report=timed.report + (f"clipped {clipped} values to position limits",))
     return _timed_path(path, timed, dt, lim, extra)
@@ -187,27 +263,80 @@ def transition(
     robot: str = "qtrobot-v1",
     collision_model: Any | None = None,
 ) -> JointPath:
-    """A straight joint-space move from rest to rest, timed at ``speed_fraction`` of the limits.
+    """A joint-space move from rest to rest, timed at ``speed_fraction`` of the limits.
 
-    With ``collision_model`` the move is checked at every sample (see
-    :func:`retarget.playback.check_playback`); a colliding move raises
-    :class:`VerificationError` naming the pair.
+    Without ``collision_model`` it is the straight move. With one, the move is played
+    back (:func:`retarget.playback.check_playback`, every sample) and must not bring
+    a contact of its own: contact that runs on into an end pose which itself collides
+    belongs to that pose (the motion being joined), not to the move. If the straight
+    move collides, it is routed through the home pose (two straight moves, resting at
+    home); ``diagnostics["transition"]`` says which route was taken.
+
+    Raises:
+        VerificationError: no collision-free route; names the pair, the time and the poses.
     """
     names = tuple(joint_names)
-    base = JointPath(names, np.array([0.0, 1.0]), np.vstack([q_from, q_to]), method="transition", robot=robot)
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    kw = dict(joint_names=names, limits=limits, dt=dt, speed_fraction=speed_fraction, robot=robot)
+    straight = _straight_move(q_from, q_to, **kw)
+    if collision_model is None:
+        return straight
+    contact = _own_contact(straight, collision_model)
+    if contact is None:
+        return _with_route(straight, None, collision_model)
+    q_home = home(names)
+    routes = [] if (np.allclose(q_from, q_home) or np.allclose(q_to, q_home)) else [("home", q_home)]
+    for via, q_via in routes:
+        legs = [_straight_move(q_from, q_via, **kw), _straight_move(q_via, q_to, **kw)]
+        if all(_own_contact(leg, collision_model) is None for leg in legs):
+            return _with_route(concatenate(legs, method="transition"), via, collision_model)
+    t, pair = contact
+    tried = "the straight move" + (" and the route through home" if routes else "")
+    raise VerificationError(
+        f"transition from {np.round(np.degrees(q_from), 1).tolist()} deg to "
+        f"{np.round(np.degrees(q_to), 1).tolist()} deg collides: {tried} collide "
+        f"(straight move: {pair[0]} / {pair[1]} at t={t:.3f} s)")
+
+
+def _straight_move(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: tuple[str, ...], limits: Limits | None,
+                   dt: float, speed_fraction: float, robot: str) -> JointPath:
+    base = JointPath(joint_names, np.array([0.0, 1.0]), np.vstack([q_from, q_to]), method="transition", robot=robot)
     lim = motion_limits(base, limits)
     slow = Limits(lim.names, lim.lower, lim.upper, lim.velocity * speed_fraction, lim.acceleration * speed_fraction)
     out = time_motion(base, policy="optimal", limits=slow, dt=dt, smooth_sigma=0.0)
-    out = out.replace(method="transition", velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
-    if collision_model is not None:
-        from retarget.playback import check_playback
+    return out.replace(method="transition", velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
 
-        report = check_playback(out, collision_model)
-        if report.collision_samples:
-            raise VerificationError(
-                f"transition collides: first contact at t={report.first_contact_time_s:.3f} s "
-                f"between {report.first_contact_pair}")
-    return out
+
+def _own_contact(move: JointPath, collision_model: Any) -> tuple[float, tuple[str, str]] | None:
+    """First contact of ``move`` that is not the contact of an end pose running on into it.
+
+    Returns ``(time s, pair)`` or None. The colliding run touching a colliding first or last
+    sample is the joined motion's contact: a move into (or out of) a colliding pose must
+    end (or start) in it.
+    """
+    from retarget.playback import check_playback
+
+    rep = check_playback(move, collision_model)
+    hit = rep.distance_m <= 0.0
+    if not hit.any():
+        return None
+    own = hit.copy()
+    if hit[0]:
+        own[: int(np.argmin(hit)) if not hit.all() else hit.size] = False
+    if hit[-1]:
+        own[hit.size - (int(np.argmin(hit[::-1])) if not hit.all() else hit.size):] = False
+    if not own.any():
+        return None
+    k = int(np.argmax(own))
+    names = tuple(getattr(getattr(collision_model, "model", None), "joint_names", ()) or move.joint_names)
+    m = move.reordered(names) if tuple(move.joint_names) != names else move
+    q = np.array([np.interp(rep.times[k], m.times, m.positions[:, j]) for j in range(len(names))])
+    worst = min(collision_model.distances(q), key=lambda pd: pd.distance)
+    return float(rep.times[k]), (worst.pair.a, worst.pair.b)
+
+
+def _with_route(move: JointPath, via: str | None, collision_model: Any) -> JointPath:
+    return move.replace(diagnostics={**move.diagnostics, "transition": {"via": via, "collision_checked": True}})
 
 
 def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPath:
@@ -253,7 +382,14 @@ def with_transitions(
     speed_fraction: float = 0.5,
 ) -> JointPath:
     """``motion`` (timed) bracketed by a move from ``start`` (default home) to its first frame
-    and from its last frame to ``end`` (default home; ``False`` for none). Verified."""
+    and from its last frame to ``end`` (default home; ``False`` for none). Verified.
+
+    With ``collision_model`` only the added moves are checked (see :func:`transition`:
+    routed through home if the straight move collides, else :class:`VerificationError`);
+    whether ``motion`` itself collides is for the playback check to report
+    (:func:`retarget.playback.check_playback`). ``diagnostics["timing"]["transition_routes"]``
+    lists the route of each move (``None``: straight; ``"home"``: through home).
+    """
     if not motion.is_timed:
         raise InputError("time the motion before adding transitions", file=motion.source or None)
     names = motion.joint_names
@@ -267,7 +403,9 @@ def with_transitions(
         parts.append(transition(motion.positions[-1], q_end, **kw))
     out = concatenate(parts, method=motion.method)
     diag = dict(out.diagnostics)
-    diag["timing"] = {**dict(motion.diagnostics.get("timing", {})), "transitions": True}
+    routes = [p.diagnostics.get("transition", {}).get("via") for p in parts if p is not motion]
+    diag["timing"] = {**dict(motion.diagnostics.get("timing", {})), "transitions": True,
+                      "transition_routes": routes, "transitions_collision_checked": collision_model is not None}
     diag["timing"].pop("waypoint_times", None)
     out = out.replace(diagnostics=diag)
     check = verify_motion(out, limits)

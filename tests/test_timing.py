@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from retarget.errors import RetargetError
+from retarget.errors import RetargetError, VerificationError
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 from retarget.timing import Limits, home, time_motion, transition, verify_motion, with_transitions
@@ -267,3 +268,208 @@ def test_limits_hold_on_shared_recordings() -> None:
                 assert timed.duration_s >= path.duration_s - 1e-6
         checked += 1
     assert checked >= 20
+
+
+# ----------------------------------------------------------------- position limits, exactly
+def test_cubic_range_known_answer_and_against_dense_sampling() -> None:
+    """q(s) = s^3 - s on [0, 2]: min -2/(3 sqrt 3) at 1/sqrt 3, max 6 at the end; and a
+    random spline on very uneven knots agrees with 2000 samples per segment."""
+    from scipy.interpolate import CubicSpline, PPoly
+
+    pp = PPoly(np.array([[1.0], [0.0], [-1.0], [0.0]])[:, :, None], np.array([0.0, 2.0]))
+    lo, hi = st_timing.cubic_range(pp.x, pp.c)
+    assert lo[0] == pytest.approx(-2 / (3 * np.sqrt(3)), abs=1e-15) and hi[0] == pytest.approx(6.0)
+    rng = np.random.default_rng(11)
+    x = np.cumsum(10.0 ** rng.uniform(-4, 0, 30))
+    y = rng.normal(size=(30, 3))
+    sp = CubicSpline(x, y, bc_type="natural")
+    lo, hi = st_timing.cubic_range(sp.x, sp.c)
+    ss = np.concatenate([np.linspace(a, b, 2000) for a, b in zip(x[:-1], x[1:])])
+    np.testing.assert_allclose(lo, sp(ss).min(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(hi, sp(ss).max(axis=0), rtol=1e-6)
+    assert np.all(lo <= sp(ss).min(axis=0) + 1e-15) and np.all(hi >= sp(ss).max(axis=0) - 1e-15)
+
+
+def path_resting_on_a_limit_while_nearly_still() -> np.ndarray:
+    """Joint 3 comes down steeply onto its lower limit and rests there while the whole path
+    nearly stops (1 mrad steps of joint 0): the spline dips below the limit inside those
+    short segments, where uniform samples in s do not look (the optimised retargeting's
+    HeadPitch / RightShoulderRoll on their limits)."""
+    q = np.tile(0.5 * (LOWER + UPPER), (40, 1))
+    q[:, 0] = np.concatenate([np.linspace(-0.9, 0.0, 15), np.arange(1, 11) * 1e-3, np.linspace(0.011, 0.9, 15)])
+    q[:, 3] = LOWER[3] + np.concatenate([np.linspace(0.5, 0.1, 15), np.zeros(10), np.linspace(0.0, 0.5, 15)])
+    return q
+
+
+def test_spline_excursion_in_short_segments_is_found_and_avoided() -> None:
+    q = path_resting_on_a_limit_while_nearly_still()
+    timed = time_parameterise(q, V, A, lower=LOWER, upper=UPPER)
+    assert timed.check.ok and timed.check.position_violation == 0.0
+    assert any("joint columns [3]" in r and "PCHIP" in r for r in timed.report), timed.report
+    dense = timed.dense()[1]
+    assert np.all(dense >= LOWER) and np.all(dense <= UPPER)
+    # time_motion, at the default smoothing and without it
+    for sigma in (2.0, 0.0):
+        out = time_motion(motion(q), limits=LIMITS, smooth_sigma=sigma)
+        assert np.all(out.positions >= LOWER) and np.all(out.positions <= UPPER)
+        assert verify_motion(out, LIMITS).ok
+
+
+def test_excursion_missed_by_the_spline_test_is_repaired_not_raised(monkeypatch: pytest.MonkeyPatch) -> None:
+    """If the spline test ever misses an excursion, the dense samples find it and the
+    column is re-timed with PCHIP (which stays between its waypoints) instead of raising."""
+    monkeypatch.setattr(st_timing, "_columns_leaving_limits", lambda path, lower, upper: np.zeros(path.dof, bool))
+    timed = time_parameterise(path_resting_on_a_limit_while_nearly_still(), V, A, lower=LOWER, upper=UPPER)
+    assert timed.check.ok
+    assert any("dense samples left the position limits in joint columns [3]" in r for r in timed.report)
+
+
+# ----------------------------------------------------------------- collisions (a stand-in model)
+class _Pair(NamedTuple):
+    a: str
+    b: str
+    margin: float
+
+
+class _Distance(NamedTuple):
+    pair: _Pair
+    distance: float
+
+
+class BoxObstacle:
+    """Stand-in collision model: joints (j, k) must stay out of the box
+    ``lo < (q_j, q_k) < hi``; distance = how far outside (negative inside), "metres"."""
+
+    def __init__(self, lo, hi, joints=(0, 2), name=("Head", "RightForearm")) -> None:
+        self.lo, self.hi, self.joints = np.asarray(lo, float), np.asarray(hi, float), joints
+        self.pair = _Pair(*name, 0.0)
+        self.calls = 0
+
+    def distances(self, q):
+        self.calls += 1
+        x = np.asarray(q)[list(self.joints)]
+        return [_Distance(self.pair, float(np.max(np.concatenate([self.lo - x, x - self.hi]))))]
+
+
+def corner_path(step: float = 0.05) -> np.ndarray:
+    """Joint 0 from 0 to 0.5, then joint 2 from 0 to 0.5: a right-angle corner at (0.5, 0)."""
+    q = np.tile(0.5 * (LOWER + UPPER), (21, 1))
+    q[:, 0] = np.r_[np.arange(0, 0.5, step), np.full(11, 0.5)]
+    q[:, 2] = np.r_[np.zeros(10), np.arange(0, 0.5 + 1e-9, step)]
+    return q
+
+
+#: Inside the corner, 3 cm from both legs: smoothing (sigma 2) cuts the corner into it.
+INSIDE_CORNER = BoxObstacle([-1.0, 0.03], [0.47, 1.0])
+
+
+def test_smoothing_that_collides_is_reduced_and_reported() -> None:
+    m = motion(corner_path())
+    unchecked = time_motion(m, limits=LIMITS)
+    from retarget.playback import check_playback
+
+    assert check_playback(unchecked, INSIDE_CORNER).collides  # the bug: sigma 2 cuts into the box
+    assert not check_playback(m, INSIDE_CORNER).collides
+    timed = time_motion(m, limits=LIMITS, collision_model=INSIDE_CORNER)
+    tim = timed.diagnostics["timing"]
+    assert not check_playback(timed, INSIDE_CORNER).collides
+    assert tim["smooth_sigma"] < 2.0 and tim["source_collides"] is False
+    rejected = [r["smooth_sigma"] for r in tim["rejected_smoothing"]]
+    assert rejected[0] == 2.0 and tim["smooth_sigma"] not in rejected
+    assert rejected == [s for s in (2.0, 1.0, 0.5, 0.0) if s > tim["smooth_sigma"]]
+    assert all(r["first_contact_pair"] == ["Head", "RightForearm"] for r in tim["rejected_smoothing"])
+    assert sum("rejected" in ln for ln in tim["report"]) == len(rejected)
+    assert timed.diagnostics["playback"]["collision_samples"] == 0
+    assert verify_motion(timed, LIMITS).ok
+
+
+def test_colliding_source_is_timed_once_and_said_so() -> None:
+    box = BoxObstacle([0.2, -1.0], [0.3, 1.0])  # the first leg runs through it
+    model = BoxObstacle(box.lo, box.hi)
+    timed = time_motion(motion(corner_path()), limits=LIMITS, collision_model=model)
+    tim = timed.diagnostics["timing"]
+    assert tim["source_collides"] is True and tim["rejected_smoothing"] == [] and tim["smooth_sigma"] == 2.0
+    assert any("itself collides" in ln for ln in tim["report"])
+    assert timed.diagnostics["playback"]["collision_samples"] > 0
+
+
+def test_transitions_check_only_themselves() -> None:
+    """A motion that starts and ends in collision gets its transitions (contact running on
+    into the motion is the motion's); the playback reports the motion's contact."""
+    rng = np.random.default_rng(6)
+    timed = time_motion(motion(random_path(rng, 40)), limits=LIMITS)
+    q0 = timed.positions[0]
+    box = BoxObstacle(q0[[0, 2]] - 0.02, q0[[0, 2]] + 0.02)  # the motion's first pose is inside
+    full = with_transitions(timed, limits=LIMITS, collision_model=box)
+    assert full.diagnostics["timing"]["transition_routes"] == [None, None]
+    from retarget.playback import check_playback
+
+    assert check_playback(full, box).collides
+
+
+def test_colliding_transition_is_routed_through_home_or_refused() -> None:
+    q_home = home()
+    timed = time_motion(motion(np.linspace(q_home + 0.4, q_home + 0.5, 10)), limits=LIMITS)
+    start = q_home + np.r_[0.9, 0, 0, 0, 0, 0, 0, 0]
+    mid = 0.5 * (start + timed.positions[0])
+    box = BoxObstacle(mid[[0, 2]] - 0.05, mid[[0, 2]] + 0.05)  # on the straight line start -> motion
+    full = with_transitions(timed, start=start, end=False, limits=LIMITS, collision_model=box)
+    assert full.diagnostics["timing"]["transition_routes"] == ["home"]
+    np.testing.assert_allclose(full.positions[0], start)
+    assert verify_motion(full, LIMITS).ok
+    from retarget.playback import check_playback
+
+    assert not check_playback(full, box).collides
+    assert np.min(np.abs(full.positions - q_home).max(axis=1)) < 1e-9  # it rests at home on the way
+    # a box around home too: no route, a clear error naming the pair
+    class Both(BoxObstacle):
+        def distances(self, q):
+            d = min(BoxObstacle.distances(self, q)[0].distance, BoxObstacle.distances(near_home, q)[0].distance)
+            return [_Distance(self.pair, d)]
+
+    near_home = BoxObstacle(0.5 * (start + q_home)[[0, 2]] - 0.1, 0.5 * (start + q_home)[[0, 2]] + 0.1)
+    with pytest.raises(VerificationError, match="Head / RightForearm"):
+        with_transitions(timed, start=start, end=False, limits=LIMITS, collision_model=Both(box.lo, box.hi))
+
+
+def test_home_and_limits_come_from_retarget_robot() -> None:
+    from retarget.robot import home_pose, load_limits
+    from retarget.timing import robot_limits
+
+    np.testing.assert_array_equal(home(), home_pose())
+    names = ("LeftElbowRoll", "HeadYaw")
+    np.testing.assert_array_equal(home(names), np.asarray(home_pose())[[7, 0]])
+    lim, ref = robot_limits("v1"), load_limits("v1")
+    assert lim.names == tuple(ref.names)
+    for key in ("lower", "upper", "velocity", "acceleration"):
+        np.testing.assert_array_equal(getattr(lim, key), getattr(ref, key))
+
+
+def test_cli_time_checks_collisions_and_warns(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    import retarget.robot as robot
+    import retarget.timing as rt
+    from retarget.cli.main import main
+
+    model = {"cm": INSIDE_CORNER}
+    monkeypatch.setattr(rt, "robot_limits", lambda variant="v1": LIMITS)
+    monkeypatch.setattr(robot, "load_model", lambda variant="v1": None)
+    monkeypatch.setattr(robot, "load_collision_model", lambda m=None: model["cm"])
+    src = motion(corner_path()).save(tmp_path / "corner.json")
+    out = tmp_path / "timed.json"
+    assert main(["time", str(src), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "WARNING" not in captured.err and "rejected" in captured.out
+    written = JointPath.load(out)
+    assert written.diagnostics["timing"]["rejected_smoothing"][0]["smooth_sigma"] == 2.0
+    assert written.diagnostics["playback"]["collision_samples"] == 0
+    # a motion that collides in itself: written, with one WARNING line on stderr
+    model["cm"] = BoxObstacle([0.2, -1.0], [0.3, 1.0])
+    assert main(["time", str(src), "--out", str(out)]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "WARNING" in err[0] and "Head / RightForearm" in err[0] and "forced" in err[0]
+    assert JointPath.load(out).diagnostics["playback"]["collision_samples"] > 0
+    # --no-collision-check: the model is not consulted, the sigma 2 smoothing is kept
+    model["cm"] = None
+    assert main(["time", str(src), "--out", str(out), "--no-collision-check"]) == 0
+    assert JointPath.load(out).diagnostics["timing"]["smooth_sigma"] == 2.0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --transitions: start pose, 'home' or 8 comma-separated joint angles in degrees "
                         "(QT_JOINT_NAMES order, e.g. the robot's current pose); default home")
     p.add_argument("--no-collision-check", action="store_true",
-                   help="skip the collision-checked playback (5 ms samples) of the timed motion")
+                   help="skip the collision-checked playback (5 ms samples) of the timed motion and the "
+                        "collision-safe smoothing (less smoothing where smoothing would collide)")
     p.add_argument("--plot", metavar="PNG", help="write the clearance curve as a PNG")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
@@ -38,12 +40,13 @@ def run(args: argparse.Namespace) -> int:
     if not (0 < args.dt <= 0.05):
         raise InputError(f"--dt must be in (0, 0.05] s, got {args.dt}")
     path = JointPath.load(args.motion)
-    timed = time_motion(path, policy=args.policy, dt=args.dt, smooth_sigma=args.smooth)
     cm = None
     if not args.no_collision_check:
         from retarget.robot import load_collision_model, load_model
 
         cm = load_collision_model(load_model(variant=path.robot.split("-")[-1]))
+    # with the model, smoothing that would bring a collision is reduced (reported)
+    timed = time_motion(path, policy=args.policy, dt=args.dt, smooth_sigma=args.smooth, collision_model=cm)
     if args.transitions:
         start = None
         if args.start != "home":
@@ -88,4 +91,9 @@ def run(args: argparse.Namespace) -> int:
                   f"{playback['collision_samples']} colliding samples"
                   + (f", first contact at {playback['first_contact_time_s']:.3f} s {playback['first_contact_pair']}"
                      if playback["first_contact_time_s"] is not None else ""))
+    if playback is not None and playback["collision_samples"]:
+        pair = " / ".join(playback["first_contact_pair"] or ())
+        print(f"retarget time: WARNING: {args.out} collides ({playback['collision_samples']} samples, first "
+              f"contact {pair} at {playback['first_contact_time_s']:.3f} s); written anyway, exports refuse "
+              "it unless forced", file=sys.stderr)
     return 0 if check.ok else 1
