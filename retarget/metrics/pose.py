@@ -229,9 +229,26 @@ def hand_error_norm(demo: Demonstration, path: JointPath, *, model: Any, mirror:
     return out
 
 
+_CHECKERS: dict[int, Any] = {}
+
+
 def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
-    """``(N,)`` smallest (distance − margin) over every collision pair per configuration, m."""
+    """``(N,)`` smallest (distance − margin) over every collision pair per configuration, m.
+
+    Exactly ``collision.min_clearance(q)`` for each row (FCL distances), computed in a
+    batch: the vectorised capsule bound skips every pair it proves farther than the
+    current minimum (see ``CollisionChecker.clearances``).
+    """
     Q = np.atleast_2d(np.asarray(q, dtype=float))
+    robot = getattr(collision, "model", None)
+    if hasattr(collision, "geometries") and robot is not None and hasattr(robot, "pinocchio_model"):
+        from retarget.mapping.optimised.constraints import CollisionChecker
+
+        checker = _CHECKERS.get(id(collision))
+        if checker is None or checker.collision is not collision:
+            checker = CollisionChecker(collision, tuple(robot.joint_names), robot.pinocchio_model)
+            _CHECKERS[id(collision)] = checker
+        return checker.clearances(Q)[0]
     out = np.empty(Q.shape[0])
     for k, qk in enumerate(Q):
         c = collision.min_clearance(qk)

@@ -29,10 +29,14 @@ class Options:
     """Solver settings (units in the names).
 
     Attributes:
-        streaming_solver / trajectory_solver: CasADi conic plugin per mode (see
-            ``benchmarks/retarget_speed.py`` for the measurement behind the defaults:
-            dense active-set ``daqp`` for the 8-variable streaming QP, sparse ``osqp``
-            for whole trajectories).
+        streaming_solver / trajectory_solver: CasADi conic plugin per mode, chosen by
+            measurement (``benchmarks/retarget_speed.py --solvers``). Streaming (12
+            variables: 8 steps + 4 slacks, dense): every plugin costs about the same
+            ~0.15-0.2 ms, dominated by CasADi's call overhead; ``daqp`` (dual active set)
+            is the most robust of the fast ones and gains nothing from warm starts.
+            Trajectory (154 frames: 1848 variables, sparse): ``osqp`` ~10-20 ms per solve,
+            ``proxqp`` 1.2-2.9 s and ``highs`` 1.8-4.7 s (both effectively dense here),
+            ``qrqp`` fails on the elastic rows; so ``osqp``, warm-started.
         max_iterations: SQP iterations per frame (streaming) or per path (trajectory).
         trust_region_rad: largest per-joint step of one SQP iteration.
         step_tolerance_rad: converged when the largest step is below this and every
