@@ -137,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
         extra = f", SQP iterations {path.diagnostics.get('sqp_iterations')}" if mode == "trajectory" else ""
         print(f"optimised {mode:10s} {n / s:8.1f} frames/s {1e3 * s / n:8.3f} ms/frame  "
               f"{_quality(demo, path, model, collision)}, fallbacks {len(path.diagnostics['fallbacks'])}{extra}")
+    s, path = _time_ours(demo, "streaming", model, collision, {"respect_velocity": False})
+    print(f"optimised streaming without servo velocity bounds {1e3 * s / n:8.3f} ms/frame  "
+          f"{_quality(demo, path, model, collision)} (the bounds make fast gestures lag)")
     peer = _peer(demo, model)
     if peer is not None:
         s, path = peer
