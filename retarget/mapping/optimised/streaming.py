@@ -97,6 +97,9 @@ class StreamingSolver:
         self.smooth = PostureCost("previous_frame", problem.q_home, problem.weights.previous_frame)
         self.q_previous: np.ndarray | None = None
         self.t_previous: float | None = None
+        # kinematics and contacts of the last linearised configuration: the next frame
+        # starts where this one ended, so its first linearisation reuses them
+        self._cache: tuple[bytes, Any, list[Contact]] | None = None
 
     def _dt(self, k: int) -> float:
         t = self.p.times
@@ -112,9 +115,14 @@ class StreamingSolver:
                    segment_rows: list[tuple[float, Contact]]) -> dict[str, Any]:
         """QP numbers at ``q`` and the merit (frame costs + collision penalty)."""
         p, opt = self.p, self.p.options
-        kin = p.kin.compute(q[None])
+        key = q.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            kin, contacts = self._cache[1], self._cache[2]  # the previous frame ended here
+        else:
+            kin = p.kin.compute(q[None])
+            contacts = p.checker.contacts(q, opt.trigger_m, kin)
+            self._cache = (key, kin, contacts)
         Hk, gk, cost = p.frame_blocks(kin, np.array([k]), extra)
-        contacts = p.checker.contacts(q, opt.trigger_m, kin)
         rows = sorted([(1.0, c) for c in contacts] + segment_rows, key=lambda tc: tc[1].clearance)
         rows = rows[: self.rows]
         A = self._A.copy()
