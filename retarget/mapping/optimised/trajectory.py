@@ -309,7 +309,9 @@ class TrajectorySolver:
         if not unsafe.any():
             return Q, reports
         first = int(np.argmax(unsafe))
-        repair = StreamingSolver(p, respect_velocity=False)  # offline: timing is not our job
+        # bounded steps keep each re-solved frame near its safe predecessor, so the repaired
+        # stretch slides along the obstacle instead of jumping through it
+        repair = StreamingSolver(p, respect_velocity=True)
         repair.q_previous = Q[first - 1].copy() if first > 0 else None
         repair.t_previous = float(p.times[first - 1]) if first > 0 else None
         q_prev = repair.q_previous
