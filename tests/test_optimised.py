@@ -168,8 +168,10 @@ def test_segment_distances_against_dense_sampling(pts):
 def test_checker_matches_collision_model(model, collision, checker):
     Q = _random_q(model, np.random.default_rng(6), 80)
     c, idx = checker.clearances(Q)
-    ref = [collision.min_clearance(q) for q in Q]
-    np.testing.assert_allclose(c, [r.clearance for r in ref], atol=1e-9)
+    ref = np.array([collision.min_clearance(q).clearance for q in Q])
+    sep = ref > 0  # separated: exact; penetrating: FCL's EPA depth is ~1e-3 m accurate
+    np.testing.assert_allclose(c[sep], ref[sep], atol=1e-9)
+    np.testing.assert_allclose(c[~sep], ref[~sep], atol=2e-3)
     assert np.any(c < 0) and np.any(c > 0)  # the sample covers both cases
     sign, _ = checker.clearances(Q, exact=False)
     assert np.array_equal(sign < 0, c < 0)
