@@ -15,9 +15,13 @@ participant and action) are not paths: every pose is solved on its own, whatever
 the mode (``diagnostics["independent_poses"]``).
 
 Per-frame diagnostics go into ``JointPath.diagnostics["frames"]``: solve status
-(``solved``, ``max_iterations``, ``qp_failed``, ``fallback``), SQP iterations,
-minimum clearance (m), active collision pairs and time (ms); frames that fell back
-to the nearest safe configuration are listed with the reason under ``"fallbacks"``.
+(``solved``; ``max_iterations`` = iteration budget spent, output still verified;
+``repaired`` = the path's frame failed the exact check and was re-solved on its own;
+``qp_failed``; ``fallback`` = moved to the nearest safe configuration), SQP iterations,
+minimum clearance (m, exact FCL), active collision pairs (those close enough to get
+distance rows) and time (ms). Fallback frames are listed with the reason under
+``"fallbacks"``. Whatever the status, every returned frame is inside the limits and
+every frame and every segment between frames has clearance ≥ 0 (checked, not assumed).
 """
 
 from __future__ import annotations
