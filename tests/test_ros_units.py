@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -211,21 +212,82 @@ def test_dry_run_records_what_would_be_sent(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------- player
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(st.lists(angle, min_size=7, max_size=7), st.lists(angle, min_size=7, max_size=7), st.floats(0.1, 1.0))
 def test_transition_respects_speed_and_ends_exactly(a: list[float], b: list[float], scale: float) -> None:
+    """The streamed move is retarget.timing.transition at the control rate: ends exact, within scale x limits."""
+    from retarget.motion import JointPath
     from retarget.ros.limits import command_limits
-    from retarget.ros.player import transition
+    from retarget.ros.player import plan
 
     lim = command_limits()
     q0, q1 = reachable_q(a), reachable_q(b)
     rate = 30.0
-    path = transition(q0, q1, lim, rate_hz=rate, speed_scale=scale)
-    np.testing.assert_allclose(path[0], q0, atol=1e-12)
-    np.testing.assert_allclose(path[-1], q1, atol=1e-12)
-    v = np.abs(np.diff(path, axis=0)) * rate
-    assert np.all(v <= scale * lim.velocity + 1e-9)
-    assert all(not lim.violations(q) for q in path)  # convex combination of in-limit poses
+    schedule = plan(q0, JointPath(QT_JOINT_NAMES, [0.0], [q1]), lim, rate_hz=rate, transition_speed=scale, settle_s=0)
+    move = schedule.references[schedule.phase == 0]
+    np.testing.assert_allclose(move[0], q0, atol=1e-12)
+    np.testing.assert_allclose(move[-1], q1, atol=1e-12)
+    v = np.abs(np.diff(move, axis=0)) * rate  # the last step may be shorter than 1/rate: a bound, not equality
+    assert np.all(v <= scale * lim.velocity * (1 + 1e-6) + 1e-9)
+    assert all(not lim.violations(q) for q in move)
+    assert schedule.transition["via"] is None and not schedule.transition["collision_checked"]
+
+
+class JointBox:
+    """Stand-in collision model (``distances`` protocol): (q_j, q_k) must stay out of a box; "metres"."""
+
+    class Pair(NamedTuple):
+        a: str
+        b: str
+        margin: float
+
+    class Distance(NamedTuple):
+        pair: "JointBox.Pair"
+        distance: float
+
+    def __init__(self, lo, hi, joints=(0, 2)) -> None:
+        self.lo, self.hi, self.joints = np.asarray(lo, float), np.asarray(hi, float), list(joints)
+        self.pair = JointBox.Pair("Head", "RightForearm", 0.0)
+
+    def distances(self, q):
+        x = np.asarray(q, dtype=float)[self.joints]
+        return [JointBox.Distance(self.pair, float(np.max(np.concatenate([self.lo - x, x - self.hi]))))]
+
+    def min_clearance(self, q):
+        return self.distances(q)[0].distance, self.pair
+
+
+def test_play_routes_a_colliding_transition_through_home() -> None:
+    """One transition mechanism: play's move to the first frame is retarget.timing.transition —
+    collision-checked, through home when the straight move collides, refused when no route is clear."""
+    import retarget.ros.player as player
+    from retarget.errors import VerificationError
+    from retarget.motion import JointPath
+    from retarget.robot import home_pose
+    from retarget.ros.limits import command_limits
+
+    assert not hasattr(player, "transition")  # the ROS layer's own minimum-jerk move is gone
+    lim = command_limits()
+    q_home = np.asarray(home_pose())
+    start = q_home + np.radians([40, 0, 0, 0, 0, 0, 0, 0])
+    first = q_home + np.radians([0, 0, 40, 0, 0, 0, 0, 0])
+    mid = 0.5 * (start + first)[[0, 2]]
+    box = JointBox(mid - 0.05, mid + 0.05)  # on the straight line start -> first frame, not on the route via home
+    path = JointPath(QT_JOINT_NAMES, [0.0, 1.0], [first, first])
+    rep = player.play(IdealRobot(start), path, collision_model=box, settle_s=0.1)
+    assert rep.transition["via"] == "home" and rep.transition["collision_checked"]
+    move = rep.reference[rep.phase == 0]
+    assert min(box.distances(q)[0].distance for q in move) > 0
+    assert np.min(np.abs(move - q_home).max(axis=1)) < 1e-4  # it rests at home on the way (between two ticks)
+    assert np.all(np.abs(np.diff(move, axis=0)) * IdealRobot.control_rate_hz <= 0.5 * lim.velocity * (1 + 1e-6))
+    straight = player.play(IdealRobot(start), path, collision_model=None, settle_s=0.1)
+    assert straight.transition["via"] is None and not straight.transition["collision_checked"]
+    assert min(box.distances(q)[0].distance for q in straight.reference[straight.phase == 0]) < 0
+    wall = JointBox([start[0] - 0.4, -3.0], [start[0] - 0.3, 3.0])  # a HeadYaw slab every route crosses
+    robot = IdealRobot(start)
+    with pytest.raises(VerificationError, match="Head / RightForearm"):
+        player.play(robot, path, collision_model=wall)
+    np.testing.assert_array_equal(robot.pending, start)  # nothing was sent
 
 
 def test_check_motion_reports_limits_and_speed() -> None:

@@ -13,7 +13,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "play",
         help="execute a motion on the robot (checked, safe transition, hold on Ctrl-C)",
         description="Refuse a motion failing the limit/collision checks (unless --force), move from the "
-        "measured pose to its first frame with a minimum-jerk transition, stream whole-part commands at "
+        "measured pose to its first frame (retarget.timing.transition: time-optimal within the joint limits, "
+        "collision-checked, through home if the straight move collides), stream whole-part commands at "
         "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states.",
     )
     p.add_argument("motion", help="motion JSON (retarget.motion)")
@@ -28,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pid", action="store_true", help="close a PID loop on the measured joint states")
     p.add_argument("--rate", type=float, default=30.0, help="command rate, Hz (default 30)")
     p.add_argument("--transition-speed", type=float, default=0.5,
-                   help="transition peak speed as a fraction of the joint limits (default 0.5)")
+                   help="transition speed and acceleration as a fraction of the joint limits (default 0.5)")
     p.add_argument("--report", metavar="OUT", help="write the playback summary as JSON")
     p.set_defaults(func=run)
 
@@ -39,11 +40,12 @@ def run(args: argparse.Namespace) -> int:
     from retarget.ros.backend import DryRunRobot
     from retarget.ros.driver_sim import home_pose
     from retarget.ros.limits import command_limits
-    from retarget.ros.player import PidGains, check_motion, model_clearance, play, worst_clearance
+    from retarget.ros.player import PidGains, check_motion, default_collision_model, model_clearance, play
 
     path = JointPath.load(args.motion)
     limits = command_limits()
-    clearance = model_clearance()
+    collision_model = default_collision_model()
+    clearance = None if collision_model is None else model_clearance(collision_model=collision_model)
     check = check_motion(path, limits, clearance=clearance)
     for note in check.notes:
         print(f"check: {note}")
@@ -71,17 +73,20 @@ def run(args: argparse.Namespace) -> int:
     if args.velocity is not None:
         robot.set_velocity(args.velocity)
 
-    def check_transition(samples):  # noqa: ANN001, ANN202
-        if clearance is None or args.force:
-            return
-        worst, pair, row = worst_clearance(samples, clearance)
-        if worst < 0:
-            raise VerificationError(
-                f"the move from the current pose to the first frame collides ({pair}, "
-                f"{worst * 1000:.1f} mm at {row / args.rate:.2f} s); move the robot home first (--force to override)")
-
-    report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
-                  transition_speed=args.transition_speed, check_transition=check_transition)
+    if collision_model is None or args.force:
+        print("play: the transition to the first frame is NOT collision-checked"
+              + (" (--force)" if args.force else " (no collision model installed)"))
+    try:
+        report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
+                      transition_speed=args.transition_speed,
+                      collision_model=None if args.force else collision_model)
+    except VerificationError as exc:
+        raise VerificationError(f"{exc}; move the robot clear of its body first "
+                                "(--force plays the straight move unchecked)") from None
+    move = report.transition
+    print(f"play: transition {move['duration_s']:.2f} s"
+          + (f" via {move['via']}" if move.get("via") else "")
+          + (", collision-checked" if move.get("collision_checked") else ""))
     summary = report.summary()
     if report.interrupted:
         print("play: interrupted, holding the current pose")

@@ -1,7 +1,8 @@
 """Streaming a motion to any robot with ``read()``/``command(q)`` (ROS, dry run, simulated).
 
 :func:`check_motion` is the pre-flight check (limits, velocity, clearance),
-:func:`transition` the safe move from the measured pose to the first frame,
+:func:`transition_move` the safe move from the measured pose to the first frame
+(:func:`retarget.timing.transition`, the library's one transition),
 :func:`play` the control loop: fixed-rate whole-pose commands, optional PID
 on the measured positions, hold on Ctrl-C, tracking error from measurements.
 All angles are radians in ``QT_JOINT_NAMES`` order; times are seconds.
@@ -54,13 +55,20 @@ class MotionCheck:
 ClearanceFn = Callable[[np.ndarray], "tuple[float, str]"]
 
 
-def model_clearance(variant: str = "v1") -> ClearanceFn | None:
-    """``q -> (clearance m, pair)`` from the robot's collision model, or None if it is not installed."""
+def default_collision_model(variant: str = "v1") -> Any | None:
+    """The robot's ``solvers.collision.CollisionModel``, or None if it is not installed."""
     try:
         from retarget.robot import load_collision_model, load_model  # type: ignore[attr-defined]
     except ImportError:
         return None
-    cm = load_collision_model(load_model(variant=variant))
+    return load_collision_model(load_model(variant=variant))
+
+
+def model_clearance(variant: str = "v1", collision_model: Any | None = None) -> ClearanceFn | None:
+    """``q -> (clearance m, pair)`` from ``collision_model`` (default: the robot's), or None if none is installed."""
+    cm = collision_model if collision_model is not None else default_collision_model(variant)
+    if cm is None:
+        return None
 
     def clearance(q: np.ndarray) -> tuple[float, str]:
         c = cm.min_clearance(np.asarray(q, dtype=float))
@@ -136,27 +144,30 @@ def check_motion(
 
 
 # -------------------------------------------------------------- transition
-def transition(
-    q0: np.ndarray, q1: np.ndarray, limits: CommandLimits, *, rate_hz: float, speed_scale: float = 0.5,
-    min_duration: float = 0.5,
-) -> np.ndarray:
-    """Minimum-jerk joint-space move ``q0 -> q1`` sampled at ``rate_hz`` (rows, ends included).
+def timing_limits(limits: CommandLimits):
+    """``limits`` as :class:`retarget.timing.Limits` (same arrays, ``QT_JOINT_NAMES`` order)."""
+    from retarget.timing import Limits
 
-    The duration makes the peak velocity (1.875·d/T) and acceleration (5.774·d/T²)
-    at most ``speed_scale`` times each joint's limit.
+    return Limits(tuple(limits.names), limits.lower, limits.upper, limits.velocity, limits.acceleration)
+
+
+def transition_move(
+    q_start: np.ndarray, q_target: np.ndarray, limits: CommandLimits, *, speed_fraction: float = 0.5,
+    collision_model: Any | None = None,
+) -> JointPath:
+    """The move from ``q_start`` to ``q_target``: :func:`retarget.timing.transition` under ``limits``.
+
+    Time-optimal (TOPPRA) at ``speed_fraction`` of the velocity and acceleration
+    limits, at rest at both ends, 5 ms samples. With ``collision_model`` it is
+    collision-checked and routed through home when the straight move collides
+    (``diagnostics["transition"]["via"]``); :class:`~retarget.errors.VerificationError`
+    if no route is clear. Stream it with :func:`resample` at the control rate.
     """
-    q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
-    d = np.abs(q1 - q0)
-    s = float(speed_scale)
-    duration = max(
-        min_duration,
-        float(np.max(1.875 * d / (s * limits.velocity))),
-        float(np.sqrt(np.max(5.7735 * d / (s * limits.acceleration)))),
-    )
-    n = max(2, int(np.ceil(duration * rate_hz)) + 1)
-    tau = np.linspace(0.0, 1.0, n)[:, None]
-    blend = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-    return q0 + (q1 - q0) * blend
+    from retarget.timing import transition
+
+    return transition(np.asarray(q_start, dtype=float), np.asarray(q_target, dtype=float),
+                      joint_names=QT_JOINT_NAMES, limits=timing_limits(limits), speed_fraction=speed_fraction,
+                      collision_model=collision_model)
 
 
 def resample(path: JointPath, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -190,6 +201,7 @@ class PlaybackReport:
     final_target: np.ndarray
     final_measured: np.ndarray
     guard: dict[str, Any] = field(default_factory=dict)
+    transition: dict[str, Any] = field(default_factory=dict)
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -206,6 +218,7 @@ class PlaybackReport:
             "interrupted": self.interrupted,
             "final_error_deg": dict(zip(QT_JOINT_NAMES, deg(self.final_target - self.final_measured).round(3).tolist())),
             "guard": self.guard,
+            "transition": self.transition,
         }
         if e.size:
             out["tracking_rms_deg"] = float(deg(np.sqrt(np.mean(e**2))))
@@ -214,17 +227,35 @@ class PlaybackReport:
         return out
 
 
+@dataclass(frozen=True)
+class PlaybackPlan:
+    """References per control tick and their phase (0 transition, 1 motion, 2 settle), radians.
+
+    ``transition`` describes the move to the first frame: duration (s), route
+    (``via``: None straight, ``"home"`` through home) and whether it was collision-checked.
+    """
+
+    references: np.ndarray
+    phase: np.ndarray
+    transition: dict[str, Any]
+
+
 def plan(
     q_start: np.ndarray, path: JointPath, limits: CommandLimits, *, rate_hz: float, transition_speed: float = 0.5,
-    settle_s: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """References per control tick and their phase (0 transition, 1 motion, 2 settle)."""
+    settle_s: float = 1.0, collision_model: Any | None = None,
+) -> PlaybackPlan:
+    """Move (:func:`transition_move`, sampled at ``rate_hz``), the motion resampled at ``rate_hz``, a settle."""
     _, motion = resample(path, rate_hz)
-    move = transition(q_start, motion[0], limits, rate_hz=rate_hz, speed_scale=transition_speed)
+    move_path = transition_move(q_start, motion[0], limits, speed_fraction=transition_speed,
+                                collision_model=collision_model)
+    _, move = resample(move_path, rate_hz)
     settle = np.repeat(motion[-1:], max(1, int(round(settle_s * rate_hz))), axis=0)
     refs = np.vstack([move, motion, settle])
     phase = np.concatenate([np.zeros(len(move)), np.ones(len(motion)), np.full(len(settle), 2)]).astype(int)
-    return refs, phase
+    route = move_path.diagnostics.get("transition", {})
+    info = {"duration_s": float(move_path.duration_s), "via": route.get("via"),
+            "collision_checked": bool(route.get("collision_checked", False)), "speed_fraction": float(transition_speed)}
+    return PlaybackPlan(refs, phase, info)
 
 
 def play(
@@ -237,6 +268,7 @@ def play(
     settle_s: float = 1.0,
     check_transition: Callable[[np.ndarray], None] | None = None,
     stop: threading.Event | None = None,
+    collision_model: Any | None | object = _DEFAULT,
 ) -> PlaybackReport:
     """Move to the first frame, stream ``path`` at the robot's control rate, settle, report.
 
@@ -246,11 +278,16 @@ def play(
             :class:`~retarget.ros.backend.RosRobot` or ``SimulatedRobot``.
         path: the motion (radians); resampled to the control rate.
         pid: close an outer PID loop on the measured positions (None: stream references).
-        transition_speed: peak speed of the transition as a fraction of the limits.
+        transition_speed: speed and acceleration of the transition as a fraction of the limits.
         settle_s: seconds the final pose is held (and measured) at the end.
         check_transition: called with the transition samples before anything is
             sent; raise (e.g. :class:`~retarget.errors.VerificationError`) to refuse.
         stop: when set, stop as on Ctrl-C.
+        collision_model: checks the transition and routes it through home if the
+            straight move collides (default: the robot's; None: straight, unchecked).
+
+    Raises:
+        VerificationError: the transition has no collision-free route (nothing is sent).
 
     On ``KeyboardInterrupt`` (Ctrl-C) or ``stop``, the robot is commanded to hold
     its measured pose and the report has ``interrupted=True``.
@@ -258,8 +295,12 @@ def play(
     limits = limits or command_limits()
     rate_hz = float(robot.control_rate_hz)
     dt = 1.0 / rate_hz
+    if collision_model is _DEFAULT:
+        collision_model = default_collision_model()
     q_start = np.asarray(robot.read(), dtype=float)
-    refs, phase = plan(q_start, path, limits, rate_hz=rate_hz, transition_speed=transition_speed, settle_s=settle_s)
+    schedule = plan(q_start, path, limits, rate_hz=rate_hz, transition_speed=transition_speed, settle_s=settle_s,
+                    collision_model=collision_model)
+    refs, phase = schedule.references, schedule.phase
     if check_transition is not None:
         check_transition(refs[phase == 0])
 
@@ -305,4 +346,5 @@ def play(
         final_target=refs[n - 1] if n else q_start,
         final_measured=final,
         guard=guard.to_dict() if guard is not None else {},
+        transition=schedule.transition,
     )
