@@ -530,10 +530,15 @@ class RobotModel:
 
     def frame_placement(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Homogeneous 4x4 transform of ``frame`` in the root frame."""
-        R, p = self.frame_pose(q, frame)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, p
-        return T
+        fid = self.frame_id(frame)
+        self._forward(q)
+        return self._data.oMf[fid].homogeneous.copy()
+
+    def frame_placements(self, q: np.ndarray, frames: Sequence[str]) -> np.ndarray:
+        """(len(frames), 4, 4) homogeneous transforms of several frames (one FK)."""
+        ids = [self.frame_id(f) for f in frames]
+        self._forward(q)
+        return np.array([self._data.oMf[i].homogeneous for i in ids]).reshape(len(ids), 4, 4)
 
     def __repr__(self) -> str:
         return f"RobotModel({str(self.urdf_path)!r}, nq={self.nq})"

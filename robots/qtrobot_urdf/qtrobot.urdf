@@ -11,7 +11,9 @@
   Joint <limit velocity/effort> values are placeholders required by the URDF schema:
   use limits_v1.yaml / limits_v2.yaml for rates (solvers.robot_model.JointLimits).
   Collision cylinders named in collision.yaml "capsules" are read as capsules
-  (same radius, segment = cylinder axis); URDF has no capsule element.
+  (same radius, segment = cylinder axis); URDF has no capsule element. Every collision
+  geometry is a sphere or capsule: python-fcl's distances are exact for those, while its
+  GJK distances for cylinders/boxes were found wrong by up to 4 cm (see README.md).
 -->
 <robot name="qtrobot">
 
@@ -19,7 +21,10 @@
   <material name="face"><color rgba="0.15 0.15 0.2 1"/></material>
   <material name="sensor"><color rgba="0.1 0.1 0.1 1"/></material>
 
-  <!-- Body: torso sphere, lower body, neck (all fixed to base_link). -->
+  <!-- Body (fixed to base_link). Collision: one capsule r 0.12 with its segment from z 0 to z 0.27,
+       i.e. exactly the authors' torso sphere (centre z 0.27, r 0.12) on top of a r 0.12 lower-body
+       cylinder; its lower cap lies below the table plane z = 0, out of the arms' reach.
+       Neck: capsule r 0.05, segment z 0.36 .. 0.43 (the authors' cone where it leaves the torso). -->
   <link name="base_link">
     <visual name="Torso">
       <origin xyz="0 0 0.27" rpy="0 0 0"/>
@@ -32,21 +37,17 @@
       <material name="shell"/>
     </visual>
     <visual name="Neck">
-      <origin xyz="0 0 0.40" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.05" length="0.08"/></geometry>
+      <origin xyz="0 0 0.395" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.07"/></geometry>
       <material name="shell"/>
     </visual>
-    <collision name="Torso">
-      <origin xyz="0 0 0.27" rpy="0 0 0"/>
-      <geometry><sphere radius="0.12"/></geometry>
-    </collision>
-    <collision name="LowerBody">
+    <collision name="Body">
       <origin xyz="0 0 0.135" rpy="0 0 0"/>
       <geometry><cylinder radius="0.12" length="0.27"/></geometry>
     </collision>
     <collision name="Neck">
-      <origin xyz="0 0 0.40" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.05" length="0.08"/></geometry>
+      <origin xyz="0 0 0.395" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.07"/></geometry>
     </collision>
   </link>
 
@@ -56,7 +57,7 @@
   <link name="HeadPitch_link">
     <!-- Capsule along y: radius 0.10, segment 0.04 (extent x 0.10, y 0.12, z 0.10). -->
     <visual name="Head">
-      <origin xyz="0 0 0.0858" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0 0.0858" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.10" length="0.04"/></geometry>
       <material name="shell"/>
     </visual>
@@ -71,12 +72,13 @@
       <material name="shell"/>
     </visual>
     <collision name="Head">
-      <origin xyz="0 0 0.0858" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0 0.0858" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.10" length="0.04"/></geometry>
     </collision>
   </link>
 
-  <!-- Optical frame of the head camera (z forward, x right, y down). -->
+  <!-- Optical frame of the head camera (z forward, x right, y down). RealSense-sized
+       (90 x 25 x 25 mm): capsule r 0.0125 with a 0.065 segment along the optical x axis. -->
   <link name="Camera_link">
     <visual name="Camera">
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -84,8 +86,8 @@
       <material name="sensor"/>
     </visual>
     <collision name="Camera">
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.09 0.025 0.025"/></geometry>
+      <origin xyz="0 0 0" rpy="0 1.57079633 0"/>
+      <geometry><cylinder radius="0.0125" length="0.065"/></geometry>
     </collision>
   </link>
 
@@ -116,7 +118,7 @@
 
   <link name="RightShoulderRoll_link">
     <visual name="RightUpperArm">
-      <origin xyz="0 0.03854 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.03854 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.03" length="0.07708"/></geometry>
       <material name="shell"/>
     </visual>
@@ -126,14 +128,14 @@
       <material name="shell"/>
     </visual>
     <collision name="RightUpperArm">
-      <origin xyz="0 0.03854 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.03854 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.03" length="0.07708"/></geometry>
     </collision>
   </link>
 
   <link name="RightElbowRoll_link">
     <visual name="RightForearm">
-      <origin xyz="0 0.092 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.092 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.025" length="0.184"/></geometry>
       <material name="shell"/>
     </visual>
@@ -143,7 +145,7 @@
       <material name="shell"/>
     </visual>
     <collision name="RightForearm">
-      <origin xyz="0 0.092 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.092 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.025" length="0.184"/></geometry>
     </collision>
   </link>
@@ -195,7 +197,7 @@
 
   <link name="LeftShoulderRoll_link">
     <visual name="LeftUpperArm">
-      <origin xyz="0 0.03854 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.03854 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.03" length="0.07708"/></geometry>
       <material name="shell"/>
     </visual>
@@ -205,14 +207,14 @@
       <material name="shell"/>
     </visual>
     <collision name="LeftUpperArm">
-      <origin xyz="0 0.03854 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.03854 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.03" length="0.07708"/></geometry>
     </collision>
   </link>
 
   <link name="LeftElbowRoll_link">
     <visual name="LeftForearm">
-      <origin xyz="0 0.092 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.092 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.025" length="0.184"/></geometry>
       <material name="shell"/>
     </visual>
@@ -222,7 +224,7 @@
       <material name="shell"/>
     </visual>
     <collision name="LeftForearm">
-      <origin xyz="0 0.092 0" rpy="-1.5708 0 0"/>
+      <origin xyz="0 0.092 0" rpy="-1.57079633 0 0"/>
       <geometry><cylinder radius="0.025" length="0.184"/></geometry>
     </collision>
   </link>
