@@ -23,25 +23,37 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
                    help="use only the first N frames of each file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="also write a report folder: report.md (tables and figures), report.json, figures/")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes to use (default: one per core; 1 = in this process)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from retarget.compare import compare_files, format_table
+    from retarget.compare import format_table
     from retarget.errors import InputError
+    from retarget.viz.report import compare_many, write_report
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
         raise InputError("--methods names no method")
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError("--max-frames must be at least 1")
-    result = compare_files(args.files, methods, mirror=args.mirror, mode=args.mode, max_frames=args.max_frames,
-                           progress=not args.json)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    result = compare_many(args.files, methods, workers=args.workers, progress=not args.json,
+                          options={"mirror": args.mirror, "mode": args.mode, "max_frames": args.max_frames})
+    report = write_report(result, args.out) if args.out else None
     if args.json:
         from retarget.motion import _jsonable
 
         print(json.dumps(_jsonable(result), indent=1))
     else:
         print(format_table(result))
+    if report is not None:
+        import sys
+
+        print(f"report: {report}", file=sys.stderr)
     ok = [f for f in result["files"] if "error" not in f]
     return 0 if ok else 2
