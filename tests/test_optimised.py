@@ -360,3 +360,62 @@ def test_key_poses_are_solved_independently(model, collision):
     one = retarget_optimised(demo.select_frames(slice(3, 4)).replace(kind="key_poses"), model=model,
                              collision=collision)
     np.testing.assert_allclose(one.positions[0], path.positions[3], atol=1e-6)  # no coupling between poses
+
+
+# ----------------------------------------------------------------------------- live entry point
+
+
+def test_live_retargeter_matches_offline_streaming_and_never_collides(model, collision):
+    """A clip fed frame by frame gives the offline streaming motion.
+
+    Both run the same StreamingSolver on the same per-frame costs, so the only differences
+    are the linear mapping's initial guess/pull of the first frame (temporal state of the
+    linear mapping, none here) and floating-point order: 1e-6 rad is far below any servo's
+    resolution (~1e-3 rad) and far above round-off.
+    """
+    from retarget.mapping.optimised import live_retargeter, retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, demonstration_through_body, random_joint_path
+
+    for demo in (demonstration_from_robot(model, random_joint_path(model, collision, 30, seed=5, speed=0.5)),
+                 demonstration_through_body("torso", n_frames=25)):
+        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision)
+        live = live_retargeter(model=model, collision=collision)
+        steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
+        Q = np.array([s.q for s in steps])
+        np.testing.assert_allclose(Q, offline.positions, atol=1e-6)
+        qm = Q[:, [QT_JOINT_NAMES.index(n) for n in model.joint_names]]
+        assert model.within_limits(qm)
+        assert min(collision.min_clearance(q).clearance for q in qm) >= 0.0
+        assert all(s.min_clearance_m >= 0.0 and s.sqp_iterations >= 1 and s.solve_ms > 0 for s in steps)
+        assert [s.status for s in steps] == [f["status"] for f in offline.diagnostics["frames"]]
+
+
+def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
+    from retarget.mapping.optimised import live_retargeter
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot
+    from retarget.robot import home_pose, load_limits
+
+    limits = load_limits()
+    q_far = np.asarray(home_pose(), dtype=float).copy()
+    i = QT_JOINT_NAMES.index("RightShoulderPitch")
+    q_far[i] = model.lower[list(model.joint_names).index("RightShoulderPitch")] * 0.8
+    demo = demonstration_from_robot(model, np.stack([np.asarray(home_pose()), q_far])[:, [QT_JOINT_NAMES.index(n) for n in model.joint_names]])
+    live = live_retargeter(model=model, collision=collision)
+    live.reset(np.asarray(home_pose(), dtype=float))
+    dt = 0.02
+    s = live.step(demo.positions[0], demo.joint_names, 1.0)  # first step after reset: no time reference
+    s1 = live.step(demo.positions[1], demo.joint_names, 1.0 + dt)  # far pose 20 ms later: bounded
+    vmax = np.asarray(limits.reordered(QT_JOINT_NAMES).velocity)
+    assert np.all(np.abs(s1.q - s.q) <= vmax * dt + 1e-9)
+    assert abs(s1.q[i] - q_far[i]) > np.deg2rad(10)  # so the bound did bind
+    live.reset()
+    s2 = live.step(demo.positions[1], demo.joint_names, 5.0)
+    assert abs(s2.q[i] - q_far[i]) < np.deg2rad(3)  # unbounded after reset: reaches the pose
+    with pytest.raises(InputError):
+        live.step(demo.positions[0][:3], demo.joint_names, 6.0)
+    with pytest.raises(InputError):
+        live.reset(np.full(8, 10.0))
+    bad = demo.positions[0].copy()
+    bad[:] = np.nan
+    with pytest.raises(InputError):
+        live.step(bad, demo.joint_names, 7.0)

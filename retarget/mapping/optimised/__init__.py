@@ -8,7 +8,8 @@ frame and along the path between frames (see :mod:`.constraints`). Two modes:
 * ``"trajectory"`` (default, offline): all frames in one sparse QP per SQP
   iteration, with velocity and acceleration smoothing (:mod:`.trajectory`).
 * ``"streaming"`` (live): one frame at a time, warm-started, with per-step
-  velocity bounds from the servo limits (:mod:`.streaming`).
+  velocity bounds from the servo limits (:mod:`.streaming`). Live, frame by frame:
+  :func:`live_retargeter` (the same solver, state kept between calls, :mod:`.live`).
 
 Key-pose sets (``demo.kind == "key_poses"``, e.g. the paper authors' one pose per
 participant and action) are not paths: every pose is solved on its own, whatever
@@ -37,6 +38,13 @@ from retarget.robot import QT_JOINT_NAMES
 from retarget.skeleton.demonstration import Demonstration
 
 MODES: tuple[str, ...] = ("trajectory", "streaming")
+
+
+def live_retargeter(**kwargs: Any) -> Any:
+    """A stateful live retargeter (see :func:`retarget.mapping.optimised.live.live_retargeter`)."""
+    from retarget.mapping.optimised.live import live_retargeter as make
+
+    return make(**kwargs)
 
 
 def _linear_guess(demo: Demonstration, model: Any) -> np.ndarray:

@@ -122,24 +122,39 @@ class Problem:
                  options: Options, q_linear: np.ndarray, q_home: np.ndarray, limits: Any) -> None:
         if demo.n_frames == 0:
             raise InputError("demonstration has zero frames", file=demo.source or None)
-        self.demo = demo
         self.model = model
         self.weights = weights
         self.options = options
         self.nq = len(model.joint_names)
-        self.N = demo.n_frames
-        self.times = np.asarray(demo.times, dtype=float)
         self.lower = np.asarray(model.lower, dtype=float)
         self.upper = np.asarray(model.upper, dtype=float)
         self.velocity = np.asarray(limits.velocity, dtype=float)
-        self.q_linear = np.clip(np.asarray(q_linear, dtype=float), self.lower, self.upper)
         self.q_home = np.asarray(q_home, dtype=float)
         self.checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model,
                                         segment_tolerance_m=options.segment_tolerance_m)
         # one kinematics pass serves the costs and the collision rows
         frames = tuple(dict.fromkeys(robot_frames() + self.checker.links))
         self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
+        self.set_demonstration(demo, q_linear)
+        self.path_costs: list[Any] = []
+        if weights.velocity > 0:
+            self.path_costs.append(VelocityCost(weights.velocity))
+        if weights.acceleration > 0:
+            self.path_costs.append(AccelerationCost(weights.acceleration))
 
+    def set_demonstration(self, demo: Demonstration, q_linear: np.ndarray) -> None:
+        """Replace the frames to solve (and their frame costs), keeping the robot side.
+
+        The kinematics, collision checker, limits and path terms stay: live use calls this
+        once per incoming skeleton frame with a one-frame demonstration.
+        """
+        if demo.n_frames == 0:
+            raise InputError("demonstration has zero frames", file=demo.source or None)
+        weights, model = self.weights, self.model
+        self.demo = demo
+        self.N = demo.n_frames
+        self.times = np.asarray(demo.times, dtype=float)
+        self.q_linear = np.clip(np.asarray(q_linear, dtype=float), self.lower, self.upper)
         targets, valid = human_directions(demo, ALL_LINKS)
         self.frame_costs: list[Any] = [
             DirectionCost(targets, valid, link_weights(weights), ALL_LINKS, weight=1.0)]
@@ -151,11 +166,6 @@ class Problem:
         if weights.head_yaw_hold > 0 and "HeadYaw" in model.joint_names:
             mask = np.array([n == "HeadYaw" for n in model.joint_names], dtype=float)
             self.frame_costs.append(PostureCost("head_yaw_hold", self.q_linear, weights.head_yaw_hold, mask))
-        self.path_costs: list[Any] = []
-        if weights.velocity > 0:
-            self.path_costs.append(VelocityCost(weights.velocity))
-        if weights.acceleration > 0:
-            self.path_costs.append(AccelerationCost(weights.acceleration))
 
     def initial_guess_frame(self, k: int) -> np.ndarray:
         return self.q_home.copy() if self.options.initial == "home" else self.q_linear[k].copy()

@@ -1,0 +1,172 @@
+"""Live use of the optimised mapping: one skeleton frame in, one safe robot pose out.
+
+:class:`LiveRetargeter` is the streaming mode of :func:`~retarget.mapping.optimised.
+retarget_optimised` fed one frame at a time: the same :class:`~.streaming.StreamingSolver`
+(warm-started from the previous output, previous-frame smoothing, per-step velocity
+bounds from the servo limits × the time since the previous step, collision rows, the exact
+check of the pose and of the joint-space segment from the previous pose, and the safe
+fallback). Only the per-frame cost targets change between steps (:meth:`Problem.
+set_demonstration`); the kinematics, collision checker and QP are built once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import InputError, VerificationError
+from retarget.robot import QT_JOINT_NAMES
+from retarget.skeleton.demonstration import Demonstration
+
+
+@dataclass(frozen=True)
+class LiveStep:
+    """One live output.
+
+    Attributes:
+        q: ``(8,)`` joint positions, radians, QT_JOINT_NAMES order; inside the limits and
+            clear of self-collision, as is the straight joint-space move from the previous q.
+        status: ``solved``, ``max_iterations`` (budget spent, output still verified),
+            ``qp_failed`` or ``fallback`` (held at the nearest safe pose toward the solution).
+        sqp_iterations: SQP iterations spent on this frame.
+        min_clearance_m: exact smallest clearance (distance − margin) of ``q``, metres.
+        active_pairs: collision pairs that got distance rows ("a|b").
+        solve_ms: wall time of the step, milliseconds.
+    """
+
+    q: np.ndarray
+    status: str
+    sqp_iterations: int
+    min_clearance_m: float
+    active_pairs: tuple[str, ...]
+    solve_ms: float
+
+
+def one_frame_demonstration(positions: np.ndarray, joint_names: Sequence[str], t: float) -> Demonstration:
+    """A one-frame performer-frame demonstration; non-finite joints are marked untracked.
+
+    Raises:
+        InputError: wrong shape, or a joint name count that does not match the rows.
+    """
+    P = np.asarray(positions, dtype=float)
+    names = tuple(joint_names)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] != len(names):
+        raise InputError(f"live frame must be ({len(names)}, 3) positions for joints {names}, got {P.shape}")
+    if not np.isfinite(t):
+        raise InputError(f"live frame time must be finite, got {t!r}")
+    valid = np.isfinite(P).all(axis=1)[None]
+    return Demonstration(positions=np.where(valid[..., None], P[None], 0.0), joint_names=names,
+                         times=[float(t)], valid=valid, confidence=valid.astype(float), format="live")
+
+
+class LiveRetargeter:
+    """Stateful, warm-started optimised retargeting of a skeleton stream.
+
+    Build with :func:`live_retargeter`. Each :meth:`step` solves one frame, starting from
+    the previous output; :meth:`reset` forgets it (the next step starts from the linear
+    mapping, with no velocity bound and no segment check).
+    """
+
+    def __init__(self, problem: Any, *, mirror: bool, velocity_bounds: bool) -> None:
+        from retarget.mapping.optimised.streaming import StreamingSolver
+
+        self.problem = problem
+        self.mirror = bool(mirror)
+        self.solver = StreamingSolver(problem, respect_velocity=velocity_bounds)
+        self._order = [list(problem.model.joint_names).index(n) for n in QT_JOINT_NAMES]
+        self._model_order = [QT_JOINT_NAMES.index(n) for n in problem.model.joint_names]
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Forget the stream; with ``q`` (QT_JOINT_NAMES order, rad) continue from that pose.
+
+        Raises:
+            InputError: ``q`` is not 8 finite values inside the limits and clear of collision.
+        """
+        self.solver.t_previous = None
+        self.solver._cache = None
+        if q is None:
+            self.solver.q_previous = None
+            return
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (len(QT_JOINT_NAMES),) or not np.all(np.isfinite(q)):
+            raise InputError(f"reset pose must be {len(QT_JOINT_NAMES)} finite angles ({QT_JOINT_NAMES})")
+        qm = q[self._model_order]
+        p = self.problem
+        if np.any(qm < p.lower - 1e-9) or np.any(qm > p.upper + 1e-9):
+            raise InputError("reset pose is outside the joint limits")
+        if p.checker.clearance(qm) < 0.0:
+            raise InputError("reset pose is in self-collision")
+        self.solver.q_previous = np.clip(qm, p.lower, p.upper)
+
+    def step(self, positions: np.ndarray, joint_names: tuple[str, ...], t: float) -> LiveStep:
+        """Retarget one skeleton frame.
+
+        Args:
+            positions: ``(J, 3)`` joint positions, performer (sensor) frame, metres; NaN rows
+                are untracked joints.
+            joint_names: the ``J`` canonical joint names.
+            t: the frame's time, seconds (the velocity bound uses the time since the previous
+                step; a non-increasing time counts as one 30 Hz frame).
+
+        Raises:
+            InputError: malformed frame, or joints needed for the torso frame missing.
+        """
+        from retarget.mapping.optimised import _linear_guess
+        from retarget.metrics.pose import prepare
+
+        t0 = time.perf_counter()
+        p = self.problem
+        torso = prepare(one_frame_demonstration(positions, joint_names, t), mirror=self.mirror)
+        p.set_demonstration(torso, _linear_guess(torso, p.model))
+        q, report = self.solver.step(0)
+        if not (np.all(q >= p.lower) and np.all(q <= p.upper)) or not report.min_clearance_m >= 0.0:
+            raise VerificationError("live optimised pose left the limits or collides (solver bug)")
+        return LiveStep(q=q[self._order].copy(), status=report.status, sqp_iterations=report.iterations,
+                        min_clearance_m=float(report.min_clearance_m),
+                        active_pairs=tuple(report.active_pairs), solve_ms=(time.perf_counter() - t0) * 1e3)
+
+    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
+        """``retarget.ros`` StreamingRetargeter protocol: the pose only."""
+        return self.step(positions, tuple(joint_names), t).q
+
+
+def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[str, float] | Any = None,
+                    options: dict[str, Any] | Any = None, velocity_bounds: bool = True,
+                    mirror: bool = False) -> LiveRetargeter:
+    """A :class:`LiveRetargeter` (streaming mode, collision constraints on).
+
+    Args:
+        model / collision: robot and collision model (default: QTrobot's, loaded here).
+        weights / options: as for :func:`~retarget.mapping.optimised.retarget_optimised`.
+        velocity_bounds: bound each step by the servo velocity limits × time since the
+            previous step.
+        mirror: reflect the performer (robot's left arm follows their right).
+    """
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.problem import Options, Problem
+    from retarget.robot import home_pose, load_limits
+
+    if model is None:
+        from retarget.robot import load_model
+
+        model = load_model()
+    if collision is None:
+        from retarget.robot import load_collision_model
+
+        collision = load_collision_model(model)
+    w = Weights.from_mapping(weights)
+    opt = Options.from_mapping(options)
+    q_home = np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
+    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
+    # a placeholder frame until the first step: the robot at home, seen as a skeleton
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot
+    from retarget.metrics.pose import prepare
+
+    seed = prepare(demonstration_from_robot(model, q_home[None]))
+    problem = Problem(seed, model=model, collision=collision, weights=w, options=opt,
+                      q_linear=q_home[None], q_home=q_home, limits=limits)
+    return LiveRetargeter(problem, mirror=mirror, velocity_bounds=velocity_bounds)
