@@ -8,7 +8,17 @@ process runs the live path (:class:`retarget.ros.live.LiveSession` driving
 * in-node: subscriber callback entered -> three part commands published;
 * end to end: replay node publishes the skeleton -> the driver node receives
   the resulting right-arm command (wall clock, same machine; includes TCPROS
-  transport both ways and message (de)serialisation).
+  transport both ways and message (de)serialisation);
+* with and without the One Euro filter on the skeleton positions
+  (:class:`retarget.skeleton.filters.OneEuroFilter`): the velocity ratio the live
+  path asks for before the command guard clips it (joint step / receive interval /
+  velocity limit: max, 90th percentile of the per-step maximum, share of steps over
+  the limit) and the jitter of the joints that rest in the wave (90th percentile of
+  the head-pitch and left-arm steps, summed, deg).
+
+Offline (no ROS, recording timestamps), per method: the lag the filter adds to
+the retargeted joints (the time shift of the unfiltered joint curves that best
+matches the filtered ones) and its cost per frame.
 
     python benchmarks/live_latency.py [--recording FILE] [--method linear optimised analytic]
 """
@@ -31,6 +41,71 @@ def percentiles(values_s: list[float]) -> str:
     return f"{np.median(v):7.2f}  {np.percentile(v, 99):7.2f}"
 
 
+RESTING = ("HeadPitch", "LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll")
+
+
+class Asked:
+    """Robot proxy keeping what the live path asked for, before the guard."""
+
+    def __init__(self, robot) -> None:  # noqa: ANN001
+        self.robot, self.asked, self.sent = robot, [], []
+
+    def read(self):  # noqa: ANN201
+        return self.robot.read()
+
+    def command(self, q):  # noqa: ANN001, ANN201
+        self.asked.append(np.array(q, dtype=float))
+        self.sent.append(self.robot.command(q))
+        return self.sent[-1]
+
+
+def velocity_figures(q: np.ndarray, t: np.ndarray, velocity: np.ndarray) -> str:
+    from retarget.robot import QT_JOINT_NAMES
+
+    if len(q) < 3:
+        return "-"
+    ratio = np.abs(np.diff(q, axis=0)) / np.maximum(np.diff(t), 1e-3)[:, None] / velocity
+    per_step = ratio.max(axis=1)
+    rest = [QT_JOINT_NAMES.index(n) for n in RESTING]
+    jitter = np.degrees(np.percentile(np.abs(np.diff(q[:, rest], axis=0)), 90, axis=0).sum())
+    return (f"{ratio.max():6.1f} {np.percentile(per_step, 90):6.2f} {100 * np.mean(per_step > 1):5.1f}% "
+            f"{jitter:7.2f}")
+
+
+def offline_filter_cost(demo, method: str) -> str:  # noqa: ANN001
+    """Lag (ms) the One Euro filter adds to the retargeted joints, and its cost (us/frame)."""
+    from retarget.errors import InputError
+    from retarget.robot import home_pose
+    from retarget.ros.live import LIVE_JOINTS, make_retargeter
+    from retarget.skeleton.filters import OneEuroFilter
+
+    cols = [demo.joint_names.index(n) for n in LIVE_JOINTS]
+    frames = np.where(demo.valid[:, cols, None], demo.positions[:, cols], np.nan)
+    times = np.asarray(demo.times, dtype=float)
+    t0 = time.perf_counter()
+    smoothed = OneEuroFilter().run(frames, times)
+    us = 1e6 * (time.perf_counter() - t0) / len(frames)
+
+    def stream(fr: np.ndarray) -> np.ndarray:
+        r, _ = make_retargeter(method)
+        r.reset(np.asarray(home_pose()))
+        out, q = [], np.asarray(home_pose())
+        for f, t in zip(fr, times):
+            try:
+                q = r(f, LIVE_JOINTS, t)
+            except InputError:
+                pass
+            out.append(q)
+        return np.asarray(out)
+
+    raw, filt = stream(frames), stream(smoothed)
+    keep = times > times[0] + 0.5
+    shifts = np.arange(0.0, 0.3, 0.002)
+    rms = [np.sqrt(np.mean((filt[keep] - np.column_stack([np.interp(times[keep] - s, times, raw[:, j])
+                                                          for j in range(raw.shape[1])])) ** 2)) for s in shifts]
+    return f"lag {1e3 * shifts[int(np.argmin(rms))]:5.0f} ms, filter {us:5.1f} us/frame"
+
+
 def main() -> int:
     from retarget.data import __file__ as data_init
 
@@ -44,8 +119,10 @@ def main() -> int:
     from retarget.ros.backend import RosRobot
     from retarget.ros.harness import RosGraph
     from retarget.ros.live import LIVE_JOINTS, LiveSession, load_demonstration, make_retargeter
+    from retarget.skeleton.filters import OneEuroParams
 
     demo = load_demonstration(args.recording)
+    recorded = np.where(demo.valid[..., None], demo.positions, np.nan)[:, [demo.joint_names.index(n) for n in LIVE_JOINTS]]
     print(f"recording: {Path(args.recording).name}, {demo.n_frames} frames at {demo.fps:.1f} Hz "
           f"(x{args.rate_scale:g}); {os.cpu_count()} CPUs")
     with RosGraph() as g:
@@ -56,32 +133,43 @@ def main() -> int:
             os.environ[k] = g.env[k]
         robot = RosRobot(node_name="latency_bench", max_velocity_scale=1.0)
         robot.wait_for_state()
-        print(f"{'method':42s} {'msgs':>5s} {'cmds':>5s}   in-node ms (median p99)   end-to-end ms (median p99)")
+        print(f"{'method':34s} {'filter':8s} {'msgs':>5s} {'cmds':>5s}   in-node ms   end-to-end ms   "
+              "asked velocity/limit: max  p90  >1   jitter deg")
+        print(f"{'':34s} {'':8s} {'':5s} {'':5s}  median  p99  median  p99")
         for method in args.method:
-            robot.home()
-            time.sleep(1.5)
-            retargeter, name = make_retargeter(method)
-            robot.guard.reset(robot.read(), robot.now())
-            live = LiveSession(robot, retargeter=retargeter)
-            replay_log = g.home / f"replay_{method}.jsonl"
-            n_before = sum(1 for _ in driver_log.open()) if driver_log.exists() else 0
-            proc = g.start("retarget.ros.skeleton_replay", args.recording, "--wait-subscribers", "1",
-                           "--start-delay", "0.3", "--all-joints", "--rate-scale", str(args.rate_scale),
-                           "--log", str(replay_log), name=f"replay_{method}")
-            proc.wait(120)
-            time.sleep(0.5)
-            live.close()
-            # end to end: frame published -> its right-arm command received by the driver
-            published = [json.loads(line)["t"] for line in replay_log.read_text().splitlines()]
-            received = [e["t"] for e in map(json.loads, driver_log.read_text().splitlines()[n_before:])
-                        if e.get("part") == "right_arm"][: len(live.commands)]
-            # which recording frame each command came from: match the received head position
-            heads = np.asarray(live.frames)[:, LIVE_JOINTS.index("head")]
-            j = demo.joint_names.index("head")
-            source = [int(np.argmin(np.abs(demo.positions[:, j] - heads[i]).max(axis=1))) for i in live.command_frames]
-            e2e = [r - published[k] for r, k in zip(received, source)]
-            print(f"{name:42s} {live.stats.messages:5d} {live.stats.commanded:5d}   {percentiles(live.stats.latency_s)}"
-                  f"                 {percentiles(e2e)}")
+            for smoothing in (None, OneEuroParams()):
+                robot.home()
+                time.sleep(1.5)
+                retargeter, name = make_retargeter(method)
+                robot.guard.reset(robot.read(), robot.now())
+                asked = Asked(robot)
+                live = LiveSession(asked, retargeter=retargeter, smoothing=smoothing)
+                tag = "raw" if smoothing is None else "1euro"
+                replay_log = g.home / f"replay_{method}_{tag}.jsonl"
+                n_before = sum(1 for _ in driver_log.open()) if driver_log.exists() else 0
+                proc = g.start("retarget.ros.skeleton_replay", args.recording, "--wait-subscribers", "1",
+                               "--start-delay", "0.3", "--all-joints", "--rate-scale", str(args.rate_scale),
+                               "--log", str(replay_log), name=f"replay_{method}_{tag}")
+                proc.wait(120)
+                time.sleep(0.5)
+                live.close()
+                # end to end: frame published -> its right-arm command received by the driver
+                published = [json.loads(line)["t"] for line in replay_log.read_text().splitlines()]
+                received = [e["t"] for e in map(json.loads, driver_log.read_text().splitlines()[n_before:])
+                            if e.get("part") == "right_arm"][: len(live.commands)]
+                # which recording frame each command came from: match the received frame (NaN: missing)
+                got = np.asarray(live.frames)
+                source = [int(np.argmin(np.nanmax(np.abs(recorded - got[i]), axis=(1, 2))))
+                          for i in live.command_frames]
+                e2e = [r - published[k] for r, k in zip(received, source)]
+                t_cmd = np.asarray(live.times)[live.command_frames]
+                q_asked = np.asarray([q for q, sent in zip(asked.asked, asked.sent) if sent is not None])
+                print(f"{name:34s} {tag:8s} {live.stats.messages:5d} {live.stats.commanded:5d}  "
+                      f"{percentiles(live.stats.latency_s)} {percentiles(e2e)}   "
+                      f"{velocity_figures(q_asked, t_cmd, robot.limits.velocity)}")
+        print("offline, recording timestamps, One Euro defaults vs raw:")
+        for method in args.method:
+            print(f"  {method:10s} {offline_filter_cost(demo, method)}")
     return 0
 
 

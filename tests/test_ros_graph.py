@@ -244,7 +244,8 @@ def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path:
     robot.guard.max_velocity_scale = 1.0
     robot.guard.reset(robot.read(), robot.now())
     stamps: list[float] = []
-    live = LiveSession(robot, retargeter=make_retargeter("analytic")[0], on_command=lambda t, q: stamps.append(t))
+    live = LiveSession(robot, retargeter=make_retargeter("analytic")[0], on_command=lambda t, q: stamps.append(t),
+                       smoothing=None)  # known answer: the raw frames are exact
     recorder = LiveSession(None)
     try:
         # one node, one connection per topic however many subscribers it has
@@ -295,10 +296,12 @@ class InputRecorder:
 
 def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
     """A real Kinect v2 recording (wave) through the wire: what arrives is the recording, what
-    the live path commands is the offline retargeting of it, and the guard bounds every step."""
+    the live path commands is the offline retargeting of it (One Euro filtered on the receive
+    times), the filter removes jitter, and the guard bounds every step."""
     from retarget.data import __file__ as data_init
     from retarget.robot import home_pose
     from retarget.ros.live import LIVE_JOINTS, LiveSession, load_demonstration, make_retargeter
+    from retarget.skeleton.filters import OneEuroFilter
 
     recording = Path(data_init).parent / "samples" / "Ges01_wavehand.csv"
     demo = load_demonstration(recording)
@@ -306,7 +309,7 @@ def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
     robot.guard.max_velocity_scale = 1.0
     robot.guard.reset(robot.read(), robot.now())
     proxy = InputRecorder(robot)
-    live = LiveSession(proxy)  # default: the paper's linear mapping + collision filter
+    live = LiveSession(proxy)  # default: One Euro filter, the paper's linear mapping + collision filter
     try:
         replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "1",
                              "--start-delay", "0.3", "--all-joints", "--rate-scale", "1.5", name="replay_real")
@@ -325,11 +328,19 @@ def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
     match = diff.argmin(axis=1)
     assert diff.min(axis=1).max() < 1e-4 and np.all(np.diff(match) > 0)
     # (b) the live commands are the offline retargeting of those frames (same code path, no drift)
+    smoother = OneEuroFilter()
     offline, _ = make_retargeter("linear")
     offline.reset(np.asarray(home_pose()))
-    expected = [offline(f, LIVE_JOINTS, 0.0) for f in got]
+    expected = [offline(smoother(f, t), LIVE_JOINTS, 0.0) for f, t in zip(got, live.times)]
     assert len(proxy.asked) == live.stats.commanded == len(expected)
     np.testing.assert_allclose(np.asarray(proxy.asked), np.asarray(expected), atol=1e-9)
+    # (b') the filter removes jitter: the head and the resting left arm step far less than unfiltered
+    raw, _ = make_retargeter("linear")
+    raw.reset(np.asarray(home_pose()))
+    unfiltered = np.asarray([raw(f, LIVE_JOINTS, 0.0) for f in got])
+    resting = [idx(n) for n in ("HeadPitch", "LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll")]
+    jitter = lambda q: np.percentile(np.abs(np.diff(q[:, resting], axis=0)), 90, axis=0).sum()  # noqa: E731
+    assert jitter(np.asarray(proxy.asked)) < 0.7 * jitter(unfiltered)
     # (c) the guard kept every sent step within the velocity limits (the raw stream exceeds them)
     sent, t = np.asarray(proxy.sent), np.asarray(proxy.times)
     steps = np.abs(np.diff(sent, axis=0))

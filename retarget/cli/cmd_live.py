@@ -22,7 +22,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--person", type=int, help="Nuitrack person id to follow (default: lowest id)")
     p.add_argument("--velocity-scale", type=float, default=1.0,
                    help="per-command step bound as a fraction of the joint velocity limits (default 1)")
-    p.add_argument("--record", metavar="OUT", help="also save the demonstration to OUT")
+    p.add_argument("--smoothing-cutoff", type=float, default=1.0, metavar="HZ",
+                   help="One Euro filter on the skeleton positions: cutoff at rest, Hz (default 1.0)")
+    p.add_argument("--smoothing-beta", type=float, default=2.0, metavar="PER_M",
+                   help="One Euro filter: cutoff increase per m/s of joint speed, Hz/(m/s) (default 2.0)")
+    p.add_argument("--no-smoothing", action="store_true", help="retarget the raw skeleton positions")
+    p.add_argument("--record", metavar="OUT", help="also save the (raw) demonstration to OUT")
     p.set_defaults(func=run)
 
 
@@ -34,12 +39,19 @@ def run(args: argparse.Namespace) -> int:
     apply_master(args)
     from retarget.ros.backend import RosRobot
     from retarget.ros.live import LiveSession, save_demonstration
+    from retarget.skeleton.filters import OneEuroParams
+
+    smoothing = None if args.no_smoothing else OneEuroParams(min_cutoff_hz=args.smoothing_cutoff,
+                                                              beta_per_m=args.smoothing_beta)
 
     robot = RosRobot(node_name="retarget_live", max_velocity_scale=args.velocity_scale)
     robot.wait_for_state()
     robot.guard.reset(robot.read(), robot.now())  # the first step is bounded from the measured pose
-    session = LiveSession(robot, method=args.method, person=args.person)
-    print(f"live: following /qt_nuitrack_app/skeletons with the {session.method} retargeter; Ctrl-C to stop")
+    session = LiveSession(robot, method=args.method, person=args.person, smoothing=smoothing)
+    smooth = ("raw positions" if smoothing is None else
+              f"One Euro {smoothing.min_cutoff_hz:g} Hz + {smoothing.beta_per_m:g} Hz/(m/s)")
+    print(f"live: following /qt_nuitrack_app/skeletons with the {session.method} retargeter ({smooth}); "
+          "Ctrl-C to stop")
     interrupted = False
     try:
         end = None if args.duration is None else time.monotonic() + args.duration

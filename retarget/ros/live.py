@@ -10,7 +10,10 @@ Retargeting runs frame by frame (:data:`LIVE_METHODS`): by default the paper's
 linear mapping, or the optimised QP mapping, or a closed-form inverse of
 QTrobot's arm kinematics (the known-answer reference of the tests) — always
 behind a :class:`CollisionFilter` that checks each pose and the step to it,
-with the robot backend bounding joint speed.
+with the robot backend bounding joint speed. Before retargeting, the skeleton
+positions pass a causal One Euro filter
+(:class:`retarget.skeleton.filters.OneEuroFilter`) that removes the tracker's
+jitter; the recorded demonstration keeps the raw positions.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from retarget.errors import InputError
 from retarget.robot import QT_JOINT_NAMES
 from retarget.ros.limits import CommandLimits, command_limits
 from retarget.skeleton.demonstration import Demonstration
+from retarget.skeleton.filters import OneEuroFilter, OneEuroParams
 
 #: Joints the live path needs in every frame.
 LIVE_JOINTS: tuple[str, ...] = (
@@ -330,6 +334,9 @@ class LiveSession:
         method: see :data:`LIVE_METHODS` (used when ``retargeter`` is None).
         person: Nuitrack person id to follow (None: the lowest id in each message).
         on_command: called with ``(t, q_sent)`` after each command (tests, plots).
+        smoothing: parameters of the One Euro filter applied to the skeleton positions
+            before retargeting, on the receive times (default :class:`OneEuroParams`);
+            None retargets the raw positions. Recording always keeps the raw positions.
     """
 
     def __init__(
@@ -341,6 +348,7 @@ class LiveSession:
         person: int | None = None,
         on_command: Callable[[float, np.ndarray], None] | None = None,
         limits: CommandLimits | None = None,
+        smoothing: OneEuroParams | None = OneEuroParams(),
     ) -> None:
         from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
@@ -357,6 +365,7 @@ class LiveSession:
         if robot is not None and hasattr(retargeter, "reset") and hasattr(robot, "read"):
             retargeter.reset(robot.read())  # the first step starts from where the robot is
         self.person = person
+        self.smoother = None if smoothing is None else OneEuroFilter(smoothing)
         self.on_command = on_command
         self.stats = LiveStats()
         self._lock = threading.Lock()
@@ -396,6 +405,8 @@ class LiveSession:
             self.confidences.append(frame.confidence)
             if self.robot is None:
                 return
+            if self.smoother is not None:
+                positions = self.smoother(positions, t)
             try:
                 q = self.retargeter(positions, LIVE_JOINTS, t)
             except InputError:
