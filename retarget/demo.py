@@ -8,8 +8,9 @@ Stages (each timed, each output verified):
    mapping (``mode="trajectory"``); the volumetric linear variant too when it
    is installed (pose metrics only).
 3. **metrics**: pose error, hand error, collision frames, clearance and limit
-   violations of every mapping against the demonstration
-   (:func:`retarget.metrics.pose.summarise`).
+   violations of every mapping against the demonstration, computed with the
+   mapping by :func:`retarget.compare.compare_file` (as ``retarget compare``
+   does), so the time of this stage is in **map**.
 4. **Alg. 1**: the paper's PID executor on the simulated 30 Hz servo, from the
    authors' start pose, for linear and optimised targets; E_t mean ± std
    (the paper's Eq. of the average tracking error, degrees) and the per-joint
@@ -282,42 +283,35 @@ def run_demo(
         if demo.n_frames < 2:
             raise InputError(f"only {demo.n_frames} usable frame(s) after cleaning", file=str(src))
 
-    with _stage("map", seconds, progress, "map: linear (paper) and optimised (collision-aware QP)"):
+    with _stage("map", seconds, progress, "map and evaluate: linear (paper) and optimised (collision-aware QP)"):
+        from retarget.compare import compare_file
         from retarget.mapping import get_method
         from retarget.robot import load_collision_model, load_model
 
         model = load_model()
         collision = load_collision_model(model)
-        paths: dict[str, Any] = {}
-        map_seconds: dict[str, float] = {}
-        method_options: dict[str, dict[str, Any]] = {
-            "linear": {}, "optimised": {"mode": "trajectory", "model": model, "collision": collision},
-            "volumetric": {"model": model},
-        }
-        for name, options in method_options.items():
+        available = []
+        for name in ("linear", "optimised", "volumetric"):
             try:
-                method = get_method(name)  # imports outside the timed call
+                get_method(name)
             except ModuleNotFoundError as exc:
                 if name in TIMED_METHODS or not (exc.name or "").startswith("retarget.mapping"):
                     raise
                 notes.append(f"{name} mapping not installed: skipped")
                 continue
-            t0 = time.perf_counter()
-            paths[name] = method(demo, mirror=mirror, **options)
-            map_seconds[name] = time.perf_counter() - t0
+            available.append(name)
+        # Mapping and pose metrics in one call, as `retarget compare` computes them.
+        entry, evaluations, paths = compare_file(demo, available, mirror=mirror, mode="trajectory",
+                                                 model=model, collision=collision, return_motions=True)
         for name in TIMED_METHODS:
             files[name] = str(paths[name].save(out / OUTPUT_FILES[name]))
 
     methods: dict[str, dict[str, Any]] = {}
-    with _stage("metrics", seconds, progress, "pose metrics and clearance per frame"):
-        from retarget.metrics.pose import evaluate, summarise_evaluations
-
+    with _stage("metrics", seconds, progress, "pose metrics, clearance per frame and solver status"):
         clearances = {}
-        for name, path in paths.items():
-            evaluation = evaluate(demo, path, model=model, collision=collision, mirror=mirror,
-                                  seconds=map_seconds[name])
-            methods[name] = dict(summarise_evaluations([evaluation]))
-            clearances[name] = evaluation.clearance_m
+        for name in paths:
+            methods[name] = dict(entry[name])
+            clearances[name] = evaluations[name].clearance_m
         diag = paths["optimised"].diagnostics
         methods["optimised"]["solver_status"] = dict(diag.get("status_counts", {}))
         methods["optimised"]["fallback_frames"] = len(diag.get("fallbacks", ()))

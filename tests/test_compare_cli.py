@@ -82,3 +82,38 @@ def test_compare_pools_files_into_the_summary():
     one = out["files"][0]["linear"]
     assert out["summary"]["linear"]["pose_error_deg_mean"] == pytest.approx(one["pose_error_deg_mean"])
     assert out["summary"]["linear"]["collision_frames"] == 2 * one["collision_frames"]
+
+
+def test_compare_file_takes_a_demonstration_and_returns_the_motions():
+    """The demo's path: a cleaned Demonstration in, the same metrics and the mapped motions out."""
+    import numpy as np
+
+    from retarget.compare import compare_file
+    from retarget.mapping import get_method
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = clean(load(SAMPLE)).select_frames(slice(0, 15))
+    entry, evaluations, motions = compare_file(demo, ("linear",), return_motions=True)
+    by_path, _ = compare_file(str(SAMPLE), ("linear",), max_frames=15)
+    assert entry["file"] == str(demo.source) and entry["frames"] == by_path["frames"] == 15
+    for key in ("pose_error_deg_mean", "collision_frames", "min_clearance_m", "limit_violations", "jerk_rms"):
+        assert entry["linear"][key] == pytest.approx(by_path["linear"][key]), key
+    np.testing.assert_allclose(motions["linear"].positions, get_method("linear")(demo).positions, atol=1e-12)
+    assert evaluations["linear"].frames == 15
+
+
+def test_compare_files_expands_folders_with_datasets_and_rejects_missing_paths(tmp_path):
+    import shutil
+
+    from retarget.compare import compare_files
+    from retarget.errors import InputError
+
+    (tmp_path / "set").mkdir()
+    shutil.copyfile(SAMPLE, tmp_path / "set" / "a.csv")
+    (tmp_path / "set" / "README.md").write_text("# not a recording\n")
+    out = compare_files([str(tmp_path)], ("linear",), max_frames=8)
+    assert [(Path(f["file"]).name, f["dataset"]) for f in out["files"]] == [("a.csv", "set")]
+    assert out["summary"]["linear"]["frames"] == 8
+    with pytest.raises(InputError, match="no such file"):
+        compare_files([str(tmp_path / "missing.csv")], ("linear",))

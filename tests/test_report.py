@@ -12,7 +12,8 @@ import pytest
 
 from conftest import DATA, SAMPLE, requires_shared
 from retarget.errors import InputError, UnknownNameError
-from retarget.viz.report import collect_recordings, compare_many, method_stats, summarise, write_report
+from retarget.compare import collect_recordings
+from retarget.viz.report import compare_many, method_stats, summarise, write_report
 
 
 def fake_compare(path: str, methods, options):

@@ -31,9 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from retarget.compare import format_table
+    from retarget.compare import compare_files, format_table
     from retarget.errors import InputError
-    from retarget.viz.report import compare_many, write_report
+    from retarget.viz.report import with_statistics, write_report
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
@@ -42,8 +42,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--max-frames must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
-    result = compare_many(args.files, methods, workers=args.workers, progress=not args.json,
-                          options={"mirror": args.mirror, "mode": args.mode, "max_frames": args.max_frames})
+    result = with_statistics(compare_files(args.files, methods, workers=args.workers, progress=not args.json,
+                                           mirror=args.mirror, mode=args.mode, max_frames=args.max_frames))
     report = write_report(result, args.out) if args.out else None
     if args.json:
         from retarget.motion import _jsonable

@@ -1,8 +1,8 @@
-"""Comparison reports over many recordings: a parallel runner and ``report.md``/``report.json``.
+"""Comparison reports over many recordings: statistics and ``report.md``/``report.json``.
 
-:func:`compare_many` runs :func:`retarget.compare.compare_file` on every recording in a
-process pool (one worker per core by default, a tqdm progress bar) and returns the
-JSON of ``retarget compare --json`` (:func:`retarget.compare.compare_files`)::
+The batch runner is :func:`retarget.compare.compare_files` (process pool, progress,
+per-file errors, datasets); :func:`compare_many` calls it (one worker per core by
+default, a tqdm progress bar) and returns the JSON of ``retarget compare --json``::
 
     {"files": [{"file", "frames", ..., "<method>": {metrics}, "dataset"} | {"file", "error", "dataset"}],
      "summary": {method: {metrics pooled over the frames of every file}},
@@ -19,90 +19,26 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from retarget.errors import InputError
+if TYPE_CHECKING:
+    from retarget.compare import PerFile
 
 DEFAULT_METHODS: tuple[str, ...] = ("linear", "optimised")
 #: Metrics of the bar charts and the headline table, when present.
 HEADLINE_METRICS: tuple[str, ...] = ("pose_error_deg_mean", "collision_frames", "min_clearance_m",
                                      "hand_error_norm", "jerk_rms", "ms_per_frame")
-#: Files never taken for recordings when a folder is expanded.
-_SKIP_SUFFIXES = {".md", ".tagstream", ".png", ".html", ".yaml", ".yml", ".py", ".pdf"}
 
 
-# --------------------------------------------------------------------------- inputs
-def collect_recordings(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[Path, str]]:
-    """Files to compare, each with its dataset name, in a stable order.
-
-    A file argument is taken as it is (dataset: its folder's name). A folder is
-    searched recursively for files a reader recognises; the dataset is the first
-    sub-folder below it (or the folder's own name for files directly inside).
-
-    Raises:
-        InputError: an argument that does not exist, or no recording found at all.
-    """
-    from retarget.skeleton.readers import detect_format
-
-    out: list[tuple[Path, str]] = []
-    for arg in inputs:
-        p = Path(arg)
-        if p.is_file():
-            out.append((p, p.parent.name or "."))
-        elif p.is_dir():
-            for f in sorted(x for x in p.rglob("*") if x.is_file()):
-                rel = f.relative_to(p)
-                if f.suffix.lower() in _SKIP_SUFFIXES or any(part.startswith(".") for part in rel.parts):
-                    continue
-                try:
-                    detect_format(f)
-                except InputError:
-                    continue
-                out.append((f, rel.parts[0] if len(rel.parts) > 1 else (p.resolve().name or ".")))
-        else:
-            raise InputError("no such file or folder", file=str(p))
-    if not out:
-        raise InputError(f"no recordings found in {', '.join(str(a) for a in inputs)}")
-    return out
-
-
-# --------------------------------------------------------------------------- per file
-PerFileResult = tuple[dict[str, Any], dict[str, Any]]
-
-
-def compare_one(path: str, methods: Sequence[str], options: Mapping[str, Any] | None = None) -> PerFileResult:
-    """:func:`retarget.compare.compare_file` on one recording, never raising.
-
-    Returns ``(entry, evaluations)`` as ``compare_file`` does; a crash inside it
-    becomes ``({"file": path, "error": "..."}, {})`` so one file does not stop a batch.
-    """
-    from retarget.compare import compare_file
-
-    try:
-        return compare_file(path, tuple(methods), **dict(options or {}))
-    except Exception as exc:  # noqa: BLE001 - a batch reports a crash per file and goes on
-        return {"file": path, "error": f"{type(exc).__name__}: {exc}"}, {}
-
-
-def _split(result: Any, path: str) -> PerFileResult:
-    """A per-file function may return ``(entry, evaluations)`` or just the entry."""
-    if isinstance(result, tuple) and len(result) == 2:
-        return dict(result[0]), dict(result[1] or {})
-    if isinstance(result, Mapping):
-        return dict(result), {}
-    return {"file": path, "error": f"per-file comparison returned {type(result).__name__}"}, {}
-
-
+# --------------------------------------------------------------------------- batch
 def method_metrics(entry: Mapping[str, Any], method: str) -> dict[str, Any]:
     """The metrics object of ``method`` in a file entry (empty if absent or failed)."""
     m = entry.get(method)
     return dict(m) if isinstance(m, Mapping) and not entry.get("error") else {}
 
 
-# --------------------------------------------------------------------------- batch
 def compare_many(
     paths: Iterable[str | os.PathLike[str]],
     methods: Sequence[str] = DEFAULT_METHODS,
@@ -110,72 +46,34 @@ def compare_many(
     workers: int | None = None,
     progress: bool = True,
     options: Mapping[str, Any] | None = None,
-    per_file: Callable[[str, Sequence[str], Mapping[str, Any] | None], Any] | None = None,
+    per_file: PerFile | None = None,
 ) -> dict[str, Any]:
-    """Run ``methods`` on every recording (files and folders) in parallel.
+    """:func:`retarget.compare.compare_files` (one worker per core by default, a progress
+    bar), with the report layer on top: ``file_stats``, ``datasets`` and ``failed``.
 
     Args:
         paths: recording files and/or folders (searched recursively).
         methods: mapping method names (see :data:`retarget.mapping.METHODS`).
         workers: processes (default: ``os.cpu_count()``); 1 runs in this process.
         progress: show a tqdm bar on stderr.
-        options: keyword options of :func:`retarget.compare.compare_file` (``mirror``,
+        options: keyword options of :func:`retarget.compare.compare_files` (``mirror``,
             ``mode``, ``max_frames``); recorded as ``settings``.
-        per_file: replaces :func:`compare_one` (a picklable top-level function
-            ``(path, methods, options) -> (entry, evaluations)`` or ``-> entry``).
+        per_file: replaces :func:`retarget.compare.compare_one` (see ``compare_files``).
 
     Returns:
         The ``retarget compare --json`` object plus ``file_stats``, ``datasets``, ``failed``
         (see the module docstring); files in input order.
     """
-    from retarget.mapping import METHODS
-    from retarget.errors import UnknownNameError
+    from retarget.compare import compare_files
 
-    for m in methods:
-        if m not in METHODS:
-            raise UnknownNameError("method", m, METHODS)
-    items = collect_recordings(paths)
-    func = per_file or compare_one
-    workers = max(1, int(workers or os.cpu_count() or 1))
-    workers = min(workers, len(items))
-    records: list[PerFileResult | None] = [None] * len(items)
-    bar = _bar(len(items), progress)
-    try:
-        if workers == 1:
-            for i, (f, _) in enumerate(items):
-                records[i] = _split(func(str(f), tuple(methods), options), str(f))
-                bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(func, str(f), tuple(methods), options): i for i, (f, _) in enumerate(items)}
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        records[i] = _split(fut.result(), str(items[i][0]))
-                    except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
-                        records[i] = ({"file": str(items[i][0]), "error": f"{type(exc).__name__}: {exc}"}, {})
-                    bar.update(1)
-    finally:
-        bar.close()
-    files, pooled = [], {m: [] for m in methods}
-    for (f, ds), rec in zip(items, records):
-        assert rec is not None
-        entry, evaluations = rec
-        files.append({**entry, "file": str(f), "dataset": ds})
-        for m, ev in evaluations.items():
-            pooled.setdefault(m, []).append(ev)
-    summary = None
-    if any(pooled.values()):
-        from retarget.metrics.pose import summarise_evaluations
-
-        summary = {m: summarise_evaluations(evs) for m, evs in pooled.items() if evs}
-    return summarise(files, methods, summary=summary, settings=dict(options or {}))
+    return with_statistics(compare_files(paths, methods, workers=workers, progress=progress, per_file=per_file,
+                                         **dict(options or {})))
 
 
-def _bar(total: int, enabled: bool):  # noqa: ANN202 - tqdm or a stand-in
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc="compare", unit="file", disable=not enabled, dynamic_ncols=True)
+def with_statistics(result: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`retarget.compare.compare_files`' result plus ``file_stats``, ``datasets``, ``failed``."""
+    return summarise(list(result["files"]), list(result["methods"]), summary=result.get("summary"),
+                     settings=result.get("settings"))
 
 
 def _stats(values: list[float]) -> dict[str, float | int | None]:
@@ -208,15 +106,17 @@ def summarise(files: list[dict[str, Any]], methods: Sequence[str], *,
               summary: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The whole comparison result from file entries (see the module docstring).
 
-    ``summary`` is the frame-pooled metrics per method (``compare_files``'); without
-    it, the per-file means stand in.
+    ``summary`` is the frame-pooled metrics per method (``compare_files``'); for a
+    method it lacks (no evaluations pooled, e.g. a stand-in per-file function), the
+    per-file means stand in.
     """
     datasets: dict[str, list[dict[str, Any]]] = {}
     for rec in files:
         datasets.setdefault(rec.get("dataset", "."), []).append(rec)
     stats = method_stats(files, methods)
-    if summary is None:
-        summary = {m: {k: s["mean"] for k, s in per.items()} for m, per in stats.items()}
+    means = {m: {k: s["mean"] for k, s in per.items()} for m, per in stats.items()}
+    summary = dict(summary or {})
+    summary.update({m: means[m] for m in methods if m not in summary})
     return {
         "files": files,
         "summary": dict(summary),
