@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,6 +29,8 @@ import numpy as np
 from retarget.errors import InputError, RetargetError, VerificationError
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
+from solvers.errors import UnknownNameError as SolverUnknownNameError
+from solvers.robot_model import JointLimits
 
 #: How the stored samples are to be read back (recorded in every timed motion).
 INTERPOLATION_RULE = (
@@ -37,31 +38,17 @@ INTERPOLATION_RULE = (
     "difference; acceleration = 2 x second divided difference"
 )
 
-@dataclass(frozen=True)
-class Limits:
-    """Per-joint limits in ``names`` order: positions rad, velocity rad/s, acceleration rad/s^2."""
-
-    names: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-
-    def reordered(self, names: Sequence[str]) -> "Limits":
-        try:
-            idx = [self.names.index(n) for n in names]
-        except ValueError as exc:
-            raise VerificationError(f"limits lack a joint ({exc}); have: {', '.join(self.names)}") from None
-        return Limits(tuple(names), self.lower[idx], self.upper[idx], self.velocity[idx], self.acceleration[idx])
+#: Per-joint limits in ``names`` order (positions rad, velocity rad/s, acceleration
+#: rad/s^2): the robot model's type, so limits from :func:`retarget.robot.load_limits`
+#: pass through unchanged. Construction validates (finite, lower < upper, speeds > 0).
+Limits = JointLimits
 
 
 def robot_limits(variant: str = "v1") -> Limits:
-    """Servo limits of a robot variant: :func:`retarget.robot.load_limits`, as :class:`Limits`."""
+    """Servo limits of a robot variant: :func:`retarget.robot.load_limits` (QT_JOINT_NAMES order)."""
     from retarget.robot import load_limits
 
-    lim = load_limits(variant)
-    return Limits(tuple(lim.names), np.asarray(lim.lower, float), np.asarray(lim.upper, float),
-                  np.asarray(lim.velocity, float), np.asarray(lim.acceleration, float))
+    return load_limits(variant)
 
 
 def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
@@ -80,9 +67,16 @@ def _variant(robot_name: str) -> str:
 
 
 def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
-    """``limits`` (default: the motion's robot variant's servo limits) in the motion's joint order."""
+    """``limits`` (default: the motion's robot variant's servo limits) in the motion's joint order.
+
+    Raises:
+        VerificationError: the limits lack a joint of the motion (the message lists theirs).
+    """
     lim = limits if limits is not None else robot_limits(_variant(path.robot))
-    return lim.reordered(path.joint_names)
+    try:
+        return lim.reordered(path.joint_names)
+    except SolverUnknownNameError as exc:
+        raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(lim.names)}") from None
 
 
 def _timed_path(path: JointPath, timed, dt: float, lim: Limits, extra: dict[str, Any]) -> JointPath:

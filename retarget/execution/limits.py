@@ -1,4 +1,8 @@
-"""Joint limits of QTrobot in the project's joint order, from a model or the installed description."""
+"""Position limits of QTrobot as ``(lower, upper)`` arrays in a chosen joint order.
+
+A thin adapter over the one limits type, :class:`solvers.robot_model.JointLimits`,
+and its one loader, :func:`retarget.robot.load_limits`.
+"""
 
 from __future__ import annotations
 
@@ -6,31 +10,18 @@ from typing import Any
 
 import numpy as np
 
-from retarget.robot import QT_JOINT_NAMES
-
-#: QTrobot URDF joint limits (deg, QT_JOINT_NAMES order), used only while the
-#: robot-model loaders cannot be imported.
-_URDF_V1_LIMITS_DEG = np.array([[-60.0, 60.0], [-15.0, 25.0], [-140.0, 140.0], [-75.0, 7.0],
-                                [-90.0, -7.0], [-140.0, 140.0], [-75.0, 7.0], [-90.0, -7.0]])
+from retarget.robot import QT_JOINT_NAMES, load_limits
 
 
 def joint_limits(model: Any = None, joint_names: tuple[str, ...] = QT_JOINT_NAMES) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower, upper)`` in radians, ordered like ``joint_names``.
+    """``(lower, upper)`` in radians, ordered like ``joint_names`` (fresh, writable arrays).
 
     Args:
-        model: anything with ``joint_names``, ``lower``, ``upper`` (a RobotModel or
-            JointLimits); default: ``retarget.robot.load_limits("v1")``.
+        model: anything with ``joint_names`` or ``names``, ``lower``, ``upper`` (a
+            RobotModel or JointLimits); default: ``retarget.robot.load_limits("v1")``.
     """
     if model is None:
-        try:
-            from retarget.robot import load_limits  # type: ignore[attr-defined]
-        except ImportError:
-            names = QT_JOINT_NAMES
-            lower, upper = np.radians(_URDF_V1_LIMITS_DEG[:, 0]), np.radians(_URDF_V1_LIMITS_DEG[:, 1])
-        else:
-            model = load_limits("v1")
-    if model is not None:
-        names = tuple(model.joint_names if hasattr(model, "joint_names") else model.names)
-        lower, upper = np.asarray(model.lower, float), np.asarray(model.upper, float)
+        model = load_limits("v1")
+    names = tuple(model.joint_names if hasattr(model, "joint_names") else model.names)
     idx = [names.index(n) for n in joint_names]
-    return lower[idx].copy(), upper[idx].copy()
+    return np.asarray(model.lower, float)[idx].copy(), np.asarray(model.upper, float)[idx].copy()
