@@ -279,3 +279,53 @@ class ConicQP:
 def _triplets(sp) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = sp.get_triplet()
     return np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)
+
+
+def box_qp(H: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+           max_iterations: int = 50) -> np.ndarray | None:
+    """Exact minimiser of ``½ xᵀHx + gᵀx`` subject to ``lower ≤ x ≤ upper`` (small, dense).
+
+    Primal active set: solve on the free variables, fix the ones that leave their bounds
+    at the bound, free a fixed one whose multiplier has the wrong sign, until the KKT
+    conditions hold. ``H`` must be symmetric positive definite (then the minimiser is
+    unique and this terminates in a few iterations for the ~10 variables it is meant for;
+    a microsecond-scale alternative to a general QP call). ``lower ≤ upper`` required.
+
+    Returns:
+        ``x`` or None if no KKT point was reached within ``max_iterations`` (use a QP).
+    """
+    pinned = lower >= upper
+    x = -np.linalg.solve(H, g)
+    if np.all(x >= lower) and np.all(x <= upper):
+        return x  # no bound active
+    x = np.clip(x, lower, upper)
+    at_lower = x <= lower
+    at_upper = x >= upper
+    for _ in range(max_iterations):
+        fixed = at_lower | at_upper
+        free = ~fixed
+        x = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+        if free.any():
+            Hf = H[free]
+            x[free] = np.linalg.solve(Hf[:, free], -(g[free] + Hf[:, fixed] @ x[fixed]))
+        low_out = free & (x < lower)
+        up_out = free & (x > upper)
+        if low_out.any() or up_out.any():
+            # step back to the first bound hit along the way from the clipped point? keeping it
+            # simple: fix every violator at its bound, then re-check multipliers
+            at_lower |= low_out
+            at_upper |= up_out
+            continue
+        grad = H @ x + g  # multipliers: grad ≥ 0 at lower bounds, ≤ 0 at upper bounds
+        wrong_low = at_lower & (grad < -1e-12 * (1.0 + np.abs(g)))
+        wrong_up = at_upper & (grad > 1e-12 * (1.0 + np.abs(g)))
+        if not (wrong_low.any() or wrong_up.any()):
+            return x
+        # release the most violating one only (avoids cycling)
+        score = np.where(wrong_low, -grad, 0.0) + np.where(wrong_up, grad, 0.0)
+        score[pinned] = 0.0
+        if not np.any(score > 0):
+            return x  # only pinned variables "want" to move: they cannot
+        j = int(np.argmax(score))
+        at_lower[j] = at_upper[j] = False
+    return None

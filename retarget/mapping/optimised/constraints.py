@@ -218,9 +218,30 @@ class CollisionChecker:
         self._is_sphere = [g.shape == "sphere" for g in self.geometries]
         self._posed: list[tuple[int, int]] = [(-1, -1)] * len(self.geometries)
         self._batch = 0
+        #: every pair's capsule distance is its exact distance (QTrobot: spheres and capsules):
+        #: clearances come from the closed form, FCL is only needed for other shapes
+        self.all_exact = bool(not fcl_everywhere and self.bound_is_exact.all())
+        # per-pair clearances of the last few single configurations seen (streaming: the
+        # linearisation at q already has them, so the exact check of q costs nothing)
+        self._bounds_cache: dict[bytes, np.ndarray] = {}
 
     def pair_name(self, i: int) -> str:
         return f"{self.pairs[i].a}|{self.pairs[i].b}"
+
+    def _remember(self, Q: np.ndarray, lb: np.ndarray) -> None:
+        if Q.shape[0] > 2:
+            return
+        if len(self._bounds_cache) > 8:
+            self._bounds_cache.clear()
+        for q, row in zip(Q, lb):
+            self._bounds_cache[q.tobytes()] = row
+
+    def _cached_bounds(self, Q: np.ndarray) -> np.ndarray | None:
+        """``(N, P)`` closed-form clearances of ``Q`` if all are cached (small N only)."""
+        if Q.shape[0] > 2 or not self.all_exact:
+            return None
+        rows = [self._bounds_cache.get(q.tobytes()) for q in Q]
+        return None if any(r is None for r in rows) else np.stack(rows)
 
     # ------------------------------------------------------------ geometry poses
     def _poses(self, Q: np.ndarray, kin: Any = None):
@@ -339,6 +360,7 @@ class CollisionChecker:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         kin, R, p = self._poses(Q, kin)
         lb = self._lower_bounds(R, p)
+        self._remember(Q, lb)
         near_n, near_i = np.nonzero(lb < trigger_m)
         parts_n, parts_i, parts_d, parts_wa, parts_wb, parts_u = [], [], [], [], [], []
         fcl_mask = np.ones(near_n.size, dtype=bool)
@@ -392,10 +414,15 @@ class CollisionChecker:
         negative clearance, and penetration depths are not computed.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        _kin, R, p = self._poses(Q)
-        lb = self._lower_bounds(R, p)
+        lb = self._cached_bounds(Q)
+        if lb is None:
+            _kin, R, p = self._poses(Q)
+            lb = self._lower_bounds(R, p)
+            self._remember(Q, lb)
         best = np.min(lb, axis=1)
         arg = np.argmin(lb, axis=1)
+        if self.all_exact:  # the closed form is exact, penetration depth included
+            return best, arg
         for n in range(Q.shape[0]):
             if not exact and (best[n] >= 0.0 or self.bound_is_exact[arg[n]]):
                 continue  # sign known: no bound negative, or the negative one is exact
@@ -425,8 +452,12 @@ class CollisionChecker:
     def _pair_bounds(self, Q: np.ndarray, refine_below_m: float) -> np.ndarray:
         """``(K, P)`` lower bounds of every pair's clearance; exact (FCL) where the capsule
         bound is below ``refine_below_m`` (negative values there are true penetrations)."""
+        lb = self._cached_bounds(Q)
+        if lb is not None:
+            return lb
         _kin, R, p = self._poses(Q)
         lb = self._lower_bounds(R, p)
+        self._remember(Q, lb)
         for n, i in zip(*np.nonzero((lb < refine_below_m) & ~self.bound_is_exact)):
             lb[n, i] = self._query(R, p, n, i)[0] - self.margins[i]
         return lb

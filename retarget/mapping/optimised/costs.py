@@ -238,6 +238,11 @@ class PostureCost:
     def set_reference(self, reference: np.ndarray) -> None:
         self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
 
+    def offsets(self, kin: Any, frames: np.ndarray) -> np.ndarray:
+        """The residuals alone, ``(n, nq)`` rad (the Jacobian is the masked identity)."""
+        ref = self.reference if self.reference.shape[0] == 1 else self.reference[frames]
+        return kin.q - ref if self.joints is None else (kin.q - ref) * self.joints
+
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nq = kin.q.shape
         ref = self.reference if self.reference.shape[0] == 1 else self.reference[frames]

@@ -184,6 +184,13 @@ class Problem:
         g = np.zeros((n, self.nq))
         cost = np.zeros(n)
         for term in (*self.frame_costs, *extra):
+            if isinstance(term, PostureCost):  # J is the (masked) identity: no products needed
+                r = term.offsets(kin, frames)
+                diag = term.weight * (np.ones(self.nq) if term.joints is None else term.joints)
+                H[:, range(self.nq), range(self.nq)] += diag
+                g += diag * r
+                cost += 0.5 * term.weight * np.einsum("nm,nm->n", r, r)
+                continue
             r, J = term.residuals(kin, frames)
             w = term.weight
             H += w * np.einsum("nmi,nmj->nij", J, J)

@@ -30,7 +30,7 @@ from retarget.mapping.optimised.constraints import (
 from retarget.mapping.optimised.costs import PostureCost
 from retarget.mapping.optimised.problem import FrameReport, Problem, violation
 from solvers.errors import QPError
-from solvers.qp import INF, ConicQP
+from solvers.qp import INF, ConicQP, box_qp
 
 
 def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
@@ -58,6 +58,22 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
         else:
             hi = mid
     return q_safe + lo * d, lo
+
+
+def _box_solution_if_feasible(lin: dict[str, Any], box: Box, rows: int) -> np.ndarray | None:
+    """The QP's solution when no distance row is active, else None.
+
+    The exact minimiser of the Gauss-Newton model within the box alone (zero slacks,
+    :func:`solvers.qp.box_qp`); if it satisfies every distance row too, it is the optimum
+    of the whole QP (those rows' multipliers are zero), so the QP call is skipped. Most
+    frames are clear of every obstacle by more than the linearised rows ask and take this path.
+    """
+    dq = box_qp(lin["Hk"], lin["gk"], box.lower, box.upper)
+    if dq is None:
+        return None
+    if np.any(lin["A"][:, : dq.size] @ dq < lin["lba"]):
+        return None
+    return np.concatenate([dq, np.zeros(rows)])
 
 
 def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) -> tuple[bool, float, str]:
@@ -171,13 +187,16 @@ class StreamingSolver:
             box = Box(np.minimum(box.lower, 0.0), np.maximum(box.upper, 0.0))  # Δq = 0 always allowed
             lbx = np.concatenate([box.lower, np.zeros(self.rows)])
             ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
-            try:
-                # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
-                res = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx, warm_start=False)
-            except QPError as exc:
-                status, report.reason = "qp_failed", str(exc)
-                break
-            dq = res.x[: p.nq]
+            x = _box_solution_if_feasible(lin, box, self.rows)
+            if x is None:
+                try:
+                    # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
+                    x = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx,
+                                      warm_start=False).x
+                except QPError as exc:
+                    status, report.reason = "qp_failed", str(exc)
+                    break
+            dq = x[: p.nq]
             step = float(np.max(np.abs(dq)))
             q_new = np.clip(q + dq, p.lower, p.upper)
             if step < opt.step_tolerance_rad:
@@ -196,7 +215,7 @@ class StreamingSolver:
                 continue
             lin_new = self._linearise(k, q_new, extra, segment_rows)
             predicted = lin["merit"] - (lin["cost"] + lin["gk"] @ dq + 0.5 * dq @ lin["Hk"] @ dq
-                                        + SLACK_LINEAR * float(np.sum(res.x[p.nq:])))
+                                        + SLACK_LINEAR * float(np.sum(x[p.nq:])))
             actual = lin["merit"] - lin_new["merit"]
             if actual >= 0.0:
                 q, lin = q_new, lin_new
