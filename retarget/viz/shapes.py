@@ -1,13 +1,12 @@
 """Robot geometry read from a URDF: one :class:`Shape` per ``<visual>``/``<collision>`` element.
 
-Pinocchio is not needed for this: the URDF's geometry elements are parsed with the
-standard library, and link poses come from the kinematic model at draw time.
+Pinocchio is not needed for this: the URDF's geometry elements are parsed by
+:mod:`solvers.urdf_geometry` (standard library), and link poses come from the
+kinematic model at draw time.
 """
 
 from __future__ import annotations
 
-import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -15,6 +14,10 @@ from typing import Literal
 import numpy as np
 
 from retarget.errors import InputError
+from solvers.errors import DescriptionError
+from solvers.urdf_geometry import read_urdf_geometry, rpy_matrix
+
+__all__ = ["DEFAULT_RGBA", "Shape", "ShapeKind", "ShapeRole", "load_shapes", "rpy_matrix"]
 
 ShapeKind = Literal["box", "cylinder", "sphere", "mesh"]
 ShapeRole = Literal["visual", "collision"]
@@ -35,7 +38,7 @@ class Shape:
             (``size`` = radius, length; axis = local z as in URDF), ``"sphere"``
             (``size`` = radius,) or ``"mesh"`` (``size`` = scale x, y, z).
         size: metres (see ``kind``).
-        origin: ``(4, 4)`` pose of the shape in the link frame.
+        origin: ``(4, 4)`` pose of the shape in the link frame (read-only).
         rgba: colour in [0, 1].
         mesh_path: absolute mesh file for ``kind == "mesh"``, else None.
     """
@@ -50,89 +53,24 @@ class Shape:
     mesh_path: str | None = None
 
 
-def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _floats(text: str | None, n: int, default: float, where: str) -> tuple[float, ...]:
-    if text is None:
-        return (default,) * n
-    try:
-        values = tuple(float(v) for v in text.split())
-    except ValueError:
-        raise InputError(f"non-numeric values {text!r} in {where}") from None
-    if len(values) != n:
-        raise InputError(f"expected {n} numbers in {where}, got {text!r}")
-    return values
-
-
-def _origin(elem: ET.Element | None, where: str) -> np.ndarray:
-    T = np.eye(4)
-    if elem is None:
-        return T
-    T[:3, 3] = _floats(elem.get("xyz"), 3, 0.0, where)
-    T[:3, :3] = rpy_matrix(*_floats(elem.get("rpy"), 3, 0.0, where))
-    return T
-
-
 def load_shapes(urdf_path: str | Path, roles: tuple[ShapeRole, ...] = ("visual", "collision")) -> tuple[Shape, ...]:
-    """Every geometry element of a URDF, in document order.
+    """Every geometry element of a URDF, in document order (parsed by
+    :func:`solvers.urdf_geometry.read_urdf_geometry`).
 
     Raises:
         InputError: unreadable XML or a geometry element without a known shape.
     """
     path = Path(urdf_path)
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise InputError(f"cannot read URDF ({exc})", file=str(path)) from None
-    colours: dict[str, tuple[float, float, float, float]] = {}
-    for mat in root.findall("material"):
-        c = mat.find("color")
-        if mat.get("name") and c is not None:
-            colours[mat.get("name", "")] = _floats(c.get("rgba"), 4, 1.0, f"material {mat.get('name')}")  # type: ignore[assignment]
-    shapes: list[Shape] = []
-    for link in root.findall("link"):
-        link_name = link.get("name", "")
-        for role in roles:
-            for i, elem in enumerate(link.findall(role)):
-                name = elem.get("name") or f"{link_name}_{role}_{i}"
-                where = f"{path.name}: link {link_name} {role} {name}"
-                geom = elem.find("geometry")
-                child = geom[0] if geom is not None and len(geom) else None
-                if child is None:
-                    raise InputError(f"{where} has no geometry", file=str(path))
-                mesh_path = None
-                if child.tag == "box":
-                    size = _floats(child.get("size"), 3, 0.0, where)
-                elif child.tag == "cylinder":
-                    size = (float(child.get("radius", 0)), float(child.get("length", 0)))
-                elif child.tag == "sphere":
-                    size = (float(child.get("radius", 0)),)
-                elif child.tag == "mesh":
-                    size = _floats(child.get("scale"), 3, 1.0, where)
-                    mesh_path = _resolve_mesh(child.get("filename", ""), path)
-                else:
-                    raise InputError(f"{where}: unknown geometry <{child.tag}>; valid: box, cylinder, sphere, mesh",
-                                     file=str(path))
-                rgba = DEFAULT_RGBA
-                mat = elem.find("material")
-                if mat is not None:
-                    c = mat.find("color")
-                    if c is not None:
-                        rgba = _floats(c.get("rgba"), 4, 1.0, where)  # type: ignore[assignment]
-                    else:
-                        rgba = colours.get(mat.get("name", ""), DEFAULT_RGBA)
-                shapes.append(Shape(link_name, name, role, child.tag, size,  # type: ignore[arg-type]
-                                    _origin(elem.find("origin"), where), rgba, mesh_path))
-    return tuple(shapes)
+        elements = read_urdf_geometry(path, roles)
+    except DescriptionError as exc:
+        message = str(exc).removeprefix(f"{path}: ")  # InputError names the file itself
+        raise InputError(message, file=str(path)) from None
+    return tuple(
+        Shape(g.link, g.name or f"{g.link}_{g.role}_{g.index}", g.role, g.kind, g.size, g.origin,
+              g.rgba if g.rgba is not None else DEFAULT_RGBA,
+              _resolve_mesh(g.mesh_filename, path) if g.mesh_filename is not None else None)
+        for g in elements)
 
 
 def _resolve_mesh(filename: str, urdf: Path) -> str:
