@@ -13,9 +13,9 @@ mapping with ``mirror=True``.
   back to back in the file's order, from the authors' start pose, as the paper's
   executions ran actions in sequence.
 
-File layout (see ``paper_data/README.md``): joint cells ``"[ x y z]"`` in metres,
-camera-centred with x = depth away from the robot, y = the robot's left, z = up.
-The performer faces the robot, so performer axes are ``(-x, -y, z)``.
+The key poses are read by the ``nuitrack_paper`` reader
+(:mod:`retarget.skeleton.readers.nuitrack_paper`, which documents the file
+layout); this module reads only the authors' targets and evaluates.
 """
 
 from __future__ import annotations
@@ -36,21 +36,6 @@ from retarget.skeleton.demonstration import Demonstration
 
 KEY_POSES_FILE = "combined_actions_filtered.csv"
 TARGETS_FILE = "robot_angles_qt.csv"
-
-#: Nuitrack column -> canonical joint name.
-NUITRACK_COLUMNS: dict[str, str] = {
-    "JOINT_HEAD": "head", "JOINT_NECK": "neck", "JOINT_TORSO": "torso", "JOINT_WAIST": "pelvis",
-    "JOINT_LEFT_COLLAR": "collar",
-    "JOINT_LEFT_SHOULDER": "left_shoulder", "JOINT_LEFT_ELBOW": "left_elbow",
-    "JOINT_LEFT_WRIST": "left_wrist", "JOINT_LEFT_HAND": "left_hand",
-    "JOINT_RIGHT_SHOULDER": "right_shoulder", "JOINT_RIGHT_ELBOW": "right_elbow",
-    "JOINT_RIGHT_WRIST": "right_wrist", "JOINT_RIGHT_HAND": "right_hand",
-    "JOINT_LEFT_HIP": "left_hip", "JOINT_LEFT_KNEE": "left_knee", "JOINT_LEFT_ANKLE": "left_ankle",
-    "JOINT_RIGHT_HIP": "right_hip", "JOINT_RIGHT_KNEE": "right_knee", "JOINT_RIGHT_ANKLE": "right_ankle",
-}
-
-#: File axes (x away from the robot, y robot-left, z up) -> performer axes.
-FILE_TO_PERFORMER = np.diag([-1.0, -1.0, 1.0])
 
 _NUM = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
@@ -89,24 +74,13 @@ def _label(row: dict[str, str]) -> str:
 def load_key_poses(paper_dir: str | os.PathLike[str] | None = None) -> Demonstration:
     """The authors' key poses as a performer-frame ``kind="key_poses"`` Demonstration.
 
-    Labels are ``"p<participant>/<action>"``; times are the row index in seconds.
+    Read by :func:`retarget.skeleton.readers.load` (format ``nuitrack_paper``): labels
+    ``"p<participant>/<action>"``, times the row index in seconds, ``metadata``
+    ``participant`` and ``action`` per row.
     """
-    path = Path(paper_dir or default_paper_dir()) / KEY_POSES_FILE
-    rows = _rows(path)
-    missing = [c for c in NUITRACK_COLUMNS if c not in rows[0]]
-    if missing:
-        raise InputError(f"missing columns {', '.join(missing)}", file=str(path))
-    names = tuple(NUITRACK_COLUMNS.values())
-    pos = np.empty((len(rows), len(names), 3))
-    for i, row in enumerate(rows):
-        for k, (col, name) in enumerate(NUITRACK_COLUMNS.items()):
-            pos[i, k] = FILE_TO_PERFORMER @ _vector(row[col], 3, file=str(path), line=i + 2, joint=name)
-    ones = np.ones(pos.shape[:2])
-    return Demonstration(positions=pos, joint_names=names, times=np.arange(len(rows), dtype=float),
-                         valid=ones.astype(bool), confidence=ones, source=str(path), format="nuitrack_paper",
-                         kind="key_poses", labels=tuple(_label(r) for r in rows),
-                         metadata={"participant": [int(r["participant_id"]) for r in rows],
-                                   "action": [r["action"] for r in rows]})
+    from retarget.skeleton.readers import load
+
+    return load(Path(paper_dir or default_paper_dir()) / KEY_POSES_FILE, format="nuitrack_paper")
 
 
 def load_author_targets(paper_dir: str | os.PathLike[str] | None = None) -> JointPath:
@@ -188,7 +162,7 @@ def tracking_table(paper_dir: str | os.PathLike[str] | None = None, *, preset: s
     demo = load_key_poses(paper_dir)
     ours = our_targets(demo, preset, mirror=mirror)
     parts = np.asarray(demo.metadata["participant"])
-    acts = list(demo.metadata["action"])
+    acts = [str(a) for a in demo.metadata["action"]]
     participants = tuple(sorted(set(parts.tolist())))
     actions = tuple(dict.fromkeys(acts))
     table = np.full((len(participants), len(actions)), np.nan)
