@@ -16,10 +16,11 @@ python-fcl 0.7 behaviour this module relies on (checked in tests/test_collision.
 - its signed query (``enable_signed_distance``, EPA) is approximate (~1e-3 m) and was
   seen to never return for two capsules sharing an end point; its GJK distances between
   a capsule and a cylinder/box were measured wrong by up to 0.04 m.
-So: separated pairs use fcl's unsigned distance (exact for spheres and capsules);
-penetrating sphere/capsule pairs get the exact depth from their core segments
-(:func:`segment_closest_points`); only other penetrating shapes fall back to fcl's
-signed query. Keep collision bodies to spheres and capsules.
+So: sphere/capsule pairs get their distance in closed form from their core segments
+(:func:`capsule_contacts`, vectorised, exact whether separated or penetrating; the
+optimiser uses the same function for whole trajectories at once); fcl serves every
+other shape (unsigned distance, and its signed query only when those penetrate).
+Keep collision bodies to spheres and capsules.
 
 Collision file format (YAML, metres)::
 
@@ -138,25 +139,125 @@ class Geometry:
 def segment_closest_points(
     a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Closest points of segments [a0, a1] and [b0, b1] (degenerate segments = points)."""
-    da, db, r = a1 - a0, b1 - b0, a0 - b0
-    aa, bb, ab = float(da @ da), float(db @ db), float(da @ db)
-    ar, br = float(da @ r), float(db @ r)
-    eps = 1e-18
-    if aa <= eps and bb <= eps:
-        return a0.copy(), b0.copy()
-    if aa <= eps:
-        return a0.copy(), b0 + min(max(br / bb, 0.0), 1.0) * db
-    if bb <= eps:
-        return a0 + min(max(-ar / aa, 0.0), 1.0) * da, b0.copy()
-    denom = aa * bb - ab * ab
-    s = min(max((ab * br - ar * bb) / denom, 0.0), 1.0) if denom > eps * aa * bb else 0.0
-    t = (ab * s + br) / bb
-    if t < 0.0:
-        t, s = 0.0, min(max(-ar / aa, 0.0), 1.0)
-    elif t > 1.0:
-        t, s = 1.0, min(max((ab - ar) / aa, 0.0), 1.0)
-    return a0 + s * da, b0 + t * db
+    """Closest points of segments [a0, a1] and [b0, b1] (degenerate segments = points).
+
+    One pair of segments; :func:`closest_points_batch` is the same computation (it is
+    called here) for arrays of segments.
+    """
+    ca, cb = closest_points_batch(*(np.asarray(x, dtype=float)[None] for x in (a0, a1, b0, b1)))
+    return ca[0], cb[0]
+
+
+#: Squared segment length (m²) below which a segment is treated as (nearly) a point.
+_DEGENERATE_M2 = 1e-12
+
+
+def _point_on_segment(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
+    """Point of segment [s0, s1] closest to ``p`` (arrays ``(..., 3)``)."""
+    d = s1 - s0
+    e = np.sum(d * d, axis=-1)
+    ok = e > 1e-300
+    t = np.where(ok, np.clip(np.sum((p - s0) * d, axis=-1) / np.where(ok, e, 1.0), 0.0, 1.0), 0.0)
+    return s0 + t[..., None] * d
+
+
+def closest_points_batch(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments ``[a0, a1]`` and ``[b0, b1]``, arrays ``(..., 3)``, vectorised.
+
+    The clamped parametric method (Ericson, *Real-Time Collision Detection*, §5.1.9). Where a
+    segment is (nearly) a point its parametric system is ill-conditioned, so there the best
+    of that answer and the four endpoint-to-segment answers is taken (the minimum of a
+    convex distance over a segment shorter than 1e-6 m is within round-off of them).
+    """
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    denom = a * e - b * b
+    eps = _DEGENERATE_M2
+    a_ok, e_ok = a > eps, e > eps
+    safe_a = np.where(a_ok, a, 1.0)
+    safe_e = np.where(e_ok, e, 1.0)
+    s = np.where(denom > eps * eps, np.clip((b * f - c * e) / np.where(denom > eps * eps, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    s = np.where(~a_ok, 0.0, s)
+    t = np.where(~a_ok, np.clip(f / safe_e, 0.0, 1.0), t)
+    t = np.where(~e_ok, 0.0, t)
+    s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
+    ca, cb = a0 + s[..., None] * d1, b0 + t[..., None] * d2
+    degenerate = ~(a_ok & e_ok)
+    if np.any(degenerate):
+        best = np.sum((cb - ca) ** 2, axis=-1)
+        for pa, pb in ((a0, _point_on_segment(a0, b0, b1)), (a1, _point_on_segment(a1, b0, b1)),
+                       (_point_on_segment(b0, a0, a1), b0), (_point_on_segment(b1, a0, a1), b1)):
+            pa, pb = np.broadcast_to(pa, ca.shape), np.broadcast_to(pb, cb.shape)
+            dist = np.sum((pb - pa) ** 2, axis=-1)
+            better = degenerate & (dist < best)
+            ca = np.where(better[..., None], pa, ca)
+            cb = np.where(better[..., None], pb, cb)
+            best = np.where(better, dist, best)
+    return ca, cb
+
+
+class CapsuleContacts(NamedTuple):
+    """Closed-form contact of sphere/capsule pairs (arrays over any leading shape).
+
+    Attributes:
+        distance: signed distance, metres (negative = penetration depth; exact both ways).
+        point_a, point_b: witness points on the surfaces of a and b (world frame, metres).
+        normal: unit vector along which moving b away from a increases the distance.
+        crossing: True where the two core segments meet (no unique normal: the common
+            perpendicular of the cores is used, else the centre line, else +z).
+    """
+
+    distance: np.ndarray
+    point_a: np.ndarray
+    point_b: np.ndarray
+    normal: np.ndarray
+    crossing: np.ndarray
+
+
+def _unit_or(v: np.ndarray, fallback: np.ndarray, tiny: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(v, axis=-1)
+    ok = n > tiny
+    return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], fallback), ok
+
+
+def capsule_contacts(a0: np.ndarray, a1: np.ndarray, ra: np.ndarray, b0: np.ndarray, b1: np.ndarray,
+                     rb: np.ndarray) -> CapsuleContacts:
+    """Exact signed distances of capsules (core segment + radius; a sphere is a point core).
+
+    Args:
+        a0, a1, b0, b1: ``(..., 3)`` core segment ends, world frame, metres.
+        ra, rb: radii ``(...)`` (broadcast), metres.
+
+    The distance of two capsules is the distance of their cores minus both radii, so one
+    vectorised closest-point computation gives every pair's distance, witness points and
+    normal, separated or penetrating: the same numbers as FCL for separated pairs (see
+    tests/test_collision.py), and the exact depth where FCL's signed query is approximate.
+    """
+    ca, cb = closest_points_batch(a0, a1, b0, b1)
+    gap = cb - ca
+    length = np.linalg.norm(gap, axis=-1)
+    crossing = length <= 1e-12
+    normal = gap / np.where(crossing, 1.0, length)[..., None]
+    if np.any(crossing):
+        centre, centre_ok = _unit_or(0.5 * (b0 + b1) - 0.5 * (a0 + a1), np.array([0.0, 0.0, 1.0]))
+        perpendicular, _ok = _unit_or(np.cross(a1 - a0, b1 - b0), centre)
+        normal = np.where(crossing[..., None], perpendicular, normal)
+    ra = np.asarray(ra, dtype=float)
+    rb = np.asarray(rb, dtype=float)
+    return CapsuleContacts(length - ra - rb, ca + ra[..., None] * normal, cb - rb[..., None] * normal,
+                           normal, crossing)
+
+
+def _is_round(g: Geometry) -> bool:
+    return g.shape in ("sphere", "capsule")
 
 
 # --------------------------------------------------------------------------- parsing
@@ -399,13 +500,14 @@ class CollisionModel:
 
     # ---- queries
     def _distance(self, pair: CollisionPair) -> PairDistance:
+        """One pair by FCL (general shapes; round pairs go through :meth:`_round_distances`)."""
         fcl = self._fcl
         oa, ob = self._objects[pair.a], self._objects[pair.b]
         result = fcl.DistanceResult()
         d = fcl.distance(oa, ob, self._request, result)
         ga, gb = self._by_name[pair.a], self._by_name[pair.b]
-        if d <= 0.0 and ga.shape in ("sphere", "capsule") and gb.shape in ("sphere", "capsule"):
-            return self._round_penetration(pair, ga, gb)
+        if d <= 0.0 and _is_round(ga) and _is_round(gb):
+            return self._round_distances([pair])[0]
         if d <= 0.0:  # unsigned query: -1 and zero points when penetrating
             result = fcl.DistanceResult()
             d = fcl.distance(oa, ob, self._signed_request, result)
@@ -426,23 +528,18 @@ class CollisionModel:
         half = 0.5 * g.size[1] if g.shape == "capsule" else 0.0
         return T[:3, 3] - half * T[:3, 2], T[:3, 3] + half * T[:3, 2]
 
-    def _round_penetration(self, pair: CollisionPair, ga: Geometry, gb: Geometry) -> PairDistance:
-        """Exact signed distance of two penetrating spheres/capsules from their core segments."""
-        (a0, a1), (b0, b1) = self._core_segment(ga), self._core_segment(gb)
-        ca, cb = segment_closest_points(a0, a1, b0, b1)
-        gap = cb - ca
-        length = float(np.linalg.norm(gap))
-        if length > 1e-12:
-            normal = gap / length
-        else:  # core segments cross: separate along their common perpendicular
-            normal = np.cross(a1 - a0, b1 - b0)
-            if np.linalg.norm(normal) < 1e-12:
-                normal = self._world[gb.name][:3, 3] - self._world[ga.name][:3, 3]
-            if np.linalg.norm(normal) < 1e-12:
-                normal = np.array([0.0, 0.0, 1.0])
-            normal = normal / np.linalg.norm(normal)
-        ra, rb = ga.size[0], gb.size[0]
-        return PairDistance(pair, length - ra - rb, ca + ra * normal, cb - rb * normal, normal, ga.link, gb.link)
+    def _round_distances(self, pairs: Sequence[CollisionPair]) -> list[PairDistance]:
+        """Sphere/capsule pairs at the current pose, all at once, by :func:`capsule_contacts`."""
+        if not pairs:
+            return []
+        ga = [self._by_name[p.a] for p in pairs]
+        gb = [self._by_name[p.b] for p in pairs]
+        sa = np.array([self._core_segment(g) for g in ga])  # (P, 2, 3)
+        sb = np.array([self._core_segment(g) for g in gb])
+        c = capsule_contacts(sa[:, 0], sa[:, 1], np.array([g.size[0] for g in ga]),
+                             sb[:, 0], sb[:, 1], np.array([g.size[0] for g in gb]))
+        return [PairDistance(p, float(c.distance[k]), c.point_a[k], c.point_b[k], c.normal[k], x.link, y.link)
+                for k, (p, x, y) in enumerate(zip(pairs, ga, gb))]
 
     def distances(
         self, q: np.ndarray, pairs: Iterable[CollisionPair | tuple[str, str]] | None = None
@@ -450,13 +547,13 @@ class CollisionModel:
         """Signed distances of ``pairs`` (default: every checked pair) at q, in that order."""
         selected = self._resolve(pairs)
         self._pose(q)
-        return [self._distance(p) for p in selected]
+        round_ = [p for p in selected if _is_round(self._by_name[p.a]) and _is_round(self._by_name[p.b])]
+        found = dict(zip(map(id, round_), self._round_distances(round_)))
+        return [found[id(p)] if id(p) in found else self._distance(p) for p in selected]
 
     def distance(self, q: np.ndarray, a: str, b: str) -> PairDistance:
         """Signed distance of the pair (a, b) at q."""
-        pair = self.pair(a, b)
-        self._pose(q)
-        return self._distance(pair)
+        return self.distances(q, [self.pair(a, b)])[0]
 
     def clearances(self, q: np.ndarray) -> np.ndarray:
         """distance - margin of every pair in :attr:`pairs` order, metres."""

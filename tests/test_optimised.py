@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from retarget.errors import InputError, UnknownNameError
@@ -152,6 +152,7 @@ def test_weights_reject_unknown_and_negative():
 
 @settings(max_examples=60, deadline=None)
 @given(pts=st.lists(st.floats(-1, 1), min_size=12, max_size=12))
+@example(pts=[0.0, 0.0, 1e-09] + [0.0] * 9)  # a 1e-9 m segment: once answered 1e-9 instead of 0
 def test_segment_distances_against_dense_sampling(pts):
     from retarget.mapping.optimised.constraints import segment_distances
 
@@ -419,3 +420,62 @@ def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
     bad[:] = np.nan
     with pytest.raises(InputError):
         live.step(bad, demo.joint_names, 7.0)
+
+
+# ----------------------------------------------------------------------------- one closed form
+
+
+def test_batched_capsule_contacts_match_fcl_on_random_capsules():
+    """solvers.collision.capsule_contacts (the one closed form, used by the optimiser and by
+    CollisionModel.distances) against python-fcl on random capsules and spheres."""
+    import fcl
+
+    from solvers.collision import capsule_contacts
+
+    rng = np.random.default_rng(4)
+    n = 300
+    centre_a, centre_b = rng.uniform(-0.2, 0.2, (n, 3)), rng.uniform(-0.2, 0.2, (n, 3))
+    axis_a, axis_b = (v / np.linalg.norm(v, axis=1, keepdims=True) for v in rng.normal(size=(2, n, 3)))
+    half_a = rng.uniform(0, 0.1, n) * (rng.uniform(size=n) > 0.2)  # some spheres (zero length)
+    half_b = rng.uniform(0, 0.1, n)
+    ra, rb = rng.uniform(0.01, 0.06, n), rng.uniform(0.01, 0.06, n)
+    c = capsule_contacts(centre_a - half_a[:, None] * axis_a, centre_a + half_a[:, None] * axis_a, ra,
+                         centre_b - half_b[:, None] * axis_b, centre_b + half_b[:, None] * axis_b, rb)
+
+    def placed(centre, axis, half, r):
+        z = np.array([0.0, 0.0, 1.0])
+        v = np.cross(z, axis)
+        s, cth = np.linalg.norm(v), float(z @ axis)
+        K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+        R = np.eye(3) + K + K @ K * ((1 - cth) / s**2) if s > 1e-12 else np.eye(3) * np.sign(cth or 1.0)
+        shape = fcl.Capsule(r, 2 * half) if half > 0 else fcl.Sphere(r)
+        return fcl.CollisionObject(shape, fcl.Transform(R, centre))
+
+    separated = 0
+    for k in range(n):
+        result = fcl.DistanceResult()
+        d = fcl.distance(placed(centre_a[k], axis_a[k], half_a[k], ra[k]),
+                         placed(centre_b[k], axis_b[k], half_b[k], rb[k]),
+                         fcl.DistanceRequest(enable_nearest_points=True), result)
+        if d > 1e-6:
+            separated += 1
+            assert c.distance[k] == pytest.approx(d, abs=1e-6)
+            np.testing.assert_allclose(c.point_a[k], result.nearest_points[0], atol=1e-5)
+            np.testing.assert_allclose(c.point_b[k], result.nearest_points[1], atol=1e-5)
+            np.testing.assert_allclose(c.normal[k] * c.distance[k], c.point_b[k] - c.point_a[k], atol=1e-9)
+        else:
+            assert c.distance[k] <= 1e-6  # fcl: penetrating (-1) or touching
+    assert 50 < separated < n
+
+
+def test_collision_model_distances_equal_the_optimiser_checker(model, collision, checker):
+    """Both users of the closed form agree pair by pair at random poses (one implementation)."""
+    Q = _random_q(model, np.random.default_rng(21), 25)
+    _kin, R, p = checker._poses(Q)
+    closed = checker._pair_contacts(R, p)
+    for n, q in enumerate(Q):
+        ds = collision.distances(q)
+        for i, pd in enumerate(ds):
+            assert (pd.pair.a, pd.pair.b) == (checker.pairs[i].a, checker.pairs[i].b)
+            assert pd.distance == pytest.approx(closed.distance[n, i], abs=1e-12)
+            np.testing.assert_allclose(pd.point_a, closed.point_a[n, i], atol=1e-12)

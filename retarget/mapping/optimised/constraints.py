@@ -108,38 +108,10 @@ def _enclosing_capsules(geometries: Any) -> tuple[np.ndarray, np.ndarray]:
 
 def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Distances between segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised."""
-    c1, c2 = closest_segment_points(p1, q1, p2, q2)
+    from solvers.collision import closest_points_batch
+
+    c1, c2 = closest_points_batch(p1, q1, p2, q2)
     return np.linalg.norm(c1 - c2, axis=-1)
-
-
-def closest_segment_points(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
-                           ) -> tuple[np.ndarray, np.ndarray]:
-    """Closest points of segments ``p1q1`` and ``p2q2`` (arrays ``(..., 3)``), vectorised.
-
-    Closest points by the clamped parametric method (Ericson, *Real-Time Collision
-    Detection*, §5.1.9); degenerate segments (points) are handled.
-    """
-    eps = 1e-12
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.sum(d1 * d1, axis=-1)
-    e = np.sum(d2 * d2, axis=-1)
-    f = np.sum(d2 * r, axis=-1)
-    c = np.sum(d1 * r, axis=-1)
-    b = np.sum(d1 * d2, axis=-1)
-    denom = a * e - b * b
-    a_ok, e_ok = a > eps, e > eps
-    safe_a = np.where(a_ok, a, 1.0)
-    safe_e = np.where(e_ok, e, 1.0)
-    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1.0), 0.0, 1.0), 0.0)
-    t = (b * s + f) / safe_e
-    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    # degenerate cases
-    s = np.where(~a_ok, 0.0, s)
-    t = np.where(~a_ok, np.clip(f / safe_e, 0.0, 1.0), t)
-    t = np.where(~e_ok, 0.0, t)
-    s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
-    return p1 + s[..., None] * d1, p2 + t[..., None] * d2
 
 
 class CollisionChecker:
@@ -149,9 +121,8 @@ class CollisionChecker:
     placement, bounding radius) and checked pairs (with margins). Geometry poses
     come from :class:`~retarget.mapping.optimised.kinematics.BatchKinematics` for
     all configurations at once; the broad phase (bounding spheres, vectorised) then
-    sends only the pairs that can be near to python-fcl. Distances follow the
-    collision model's conventions (signed; penetrations re-queried with signed
-    distance), and the gradient of a distance is ``n · (J_b(p_b) − J_a(p_a))`` with
+    sends only the pairs that can be near to the exact computation. Distances follow the
+    collision model's conventions (signed, negative = penetration depth), and the gradient of a distance is ``n · (J_b(p_b) − J_a(p_a))`` with
     the witness points held fixed to their links.
 
     Exactness: a pair whose bounding spheres are at least its margin apart has
@@ -167,11 +138,12 @@ class CollisionChecker:
             distance (see :meth:`segments_clearance`).
         reach_m: override the lever bound of every joint (m per rad); default from the
             model (``BatchKinematics.lever_bounds``).
-        fcl_everywhere: query FCL for every near pair. By default sphere and capsule pairs
-            (all of QTrobot's) get their distance, witness points and normal in closed form
-            (segment-segment closest points, vectorised over frames: identical to FCL's, see
-            the tests, and ~50× cheaper per pair from Python); FCL serves every other shape,
-            degenerate contacts and the exact clearance check of the output.
+        fcl_everywhere: query FCL for every near pair (a reference for tests). By default
+            sphere and capsule pairs (all of QTrobot's) get their distance, witness points
+            and normal from :func:`solvers.collision.capsule_contacts`, the one closed form
+            that ``CollisionModel.distances`` uses too (vectorised over frames and pairs,
+            exact when penetrating, ~50× cheaper per pair than FCL from Python); FCL serves
+            every other shape.
     """
 
     def __init__(self, collision: Any, joint_names: tuple[str, ...], pin_model: Any, *,
@@ -198,8 +170,7 @@ class CollisionChecker:
         self.pb = np.array([names.index(p.b) for p in self.pairs])
         self.margins = np.array([float(p.margin) for p in self.pairs])
         shapes = [g.shape for g in self.geometries]
-        #: pairs of spheres/capsules, whose capsule bound *is* their distance (no FCL needed
-        #: for a sign or a bound; FCL still gives witness points and the final exact check)
+        #: pairs of spheres/capsules, whose capsule bound *is* their exact distance
         self.bound_is_exact = np.array([shapes[a] in ("sphere", "capsule") and shapes[b] in ("sphere", "capsule")
                                         for a, b in zip(self.pa, self.pb)])
         self._request = fcl.DistanceRequest(enable_nearest_points=True)
@@ -260,37 +231,26 @@ class CollisionChecker:
         p = pl + np.einsum("ngij,gj->ngi", Rl, self._t_local)
         return kin, R, p
 
-    def _capsule_contacts(self, R: np.ndarray, p: np.ndarray, n: np.ndarray, i: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Exact distance, witness points and normal of sphere/capsule pairs, vectorised.
+    def _pair_contacts(self, R: np.ndarray, p: np.ndarray):
+        """Closed-form contacts of every pair's enclosing capsules, ``(N, P)`` arrays.
 
-        Returns ``(d, point_a, point_b, normal, ok)``; ``ok`` is False where the two core
-        segments (nearly) intersect, so no normal is defined (those go to FCL).
+        :func:`solvers.collision.capsule_contacts` on each geometry's enclosing capsule
+        (spheres and capsules are their own, a cylinder its capsule of the same radius and
+        axis, a box the capsule along its longest edge): exact distances, witness points
+        and normals for sphere/capsule pairs, lower bounds of the distance for the others.
         """
-        a, b = self.pa[i], self.pb[i]
-        ha = np.einsum("mij,mj->mi", R[n, a], self._half_axis[a])
-        hb = np.einsum("mij,mj->mi", R[n, b], self._half_axis[b])
-        c1, c2 = closest_segment_points(p[n, a] - ha, p[n, a] + ha, p[n, b] - hb, p[n, b] + hb)
-        v = c2 - c1
-        gap = np.linalg.norm(v, axis=1)
-        ok = gap > 1e-6
-        u = v / np.where(ok, gap, 1.0)[:, None]
-        ra, rb = self._capsule_radius[a], self._capsule_radius[b]
-        return gap - ra - rb, c1 + ra[:, None] * u, c2 - rb[:, None] * u, u, ok
+        from solvers.collision import capsule_contacts
+
+        h = np.einsum("ngij,gj->ngi", R, self._half_axis)
+        return capsule_contacts(p[:, self.pa] - h[:, self.pa], p[:, self.pa] + h[:, self.pa],
+                                self._capsule_radius[self.pa],
+                                p[:, self.pb] - h[:, self.pb], p[:, self.pb] + h[:, self.pb],
+                                self._capsule_radius[self.pb])
 
     def _lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """``(N, P)`` lower bounds of each pair's clearance, metres.
-
-        Each geometry is enclosed in a capsule (spheres and capsules are their own,
-        a cylinder its capsule of the same radius and axis, a box the capsule along its
-        longest edge); the capsule-capsule distance is a lower bound of the true distance
-        (equal to it for sphere and capsule pairs).
-        """
-        h = np.einsum("ngij,gj->ngi", R, self._half_axis)
-        a0, a1 = p[:, self.pa] - h[:, self.pa], p[:, self.pa] + h[:, self.pa]
-        b0, b1 = p[:, self.pb] - h[:, self.pb], p[:, self.pb] + h[:, self.pb]
-        gap = segment_distances(a0, a1, b0, b1)
-        return gap - self._capsule_radius[self.pa] - self._capsule_radius[self.pb] - self.margins
+        """``(N, P)`` lower bounds of each pair's clearance, metres (exact for sphere and
+        capsule pairs, see :meth:`_pair_contacts`)."""
+        return self._pair_contacts(R, p).distance - self.margins
 
     def _place(self, R: np.ndarray, p: np.ndarray, n: int, g: int) -> None:
         """Pose geometry ``g`` as in configuration ``n`` of the current batch (cached)."""
@@ -359,22 +319,22 @@ class CollisionChecker:
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         kin, R, p = self._poses(Q, kin)
-        lb = self._lower_bounds(R, p)
+        closed = self._pair_contacts(R, p)
+        lb = closed.distance - self.margins
         self._remember(Q, lb)
         near_n, near_i = np.nonzero(lb < trigger_m)
         parts_n, parts_i, parts_d, parts_wa, parts_wb, parts_u = [], [], [], [], [], []
         fcl_mask = np.ones(near_n.size, dtype=bool)
         if not self.fcl_everywhere and near_n.size:
-            exact = np.flatnonzero(self.bound_is_exact[near_i])
-            if exact.size:
-                d, wa, wb, u, ok = self._capsule_contacts(R, p, near_n[exact], near_i[exact])
-                keep = exact[ok]
-                parts_n.append(near_n[keep])
-                parts_i.append(near_i[keep])
-                parts_d.append(d[ok])
-                parts_wa.append(wa[ok])
-                parts_wb.append(wb[ok])
-                parts_u.append(u[ok])
+            keep = np.flatnonzero(self.bound_is_exact[near_i])
+            if keep.size:
+                kn, ki = near_n[keep], near_i[keep]
+                parts_n.append(kn)
+                parts_i.append(ki)
+                parts_d.append(closed.distance[kn, ki])
+                parts_wa.append(closed.point_a[kn, ki])
+                parts_wb.append(closed.point_b[kn, ki])
+                parts_u.append(closed.normal[kn, ki])
                 fcl_mask[keep] = False
         rest = [self._query(R, p, n, i) + (n, i) for n, i in zip(near_n[fcl_mask], near_i[fcl_mask])]
         rest = [r for r in rest if r[0] - self.margins[r[5]] < trigger_m]
