@@ -170,6 +170,9 @@ def closest_points_batch(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     of that answer and the four endpoint-to-segment answers is taken (the minimum of a
     convex distance over a segment shorter than 1e-6 m is within round-off of them).
     """
+    if np.ndim(a0) == np.ndim(a1) == np.ndim(b0) == np.ndim(b1) == 1:
+        ca, cb = closest_points_batch(*(np.asarray(x, dtype=float)[None] for x in (a0, a1, b0, b1)))
+        return ca[0], cb[0]
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
     a = np.sum(d1 * d1, axis=-1)
     e = np.sum(d2 * d2, axis=-1)
@@ -190,17 +193,23 @@ def closest_points_batch(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     t = np.where(~e_ok, 0.0, t)
     s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
     ca, cb = a0 + s[..., None] * d1, b0 + t[..., None] * d2
-    degenerate = ~(a_ok & e_ok)
+    # exact points (spheres: a == 0) are answered exactly above; only tiny non-zero segments
+    # are at risk
+    degenerate = ((a > 0) & ~a_ok) | ((e > 0) & ~e_ok)
     if np.any(degenerate):
-        best = np.sum((cb - ca) ** 2, axis=-1)
-        for pa, pb in ((a0, _point_on_segment(a0, b0, b1)), (a1, _point_on_segment(a1, b0, b1)),
-                       (_point_on_segment(b0, a0, a1), b0), (_point_on_segment(b1, a0, a1), b1)):
-            pa, pb = np.broadcast_to(pa, ca.shape), np.broadcast_to(pb, cb.shape)
-            dist = np.sum((pb - pa) ** 2, axis=-1)
-            better = degenerate & (dist < best)
-            ca = np.where(better[..., None], pa, ca)
-            cb = np.where(better[..., None], pb, cb)
+        idx = np.nonzero(degenerate)
+        A0, A1, B0, B1 = (np.broadcast_to(x, ca.shape)[idx] for x in (a0, a1, b0, b1))
+        pa, pb = ca[idx], cb[idx]
+        best = np.sum((pb - pa) ** 2, axis=-1)
+        for xa, xb in ((A0, _point_on_segment(A0, B0, B1)), (A1, _point_on_segment(A1, B0, B1)),
+                       (_point_on_segment(B0, A0, A1), B0), (_point_on_segment(B1, A0, A1), B1)):
+            dist = np.sum((xb - xa) ** 2, axis=-1)
+            better = dist < best
+            pa = np.where(better[:, None], xa, pa)
+            pb = np.where(better[:, None], xb, pb)
             best = np.where(better, dist, best)
+        ca, cb = ca.copy(), cb.copy()
+        ca[idx], cb[idx] = pa, pb
     return ca, cb
 
 
