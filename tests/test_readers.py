@@ -770,3 +770,31 @@ def test_every_shared_recording_loads() -> None:
     assert frames == 15809 + 14207 + 1421 + 6618  # the counts in FORMATS.md
     for name in ("combined_actions_filtered.csv", "human_pose.csv"):
         assert load(PAPER_DATA / name).kind == "key_poses"
+
+
+def test_split_rows_counts_cells_and_locates_the_bad_line(tmp_path) -> None:
+    """The shared row splitter of the Kinect v2, MSRC-12 and MSR Action3D readers."""
+    from retarget.skeleton.readers._common import split_rows
+
+    f = tmp_path / "rows.txt"
+    f.write_text("1 2 3\n\n4 5 6\n7 8\n")
+    with pytest.raises(InputError, match="expected 3 numbers, got 2") as err:
+        split_rows(f, 3, what="numbers")
+    assert (err.value.line, err.value.frame) == (4, 2)  # blank line 2 skipped, third row
+    with pytest.raises(InputError) as err:
+        split_rows(f, 3, what="numbers", locate=lambda k: {"frame": k // 2, "joint": "ab"[k % 2]})
+    assert (err.value.frame, err.value.joint) == (1, "a")
+    f.write_text("1,2,3,\n\n4,5,6\n")
+    rows, lines = split_rows(f, 3, what="values", split=lambda t: [c for c in t.strip().split(",") if c])
+    assert rows == [["1", "2", "3"], ["4", "5", "6"]] and lines == [1, 3]
+
+
+def test_msrc12_line_with_missing_values_is_located(tmp_path) -> None:
+    from retarget.skeleton.readers import load
+
+    f = tmp_path / "P1_1_1_p01.csv"
+    good = " ".join(["0"] + ["0.1 0.2 2.0 1"] * 20)
+    f.write_text(f"{good}\n{good}\n1 2 3\n")
+    with pytest.raises(InputError, match="expected 81 space-separated values") as err:
+        load(f, format="msrc12")
+    assert (err.value.line, err.value.frame) == (3, 2)

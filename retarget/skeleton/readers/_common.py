@@ -10,7 +10,7 @@ the arms are there.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +78,36 @@ def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Seque
             what, joint, frame = describe(i, c)
             parse_float(cell, file=file, line=first_line[i], what=what, joint=joint, frame=frame)
     raise AssertionError("unreachable: a bad cell must have been found")  # pragma: no cover
+
+
+def split_rows(path: str | Path, n_values: int, *, what: str,
+               split: Callable[[str], list[str]] = str.split,
+               locate: Callable[[int], Mapping[str, Any]] = lambda k: {"frame": k},
+               ) -> tuple[list[list[str]], list[int]]:
+    """The cells of every non-blank line of a text file; each line must hold ``n_values``.
+
+    Args:
+        what: names the cells in the error: "expected {n_values} {what}, got {n}".
+        split: line -> cells.
+        locate: row index -> ``frame``/``joint`` keywords of that error.
+
+    Returns:
+        ``(rows, line_numbers)``: the string cells (for :func:`rows_to_array`) and
+        each row's 1-based line number.
+
+    Raises:
+        InputError: empty/unreadable file, or a line with another number of cells.
+    """
+    file = str(path)
+    rows: list[list[str]] = []
+    line_numbers: list[int] = []
+    for k, (lineno, text) in enumerate(split_lines(read_text(path))):
+        cells = split(text)
+        if len(cells) != n_values:
+            raise InputError(f"expected {n_values} {what}, got {len(cells)}", file=file, line=lineno, **locate(k))
+        rows.append(cells)
+        line_numbers.append(lineno)
+    return rows, line_numbers
 
 
 def check_times(times: np.ndarray, *, file: str, line_of: Any, scale: float = 1.0) -> np.ndarray:

@@ -23,9 +23,8 @@ from retarget.skeleton.readers._common import (
     KINECT_TO_PERFORMER,
     build_demonstration,
     check_times,
-    read_text,
     rows_to_array,
-    split_lines,
+    split_rows,
 )
 
 FORMAT = "kinect_v2"
@@ -67,6 +66,14 @@ def looks_like(head: str) -> bool:
     return len(cells) == N_VALUES
 
 
+def _cells(text: str) -> list[str]:
+    """Comma-separated cells, without the usual trailing empty one."""
+    cells = text.strip().split(",")
+    if cells[-1].strip() == "":
+        cells.pop()
+    return cells
+
+
 def _describe(row: int, col: int) -> tuple[str, str | None, int]:
     if col == 0:
         return "timestamp", None, row
@@ -77,18 +84,9 @@ def _describe(row: int, col: int) -> tuple[str, str | None, int]:
 def read(path: str | Path) -> Demonstration:
     """Read a Kinect v2 joint CSV into a performer-frame :class:`Demonstration`."""
     file = str(path)
-    lines = split_lines(read_text(path))
-    rows: list[list[str]] = []
-    for frame, (lineno, text) in enumerate(lines):
-        cells = text.strip().split(",")
-        if cells[-1].strip() == "":
-            cells.pop()
-        if len(cells) != N_VALUES:
-            raise InputError(
-                f"expected {N_VALUES} comma-separated values (timestamp + {N_JOINTS} joints x "
-                f"x,y,z,state), got {len(cells)}", file=file, line=lineno, frame=frame)
-        rows.append(cells)
-    line_numbers = [ln for ln, _ in lines]
+    rows, line_numbers = split_rows(
+        path, N_VALUES, split=_cells,
+        what=f"comma-separated values (timestamp + {N_JOINTS} joints x x,y,z,state)")
     data = rows_to_array(rows, file=file, first_line=line_numbers, describe=_describe)
     joints = data[:, 1:].reshape(len(rows), N_JOINTS, 4)
     state = joints[:, :, 3]

@@ -20,9 +20,8 @@ from retarget.skeleton.demonstration import Demonstration
 from retarget.skeleton.readers._common import (
     KINECT_TO_PERFORMER,
     build_demonstration,
-    read_text,
     rows_to_array,
-    split_lines,
+    split_rows,
 )
 
 FORMAT = "msr_action3d"
@@ -66,22 +65,15 @@ def looks_like(head: str) -> bool:
 def read(path: str | Path) -> Demonstration:
     """Read an MSR Action3D skeleton file into a performer-frame :class:`Demonstration`."""
     file = str(path)
-    lines = split_lines(read_text(path))
-    rows: list[list[str]] = []
-    for k, (lineno, text) in enumerate(lines):
-        cells = text.split()
-        if len(cells) != 4:
-            raise InputError(f"expected 4 values 'x y z c', got {len(cells)}", file=file,
-                             line=lineno, frame=k // N_JOINTS, joint=MSR_JOINTS[k % N_JOINTS])
-        rows.append(cells)
+    rows, line_numbers = split_rows(path, 4, what="values 'x y z c'",
+                                    locate=lambda k: {"frame": k // N_JOINTS, "joint": MSR_JOINTS[k % N_JOINTS]})
     if len(rows) % N_JOINTS:
         n_full = len(rows) // N_JOINTS
         raise InputError(
             f"{len(rows)} joint lines is not a multiple of {N_JOINTS}: last frame is "
             f"truncated after joint {MSR_JOINTS[len(rows) % N_JOINTS - 1]}",
-            file=file, line=lines[-1][0], frame=n_full,
+            file=file, line=line_numbers[-1], frame=n_full,
             joint=MSR_JOINTS[len(rows) % N_JOINTS])
-    line_numbers = [ln for ln, _ in lines]
     data = rows_to_array(
         rows, file=file, first_line=line_numbers,
         describe=lambda r, c: ("xyzc"[c], MSR_JOINTS[r % N_JOINTS], r // N_JOINTS))

@@ -29,6 +29,7 @@ from retarget.skeleton.readers._common import (
     read_text,
     rows_to_array,
     split_lines,
+    split_rows,
 )
 from retarget.skeleton.readers.msr_action3d import KINECT_V1_TO_CANONICAL
 
@@ -84,16 +85,8 @@ def _describe(row: int, col: int) -> tuple[str, str | None, int]:
 def read(path: str | Path) -> Demonstration:
     """Read an MSRC-12 csv (and its tagstream, if present) into a :class:`Demonstration`."""
     file = str(path)
-    lines = split_lines(read_text(path))
-    rows = []
-    for frame, (lineno, text) in enumerate(lines):
-        cells = text.split()
-        if len(cells) != N_VALUES:
-            raise InputError(f"expected {N_VALUES} space-separated values (t_us + {N_JOINTS} "
-                             f"joints x 'x y z w'), got {len(cells)}", file=file, line=lineno,
-                             frame=frame)
-        rows.append(cells)
-    line_numbers = [ln for ln, _ in lines]
+    rows, line_numbers = split_rows(path, N_VALUES,
+                                    what=f"space-separated values (t_us + {N_JOINTS} joints x 'x y z w')")
     data = rows_to_array(rows, file=file, first_line=line_numbers, describe=_describe)
     t_us = data[:, 0]
     joints = data[:, 1:].reshape(len(rows), N_JOINTS, 4)
