@@ -12,6 +12,7 @@ from retarget.robot import QT_JOINT_NAMES
 from retarget.viz.browser import find_chromium, screenshot_html
 from retarget.viz.html import scene_html
 from retarget.viz.scene import build_scene
+from solvers.collision import CollisionPair
 
 pytestmark = [
     pytest.mark.browser,
@@ -30,14 +31,8 @@ def _red(px):
     return (r > 150) & (g < 90) & (b < 90)
 
 
-class _Pair(NamedTuple):
-    a: str
-    b: str
-    margin: float
-
-
 class _PD(NamedTuple):
-    pair: _Pair
+    pair: CollisionPair
     distance: float
 
 
@@ -45,7 +40,7 @@ class _ForearmHitsTorso:
     """Right forearm vs base_link closer than the margin once RightShoulderPitch < -0.5 rad."""
 
     def distances(self, q):
-        return [_PD(_Pair("RightForearm", "base_link", 0.0), 0.5 + q[QT_JOINT_NAMES.index("RightShoulderPitch")])]
+        return [_PD(CollisionPair("RightForearm", "base_link", 0.0), 0.5 + q[QT_JOINT_NAMES.index("RightShoulderPitch")])]
 
 
 def test_collision_highlight_follows_the_animation_in_chromium(tmp_path):

@@ -35,6 +35,7 @@ from retarget.viz.scene import (
     shape_geometry,
 )
 from retarget.viz.shapes import Shape, load_shapes, rpy_matrix
+from solvers.collision import CollisionPair
 
 TINY_URDF = """<?xml version="1.0"?>
 <robot name="tiny">
@@ -244,14 +245,8 @@ def test_unknown_link_lists_frames(model):
 
 
 # ------------------------------------------------------------------ collisions
-class _Pair(NamedTuple):
-    a: str
-    b: str
-    margin: float
-
-
 class _PD(NamedTuple):
-    pair: _Pair
+    pair: CollisionPair
     distance: float
     point_a: np.ndarray
     point_b: np.ndarray
@@ -262,8 +257,8 @@ class _FakeCollisions:
 
     def distances(self, q):
         d = 0.5 + q[QT_JOINT_NAMES.index("RightShoulderPitch")]
-        return [_PD(_Pair("RightForearm", "base_link", 0.01), d, np.zeros(3), np.zeros(3)),
-                _PD(_Pair("LeftHand", "Torso", 0.01), 1.0, np.zeros(3), np.zeros(3))]
+        return [_PD(CollisionPair("RightForearm", "base_link", 0.01), d, np.zeros(3), np.zeros(3)),
+                _PD(CollisionPair("LeftHand", "Torso", 0.01), 1.0, np.zeros(3), np.zeros(3))]
 
 
 def test_collision_pairs_below_margin_light_up(model, shapes):
@@ -287,7 +282,7 @@ def test_collision_pairs_below_margin_light_up(model, shapes):
 def test_colliding_shapes_reports_unmatched_names(shapes):
     class Cm:
         def distances(self, q):
-            return [_PD(_Pair("Nowhere", "RightHand", 0.0), -0.1, None, None)]
+            return [_PD(CollisionPair("Nowhere", "RightHand", 0.0), -0.1, None, None)]
 
     col = [s for s in shapes if s.role == "collision"]
     hits, unmatched = colliding_shapes(Cm(), np.zeros((2, 8)), col)
