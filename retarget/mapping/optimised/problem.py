@@ -42,7 +42,9 @@ class Options:
         step_tolerance_rad: converged when the largest step is below this and every
             linearised distance holds at the true distances.
         merit_rtol: trajectory mode: also converged when an accepted step lowers the merit
-            by less than this fraction (and the exact check passes).
+            by less than this fraction (and the exact check passes). 5 % since the smoothed
+            warm start: on an MSRC-12 clip (600 frames) the third SQP iteration lowered the
+            merit 2.5 % and the mean direction error 0.01°.
         trigger_m: broad phase: pairs whose bounding spheres come within this distance
             (beyond their margin) get distance rows.
         buffer_m: distance rows ask for margin + buffer, so that linearisation error does
@@ -61,7 +63,7 @@ class Options:
     max_iterations: int = 12
     trust_region_rad: float = 0.6
     step_tolerance_rad: float = 5e-3
-    merit_rtol: float = 2e-2
+    merit_rtol: float = 5e-2
     trigger_m: float = 0.04
     buffer_m: float = 0.004
     max_rows_per_frame: int = 4
@@ -205,14 +207,16 @@ def violation(contacts: list[Any], buffer_m: float) -> float:
     return float(sum(max(0.0, c.margin + buffer_m - c.distance) for c in contacts))
 
 
-def _collision_blocks(problem: Problem, Q: np.ndarray, kin: Any, weight: float
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Soft collision penalty ``½ w Σ max(0, margin + buffer − d)²`` as Gauss-Newton blocks."""
+def collision_blocks(problem: Problem, Q: np.ndarray, kin: Any, weight: float, extra_m: float = 0.0
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Soft collision penalty ``½ w Σ max(0, margin + buffer + extra − d)²`` as Gauss-Newton
+    blocks. A soft penalty settles where it balances the other costs, short of its target by a
+    few millimetres: ``extra_m`` aims beyond the hard rows' target so that it lands past it."""
     N, nq = Q.shape
     H = np.zeros((N, nq, nq))
     g = np.zeros((N, nq))
     cost = np.zeros(N)
-    buffer = problem.options.buffer_m
+    buffer = problem.options.buffer_m + extra_m
     n, i, d, grad = problem.checker.contact_arrays(Q, buffer, kin)
     r = problem.checker.margins[i] + buffer - d
     on = r > 0
@@ -241,7 +245,7 @@ def warm_start(problem: Problem, Q: np.ndarray, iterations: int = 6, collision_w
     def blocks(Qx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         kin = problem.kin.compute(Qx)
         H, g, cost = problem.frame_blocks(kin, frames)
-        Hc, gc, cc = _collision_blocks(problem, Qx, kin, collision_weight)
+        Hc, gc, cc = collision_blocks(problem, Qx, kin, collision_weight)
         return H + Hc, g + gc, cost + cc
 
     H, g, cost = blocks(Q)
