@@ -282,9 +282,11 @@ class InputRecorder:
         self.asked: list[np.ndarray] = []
         self.sent: list[np.ndarray] = []
         self.times: list[float] = []
+        self.reads: list[np.ndarray] = []
 
     def read(self) -> np.ndarray:
-        return self.robot.read()
+        self.reads.append(self.robot.read())
+        return self.reads[-1]
 
     def command(self, q):
         self.asked.append(np.array(q, dtype=float))
@@ -330,17 +332,22 @@ def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
     # (b) the live commands are the offline retargeting of those frames (same code path, no drift)
     smoother = OneEuroFilter()
     offline, _ = make_retargeter("linear")
-    offline.reset(np.asarray(home_pose()))
-    expected = [offline(smoother(f, t), LIVE_JOINTS, 0.0) for f, t in zip(got, live.times)]
+    offline.reset(robot.limits.clip(proxy.reads[0]))  # where the live session started from
+    expected = []
+    for f, t, sent in zip(got, live.times, proxy.sent):
+        expected.append(offline(smoother(f, t), LIVE_JOINTS, t))
+        offline.commanded(sent)  # the collision filter walks on from what the guard let through
     assert len(proxy.asked) == live.stats.commanded == len(expected)
     np.testing.assert_allclose(np.asarray(proxy.asked), np.asarray(expected), atol=1e-9)
-    # (b') the filter removes jitter: the head and the resting left arm step far less than unfiltered
-    raw, _ = make_retargeter("linear")
-    raw.reset(np.asarray(home_pose()))
-    unfiltered = np.asarray([raw(f, LIVE_JOINTS, 0.0) for f in got])
+    # (b') the filter removes jitter: mapped alone (no collision filter, no speed bound coupling the
+    # joints), the head and the resting left arm step far less with the filter than without
+    bare, _ = make_retargeter("linear", collision=False)
+    smoother = OneEuroFilter()
+    smoothed = np.asarray([bare(smoother(f, t), LIVE_JOINTS, t) for f, t in zip(got, live.times)])
+    unfiltered = np.asarray([bare(f, LIVE_JOINTS, t) for f, t in zip(got, live.times)])
     resting = [idx(n) for n in ("HeadPitch", "LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll")]
     jitter = lambda q: np.percentile(np.abs(np.diff(q[:, resting], axis=0)), 90, axis=0).sum()  # noqa: E731
-    assert jitter(np.asarray(proxy.asked)) < 0.7 * jitter(unfiltered)
+    assert jitter(smoothed) < 0.7 * jitter(unfiltered)
     # (c) the guard kept every sent step within the velocity limits (the raw stream exceeds them)
     sent, t = np.asarray(proxy.sent), np.asarray(proxy.times)
     steps = np.abs(np.diff(sent, axis=0))
@@ -349,6 +356,57 @@ def test_live_real_recording_matches_offline_retargeting(graph, robot) -> None:
     assert all(not robot.limits.violations(q) for q in sent)
     # (d) the robot ends where the last command put it
     assert np.degrees(np.abs(robot.read() - sent[-1])).max() < 1.0
+
+
+def test_live_optimised_never_commands_a_colliding_pose(graph, robot, tmp_path: Path) -> None:
+    """A demonstration folding both forearms into the torso (its own robot poses collide by 6 cm),
+    replayed over ROS and retargeted live by the optimised mapping (warm-started, velocity
+    bounds, collision rows) behind the guard: every pose sent is clear, and so is every
+    straight move between two consecutive commands."""
+    from test_ros_units import skeleton_from_angles
+
+    from retarget.robot import load_collision_model, load_model
+    from retarget.ros.live import LIVE_JOINTS, AnalyticArmRetargeter, LiveSession, make_retargeter, save_demonstration
+    from retarget.skeleton.demonstration import Demonstration
+
+    retargeter, name = make_retargeter("optimised")
+    assert name.startswith("optimised (live)"), name  # the QP mapping's stateful live API, not per-frame solves
+    home = go_home(robot)
+    inward = home.copy()
+    inward[[idx("RightShoulderPitch"), idx("RightShoulderRoll"), idx("RightElbowRoll")]] = np.radians([-30, -75, -90])
+    inward[[idx("LeftShoulderPitch"), idx("LeftShoulderRoll"), idx("LeftElbowRoll")]] = np.radians([30, -75, -90])
+    truth = there_and_back(home, inward, half_s=1.2)
+    cm = load_collision_model(load_model())
+    assert min(cm.min_clearance(q)[0] for q in truth.positions) < -0.03  # the demonstration asks for contact
+    frames = np.asarray([skeleton_from_angles(q, yaw=0.2)[0] for q in truth.positions])
+    analytic = AnalyticArmRetargeter()
+    assert min(cm.min_clearance(analytic(f, LIVE_JOINTS, 0.0))[0] for f in frames) < -0.03  # so would a naive map
+    demo = Demonstration(positions=frames, joint_names=LIVE_JOINTS, times=truth.times,
+                         valid=np.ones(frames.shape[:2]), confidence=np.ones(frames.shape[:2]))
+    recording = save_demonstration(demo, tmp_path / "fold.skel.json")
+
+    robot.guard.max_velocity_scale = 1.0
+    robot.guard.reset(robot.read(), robot.now())
+    proxy = InputRecorder(robot)
+    live = LiveSession(proxy, retargeter=retargeter)
+    try:
+        replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "1",
+                             "--start-delay", "0.3", name="replay_fold")
+        assert replay.wait(20) == 0, graph.log("replay_fold")
+        time.sleep(0.5)
+    finally:
+        live.close()
+        robot.guard.max_velocity_scale = None
+
+    assert live.stats.commanded >= 0.8 * demo.n_frames, live.stats
+    sent = np.asarray([q for q in proxy.sent if q is not None])
+    assert len(sent) == live.stats.commanded
+    assert np.degrees(np.abs(sent - home).max()) > 25  # it did follow the folding arms, as far as is safe
+    assert min(cm.min_clearance(q)[0] for q in sent) >= 0.0
+    for a, b in zip(sent[:-1], sent[1:]):  # every straight move between commands, 0.01 rad apart
+        n = max(1, int(np.ceil(np.abs(b - a).max() / 0.01)))
+        assert min(pd.distance for f in np.linspace(0, 1, n + 1) for pd in cm.distances(a + f * (b - a))) > 0
+    assert cm.min_clearance(robot.read())[0] > -0.002  # and the measured robot (servo lag: near the commands)
 
 
 def test_cli_live_and_record(graph, tmp_path: Path) -> None:

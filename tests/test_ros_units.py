@@ -443,6 +443,56 @@ def test_collision_filter_stops_at_the_last_safe_point() -> None:
     assert h(None, (), 0.0)[0] == pytest.approx(0.1)
 
 
+def test_guard_shortens_a_fast_step_along_its_line() -> None:
+    """The velocity bound scales the whole step: the command stays on the segment last -> request."""
+    from retarget.ros.backend import CommandGuard
+    from retarget.ros.limits import command_limits
+
+    lim = command_limits()
+    g = CommandGuard(lim, max_velocity_scale=1.0, min_dt=0.1)
+    q0 = np.array([0, 0, -1.5, -0.9, -0.6, 1.5, -0.9, -0.6])
+    g.reset(q0, 0.0)
+    request = q0 + np.array([0.3, 0.0, 1.0, 0.0, 0.0, -0.05, 0.0, 0.0])
+    sent = g(request, 0.1)
+    step = sent - q0
+    allowed = lim.velocity * 0.1
+    assert np.all(np.abs(step) <= allowed + 1e-12)
+    assert np.isclose(np.abs(step / allowed).max(), 1.0)  # as far as the tightest joint allows
+    np.testing.assert_allclose(step, (request - q0) * (step[2] / (request - q0)[2]), atol=1e-12)  # same direction
+    assert g.report.clipped_velocity == 1
+    np.testing.assert_array_equal(g(sent, 0.2), sent)  # a slow step passes unchanged
+
+
+def test_collision_filter_walks_from_what_was_sent() -> None:
+    """After the guard shortened a step, the next step is checked from the sent pose, not the unsent target."""
+    from retarget.ros.live import CollisionFilter
+
+    targets = iter([np.r_[0.25, np.zeros(7)], np.r_[0.25, np.zeros(7)]])
+    f = CollisionFilter(lambda p, n, t: next(targets), collision=WallAtZero(), step_rad=0.01)
+    f.reset(np.zeros(8))
+    assert f(None, (), 0.0)[0] == pytest.approx(0.25)
+    f.commanded(np.r_[0.1, np.zeros(7)])  # the guard let only 0.1 rad through
+    np.testing.assert_array_equal(f.previous, np.r_[0.1, np.zeros(7)])
+
+    class Stateful:
+        def __init__(self) -> None:
+            self.resets: list = []
+
+        def reset(self, q):  # noqa: ANN001, ANN201
+            if q is not None and q[0] > 0.3:
+                raise InputError("reset pose is in self-collision")
+            self.resets.append(None if q is None else q.copy())
+
+        def __call__(self, p, n, t):  # noqa: ANN001, ANN204
+            return np.zeros(8)
+
+    inner = Stateful()
+    g = CollisionFilter(inner, collision=WallAtZero())
+    g.reset(np.r_[0.1, np.zeros(7)])
+    g.reset(np.r_[0.5, np.zeros(7)])  # refused by the inner retargeter: it starts afresh
+    assert inner.resets[0][0] == pytest.approx(0.1) and inner.resets[1] is None
+
+
 def test_play_refuses_a_failing_motion_and_dry_runs_a_good_one(tmp_path: Path, capsys) -> None:
     import json
 

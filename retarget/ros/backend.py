@@ -59,8 +59,10 @@ class CommandGuard:
     Args:
         limits: position/velocity bounds (radians).
         max_velocity_scale: if not None, the step from the previous command is
-            clipped to ``scale * velocity * dt`` (``dt`` = time since that command,
-            at least ``min_dt``); None leaves velocity to the caller (timed paths).
+            shortened (all joints by one factor, so the command stays on the line
+            towards the request) until every joint moves at most ``scale * velocity * dt``
+            (``dt`` = time since that command, at least ``min_dt``); None leaves velocity
+            to the caller (timed paths).
         min_dt: seconds; the smallest interval assumed between commands.
     """
 
@@ -101,10 +103,13 @@ class CommandGuard:
         if self.max_velocity_scale is not None and self._last is not None:
             dt = self.min_dt if t is None or self._last_t is None else max(t - self._last_t, self.min_dt)
             step = self.max_velocity_scale * self.limits.velocity * dt
-            limited = np.clip(q, self._last - step, self._last + step)
-            if np.any(np.abs(limited - q) > 1e-12):
+            d = q - self._last
+            # Shorten the whole step, not each joint: the command stays on the straight line from
+            # the last command to the request, the segment a live collision filter has checked.
+            scale = float(np.min(np.where(np.abs(d) > step, step / np.maximum(np.abs(d), 1e-300), 1.0)))
+            if scale < 1.0:
                 self.report.clipped_velocity += 1
-                q = limited
+                q = self._last + scale * d
         self._last, self._last_t = q.copy(), t
         return q
 

@@ -147,10 +147,15 @@ class CollisionFilter:
             its ``min_clearance(q)`` is used.
         step_rad: largest joint-space spacing of the checks along a step.
         refinements: bisections between the last clear and the first colliding sample.
+        max_speed: rad/s per joint (e.g. the velocity limits); if given, each step is first
+            shortened (all joints by one factor) to what the robot can move in the time since
+            the previous frame (at least ``min_dt``). The robot's guard would shorten it anyway;
+            shortening here keeps the walk short while the robot lags a fast performer.
+        min_dt: seconds; the smallest frame interval assumed for ``max_speed``.
     """
 
     def __init__(self, inner: StreamingRetargeter, collision: Any | None = None, *, step_rad: float = 0.02,
-                 refinements: int = 4) -> None:
+                 refinements: int = 4, max_speed: np.ndarray | None = None, min_dt: float = 1.0 / 30.0) -> None:
         if collision is None:
             from retarget.robot import load_collision_model, load_model
 
@@ -159,7 +164,10 @@ class CollisionFilter:
         self.collision = collision
         self.step_rad = step_rad
         self.refinements = refinements
+        self.max_speed = None if max_speed is None else np.asarray(max_speed, dtype=float)
+        self.min_dt = min_dt
         self.previous: np.ndarray | None = None
+        self._t: float | None = None
         self.filtered = 0
         self.checks = 0
 
@@ -169,8 +177,27 @@ class CollisionFilter:
         return float(c[0] if isinstance(c, tuple) else c)
 
     def reset(self, q: np.ndarray | None) -> None:
-        """Start from ``q`` (e.g. the measured pose)."""
+        """Start from ``q`` (e.g. the measured pose); a stateful inner retargeter starts there too.
+
+        An inner retargeter that refuses ``q`` (e.g. a pose in collision) is reset
+        without a pose instead.
+        """
         self.previous = None if q is None else np.asarray(q, dtype=float)
+        self._t = None
+        inner_reset = getattr(self.inner, "reset", None)
+        if inner_reset is not None:
+            try:
+                inner_reset(self.previous)
+            except InputError:
+                inner_reset(None)
+
+    def commanded(self, q: np.ndarray) -> None:
+        """The pose actually sent (after the robot's guard): the next step is walked from it.
+
+        The guard may shorten a step; walking from what was sent keeps every sent
+        pose on a segment this filter checked.
+        """
+        self.previous = np.asarray(q, dtype=float).copy()
 
     def safe_step(self, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, bool]:
         """The furthest clear point of ``q0 -> q1`` reached without crossing a collision; True if it is ``q1``."""
@@ -190,6 +217,13 @@ class CollisionFilter:
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         q = np.asarray(self.inner(positions, joint_names, t), dtype=float)
+        if self.max_speed is not None and self.previous is not None:
+            dt = self.min_dt if self._t is None else max(float(t) - self._t, self.min_dt)
+            d = q - self.previous
+            scale = float(np.min(np.where(np.abs(d) > self.max_speed * dt,
+                                          self.max_speed * dt / np.maximum(np.abs(d), 1e-300), 1.0)))
+            q = self.previous + scale * d if scale < 1.0 else q
+        self._t = float(t)
         if self.previous is None or self.clearance(self.previous) < 0.0:
             if self.clearance(q) < 0.0:
                 raise InputError("streamed pose collides and there is no safe pose to fall back to")
@@ -264,30 +298,40 @@ class OptimisedFrameRetargeter:
 #: ``retarget live --method``: name -> factory of the inner (unfiltered) retargeter.
 LIVE_METHODS: dict[str, str] = {
     "linear": "the paper's linear mapping, frame by frame",
-    "optimised": "the optimised QP mapping: its live API if it has one, else solved per frame",
+    "optimised": "the optimised QP mapping, live: warm-started, velocity-bounded, collision-constrained "
+                 "(retarget.mapping.optimised.live_retargeter; solved per frame if that is not installed)",
     "analytic": "closed-form inverse of QTrobot's arm kinematics (no dependencies)",
 }
 
 
 def make_retargeter(method: str = "linear", limits: CommandLimits | None = None, *,
                     collision: bool = True) -> tuple[StreamingRetargeter, str]:
-    """A streaming retargeter by name (see :data:`LIVE_METHODS`), wrapped in a :class:`CollisionFilter`."""
+    """A streaming retargeter by name (see :data:`LIVE_METHODS`), wrapped in a :class:`CollisionFilter`
+    whose steps are bounded by the velocity limits of ``limits`` (default: the robot's)."""
     from retarget.errors import UnknownNameError
 
     inner: StreamingRetargeter
+    collision_model = None
     if method == "linear":
         inner, name = LinearFrameRetargeter(), "linear (per frame)"
     elif method == "optimised":
         from retarget.mapping import optimised
+        from retarget.robot import load_collision_model, load_model
 
-        make = getattr(optimised, "live_retargeter", None)  # a stateful live API, if the QP mapping grows one
-        inner, name = (make(), "optimised (live)") if make is not None else (OptimisedFrameRetargeter(), "optimised (per frame)")
+        model = load_model()
+        collision_model = load_collision_model(model)
+        make = getattr(optimised, "live_retargeter", None)
+        if make is not None:  # stateful, warm-started; velocity bounds and collision constraints on
+            inner, name = make(model=model, collision=collision_model, velocity_bounds=True), "optimised (live)"
+        else:
+            inner, name = OptimisedFrameRetargeter(model, collision_model), "optimised (per frame)"
     elif method == "analytic":
         inner, name = AnalyticArmRetargeter(limits), "analytic"
     else:
         raise UnknownNameError("live method", method, LIVE_METHODS)
     if collision:
-        return CollisionFilter(inner), f"{name} + collision filter"
+        speed = (limits or command_limits()).velocity
+        return CollisionFilter(inner, collision_model, max_speed=speed), f"{name} + collision filter"
     return inner, name
 
 
@@ -363,7 +407,7 @@ class LiveSession:
             self.method = type(retargeter).__name__
         self.retargeter = retargeter
         if robot is not None and hasattr(retargeter, "reset") and hasattr(robot, "read"):
-            retargeter.reset(robot.read())  # the first step starts from where the robot is
+            retargeter.reset(self.limits.clip(robot.read()))  # the first step starts from where the robot is
         self.person = person
         self.smoother = None if smoothing is None else OneEuroFilter(smoothing)
         self.on_command = on_command
@@ -417,6 +461,8 @@ class LiveSession:
                 self.stats.skip("refused")
                 return
             self.stats.latency_s.append(time.monotonic() - received)
+            if hasattr(self.retargeter, "commanded"):
+                self.retargeter.commanded(sent)
             self.stats.commanded += 1
             self.commands.append(np.asarray(sent, dtype=float))
             self.command_frames.append(len(self.frames) - 1)
