@@ -10,11 +10,12 @@ process runs the live path (:class:`retarget.ros.live.LiveSession` driving
   the resulting right-arm command (wall clock, same machine; includes TCPROS
   transport both ways and message (de)serialisation);
 * with and without the One Euro filter on the skeleton positions
-  (:class:`retarget.skeleton.filters.OneEuroFilter`): the velocity ratio the live
-  path asks for before the command guard clips it (joint step / receive interval /
-  velocity limit: max, 90th percentile of the per-step maximum, share of steps over
-  the limit) and the jitter of the joints that rest in the wave (90th percentile of
-  the head-pitch and left-arm steps, summed, deg).
+  (:class:`retarget.skeleton.filters.OneEuroFilter`): the velocity ratio the mapping
+  asks for on the frames received, before the collision filter and the guard bound
+  the steps (joint step / receive interval / velocity limit: max, 90th percentile of
+  the per-step maximum, share of steps over the limit) and the jitter of the joints
+  that rest in the wave (90th percentile of the head-pitch and left-arm steps,
+  summed, deg).
 
 Offline (no ROS, recording timestamps), per method: the lag the filter adds to
 the retargeted joints (the time shift of the unfiltered joint curves that best
@@ -44,19 +45,25 @@ def percentiles(values_s: list[float]) -> str:
 RESTING = ("HeadPitch", "LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll")
 
 
-class Asked:
-    """Robot proxy keeping what the live path asked for, before the guard."""
+def mapped(frames: np.ndarray, times: np.ndarray, method: str, smoothing) -> np.ndarray:  # noqa: ANN001
+    """The mapping alone (no collision filter, no speed bound) on received frames; held where it fails."""
+    from retarget.errors import InputError
+    from retarget.robot import home_pose
+    from retarget.ros.live import LIVE_JOINTS, make_retargeter
+    from retarget.skeleton.filters import OneEuroFilter
 
-    def __init__(self, robot) -> None:  # noqa: ANN001
-        self.robot, self.asked, self.sent = robot, [], []
-
-    def read(self):  # noqa: ANN201
-        return self.robot.read()
-
-    def command(self, q):  # noqa: ANN001, ANN201
-        self.asked.append(np.array(q, dtype=float))
-        self.sent.append(self.robot.command(q))
-        return self.sent[-1]
+    bare, _ = make_retargeter(method, collision=False)
+    if hasattr(bare, "reset"):
+        bare.reset(np.asarray(home_pose()))
+    smoother = None if smoothing is None else OneEuroFilter(smoothing)
+    out, q = [], np.asarray(home_pose())
+    for f, t in zip(frames, times):
+        try:
+            q = bare(f if smoother is None else smoother(f, t), LIVE_JOINTS, t)
+        except InputError:
+            pass
+        out.append(q)
+    return np.asarray(out)
 
 
 def velocity_figures(q: np.ndarray, t: np.ndarray, velocity: np.ndarray) -> str:
@@ -68,15 +75,13 @@ def velocity_figures(q: np.ndarray, t: np.ndarray, velocity: np.ndarray) -> str:
     per_step = ratio.max(axis=1)
     rest = [QT_JOINT_NAMES.index(n) for n in RESTING]
     jitter = np.degrees(np.percentile(np.abs(np.diff(q[:, rest], axis=0)), 90, axis=0).sum())
-    return (f"{ratio.max():6.1f} {np.percentile(per_step, 90):6.2f} {100 * np.mean(per_step > 1):5.1f}% "
+    return (f"{ratio.max():6.1f} {np.percentile(per_step, 90):6.2f} {100 * np.mean(per_step > 1.001):5.1f}% "
             f"{jitter:7.2f}")
 
 
 def offline_filter_cost(demo, method: str) -> str:  # noqa: ANN001
-    """Lag (ms) the One Euro filter adds to the retargeted joints, and its cost (us/frame)."""
-    from retarget.errors import InputError
-    from retarget.robot import home_pose
-    from retarget.ros.live import LIVE_JOINTS, make_retargeter
+    """Lag (ms) the One Euro filter adds to the mapped joints (mapping alone), and its cost (us/frame)."""
+    from retarget.ros.live import LIVE_JOINTS
     from retarget.skeleton.filters import OneEuroFilter
 
     cols = [demo.joint_names.index(n) for n in LIVE_JOINTS]
@@ -86,19 +91,9 @@ def offline_filter_cost(demo, method: str) -> str:  # noqa: ANN001
     smoothed = OneEuroFilter().run(frames, times)
     us = 1e6 * (time.perf_counter() - t0) / len(frames)
 
-    def stream(fr: np.ndarray) -> np.ndarray:
-        r, _ = make_retargeter(method)
-        r.reset(np.asarray(home_pose()))
-        out, q = [], np.asarray(home_pose())
-        for f, t in zip(fr, times):
-            try:
-                q = r(f, LIVE_JOINTS, t)
-            except InputError:
-                pass
-            out.append(q)
-        return np.asarray(out)
+    from retarget.skeleton.filters import OneEuroParams
 
-    raw, filt = stream(frames), stream(smoothed)
+    raw, filt = mapped(frames, times, method, None), mapped(frames, times, method, OneEuroParams())
     keep = times > times[0] + 0.5
     shifts = np.arange(0.0, 0.3, 0.002)
     rms = [np.sqrt(np.mean((filt[keep] - np.column_stack([np.interp(times[keep] - s, times, raw[:, j])
@@ -133,17 +128,16 @@ def main() -> int:
             os.environ[k] = g.env[k]
         robot = RosRobot(node_name="latency_bench", max_velocity_scale=1.0)
         robot.wait_for_state()
-        print(f"{'method':34s} {'filter':8s} {'msgs':>5s} {'cmds':>5s}   in-node ms   end-to-end ms   "
-              "asked velocity/limit: max  p90  >1   jitter deg")
-        print(f"{'':34s} {'':8s} {'':5s} {'':5s}  median  p99  median  p99")
+        print(f"{'method':40s} {'filter':6s} {'msgs':>5s} {'cmds':>5s}   in-node ms   end-to-end ms   "
+              "mapped velocity/limit: max  p90  >1  jitter deg")
+        print(f"{'':40s} {'':6s} {'':5s} {'':5s}  median  p99  median  p99")
         for method in args.method:
             for smoothing in (None, OneEuroParams()):
                 robot.home()
                 time.sleep(1.5)
                 retargeter, name = make_retargeter(method)
                 robot.guard.reset(robot.read(), robot.now())
-                asked = Asked(robot)
-                live = LiveSession(asked, retargeter=retargeter, smoothing=smoothing)
+                live = LiveSession(robot, retargeter=retargeter, smoothing=smoothing)
                 tag = "raw" if smoothing is None else "1euro"
                 replay_log = g.home / f"replay_{method}_{tag}.jsonl"
                 n_before = sum(1 for _ in driver_log.open()) if driver_log.exists() else 0
@@ -162,11 +156,10 @@ def main() -> int:
                 source = [int(np.argmin(np.nanmax(np.abs(recorded - got[i]), axis=(1, 2))))
                           for i in live.command_frames]
                 e2e = [r - published[k] for r, k in zip(received, source)]
-                t_cmd = np.asarray(live.times)[live.command_frames]
-                q_asked = np.asarray([q for q, sent in zip(asked.asked, asked.sent) if sent is not None])
-                print(f"{name:34s} {tag:8s} {live.stats.messages:5d} {live.stats.commanded:5d}  "
+                q_mapped = mapped(np.asarray(live.frames), np.asarray(live.times), method, smoothing)
+                print(f"{name:40s} {tag:6s} {live.stats.messages:5d} {live.stats.commanded:5d}  "
                       f"{percentiles(live.stats.latency_s)} {percentiles(e2e)}   "
-                      f"{velocity_figures(q_asked, t_cmd, robot.limits.velocity)}")
+                      f"{velocity_figures(q_mapped, np.asarray(live.times), robot.limits.velocity)}")
         print("offline, recording timestamps, One Euro defaults vs raw:")
         for method in args.method:
             print(f"  {method:10s} {offline_filter_cost(demo, method)}")
