@@ -2,7 +2,7 @@
 
 The recording is cleaned, retargeted with the collision-aware optimised mapping,
 timed within the servo limits (keeping the performer's pace where the servos can
-follow; unsmoothed if smoothing would touch the body), optionally trimmed, bracketed by safe moves from and back to the home
+follow; less smoothed where smoothing would touch the body), optionally trimmed, bracketed by safe moves from and back to the home
 pose, checked for self-collision on 5 ms samples, and stored in a motion library.
 
     python examples/author_motion.py [RECORDING] [--name wave] [--library DIR]
@@ -32,7 +32,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recording", nargs="?", default=str(sample))
     ap.add_argument("--name", default="wave", help="library name (default: wave)")
-    ap.add_argument("--library", default="motion-library", help="library folder (default: ./motion-library)")
+    ap.add_argument("--library", help="library folder (default: $RETARGET_LIBRARY, else ~/.local/share/retarget/library)")
     ap.add_argument("--start", type=float, help="keep from this time (s, on the timed motion)")
     ap.add_argument("--end", type=float, help="keep until this time (s, on the timed motion)")
     ap.add_argument("--overwrite", action="store_true")
@@ -43,29 +43,31 @@ def main() -> int:
           f"{len(demo.repairs)} repairs by cleaning")
     collision = load_collision_model(load_model())
     motion = get_method("optimised")(demo)
-    # Timing smooths noisy paths first (shorter, gentler motions), but smoothing can cut a
-    # corner the optimiser kept clear of the body: if the check fails, re-time unsmoothed.
-    for sigma in (2.0, 0.0):
-        timed = time_motion(motion, policy="demonstrated", smooth_sigma=sigma)
-        print(f"optimised mapping, timed (smoothing {sigma:g} frames): {timed.duration_s:.2f} s")
-        if args.start is not None or args.end is not None:
-            timed = trim(timed, args.start or 0.0, args.end if args.end is not None else timed.duration_s,
-                         collision_model=collision, allow_collision=True)
-            print(f"trimmed to {timed.duration_s:.2f} s")
-        safe = with_transitions(timed, collision_model=collision)
-        checked, report = with_playback_check(safe, collision)
-        if not report.collides:
-            break
-        print(f"  contact at {report.first_contact_time_s:.2f} s {report.first_contact_pair}: re-timing")
+    # Timing smooths noisy paths first (shorter, gentler motions); with the collision model it
+    # plays the timed samples back and reduces the smoothing (2 -> 1 -> 0.5 -> 0 frames) where
+    # smoothing alone would cut a corner into the body.
+    timed = time_motion(motion, policy="demonstrated", smooth_sigma=2.0, collision_model=collision)
+    timing = timed.diagnostics["timing"]
+    for rejected in timing["rejected_smoothing"]:
+        print(f"  smoothing {rejected['smooth_sigma']:g} frames rejected: contact at "
+              f"{rejected['first_contact_time_s']:.2f} s ({' - '.join(rejected['first_contact_pair'])})")
+    print(f"optimised mapping, timed (smoothing {timing['smooth_sigma']:g} frames): {timed.duration_s:.2f} s")
+    if args.start is not None or args.end is not None:
+        timed = trim(timed, args.start or 0.0, args.end if args.end is not None else timed.duration_s,
+                     collision_model=collision, allow_collision=True)
+        print(f"trimmed to {timed.duration_s:.2f} s")
+    safe = with_transitions(timed, collision_model=collision)
+    checked, report = with_playback_check(safe, collision)
     print(f"with home transitions: {checked.duration_s:.2f} s; min clearance {100 * report.min_clearance_m:.1f} cm "
           f"({' - '.join(report.min_clearance_pair)}), {report.collision_samples} colliding samples")
     if report.collides:
         print("refusing to store a colliding motion")
         return 1
-    entry = Library(args.library).add(args.name, checked, method="optimised", source_demonstration=args.recording,
-                                      parameters={"policy": "demonstrated", "start": args.start, "end": args.end},
-                                      overwrite=args.overwrite)
-    print(f"stored {entry.name!r} in {Path(args.library).resolve()} (hash {entry.content_hash[:12]})")
+    library = Library(args.library)
+    entry = library.add(args.name, checked, method="optimised", source_demonstration=args.recording,
+                        parameters={"policy": "demonstrated", "start": args.start, "end": args.end},
+                        overwrite=args.overwrite)
+    print(f"stored {entry.name!r} in {library.root.resolve()} (hash {entry.content_hash[:12]})")
     return 0
 
 

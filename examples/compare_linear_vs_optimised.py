@@ -43,8 +43,8 @@ def main() -> int:
     for name in METHODS:
         t0 = time.perf_counter()
         paths[name] = get_method(name)(demo)
-        ms = 1000 * (time.perf_counter() - t0) / paths[name].n_frames
-        metrics[name] = summarise(demo, paths[name], model=model, collision=collision, ms_per_frame=ms)
+        seconds = time.perf_counter() - t0
+        metrics[name] = summarise(demo, paths[name], model=model, collision=collision, seconds=seconds)
         paths[name].save(out / f"{name}.json")
 
     print(f"{Path(args.recording).name}: {demo.n_frames} frames, {demo.duration_s:.2f} s")

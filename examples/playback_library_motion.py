@@ -27,7 +27,7 @@ from retarget.viz.scene import build_scene
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("name", nargs="?", default="wave")
-    ap.add_argument("--library", default="motion-library", help="library folder (default: ./motion-library)")
+    ap.add_argument("--library", help="library folder (default: $RETARGET_LIBRARY, else ~/.local/share/retarget/library)")
     ap.add_argument("--out", default="playback-out")
     args = ap.parse_args()
     out = Path(args.out)
