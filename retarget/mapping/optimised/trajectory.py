@@ -130,6 +130,7 @@ class TrajectorySolver:
         has_next = frame_of_row < N - 1
         self.a_pos[:, 1, :].flat[np.flatnonzero(has_next)] = find_a(rows[has_next], cols[has_next] + nq)
         self.n, self.m = n, m
+        self._memo: dict[str, tuple[Any, Any]] = {}
 
     # ------------------------------------------------------------------ rows
     def _fill_rows(self, rows_per_frame: list[list[DistanceRow]]) -> tuple[np.ndarray, np.ndarray, set[tuple[int, int]]]:
@@ -301,6 +302,10 @@ class TrajectorySolver:
             good = (actual > 0.75 * predicted) & (frame_step > 0.9 * radius)
             if lin_new["merit"] <= lin["merit"] + 1e-12 * abs(lin["merit"]):
                 stalled = lin["merit"] - lin_new["merit"] < opt.merit_rtol * abs(lin["merit"])
+                # the QP model was accurate and no trust region bound: the next step would be
+                # tiny (as in streaming), so converged pending the exact check
+                total_pred, total_act = float(np.sum(predicted)), float(np.sum(actual))
+                stalled |= (total_act >= 0.9 * total_pred) and bool(np.all(frame_step < 0.9 * radius))
                 Q, lin = Q_new, lin_new
                 if stalled:  # creeping along a flat valley: the path no longer changes the cost
                     violations = self._violations(Q)
@@ -325,11 +330,26 @@ class TrajectorySolver:
         return Q, reports, {"sqp_iterations": iterations, "sqp_status": status, "qp_solver": self.qp.solver,
                             "rejected_steps": rejected, "total_time_ms": elapsed}
 
+    def _segments(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``checker.segments_clearance(Q)``, remembered for the last path (the convergence
+        check and the final verification look at the same path)."""
+        key = Q.tobytes()
+        if self._memo.get("segments", (None,))[0] != key:
+            self._memo["segments"] = (key, self.p.checker.segments_clearance(Q))
+        return self._memo["segments"][1]
+
+    def _clearances(self, Q: np.ndarray, exact: bool = False) -> np.ndarray:
+        """Per-frame clearance of ``Q`` (sign exact; value exact with ``exact``), remembered."""
+        key = (Q.tobytes(), exact or self.p.checker.all_exact)
+        if self._memo.get("clearances", (None,))[0] != key:
+            self._memo["clearances"] = (key, self.p.checker.clearances(Q, exact=exact)[0])
+        return self._memo["clearances"][1]
+
     def _segment_rows(self, Q: np.ndarray, endpoint_clearance: np.ndarray | None = None
                       ) -> list[tuple[int, DistanceRow]]:
         """Rows at the worst interior point of every segment that is not certified clear."""
         p = self.p
-        seg, where = p.checker.segments_clearance(Q, endpoint_clearance=endpoint_clearance)
+        seg, where = self._segments(Q)
         bad = np.flatnonzero((seg < 0.0) & (where > 0.0) & (where < 1.0))
         out: list[tuple[int, DistanceRow]] = []
         if bad.size:
@@ -343,7 +363,7 @@ class TrajectorySolver:
     def _violations(self, Q: np.ndarray) -> list[tuple[int, DistanceRow]]:
         """Exact check of frames and segments; each violation as a linearised row."""
         p, opt = self.p, self.p.options
-        c, _ = p.checker.clearances(Q, exact=False)
+        c = self._clearances(Q)
         out: list[tuple[int, DistanceRow]] = []
         bad = np.flatnonzero(c < 0.0)
         if bad.size:
@@ -364,8 +384,8 @@ class TrajectorySolver:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
         p = self.p
-        c, _ = p.checker.clearances(Q)
-        seg, _ = p.checker.segments_clearance(Q, endpoint_clearance=c)
+        c = self._clearances(Q, exact=True)
+        seg, _ = self._segments(Q)
         reports = [FrameReport(status=status, iterations=iterations, active_pairs=sorted(active_pairs[k]),
                                reason=reason, min_clearance_m=float(c[k])) for k in range(p.N)]
         unsafe = (c < 0.0) | np.concatenate([[False], seg < 0.0])
