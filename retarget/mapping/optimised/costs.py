@@ -99,6 +99,10 @@ class FrameCost(Protocol):
         """``r (n, m)`` and ``J (n, m, nq)`` at ``kin`` for demonstration frames ``frames (n,)``."""
         ...
 
+    def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
+        """``r (n, m)`` alone (cheaper: for merit evaluations)."""
+        ...
+
 
 @runtime_checkable
 class PathCost(Protocol):
@@ -140,28 +144,63 @@ class DirectionCost:
         self.links = links
         self.weight = weight
 
+    def _index(self, kin: Any) -> tuple[Any, ...]:
+        """Frame indices in ``kin`` (cached per frame list): vector links (from, to), axis links
+        (frame, axis), where each goes in link order, and the per-link component scale."""
+        key = kin.frame_names
+        if getattr(self, "_index_key", None) != key:
+            vec = [k for k, lk in enumerate(self.links) if lk.robot_axis is None]
+            ax = [k for k, lk in enumerate(self.links) if lk.robot_axis is not None]
+            self._cached_index = (
+                np.array(vec, dtype=int), np.array([kin.index(self.links[k].robot_from) for k in vec], dtype=int),
+                np.array([kin.index(self.links[k].robot_to) for k in vec], dtype=int),
+                np.array(ax, dtype=int), np.array([kin.index(self.links[k].robot_from) for k in ax], dtype=int),
+                np.array([self.links[k].robot_axis for k in ax], dtype=int),
+                np.array([SAGITTAL if lk.sagittal else np.ones(3) for lk in self.links]),
+            )
+            self._index_key = key
+        return self._cached_index
+
+    def _vectors(self, kin: Any, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Robot link vectors ``(n, L, 3)`` (sagittal links projected) and their Jacobians."""
+        vec, va, vb, ax, aa, axis, scale = self._index(kin)
+        n, nq = kin.q.shape
+        L = len(self.links)
+        v = np.empty((n, L, 3))
+        v[:, vec] = kin.positions[:, vb] - kin.positions[:, va]
+        # column `axis` of each axis link's rotation (advanced indices kept adjacent)
+        a = kin.rotations[:, aa].swapaxes(-1, -2)[:, np.arange(aa.size), axis]  # (n, La, 3)
+        v[:, ax] = a
+        v *= scale
+        if not jacobian:
+            return v, None
+        Jv = np.empty((n, L, 3, nq))
+        Jv[:, vec] = kin.jac_linear[:, vb] - kin.jac_linear[:, va]
+        # d(axis)/dt = ω × axis = −[axis]× ω
+        w = kin.jac_angular[:, aa]  # (n, La, 3, nq)
+        Jv[:, ax] = -np.stack([a[..., 1, None] * w[..., 2, :] - a[..., 2, None] * w[..., 1, :],
+                               a[..., 2, None] * w[..., 0, :] - a[..., 0, None] * w[..., 2, :],
+                               a[..., 0, None] * w[..., 1, :] - a[..., 1, None] * w[..., 0, :]], axis=-2)
+        Jv *= scale[:, :, None]
+        return v, Jv
+
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nq = kin.q.shape
         L = len(self.links)
-        r = np.empty((n, L, 3))
-        J = np.empty((n, L, 3, nq))
-        for k, link in enumerate(self.links):
-            a = kin.index(link.robot_from)
-            if link.robot_axis is not None:
-                v = kin.rotations[:, a, :, link.robot_axis]
-                # d(axis)/dt = ω × axis = −[axis]× ω
-                Jv = -_cross_apply(v, kin.jac_angular[:, a])
-            else:
-                b = kin.index(link.robot_to)
-                v = kin.positions[:, b] - kin.positions[:, a]
-                Jv = kin.jac_linear[:, b] - kin.jac_linear[:, a]
-            if link.sagittal:
-                v, Jv = v * SAGITTAL, Jv * SAGITTAL[:, None]
-            u, Ju = _unit_jacobian(v, Jv)
-            r[:, k] = u - self.targets[frames, k]
-            J[:, k] = Ju
+        v, Jv = self._vectors(kin, jacobian=True)
+        norm = np.linalg.norm(v, axis=-1)
+        u = v / norm[..., None]
+        # du/dq = (I − u uᵀ) Jv / |v|
+        Ju = (Jv - u[..., :, None] * np.einsum("nli,nlij->nlj", u, Jv)[..., None, :]) / norm[..., None, None]
+        r = u - self.targets[frames]
         s = self.scale[frames][:, :, None]
-        return (r * s).reshape(n, 3 * L), (J * s[..., None]).reshape(n, 3 * L, nq)
+        return (r * s).reshape(n, 3 * L), (Ju * s[..., None]).reshape(n, 3 * L, nq)
+
+    def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
+        """The residuals alone (no Jacobian), ``(n, 3·L)``."""
+        v, _ = self._vectors(kin, jacobian=False)
+        u = v / np.linalg.norm(v, axis=-1)[..., None]
+        return ((u - self.targets[frames]) * self.scale[frames][:, :, None]).reshape(len(frames), -1)
 
 
 def _cross_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
@@ -216,6 +255,9 @@ class KeypointCost:
         m = self.mask[frames][:, :, None]
         return (r * m).reshape(n, 12), (J * m[..., None]).reshape(n, 12, nq)
 
+    def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
+        return self.residuals(kin, frames)[0]
+
 
 # --------------------------------------------------------------------------- postures
 
@@ -242,6 +284,9 @@ class PostureCost:
         """The residuals alone, ``(n, nq)`` rad (the Jacobian is the masked identity)."""
         ref = self.reference if self.reference.shape[0] == 1 else self.reference[frames]
         return kin.q - ref if self.joints is None else (kin.q - ref) * self.joints
+
+    def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
+        return self.offsets(kin, frames)
 
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nq = kin.q.shape

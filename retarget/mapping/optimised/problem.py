@@ -177,6 +177,14 @@ class Problem:
             return np.broadcast_to(self.q_home, (self.N, self.nq)).copy()
         return self.q_linear.copy()
 
+    def frame_values(self, kin: Any, frames: np.ndarray, extra: list[Any] = ()) -> np.ndarray:
+        """``(n,)`` frame costs alone (no Jacobians), same scaling as :meth:`frame_blocks`."""
+        cost = np.zeros(len(frames))
+        for term in (*self.frame_costs, *extra):
+            r = term.values(kin, frames)
+            cost += 0.5 * term.weight * np.einsum("nm,nm->n", r, r)
+        return cost
+
     def frame_blocks(self, kin: Any, frames: np.ndarray, extra: list[Any] = ()
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gauss-Newton blocks of the frame costs: ``H_k (n, nq, nq)``, ``g_k (n, nq)`` and the
@@ -195,8 +203,9 @@ class Problem:
                 continue
             r, J = term.residuals(kin, frames)
             w = term.weight
-            H += w * np.einsum("nmi,nmj->nij", J, J)
-            g += w * np.einsum("nmi,nm->ni", J, r)
+            Jt = J.transpose(0, 2, 1)
+            H += w * (Jt @ J)
+            g += w * (Jt @ r[..., None])[..., 0]
             cost += 0.5 * w * np.einsum("nm,nm->n", r, r)
         H += self.weights.damping * np.eye(self.nq)
         return H, g, cost

@@ -128,8 +128,12 @@ class StreamingSolver:
         return dt
 
     def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
-                   segment_rows: list[tuple[float, Contact]]) -> dict[str, Any]:
-        """QP numbers at ``q`` and the merit (frame costs + collision penalty)."""
+                   segment_rows: list[tuple[float, Contact]], *, model: bool = True) -> dict[str, Any]:
+        """QP numbers at ``q`` and the merit (frame costs + collision penalty).
+
+        With ``model=False`` only the merit and the distance rows (what the trust-region
+        test needs); :meth:`_with_model` adds the Gauss-Newton blocks when the next QP needs them.
+        """
         p, opt = self.p, self.p.options
         key = q.tobytes()
         if self._cache is not None and self._cache[0] == key:
@@ -138,7 +142,6 @@ class StreamingSolver:
             kin = p.kin.compute(q[None])
             contacts = p.checker.contacts(q, opt.trigger_m, kin)
             self._cache = (key, kin, contacts)
-        Hk, gk, cost = p.frame_blocks(kin, np.array([k]), extra)
         rows = sorted([(1.0, c) for c in contacts] + segment_rows, key=lambda tc: tc[1].clearance)
         rows = rows[: self.rows]
         A = self._A.copy()
@@ -146,12 +149,25 @@ class StreamingSolver:
         for s, (tfrac, c) in enumerate(rows):
             A[s, : p.nq] = tfrac * c.gradient
             lba[s] = c.margin + opt.buffer_m - c.distance
+        lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba,
+               "active": {p.checker.pair_name(c.pair) for c in contacts},
+               "penalty": SLACK_LINEAR * violation(contacts, opt.buffer_m)}
+        if model:
+            return self._with_model(lin)
+        lin["cost"] = float(p.frame_values(kin, np.array([k]), extra)[0])
+        lin["merit"] = lin["cost"] + lin["penalty"]
+        return lin
+
+    def _with_model(self, lin: dict[str, Any]) -> dict[str, Any]:
+        if "Hk" in lin:
+            return lin
+        p = self.p
+        Hk, gk, cost = p.frame_blocks(lin["kin"], np.array([lin["k"]]), lin["extra"])
         H = self._H.copy()
         H[: p.nq, : p.nq] = Hk[0]
-        g = np.concatenate([gk[0], np.full(self.rows, SLACK_LINEAR)])
-        merit = float(cost[0]) + SLACK_LINEAR * violation(contacts, opt.buffer_m)
-        return {"H": H, "g": g, "A": A, "lba": lba, "merit": merit, "Hk": Hk[0], "gk": gk[0],
-                "cost": float(cost[0]), "active": {p.checker.pair_name(c.pair) for c in contacts}}
+        lin.update(H=H, g=np.concatenate([gk[0], np.full(self.rows, SLACK_LINEAR)]), Hk=Hk[0], gk=gk[0],
+                   cost=float(cost[0]), merit=float(cost[0]) + lin["penalty"])
+        return lin
 
     def step(self, k: int, guess: np.ndarray | None = None) -> tuple[np.ndarray, FrameReport]:
         """Solve frame ``k`` of the problem; returns the configuration and its report.
@@ -187,6 +203,7 @@ class StreamingSolver:
             box = Box(np.minimum(box.lower, 0.0), np.maximum(box.upper, 0.0))  # Δq = 0 always allowed
             lbx = np.concatenate([box.lower, np.zeros(self.rows)])
             ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
+            lin = self._with_model(lin)
             x = _box_solution_if_feasible(lin, box, self.rows)
             if x is None:
                 try:
@@ -213,7 +230,7 @@ class StreamingSolver:
                         segment_rows = [(tfrac, c) for c in p.checker.contacts(q_t, 0.0)]
                 lin = self._linearise(k, q, extra, segment_rows)
                 continue
-            lin_new = self._linearise(k, q_new, extra, segment_rows)
+            lin_new = self._linearise(k, q_new, extra, segment_rows, model=False)
             predicted = lin["merit"] - (lin["cost"] + lin["gk"] @ dq + 0.5 * dq @ lin["Hk"] @ dq
                                         + SLACK_LINEAR * float(np.sum(x[p.nq:])))
             actual = lin["merit"] - lin_new["merit"]
