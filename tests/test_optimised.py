@@ -58,6 +58,9 @@ def test_batch_kinematics_matches_robot_model(model, kin):
             np.testing.assert_allclose(batch.jac_linear[k, f], J[:3], atol=1e-12)
             np.testing.assert_allclose(batch.jac_angular[k, f], J[3:], atol=1e-12)
             np.testing.assert_allclose(single.jac_linear[k, f], J[:3], atol=1e-12)
+            np.testing.assert_allclose(single.jac_angular[k, f], J[3:], atol=1e-12)
+            np.testing.assert_allclose(single.positions[k, f], p, atol=1e-12)
+            np.testing.assert_allclose(single.rotations[k, f], R, atol=1e-12)
 
 
 def test_batch_kinematics_jacobian_finite_differences(model, kin):

@@ -173,6 +173,10 @@ class BatchKinematics:
         return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
 
     def _compute_pinocchio(self, Q: np.ndarray) -> KinematicState:
+        """Pinocchio FK per configuration; every frame's Jacobian from the one world-frame
+        joint Jacobian (``data.J``: twists at the world origin), vectorised over frames:
+        ``J_lin(f) = support_f ⊙ (J_w,lin − [p_f]× J_w,ang)``, ``J_ang(f) = support_f ⊙ J_w,ang``
+        (LOCAL_WORLD_ALIGNED, as ``getFrameJacobian`` gives; checked in the tests)."""
         pin, model, data = self._pin, self.model, self.data
         N, F = Q.shape[0], len(self._frames)
         pos = np.empty((N, F, 3))
@@ -181,17 +185,28 @@ class BatchKinematics:
         ja = np.empty((N, F, 3, self.nq))
         qp = np.zeros(model.nq)
         cols = self._pin_q_of_col
+        if not hasattr(self, "_support"):
+            support = np.zeros((F, self.nq))
+            for k, (_fid, _parent, _R, _t, ancestors) in enumerate(self._frames):
+                support[k, [self._col_of_joint[j] for j in ancestors]] = 1.0
+            self._support = support[:, None, :]  # (F, 1, nq)
+            self._fids = [fid for fid, *_rest in self._frames]
+        oMf = data.oMf
         for n in range(N):
             qp[cols] = Q[n]
             pin.computeJointJacobians(model, data, qp)
             pin.updateFramePlacements(model, data)
-            for k, (fid, *_rest) in enumerate(self._frames):
-                M = data.oMf[fid]
-                pos[n, k] = M.translation
-                rot[n, k] = M.rotation
-                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-                jl[n, k] = J[:3, cols]
-                ja[n, k] = J[3:, cols]
+            M = np.array([oMf[fid].homogeneous for fid in self._fids])  # (F, 4, 4)
+            rot[n] = M[:, :3, :3]
+            p = M[:, :3, 3]
+            pos[n] = p
+            Jw = np.asarray(data.J)[:, cols]
+            Jl, Ja = Jw[:3], Jw[3:]  # (3, nq)
+            cross = np.stack([p[:, 1, None] * Ja[2] - p[:, 2, None] * Ja[1],
+                              p[:, 2, None] * Ja[0] - p[:, 0, None] * Ja[2],
+                              p[:, 0, None] * Ja[1] - p[:, 1, None] * Ja[0]], axis=1)  # [p]× J_ang
+            jl[n] = self._support * (Jl[None] - cross)
+            ja[n] = self._support * Ja[None]
         return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
 
     def lever_bounds(self, frame: str, local_point: np.ndarray, radius: float) -> np.ndarray:
