@@ -255,6 +255,16 @@ class JointLimits:
         idx = [index[n] for n in names]
         return JointLimits(tuple(names), *(getattr(self, k)[idx] for k in _LIMIT_KEYS))
 
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """``q`` (rad, ``names`` order) clipped into [lower, upper]."""
+        return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+
+    def violations(self, q: np.ndarray, tol: float = 1e-9) -> list[str]:
+        """Names of the joints of ``q`` outside [lower - tol, upper + tol], or non-finite."""
+        q = np.asarray(q, dtype=float)
+        bad = ~np.isfinite(q) | (q < self.lower - tol) | (q > self.upper + tol)
+        return [n for n, b in zip(self.names, bad) if b]
+
 
 # --------------------------------------------------------------------------- calibration
 

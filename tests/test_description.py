@@ -206,3 +206,16 @@ def test_loaders_do_not_import_heavy_packages_at_import_time() -> None:
     code = "import retarget.robot, sys; print('pinocchio' in sys.modules, 'fcl' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_joint_limits_clip_and_violations_name_the_joints():
+    from retarget.robot import QT_JOINT_NAMES, load_limits
+
+    lim = load_limits("v1").reordered(QT_JOINT_NAMES)
+    q = (lim.lower + lim.upper) / 2
+    assert lim.violations(q) == []
+    q[1] = lim.upper[1] + 0.1
+    q[4] = float("nan")
+    assert lim.violations(q) == ["HeadPitch", "RightElbowRoll"]
+    clipped = lim.clip(np.where(np.isfinite(q), q, 0.0))
+    assert clipped[1] == lim.upper[1] and lim.violations(clipped) == []
