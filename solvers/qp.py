@@ -196,45 +196,35 @@ class ConicQP:
             QPError: the solver did not report success (message has its status text),
                 or the numbers do not fit the pattern.
         """
-        import casadi as ca
-
         h_vals = self._values(H, self._h_rows, self._h_cols, (self.n, self.n), "H")
         a_vals = self._values(A, self._a_rows, self._a_cols, (self.m, self.n), "A")
-        g = self._vector(g, self.n, 0.0, "g")
-        args: dict[str, Any] = {
-            # (lists convert to DM several times faster than numpy arrays)
-            "h": ca.DM(self.h_sparsity, h_vals.tolist()),
-            "g": g,
-            "a": ca.DM(self.a_sparsity, a_vals.tolist()),
-            "lba": self._vector(lba, self.m, -INF, "lba"),
-            "uba": self._vector(uba, self.m, INF, "uba"),
-            "lbx": self._vector(lbx, self.n, -INF, "lbx"),
-            "ubx": self._vector(ubx, self.n, INF, "ubx"),
-        }
-        if np.any(args["lbx"] > args["ubx"]) or np.any(args["lba"] > args["uba"]):
+        n, m = self.n, self.m
+        pieces = [h_vals, self._vector(g, n, 0.0, "g"), a_vals, self._vector(lba, m, -INF, "lba"),
+                  self._vector(uba, m, INF, "uba"), self._vector(lbx, n, -INF, "lbx"),
+                  self._vector(ubx, n, INF, "ubx")]
+        if np.any(pieces[5] > pieces[6]) or np.any(pieces[3] > pieces[4]):
             raise QPError("infeasible bounds: some lower bound exceeds its upper bound")
         if warm_start and self._x0 is not None:
-            args["x0"] = self._x0
-            args["lam_a0"] = self._lam_a0
-            args["lam_x0"] = self._lam_x0
+            pieces += [self._x0, self._lam_x0, self._lam_a0]
+        else:  # CasADi's defaults
+            pieces += [np.zeros(n), np.zeros(n), np.zeros(m)]
+        flat = self._flat_function()
         t0 = time.perf_counter()
         try:
-            out = self._conic(**args)
+            out = np.asarray(flat(np.concatenate(pieces))).ravel()
         except RuntimeError as exc:
             raise QPError(f"{self.solver} failed: {str(exc).splitlines()[-1]}") from None
         elapsed = time.perf_counter() - t0
-        stats = self._conic.stats()
+        stats = flat.stats()
         status = str(stats.get("return_status", "unknown"))
-        x = np.asarray(out["x"]).ravel()
+        x, cost, lam_a, lam_x = out[:n], float(out[n]), out[n + 1: n + 1 + m], out[n + 1 + m:]
         if not stats.get("success", False) or not np.all(np.isfinite(x)):
             raise QPError(f"{self.solver} did not solve the QP (status: {status})")
-        lam_a = np.asarray(out["lam_a"]).ravel()
-        lam_x = np.asarray(out["lam_x"]).ravel()
         self._x0, self._lam_a0, self._lam_x0 = x, lam_a, lam_x
         iters = stats.get("iter_count", stats.get("iter", -1))
         return QPResult(
             x=x,
-            cost=float(out["cost"]),
+            cost=cost,
             lam_a=lam_a,
             lam_x=lam_x,
             status=status,
@@ -242,15 +232,38 @@ class ConicQP:
             solve_time_s=elapsed,
         )
 
+    def _flat_function(self) -> Any:
+        """The conic behind one flat input vector and one flat output vector.
+
+        Building seven CasADi matrices per call costs ~15 µs each from Python, several times
+        the solve of a small QP; this wrapper takes (H nz, g, A nz, lba, uba, lbx, ubx, x0,
+        lam_x0, lam_a0) stacked and returns (x, cost, lam_a, lam_x) stacked: one conversion
+        each way. Its ``stats()`` report the conic's (success, return_status).
+        """
+        if getattr(self, "_flat", None) is None:
+            import casadi as ca
+
+            n, m = self.n, self.m
+            sizes = [self.h_nnz, n, self.a_nnz, m, m, n, n, n, n, m]
+            z = ca.MX.sym("z", int(sum(sizes)))
+            offsets = [int(v) for v in np.cumsum([0] + sizes)]
+            parts = ca.vertsplit(z, offsets)
+            res = self._conic(h=ca.MX(self.h_sparsity, parts[0]), g=parts[1], a=ca.MX(self.a_sparsity, parts[2]),
+                              lba=parts[3], uba=parts[4], lbx=parts[5], ubx=parts[6], x0=parts[7],
+                              lam_x0=parts[8], lam_a0=parts[9])
+            self._flat = ca.Function(f"{self.solver}_flat", [z],
+                                     [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])])
+        return self._flat
+
     # ---------------------------------------------------------------- helpers
     @staticmethod
     def _vector(v: Any, size: int, default: float, what: str) -> np.ndarray:
         if v is None:
             return np.full(size, default)
-        out = np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
+        out = np.broadcast_to(np.asarray(v, dtype=float), (size,))
         if np.isnan(out).any():
             raise QPError(f"{what} contains NaN")
-        return np.clip(out, -INF, INF)
+        return np.minimum(np.maximum(out, -INF), INF)
 
     @staticmethod
     def _values(M: Any, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], what: str) -> np.ndarray:
@@ -267,9 +280,8 @@ class ConicQP:
             if arr.shape != shape:
                 raise QPError(f"{what} is {arr.shape}, expected {shape}")
             vals = arr[rows, cols]
-            outside = arr.copy()
-            outside[rows, cols] = 0.0
-            if np.any(outside != 0.0):
+            # the pattern's positions are distinct, so any extra non-zero lies outside it
+            if np.count_nonzero(arr) != np.count_nonzero(vals):
                 raise QPError(f"{what} has non-zeros outside its sparsity pattern")
         if not np.all(np.isfinite(vals)):
             raise QPError(f"{what} contains non-finite values")
