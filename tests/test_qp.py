@@ -118,26 +118,3 @@ def test_every_listed_solver_builds():
     for solver in SOLVERS:
         ConicQP(np.eye(2), np.ones((1, 2)), solver=solver)
 
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(min_value=1, max_value=10), st.integers(min_value=0, max_value=10_000))
-def test_box_qp_matches_the_conic_solver(n, seed):
-    """box_qp's answer is the QP optimum: same as DAQP's, and satisfies the KKT conditions."""
-    from solvers.qp import ConicQP, box_qp
-
-    rng = np.random.default_rng(seed)
-    M = rng.normal(size=(n, n))
-    H = M @ M.T + 0.1 * np.eye(n)
-    g = rng.normal(size=n) * 3
-    lo = -rng.uniform(0.0, 1.0, n)
-    hi = rng.uniform(0.0, 1.0, n)
-    lo[rng.uniform(size=n) < 0.1] = 0.0
-    hi[lo == 0.0] = 0.0  # some pinned variables
-    x = box_qp(H, g, lo, hi)
-    assert x is not None
-    assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
-    ref = ConicQP(np.ones((n, n), bool), np.zeros((0, n), bool), solver="daqp").solve(H, g, None, None, None, lo, hi).x
-    np.testing.assert_allclose(x, ref, atol=1e-6)
-    grad = H @ x + g
-    free = (x > lo + 1e-9) & (x < hi - 1e-9)
-    np.testing.assert_allclose(grad[free], 0.0, atol=1e-8)

@@ -30,7 +30,7 @@ from retarget.mapping.optimised.constraints import (
 from retarget.mapping.optimised.costs import PostureCost
 from retarget.mapping.optimised.problem import FrameReport, Problem, violation
 from solvers.errors import QPError
-from solvers.qp import INF, ConicQP, box_qp
+from solvers.qp import INF, ConicQP
 
 
 def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
@@ -60,16 +60,16 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
     return q_safe + lo * d, lo
 
 
-def _box_solution_if_feasible(lin: dict[str, Any], box: Box, rows: int) -> np.ndarray | None:
-    """The QP's solution when no distance row is active, else None.
+def _unconstrained_if_feasible(lin: dict[str, Any], box: Box, rows: int) -> np.ndarray | None:
+    """The QP's solution when no constraint is active, else None.
 
-    The exact minimiser of the Gauss-Newton model within the box alone (zero slacks,
-    :func:`solvers.qp.box_qp`); if it satisfies every distance row too, it is the optimum
-    of the whole QP (those rows' multipliers are zero), so the QP call is skipped. Most
-    frames are clear of every obstacle by more than the linearised rows ask and take this path.
+    The Gauss-Newton step ``Δq = −H⁻¹g`` (zero slacks) minimises the strictly convex QP
+    without constraints; if it lies in the box and satisfies every distance row, it is the
+    constrained optimum too (all multipliers zero), so the QP call (~0.1 ms) is skipped.
+    (A box-only active set in NumPy was measured slower than the QP call when bounds bind.)
     """
-    dq = box_qp(lin["Hk"], lin["gk"], box.lower, box.upper)
-    if dq is None:
+    dq = -np.linalg.solve(lin["Hk"], lin["gk"])
+    if np.any(dq < box.lower) or np.any(dq > box.upper):
         return None
     if np.any(lin["A"][:, : dq.size] @ dq < lin["lba"]):
         return None
@@ -204,7 +204,7 @@ class StreamingSolver:
             lbx = np.concatenate([box.lower, np.zeros(self.rows)])
             ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
             lin = self._with_model(lin)
-            x = _box_solution_if_feasible(lin, box, self.rows)
+            x = _unconstrained_if_feasible(lin, box, self.rows)
             if x is None:
                 try:
                     # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
