@@ -90,12 +90,46 @@ def test_timed_motion_is_routed_to_tracking_hook(motion: Path, tmp_path, monkeyp
     f = timed.save(tmp_path / "timed.json")
     calls = []
     fake = types.ModuleType("retarget.execution.tracking")
-    fake.execute_timed = lambda p, args: calls.append((p.is_timed, args.open_loop)) or 0
+
+    class _Result:
+        def to_dict(self):
+            return {"tracking_error_deg_mean": 0.0}
+
+    def fake_execute_timed(p, **kwargs):
+        calls.append((p.is_timed, kwargs["control_rate_hz"], kwargs["collision_model"] is not None))
+        return _Result()
+
+    fake.execute_timed = fake_execute_timed
     monkeypatch.setitem(sys.modules, "retarget.execution.tracking", fake)
-    assert main(["execute", str(f), "--open-loop"]) == 0
-    assert calls == [(True, True)]
-    assert main(["execute", str(f), "--alg1", "--open-loop"]) == 0  # forced Alg. 1: hook not called
+    assert main(["execute", str(f), "--json", "--rate", "25"]) == 0
+    assert calls == [(True, 25.0, True)]
+    assert main(["execute", str(f), "--alg1"]) == 0  # forced Alg. 1: hook not called
+    assert main(["execute", str(f), "--open-loop"]) == 0  # the paper's open-loop evaluation is Alg. 1's
     assert len(calls) == 1
+
+
+def test_execute_timed_motion_reports_tracking_and_clearance(motion: Path, tmp_path, capsys) -> None:
+    """The real executor through the CLI: keyword API, collision-checked, E_t plot."""
+    short = JointPath.load(motion)
+    keep = short.times <= short.times[0] + 1.0
+    short = short.replace(times=short.times[keep], positions=short.positions[keep])
+    src = short.save(tmp_path / "short.json")
+    timed = tmp_path / "timed.json"
+    assert main(["time", str(src), "--out", str(timed)]) == 0
+    capsys.readouterr()
+    png = tmp_path / "e.png"
+    assert main(["execute", str(timed), "--json", "--plot", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("tracking_error_deg_mean", "min_clearance_m", "collision_samples", "max_velocity_ratio"):
+        assert key in out, key
+    assert out["controller"] == "tracking" and out["min_clearance_m"] is not None
+    assert out["collision_samples"] == 0 and out["max_velocity_ratio"] <= 1 + 1e-6
+    assert 0 <= out["tracking_error_deg_mean"] < 5
+    assert png.stat().st_size > 0
+    # a start far from the first frame (home) shows the missing-transition error of the paper's Fig. 5
+    assert main(["execute", str(timed), "--json", "--start", "home"]) == 0
+    far = json.loads(capsys.readouterr().out)
+    assert far["tracking_error_deg_max"] > out["tracking_error_deg_max"]
 
 
 def test_execute_back_to_back(motion: Path, capsys, tmp_path) -> None:

@@ -3,9 +3,10 @@
 Untimed motions (``retarget run`` output) go through Alg. 1, either against the
 simulated QTrobot servo (closed loop, default) or in the paper's open-loop
 evaluation (``--open-loop``: the control output is the measurement). Timed
-motions (``retarget time`` output) are routed to
-``retarget.execution.tracking.execute_timed(path, args)`` when that module
-exists; ``--alg1`` forces Alg. 1 over their samples instead.
+motions (``retarget time`` output) go through the time-indexed tracking
+executor (:func:`retarget.execution.tracking.execute_timed`, PID + velocity
+feedforward) with the collision-checked playback; ``--alg1`` or ``--open-loop``
+runs Alg. 1 over their samples instead.
 """
 
 from __future__ import annotations
@@ -35,8 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="PID dt in s (default: the gain set's in open loop, the control period in closed loop)")
     g.add_argument("--epsilon-deg", type=float, default=None, help="per-joint tolerance, deg (default 1)")
     g.add_argument("--max-iterations", type=int, default=None, help="cap per joint and target (default 20)")
-    g.add_argument("--start", choices=("authors", "home", "current"), default="authors",
-                   help="start pose: the authors' (default), the robot's home, or none")
+    g.add_argument("--start", choices=("authors", "home", "current"), default=None,
+                   help="start pose: the authors' (default for untimed motions), the robot's home, or none "
+                        "(timed motions: default the motion's first frame)")
     s = p.add_argument_group("simulated servo (closed loop)")
     s.add_argument("--rate", type=float, default=30.0, help="control rate, Hz (QTrobot advanced mode: 30)")
     s.add_argument("--tau", type=float, default=None, help="servo first-order lag, s")
@@ -58,6 +60,64 @@ def _timed_hook():
             return None
         raise
     return getattr(module, "execute_timed", None)
+
+
+def execute_timed_cli(execute_timed, path, args: argparse.Namespace, name: str) -> dict:
+    """Track the timed motion ``path`` with ``execute_timed`` (keyword API) and the options of ``args``.
+
+    The motion is playback-checked against the robot's self-collision model, so the
+    summary carries ``min_clearance_m`` and ``collision_samples``.
+    """
+    import numpy as np
+
+    from retarget.errors import InputError
+    from retarget.execution.servo import ServoConfig
+    from retarget.robot import load_collision_model
+    from retarget.timing import motion_limits
+
+    if not args.rate > 0:
+        raise InputError(f"--rate must be > 0 Hz, got {args.rate}")
+    lim = motion_limits(path)
+    servo_kw = {"lower": tuple(lim.lower), "upper": tuple(lim.upper),
+                "deadband_rad": float(np.radians(args.deadband_deg)),
+                "noise_std_rad": float(np.radians(args.noise_deg))}
+    if args.tau is not None:
+        servo_kw["time_constant_s"] = args.tau
+    if args.vmax is not None:
+        servo_kw["max_velocity"] = args.vmax
+    try:
+        servo = ServoConfig(**servo_kw)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    start = None
+    if args.start == "home":
+        from retarget.robot import QT_JOINT_NAMES, home_pose
+
+        home = dict(zip(QT_JOINT_NAMES, np.asarray(home_pose(), float)))
+        start = np.array([home[j] for j in path.joint_names])
+    elif args.start == "authors":
+        from retarget.execution.interface import AUTHORS_START_POSE
+        from retarget.robot import QT_JOINT_NAMES
+
+        authors = dict(zip(QT_JOINT_NAMES, np.asarray(AUTHORS_START_POSE, float)))
+        start = np.array([authors[j] for j in path.joint_names])
+    result = execute_timed(path, servo_config=servo, control_rate_hz=args.rate, start=start,
+                           collision_model=load_collision_model(), plot=args.plot, seed=args.seed)
+    return {"motion": name, "method": path.method, **result.to_dict()}
+
+
+def _print_timed(summary: dict) -> None:
+    clearance = summary["min_clearance_m"]
+    print(f"{summary['motion']}: timed, {summary['controller']} at {summary['control_rate_hz']:g} Hz, "
+          f"E_t {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
+          f"(max {summary['tracking_error_deg_max']:.2f}), min clearance "
+          f"{'n/a' if clearance is None else f'{1000 * clearance:.1f} mm'}, "
+          f"{summary['collision_samples']} colliding samples, max velocity ratio "
+          f"{summary['max_velocity_ratio']:.3f}")
+    for j, v in summary["per_joint_max_abs_deg"].items():
+        print(f"  {j:20s} max {v:6.2f} deg")
+    if summary.get("plot"):
+        print(f"  plot: {summary['plot']}")
 
 
 def execute_untimed(path, args: argparse.Namespace, robot=None):
@@ -93,7 +153,7 @@ def execute_untimed(path, args: argparse.Namespace, robot=None):
     except ValueError as exc:
         raise InputError(str(exc)) from None
     lower, upper = joint_limits(None, QT_JOINT_NAMES)
-    if args.start == "authors":
+    if args.start in (None, "authors"):
         start = AUTHORS_START_POSE
     elif args.start == "home":
         from retarget.robot import home_pose
@@ -160,11 +220,15 @@ def run(args: argparse.Namespace) -> int:
     from retarget.motion import JointPath
 
     paths = [JointPath.load(m) for m in args.motion]
-    if len(paths) == 1 and paths[0].is_timed and not args.alg1:
+    if len(paths) == 1 and paths[0].is_timed and not (args.alg1 or args.open_loop):
         hook = _timed_hook()
         if hook is not None:
-            args.motion = args.motion[0]
-            return int(hook(paths[0], args) or 0)
+            summary = execute_timed_cli(hook, paths[0], args, args.motion[0])
+            if args.json:
+                print(json.dumps(summary, indent=1))
+            else:
+                _print_timed(summary)
+            return 0
     summaries, robot, e_all = [], None, []
     for k, (name, path) in enumerate(zip(args.motion, paths)):
         result, robot = execute_untimed(path, args, robot)
