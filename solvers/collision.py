@@ -152,6 +152,14 @@ def segment_closest_points(
 _DEGENERATE_M2 = 1e-12
 
 
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", x, y)
+
+
+def _clip01(x: np.ndarray) -> np.ndarray:
+    return np.minimum(np.maximum(x, 0.0), 1.0)
+
+
 def _point_on_segment(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
     """Point of segment [s0, s1] closest to ``p`` (arrays ``(..., 3)``)."""
     d = s1 - s0
@@ -173,32 +181,32 @@ def closest_points_batch(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     if np.ndim(a0) == np.ndim(a1) == np.ndim(b0) == np.ndim(b1) == 1:
         ca, cb = closest_points_batch(*(np.asarray(x, dtype=float)[None] for x in (a0, a1, b0, b1)))
         return ca[0], cb[0]
+    a0, a1, b0, b1 = np.broadcast_arrays(a0, a1, b0, b1)
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.sum(d1 * d1, axis=-1)
-    e = np.sum(d2 * d2, axis=-1)
-    f = np.sum(d2 * r, axis=-1)
-    c = np.sum(d1 * r, axis=-1)
-    b = np.sum(d1 * d2, axis=-1)
+    a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
+    c, f = _dot(d1, r), _dot(d2, r)
     denom = a * e - b * b
     eps = _DEGENERATE_M2
     a_ok, e_ok = a > eps, e > eps
     safe_a = np.where(a_ok, a, 1.0)
     safe_e = np.where(e_ok, e, 1.0)
-    s = np.where(denom > eps * eps, np.clip((b * f - c * e) / np.where(denom > eps * eps, denom, 1.0), 0.0, 1.0), 0.0)
+    general = denom > eps * eps
+    s = np.where(general, _clip01((b * f - c * e) / np.where(general, denom, 1.0)), 0.0)
     t = (b * s + f) / safe_e
-    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    s = np.where(~a_ok, 0.0, s)
-    t = np.where(~a_ok, np.clip(f / safe_e, 0.0, 1.0), t)
-    t = np.where(~e_ok, 0.0, t)
-    s = np.where(~e_ok & a_ok, np.clip(-c / safe_a, 0.0, 1.0), s)
+    s = np.where(t < 0.0, _clip01(-c / safe_a), np.where(t > 1.0, _clip01((b - c) / safe_a), s))
+    t = _clip01(t)
+    if not (a_ok.all() and e_ok.all()):  # points (spheres) and near-points
+        s = np.where(~a_ok, 0.0, s)
+        t = np.where(~a_ok, _clip01(f / safe_e), t)
+        t = np.where(~e_ok, 0.0, t)
+        s = np.where(~e_ok & a_ok, _clip01(-c / safe_a), s)
     ca, cb = a0 + s[..., None] * d1, b0 + t[..., None] * d2
     # exact points (spheres: a == 0) are answered exactly above; only tiny non-zero segments
     # are at risk
     degenerate = ((a > 0) & ~a_ok) | ((e > 0) & ~e_ok)
     if np.any(degenerate):
         idx = np.nonzero(degenerate)
-        A0, A1, B0, B1 = (np.broadcast_to(x, ca.shape)[idx] for x in (a0, a1, b0, b1))
+        A0, A1, B0, B1 = (x[idx] for x in (a0, a1, b0, b1))
         pa, pb = ca[idx], cb[idx]
         best = np.sum((pb - pa) ** 2, axis=-1)
         for xa, xb in ((A0, _point_on_segment(A0, B0, B1)), (A1, _point_on_segment(A1, B0, B1)),
