@@ -185,6 +185,7 @@ class CollisionChecker:
         self.geometry_levers = levers
         #: (nq,): the same for any geometry
         self.levers = levers.max(axis=0)
+        self._pair_levers = levers[self.pa] + levers[self.pb]  # (P, nq)
         self.distance_queries = 0
         self._is_sphere = [g.shape == "sphere" for g in self.geometries]
         self._posed: list[tuple[int, int]] = [(-1, -1)] * len(self.geometries)
@@ -448,9 +449,12 @@ class CollisionChecker:
         where = np.full(worst.shape, np.nan)
         if K < 2:
             return worst, where
-        pair_levers = self.geometry_levers[self.pa] + self.geometry_levers[self.pb]  # (P, nq)
+        pair_levers = self._pair_levers
         refine = 0.02
         c = self._pair_bounds(Q, refine)
+        if K == 2:  # one segment (streaming): certified at once in the usual case
+            if c.min() >= 0.0 and np.all(0.5 * (c[0] + c[1] - pair_levers @ np.abs(Q[1] - Q[0])) >= 0.0):
+                return worst, where
         owner = np.arange(K - 1)
         ta, tb = np.zeros(K - 1), np.ones(K - 1)
         qa, qb = Q[:-1], Q[1:]
