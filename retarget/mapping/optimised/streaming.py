@@ -22,13 +22,12 @@ from retarget.mapping.optimised.constraints import (
     SLACK_LINEAR,
     SLACK_QUADRATIC,
     Box,
-    Contact,
     limit_box,
     trust_box,
     velocity_box,
 )
 from retarget.mapping.optimised.costs import PostureCost
-from retarget.mapping.optimised.problem import FrameReport, Problem, violation
+from retarget.mapping.optimised.problem import FrameReport, Problem
 from solvers.errors import QPError
 from solvers.qp import INF, ConicQP
 
@@ -115,7 +114,7 @@ class StreamingSolver:
         self.t_previous: float | None = None
         # kinematics and contacts of the last linearised configuration: the next frame
         # starts where this one ended, so its first linearisation reuses them
-        self._cache: tuple[bytes, Any, list[Contact]] | None = None
+        self._cache: tuple[bytes, Any, tuple[np.ndarray, ...]] | None = None
 
     def _dt(self, k: int) -> float:
         t = self.p.times
@@ -128,7 +127,7 @@ class StreamingSolver:
         return dt
 
     def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
-                   segment_rows: list[tuple[float, Contact]], *, model: bool = True) -> dict[str, Any]:
+                   segment_rows: tuple[np.ndarray, ...] | None, *, model: bool = True) -> dict[str, Any]:
         """QP numbers at ``q`` and the merit (frame costs + collision penalty).
 
         With ``model=False`` only the merit and the distance rows (what the trust-region
@@ -137,21 +136,27 @@ class StreamingSolver:
         p, opt = self.p, self.p.options
         key = q.tobytes()
         if self._cache is not None and self._cache[0] == key:
-            kin, contacts = self._cache[1], self._cache[2]  # the previous frame ended here
+            kin, near = self._cache[1], self._cache[2]  # the previous frame ended here
         else:
             kin = p.kin.compute(q[None])
-            contacts = p.checker.contacts(q, opt.trigger_m, kin)
-            self._cache = (key, kin, contacts)
-        rows = sorted([(1.0, c) for c in contacts] + segment_rows, key=lambda tc: tc[1].clearance)
-        rows = rows[: self.rows]
+            _n, i, d, grad = p.checker.contact_arrays(q[None], opt.trigger_m, kin)
+            near = (i, d, grad)
+            self._cache = (key, kin, near)
+        i, d, grad = near
+        target = p.checker.margins[i] + opt.buffer_m  # rows ask d + ∇d·Δq ≥ target
+        frac = np.ones(i.size)
+        if segment_rows is not None:  # (fraction, pair, distance, gradient) between frames
+            ts, si, sd, sg = segment_rows
+            i, d, grad, frac = (np.concatenate([x, y]) for x, y in ((i, si), (d, sd), (grad, sg), (frac, ts)))
+            target = np.concatenate([target, p.checker.margins[si] + opt.buffer_m])
+        order = np.argsort(d - target)[: self.rows]
         A = self._A.copy()
         lba = np.full(self.rows, -INF)
-        for s, (tfrac, c) in enumerate(rows):
-            A[s, : p.nq] = tfrac * c.gradient
-            lba[s] = c.margin + opt.buffer_m - c.distance
-        lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba,
-               "active": {p.checker.pair_name(c.pair) for c in contacts},
-               "penalty": SLACK_LINEAR * violation(contacts, opt.buffer_m)}
+        A[: order.size, : p.nq] = frac[order, None] * grad[order]
+        lba[: order.size] = target[order] - d[order]
+        lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba, "active": near[0],
+               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near[0]] + opt.buffer_m
+                                                                  - near[1])))}
         if model:
             return self._with_model(lin)
         lin["cost"] = float(p.frame_values(kin, np.array([k]), extra)[0])
@@ -188,15 +193,15 @@ class StreamingSolver:
             self.smooth.set_reference(q_prev)
             extra = [self.smooth]
         dt = self._dt(k)
-        segment_rows: list[tuple[float, Contact]] = []
-        active: set[str] = set()
+        segment_rows: tuple[np.ndarray, ...] | None = None
+        active: set[int] = set()
         status = "max_iterations"
         verified: tuple[bool, float, str] | None = None
         radius = opt.trust_region_rad
         lin = self._linearise(k, q, extra, segment_rows)
         for it in range(opt.max_iterations):
             report.iterations = it + 1
-            active |= lin["active"]
+            active.update(lin["active"].tolist())
             box = limit_box(q, p.lower, p.upper).intersect(trust_box(q, radius))
             if q_prev is not None and self.respect_velocity and math.isfinite(dt):
                 box = box.intersect(velocity_box(q, q_prev, p.velocity, dt))
@@ -227,7 +232,8 @@ class StreamingSolver:
                     cs, tfrac = p.checker.segment_clearance(q_prev, q)
                     if cs < 0.0 and 0.0 < tfrac < 1.0:
                         q_t = q_prev + tfrac * (q - q_prev)
-                        segment_rows = [(tfrac, c) for c in p.checker.contacts(q_t, 0.0)]
+                        _n, si, sd, sg = p.checker.contact_arrays(q_t[None], 0.0)
+                        segment_rows = (np.full(si.size, tfrac), si, sd, sg)
                 lin = self._linearise(k, q, extra, segment_rows)
                 continue
             lin_new = self._linearise(k, q_new, extra, segment_rows, model=False)
@@ -251,7 +257,7 @@ class StreamingSolver:
                 radius = 0.25 * step
             radius = max(radius, 0.5 * opt.step_tolerance_rad)
         report.status = status
-        report.active_pairs = sorted(active)
+        report.active_pairs = sorted(p.checker.pair_name(i) for i in active)
         safe, c, why = verified if status == "solved" and verified else frame_is_safe(p.checker, q, q_prev)
         if not safe:
             base = q_prev if q_prev is not None else p.q_home
