@@ -203,10 +203,10 @@ class CollisionChecker:
     def _remember(self, Q: np.ndarray, lb: np.ndarray) -> None:
         if Q.shape[0] > 2:
             return
-        if len(self._bounds_cache) > 8:
-            self._bounds_cache.clear()
         for q, row in zip(Q, lb):
             self._bounds_cache[q.tobytes()] = row
+        while len(self._bounds_cache) > 16:  # oldest first (dicts keep insertion order)
+            del self._bounds_cache[next(iter(self._bounds_cache))]
 
     def _cached_bounds(self, Q: np.ndarray) -> np.ndarray | None:
         """``(N, P)`` closed-form clearances of ``Q`` if all are cached (small N only)."""
