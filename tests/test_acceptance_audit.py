@@ -31,3 +31,26 @@ def test_execute_motion_with_a_wrong_joint_name_names_file_and_missing_joint(mot
     assert str(bad) in err
     assert "joint RightShoulderPitch" in err  # the QTrobot joint the motion lacks
     assert "RightShoulder," in err or "RightShoulder " in err or "RightShoulder)" in err  # what it has instead
+
+
+def test_run_calibration_file_limits_clip_the_motion(tmp_path, capsys) -> None:
+    """Issue 2: the per-robot calibration file is usable from the CLI (``retarget run --calibration``)."""
+    import numpy as np
+
+    cal = tmp_path / "my_robot.yaml"
+    cal.write_text("units: degrees\nrobot: test\njoints:\n"
+                   "  RightShoulderRoll: {zero_offset: 0.0, lower: -50.0, upper: 5.0}\n")
+    plain, calibrated = tmp_path / "plain.json", tmp_path / "cal.json"
+    assert main(["run", str(SAMPLE), "--out", str(plain)]) == 0
+    assert main(["run", str(SAMPLE), "--calibration", str(cal), "--out", str(calibrated)]) == 0
+    k = json.loads(plain.read_text())["joint_names"].index("RightShoulderRoll")
+    q_plain = np.degrees(np.array(json.loads(plain.read_text())["positions"])[:, k])
+    d = json.loads(calibrated.read_text())
+    q_cal = np.degrees(np.array(d["positions"])[:, k])
+    assert q_plain.min() < -50.0  # the sample does reach below the calibrated stop
+    assert q_cal.min() >= -50.0 - 1e-9
+    assert d["diagnostics"]["clipped"]["RightShoulderRoll"] > 0
+    capsys.readouterr()
+    assert main(["run", str(SAMPLE), "--calibration", str(tmp_path / "none.yaml"), "--out", str(calibrated)]) == 2
+    err = capsys.readouterr().err
+    assert "none.yaml" in err and "Traceback" not in err

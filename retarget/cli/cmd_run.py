@@ -22,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("streaming", "trajectory"), default=None,
                    help="optimised method only: per-frame streaming or whole-trajectory solve")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="per-robot calibration YAML (see robots/qtrobot_urdf/calibration.example.yaml): "
+                        "its measured stops replace the joint limits the motion is kept within")
     p.add_argument("--out", required=True, help="motion JSON to write")
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
     p.set_defaults(func=run)
@@ -49,8 +52,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--mode applies to --method optimised only (got --method {args.method})")
     if args.method == "optimised" and (args.preset or args.ranges):
         raise InputError("--preset/--ranges apply to the linear methods only")
+    opts = _options(args)
+    if args.calibration is not None:
+        from retarget.robot import load_model
+
+        opts["model"] = load_model(calibration=args.calibration)
     demo = clean(load(args.file, format=args.format))
-    path = get_method(args.method)(demo, **_options(args))
+    path = get_method(args.method)(demo, **opts)
     path.save(args.out)
     diag = path.diagnostics
     summary = {"out": args.out, "method": path.method, "frames": path.n_frames,
