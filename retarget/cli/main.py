@@ -18,6 +18,7 @@ COMMANDS: tuple[str, ...] = (
     "compare",
     "time",
     "library",
+    "author",
     "view",
     "play",
     "live",

@@ -1,0 +1,117 @@
+"""``retarget author``: the authoring operations of :mod:`retarget.authoring` from the command line.
+
+Every operation reads timed motions (a motion JSON file, or the name of a library
+motion), writes a new timed motion that passed the limit check and, unless
+``--no-collision-check``, the collision-checked playback (a colliding result is
+refused unless ``--allow-collision``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+#: Operation -> help line; the order ``retarget author --help`` lists them.
+OPERATIONS: dict[str, str] = {
+    "trim": "keep the part between --start and --end (s), re-timed to start and end at rest",
+    "segment": "cut at --at times (s) into consecutive pieces, one file each",
+    "loop": "repeat --repeats times with a safe transition from the end back to the start",
+    "join": "two motions with a safe transition between them",
+    "speed": "play --factor times as fast (slowed where the servos cannot follow)",
+    "mirror": "swap the arms and negate the head yaw",
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("author", help="trim, segment, loop, join, speed-scale or mirror timed motions",
+                       description="Authoring operations on timed motions (retarget time output or library "
+                                   "names); each writes a new, checked, timed motion.")
+    ops = p.add_subparsers(dest="operation", metavar="OPERATION", required=True)
+    parsers = {name: ops.add_parser(name, help=text, description=text) for name, text in OPERATIONS.items()}
+    for name, q in parsers.items():
+        q.add_argument("motion", help="timed motion JSON, or the name of a library motion")
+        if name == "join":
+            q.add_argument("second", help="the motion to append (file or library name)")
+        if name == "segment":
+            q.add_argument("--out", required=True,
+                           help="output pattern containing {i} (piece number from 1), e.g. piece_{i}.json")
+        else:
+            q.add_argument("--out", required=True, help="timed motion JSON to write")
+        q.add_argument("--library", metavar="DIR", help="library folder for motion names (default: as retarget library)")
+        q.add_argument("--no-collision-check", action="store_true",
+                       help="skip the collision-checked playback of the result")
+        q.add_argument("--allow-collision", action="store_true", help="write the result even if it collides")
+        q.add_argument("--json", action="store_true", help="print the result as JSON")
+        q.set_defaults(func=run)
+    parsers["trim"].add_argument("--start", type=float, default=0.0, help="start, s from the motion's start")
+    parsers["trim"].add_argument("--end", type=float, required=True, help="end, s from the motion's start")
+    parsers["segment"].add_argument("--at", type=float, nargs="+", required=True, metavar="T",
+                                    help="cut times, s from the motion's start")
+    parsers["loop"].add_argument("--repeats", type=int, default=2, help="how many times it plays (default 2)")
+    parsers["speed"].add_argument("--factor", type=float, required=True, help="> 1 faster, < 1 slower")
+
+
+def _load(ref: str, library_dir: str | None):
+    """A motion file, else a library motion of that name."""
+    from pathlib import Path
+
+    from retarget.errors import InputError
+    from retarget.library import Library
+    from retarget.motion import JointPath
+
+    if Path(ref).is_file():
+        return JointPath.load(ref)
+    lib = Library(library_dir)
+    if Path(ref).suffix == ".json" and ref not in lib:
+        raise InputError(f"no such motion file (and no library motion of that name in {lib.root})", file=ref)
+    return lib.get(ref).motion
+
+
+def _summary(motion, out: str) -> dict:
+    pb = motion.diagnostics.get("playback", {})
+    check = motion.diagnostics.get("timing", {}).get("check", {})
+    return {"out": out, "duration_s": motion.duration_s, "samples": motion.n_frames,
+            "authoring": motion.diagnostics.get("authoring", []),
+            "max_velocity_ratio": check.get("max_velocity_ratio"),
+            "max_acceleration_ratio": check.get("max_acceleration_ratio"),
+            "min_clearance_m": pb.get("min_clearance_m"), "collision_samples": pb.get("collision_samples")}
+
+
+def run(args: argparse.Namespace) -> int:
+    from retarget import authoring
+    from retarget.errors import InputError
+
+    first = _load(args.motion, args.library)
+    kw = {"allow_collision": args.allow_collision}
+    if not args.no_collision_check:
+        from retarget.robot import load_collision_model
+
+        kw["collision_model"] = load_collision_model()
+    op = args.operation
+    if op == "trim":
+        results = [authoring.trim(first, args.start, args.end, **kw)]
+    elif op == "segment":
+        if "{i}" not in args.out:
+            raise InputError(f"--out must contain {{i}} for the piece number, got {args.out!r}")
+        results = authoring.segment(first, args.at, **kw)
+    elif op == "loop":
+        results = [authoring.loop(first, args.repeats, **kw)]
+    elif op == "join":
+        results = [authoring.join(first, _load(args.second, args.library), **kw)]
+    elif op == "speed":
+        results = [authoring.speed_scale(first, args.factor, **kw)]
+    else:
+        results = [authoring.mirror(first, **kw)]
+    outs = [args.out.replace("{i}", str(i + 1)) for i in range(len(results))] if op == "segment" else [args.out]
+    summaries = []
+    for motion, out in zip(results, outs):
+        motion.save(out)
+        summaries.append(_summary(motion, out))
+    if args.json:
+        print(json.dumps(summaries if op == "segment" else summaries[0], indent=1))
+    else:
+        for s in summaries:
+            clear = s["min_clearance_m"]
+            print(f"wrote {s['out']} ({s['duration_s']:.2f} s, {s['samples']} samples"
+                  + ("" if clear is None else f", min clearance {1000 * clear:.1f} mm") + ")")
+    return 0
