@@ -249,6 +249,8 @@ def warm_start(problem: Problem, Q: np.ndarray, iterations: int = 6, collision_w
     N, nq = Q.shape
     frames = np.arange(N)
     Q = np.clip(np.asarray(Q, dtype=float).copy(), problem.lower, problem.upper)
+    if iterations <= 0:
+        return Q
     lam = np.full(N, 1e-3)
 
     def blocks(Qx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

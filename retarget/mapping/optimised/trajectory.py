@@ -88,6 +88,16 @@ class TrajectorySolver:
         for off, data in zip(dia.offsets, dia.data):
             if 0 <= off <= self.bandwidth:
                 self.ab_path[off, : n - off] = data[off:]
+        self.n, self.m = n, N * S
+        self._memo: dict[str, tuple[Any, Any]] = {}
+        self.qp: ConicQP | None = None  # built when the SQP runs (often it need not)
+
+    def _build_qp(self) -> None:
+        """The path QP's fixed pattern and the positions of every number in it."""
+        import scipy.sparse as sps
+
+        p, S, n = self.p, self.S, self.n
+        N, nq = p.N, p.nq
         self.block_mask = _block_pattern(p)
         blocks = sps.kron(sps.eye(N), self.block_mask.astype(float), format="csc")
         m = N * S  # one elastic slack per distance row (keeps every QP feasible)
@@ -129,8 +139,6 @@ class TrajectorySolver:
         self.a_pos[:, 0, :] = find_a(rows, cols).reshape(N * S, nq)
         has_next = frame_of_row < N - 1
         self.a_pos[:, 1, :].flat[np.flatnonzero(has_next)] = find_a(rows[has_next], cols[has_next] + nq)
-        self.n, self.m = n, m
-        self._memo: dict[str, tuple[Any, Any]] = {}
 
     # ------------------------------------------------------------------ rows
     def _fill_rows(self, rows_per_frame: list[list[DistanceRow]]) -> tuple[np.ndarray, np.ndarray, set[tuple[int, int]]]:
@@ -196,57 +204,89 @@ class TrajectorySolver:
     #: per-frame Levenberg-Marquardt iterations before the smoothed warm start (measured: the
     #: smoothed one alone reaches the same SQP iteration count and error, 0.1 ms/frame sooner)
     frame_warm_iterations = 0
+    #: multiplier updates of the augmented-Lagrangian warm start
+    outer_rounds = 3
 
     def smoothed_warm_start(self, Q: np.ndarray, iterations: int = 4, collision_weight: float = 1e4,
-                            rtol: float = 1e-3, extra_m: float = 0.0) -> np.ndarray:
-        """Levenberg-Marquardt on the whole path: frame costs, path terms, soft collision penalty.
+                            rtol: float = 1e-3, outer: int = 1, growth: float = 10.0,
+                            tolerance_m: float = 0.0) -> tuple[np.ndarray, int, float]:
+        """Augmented-Lagrangian Levenberg-Marquardt on the whole path.
 
-        The path QP without its hard rows, solved by Gauss-Newton: each step is one banded
-        Cholesky solve (``(N·nq)²`` matrix of bandwidth ``3·nq − 1``, milliseconds), so the
-        SQP starts at the smoothed, nearly collision-free optimum and needs one or two QPs
-        instead of five. Steps stay within the trust region and the limits; a step is kept
-        only if the merit (frame costs + ½ qᵀH_path q + ½ w Σ max(0, margin + buffer − d)²)
-        decreased; damping ×10 on rejection, ÷3 on acceptance.
+        The path QP's problem with its distance constraints ``d ≥ margin + buffer`` moved into
+        the cost as an augmented Lagrangian ``½ μ Σ max(0, margin + buffer − d + λ/μ)²``, solved
+        by Gauss-Newton: each step is one banded Cholesky solve (``(N·nq)²`` matrix of
+        bandwidth ``3·nq − 1``, milliseconds, where the QP takes ~50 ms). After each inner
+        solve the multipliers are updated, ``λ ← max(0, λ + μ (margin + buffer − d))``, which
+        drives the constraint violation to zero; μ grows ×``growth`` per round so that it gets
+        there in a few rounds. Rounds stop once every violation is below ``tolerance_m``. Steps stay within the trust
+        region and the limits; a step is kept only if the inner merit (frame costs +
+        ½ qᵀH_path q + the augmented term) decreased; damping ×10 on rejection, ÷3 on acceptance.
+
+        Returns:
+            The path, the Gauss-Newton steps taken, and the largest remaining violation of
+            ``margin + buffer − d`` over the near pairs (m; ≤ 0 means every row holds).
         """
         from scipy.linalg import LinAlgError, solveh_banded
 
         p = self.p
         N, nq = Q.shape
         frames = np.arange(N)
+        mu = collision_weight
+        target = p.checker.margins + p.options.buffer_m  # (P,)
+        multipliers = np.zeros((N, len(target)))
 
         def evaluate(Qx: np.ndarray):
             kin = p.kin.compute(Qx)
             H, g, cost = p.frame_blocks(kin, frames)
-            Hc, gc, cc = collision_blocks(p, Qx, kin, collision_weight, extra_m)
+            n, i, d, grad = p.checker.contact_arrays(Qx, p.options.buffer_m + p.options.trigger_m, kin)
+            c = target[i] - d  # > 0: violated
+            r = c + multipliers[n, i] / mu
+            on = r > 0
+            n_on, r_on, grad_on = n[on], r[on], grad[on]
+            np.add.at(H, n_on, mu * grad_on[:, :, None] * grad_on[:, None, :])
+            np.add.at(g, n_on, -mu * r_on[:, None] * grad_on)
             Hq = self.H_path @ Qx.ravel()
-            return H + Hc, (g + gc).ravel() + Hq, float(np.sum(cost + cc) + 0.5 * Qx.ravel() @ Hq)
+            merit = float(np.sum(cost) + 0.5 * mu * np.sum(r_on * r_on) + 0.5 * Qx.ravel() @ Hq)
+            return H, g.ravel() + Hq, merit, (n, i, c)
 
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
-        H, g, merit = evaluate(Q)
+        H, g, merit, near = evaluate(Q)
         lam = 1e-3
+        steps = 0
         cols = {u: (frames[:, None] * nq + np.arange(nq - u)[None]).ravel() for u in range(nq)}
-        for _ in range(iterations):
-            ab = self.ab_path.copy()
-            for u in range(nq):  # the frame blocks' lower diagonals
-                i = np.arange(nq - u)
-                ab[u, cols[u]] += H[:, i + u, i].ravel()
-            ab[0] += lam
-            try:
-                dQ = solveh_banded(ab, -g, lower=True, check_finite=False).reshape(N, nq)
-            except (LinAlgError, ValueError):
-                break
-            dQ = np.clip(dQ, -p.options.trust_region_rad, p.options.trust_region_rad)
-            Q_new = np.clip(Q + dQ, p.lower, p.upper)
-            H_new, g_new, merit_new = evaluate(Q_new)
-            if merit_new < merit:
-                decrease = (merit - merit_new) / max(abs(merit), 1e-12)
-                Q, H, g, merit = Q_new, H_new, g_new, merit_new
-                lam /= 3.0
-                if decrease < rtol or np.max(np.abs(dQ)) < p.options.step_tolerance_rad:
+        for round_ in range(outer + 1):
+            for _ in range(iterations):
+                ab = self.ab_path.copy()
+                for u in range(nq):  # the frame blocks' lower diagonals
+                    i = np.arange(nq - u)
+                    ab[u, cols[u]] += H[:, i + u, i].ravel()
+                ab[0] += lam
+                try:
+                    dQ = solveh_banded(ab, -g, lower=True, check_finite=False).reshape(N, nq)
+                except (LinAlgError, ValueError):
                     break
-            else:
-                lam *= 10.0
-        return Q
+                steps += 1
+                dQ = np.clip(dQ, -p.options.trust_region_rad, p.options.trust_region_rad)
+                Q_new = np.clip(Q + dQ, p.lower, p.upper)
+                H_new, g_new, merit_new, near_new = evaluate(Q_new)
+                if merit_new < merit:
+                    decrease = (merit - merit_new) / max(abs(merit), 1e-12)
+                    Q, H, g, merit, near = Q_new, H_new, g_new, merit_new, near_new
+                    lam /= 3.0
+                    if decrease < rtol or np.max(np.abs(dQ)) < p.options.step_tolerance_rad:
+                        break
+                else:
+                    lam *= 10.0
+            n, i, c = near
+            worst = float(np.max(c, initial=-np.inf))
+            if round_ == outer or worst <= tolerance_m:
+                break
+            updated = np.maximum(0.0, multipliers[n, i] + mu * c)
+            mu *= growth
+            multipliers[:] = 0.0  # pairs no longer near have λ = 0 (their constraints are slack)
+            multipliers[n, i] = updated
+            H, g, merit, near = evaluate(Q)
+        return Q, steps, worst
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
         """SQP with per-frame trust regions, then the exact check and repair.
@@ -259,15 +299,27 @@ class TrajectorySolver:
         p, opt = self.p, self.p.options
         t0 = time.perf_counter()
         N, nq = p.N, p.nq
-        Q = self.smoothed_warm_start(warm_start(p, p.initial_guess(), iterations=self.frame_warm_iterations))
+        # the rows ask for margin + buffer (the buffer absorbs linearisation error); evaluated at
+        # true distances, half the buffer is enough, the exact check decides anyway
+        tolerance = 0.5 * opt.buffer_m
+        Q, warm_steps, worst = self.smoothed_warm_start(
+            warm_start(p, p.initial_guess(), iterations=self.frame_warm_iterations), outer=self.outer_rounds,
+            tolerance_m=tolerance)
         extra_rows: list[list[DistanceRow]] = [[] for _ in range(N)]
         active_pairs: list[set[str]] = [set() for _ in range(N)]
         status, iterations, reason = "max_iterations", 0, ""
         radius = np.full(N, opt.trust_region_rad)
-        # the first linearisation skips the segment check: the first steps move the path a lot
-        lin = self._linearise(Q, extra_rows, segments=False)
         rejected = 0
-        for it in range(opt.max_iterations):
+        sqp_needed = True
+        if worst <= tolerance and not self._violations(Q):
+            # every distance row holds at the augmented-Lagrangian optimum and the exact check
+            # of frames and segments passes: the SQP would only confirm it
+            status, sqp_needed = "solved", False
+        # the first linearisation skips the segment check: the first steps move the path a lot
+        if sqp_needed:
+            self._build_qp()
+        lin = self._linearise(Q, extra_rows, segments=False) if sqp_needed else None
+        for it in range(opt.max_iterations if sqp_needed else 0):
             iterations = it + 1
             for k, pair in lin["active"]:
                 active_pairs[k].add(p.checker.pair_name(pair))
@@ -327,7 +379,8 @@ class TrajectorySolver:
         elapsed = (time.perf_counter() - t0) * 1e3
         for rep in reports:
             rep.time_ms = elapsed / N
-        return Q, reports, {"sqp_iterations": iterations, "sqp_status": status, "qp_solver": self.qp.solver,
+        return Q, reports, {"sqp_iterations": iterations, "sqp_status": status, "qp_solver": opt.trajectory_solver,
+                            "warm_start_steps": warm_steps, "warm_start_violation_m": worst,
                             "rejected_steps": rejected, "total_time_ms": elapsed}
 
     def _segments(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
