@@ -235,10 +235,16 @@ class TrajectorySolver:
         target = p.checker.margins + p.options.buffer_m  # (P,)
         multipliers = np.zeros((N, len(target)))
 
-        def evaluate(Qx: np.ndarray):
+        def frame_terms(Qx: np.ndarray) -> tuple[Any, ...]:
             kin = p.kin.compute(Qx)
-            H, g, cost = p.frame_blocks(kin, frames)
-            n, i, d, grad = p.checker.contact_arrays(Qx, p.options.buffer_m + p.options.trigger_m, kin)
+            return (kin, *p.frame_blocks(kin, frames))
+
+        def evaluate(Qx: np.ndarray, terms: tuple[Any, ...]):
+            kin, H, g, cost = terms
+            H, g = H.copy(), g.copy()
+            # only pairs whose augmented term can be active need rows: c + λ/μ > 0
+            reach = p.options.buffer_m + float(np.max(multipliers, initial=0.0)) / mu + 1e-3
+            n, i, d, grad = p.checker.contact_arrays(Qx, reach, kin)
             c = target[i] - d  # > 0: violated
             r = c + multipliers[n, i] / mu
             on = r > 0
@@ -250,7 +256,8 @@ class TrajectorySolver:
             return H, g.ravel() + Hq, merit, (n, i, c)
 
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
-        H, g, merit, near = evaluate(Q)
+        terms = frame_terms(Q)
+        H, g, merit, near = evaluate(Q, terms)
         lam = 1e-3
         steps = 0
         cols = {u: (frames[:, None] * nq + np.arange(nq - u)[None]).ravel() for u in range(nq)}
@@ -268,10 +275,11 @@ class TrajectorySolver:
                 steps += 1
                 dQ = np.clip(dQ, -p.options.trust_region_rad, p.options.trust_region_rad)
                 Q_new = np.clip(Q + dQ, p.lower, p.upper)
-                H_new, g_new, merit_new, near_new = evaluate(Q_new)
+                terms_new = frame_terms(Q_new)
+                H_new, g_new, merit_new, near_new = evaluate(Q_new, terms_new)
                 if merit_new < merit:
                     decrease = (merit - merit_new) / max(abs(merit), 1e-12)
-                    Q, H, g, merit, near = Q_new, H_new, g_new, merit_new, near_new
+                    Q, H, g, merit, near, terms = Q_new, H_new, g_new, merit_new, near_new, terms_new
                     lam /= 3.0
                     if decrease < rtol or np.max(np.abs(dQ)) < p.options.step_tolerance_rad:
                         break
@@ -285,7 +293,7 @@ class TrajectorySolver:
             mu *= growth
             multipliers[:] = 0.0  # pairs no longer near have λ = 0 (their constraints are slack)
             multipliers[n, i] = updated
-            H, g, merit, near = evaluate(Q)
+            H, g, merit, near = evaluate(Q, terms)  # same path: only the augmented term changed
         return Q, steps, worst
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
