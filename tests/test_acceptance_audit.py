@@ -54,3 +54,22 @@ def test_run_calibration_file_limits_clip_the_motion(tmp_path, capsys) -> None:
     assert main(["run", str(SAMPLE), "--calibration", str(tmp_path / "none.yaml"), "--out", str(calibrated)]) == 2
     err = capsys.readouterr().err
     assert "none.yaml" in err and "Traceback" not in err
+
+
+def _ranges_file(tmp_path: Path, name: str = "mine", angle: str = "HP") -> Path:
+    from retarget.mapping.linear import get_preset
+
+    joints = {j: {"angle": r.angle, "human": list(r.human), "robot": list(r.robot)}
+              for j, r in get_preset("calibrated").joints.items()}
+    joints["HeadPitch"]["angle"] = angle
+    f = tmp_path / f"{name}.json"
+    f.write_text(json.dumps({name: {"joints": joints}}))
+    return f
+
+
+def test_ranges_file_with_unknown_angle_names_file_preset_and_joint(tmp_path, capsys) -> None:
+    f = _ranges_file(tmp_path, angle="XX")
+    capsys.readouterr()
+    assert main(["run", str(SAMPLE), "--ranges", str(f), "--out", str(tmp_path / "m.json")]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "joint HeadPitch" in err and "'XX'" in err and "RSP" in err

@@ -78,7 +78,8 @@ def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
         joints: dict[str, JointRange] = {}
         for joint, spec in body["joints"].items():
             if joint not in MAPPED_JOINTS:
-                raise UnknownNameError("mapped joint", str(joint), MAPPED_JOINTS)
+                raise InputError(f"preset {name!r}: unknown mapped joint {joint!r}; valid: "
+                                 f"{', '.join(MAPPED_JOINTS)}", file=source, joint=str(joint))
             try:
                 angle = str(spec["angle"])
                 human = (float(spec["human"][0]), float(spec["human"][1]))
@@ -87,7 +88,8 @@ def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
                 raise InputError(f"preset {name!r}: joint {joint} needs angle, human [lo, hi], "
                                  f"robot [lo, hi]", file=source, joint=str(joint)) from None
             if angle not in HUMAN_ANGLE_NAMES:
-                raise UnknownNameError("human angle", angle, HUMAN_ANGLE_NAMES)
+                raise InputError(f"preset {name!r}: unknown human angle {angle!r}; valid: "
+                                 f"{', '.join(HUMAN_ANGLE_NAMES)}", file=source, joint=str(joint))
             if human[0] == human[1] or not all(np.isfinite(human + robot)):
                 raise InputError(f"preset {name!r}: empty or non-finite human range",
                                  file=source, joint=str(joint))
