@@ -67,6 +67,19 @@ def _ranges_file(tmp_path: Path, name: str = "mine", angle: str = "HP") -> Path:
     return f
 
 
+def test_run_named_builtin_preset_is_not_replaced_by_a_single_preset_ranges_file(tmp_path, capsys) -> None:
+    f = _ranges_file(tmp_path)
+    out = tmp_path / "m.json"
+    assert main(["run", str(SAMPLE), "--ranges", str(f), "--preset", "paper", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["diagnostics"]["preset"] == "paper"  # was silently 'mine'
+    assert main(["run", str(SAMPLE), "--ranges", str(f), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["diagnostics"]["preset"] == "mine"  # the file's only preset
+    capsys.readouterr()
+    assert main(["run", str(SAMPLE), "--ranges", str(f), "--preset", "nope", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "mine" in err and "calibrated" in err  # valid names from the file and the built-ins
+
+
 def test_ranges_file_with_unknown_angle_names_file_preset_and_joint(tmp_path, capsys) -> None:
     f = _ranges_file(tmp_path, angle="XX")
     capsys.readouterr()

@@ -129,19 +129,25 @@ def builtin_presets() -> dict[str, MappingPreset]:
     return _load_file(Path(str(resources.files("retarget.mapping").joinpath("presets.yaml"))))
 
 
-def get_preset(name: str = DEFAULT_PRESET, ranges_file: str | os.PathLike[str] | None = None) -> MappingPreset:
-    """A preset by name; with ``ranges_file`` the file's presets are searched first.
+def get_preset(name: str | None = None, ranges_file: str | os.PathLike[str] | None = None) -> MappingPreset:
+    """A preset by name; with ``ranges_file`` the file's presets are searched first, then the built-ins.
 
-    A ranges file holding a single preset is used whatever ``name`` is.
+    ``name=None`` means the ranges file's only preset if it holds exactly one, else
+    ``DEFAULT_PRESET``. A named built-in preset is never replaced by a file's preset of
+    another name.
     """
+    presets = builtin_presets()
     if ranges_file is not None:
         user = _load_file(ranges_file)
+        if name is None and len(user) == 1:
+            return next(iter(user.values()))
+        name = DEFAULT_PRESET if name is None else name
         if name in user:
             return user[name]
-        if len(user) == 1:
-            return next(iter(user.values()))
-        raise UnknownNameError("preset", name, user)
-    presets = builtin_presets()
+        if name in presets:
+            return presets[name]
+        raise UnknownNameError("preset", name, (*user, *presets))
+    name = DEFAULT_PRESET if name is None else name
     if name not in presets:
         raise UnknownNameError("preset", name, presets)
     return presets[name]
@@ -162,7 +168,7 @@ def map_angles(angles: HumanAngles, preset: MappingPreset, *, head_yaw: float = 
     return np.clip(q, lower, upper), clipped
 
 
-def retarget_linear(demo: Demonstration, *, preset: str = DEFAULT_PRESET, mirror: bool = False,
+def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: bool = False,
                     head_yaw: float = 0.0, ranges_file: str | os.PathLike[str] | None = None,
                     model: Any = None) -> JointPath:
     """The paper's method: Table I angles, then the linear mapping, clipped to the limits.
@@ -170,7 +176,7 @@ def retarget_linear(demo: Demonstration, *, preset: str = DEFAULT_PRESET, mirror
     Args:
         demo: a cleaned demonstration (performer or torso frame).
         preset: ``"calibrated"`` (default), ``"paper"`` or ``"code"``, or a preset
-            name in ``ranges_file``.
+            name in ``ranges_file``; ``None``: the ranges file's only preset, else the default.
         mirror: reflect the performer first (robot's left arm follows their right).
         head_yaw: constant HeadYaw in radians (not observed by this method).
         ranges_file: YAML/JSON file with presets in the layout of ``presets.yaml``.
