@@ -53,6 +53,12 @@ class Weights:
         head_yaw_hold: HeadYaw toward the linear mapping's (constant) value, rad. No skeleton
             direction observes head yaw (the head is matched in the sagittal plane), and left
             free it trades off against pitch along a whole curve of equal cost.
+        head_pitch_hold: HeadPitch toward the linear mapping's value, rad (on top of the head
+            direction term): makes tilting the head away from an arm dearer than moving the arm.
+            Measured (hand driven through the head, 40 frames, trajectory mode): the head's
+            deviation from the linear mapping fell from mean 2.7° / max 11.2° (0) to 1.3° / 6.3°
+            (0.3), direction error unchanged; on an MSRC-12 clip 0.34° → 0.29° mean. Larger
+            weights were not better there (another local solution), so 0.3.
         previous_frame: streaming only: distance to the previous output frame (rad).
         velocity: trajectory only: joint velocity in rad per reference frame (1/30 s).
         acceleration: trajectory only: joint acceleration in rad per reference frame².
@@ -65,6 +71,7 @@ class Weights:
     keypoints: float = 0.0
     linear_pull: float = 0.002
     head_yaw_hold: float = 1.0
+    head_pitch_hold: float = 0.3
     previous_frame: float = 0.1
     velocity: float = 0.03
     acceleration: float = 1.0

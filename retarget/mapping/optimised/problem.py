@@ -168,6 +168,9 @@ class Problem:
         if weights.head_yaw_hold > 0 and "HeadYaw" in model.joint_names:
             mask = np.array([n == "HeadYaw" for n in model.joint_names], dtype=float)
             self.frame_costs.append(PostureCost("head_yaw_hold", self.q_linear, weights.head_yaw_hold, mask))
+        if weights.head_pitch_hold > 0 and "HeadPitch" in model.joint_names:
+            mask = np.array([n == "HeadPitch" for n in model.joint_names], dtype=float)
+            self.frame_costs.append(PostureCost("head_pitch_hold", self.q_linear, weights.head_pitch_hold, mask))
 
     def initial_guess_frame(self, k: int) -> np.ndarray:
         return self.q_home.copy() if self.options.initial == "home" else self.q_linear[k].copy()
