@@ -30,6 +30,10 @@ from retarget.errors import InputError, UnknownNameError
 MOTION_FORMAT = "retarget.motion"
 MOTION_VERSION = 1
 
+#: Largest |position| a motion file may hold, rad (one turn): QTrobot's joints span at most
+#: ±140°, so a larger value means the file is not in radians (e.g. degrees written by mistake).
+MAX_ABS_POSITION_RAD = 2 * math.pi
+
 
 @dataclass(frozen=True)
 class JointPath:
@@ -141,6 +145,8 @@ class JointPath:
         except (TypeError, ValueError) as exc:
             raise InputError(f"non-numeric times or positions ({exc})", file=file) from None
         names = tuple(d["joint_names"])
+        if q.size == 0 and t.size == 0:
+            raise InputError("motion has zero frames (empty times and positions)", file=file)
         if q.ndim != 2 or q.shape[1] != len(names):
             raise InputError(f"positions must be frames x {len(names)}, got shape {q.shape}", file=file)
         if t.shape != (q.shape[0],):
@@ -151,6 +157,12 @@ class JointPath:
         if bad.size:
             f, j = bad[0]
             raise InputError("non-finite joint value", file=file, frame=int(f), joint=names[j])
+        big = np.argwhere(np.abs(q) > MAX_ABS_POSITION_RAD)
+        if big.size:
+            f, j = big[0]
+            raise InputError(f"joint value {q[f, j]:.4g} is beyond one turn ({MAX_ABS_POSITION_RAD:.4f} rad): "
+                             f"positions must be radians (degrees written by mistake?)",
+                             file=file, frame=int(f), joint=names[j])
         if np.any(~np.isfinite(t)) or np.any(np.diff(t) < 0):
             raise InputError("times must be finite and non-decreasing", file=file)
         return cls(
