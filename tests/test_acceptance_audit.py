@@ -86,3 +86,17 @@ def test_ranges_file_with_unknown_angle_names_file_preset_and_joint(tmp_path, ca
     assert main(["run", str(SAMPLE), "--ranges", str(f), "--out", str(tmp_path / "m.json")]) == 2
     err = capsys.readouterr().err
     assert str(f) in err and "joint HeadPitch" in err and "'XX'" in err and "RSP" in err
+
+
+def test_output_into_a_closed_pipe_gives_no_traceback() -> None:
+    """``retarget inspect FILE | head -1``: the reader leaving early is not a crash."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "retarget.cli.main", "inspect", str(SAMPLE)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()  # the reader is gone before anything is written
+    err = p.stderr.read().decode()
+    p.wait(timeout=60)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert p.returncode != 0  # the output was not delivered

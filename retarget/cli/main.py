@@ -55,7 +55,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from solvers.errors import SolverError
 
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
+        return code
+    except BrokenPipeError:
+        # Python's documented recipe: point stdout at devnull so the exit-time flush is quiet.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as other command-line tools report it
     except (RetargetError, SolverError) as exc:
         print(f"retarget {args.command}: error: {exc}", file=sys.stderr)
         return 2
