@@ -3,7 +3,8 @@ dex-retargeting's VectorOptimizer on the same frames and link vectors.
 
     /work/venv/bin/python benchmarks/retarget_speed.py [--file REC] [--frames 600] [--solvers]
 
-Prints frames/s and ms/frame per method, the speed-up over the peer against the
+Prints ms/frame per method (min and median over ``--repeats`` runs, all methods in the same
+run on the same frames; the machine may be shared, so both are shown), the speed-up over the peer against the
 targets (streaming >= 3x, trajectory >= 15x per frame), and the quality of each result
 (mean arm direction error, collision frames). With ``--solvers`` it also times the
 streaming QP under every CasADi conic plugin and the trajectory QP under the sparse
@@ -48,17 +49,37 @@ def _quality(demo, path, model, collision) -> str:
 
 
 def _time_ours(demo, mode, model, collision, options=None, repeats=1):
+    """Seconds of each of ``repeats`` runs and the last result."""
     from retarget.mapping.optimised import retarget_optimised
 
-    best, path = np.inf, None
+    times, path = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
         path = retarget_optimised(demo, mode=mode, model=model, collision=collision, options=options)
-        best = min(best, time.perf_counter() - t0)
-    return best, path
+        times.append(time.perf_counter() - t0)
+    return times, path
 
 
-def _peer(demo, model):
+def _time_live(demo, model, collision, repeats=1):
+    """The live entry point fed frame by frame (includes the per-frame linear mapping)."""
+    from retarget.mapping.optimised import live_retargeter
+
+    times = []
+    for _ in range(repeats):
+        live = live_retargeter(model=model, collision=collision)
+        t0 = time.perf_counter()
+        for k in range(demo.n_frames):
+            live.step(demo.positions[k], demo.joint_names, float(demo.times[k]))
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _fmt(times, n) -> str:
+    ms = 1e3 * np.asarray(times) / n
+    return f"{ms.min():7.3f} ms/frame min, {np.median(ms):7.3f} median ({len(ms)} runs)"
+
+
+def _peer(demo, model, repeats=1):
     """dex-retargeting VectorOptimizer on the arm link vectors, or None if not installed."""
     try:
         from dex_retargeting.optimizer import VectorOptimizer
@@ -81,15 +102,17 @@ def _peer(demo, model):
         a, b = model.frame_position(q0, lk.robot_from), model.frame_position(q0, lk.robot_to)
         lengths.append(np.linalg.norm(b - a))
     vectors = np.nan_to_num(dirs) * np.array(lengths)[None, :, None]
-    last = np.asarray(home_pose(), dtype=float)
-    out = np.empty((demo.n_frames, model.nq))
-    t0 = time.perf_counter()
-    for k in range(demo.n_frames):
-        last = np.clip(np.asarray(opt.retarget(vectors[k], np.array([]), last), dtype=float),
-                       model.lower, model.upper)
-        out[k] = last
-    seconds = time.perf_counter() - t0
-    return seconds, JointPath(tuple(model.joint_names), demo.times, out, method="dex-retargeting")
+    times = []
+    for _ in range(repeats):
+        last = np.asarray(home_pose(), dtype=float)
+        out = np.empty((demo.n_frames, model.nq))
+        t0 = time.perf_counter()
+        for k in range(demo.n_frames):
+            last = np.clip(np.asarray(opt.retarget(vectors[k], np.array([]), last), dtype=float),
+                           model.lower, model.upper)
+            out[k] = last
+        times.append(time.perf_counter() - t0)
+    return times, JointPath(tuple(model.joint_names), demo.times, out, method="dex-retargeting")
 
 
 def _solver_sweep(demo, model, collision) -> None:
@@ -98,7 +121,7 @@ def _solver_sweep(demo, model, collision) -> None:
     for solver in ("daqp", "qpoases", "osqp", "proxqp", "qrqp", "highs"):
         try:
             s, _p = _time_ours(short, "streaming", model, collision, {"streaming_solver": solver})
-            print(f"  streaming  {solver:8s} {1e3 * s / short.n_frames:7.3f} ms/frame")
+            print(f"  streaming  {solver:8s} {1e3 * min(s) / short.n_frames:7.3f} ms/frame")
         except Exception as exc:  # noqa: BLE001 - a solver failing is a result here
             print(f"  streaming  {solver:8s} failed: {str(exc).splitlines()[0][:80]}")
     for solver in ("osqp", "proxqp", "highs"):
@@ -106,7 +129,7 @@ def _solver_sweep(demo, model, collision) -> None:
         clip = short.select_frames(slice(0, n))
         try:
             s, _p = _time_ours(clip, "trajectory", model, collision, {"trajectory_solver": solver})
-            print(f"  trajectory {solver:8s} {1e3 * s / n:7.3f} ms/frame ({n} frames)")
+            print(f"  trajectory {solver:8s} {1e3 * min(s) / n:7.3f} ms/frame ({n} frames)")
         except Exception as exc:  # noqa: BLE001
             print(f"  trajectory {solver:8s} failed: {str(exc).splitlines()[0][:80]}")
 
@@ -115,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--file", type=Path, default=DEFAULT_FILE, help="recording (default: an MSRC-12 file)")
     parser.add_argument("--frames", type=int, default=600)
-    parser.add_argument("--repeats", type=int, default=2, help="best of N runs of our modes")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each method (min and median reported)")
     parser.add_argument("--solvers", action="store_true", help="also sweep the QP solvers")
     args = parser.parse_args(argv)
     if not args.file.exists():
@@ -130,25 +153,31 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.file.name}: {n} frames, {demo.fps:.0f} Hz; collision pairs: {len(collision.pairs)}")
     _time_ours(demo.select_frames(slice(0, 10)), "trajectory", model, collision)  # imports, first calls
 
+    peer = _peer(demo, model, repeats=args.repeats)
     rows = {}
     for mode in ("streaming", "trajectory"):
-        s, path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
-        rows[mode] = s
-        extra = f", SQP iterations {path.diagnostics.get('sqp_iterations')}" if mode == "trajectory" else ""
-        print(f"optimised {mode:10s} {n / s:8.1f} frames/s {1e3 * s / n:8.3f} ms/frame  "
-              f"{_quality(demo, path, model, collision)}, fallbacks {len(path.diagnostics['fallbacks'])}{extra}")
-    s, path = _time_ours(demo, "streaming", model, collision, {"respect_velocity": False})
-    print(f"optimised streaming without servo velocity bounds {1e3 * s / n:8.3f} ms/frame  "
+        times, path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
+        rows[mode] = times
+        d = path.diagnostics
+        extra = (f", SQP iterations {d.get('sqp_iterations')} (warm-start steps {d.get('warm_start_steps')})"
+                 if mode == "trajectory" else "")
+        print(f"optimised {mode:10s} {_fmt(times, n)}  {_quality(demo, path, model, collision)}, "
+              f"fallbacks {len(d['fallbacks'])}{extra}")
+    times = _time_live(demo, model, collision, repeats=args.repeats)
+    print(f"optimised live step  {_fmt(times, n)}  (live_retargeter().step per frame: + the linear mapping)")
+    times, path = _time_ours(demo, "streaming", model, collision, {"respect_velocity": False})
+    print(f"optimised streaming without servo velocity bounds {_fmt(times, n)}  "
           f"{_quality(demo, path, model, collision)} (the bounds make fast gestures lag)")
-    peer = _peer(demo, model)
     if peer is not None:
-        s, path = peer
-        print(f"dex-retargeting VectorOptimizer {n / s:8.1f} frames/s {1e3 * s / n:8.3f} ms/frame  "
+        times, path = peer
+        print(f"dex-retargeting VectorOptimizer {_fmt(times, n)}  "
               f"{_quality(demo, path, model, collision)} (no collision model)")
         for mode, target in (("streaming", 3.0), ("trajectory", 15.0)):
-            ratio = s / rows[mode]
-            verdict = "meets" if ratio >= target else "MISSES"
-            print(f"  {mode:10s} speed-up over peer: {ratio:5.1f}x per frame ({verdict} the {target:.0f}x target)")
+            best = min(times) / min(rows[mode])
+            typical = float(np.median(times) / np.median(rows[mode]))
+            verdict = "meets" if best >= target else "MISSES"
+            print(f"  {mode:10s} speed-up over peer: {best:5.1f}x per frame (min/min), {typical:5.1f}x "
+                  f"(median/median); {verdict} the {target:.0f}x target")
     if args.solvers:
         _solver_sweep(demo, model, collision)
     return 0
