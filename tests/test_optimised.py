@@ -412,6 +412,9 @@ def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
     vmax = np.asarray(limits.reordered(QT_JOINT_NAMES).velocity)
     assert np.all(np.abs(s1.q - s.q) <= vmax * dt + 1e-9)
     assert abs(s1.q[i] - q_far[i]) > np.deg2rad(10)  # so the bound did bind
+    live.reset(np.asarray(home_pose(), dtype=float), t=2.0)  # with a time reference: bounded at once
+    s3 = live.step(demo.positions[1], demo.joint_names, 2.0 + dt)
+    assert np.all(np.abs(s3.q - np.asarray(home_pose())) <= vmax * dt + 1e-9)
     live.reset()
     s2 = live.step(demo.positions[1], demo.joint_names, 5.0)
     assert abs(s2.q[i] - q_far[i]) < np.deg2rad(3)  # unbounded after reset: reaches the pose

@@ -80,8 +80,12 @@ class LiveRetargeter:
         self._order = [list(problem.model.joint_names).index(n) for n in QT_JOINT_NAMES]
         self._model_order = [QT_JOINT_NAMES.index(n) for n in problem.model.joint_names]
 
-    def reset(self, q: np.ndarray | None = None) -> None:
+    def reset(self, q: np.ndarray | None = None, *, t: float | None = None) -> None:
         """Forget the stream; with ``q`` (QT_JOINT_NAMES order, rad) continue from that pose.
+
+        With ``t`` (s, the time at which the robot was at ``q``) the next step is velocity
+        bounded from there; without it the next step has no time reference and is only
+        checked for collision along the way (as the first step of a stream).
 
         Raises:
             InputError: ``q`` is not 8 finite values inside the limits and clear of collision.
@@ -101,6 +105,10 @@ class LiveRetargeter:
         if p.checker.clearance(qm) < 0.0:
             raise InputError("reset pose is in self-collision")
         self.solver.q_previous = np.clip(qm, p.lower, p.upper)
+        if t is not None:
+            if not np.isfinite(t):
+                raise InputError(f"reset time must be finite, got {t!r}")
+            self.solver.t_previous = float(t)
 
     def step(self, positions: np.ndarray, joint_names: tuple[str, ...], t: float) -> LiveStep:
         """Retarget one skeleton frame.
