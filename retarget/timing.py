@@ -362,8 +362,10 @@ def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPa
     diag = {"parts": [{"source": p.source, "method": p.method, "duration_s": p.duration_s} for p in parts],
             "seams_s": seams, "timing": dict(first.diagnostics.get("timing", {}))}
     diag["timing"].pop("waypoint_times", None)
+    # a transition has no source: the motion keeps the first recording it came from
+    source = next((p.source for p in parts if p.source), "")
     return JointPath(first.joint_names, np.concatenate(times), np.vstack(qs), method=method, diagnostics=diag,
-                     source=first.source, robot=first.robot, velocity_limits=vel, acceleration_limits=acc)
+                     source=source, robot=first.robot, velocity_limits=vel, acceleration_limits=acc)
 
 
 def with_transitions(
@@ -396,7 +398,8 @@ def with_transitions(
         q_end = q_home if end is None or end is True else np.asarray(end, dtype=float)
         parts.append(transition(motion.positions[-1], q_end, **kw))
     out = concatenate(parts, method=motion.method)
-    diag = dict(out.diagnostics)
+    # the motion's own diagnostics (mapping, observed joints, ...) still describe it
+    diag = {**{k: v for k, v in motion.diagnostics.items() if k not in ("timing", "playback")}, **out.diagnostics}
     routes = [p.diagnostics.get("transition", {}).get("via") for p in parts if p is not motion]
     diag["timing"] = {**dict(motion.diagnostics.get("timing", {})), "transitions": True,
                       "transition_routes": routes, "transitions_collision_checked": collision_model is not None}
