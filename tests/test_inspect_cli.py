@@ -82,3 +82,25 @@ def test_module_imports_only_the_standard_library() -> None:
             "print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_key_poses_report_no_rate_or_duration(capsys, sample_path, tmp_path) -> None:
+    """A set of independent poses has no clock: fps/duration_s are null, poses counts them."""
+    import numpy as np
+
+    from retarget.skeleton.readers import load, save_canonical
+
+    demo = load(sample_path)
+    poses = demo.select_frames(np.array([0, 40, 80, 120]))
+    poses = poses.replace(kind="key_poses", times=np.arange(4.0), labels=tuple(f"pose{k}" for k in range(4)))
+    path = save_canonical(poses, tmp_path / "poses.skel.json")
+    r = run_json(capsys, str(path))
+    assert r["kind"] == "key_poses"
+    assert r["fps"] is None and r["duration_s"] is None
+    assert r["poses"] == 4 and r["frames"] == 4
+    assert main(["inspect", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "4 key poses" in text and " Hz" not in text
+    # a motion keeps its rate and duration and has no pose count
+    motion = run_json(capsys, str(sample_path))
+    assert motion["fps"] > 0 and motion["duration_s"] > 0 and "poses" not in motion

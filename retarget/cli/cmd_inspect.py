@@ -5,7 +5,9 @@ valid samples), the cleaning report (:func:`retarget.skeleton.cleaning.clean`;
 the file itself is never changed) and the segments found in the cleaned motion.
 ``--json`` prints one JSON object instead, with at least the keys ``format``,
 ``frames``, ``fps``, ``duration_s``, ``joints``, ``repaired_frames`` (input frame
-indices), ``repairs``, ``kind`` and ``segments``.
+indices), ``repairs``, ``kind`` and ``segments``. A set of key poses
+(``kind == "key_poses"``) has no rate or duration: ``fps`` and ``duration_s`` are
+null and ``poses`` counts them.
 """
 
 from __future__ import annotations
@@ -76,14 +78,16 @@ def report(path: str, fmt: str | None = None) -> dict[str, Any]:
                 "reason": str(r.reason), "action": str(r.action)} for r in cleaned.repairs]
     valid = demo.valid.mean(axis=0) if demo.n_frames else np.zeros(len(demo.joint_names))
     meta = demo.metadata
+    # independent poses have no clock: a rate or duration would be invented by the reader
+    timed = demo.kind != "key_poses"
     out: dict[str, Any] = {
         "file": str(path),
         "format": name,
         "kind": demo.kind,
         "frame": demo.frame,
         "frames": demo.n_frames,
-        "fps": round(demo.fps, 6),
-        "duration_s": round(demo.duration_s, 6),
+        "fps": round(demo.fps, 6) if timed else None,
+        "duration_s": round(demo.duration_s, 6) if timed else None,
         "joints": list(demo.joint_names),
         "valid_fraction": {j: round(float(v), 4) for j, v in zip(demo.joint_names, valid)},
         "cleaning": "ran" if cleaning_ran else cleaning_note,
@@ -93,6 +97,8 @@ def report(path: str, fmt: str | None = None) -> dict[str, Any]:
         "segments": segments,
         "segmentation": seg_method,
     }
+    if not timed:
+        out["poses"] = demo.n_frames
     for key in ("sensor", "label", "action", "gesture", "subject", "participant", "user"):
         value = meta.get(key)
         if isinstance(value, (str, int, float)):
@@ -108,6 +114,7 @@ def _text(r: dict[str, Any]) -> str:
     lines = [
         f"file       {r['file']}",
         f"format     {r['format']} ({r['kind']})",
+        f"poses      {r['poses']} key poses (independent: no rate, no duration)" if "poses" in r else
         f"frames     {r['frames']}" + ("" if r["kind"] != "motion" else
                                        f" at {r['fps']:.2f} Hz, {r['duration_s']:.2f} s"),
     ]
