@@ -200,6 +200,27 @@ class JointPath:
         return cls.from_dict(d, file=str(path))
 
 
+def load_robot_motion(file: str | os.PathLike[str], joint_names: tuple[str, ...] | None = None) -> JointPath:
+    """:meth:`JointPath.load` and check the motion has every robot joint (consumers reorder by name).
+
+    Args:
+        file: motion JSON.
+        joint_names: the joints required (default ``retarget.robot.QT_JOINT_NAMES``).
+
+    Raises:
+        InputError: unreadable file, or a robot joint the motion lacks; the message names the
+            file and the first missing joint, and lists the joints the file has instead.
+    """
+    if joint_names is None:
+        from retarget.robot import QT_JOINT_NAMES as joint_names
+    path = JointPath.load(file)
+    missing = [n for n in joint_names if n not in path.joint_names]
+    if missing:
+        raise InputError(f"motion lacks QTrobot joint(s) {', '.join(missing)}; its joints: "
+                         f"{', '.join(path.joint_names)}", file=str(file), joint=missing[0])
+    return path
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` so that a crash leaves either the old or the new file."""
     path.parent.mkdir(parents=True, exist_ok=True)

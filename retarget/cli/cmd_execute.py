@@ -212,28 +212,14 @@ def _print(summary: dict) -> None:
         print(f"  plot: {summary['plot']}")
 
 
-def _load_qt_motion(file: str):
-    """Load a motion file and check it has every QTrobot joint (the executor reorders by name)."""
-    from retarget.errors import InputError
-    from retarget.motion import JointPath
-    from retarget.robot import QT_JOINT_NAMES
-
-    path = JointPath.load(file)
-    missing = [n for n in QT_JOINT_NAMES if n not in path.joint_names]
-    if missing:
-        raise InputError(f"motion lacks QTrobot joint(s) {', '.join(missing)}; its joints: "
-                         f"{', '.join(path.joint_names)}", file=file, joint=missing[0])
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     import numpy as np
 
-    from retarget.motion import JointPath
+    from retarget.motion import load_robot_motion
 
-    paths = [_load_qt_motion(m) for m in args.motion]
+    paths = [load_robot_motion(m) for m in args.motion]
     if len(paths) == 1 and paths[0].is_timed and not (args.alg1 or args.open_loop):
         hook = _timed_hook()
         if hook is not None:

@@ -36,13 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from retarget.errors import VerificationError
-    from retarget.motion import JointPath
+    from retarget.motion import load_robot_motion
     from retarget.ros.backend import DryRunRobot
     from retarget.ros.driver_sim import home_pose
     from retarget.ros.limits import command_limits
     from retarget.ros.player import PidGains, check_motion, default_collision_model, model_clearance, play
 
-    path = JointPath.load(args.motion)
+    path = load_robot_motion(args.motion)
     limits = command_limits()
     collision_model = default_collision_model()
     clearance = None if collision_model is None else model_clearance(collision_model=collision_model)

@@ -32,13 +32,13 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from retarget.errors import InputError
-    from retarget.motion import JointPath
+    from retarget.motion import load_robot_motion
     from retarget.viz.scene import build_scene
 
     if not (1.0 <= args.fps <= 240.0):
         raise InputError(f"--fps must be in [1, 240] Hz, got {args.fps}")
-    motion = JointPath.load(args.motion)
-    compare = JointPath.load(args.compare) if args.compare else None
+    motion = load_robot_motion(args.motion)
+    compare = load_robot_motion(args.compare) if args.compare else None
     skeleton_file = args.skeleton
     if skeleton_file == "source":
         if not motion.source or not Path(motion.source).is_file():
