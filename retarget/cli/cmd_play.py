@@ -34,6 +34,35 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def slowed_for_velocity(path, percent: float, velocity_limits):
+    """``path`` with its clock stretched so that it asks at most ``percent`` % of ``velocity_limits``.
+
+    ``setVelocity`` caps each servo at that share of its maximum speed; a motion timed for
+    the full speed would then lag far behind its commands. A uniform stretch by ``k``
+    divides velocities by ``k`` and accelerations by ``k**2`` and keeps every pose (the
+    collision check stays valid). Returns ``(path, k)``; ``k == 1`` when it already fits.
+    """
+    import numpy as np
+
+    from retarget.errors import InputError
+    from retarget.robot import QT_JOINT_NAMES
+
+    if not 1 <= percent <= 100:
+        raise InputError(f"--velocity must be a percentage in 1..100, got {percent}")
+    p = path.reordered(QT_JOINT_NAMES)
+    if p.n_frames < 2:
+        return path, 1.0
+    dt = np.diff(p.times)
+    if np.any(dt <= 0):
+        return path, 1.0  # check_motion reports it
+    ratio = float(np.max(np.abs(np.diff(p.positions, axis=0)) / dt[:, None] / np.asarray(velocity_limits, float)))
+    k = ratio / (percent / 100.0)
+    if k <= 1.0:
+        return path, 1.0
+    t0 = path.times[0]
+    return path.replace(times=t0 + (path.times - t0) * k), k
+
+
 def run(args: argparse.Namespace) -> int:
     from retarget.errors import VerificationError
     from retarget.motion import load_robot_motion
@@ -71,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
         robot = RosRobot(node_name="retarget_play", limits=limits, control_rate_hz=args.rate)
         robot.wait_for_state()
     if args.velocity is not None:
+        path, stretch = slowed_for_velocity(path, args.velocity, limits.velocity)
+        if stretch > 1.0:
+            print(f"play: --velocity {args.velocity} %: motion slowed x{stretch:.2f} "
+                  f"({path.duration_s:.2f} s) to stay within {args.velocity} % of the joint speed limits")
+        args.transition_speed = min(args.transition_speed, args.velocity / 100.0)
         robot.set_velocity(args.velocity)
 
     if collision_model is None or args.force:
