@@ -240,9 +240,10 @@ def _assert_safe(path, model, collision):
     json.dumps(path.to_dict())  # diagnostics are JSON-serialisable
 
 
-@pytest.mark.parametrize(("mode", "noise"), [("trajectory", 0.0), ("trajectory", 0.01),
-                                             ("streaming", 0.0), ("streaming", 0.005)])
-def test_round_trip_from_robot_motion(model, collision, mode, noise):
+@pytest.mark.parametrize(("mode", "noise", "options"), [
+    ("trajectory", 0.0, None), ("trajectory", 0.01, None), ("trajectory", 0.01, {"always_sqp": True}),
+    ("streaming", 0.0, None), ("streaming", 0.005, None)])
+def test_round_trip_from_robot_motion(model, collision, mode, noise, options):
     """Robot motion -> FK -> human-sized skeleton (+ tracker noise) -> robot: directions recovered.
 
     Streaming respects the servo velocity limits, so its motion is drawn slower (speed 0.3),
@@ -255,7 +256,7 @@ def test_round_trip_from_robot_motion(model, collision, mode, noise):
     Q = random_joint_path(model, collision, 45, seed=11, speed=0.3 if mode == "streaming" else 1.0)
     clean = demonstration_from_robot(model, Q)
     demo = demonstration_from_robot(model, Q, noise_m=noise, seed=3)
-    path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+    path = retarget_optimised(demo, mode=mode, model=model, collision=collision, options=options)
     assert path.method == "optimised" and path.joint_names == QT_JOINT_NAMES
     err = pose_error_deg(clean, path, model=model)  # against the true, noise-free directions
     assert np.nanmean(err) < 3.0, np.nanmean(err)

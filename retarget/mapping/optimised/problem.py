@@ -56,6 +56,11 @@ class Options:
         initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``.
         respect_velocity: streaming: bound each step by the servo velocity limits × frame
             interval (offline, timing is the timing stage's job, so never in trajectory mode).
+        always_sqp: trajectory: run the SQP even when the augmented-Lagrangian warm start
+            already satisfies every distance row and the exact check (by default it is then
+            the result). Measured on four recordings (MSRC-12 P1_1_1, P1_1_10, Kinect v2
+            wave-hand, chicken-wing): mean direction error 8.70/17.73/10.74/31.48° without,
+            8.69/17.65/10.23/31.48° with, at 1.1-2.8× the time.
     """
 
     streaming_solver: str = "daqp"
@@ -70,6 +75,7 @@ class Options:
     segment_tolerance_m: float = 1e-4
     initial: str = "linear"
     respect_velocity: bool = True
+    always_sqp: bool = False
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any] | None) -> "Options":

@@ -207,7 +207,7 @@ class TrajectorySolver:
     #: multiplier updates of the augmented-Lagrangian warm start
     outer_rounds = 3
 
-    def smoothed_warm_start(self, Q: np.ndarray, iterations: int = 4, collision_weight: float = 1e4,
+    def smoothed_warm_start(self, Q: np.ndarray, iterations: int = 4, collision_weight: float = 3e3,
                             rtol: float = 1e-3, outer: int = 1, growth: float = 10.0,
                             tolerance_m: float = 0.0) -> tuple[np.ndarray, int, float]:
         """Augmented-Lagrangian Levenberg-Marquardt on the whole path.
@@ -256,6 +256,7 @@ class TrajectorySolver:
             return H, g.ravel() + Hq, merit, (n, i, c)
 
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
+        lower_flat, upper_flat, n_var = np.tile(p.lower, N), np.tile(p.upper, N), N * nq
         terms = frame_terms(Q)
         H, g, merit, near = evaluate(Q, terms)
         lam = 1e-3
@@ -268,8 +269,20 @@ class TrajectorySolver:
                     i = np.arange(nq - u)
                     ab[u, cols[u]] += H[:, i + u, i].ravel()
                 ab[0] += lam
+                # projected Newton (Bertsekas): joints at a limit that the gradient pushes
+                # outward are held this step (clipping them after the solve would spoil the
+                # other joints' step)
+                q_flat = Q.ravel()
+                held = ((q_flat <= lower_flat + 1e-9) & (g > 0)) | ((q_flat >= upper_flat - 1e-9) & (g < 0))
+                rhs = -g
+                if held.any():
+                    free = (~held).astype(float)
+                    for u in range(1, self.bandwidth + 1):
+                        ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
+                    ab[0, held] = 1.0
+                    rhs = np.where(held, 0.0, rhs)
                 try:
-                    dQ = solveh_banded(ab, -g, lower=True, check_finite=False).reshape(N, nq)
+                    dQ = solveh_banded(ab, rhs, lower=True, check_finite=False).reshape(N, nq)
                 except (LinAlgError, ValueError):
                     break
                 steps += 1
@@ -319,7 +332,7 @@ class TrajectorySolver:
         radius = np.full(N, opt.trust_region_rad)
         rejected = 0
         sqp_needed = True
-        if worst <= tolerance and not self._violations(Q):
+        if not opt.always_sqp and worst <= tolerance and not self._violations(Q):
             # every distance row holds at the augmented-Lagrangian optimum and the exact check
             # of frames and segments passes: the SQP would only confirm it
             status, sqp_needed = "solved", False
