@@ -10,6 +10,12 @@ k+1 so that a slot can hold either a frame constraint or a constraint at an
 interpolated configuration between k and k+1. The pattern is fixed, so the QP
 (OSQP by default: sparse, warm-startable) is built once and only numbers change.
 
+Start: an augmented-Lagrangian Gauss-Newton solve of the same problem (frame costs, path
+terms, distance constraints as an augmented penalty; one banded Cholesky per step, see
+:meth:`TrajectorySolver.smoothed_warm_start`). When its rows all hold and the exact check
+of frames and segments passes, that is the result (``sqp_iterations`` 0; the QP is never
+built); otherwise (or with ``Options.always_sqp``) the SQP below continues from it.
+
 Iterate: linearise at the current path, solve, step (trust region), until the
 steps are small and the exact check of every frame *and* every segment between
 frames passes; violations found by that check become rows of the next
