@@ -212,10 +212,22 @@ def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any,
     Returns:
         (timed motion with ``diagnostics["playback"]``, its :class:`~retarget.playback.PlaybackReport`).
     """
+    import numpy as np
+
     from retarget.playback import with_playback_check
     from retarget.timing import time_motion, with_transitions
 
-    timed = with_transitions(time_motion(path, policy=policy, collision_model=collision), collision_model=collision)
+    core = time_motion(path, policy=policy, collision_model=collision)
+    timed = with_transitions(core, collision_model=collision)
+    # when each mapped frame is reached on the clock of the whole timed motion (after the lead-in
+    # transition), so that the execution can be drawn on the mapped motion's time axis
+    lead = float((timed.diagnostics.get("parts") or [{"duration_s": 0.0}])[0]["duration_s"])
+    wt = np.asarray(core.diagnostics["timing"].get("waypoint_times", ()), float)
+    if wt.shape != (path.n_frames,):  # uniform stretch of the source clock over the motion part
+        span = path.duration_s or 1.0
+        wt = (path.times - path.times[0]) / span * core.duration_s
+    timed = timed.replace(diagnostics={**timed.diagnostics, "timing": {
+        **timed.diagnostics["timing"], "source_frame_times": (lead + wt).tolist()}})
     return with_playback_check(timed, collision)
 
 
@@ -370,9 +382,11 @@ def run_demo(
     with _stage("execute", seconds, progress, "execute timed motions (PID + velocity feedforward, 30 Hz)"):
         from retarget.execution.tracking import execute_timed
 
+        executions: dict[str, Any] = {}
         for name in TIMED_METHODS:
             plot = out / OUTPUT_FILES["tracking_timed"] if name == "optimised" else None
             res = execute_timed(timed[name], plot=plot, seed=seed)  # clearance: checked in "time"
+            executions[name] = res
             methods[name].update({
                 "tracking_e_t_deg_mean": res.tracking_error_deg_mean,
                 "tracking_e_t_deg_std": res.tracking_error_deg_std,
@@ -384,9 +398,17 @@ def run_demo(
     with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
         from retarget.viz.figures import clearance_figure, joint_angles_figure, save_figure
 
+        from types import SimpleNamespace
+
+        from retarget.viz.figures import executed_on_source_clock
+
+        curves = {n: paths[n] for n in TIMED_METHODS}
+        on_clock = SimpleNamespace(diagnostics={"timing": {
+            "waypoint_times": timed["optimised"].diagnostics["timing"]["source_frame_times"]}})
+        curves["executed (optimised, timed)"] = executed_on_source_clock(
+            executions["optimised"], on_clock, paths["optimised"])
         files["joint_angles"] = str(save_figure(
-            joint_angles_figure({n: paths[n] for n in TIMED_METHODS},
-                                title=f"{src.name}: joint angles, linear vs optimised"),
+            joint_angles_figure(curves, title=f"{src.name}: joint angles, linear vs optimised vs executed"),
             out / OUTPUT_FILES["joint_angles"]))
         files["clearance"] = str(save_figure(
             clearance_figure({n: (paths[n].times, clearances[n]) for n in TIMED_METHODS},
@@ -528,7 +550,7 @@ def report_notes(result: DemoResult, playback: dict[str, dict[str, Any]] | None 
 #: Figure captions of report.md, by OUTPUT_FILES key.
 FIGURE_CAPTIONS: dict[str, str] = {
     "tracking_alg1": "Target vs executed per joint, Alg. 1 on the linear (paper) targets, with E_t (paper's Fig. 4)",
-    "joint_angles": "Joint angles, linear vs optimised",
+    "joint_angles": "Joint angles, linear vs optimised vs executed (optimised, timed; on the mapped clock)",
     "clearance": "Self-collision clearance per frame (distance − margin; below 0: collision)",
     "clearance_timed": "Clearance along the timed motions (5 ms playback)",
     "tracking_timed": "E_t over time, timed optimised motion (PID + velocity feedforward)",

@@ -1,0 +1,38 @@
+"""The demo's joint-angle figure carries the executed motion, drawn on the mapped motion's clock."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from retarget.demo import run_demo
+from retarget.execution.tracking import execute_timed
+from retarget.motion import JointPath
+from retarget.viz.figures import executed_on_source_clock
+
+SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
+
+
+def test_executed_curve_lines_up_with_the_mapped_frames(tmp_path: Path) -> None:
+    res = run_demo(SAMPLE, tmp_path / "d", html=False, max_frames=40, progress=lambda _line: None)
+    mapped = JointPath.load(res.files["optimised"])
+    timed = JointPath.load(res.files["optimised_timed"])
+    ft = np.asarray(timed.diagnostics["timing"]["source_frame_times"])
+    lead = timed.diagnostics["parts"][0]["duration_s"]
+    assert ft.shape == (mapped.n_frames,) and np.all(np.diff(ft) >= 0)
+    assert ft[0] >= lead - 1e-9 and ft[-1] <= timed.duration_s + 1e-9  # inside the motion part
+    # the timed motion passes each mapped pose at that time (up to the timing's smoothing, up to
+    # 0.12 rad on this recording's noisy hand: hence medians), and not without the lead-in offset
+    def median_error_deg(times: np.ndarray) -> float:
+        at = np.column_stack([np.interp(times, timed.times, timed.positions[:, j]) for j in range(8)])
+        return float(np.degrees(np.median(np.max(np.abs(at - mapped.positions), axis=1))))
+
+    assert median_error_deg(ft) < 0.5
+    assert median_error_deg(ft - lead) > 4 * median_error_deg(ft) + 0.5
+    executed = executed_on_source_clock(
+        execute_timed(timed), SimpleNamespace(diagnostics={"timing": {"waypoint_times": ft}}), mapped)
+    assert np.allclose(executed.times, mapped.times)
+    assert np.degrees(np.median(np.max(np.abs(executed.positions - mapped.positions), axis=1))) < 2.0
+    assert Path(res.files["joint_angles"]).stat().st_size > 0
