@@ -486,3 +486,53 @@ def test_collision_model_distances_equal_the_optimiser_checker(model, collision,
             assert (pd.pair.a, pd.pair.b) == (checker.pairs[i].a, checker.pairs[i].b)
             assert pd.distance == pytest.approx(closed.distance[n, i], abs=1e-12)
             np.testing.assert_allclose(pd.point_a, closed.point_a[n, i], atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- compiled linearisation
+
+
+def test_compiled_linearisation_equals_numpy(model, collision):
+    """The one-call CasADi linearisation gives the NumPy path's blocks, distances and gradients."""
+    from retarget.mapping.optimised import live_retargeter
+    from retarget.mapping.optimised.compiled import build
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+
+    demo = demonstration_from_robot(model, random_joint_path(model, collision, 3, seed=2))
+    live = live_retargeter(model=model, collision=collision)
+    live.step(demo.positions[0], demo.joint_names, 0.0)
+    p, smooth = live.problem, live.solver.smooth
+    compiled = build(p, smooth)
+    assert compiled is not None
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, q_prev = rng.uniform(p.lower, p.upper), rng.uniform(p.lower, p.upper)
+        smooth.set_reference(q_prev)
+        kin = p.kin.compute(q[None])
+        H, g, cost = p.frame_blocks(kin, np.array([0]), [smooth])
+        _n, i, d, grad = p.checker.contact_arrays(q[None], 10.0, kin)  # every pair
+        out = compiled.evaluate(q, compiled.parameters(0, q_prev))
+        assert out is not None
+        H2, g2, cost2, d2, J2 = out
+        np.testing.assert_allclose(H2, H[0], atol=1e-9)
+        np.testing.assert_allclose(g2, g[0], atol=1e-9)
+        assert cost2 == pytest.approx(cost[0], abs=1e-12)
+        np.testing.assert_allclose(d2[i], d, atol=1e-12)
+        np.testing.assert_allclose(J2[i], grad, atol=1e-9)
+        value, d3 = compiled.value(q, compiled.parameters(0, q_prev))
+        assert value == pytest.approx(cost2, abs=1e-12) and np.allclose(d3, d2, atol=1e-15)
+    # without a previous frame the smoothing term is off
+    kin = p.kin.compute(q[None])
+    _H, _g, cost = p.frame_blocks(kin, np.array([0]))
+    assert compiled.value(q, compiled.parameters(0, None))[0] == pytest.approx(cost[0], abs=1e-12)
+
+
+def test_streaming_same_motion_with_and_without_the_compiled_path(model, collision):
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("torso", n_frames=25)
+    fast = retarget_optimised(demo, mode="streaming", model=model, collision=collision)
+    slow = retarget_optimised(demo, mode="streaming", model=model, collision=collision,
+                              options={"compiled_streaming": False})
+    np.testing.assert_allclose(fast.positions, slow.positions, atol=1e-6)
+    _assert_safe(fast, model, collision)

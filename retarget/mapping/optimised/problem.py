@@ -56,6 +56,8 @@ class Options:
         initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``.
         respect_velocity: streaming: bound each step by the servo velocity limits × frame
             interval (offline, timing is the timing stage's job, so never in trajectory mode).
+        compiled_streaming: streaming: linearise each frame by one CasADi function (same
+            numbers, ~5× less Python; :mod:`.compiled`) when the problem allows it.
         always_sqp: trajectory: run the SQP even when the augmented-Lagrangian warm start
             already satisfies every distance row and the exact check (by default it is then
             the result). Measured on four recordings (MSRC-12 P1_1_1, P1_1_10, Kinect v2
@@ -76,6 +78,7 @@ class Options:
     initial: str = "linear"
     respect_velocity: bool = True
     always_sqp: bool = False
+    compiled_streaming: bool = True
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any] | None) -> "Options":

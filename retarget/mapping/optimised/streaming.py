@@ -115,6 +115,9 @@ class StreamingSolver:
         # kinematics and contacts of the last linearised configuration: the next frame
         # starts where this one ended, so its first linearisation reuses them
         self._cache: tuple[bytes, Any, tuple[np.ndarray, ...]] | None = None
+        #: the one-call CasADi linearisation (:mod:`.compiled`), built on first use if possible
+        self._compiled: Any = None if problem.options.compiled_streaming else False
+        self._params: np.ndarray | None = None
 
     def _dt(self, k: int) -> float:
         t = self.p.times
@@ -126,23 +129,10 @@ class StreamingSolver:
             dt = float(np.median(dts[dts > 0])) if np.any(dts > 0) else 1.0 / 30.0
         return dt
 
-    def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
-                   segment_rows: tuple[np.ndarray, ...] | None, *, model: bool = True) -> dict[str, Any]:
-        """QP numbers at ``q`` and the merit (frame costs + collision penalty).
-
-        With ``model=False`` only the merit and the distance rows (what the trust-region
-        test needs); :meth:`_with_model` adds the Gauss-Newton blocks when the next QP needs them.
-        """
+    def _rows(self, i: np.ndarray, d: np.ndarray, grad: np.ndarray,
+              segment_rows: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's distance rows: the ``rows`` tightest of the near pairs and segment rows."""
         p, opt = self.p, self.p.options
-        key = q.tobytes()
-        if self._cache is not None and self._cache[0] == key:
-            kin, near = self._cache[1], self._cache[2]  # the previous frame ended here
-        else:
-            kin = p.kin.compute(q[None])
-            _n, i, d, grad = p.checker.contact_arrays(q[None], opt.trigger_m, kin)
-            near = (i, d, grad)
-            self._cache = (key, kin, near)
-        i, d, grad = near
         target = p.checker.margins[i] + opt.buffer_m  # rows ask d + ∇d·Δq ≥ target
         frac = np.ones(i.size)
         if segment_rows is not None:  # (fraction, pair, distance, gradient) between frames
@@ -154,6 +144,58 @@ class StreamingSolver:
         lba = np.full(self.rows, -INF)
         A[: order.size, : p.nq] = frac[order, None] * grad[order]
         lba[: order.size] = target[order] - d[order]
+        return A, lba
+
+    def _linearise_compiled(self, k: int, q: np.ndarray, segment_rows: tuple[np.ndarray, ...] | None,
+                            model: bool) -> dict[str, Any] | None:
+        """:meth:`_linearise` by one CasADi call; None where it does not apply (crossing cores)."""
+        p, opt = self.p, self.p.options
+        cf = self._compiled
+        if model:
+            out = cf.evaluate(q, self._params)
+            if out is None:
+                return None
+            Hk, gk, cost, d_all, J_all = out
+        else:
+            cost, d_all = cf.value(q, self._params)
+        clearance = d_all - p.checker.margins
+        # the same closed form the checker evaluates (tests: equal to 1e-9), so its exact
+        # check of q need not recompute the kinematics
+        p.checker._remember(q[None], clearance[None])
+        near = np.flatnonzero(clearance < opt.trigger_m)
+        lin = {"k": k, "q": q, "segment_rows": segment_rows, "active": near, "cost": cost,
+               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near] + opt.buffer_m
+                                                                  - d_all[near])))}
+        lin["merit"] = cost + lin["penalty"]
+        if model:
+            lin["A"], lin["lba"] = self._rows(near, d_all[near], J_all[near], segment_rows)
+            H = self._H.copy()
+            H[: p.nq, : p.nq] = Hk
+            lin.update(H=H, g=np.concatenate([gk, np.full(self.rows, SLACK_LINEAR)]), Hk=Hk, gk=gk)
+        return lin
+
+    def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
+                   segment_rows: tuple[np.ndarray, ...] | None, *, model: bool = True) -> dict[str, Any]:
+        """QP numbers at ``q`` and the merit (frame costs + collision penalty).
+
+        With ``model=False`` only the merit (what the trust-region test needs);
+        :meth:`_with_model` adds the Gauss-Newton blocks and rows when the next QP needs them.
+        """
+        if self._compiled:
+            lin = self._linearise_compiled(k, q, segment_rows, model)
+            if lin is not None:
+                lin["extra"] = extra
+                return lin
+        p, opt = self.p, self.p.options
+        key = q.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            kin, near = self._cache[1], self._cache[2]  # the previous frame ended here
+        else:
+            kin = p.kin.compute(q[None])
+            _n, i, d, grad = p.checker.contact_arrays(q[None], opt.trigger_m, kin)
+            near = (i, d, grad)
+            self._cache = (key, kin, near)
+        A, lba = self._rows(*near, segment_rows)
         lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba, "active": near[0],
                "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near[0]] + opt.buffer_m
                                                                   - near[1])))}
@@ -166,6 +208,8 @@ class StreamingSolver:
     def _with_model(self, lin: dict[str, Any]) -> dict[str, Any]:
         if "Hk" in lin:
             return lin
+        if "kin" not in lin:  # a compiled merit evaluation: evaluate the model there
+            return self._linearise(lin["k"], lin["q"], lin["extra"], lin["segment_rows"])
         p = self.p
         Hk, gk, cost = p.frame_blocks(lin["kin"], np.array([lin["k"]]), lin["extra"])
         H = self._H.copy()
@@ -193,6 +237,12 @@ class StreamingSolver:
             self.smooth.set_reference(q_prev)
             extra = [self.smooth]
         dt = self._dt(k)
+        if self._compiled is None:
+            from retarget.mapping.optimised.compiled import build
+
+            self._compiled = build(p, self.smooth) or False
+        if self._compiled:
+            self._params = self._compiled.parameters(k, q_prev if extra else None)
         segment_rows: tuple[np.ndarray, ...] | None = None
         active: set[int] = set()
         status = "max_iterations"
