@@ -31,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--out", required=True)
     e.add_argument("--units", default="deg", choices=("deg", "rad"), help="csv units (default deg)")
     e.add_argument("--rate", type=float, default=30.0, help="stream rate, Hz (default 30)")
-    e.add_argument("--force", action="store_true", help="export even if the motion collides")
+    e.add_argument("--force", action="store_true",
+                   help="export even if the motion collides (it is re-checked on 5 ms samples first)")
     p.set_defaults(func=run)
 
 
@@ -67,7 +68,15 @@ def run(args: argparse.Namespace) -> int:
         out = {"removed": args.name}
         text = f"removed {args.name}"
     else:
-        path = lib.export(args.name, args.format, args.out, units=args.units, rate_hz=args.rate, force=args.force)
+        # re-checked here (5 ms playback), not taken from the entry: a motion timed without the
+        # collision check carries no playback record and would otherwise pass as clear
+        collision_model = None
+        if not args.force:
+            from retarget.robot import load_collision_model
+
+            collision_model = load_collision_model()
+        path = lib.export(args.name, args.format, args.out, units=args.units, rate_hz=args.rate, force=args.force,
+                          collision_model=collision_model)
         out = {"exported": args.name, "format": args.format, "out": str(path)}
         text = f"wrote {path}"
     print(json.dumps(out, indent=1) if args.json else text)

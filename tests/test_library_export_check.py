@@ -1,0 +1,42 @@
+"""``retarget library export`` re-checks collisions; an unchecked colliding entry is refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from retarget.cli.main import main
+from retarget.library import Library
+from retarget.motion import JointPath
+from retarget.robot import QT_JOINT_NAMES, home_pose, load_collision_model
+from retarget.timing import time_motion
+
+#: Right hand inside the body (Body / RightHand overlap, about 2 cm).
+INSIDE = np.radians([65.4, 6.7, -56.1, -40.3, -87.6, -105.2, -20.0, -36.3])
+
+
+def test_unchecked_colliding_entry_is_not_exported(tmp_path: Path, capsys) -> None:
+    assert load_collision_model().min_clearance(INSIDE).clearance < 0
+    h = np.asarray(home_pose(), float)
+    timed = time_motion(JointPath(QT_JOINT_NAMES, np.linspace(0, 3, 3), np.vstack([h, INSIDE, h]), method="test"))
+    assert "playback" not in timed.diagnostics  # timed without the collision check
+    lib = tmp_path / "lib"
+    Library(lib).add("sneaky", timed)
+    out = tmp_path / "m.csv"
+    assert main(["library", "--library", str(lib), "export", "sneaky", "--format", "csv", "--out", str(out)]) == 2
+    assert "collides" in capsys.readouterr().err and not out.exists()
+    assert main(["library", "--library", str(lib), "export", "sneaky", "--format", "csv", "--out", str(out),
+                 "--force"]) == 0
+    assert out.exists()
+
+
+def test_clear_entry_is_exported(tmp_path: Path) -> None:
+    h = np.asarray(home_pose(), float)
+    q = h.copy()
+    q[2] += 0.5
+    lib = tmp_path / "lib"
+    Library(lib).add("ok", time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0]), np.vstack([h, q]))))
+    out = tmp_path / "ok.json"
+    assert main(["library", "--library", str(lib), "export", "ok", "--out", str(out)]) == 0
+    assert JointPath.load(out).n_frames > 2
