@@ -199,19 +199,24 @@ class ConicQP:
         h_vals = self._values(H, self._h_rows, self._h_cols, (self.n, self.n), "H")
         a_vals = self._values(A, self._a_rows, self._a_cols, (self.m, self.n), "A")
         n, m = self.n, self.m
-        pieces = [h_vals, self._vector(g, n, 0.0, "g"), a_vals, self._vector(lba, m, -INF, "lba"),
-                  self._vector(uba, m, INF, "uba"), self._vector(lbx, n, -INF, "lbx"),
-                  self._vector(ubx, n, INF, "ubx")]
-        if np.any(pieces[5] > pieces[6]) or np.any(pieces[3] > pieces[4]):
+        vectors = [self._vector(g, n, 0.0), self._vector(lba, m, -INF), self._vector(uba, m, INF),
+                   self._vector(lbx, n, -INF), self._vector(ubx, n, INF)]
+        numbers = np.concatenate(vectors)
+        if np.isnan(numbers).any():
+            what = next(w for w, v in zip(("g", "lba", "uba", "lbx", "ubx"), vectors) if np.isnan(v).any())
+            raise QPError(f"{what} contains NaN")
+        numbers = np.minimum(np.maximum(numbers, -INF), INF)
+        o = n
+        lba_, uba_, lbx_, ubx_ = numbers[o: o + m], numbers[o + m: o + 2 * m], numbers[o + 2 * m: o + 2 * m + n], \
+            numbers[o + 2 * m + n:]
+        if np.any(lbx_ > ubx_) or np.any(lba_ > uba_):
             raise QPError("infeasible bounds: some lower bound exceeds its upper bound")
-        if warm_start and self._x0 is not None:
-            pieces += [self._x0, self._lam_x0, self._lam_a0]
-        else:  # CasADi's defaults
-            pieces += [np.zeros(n), np.zeros(n), np.zeros(m)]
+        warm = (self._x0, self._lam_x0, self._lam_a0) if warm_start and self._x0 is not None else (
+            np.zeros(n), np.zeros(n), np.zeros(m))  # CasADi's defaults
         flat = self._flat_function()
         t0 = time.perf_counter()
         try:
-            out = np.asarray(flat(np.concatenate(pieces))).ravel()
+            out = np.asarray(flat(np.concatenate([h_vals, numbers[:n], a_vals, numbers[n:], *warm]))).ravel()
         except RuntimeError as exc:
             raise QPError(f"{self.solver} failed: {str(exc).splitlines()[-1]}") from None
         elapsed = time.perf_counter() - t0
@@ -257,13 +262,11 @@ class ConicQP:
 
     # ---------------------------------------------------------------- helpers
     @staticmethod
-    def _vector(v: Any, size: int, default: float, what: str) -> np.ndarray:
+    def _vector(v: Any, size: int, default: float) -> np.ndarray:
         if v is None:
             return np.full(size, default)
-        out = np.broadcast_to(np.asarray(v, dtype=float), (size,))
-        if np.isnan(out).any():
-            raise QPError(f"{what} contains NaN")
-        return np.minimum(np.maximum(out, -INF), INF)
+        out = np.asarray(v, dtype=float)
+        return out if out.shape == (size,) else np.broadcast_to(out, (size,))
 
     @staticmethod
     def _values(M: Any, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], what: str) -> np.ndarray:
