@@ -318,7 +318,7 @@ def _difference_operator(times: np.ndarray, nq: int, order: int):
     dt = np.diff(np.asarray(times, dtype=float))
     dt = np.where(dt > 0, dt, np.median(dt[dt > 0]) if np.any(dt > 0) else REFERENCE_DT_S)
     # rows k use the interval(s) starting at frame k; residual in rad per reference frame^order
-    step = np.array([np.mean(dt[k:k + order]) for k in range(N - order)])
+    step = np.convolve(dt, np.full(order, 1.0 / order), mode="valid")  # mean of dt[k:k+order]
     S = sps.diags((REFERENCE_DT_S / step) ** order)
     return sps.kron(S @ D, sps.eye(nq), format="csr")
 
