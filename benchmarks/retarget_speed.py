@@ -11,6 +11,9 @@ streaming QP under every CasADi conic plugin and the trajectory QP under the spa
 ones. The peer is optional (``pip install torch==2.13.0 dex-retargeting``, extra
 ``bench``); without it the peer rows are skipped with a message.
 
+Measured (2 shared cores, MSRC-12 P1_1_1_p19, 600 frames, three runs of three): streaming
+0.79-1.11 ms/frame min, trajectory 0.18-0.23, peer 1.63-2.61: 2.0-2.3× and 9-11× (min/min).
+
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
 one frame at a time from the previous result, inside the joint limits; it has no

@@ -19,7 +19,7 @@ Per-frame diagnostics go into ``JointPath.diagnostics["frames"]``: solve status
 (``solved``; ``max_iterations`` = iteration budget spent, output still verified;
 ``repaired`` = the path's frame failed the exact check and was re-solved on its own;
 ``qp_failed``; ``fallback`` = moved to the nearest safe configuration), SQP iterations,
-minimum clearance (m, exact FCL), active collision pairs (those close enough to get
+minimum clearance (m, exact: closed form for sphere/capsule pairs, FCL otherwise), active collision pairs (those close enough to get
 distance rows) and time (ms). Fallback frames are listed with the reason under
 ``"fallbacks"``. Whatever the status, every returned frame is inside the limits and
 every frame and every segment between frames has clearance ≥ 0 (checked, not assumed).

@@ -3,7 +3,7 @@
 * :class:`Box` — bounds on each step ``Δq`` (joint limits, streaming velocity
   bounds and the SQP trust region all become one box, by intersection).
 * :class:`DistanceRow` — one linearised self-collision constraint
-  ``d + ∇d · Δq ≥ margin`` (``∇d`` from FCL witness points and Pinocchio Jacobians),
+  ``d + ∇d · Δq ≥ margin`` (``∇d`` from the witness points and the link Jacobians),
   either at a frame or at an interpolated configuration between two frames.
 * :class:`CollisionChecker` — broad phase (bounding spheres within a trigger
   distance), exact distances with gradients for the near pairs, and the exact
@@ -370,9 +370,11 @@ class CollisionChecker:
     def clearances(self, Q: np.ndarray, *, exact: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """``(N,)`` smallest clearance per configuration and ``(N,)`` index of that pair.
 
-        With ``exact=False`` only the sign is guaranteed (faster): configurations whose
-        every lower bound is ≥ 0 report the smallest bound, the search stops at the first
-        negative clearance, and penetration depths are not computed.
+        When every pair is a sphere/capsule pair (:attr:`all_exact`) the closed form is the
+        exact answer, penetration depth included, for both values of ``exact``. Otherwise
+        FCL refines the candidates; with ``exact=False`` only the sign is then guaranteed
+        (faster): configurations whose every lower bound is ≥ 0 report the smallest bound,
+        the search stops at the first negative clearance, and depths are not computed.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         lb = self._cached_bounds(Q)
@@ -432,7 +434,7 @@ class CollisionChecker:
         most ``M_ab = M_a + M_b`` over the segment (linearly bounded in the fraction t). With
         clearance lower bounds ``c_0, c_1`` at the ends, the pair's clearance is at least
         ``max(c_0 − M_ab·t, c_1 − M_ab·(1 − t)) ≥ (c_0 + c_1 − M_ab)/2`` everywhere on the
-        segment (capsule bounds, exact FCL values for near pairs). Segments with a pair whose bound
+        segment (capsule bounds: exact for sphere/capsule pairs, FCL values for other near pairs). Segments with a pair whose bound
         is negative are bisected (bounds at the midpoints) until certified, until a
         configuration with negative clearance is found, or until ``M_ab < tolerance_m``
         (then the ends decide). ``endpoint_clearance`` is accepted for interface
