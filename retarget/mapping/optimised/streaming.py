@@ -59,6 +59,12 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
     return q_safe + lo * d, lo
 
 
+#: The merit penalises distances below margin + MERIT_BUFFER·buffer, while the QP's rows ask
+#: for margin + buffer: a step that the linearisation lets end slightly inside the buffer (sliding
+#: along an obstacle) is then not rejected for it (the exact check still asks for the margin).
+MERIT_BUFFER = 0.5
+
+
 def _unconstrained_if_feasible(lin: dict[str, Any], box: Box, rows: int) -> np.ndarray | None:
     """The QP's solution when no constraint is active, else None.
 
@@ -164,8 +170,8 @@ class StreamingSolver:
         p.checker._remember(q[None], clearance[None])
         near = np.flatnonzero(clearance < opt.trigger_m)
         lin = {"k": k, "q": q, "segment_rows": segment_rows, "active": near, "cost": cost,
-               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near] + opt.buffer_m
-                                                                  - d_all[near])))}
+               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near] + MERIT_BUFFER
+                                                                  * opt.buffer_m - d_all[near])))}
         lin["merit"] = cost + lin["penalty"]
         if model:
             lin["A"], lin["lba"] = self._rows(near, d_all[near], J_all[near], segment_rows)
@@ -197,8 +203,8 @@ class StreamingSolver:
             self._cache = (key, kin, near)
         A, lba = self._rows(*near, segment_rows)
         lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba, "active": near[0],
-               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near[0]] + opt.buffer_m
-                                                                  - near[1])))}
+               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near[0]] + MERIT_BUFFER
+                                                                  * opt.buffer_m - near[1])))}
         if model:
             return self._with_model(lin)
         lin["cost"] = float(p.frame_values(kin, np.array([k]), extra)[0])
@@ -290,6 +296,13 @@ class StreamingSolver:
             predicted = lin["merit"] - (lin["cost"] + lin["gk"] @ dq + 0.5 * dq @ lin["Hk"] @ dq
                                         + SLACK_LINEAR * float(np.sum(x[p.nq:])))
             actual = lin["merit"] - lin_new["merit"]
+            if actual < 0.0 and predicted <= 1e-6 * (1e-3 + abs(lin["merit"])):
+                # the model promised (next to) nothing and the step made it worse: q is already
+                # a stationary point up to round-off; stop here, pending the exact check
+                verified = frame_is_safe(p.checker, q, q_prev)
+                if verified[0]:
+                    status = "solved"
+                    break
             if actual >= 0.0:
                 q, lin = q_new, lin_new
                 if actual >= 0.9 * predicted and step < 0.9 * radius:
