@@ -520,6 +520,9 @@ def test_compiled_linearisation_equals_numpy(model, collision):
         np.testing.assert_allclose(J2[i], grad, atol=1e-9)
         value, d3 = compiled.value(q, compiled.parameters(0, q_prev))
         assert value == pytest.approx(cost2, abs=1e-12) and np.allclose(d3, d2, atol=1e-15)
+    Q = rng.uniform(p.lower, p.upper, size=(3, p.nq))
+    _kin, R, P = p.checker._poses(Q)
+    np.testing.assert_allclose(compiled.clearances(Q), p.checker._lower_bounds(R, P), atol=1e-12)
     # without a previous frame the smoothing term is off
     kin = p.kin.compute(q[None])
     _H, _g, cost = p.frame_blocks(kin, np.array([0]))

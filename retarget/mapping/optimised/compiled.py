@@ -168,6 +168,11 @@ class CompiledFrame:
             return None
         return H, g, cost, d, Jd
 
+    def clearances(self, Q: np.ndarray) -> np.ndarray:
+        """``(K, P)`` clearances (distance − margin) of configurations ``Q (K, nq)``."""
+        zeros = np.zeros(self.n_params)
+        return np.stack([self.value(q, zeros)[1] for q in np.atleast_2d(Q)]) - self.p.checker.margins
+
     def value(self, q: np.ndarray, params: np.ndarray) -> tuple[float, np.ndarray]:
         """``(cost, d (P,))`` without derivatives."""
         out = np.asarray(self._value(np.concatenate([q, params]))).ravel()

@@ -196,6 +196,9 @@ class CollisionChecker:
         # per-pair clearances of the last few single configurations seen (streaming: the
         # linearisation at q already has them, so the exact check of q costs nothing)
         self._bounds_cache: dict[bytes, np.ndarray] = {}
+        #: optional ``Q (K, nq) -> (K, P)`` clearances by the same closed form (e.g. the
+        #: streaming solver's compiled function), used for a few configurations at a time
+        self.bounds_function: Any = None
 
     def pair_name(self, i: int) -> str:
         return f"{self.pairs[i].a}|{self.pairs[i].b}"
@@ -378,6 +381,9 @@ class CollisionChecker:
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         lb = self._cached_bounds(Q)
+        if lb is None and self.bounds_function is not None and self.all_exact and Q.shape[0] <= 4:
+            lb = self.bounds_function(Q)
+            self._remember(Q, lb)
         if lb is None:
             _kin, R, p = self._poses(Q)
             lb = self._lower_bounds(R, p)
@@ -417,6 +423,10 @@ class CollisionChecker:
         bound is below ``refine_below_m`` (negative values there are true penetrations)."""
         lb = self._cached_bounds(Q)
         if lb is not None:
+            return lb
+        if self.bounds_function is not None and self.all_exact and Q.shape[0] <= 4:
+            lb = self.bounds_function(Q)
+            self._remember(Q, lb)
             return lb
         _kin, R, p = self._poses(Q)
         lb = self._lower_bounds(R, p)

@@ -247,6 +247,8 @@ class StreamingSolver:
             from retarget.mapping.optimised.compiled import build
 
             self._compiled = build(p, self.smooth) or False
+            if self._compiled:
+                p.checker.bounds_function = self._compiled.clearances
         if self._compiled:
             self._params = self._compiled.parameters(k, q_prev if extra else None)
         segment_rows: tuple[np.ndarray, ...] | None = None
