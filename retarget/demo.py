@@ -298,7 +298,7 @@ def run_demo(
     with _stage("map", seconds, progress, "map and evaluate: linear (paper) and optimised (collision-aware QP)"):
         from retarget.compare import compare_file
         from retarget.mapping import get_method
-        from retarget.robot import load_collision_model, load_model
+        from retarget.robot import active_profile, load_collision_model, load_model
 
         model = load_model()
         collision = load_collision_model(model)
@@ -315,6 +315,8 @@ def run_demo(
         # Mapping and pose metrics in one call, as `retarget compare` computes them.
         entry, evaluations, paths = compare_file(demo, available, mirror=mirror, mode="trajectory",
                                                  model=model, collision=collision, return_motions=True)
+        profile = active_profile()  # every motion written records the robot it was made for
+        paths = {name: profile.stamp(path) for name, path in paths.items()}
         for name in TIMED_METHODS:
             files[name] = str(paths[name].save(out / OUTPUT_FILES[name]))
 
@@ -357,6 +359,7 @@ def run_demo(
         for name in TIMED_METHODS:
             try:
                 timed[name], reports[name] = _time_with_transitions(paths[name], policy, collision)
+                timed[name] = profile.stamp(timed[name], timed=True)
             except VerificationError as exc:
                 raise VerificationError(f"timing the {name} motion: {exc}") from None
             sigma = timed[name].diagnostics["timing"]["smooth_sigma"]

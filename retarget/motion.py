@@ -47,7 +47,8 @@ class JointPath:
         diagnostics: per-method facts (clipped values, solve status per frame...),
             JSON-serialisable.
         source: recording the motion came from ("" if none).
-        robot: robot variant name the motion was made for.
+        robot: robot the motion was made for, e.g. ``"qtrobot-v2"`` (default: the active
+            :class:`retarget.robot.RobotProfile`'s name; files without the key are V1).
         velocity_limits / acceleration_limits: per joint (rad/s, rad/s^2) the
             motion was timed under, or None if it has not been timed.
         labels: per-frame labels (e.g. key poses), or None.
@@ -59,7 +60,7 @@ class JointPath:
     method: str = ""
     diagnostics: dict[str, Any] = field(default_factory=dict)
     source: str = ""
-    robot: str = "qtrobot-v1"
+    robot: str = field(default_factory=lambda: _active_robot_name())
     velocity_limits: np.ndarray | None = None
     acceleration_limits: np.ndarray | None = None
     labels: tuple[str, ...] | None = None
@@ -198,6 +199,12 @@ class JointPath:
         except json.JSONDecodeError as exc:
             raise InputError(f"invalid JSON ({exc.msg})", file=str(path), line=exc.lineno) from None
         return cls.from_dict(d, file=str(path))
+
+
+def _active_robot_name() -> str:
+    from retarget.robot import active_profile
+
+    return active_profile().name
 
 
 def load_robot_motion(file: str | os.PathLike[str], joint_names: tuple[str, ...] | None = None) -> JointPath:

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 #: The project's canonical joint order for every JointPath of QTrobot.
 QT_JOINT_NAMES: tuple[str, ...] = (
@@ -54,11 +59,173 @@ def urdf_path() -> Path:
     return description_dir() / URDF_FILE
 
 
-def load_limits(variant: str = "v1", overrides=None, calibration=None):
+# --------------------------------------------------------------------------- robot profile
+#: Environment variables that configure the robot profile (the command-line options win).
+ENV_VARIANT = "RETARGET_ROBOT_VARIANT"
+ENV_LIMITS = "RETARGET_LIMITS"
+ENV_CALIBRATION = "RETARGET_CALIBRATION"
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """Which QTrobot the motions are for: variant, a user limits-override file, a calibration file.
+
+    :func:`load_limits`, :func:`load_model` and :func:`load_collision_model` called without
+    a variant use the active profile (:func:`active_profile`); every motion written under it
+    records it (``JointPath.robot`` = :attr:`name`, ``diagnostics["robot_profile"]`` =
+    :meth:`describe`).
+
+    Attributes:
+        variant: one of :data:`VARIANTS`.
+        limits: partial limits YAML merged over the variant's (same format as ``limits_v1.yaml``), or None.
+        calibration: per-robot calibration YAML (see ``calibration.example.yaml``), or None.
+    """
+
+    variant: str = "v1"
+    limits: str | None = None
+    calibration: str | None = None
+
+    def __post_init__(self) -> None:
+        _check_variant(self.variant)
+        for key in ("limits", "calibration"):
+            value = getattr(self, key)
+            if value is not None:  # absolute, so the record in a motion stays meaningful elsewhere
+                object.__setattr__(self, key, str(Path(value).expanduser().resolve()))
+
+    @property
+    def name(self) -> str:
+        """Robot name written into motions, e.g. ``"qtrobot-v2"``."""
+        return f"qtrobot-{self.variant}"
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready record of this profile (what a motion's diagnostics keep)."""
+        return {"robot": self.name, "variant": self.variant, "limits_file": self.limits,
+                "calibration_file": self.calibration}
+
+    def label(self) -> str:
+        """One line for messages: ``qtrobot-v2 (limits FILE, calibration FILE)``."""
+        files = [f"{k} {v}" for k, v in (("limits", self.limits), ("calibration", self.calibration)) if v]
+        return self.name + (f" ({', '.join(files)})" if files else "")
+
+    def check_files(self) -> None:
+        """Load the files once so a bad one fails now, naming the file (DescriptionError)."""
+        if self.limits is not None or self.calibration is not None:
+            self.load_limits()
+
+    def load_limits(self):  # noqa: ANN201 - solvers.robot_model.JointLimits
+        return _variant_limits(self.variant, self.limits, self.calibration)
+
+    def load_model(self):  # noqa: ANN201 - solvers.robot_model.RobotModel
+        if self.limits is None and self.calibration is None:
+            return load_model(self.variant)  # the stock model (one cache entry per variant)
+        return load_model(self.variant, calibration=self.calibration, overrides=self.limits)
+
+    def load_collision_model(self, model=None):  # noqa: ANN001, ANN201 - solvers.collision.CollisionModel
+        return load_collision_model(self.load_model() if model is None else model)
+
+    def stamp(self, path: Any, *, timed: bool = False) -> Any:
+        """``path`` (a JointPath) recorded as made under this profile, or with ``timed`` as timed
+        under it (``diagnostics["timing"]["robot_profile"]``); ``robot`` becomes :attr:`name`."""
+        diag = dict(path.diagnostics)
+        if timed:
+            diag["timing"] = {**dict(diag.get("timing", {})), "robot_profile": self.describe()}
+        else:
+            diag["robot_profile"] = self.describe()
+        return path.replace(robot=self.name, diagnostics=diag)
+
+    @classmethod
+    def from_description(cls, d: Mapping[str, Any] | None, robot: str = "qtrobot-v1") -> "RobotProfile":
+        """The profile a motion records (``diagnostics["robot_profile"]``, else its ``robot`` name)."""
+        if isinstance(d, Mapping) and d.get("variant"):
+            return cls(str(d["variant"]), d.get("limits_file"), d.get("calibration_file"))
+        return cls(robot.split("-")[-1] if "-" in robot else robot)
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> "RobotProfile | None":
+        """The profile set by :data:`ENV_VARIANT`, :data:`ENV_LIMITS`, :data:`ENV_CALIBRATION`, or None."""
+        env = os.environ if environ is None else environ
+        values = {k: env.get(v) or None for k, v in (("variant", ENV_VARIANT), ("limits", ENV_LIMITS),
+                                                     ("calibration", ENV_CALIBRATION))}
+        if not any(values.values()):
+            return None
+        if values["variant"] is not None and values["variant"] not in VARIANTS:
+            from retarget.errors import UnknownNameError
+
+            raise UnknownNameError(f"robot variant (from {ENV_VARIANT})", values["variant"], VARIANTS)
+        return cls(values["variant"] or "v1", values["limits"], values["calibration"])
+
+
+#: The profile the command line configured (``retarget --robot-variant ...``), see :func:`using_profile`.
+_CONFIGURED: list[RobotProfile] = []
+
+
+@contextlib.contextmanager
+def using_profile(profile: RobotProfile | None) -> Iterator[RobotProfile | None]:
+    """Make ``profile`` the configured profile inside the block (None: leave it as it is)."""
+    if profile is None:
+        yield None
+        return
+    _CONFIGURED.append(profile)
+    try:
+        yield profile
+    finally:
+        _CONFIGURED.pop()
+
+
+def configured_profile() -> RobotProfile | None:
+    """The profile the user chose: the command line's (:func:`using_profile`), else the environment's, else None."""
+    return _CONFIGURED[-1] if _CONFIGURED else RobotProfile.from_env()
+
+
+def active_profile() -> RobotProfile:
+    """:func:`configured_profile`, or the default QTrobot V1 with its stock limits."""
+    return configured_profile() or RobotProfile()
+
+
+def motion_profile(path: Any) -> RobotProfile:
+    """The profile a motion is recorded as made (and, once timed, timed) under."""
+    diag = getattr(path, "diagnostics", {}) or {}
+    timing = diag.get("timing", {}) if isinstance(diag.get("timing"), Mapping) else {}
+    return RobotProfile.from_description(timing.get("robot_profile") or diag.get("robot_profile"),
+                                         str(getattr(path, "robot", "qtrobot-v1")))
+
+
+def profile_for_motion(path: Any) -> RobotProfile:
+    """Limits a motion is checked/timed/played under: the user's profile if one is configured,
+    else the one the motion records (so a V2 motion is checked as V2 without repeating the option)."""
+    return configured_profile() or motion_profile(path)
+
+
+def profile_change_note(path: Any, profile: RobotProfile, limits=None) -> str | None:  # noqa: ANN001
+    """A sentence if the timed motion ``path`` is re-verified under other limits than it was timed under.
+
+    Compares the recorded profile and the stored velocity/acceleration limits with ``profile``
+    (its limits, or ``limits`` if given). None when they agree or the motion is not timed.
+    """
+    import numpy as np
+
+    if getattr(path, "velocity_limits", None) is None or getattr(path, "acceleration_limits", None) is None:
+        return None
+    lim = (limits if limits is not None else profile.load_limits()).reordered(path.joint_names)
+    recorded = motion_profile(path)
+    differs = [n for n, v, a, v2, a2 in zip(path.joint_names, path.velocity_limits, path.acceleration_limits,
+                                            lim.velocity, lim.acceleration)
+               if not (np.isclose(v, v2, rtol=1e-9, atol=1e-12) and np.isclose(a, a2, rtol=1e-9, atol=1e-12))]
+    if recorded == profile and not differs:
+        return None
+    what = f"; speed limits differ for {', '.join(differs)}" if differs else ""
+    return (f"timed under {recorded.label()}, re-verified under {profile.label()}{what}: "
+            "re-time it (retarget time) for this robot")
+
+
+# --------------------------------------------------------------------------- limits and models
+def load_limits(variant: str | None = None, overrides=None, calibration=None):
     """Joint limits of a QTrobot variant, in QT_JOINT_NAMES order (rad, rad/s, rad/s^2).
 
     Args:
-        variant: one of :data:`VARIANTS`.
+        variant: one of :data:`VARIANTS`; None (default): the active :class:`RobotProfile`
+            (:func:`active_profile`), whose limits and calibration files then apply too
+            unless ``overrides`` / ``calibration`` are given.
         overrides: a partial limits YAML path, a parsed mapping, or a list of them, merged over
             the variant's defaults in order (same format as ``limits_v1.yaml``).
         calibration: a calibration YAML path (or ``solvers.robot_model.Calibration``); its measured
@@ -71,6 +238,15 @@ def load_limits(variant: str = "v1", overrides=None, calibration=None):
         retarget.errors.UnknownNameError: unknown variant.
         solvers.errors.DescriptionError: a bad file, naming the file and key.
     """
+    if variant is None:
+        profile = active_profile()
+        variant = profile.variant
+        overrides = profile.limits if overrides is None else overrides
+        calibration = profile.calibration if calibration is None else calibration
+    return _variant_limits(variant, overrides, calibration)
+
+
+def _variant_limits(variant: str, overrides, calibration):  # noqa: ANN001, ANN202
     from solvers.robot_model import JointLimits
 
     _check_variant(variant)
@@ -94,19 +270,36 @@ def load_calibration(path):
 _MODEL_CACHE: dict = {}
 
 
-def load_model(variant: str = "v1", calibration=None):
-    """The QTrobot kinematic model with the variant's (and calibration's) limits.
+def _file_key(path) -> Any:  # noqa: ANN001
+    if path is None or not isinstance(path, (str, os.PathLike)):
+        return None if path is None else id(path)
+    p = Path(path).resolve()
+    try:
+        return (str(p), p.stat().st_mtime_ns)  # an edited file is read again
+    except OSError:
+        return (str(p), None)
 
-    Joint vectors are in :data:`QT_JOINT_NAMES` order, radians. Cached per
-    (variant, calibration path): treat the returned model as read-only.
+
+def load_model(variant: str | None = None, calibration=None, overrides=None):
+    """The QTrobot kinematic model with the variant's (overrides', calibration's) limits.
+
+    Without a variant the active :class:`RobotProfile` decides all three (see :func:`load_limits`).
+    Joint vectors are in :data:`QT_JOINT_NAMES` order, radians. Cached per (variant, files):
+    treat the returned model as read-only.
     """
     from solvers.robot_model import RobotModel
 
+    if variant is None:
+        profile = active_profile()
+        variant = profile.variant
+        calibration = profile.calibration if calibration is None else calibration
+        overrides = profile.limits if overrides is None else overrides
     _check_variant(variant)
-    key = (variant, None if calibration is None else str(Path(calibration).resolve()))
+    key = (variant, _file_key(calibration),
+           tuple(_file_key(o) for o in overrides) if isinstance(overrides, (list, tuple)) else _file_key(overrides))
     model = _MODEL_CACHE.get(key)
     if model is None:
-        limits = load_limits(variant, calibration=calibration)
+        limits = _variant_limits(variant, overrides, calibration)
         model = RobotModel(urdf_path(), joint_names=QT_JOINT_NAMES, limits=limits)
         _MODEL_CACHE[key] = model
     return model
@@ -116,7 +309,7 @@ def load_collision_model(model=None):
     """python-fcl self-collision model from the URDF collision geometry and ``collision.yaml``.
 
     Args:
-        model: the RobotModel to use for kinematics (default: ``load_model()``).
+        model: the RobotModel to use for kinematics (default: ``load_model()``, the active profile's).
 
     Returns:
         solvers.collision.CollisionModel

@@ -62,17 +62,21 @@ def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
         raise VerificationError(f"no home angle for joint {exc}; valid: {', '.join(QT_JOINT_NAMES)}") from None
 
 
-def _variant(robot_name: str) -> str:
-    return robot_name.split("-")[-1] if "-" in robot_name else robot_name
-
-
 def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
-    """``limits`` (default: the motion's robot variant's servo limits) in the motion's joint order.
+    """``limits`` in the motion's joint order; default: the limits of
+    :func:`retarget.robot.profile_for_motion` (the robot profile the user configured, else the
+    one the motion records: its variant, limits-override and calibration files).
 
     Raises:
         VerificationError: the limits lack a joint of the motion (the message lists theirs).
     """
-    lim = limits if limits is not None else robot_limits(_variant(path.robot))
+    if limits is None:
+        from retarget.robot import profile_for_motion
+
+        profile = profile_for_motion(path)
+        stock = profile.limits is None and profile.calibration is None
+        limits = robot_limits(profile.variant) if stock else profile.load_limits()
+    lim = limits
     try:
         return lim.reordered(path.joint_names)
     except SolverUnknownNameError as exc:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 #: Operation -> help line; the order ``retarget author --help`` lists them.
 OPERATIONS: dict[str, str] = {
@@ -78,15 +79,27 @@ def _summary(motion, out: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from retarget.robot import profile_change_note, profile_for_motion, using_profile
+
+    first = _load(args.motion, args.library)
+    second = _load(args.second, args.library) if args.operation == "join" else None
+    # the configured robot (retarget --robot-variant ...), else the one the motion records
+    profile = profile_for_motion(first)
+    for name, motion in ((args.motion, first), (getattr(args, "second", None), second)):
+        note = None if motion is None else profile_change_note(motion, profile)
+        if note:
+            print(f"retarget author: warning: {name}: {note}", file=sys.stderr)
+    with using_profile(profile):
+        return _author(args, first, second, profile)
+
+
+def _author(args: argparse.Namespace, first, second, profile) -> int:  # noqa: ANN001 - JointPaths, RobotProfile
     from retarget import authoring
     from retarget.errors import InputError
 
-    first = _load(args.motion, args.library)
     kw = {"allow_collision": args.allow_collision}
     if not args.no_collision_check:
-        from retarget.robot import load_collision_model
-
-        kw["collision_model"] = load_collision_model()
+        kw["collision_model"] = profile.load_collision_model()
     op = args.operation
     if op == "trim":
         results = [authoring.trim(first, args.start, args.end, **kw)]
@@ -97,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     elif op == "loop":
         results = [authoring.loop(first, args.repeats, **kw)]
     elif op == "join":
-        results = [authoring.join(first, _load(args.second, args.library), **kw)]
+        results = [authoring.join(first, second, **kw)]
     elif op == "speed":
         results = [authoring.speed_scale(first, args.factor, **kw)]
     else:

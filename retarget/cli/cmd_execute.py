@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -213,17 +214,30 @@ def _print(summary: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from retarget.motion import load_robot_motion
+    from retarget.robot import profile_change_note, profile_for_motion, using_profile
+
+    paths = [load_robot_motion(m) for m in args.motion]
+    # the configured robot (retarget --robot-variant ...), else the one the (first) motion records
+    profile = profile_for_motion(paths[0])
+    notes = [f"{name}: {note}" for name, path in zip(args.motion, paths)
+             if (note := profile_change_note(path, profile))]
+    for note in notes:
+        print(f"retarget execute: warning: {note}", file=sys.stderr)
+    with using_profile(profile):
+        return _execute(args, paths, notes)
+
+
+def _execute(args: argparse.Namespace, paths: list, notes: list[str]) -> int:
     from pathlib import Path
 
     import numpy as np
 
-    from retarget.motion import load_robot_motion
-
-    paths = [load_robot_motion(m) for m in args.motion]
     if len(paths) == 1 and paths[0].is_timed and not (args.alg1 or args.open_loop):
         hook = _timed_hook()
         if hook is not None:
             summary = execute_timed_cli(hook, paths[0], args, args.motion[0])
+            summary["robot_profile_notes"] = notes
             if args.json:
                 print(json.dumps(summary, indent=1))
             else:
@@ -251,6 +265,7 @@ def run(args: argparse.Namespace) -> int:
                "tracking_error_deg_max": float(e.max()),
                "iterations_capped": sum(s["iterations_capped"] for s in summaries),
                "clipped_commands": sum(s["clipped_commands"] for s in summaries)}
+    out["robot_profile_notes"] = notes
     if args.json:
         print(json.dumps(out, indent=1))
     else:

@@ -64,17 +64,30 @@ def slowed_for_velocity(path, percent: float, velocity_limits):
 
 
 def run(args: argparse.Namespace) -> int:
-    from retarget.errors import VerificationError
     from retarget.motion import load_robot_motion
+    from retarget.robot import profile_for_motion, using_profile
+
+    path = load_robot_motion(args.motion)
+    # the configured robot (retarget --robot-variant ...), else the one the motion records
+    with using_profile(profile_for_motion(path)):
+        return _play(args, path)
+
+
+def _play(args: argparse.Namespace, path) -> int:  # noqa: ANN001 - JointPath
+    from retarget.errors import VerificationError
+    from retarget.robot import active_profile, profile_change_note
     from retarget.ros.backend import DryRunRobot
     from retarget.ros.driver_sim import home_pose
     from retarget.ros.limits import command_limits
     from retarget.ros.player import PidGains, check_motion, default_collision_model, model_clearance, play
 
-    path = load_robot_motion(args.motion)
     limits = command_limits()
     collision_model = default_collision_model()
     clearance = None if collision_model is None else model_clearance(collision_model=collision_model)
+    print(f"check: robot {active_profile().label()}")
+    note = profile_change_note(path, active_profile(), limits)
+    if note:
+        print(f"check: WARNING {args.motion} {note}")
     check = check_motion(path, limits, clearance=clearance)
     for note in check.notes:
         print(f"check: {note}")

@@ -22,9 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("streaming", "trajectory"), default=None,
                    help="optimised method only: per-frame streaming or whole-trajectory solve")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
-    p.add_argument("--calibration", default=None, metavar="FILE",
+    p.add_argument("--calibration", dest="alias_robot_calibration", default=None, metavar="FILE",
                    help="per-robot calibration YAML (see robots/qtrobot_urdf/calibration.example.yaml): "
-                        "its measured stops replace the joint limits the motion is kept within")
+                        "its measured stops replace the joint limits the motion is kept within "
+                        "(same as the global 'retarget --calibration FILE run ...')")
     p.add_argument("--out", required=True, help="motion JSON to write")
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
     p.set_defaults(func=run)
@@ -52,24 +53,24 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--mode applies to --method optimised only (got --method {args.method})")
     if args.method == "optimised" and (args.preset or args.ranges):
         raise InputError("--preset/--ranges apply to the linear methods only")
-    opts = _options(args)
-    if args.calibration is not None:
-        from retarget.robot import load_model
+    from retarget.robot import active_profile
 
-        opts["model"] = load_model(calibration=args.calibration)
+    opts = _options(args)
     demo = clean(load(args.file, format=args.format))
-    path = get_method(args.method)(demo, **opts)
+    # every method takes its limits from the active robot profile (retarget --robot-variant ...)
+    profile = active_profile()
+    path = profile.stamp(get_method(args.method)(demo, **opts))
     path.save(args.out)
     diag = path.diagnostics
     summary = {"out": args.out, "method": path.method, "frames": path.n_frames,
                "duration_s": path.duration_s, "source": path.source, "repairs": len(demo.repairs),
                "preset": diag.get("preset"), "clipped_total": diag.get("clipped_total"),
-               "mirrored": bool(args.mirror)}
+               "mirrored": bool(args.mirror), "robot": path.robot, "robot_profile": profile.describe()}
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
         extra = f", preset {summary['preset']}" if summary["preset"] else ""
         clip = f", {summary['clipped_total']} values clipped to limits" if summary["clipped_total"] is not None else ""
         print(f"{args.out}: {path.n_frames} frames, {path.duration_s:.2f} s, method {path.method}{extra}"
-              f"{clip}, {len(demo.repairs)} repairs")
+              f"{clip}, {len(demo.repairs)} repairs, robot {profile.label()}")
     return 0

@@ -39,14 +39,25 @@ def run(args: argparse.Namespace) -> int:
 
     if not (0 < args.dt <= 0.05):
         raise InputError(f"--dt must be in (0, 0.05] s, got {args.dt}")
-    path = JointPath.load(args.motion)
-    cm = None
-    if not args.no_collision_check:
-        from retarget.robot import load_collision_model, load_model
+    from retarget.robot import motion_profile, profile_change_note, profile_for_motion
+    from retarget.timing import motion_limits
 
-        cm = load_collision_model(load_model(variant=path.robot.split("-")[-1]))
+    path = JointPath.load(args.motion)
+    # the configured robot (retarget --robot-variant/--limits/--calibration), else the motion's own
+    profile = profile_for_motion(path)
+    limits = motion_limits(path)  # the profile's limits in the motion's joint order
+    notes = []
+    made = motion_profile(path)
+    if path.is_timed:
+        note = profile_change_note(path, profile, limits)
+        if note:
+            notes.append(f"{args.motion}: {note}; re-timed now")
+    elif made != profile:
+        notes.append(f"{args.motion}: made for {made.label()}, timed under {profile.label()}")
+    cm = None if args.no_collision_check else profile.load_collision_model()
     # with the model, smoothing that would bring a collision is reduced (reported)
-    timed = time_motion(path, policy=args.policy, dt=args.dt, smooth_sigma=args.smooth, collision_model=cm)
+    timed = time_motion(path, policy=args.policy, limits=limits, dt=args.dt, smooth_sigma=args.smooth,
+                        collision_model=cm)
     if args.transitions:
         start = None
         if args.start != "home":
@@ -62,8 +73,9 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(f"--start needs {len(QT_JOINT_NAMES)} angles ({', '.join(QT_JOINT_NAMES)})")
             order = {n: v for n, v in zip(QT_JOINT_NAMES, np.radians(deg))}
             start = np.array([order[n] for n in timed.joint_names])
-        timed = with_transitions(timed, start=start, collision_model=cm)
-    check = verify_motion(timed)
+        timed = with_transitions(timed, start=start, limits=limits, collision_model=cm)
+    timed = profile.stamp(timed, timed=True)  # the file says which limits it was timed under
+    check = verify_motion(timed, limits)
     playback = None
     if cm is not None:
         from retarget.playback import plot_clearance, with_playback_check
@@ -77,13 +89,15 @@ def run(args: argparse.Namespace) -> int:
     result = {"out": args.out, "policy": args.policy, "duration_s": timed.duration_s,
               "source_duration_s": path.duration_s, "samples": timed.n_frames,
               "method": tim.get("method"), "report": tim.get("report", []), **check.as_dict(),
-              "playback": playback}
+              "playback": playback, "robot": timed.robot, "robot_profile": profile.describe(), "notes": notes}
+    for note in notes:
+        print(f"retarget time: note: {note}", file=sys.stderr)
     if args.json:
         print(json.dumps(result, indent=1))
     else:
         print(f"{args.out}: {timed.duration_s:.3f} s ({args.policy}; source {path.duration_s:.3f} s), "
               f"{timed.n_frames} samples, velocity ratio {check.max_velocity_ratio:.4f}, "
-              f"acceleration ratio {check.max_acceleration_ratio:.4f}, ok={check.ok}")
+              f"acceleration ratio {check.max_acceleration_ratio:.4f}, ok={check.ok}, robot {profile.label()}")
         for line in result["report"]:
             print(f"  {line}")
         if playback is not None:

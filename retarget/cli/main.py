@@ -1,4 +1,13 @@
-"""Entry point of the ``retarget`` command."""
+"""Entry point of the ``retarget`` command.
+
+Global options choose the robot profile every command works with (one mechanism for all of
+them): ``retarget [--robot-variant v1|v2] [--limits FILE] [--calibration FILE] COMMAND ...``,
+also settable through ``RETARGET_ROBOT_VARIANT``, ``RETARGET_LIMITS``, ``RETARGET_CALIBRATION``
+(an option wins over its variable). They build a :class:`retarget.robot.RobotProfile` that is
+active while the command runs: ``load_limits()`` / ``load_model()`` / ``load_collision_model()``
+use it and motions written record it. A sub-command option with ``dest="alias_robot_<key>"``
+(e.g. ``retarget run --calibration``) is an alias of the global one.
+"""
 
 from __future__ import annotations
 
@@ -32,6 +41,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Turn recorded human skeletons into safe QTrobot motions.",
     )
     parser.add_argument("--version", action="version", version=f"retarget {retarget.__version__}")
+    from retarget.robot import ENV_CALIBRATION, ENV_LIMITS, ENV_VARIANT, VARIANTS
+
+    g = parser.add_argument_group(
+        "robot profile (for every command; default QTrobot V1 with its stock limits)")
+    g.add_argument("--robot-variant", dest="robot_variant", choices=VARIANTS, default=None,
+                   help=f"QTrobot variant whose limits apply (env {ENV_VARIANT}; default v1)")
+    g.add_argument("--limits", dest="robot_limits", metavar="FILE", default=None,
+                   help="partial limits YAML merged over the variant's (format of "
+                        f"robots/qtrobot_urdf/limits_v1.yaml; env {ENV_LIMITS})")
+    g.add_argument("--calibration", dest="robot_calibration", metavar="FILE", default=None,
+                   help="per-robot calibration YAML (robots/qtrobot_urdf/calibration.example.yaml): "
+                        f"zero offsets and measured stops (env {ENV_CALIBRATION})")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         module_name = f"retarget.cli.cmd_{name}"
@@ -45,6 +66,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Robot profile field -> its global option.
+PROFILE_OPTIONS: dict[str, str] = {"variant": "--robot-variant", "limits": "--limits", "calibration": "--calibration"}
+
+
+def robot_profile(args: argparse.Namespace):  # noqa: ANN201 - retarget.robot.RobotProfile | None
+    """The profile the command line and environment configure, or None if neither does.
+
+    Raises:
+        retarget.errors.InputError: a sub-command alias contradicts the global option.
+        retarget.errors.UnknownNameError: a bad variant in the environment (lists the valid ones).
+        solvers.errors.DescriptionError: an unreadable or bad limits/calibration file.
+    """
+    from retarget.errors import InputError
+    from retarget.robot import RobotProfile
+
+    env = RobotProfile.from_env()
+    chosen: dict[str, str] = {}
+    for key, option in PROFILE_OPTIONS.items():
+        value, alias = getattr(args, f"robot_{key}", None), getattr(args, f"alias_robot_{key}", None)
+        if value is not None and alias is not None and value != alias:
+            raise InputError(f"{option} given twice with different values ({value!r} before the command, "
+                             f"{alias!r} after it)")
+        if (alias or value) is not None:
+            chosen[key] = alias or value
+    if env is None and not chosen:
+        return None
+    base = env or RobotProfile()
+    profile = RobotProfile(**{k: chosen.get(k, getattr(base, k)) for k in PROFILE_OPTIONS})
+    profile.check_files()
+    return profile
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -52,10 +105,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     from retarget.errors import RetargetError
+    from retarget.robot import using_profile
     from solvers.errors import SolverError
 
     try:
-        code = int(args.func(args) or 0)
+        with using_profile(robot_profile(args)):
+            code = int(args.func(args) or 0)
         sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
         return code
     except BrokenPipeError:

@@ -18,10 +18,11 @@ def joint_limits(model: Any = None, joint_names: tuple[str, ...] = QT_JOINT_NAME
 
     Args:
         model: anything with ``joint_names`` or ``names``, ``lower``, ``upper`` (a
-            RobotModel or JointLimits); default: ``retarget.robot.load_limits("v1")``.
+            RobotModel or JointLimits); default: ``retarget.robot.load_limits()`` (the
+            active robot profile's).
     """
     if model is None:
-        model = load_limits("v1")
+        model = load_limits()
     names = tuple(model.joint_names if hasattr(model, "joint_names") else model.names)
     idx = [names.index(n) for n in joint_names]
     return np.asarray(model.lower, float)[idx].copy(), np.asarray(model.upper, float)[idx].copy()

@@ -12,6 +12,6 @@ from solvers.robot_model import JointLimits as CommandLimits
 __all__ = ["CommandLimits", "command_limits"]
 
 
-def command_limits(variant: str = "v1") -> CommandLimits:
-    """The limits of robot ``variant`` in ``QT_JOINT_NAMES`` order."""
+def command_limits(variant: str | None = None) -> CommandLimits:
+    """The limits of robot ``variant`` (default: the active robot profile's) in ``QT_JOINT_NAMES`` order."""
     return load_limits(variant).reordered(QT_JOINT_NAMES)

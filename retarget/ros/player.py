@@ -55,8 +55,9 @@ class MotionCheck:
 ClearanceFn = Callable[[np.ndarray], "tuple[float, str]"]
 
 
-def default_collision_model(variant: str = "v1") -> Any | None:
-    """The robot's ``solvers.collision.CollisionModel``, or None if it is not installed."""
+def default_collision_model(variant: str | None = None) -> Any | None:
+    """The robot's ``solvers.collision.CollisionModel`` (default variant: the active robot
+    profile's), or None if it is not installed."""
     try:
         from retarget.robot import load_collision_model, load_model  # type: ignore[attr-defined]
     except ImportError:
@@ -64,7 +65,7 @@ def default_collision_model(variant: str = "v1") -> Any | None:
     return load_collision_model(load_model(variant=variant))
 
 
-def model_clearance(variant: str = "v1", collision_model: Any | None = None) -> ClearanceFn | None:
+def model_clearance(variant: str | None = None, collision_model: Any | None = None) -> ClearanceFn | None:
     """``q -> (clearance m, pair)`` from ``collision_model`` (default: the robot's), or None if none is installed."""
     cm = collision_model if collision_model is not None else default_collision_model(variant)
     if cm is None:

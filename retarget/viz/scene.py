@@ -176,8 +176,8 @@ def default_shapes() -> tuple[Shape, ...]:
     return load_shapes(description_dir() / "qtrobot.urdf")
 
 
-def default_model(variant: str = "v1") -> Any:
-    """``retarget.robot.load_model(variant)``, or the bundled URDF directly if that is not available."""
+def default_model(variant: str | None = None) -> Any:
+    """``retarget.robot.load_model(variant)`` (None: the active robot profile's), or the bundled URDF directly if that is not available."""
     try:
         from retarget.robot import load_model  # type: ignore[attr-defined]
     except ImportError:
@@ -385,8 +385,9 @@ def build_scene(
     from retarget.skeleton.body_frame import to_torso_frame
 
     if model is None:
-        variant = motion.robot.rsplit("-", 1)[-1] if motion.robot.startswith("qtrobot-") else "v1"
-        model = default_model(variant)
+        from retarget.robot import profile_for_motion
+
+        model = profile_for_motion(motion).load_model()  # the configured robot, else the motion's own
     if isinstance(collision_model, str) and collision_model == "auto":
         collision_model = default_collision_model(model)
     shapes = tuple(default_shapes() if shapes is None else shapes)

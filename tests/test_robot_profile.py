@@ -1,0 +1,164 @@
+"""Robot profile from the command line: ``retarget [--robot-variant] [--limits] [--calibration] COMMAND``.
+
+One mechanism for every command: the global options (or ``RETARGET_*`` variables) build a
+``retarget.robot.RobotProfile`` that the loaders use while the command runs, and every motion
+written records it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.cli.main import main
+from retarget.errors import UnknownNameError
+from retarget.robot import (ENV_CALIBRATION, ENV_LIMITS, ENV_VARIANT, RobotProfile, active_profile, load_limits,
+                            load_model, profile_change_note, profile_for_motion, using_profile)
+
+SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges06_chickenwing.csv"  # reaches beyond the V2 elbow and shoulder-roll ranges under V1
+
+
+@pytest.fixture(autouse=True)
+def _no_profile_env(monkeypatch) -> None:
+    for name in (ENV_VARIANT, ENV_LIMITS, ENV_CALIBRATION):
+        monkeypatch.delenv(name, raising=False)
+
+
+def _deg(d: dict, joint: str) -> np.ndarray:
+    return np.degrees(np.array(d["positions"])[:, d["joint_names"].index(joint)])
+
+
+@pytest.fixture(scope="module")
+def v2_motion(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("profile") / "v2.json"
+    assert main(["--robot-variant", "v2", "run", str(SAMPLE), "--out", str(out)]) == 0
+    return out
+
+
+def _slow_limits(tmp_path: Path) -> Path:
+    f = tmp_path / "slow.yaml"
+    f.write_text("units: degrees\njoints:\n"
+                 + "".join(f"  {j}: {{velocity: 15.0, acceleration: 40.0}}\n"
+                           for j in ("RightShoulderPitch", "RightShoulderRoll", "RightElbowRoll")))
+    return f
+
+
+def test_run_under_v2_keeps_v2_limits_and_labels_the_motion(v2_motion: Path) -> None:
+    d = json.loads(v2_motion.read_text())
+    assert d["robot"] == "qtrobot-v2"
+    assert d["diagnostics"]["robot_profile"] == {"robot": "qtrobot-v2", "variant": "v2", "limits_file": None,
+                                                 "calibration_file": None}
+    tol = 1e-9
+    assert np.all(np.abs(_deg(d, "HeadYaw")) <= 60.0 + tol)
+    for side in ("Right", "Left"):
+        assert np.all(_deg(d, f"{side}ShoulderRoll") <= -5.0 + tol)
+        elbow = _deg(d, f"{side}ElbowRoll")
+        assert np.all((elbow >= -80.0 - tol) & (elbow <= -5.0 + tol))
+    # the V1 run of the same recording does leave the V2 ranges (so the test can fail)
+    with using_profile(RobotProfile("v1")):
+        from retarget.mapping import get_method
+        from retarget.skeleton.cleaning import clean
+        from retarget.skeleton.readers import load
+
+        v1 = get_method("linear")(clean(load(SAMPLE)))
+    assert v1.robot == "qtrobot-v1"
+    v2 = load_limits("v2").reordered(v1.joint_names)
+    assert np.any((v1.positions < v2.lower - 1e-6) | (v1.positions > v2.upper + 1e-6))
+
+
+def test_environment_sets_the_profile_and_the_option_wins(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv(ENV_VARIANT, "v2")
+    out = tmp_path / "env.json"
+    assert main(["run", str(SAMPLE), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["robot"] == "qtrobot-v2"
+    assert main(["--robot-variant", "v1", "run", str(SAMPLE), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["robot"] == "qtrobot-v1"
+    # the profile ends with the command: the API default is V1 again
+    monkeypatch.delenv(ENV_VARIANT)
+    assert active_profile() == RobotProfile() and np.isclose(load_limits().upper[0], np.radians(90.0))
+
+
+def test_bad_variant_lists_the_valid_names(monkeypatch, tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--robot-variant", "v3", "run", str(SAMPLE), "--out", str(tmp_path / "x.json")])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "v3" in err and "v1" in err and "v2" in err
+    monkeypatch.setenv(ENV_VARIANT, "v7")
+    assert main(["run", str(SAMPLE), "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ENV_VARIANT in err and "v7" in err and "v1, v2" in err
+    with pytest.raises(UnknownNameError):
+        RobotProfile("v3")
+
+
+def test_missing_limits_file_is_named(tmp_path, capsys) -> None:
+    missing = tmp_path / "nope.yaml"
+    assert main(["--limits", str(missing), "run", str(SAMPLE), "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.yaml" in err and "Traceback" not in err
+
+
+def test_limits_override_file_changes_the_timing_and_is_recorded(v2_motion: Path, tmp_path, capsys) -> None:
+    slow = _slow_limits(tmp_path)
+    stock, slowed = tmp_path / "stock.json", tmp_path / "slow.json"
+    assert main(["time", str(v2_motion), "--out", str(stock), "--no-collision-check", "--smooth", "0"]) == 0
+    assert main(["--robot-variant", "v2", "--limits", str(slow), "time", str(v2_motion), "--out", str(slowed),
+                 "--no-collision-check", "--smooth", "0"]) == 0
+    a, b = json.loads(stock.read_text()), json.loads(slowed.read_text())
+    # without options the motion's own profile (V2) times it
+    assert a["robot"] == "qtrobot-v2" and a["diagnostics"]["timing"]["robot_profile"]["variant"] == "v2"
+    k = b["joint_names"].index("RightShoulderPitch")
+    assert b["velocity_limits"][k] == pytest.approx(np.radians(15.0))
+    assert a["velocity_limits"][k] == pytest.approx(np.radians(60.0))
+    assert b["times"][-1] > 1.5 * a["times"][-1]
+    assert b["diagnostics"]["timing"]["robot_profile"]["limits_file"] == str(slow.resolve())
+    assert b["diagnostics"]["robot_profile"]["variant"] == "v2"  # what the motion was made under stays
+
+
+def test_timed_motion_reverified_under_other_limits_says_so(v2_motion: Path, tmp_path, capsys) -> None:
+    from retarget.motion import JointPath
+
+    timed = tmp_path / "timed.json"
+    assert main(["time", str(v2_motion), "--out", str(timed), "--no-collision-check"]) == 0
+    path = JointPath.load(timed)
+    assert profile_change_note(path, profile_for_motion(path)) is None  # same profile: silent
+    slow = _slow_limits(tmp_path)
+    capsys.readouterr()
+    assert main(["--robot-variant", "v2", "--limits", str(slow), "execute", str(timed), "--json"]) == 0
+    cap = capsys.readouterr()
+    assert "timed under qtrobot-v2" in cap.err and "slow.yaml" in cap.err and "RightShoulderPitch" in cap.err
+    assert json.loads(cap.out)["robot_profile_notes"]
+    assert main(["--robot-variant", "v1", "play", str(timed), "--dry-run", str(tmp_path / "dry.json")]) in (0, 2)
+    assert "timed under qtrobot-v2" in capsys.readouterr().out
+    assert main(["execute", str(timed), "--json"]) == 0
+    cap = capsys.readouterr()
+    assert "timed under" not in cap.err and json.loads(cap.out)["robot_profile_notes"] == []
+
+
+def test_run_calibration_alias_and_global_option_agree(tmp_path) -> None:
+    cal = tmp_path / "robot.yaml"
+    cal.write_text("units: degrees\njoints:\n  RightShoulderRoll: {zero_offset: 0.0, lower: -50.0, upper: 5.0}\n")
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    assert main(["run", str(SAMPLE), "--calibration", str(cal), "--out", str(a)]) == 0
+    assert main(["--calibration", str(cal), "run", str(SAMPLE), "--out", str(b)]) == 0
+    da, db = json.loads(a.read_text()), json.loads(b.read_text())
+    assert da["positions"] == db["positions"] and _deg(da, "RightShoulderRoll").min() >= -50.0 - 1e-9
+    assert da["diagnostics"]["robot_profile"]["calibration_file"] == str(cal.resolve())
+    other = tmp_path / "other.yaml"
+    other.write_text(cal.read_text())
+    assert main(["--calibration", str(other), "run", str(SAMPLE), "--calibration", str(cal), "--out", str(a)]) == 2
+
+
+def test_loaders_follow_the_active_profile(tmp_path) -> None:
+    slow = _slow_limits(tmp_path)
+    with using_profile(RobotProfile("v2", limits=str(slow))):
+        lim, model = load_limits(), load_model()
+        assert np.isclose(lim.upper[0], np.radians(60.0))
+        assert np.isclose(lim.velocity[2], np.radians(15.0))
+        assert np.allclose(model.upper, lim.upper)
+        assert np.isclose(load_limits("v1").upper[0], np.radians(90.0))  # an explicit variant is just that
+    assert np.isclose(load_limits().velocity[2], np.radians(60.0))
