@@ -77,6 +77,7 @@ class LiveRetargeter:
         self.problem = problem
         self.mirror = bool(mirror)
         self.solver = StreamingSolver(problem, respect_velocity=velocity_bounds)
+        self.solver.prepare()  # the first live frame should not pay for building it
         self._order = [list(problem.model.joint_names).index(n) for n in QT_JOINT_NAMES]
         self._model_order = [QT_JOINT_NAMES.index(n) for n in problem.model.joint_names]
 

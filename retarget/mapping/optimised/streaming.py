@@ -125,6 +125,15 @@ class StreamingSolver:
         self._compiled: Any = None if problem.options.compiled_streaming else False
         self._params: np.ndarray | None = None
 
+    def prepare(self) -> None:
+        """Build the compiled linearisation now (~50 ms) rather than on the first step."""
+        if self._compiled is None:
+            from retarget.mapping.optimised.compiled import build
+
+            self._compiled = build(self.p, self.smooth) or False
+            if self._compiled:
+                self.p.checker.bounds_function = self._compiled.clearances
+
     def _dt(self, k: int) -> float:
         t = self.p.times
         if self.t_previous is None:
@@ -244,11 +253,7 @@ class StreamingSolver:
             extra = [self.smooth]
         dt = self._dt(k)
         if self._compiled is None:
-            from retarget.mapping.optimised.compiled import build
-
-            self._compiled = build(p, self.smooth) or False
-            if self._compiled:
-                p.checker.bounds_function = self._compiled.clearances
+            self.prepare()
         if self._compiled:
             self._params = self._compiled.parameters(k, q_prev if extra else None)
         segment_rows: tuple[np.ndarray, ...] | None = None
