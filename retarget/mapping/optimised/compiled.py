@@ -27,6 +27,8 @@ from retarget.metrics.pose import SAGITTAL
 #: Core segments closer than this (m) count as crossing (no gradient; NumPy path).
 CROSSING_M = 1e-9
 
+_FUNCTIONS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+
 
 def _rot(ca: Any, axis: np.ndarray, angle: Any) -> Any:
     K = ca.SX(np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]]))
@@ -69,16 +71,28 @@ class CompiledFrame:
     """
 
     def __init__(self, problem: Any, smooth: PostureCost) -> None:
+        p = self.p = problem
+        self.smooth = smooth
+        self.direction = next(t for t in p.frame_costs if isinstance(t, DirectionCost))
+        self.postures = [t for t in p.frame_costs if isinstance(t, PostureCost)]
+        # building the functions costs ~50 ms: one set per robot, collision model and weights
+        key = (id(p.model), id(p.checker.collision), p.weights, tuple(t.name for t in self.postures))
+        if key not in _FUNCTIONS:
+            if len(_FUNCTIONS) > 8:
+                _FUNCTIONS.clear()
+            _FUNCTIONS[key] = (p.model, p.checker.collision, *self._build())  # (keeps the ids alive)
+        self._full, self._value, self.n_params, self.P = _FUNCTIONS[key][2:]
+        self.nq = p.nq
+
+    def _build(self) -> tuple[Any, Any, int, int]:
         import casadi as ca
 
         from solvers.collision import _DEGENERATE_M2
 
-        p = self.p = problem
+        p = self.p
         kin, chk = p.kin, p.checker
         nq = p.nq
-        direction = next(t for t in p.frame_costs if isinstance(t, DirectionCost))
-        self.direction = direction
-        self.postures = [t for t in p.frame_costs if isinstance(t, PostureCost)]
+        direction = self.direction
         L = len(direction.links)
         q = ca.SX.sym("q", nq)
         targets = ca.SX.sym("targets", 3 * L)
@@ -133,13 +147,11 @@ class CompiledFrame:
         d = ca.vertcat(*dists)
         Jd = ca.jacobian(d, q)
         params = ca.vertcat(targets, scale, refs, w_prev)
-        self.n_params = params.numel()
         x = ca.vertcat(q, params)
-        self._full = ca.Function("frame_linearisation", [x],
-                                 [ca.vertcat(ca.vec(H), g, cost, d, ca.vec(Jd), ca.vertcat(*crossing))])
-        self._value = ca.Function("frame_value", [x], [ca.vertcat(cost, d)])
-        self.nq, self.P, self.L = nq, len(dists), L
-        self.smooth = smooth
+        full = ca.Function("frame_linearisation", [x],
+                           [ca.vertcat(ca.vec(H), g, cost, d, ca.vec(Jd), ca.vertcat(*crossing))])
+        value = ca.Function("frame_value", [x], [ca.vertcat(cost, d)])
+        return full, value, int(params.numel()), len(dists)
 
     def parameters(self, k: int, q_previous: np.ndarray | None) -> np.ndarray:
         """Frame ``k``'s parameter vector (targets, scales, references, previous-frame weight)."""
