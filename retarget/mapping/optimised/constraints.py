@@ -251,6 +251,16 @@ class CollisionChecker:
                                 p[:, self.pb] - h[:, self.pb], p[:, self.pb] + h[:, self.pb],
                                 self._capsule_radius[self.pb])
 
+    def _candidate_contacts(self, R: np.ndarray, p: np.ndarray, n: np.ndarray, i: np.ndarray):
+        """:meth:`_pair_contacts` of the (configuration, pair) entries ``(n, i)`` only."""
+        from solvers.collision import capsule_contacts
+
+        a, b = self.pa[i], self.pb[i]
+        ha = np.einsum("mij,mj->mi", R[n, a], self._half_axis[a])
+        hb = np.einsum("mij,mj->mi", R[n, b], self._half_axis[b])
+        return capsule_contacts(p[n, a] - ha, p[n, a] + ha, self._capsule_radius[a],
+                                p[n, b] - hb, p[n, b] + hb, self._capsule_radius[b])
+
     def _lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``(N, P)`` lower bounds of each pair's clearance, metres (exact for sphere and
         capsule pairs, see :meth:`_pair_contacts`)."""
@@ -323,22 +333,32 @@ class CollisionChecker:
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         kin, R, p = self._poses(Q, kin)
-        closed = self._pair_contacts(R, p)
-        lb = closed.distance - self.margins
-        self._remember(Q, lb)
-        near_n, near_i = np.nonzero(lb < trigger_m)
+        if Q.shape[0] <= 2:  # every pair (remembered for the exact check of these configurations)
+            closed = self._pair_contacts(R, p)
+            lb = closed.distance - self.margins
+            self._remember(Q, lb)
+            near_n, near_i = np.nonzero(lb < trigger_m)
+            at = (near_n, near_i)
+        else:  # many configurations: bounding spheres first, the closed form for candidates only
+            centre_gap = (np.linalg.norm(p[:, self.pa] - p[:, self.pb], axis=-1)
+                          - self._radius[self.pa] - self._radius[self.pb] - self.margins)
+            cand_n, cand_i = np.nonzero(centre_gap < trigger_m)
+            closed = self._candidate_contacts(R, p, cand_n, cand_i)
+            near = np.flatnonzero(closed.distance - self.margins[cand_i] < trigger_m)
+            near_n, near_i = cand_n[near], cand_i[near]
+            at = (near,)
         parts_n, parts_i, parts_d, parts_wa, parts_wb, parts_u = [], [], [], [], [], []
         fcl_mask = np.ones(near_n.size, dtype=bool)
         if not self.fcl_everywhere and near_n.size:
             keep = np.flatnonzero(self.bound_is_exact[near_i])
             if keep.size:
-                kn, ki = near_n[keep], near_i[keep]
-                parts_n.append(kn)
-                parts_i.append(ki)
-                parts_d.append(closed.distance[kn, ki])
-                parts_wa.append(closed.point_a[kn, ki])
-                parts_wb.append(closed.point_b[kn, ki])
-                parts_u.append(closed.normal[kn, ki])
+                sel = tuple(x[keep] for x in at)
+                parts_n.append(near_n[keep])
+                parts_i.append(near_i[keep])
+                parts_d.append(closed.distance[sel])
+                parts_wa.append(closed.point_a[sel])
+                parts_wb.append(closed.point_b[sel])
+                parts_u.append(closed.normal[sel])
                 fcl_mask[keep] = False
         rest = [self._query(R, p, n, i) + (n, i) for n, i in zip(near_n[fcl_mask], near_i[fcl_mask])]
         rest = [r for r in rest if r[0] - self.margins[r[5]] < trigger_m]
