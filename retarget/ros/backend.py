@@ -11,6 +11,13 @@ Safety: every command passes through a :class:`CommandGuard` that refuses
 non-finite values (the robot keeps its last safe command), clips positions to
 the model limits and, optionally, the step from the previous command to the
 velocity bound. Every intervention is counted in :attr:`CommandGuard.report`.
+
+Calibration: this side works in MODEL angles; the wire carries the robot's own
+readings. With a per-robot calibration (``solvers.robot_model.Calibration``; by
+default the active robot profile's, ``retarget --calibration FILE``) every command
+is checked by the guard in model space, then converted with ``to_robot`` (reading =
+model + zero offset) and kept within the measured stops; every joint state is
+converted back with ``to_model``. A dry run records the wire values.
 """
 
 from __future__ import annotations
@@ -114,21 +121,89 @@ class CommandGuard:
         return q
 
 
+# ------------------------------------------------------------------ calibration
+class WireCalibration:
+    """Model angles <-> the robot's readings on the wire (radians, ``QT_JOINT_NAMES`` order).
+
+    Args:
+        calibration: a ``solvers.robot_model.Calibration`` or a calibration YAML path; None:
+            the active robot profile's (identity if it has none).
+    """
+
+    def __init__(self, calibration: Any = None) -> None:
+        from retarget.robot import active_profile, load_calibration
+
+        if calibration is None:
+            calibration = active_profile().calibration
+        self.calibration = None if calibration is None else load_calibration(calibration)
+        n = len(QT_JOINT_NAMES)
+        if self.calibration is None:
+            self.zero_offset = np.zeros(n)
+            self.lower_reading = np.full(n, -np.inf)
+            self.upper_reading = np.full(n, np.inf)
+        else:
+            self.zero_offset = self.calibration.to_robot(np.zeros(n), QT_JOINT_NAMES)
+            idx = {name: i for i, name in enumerate(self.calibration.names)}
+            pick = (lambda a, fill: np.array([a[idx[j]] if j in idx and np.isfinite(a[idx[j]]) else fill
+                                              for j in QT_JOINT_NAMES]))
+            self.lower_reading = pick(self.calibration.lower_reading, -np.inf)
+            self.upper_reading = pick(self.calibration.upper_reading, np.inf)
+        self.clipped_at_stops = 0
+
+    @property
+    def source(self) -> str | None:
+        return None if self.calibration is None else self.calibration.source
+
+    def to_wire(self, q_model: np.ndarray) -> np.ndarray:
+        """Robot readings for a (guarded) model command, never beyond the measured stops."""
+        wire = np.asarray(q_model, dtype=float) + self.zero_offset
+        clipped = np.clip(wire, self.lower_reading, self.upper_reading)
+        if np.any(np.abs(clipped - wire) > 1e-9):  # only with limits that ignore this calibration
+            self.clipped_at_stops += 1
+        return clipped
+
+    def from_wire(self, q_robot: np.ndarray) -> np.ndarray:
+        """Model angles for the robot's readings."""
+        return np.asarray(q_robot, dtype=float) - self.zero_offset
+
+    def describe(self) -> dict[str, Any]:
+        return {"file": self.source, "zero_offset_deg": dict(zip(QT_JOINT_NAMES, np.degrees(self.zero_offset).tolist())),
+                "clipped_at_measured_stops": self.clipped_at_stops}
+
+
+def _calibrated_limits(limits: CommandLimits | None, calibration: Any) -> CommandLimits:
+    """``limits``, else the active profile's; with an explicit calibration, the variant's with its stops."""
+    if limits is not None:
+        return limits
+    if calibration is None:
+        return command_limits()
+    from retarget.robot import active_profile, load_limits
+
+    profile = active_profile()
+    return load_limits(profile.variant, overrides=profile.limits, calibration=calibration).reordered(QT_JOINT_NAMES)
+
+
 # ------------------------------------------------------------------ dry run
 class DryRunRobot:
     """Records what would be sent, without a robot; ``read()`` returns the last command.
 
+    The recorded topics hold what would go on the wire: the robot's readings
+    (model angle + zero offset, degrees); ``read()`` returns model angles.
+
     Args:
-        initial: starting pose (radians, ``QT_JOINT_NAMES`` order).
-        limits: command limits (default: the model's).
+        initial: starting pose (model radians, ``QT_JOINT_NAMES`` order).
+        limits: command limits in model angles (default: the active robot profile's).
+        calibration: see :class:`WireCalibration` (default: the active profile's).
     """
 
     joint_names: tuple[str, ...] = QT_JOINT_NAMES
 
     def __init__(
-        self, initial: Sequence[float], *, limits: CommandLimits | None = None, control_rate_hz: float = 30.0
+        self, initial: Sequence[float], *, limits: CommandLimits | None = None, control_rate_hz: float = 30.0,
+        calibration: Any = None,
     ) -> None:
-        self.limits = limits or command_limits()
+        self.wire = WireCalibration(calibration)
+        self.limits = _calibrated_limits(limits, calibration)
         self.guard = CommandGuard(self.limits, min_dt=1.0 / control_rate_hz)
         self.control_rate_hz = float(control_rate_hz)
         self._q = np.asarray(initial, dtype=float).copy()
@@ -154,7 +229,7 @@ class DryRunRobot:
         if safe is None:
             return self._q.copy()
         self._q = safe
-        self.sent.append({"t": self.now(), "topics": part_commands_deg(safe)})
+        self.sent.append({"t": self.now(), "topics": part_commands_deg(self.wire.to_wire(safe))})
         return safe.copy()
 
     def hold(self) -> np.ndarray:
@@ -176,6 +251,8 @@ class DryRunRobot:
             "format": "retarget.ros.dry_run",
             "topics": COMMAND_TOPICS,
             "units": "degrees",
+            "values": "robot readings (model angle + calibration zero offset)",
+            "calibration": self.wire.describe(),
             "services": self.services,
             "commands": self.sent,
             "guard": self.guard.report.to_dict(),
@@ -193,9 +270,14 @@ class RosRobot:
     ``std_msgs/Float64MultiArray`` commands on ``/qt_robot/<part>_position/command``.
     Calls ``rospy.init_node`` once per process unless a node already exists.
 
+    Positions here are model angles; the wire carries robot readings (see
+    :class:`WireCalibration`): commands are guarded in model space, then converted
+    with ``to_robot``; joint states are converted with ``to_model``.
+
     Args:
         node_name: ROS node name (made anonymous).
-        limits: command limits (default: the model's).
+        limits: command limits in model angles (default: the active robot profile's).
+        calibration: see :class:`WireCalibration` (default: the active profile's).
         policy: ``"clip"`` sends the clipped command; ``"refuse"`` raises
             :class:`~retarget.errors.VerificationError` for an out-of-limit command.
         max_velocity_scale: see :class:`CommandGuard` (None: no step clipping).
@@ -216,6 +298,7 @@ class RosRobot:
         max_velocity_scale: float | None = None,
         connect_timeout: float = 5.0,
         wait_for_subscribers: bool = True,
+        calibration: Any = None,
     ) -> None:
         from retarget.ros.env import import_rospy
         from retarget.ros.messages import COMMAND_TOPICS, JOINT_STATE_TOPIC, std_msgs
@@ -223,7 +306,8 @@ class RosRobot:
         self.rospy = rospy = import_rospy()
         Float64MultiArray, JointState = std_msgs()
         self._Float64MultiArray = Float64MultiArray
-        self.limits = limits or command_limits()
+        self.wire = WireCalibration(calibration)
+        self.limits = _calibrated_limits(limits, calibration)
         self.policy = policy
         self.control_rate_hz = float(control_rate_hz)
         self.guard = CommandGuard(self.limits, max_velocity_scale=max_velocity_scale, min_dt=1.0 / control_rate_hz)
@@ -234,7 +318,8 @@ class RosRobot:
 
         init_node(node_name, timeout=connect_timeout)
         self._lock = threading.Lock()
-        self._q: np.ndarray | None = None
+        self._q: np.ndarray | None = None  # model angles
+        self._q_robot: np.ndarray | None = None  # the robot's readings, as received
         self._stamp = float("nan")
         self._received = float("nan")
         self._state_event = threading.Event()
@@ -244,6 +329,7 @@ class RosRobot:
         }
         self._sub = rospy.Subscriber(JOINT_STATE_TOPIC, JointState, self._on_state, queue_size=1)
         self.last_command: np.ndarray | None = None
+        self.last_wire: np.ndarray | None = None
         if wait_for_subscribers:
             self._wait_for_subscribers()
 
@@ -252,11 +338,12 @@ class RosRobot:
         from retarget.ros.messages import parse_joint_state
 
         try:
-            q = parse_joint_state(msg.name, msg.position, previous=self._q)
+            q_robot = parse_joint_state(msg.name, msg.position, previous=self._q_robot)
         except Exception:  # noqa: BLE001 - a malformed message must not kill the subscriber thread
             return
         with self._lock:
-            self._q = q
+            self._q_robot = q_robot
+            self._q = self.wire.from_wire(q_robot)
             self._stamp = msg.header.stamp.to_sec()
             self._received = time.monotonic()
             self.state_count += 1
@@ -314,7 +401,9 @@ class RosRobot:
 
     # ------------------------------------------------------------ command
     def command(self, q: Sequence[float]) -> np.ndarray | None:
-        """Send ``q`` (radians) as three whole-part commands in degrees; returns what was sent."""
+        """Send ``q`` (model radians) as three whole-part commands in degrees (robot readings).
+
+        Returns the guarded model command (:attr:`last_wire` holds the readings sent)."""
         q_in = np.asarray(q, dtype=float)
         if self.policy == "refuse":
             bad = self.limits.violations(q_in)
@@ -323,9 +412,10 @@ class RosRobot:
         safe = self.guard(q_in, self.now())
         if safe is None:
             return None
-        for part, values in part_commands_deg(safe).items():
+        wire = self.wire.to_wire(safe)
+        for part, values in part_commands_deg(wire).items():
             self._pubs[part].publish(self._Float64MultiArray(data=values))
-        self.last_command = safe
+        self.last_command, self.last_wire = safe, wire
         return safe
 
     def hold(self) -> np.ndarray | None:

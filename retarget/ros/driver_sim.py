@@ -9,6 +9,10 @@ robot's name order) at 30 Hz. It serves ``/qt_robot/motors/{home,setControlMode,
 Like the real motor controllers it clips targets to the joint limits, but the
 ``--log`` file keeps every command exactly as received (degrees, with the
 receive time), so tests can prove nothing out of limits was ever sent.
+
+Like the real robot it speaks in its own readings: with a calibration
+(``--calibration FILE``, else the robot profile's ``RETARGET_CALIBRATION``) a
+reading is the model angle + the zero offset, and its stops are the measured ones.
 """
 
 from __future__ import annotations
@@ -93,7 +97,8 @@ class DriverServos:
 class SimulatedDriver:
     """The node's logic (topics, services, logging) around a :class:`ServoModel`."""
 
-    def __init__(self, q0: np.ndarray, log: IO[str] | None, rate_hz: float = 30.0) -> None:
+    def __init__(self, q0: np.ndarray, log: IO[str] | None, rate_hz: float = 30.0, calibration: Any = None) -> None:
+        """``q0``: initial pose in model angles (rad); ``calibration``: see ``backend.WireCalibration``."""
         from retarget.ros.env import import_rospy
         from retarget.ros.messages import (
             COMMAND_TOPICS, CONTROL_MODE_SERVICE, HOME_SERVICE, JOINT_STATE_TOPIC, VELOCITY_SERVICE,
@@ -104,8 +109,16 @@ class SimulatedDriver:
         Float64MultiArray, JointState = std_msgs()
         srvs = motor_srvs()
         self.srvs = srvs
-        self.limits = command_limits()
-        self.servo = DriverServos(q0, self.limits)
+        from retarget.ros.backend import WireCalibration, _calibrated_limits
+
+        # the servos move in the robot's readings: model limits shifted by the zero offsets
+        self.wire = WireCalibration(calibration)
+        model_limits = _calibrated_limits(None, calibration)
+        self.limits = CommandLimits(model_limits.names, model_limits.lower + self.wire.zero_offset,
+                                    model_limits.upper + self.wire.zero_offset, model_limits.velocity,
+                                    model_limits.acceleration)
+        self.home_reading = self.wire.to_wire(home_pose())
+        self.servo = DriverServos(self.wire.to_wire(q0), self.limits)
         self.rate_hz = rate_hz
         self.log = log
         self.lock = threading.Lock()
@@ -147,7 +160,7 @@ class SimulatedDriver:
         self._write({"t": time.time(), "service": "home", "parts": list(req.parts)})
         with self.lock:
             if idx:
-                self.servo.set_target(idx, home_pose()[idx])
+                self.servo.set_target(idx, self.home_reading[idx])
         return self.srvs.homeResponse(status=bool(idx))
 
     def _on_mode(self, req: Any) -> Any:
@@ -188,8 +201,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--log", help="append every received command/service call as JSON lines")
     parser.add_argument("--initial-deg", type=float, nargs=8, metavar="DEG",
-                        help=f"initial pose in degrees, order {' '.join(QT_JOINT_NAMES)} (default: home)")
+                        help=f"initial pose in model degrees, order {' '.join(QT_JOINT_NAMES)} (default: home)")
     parser.add_argument("--rate", type=float, default=30.0, help="joint state rate, Hz (default 30)")
+    parser.add_argument("--calibration", metavar="FILE", default=None,
+                        help="per-robot calibration YAML: readings = model angle + zero offset, measured "
+                             "stops (default: RETARGET_CALIBRATION, else none)")
     args = parser.parse_args(argv)
 
     from retarget.ros.env import import_rospy
@@ -200,7 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     q0 = np.radians(args.initial_deg) if args.initial_deg else home_pose()
     log = open(args.log, "a", encoding="utf-8") if args.log else None  # noqa: SIM115
     try:
-        driver = SimulatedDriver(q0, log, rate_hz=args.rate)
+        driver = SimulatedDriver(q0, log, rate_hz=args.rate, calibration=args.calibration)
         print("driver_sim ready", flush=True)
         driver.spin()
     except KeyboardInterrupt:
