@@ -12,7 +12,9 @@ ones. The peer is optional (``pip install torch==2.13.0 dex-retargeting``, extra
 ``bench``); without it the peer rows are skipped with a message.
 
 Measured (2 shared cores, MSRC-12 P1_1_1_p19, 600 frames, three runs of three): streaming
-0.79-1.11 ms/frame min, trajectory 0.18-0.23, peer 1.63-2.61: 2.0-2.3× and 9-11× (min/min).
+0.52-0.60 ms/frame min, trajectory 0.15-0.17, peer 1.69-1.73: 2.8-3.2× and 10-11× (min/min).
+Contact-heavy clips need the trajectory SQP after the warm start and are slower (Kinect v2
+chicken-wing, 160 frames: 1.2×; wave-hand: 5×); streaming stays ~3× on those.
 
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
