@@ -15,6 +15,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import retarget
 
@@ -85,7 +86,8 @@ def robot_profile(args: argparse.Namespace):  # noqa: ANN201 - retarget.robot.Ro
     chosen: dict[str, str] = {}
     for key, option in PROFILE_OPTIONS.items():
         value, alias = getattr(args, f"robot_{key}", None), getattr(args, f"alias_robot_{key}", None)
-        if value is not None and alias is not None and value != alias:
+        same = (value == alias) if key == "variant" else (value and alias and Path(value).resolve() == Path(alias).resolve())
+        if value is not None and alias is not None and not same:
             raise InputError(f"{option} given twice with different values ({value!r} before the command, "
                              f"{alias!r} after it)")
         if (alias or value) is not None:
