@@ -5,15 +5,18 @@ the authors' robot targets, (2) how well the robot arm segments (by forward
 kinematics) follow the performer's own segments, and (3) E_t of Alg. 1 per
 participant x action on the simulated QTrobot.
 
-    python examples/paper_keyposes.py [--paper-dir DIR] [--preset calibrated] [--open-loop]
+    python examples/paper_keyposes.py [--paper-dir DIR] [--preset calibrated] [--open-loop] [--figures DIR]
+
+With ``--figures DIR`` it also draws the paper's Fig. 4 (open-loop tracking per action)
+and Fig. 5 (E_t over time, mean ± std) as PNG files.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from retarget.paper_eval import (default_paper_dir, preset_differences, segment_direction_errors,
-                                 tracking_table)
+from retarget.paper_eval import (default_paper_dir, paper_figures, preset_differences,
+                                 segment_direction_errors, tracking_table)
 from retarget.robot import QT_JOINT_NAMES
 
 
@@ -22,6 +25,7 @@ def main() -> None:
     ap.add_argument("--paper-dir", default=str(default_paper_dir()))
     ap.add_argument("--preset", default="calibrated")
     ap.add_argument("--open-loop", action="store_true")
+    ap.add_argument("--figures", metavar="DIR", default=None, help="write the paper's Fig. 4 and Fig. 5 here")
     args = ap.parse_args()
 
     print("Mean |ours - authors' target| per joint, deg (mirrored, as the authors' targets are)")
@@ -42,6 +46,9 @@ def main() -> None:
     table = tracking_table(args.paper_dir, preset=args.preset, open_loop=args.open_loop)
     print(table.format())
     print(f"loops stopped at the iteration cap: {table.iterations_capped}")
+    if args.figures:
+        for name, path in paper_figures(args.figures, args.paper_dir, preset=args.preset).items():
+            print(f"{name}: {path}")
 
 
 if __name__ == "__main__":

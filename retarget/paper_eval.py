@@ -26,6 +26,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,32 +154,93 @@ class TrackingTable:
         return "\n".join(lines)
 
 
-def tracking_table(paper_dir: str | os.PathLike[str] | None = None, *, preset: str = "calibrated",
-                   mirror: bool = True, open_loop: bool = False, config=None) -> TrackingTable:
-    """E_t of Alg. 1 per participant x action (closed loop on the simulated servo by default)."""
+def execute_key_poses(paper_dir: str | os.PathLike[str] | None = None, *, preset: str = "calibrated",
+                      mirror: bool = True, open_loop: bool = False, config=None) -> dict[int, Any]:
+    """Alg. 1 on each participant's key poses, run back to back from the authors' start pose.
+
+    Returns participant id -> :class:`retarget.execution.pid.ExecutionResult` (its
+    ``labels``-ordered targets are that participant's actions). Closed loop runs on
+    the simulated servo (seeded by participant), open loop takes the control output
+    as the measurement, as in the paper's Fig. 4.
+    """
     from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
     from retarget.execution.pid import PIDConfig, reproduce_motion
 
     demo = load_key_poses(paper_dir)
     ours = our_targets(demo, preset, mirror=mirror)
     parts = np.asarray(demo.metadata["participant"])
-    acts = [str(a) for a in demo.metadata["action"]]
-    participants = tuple(sorted(set(parts.tolist())))
-    actions = tuple(dict.fromkeys(acts))
-    table = np.full((len(participants), len(actions)), np.nan)
     cfg = config or PIDConfig(dt_s=None if not open_loop else 0.01)
-    capped = 0
-    for pi, p in enumerate(participants):
+    results: dict[int, Any] = {}
+    for p in sorted(set(parts.tolist())):
         rows = np.flatnonzero(parts == p)
         path = ours.replace(positions=ours.positions[rows], times=ours.times[rows],
                             labels=tuple(ours.labels[i] for i in rows))
         robot = OpenLoopRobot() if open_loop else SimulatedRobot(seed=int(p))
-        res = reproduce_motion(path, robot, cfg, start=AUTHORS_START_POSE)
+        results[int(p)] = (path.labels, reproduce_motion(path, robot, cfg, start=AUTHORS_START_POSE))
+    return results
+
+
+def _action(label: str) -> str:
+    return label.split("/", 1)[-1]
+
+
+def tracking_table(paper_dir: str | os.PathLike[str] | None = None, *, preset: str = "calibrated",
+                   mirror: bool = True, open_loop: bool = False, config=None) -> TrackingTable:
+    """E_t of Alg. 1 per participant x action (closed loop on the simulated servo by default)."""
+    runs = execute_key_poses(paper_dir, preset=preset, mirror=mirror, open_loop=open_loop, config=config)
+    actions = tuple(dict.fromkeys(_action(lab) for labels, _ in runs.values() for lab in labels))
+    participants = tuple(runs)
+    table = np.full((len(participants), len(actions)), np.nan)
+    capped = 0
+    for pi, (labels, res) in enumerate(runs.values()):
         capped += res.iterations_capped
-        e = res.report().e_t_deg
-        for k, i in enumerate(rows):
-            table[pi, actions.index(acts[i])] = e[k]
+        for lab, e in zip(labels, res.report().e_t_deg):
+            table[pi, actions.index(_action(lab))] = e
     return TrackingTable(participants, actions, table, capped)
+
+
+def per_cycle_errors_deg(result: Any) -> np.ndarray:
+    """``(K, n_observed)`` |target - measured| (deg) at every control cycle of an Alg. 1 run."""
+    cols = [result.joint_names.index(j) for j in result.observed_joints]
+    k = np.arange(result.trace_times.shape[0])
+    target_of_cycle = np.clip(np.searchsorted(result.target_start_index, k, side="right") - 1, 0, None)
+    diff = result.targets[target_of_cycle][:, cols] - result.trace_measured[:, cols]
+    return np.degrees(np.abs(diff))
+
+
+def paper_figures(out_dir: str | os.PathLike[str], paper_dir: str | os.PathLike[str] | None = None, *,
+                  preset: str = "calibrated", joint: str = "RightElbowRoll",
+                  participants: int = 4) -> dict[str, Path]:
+    """The paper's Fig. 4 and Fig. 5 on the authors' key poses, as PNG files in ``out_dir``.
+
+    Fig. 4: open-loop PID tracking of ``joint`` per action (target vs executed over the
+    participants' poses of that action). Fig. 5: E_t over time (mean ± std over the
+    observed joints) for the first ``participants`` participants, executing their
+    poses back to back, open and closed loop.
+    """
+    from retarget.viz.figures import execution_error_figure, paper_fig4_figure, save_figure
+
+    out = Path(out_dir)
+    open_runs = execute_key_poses(paper_dir, preset=preset, open_loop=True)
+    per_action: dict[str, tuple[list[float], list[float]]] = {}
+    for labels, res in open_runs.values():
+        j = res.joint_names.index(joint)
+        for lab, t, a in zip(labels, res.targets[:, j], res.achieved[:, j]):
+            pair = per_action.setdefault(_action(lab), ([], []))
+            pair[0].append(t)
+            pair[1].append(a)
+    fig4 = paper_fig4_figure({a: (np.array(t), np.array(e)) for a, (t, e) in per_action.items()}, joint=joint,
+                             title=f"PID open-loop tracking of {joint} per action (authors' key poses, preset {preset})",
+                             cols=4)
+    closed_runs = execute_key_poses(paper_dir, preset=preset, open_loop=False)
+    picked = list(open_runs)[:participants]
+    panels = {
+        f"{mode} loop": {f"participant {p}": per_cycle_errors_deg(runs[p][1]) for p in picked}
+        for mode, runs in (("open", open_runs), ("closed", closed_runs))
+    }
+    fig5 = execution_error_figure(panels, title="E_t over time, key poses back to back (mean ± std over joints)")
+    return {"fig4": save_figure(fig4, out / "fig4_open_loop_per_action.png"),
+            "fig5": save_figure(fig5, out / "fig5_execution_error.png")}
 
 
 def _segment_directions(model, q: np.ndarray) -> np.ndarray:
