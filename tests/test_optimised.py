@@ -32,8 +32,8 @@ def checker(model, collision):
 
 @pytest.fixture(scope="module")
 def kin(model):
-    from retarget.mapping.optimised.kinematics import BatchKinematics
     from retarget.metrics.pose import robot_frames
+    from solvers.batch_kinematics import BatchKinematics
 
     return BatchKinematics(model.pinocchio_model, model.joint_names, robot_frames() + ("Camera_link",))
 

@@ -61,7 +61,7 @@ def _hand_into_torso(n=20):
 
 def test_fix_moves_hands_out_of_every_volume(model):
     from retarget.mapping.linear import retarget_linear
-    from retarget.mapping.optimised.kinematics import BatchKinematics
+    from solvers.batch_kinematics import BatchKinematics
 
     demo = _hand_into_torso()
     lin = retarget_linear(demo, model=model)

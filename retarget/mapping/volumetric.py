@@ -113,7 +113,7 @@ def retarget_linear_volumetric(demo: Demonstration, *, mirror: bool = False, mod
         moved out), ``held`` (kept the last safe angles) and the linear diagnostics.
     """
     from retarget.mapping.linear import retarget_linear
-    from retarget.mapping.optimised.kinematics import BatchKinematics
+    from solvers.batch_kinematics import BatchKinematics
 
     if model is None:
         from retarget.robot import load_model

@@ -163,7 +163,7 @@ def robot_directions(kin: Any, links: Sequence[LinkCorrespondence] = ALL_LINKS) 
 
 
 def _kinematics(model: Any, q: np.ndarray):
-    from retarget.mapping.optimised.kinematics import BatchKinematics
+    from solvers.batch_kinematics import BatchKinematics
 
     kin = BatchKinematics(model.pinocchio_model, model.joint_names, robot_frames())
     return kin.compute(q)
@@ -229,7 +229,7 @@ def hand_error_norm(demo: Demonstration, path: JointPath, *, model: Any, mirror:
     return out
 
 
-_CHECKERS: dict[int, Any] = {}
+_CLEARANCES: dict[int, Any] = {}
 
 
 def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
@@ -237,18 +237,18 @@ def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
 
     Exactly ``collision.min_clearance(q)`` for each row (FCL distances), computed in a
     batch: the vectorised capsule bound skips every pair it proves farther than the
-    current minimum (see ``CollisionChecker.clearances``).
+    current minimum (see ``solvers.clearance.BatchClearance.clearances``).
     """
     Q = np.atleast_2d(np.asarray(q, dtype=float))
     robot = getattr(collision, "model", None)
     if hasattr(collision, "geometries") and robot is not None and hasattr(robot, "pinocchio_model"):
-        from retarget.mapping.optimised.constraints import CollisionChecker
+        from solvers.clearance import BatchClearance
 
-        checker = _CHECKERS.get(id(collision))
-        if checker is None or checker.collision is not collision:
-            checker = CollisionChecker(collision, tuple(robot.joint_names), robot.pinocchio_model)
-            _CHECKERS[id(collision)] = checker
-        return checker.clearances(Q)[0]
+        batch = _CLEARANCES.get(id(collision))
+        if batch is None or batch.collision is not collision:
+            batch = BatchClearance(collision, tuple(robot.joint_names), robot.pinocchio_model)
+            _CLEARANCES[id(collision)] = batch
+        return batch.clearances(Q)[0]
     out = np.empty(Q.shape[0])
     for k, qk in enumerate(Q):
         c = collision.min_clearance(qk)

@@ -5,7 +5,7 @@ configurations (Gauss-Newton): ``cost = weight · ‖r + J Δq‖²``. Two kinds
 
 * :class:`FrameCost` terms act on each frame separately and return, for the
   frames being solved, ``r (n, m)`` and ``J (n, m, nq)`` from a
-  :class:`~retarget.mapping.optimised.kinematics.KinematicState`.
+  :class:`~solvers.batch_kinematics.KinematicState`.
 * :class:`PathCost` terms couple neighbouring frames and are linear in ``q``; they
   return a constant sparse operator ``D`` with ``r = D q`` over the stacked path.
 

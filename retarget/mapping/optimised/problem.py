@@ -19,9 +19,9 @@ from retarget.mapping.optimised.costs import (
     Weights,
     link_weights,
 )
-from retarget.mapping.optimised.kinematics import BatchKinematics
 from retarget.metrics.pose import ALL_LINKS, human_directions, robot_arm_length, robot_frames
 from retarget.skeleton.demonstration import Demonstration
+from solvers.batch_kinematics import BatchKinematics
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,7 @@ def demonstration_from_robot(model: Any, Q: np.ndarray, *, fps: float = 30.0, no
         Q: ``(N, nq)`` configurations in model joint order.
         noise_m: standard deviation of Gaussian noise added to every joint position (m).
     """
-    from retarget.mapping.optimised.kinematics import BatchKinematics
+    from solvers.batch_kinematics import BatchKinematics
 
     kin = BatchKinematics(model.pinocchio_model, model.joint_names, _FRAMES).compute(np.asarray(Q, float))
     P = kin.positions

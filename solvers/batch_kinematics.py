@@ -1,7 +1,7 @@
 """Forward kinematics and Jacobians of many configurations at once.
 
-The optimiser needs, for every frame of a motion, the positions, rotations and
-world-aligned Jacobians of a dozen frames. Calling Pinocchio once per frame costs
+Optimisers and metrics need, for every frame of a motion, the positions, rotations
+and world-aligned Jacobians of a dozen frames. Calling Pinocchio once per frame costs
 Python overhead per call, so for whole trajectories the same quantities are
 computed here with NumPy over all configurations at once, from the joint
 placements and axes of the Pinocchio model (revolute joints only). For one
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.errors import UnknownNameError
+from solvers.errors import UnknownNameError
 
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
@@ -56,10 +56,10 @@ class KinematicState:
         f = self.index(frame)
         r = points - self.positions[:, f]
         # v_point = v_origin + ω × r  ->  J = J_lin - [r]× J_ang
-        return self.jac_linear[:, f] - _cross_matrix_apply(r, self.jac_angular[:, f])
+        return self.jac_linear[:, f] - cross_matrix_apply(r, self.jac_angular[:, f])
 
 
-def _cross_matrix_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
+def cross_matrix_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
     """``[r]× @ J`` for ``r (N, 3)`` and ``J (N, 3, k)``."""
     out = np.empty_like(J)
     out[:, 0] = r[:, 1, None] * J[:, 2] - r[:, 2, None] * J[:, 1]

@@ -1,0 +1,117 @@
+"""solvers.batch_kinematics and solvers.clearance on their own (no mapping involved)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.robot import load_collision_model, load_model
+
+SOLVERS = Path(__file__).resolve().parents[1] / "solvers"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def collision(model):
+    return load_collision_model(model)
+
+
+def _random_q(model, seed: int, n: int) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(model.lower, model.upper, size=(n, model.nq))
+
+
+def test_solvers_never_import_retarget():
+    offenders = []
+    for path in sorted(SOLVERS.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            offenders += [f"{path.name}:{node.lineno} {n}" for n in names if n.split(".")[0] == "retarget"]
+    assert offenders == []
+
+
+def test_unknown_frame_is_a_solver_error_listing_valid_frames(model):
+    from solvers.batch_kinematics import BatchKinematics
+    from solvers.errors import SolverError, UnknownNameError
+
+    with pytest.raises(UnknownNameError, match="RightHand_link") as info:
+        BatchKinematics(model.pinocchio_model, model.joint_names, ["RightHand_lnk"])
+    assert isinstance(info.value, SolverError) and info.value.name == "RightHand_lnk"
+    kin = BatchKinematics(model.pinocchio_model, model.joint_names, ["RightHand_link"]).compute(np.zeros(model.nq))
+    with pytest.raises(UnknownNameError, match="RightHand_link"):
+        kin.index("LeftHand_link")
+
+
+def test_batch_kinematics_matches_the_robot_model(model):
+    from solvers.batch_kinematics import BatchKinematics
+
+    frames = ("RightHand_link", "LeftElbowRoll_link", "HeadPitch_link")
+    Q = _random_q(model, 3, 5)  # > 2 rows: the NumPy path
+    kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames).compute(Q)
+    for n, q in enumerate(Q):
+        for k, f in enumerate(frames):
+            R, p = model.frame_pose(q, f)
+            np.testing.assert_allclose(kin.positions[n, k], p, atol=1e-12)
+            np.testing.assert_allclose(kin.rotations[n, k], R, atol=1e-12)
+            J = model.frame_jacobian(q, f)
+            np.testing.assert_allclose(kin.jac_linear[n, k], J[:3], atol=1e-12)
+            np.testing.assert_allclose(kin.jac_angular[n, k], J[3:], atol=1e-12)
+
+
+def test_batch_clearance_is_the_collision_models_minimum(model, collision):
+    from solvers.clearance import BatchClearance
+
+    batch = BatchClearance(collision)  # joint order and Pinocchio model from collision.model
+    Q = _random_q(model, 11, 60)
+    c, idx = batch.clearances(Q)
+    ref = [collision.min_clearance(q) for q in Q]
+    ref_c = np.array([r.clearance for r in ref])
+    sep = ref_c > 0  # separated: exact; penetrating: FCL's EPA depth is ~1e-3 m accurate
+    assert sep.any() and (~sep).any()
+    np.testing.assert_allclose(c[sep], ref_c[sep], atol=1e-9)
+    np.testing.assert_allclose(c[~sep], ref_c[~sep], atol=2e-3)
+    for n in np.flatnonzero(sep):  # the reported pair attains the minimum
+        a, b = batch.pair_name(int(idx[n])).split("|")
+        assert collision.distance(Q[n], a, b).clearance == pytest.approx(c[n], abs=1e-9)
+    assert batch.clearance(Q[0]) == pytest.approx(c[0], abs=1e-12)
+    assert batch.clearance_with_pair(Q[0]) == (pytest.approx(c[0], abs=1e-12), batch.pair_name(int(idx[0])))
+
+
+def test_fcl_reference_agrees_on_separated_configurations(model, collision):
+    from solvers.clearance import BatchClearance
+
+    fast, ref = BatchClearance(collision), BatchClearance(collision, fcl_everywhere=True)
+    assert fast.all_exact and not ref.all_exact
+    Q = _random_q(model, 12, 30)
+    c_fast, _ = fast.clearances(Q)
+    c_ref, _ = ref.clearances(Q)
+    sep = c_fast > 1e-3
+    assert sep.any() and ref.distance_queries > 0
+    np.testing.assert_allclose(c_ref[sep], c_fast[sep], atol=1e-6)
+
+
+def test_single_configurations_are_remembered_and_bounds_function_used(model, collision):
+    from solvers.clearance import BatchClearance
+
+    batch = BatchClearance(collision)
+    q = _random_q(model, 13, 1)
+    first = batch.clearances(q)[0]
+    poses_before = batch._batch
+    assert batch.clearances(q)[0] == pytest.approx(first, abs=0)  # from the cache: no new poses
+    assert batch._batch == poses_before
+    calls = []
+
+    def bounds(Q):
+        calls.append(Q.shape)
+        return np.full((Q.shape[0], len(batch.pairs)), 0.5)
+
+    batch.bounds_function = bounds
+    other = _random_q(model, 14, 2)
+    assert np.all(batch.clearances(other)[0] == 0.5) and calls == [(2, model.nq)]
