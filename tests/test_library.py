@@ -120,3 +120,43 @@ def test_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.Cap
     assert main(["library", "show", "nope"]) == 2
     assert "valid: wave" in capsys.readouterr().err
     assert main(["library", "remove", "wave"]) == 0
+
+
+def test_entry_carries_its_source_demonstration_and_survives_the_file_moving(tmp_path):
+    """The library stores the recording itself, not only its path, so moving the file loses nothing."""
+    import shutil
+    from importlib import resources
+
+    import numpy as np
+
+    from retarget.library import Library
+    from retarget.mapping import get_method
+    from retarget.skeleton.readers import load
+    from retarget.timing import time_motion
+
+    sample = tmp_path / "wave.csv"
+    shutil.copy(str(resources.files("retarget.data") / "samples" / "Ges01_wavehand.csv"), sample)
+    demo = load(sample)
+    motion = time_motion(get_method("linear")(demo.select_frames(slice(0, 30))).replace(source=str(sample)))
+    lib = Library(tmp_path / "lib")
+    lib.add("wave", motion)
+    sample.unlink()
+    entry = Library(tmp_path / "lib").get("wave")
+    stored = entry.source()
+    assert stored is not None and stored.n_frames == demo.n_frames
+    np.testing.assert_array_equal(stored.positions, demo.positions)
+    assert entry.source_hash and entry.source_demonstration == str(sample)
+
+
+def test_entry_without_a_readable_recording_has_no_demonstration(tmp_path):
+    from retarget.library import Library
+    from retarget.motion import JointPath
+    from retarget.robot import QT_JOINT_NAMES, home_pose
+    from retarget.timing import time_motion
+
+    import numpy as np
+
+    q = np.vstack([home_pose(), home_pose() + 0.1])
+    motion = time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], q, source=str(tmp_path / "missing.csv")))
+    entry = Library(tmp_path / "lib").add("m", motion)
+    assert entry.demonstration is None and Library(tmp_path / "lib").get("m").source() is None

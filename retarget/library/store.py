@@ -49,6 +49,18 @@ def _file_hash(path: str) -> str | None:
         return None
 
 
+def _read_demonstration(path: str | None) -> dict[str, Any] | None:
+    """The recording at ``path`` in canonical form, or None if there is none or it can't be read."""
+    if not path or not Path(path).is_file():
+        return None
+    from retarget.skeleton.readers import canonical, load
+
+    try:
+        return canonical.to_dict(load(path))
+    except RetargetError:
+        return None
+
+
 @dataclass(frozen=True)
 class LibraryEntry:
     """One stored motion.
@@ -58,6 +70,9 @@ class LibraryEntry:
         motion: the timed trajectory.
         source_demonstration: path of the recording it came from ("" if none) and,
             in ``source_hash``, that file's sha256 when it was added.
+        demonstration: the recording itself in the canonical skeleton format (as read,
+            before cleaning), so the entry stays complete when the file moves; None if
+            the recording could not be read when the motion was added.
         method / parameters: how the motion was made.
         robot: robot variant; limits are in ``motion.velocity_limits`` etc.
         created: ISO 8601 UTC time of ``add``.
@@ -73,6 +88,15 @@ class LibraryEntry:
     robot: str = "qtrobot-v1"
     created: str = ""
     content_hash: str = ""
+    demonstration: dict[str, Any] | None = None
+
+    def source(self):  # noqa: ANN201 - Demonstration | None, imported lazily
+        """The stored source demonstration, or None."""
+        if self.demonstration is None:
+            return None
+        from retarget.skeleton.readers import canonical
+
+        return canonical.from_dict(self.demonstration, file=f"library entry {self.name}")
 
     def to_dict(self) -> dict[str, Any]:
         m = self.motion
@@ -84,6 +108,7 @@ class LibraryEntry:
                        "velocity": None if m.velocity_limits is None else m.velocity_limits.tolist(),
                        "acceleration": None if m.acceleration_limits is None else m.acceleration_limits.tolist()},
             "duration_s": m.duration_s, "content_hash": self.content_hash, "motion": m.to_dict(),
+            "demonstration": self.demonstration,
         }
 
     def summary(self) -> dict[str, Any]:
@@ -132,6 +157,7 @@ class Library:
                 raise VerificationError(f"motion {name!r} exceeds its limits: {chk.as_dict()}")
         src = source_demonstration if source_demonstration is not None else motion.source
         entry = LibraryEntry(
+            demonstration=_read_demonstration(src),
             name=name, motion=motion, source_demonstration=src or "",
             source_hash=_file_hash(src) if src else None,
             method=method if method is not None else str(motion.diagnostics.get("timing", {}).get("source_method", motion.method)),
@@ -159,7 +185,8 @@ class Library:
         return LibraryEntry(name=d["name"], motion=motion, source_demonstration=d.get("source_demonstration", ""),
                             source_hash=d.get("source_hash"), method=d.get("method", ""),
                             parameters=d.get("parameters", {}), robot=d.get("robot", motion.robot),
-                            created=d.get("created", ""), content_hash=h)
+                            created=d.get("created", ""), content_hash=h,
+                            demonstration=d.get("demonstration"))
 
     def list(self) -> list[dict[str, Any]]:
         """Summaries of every readable entry; unreadable ones carry an ``error``."""
