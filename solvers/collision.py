@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,11 +44,13 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from solvers.errors import DescriptionError, UnknownNameError
+from solvers.urdf_geometry import read_urdf_geometry
 
 if TYPE_CHECKING:
     from solvers.robot_model import RobotModel
 
-_SHAPES = ("sphere", "box", "cylinder", "capsule")
+#: URDF shapes a collision body may use (a capsule is a cylinder named in ``capsules``).
+_SHAPES = ("sphere", "box", "cylinder")
 
 
 class CollisionPair(NamedTuple):
@@ -280,27 +281,6 @@ def _is_round(g: Geometry) -> bool:
 # --------------------------------------------------------------------------- parsing
 
 
-def _floats(text: str | None, count: int, where: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in (text or "").split())
-    except ValueError:
-        values = ()
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise DescriptionError(f"{where}: expected {count} finite numbers, got {text!r}")
-    return values
-
-
-def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    # URDF: R = Rz(yaw) Ry(pitch) Rx(roll)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
 def read_urdf_collisions(
     urdf_path: str | Path, capsules: Iterable[str] = (), capsules_source: str | Path | None = None
 ) -> tuple[Geometry, ...]:
@@ -316,44 +296,20 @@ def read_urdf_collisions(
     """
     path = Path(urdf_path)
     capsules = set(capsules)
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise DescriptionError(f"{path}: not a readable URDF ({exc})") from exc
     geometries: list[Geometry] = []
     seen: set[str] = set()
-    for link in root.iter("link"):
-        link_name = link.get("name", "")
-        for index, element in enumerate(link.findall("collision")):
-            name = element.get("name") or f"{link_name}_{index}"
-            where = f"{path}: link {link_name} collision {name}"
-            if name in seen:
-                raise DescriptionError(f"{where}: duplicate collision name")
-            seen.add(name)
-            origin = element.find("origin")
-            xyz = _floats(origin.get("xyz", "0 0 0"), 3, f"{where} origin xyz") if origin is not None else (0, 0, 0)
-            rpy = _floats(origin.get("rpy", "0 0 0"), 3, f"{where} origin rpy") if origin is not None else (0, 0, 0)
-            placement = np.eye(4)
-            placement[:3, :3] = _rpy_matrix(*rpy)
-            placement[:3, 3] = xyz
-            shape_element = element.find("geometry")
-            shapes = list(shape_element) if shape_element is not None else []
-            if len(shapes) != 1 or shapes[0].tag not in _SHAPES:
-                found = [s.tag for s in shapes]
-                raise DescriptionError(f"{where}: geometry must be one of {', '.join(_SHAPES)}, got {found}")
-            shape = shapes[0]
-            if shape.tag == "sphere":
-                size = _floats(shape.get("radius"), 1, f"{where} sphere radius")
-            elif shape.tag == "box":
-                size = _floats(shape.get("size"), 3, f"{where} box size")
-            else:
-                size = (_floats(shape.get("radius"), 1, f"{where} radius")[0],
-                        _floats(shape.get("length"), 1, f"{where} length")[0])
-            if not all(s > 0 for s in size):
-                raise DescriptionError(f"{where}: sizes must be > 0, got {size}")
-            kind = "capsule" if (shape.tag == "cylinder" and name in capsules) else shape.tag
-            placement.setflags(write=False)
-            geometries.append(Geometry(name, link_name, kind, size, placement))
+    for g in read_urdf_geometry(path, roles=("collision",)):
+        name = g.name or f"{g.link}_{g.index}"
+        where = f"{path}: link {g.link} collision {name}"
+        if name in seen:
+            raise DescriptionError(f"{where}: duplicate collision name")
+        seen.add(name)
+        if g.kind not in _SHAPES:
+            raise DescriptionError(f"{where}: geometry must be one of {', '.join(_SHAPES)}, got {[g.kind]}")
+        if not all(s > 0 for s in g.size):
+            raise DescriptionError(f"{where}: sizes must be > 0, got {g.size}")
+        kind = "capsule" if (g.kind == "cylinder" and name in capsules) else g.kind
+        geometries.append(Geometry(name, g.link, kind, g.size, g.origin))
     unknown = capsules - {g.name for g in geometries if g.shape == "capsule"}
     if unknown:
         cylinders = sorted(g.name for g in geometries if g.shape in ("cylinder", "capsule"))
