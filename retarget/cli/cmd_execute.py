@@ -63,6 +63,30 @@ def _timed_hook():
     return getattr(module, "execute_timed", None)
 
 
+def _servo_config(args: argparse.Namespace, lower, upper):
+    """The simulated servo of ``args`` (--deadband-deg, --noise-deg, --tau, --vmax) within ``lower``/``upper`` (rad).
+
+    Raises:
+        InputError: a servo option out of range (ServoConfig's message).
+    """
+    import numpy as np
+
+    from retarget.errors import InputError
+    from retarget.execution.servo import ServoConfig
+
+    servo_kw = {"lower": tuple(lower), "upper": tuple(upper),
+                "deadband_rad": float(np.radians(args.deadband_deg)),
+                "noise_std_rad": float(np.radians(args.noise_deg))}
+    if args.tau is not None:
+        servo_kw["time_constant_s"] = args.tau
+    if args.vmax is not None:
+        servo_kw["max_velocity"] = args.vmax
+    try:
+        return ServoConfig(**servo_kw)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
 def execute_timed_cli(execute_timed, path, args: argparse.Namespace, name: str) -> dict:
     """Track the timed motion ``path`` with ``execute_timed`` (keyword API) and the options of ``args``.
 
@@ -72,24 +96,13 @@ def execute_timed_cli(execute_timed, path, args: argparse.Namespace, name: str) 
     import numpy as np
 
     from retarget.errors import InputError
-    from retarget.execution.servo import ServoConfig
     from retarget.robot import load_collision_model
     from retarget.timing import motion_limits
 
     if not args.rate > 0:
         raise InputError(f"--rate must be > 0 Hz, got {args.rate}")
     lim = motion_limits(path)
-    servo_kw = {"lower": tuple(lim.lower), "upper": tuple(lim.upper),
-                "deadband_rad": float(np.radians(args.deadband_deg)),
-                "noise_std_rad": float(np.radians(args.noise_deg))}
-    if args.tau is not None:
-        servo_kw["time_constant_s"] = args.tau
-    if args.vmax is not None:
-        servo_kw["max_velocity"] = args.vmax
-    try:
-        servo = ServoConfig(**servo_kw)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    servo = _servo_config(args, lim.lower, lim.upper)
     start = None
     if args.start == "home":
         from retarget.robot import QT_JOINT_NAMES, home_pose
@@ -132,7 +145,6 @@ def execute_untimed(path, args: argparse.Namespace, robot=None):
     from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
     from retarget.execution.limits import joint_limits
     from retarget.execution.pid import gain_set, reproduce_motion
-    from retarget.execution.servo import ServoConfig
     from retarget.robot import QT_JOINT_NAMES
 
     if not args.rate > 0:
@@ -168,16 +180,7 @@ def execute_untimed(path, args: argparse.Namespace, robot=None):
         robot = OpenLoopRobot(start=AUTHORS_START_POSE if start is None else start,
                               control_rate_hz=args.rate, lower=lower, upper=upper)
     else:
-        servo_kw = {"lower": tuple(lower), "upper": tuple(upper), "deadband_rad": float(np.radians(args.deadband_deg)),
-                    "noise_std_rad": float(np.radians(args.noise_deg))}
-        if args.tau is not None:
-            servo_kw["time_constant_s"] = args.tau
-        if args.vmax is not None:
-            servo_kw["max_velocity"] = args.vmax
-        try:
-            servo = ServoConfig(**servo_kw)
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
+        servo = _servo_config(args, lower, upper)
         robot = SimulatedRobot(servo, control_rate_hz=args.rate, start=start, seed=args.seed)
     result = reproduce_motion(path.reordered(QT_JOINT_NAMES), robot, config, lower=lower, upper=upper, start=start)
     return result, robot
