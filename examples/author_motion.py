@@ -72,9 +72,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from retarget.errors import RetargetError
+    from retarget.errors import run_script
 
-    try:
-        raise SystemExit(main())
-    except RetargetError as exc:  # bad input, unknown name, failed check: one line, no traceback
-        raise SystemExit(f"error: {exc}") from None
+    run_script(main)  # a RetargetError exits with one line, no traceback

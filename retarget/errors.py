@@ -6,7 +6,8 @@ that the CLI can print one clear line instead of a traceback.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from typing import NoReturn
 
 
 class RetargetError(Exception):
@@ -70,3 +71,16 @@ class DegenerateSkeletonError(InputError):
 
 class VerificationError(RetargetError):
     """An output failed its checks (joint limits, clearance, velocity, acceleration)."""
+
+
+def run_script(main: Callable[[], int | None]) -> NoReturn:
+    """Run a script's ``main()`` and exit with its return code (None = 0).
+
+    A :class:`RetargetError` (bad input, unknown name, failed check) exits with
+    status 1 and the single line ``error: <message>`` on stderr, not a traceback.
+    For scripts such as ``examples/*.py``: ``if __name__ == "__main__": run_script(main)``.
+    """
+    try:
+        raise SystemExit(main())
+    except RetargetError as exc:
+        raise SystemExit(f"error: {exc}") from None
