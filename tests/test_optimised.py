@@ -539,3 +539,18 @@ def test_streaming_same_motion_with_and_without_the_compiled_path(model, collisi
                               options={"compiled_streaming": False})
     np.testing.assert_allclose(fast.positions, slow.positions, atol=1e-6)
     _assert_safe(fast, model, collision)
+
+
+def test_robot_defaults_follow_the_model_joint_order(collision) -> None:
+    """Home pose and limits come back in the model's joint order, not QT_JOINT_NAMES order."""
+    from types import SimpleNamespace
+
+    from retarget.mapping.optimised.problem import robot_defaults
+    from retarget.robot import home_pose, load_limits
+
+    reversed_model = SimpleNamespace(joint_names=tuple(reversed(QT_JOINT_NAMES)))
+    model, cm, q_home, limits = robot_defaults(reversed_model, collision)
+    assert model is reversed_model and cm is collision
+    np.testing.assert_array_equal(q_home, np.asarray(home_pose(), float)[::-1])
+    assert tuple(limits.names) == reversed_model.joint_names
+    np.testing.assert_array_equal(limits.lower, np.asarray(load_limits().lower)[::-1])

@@ -85,30 +85,18 @@ def retarget_optimised(
         VerificationError: only if the safety net itself is broken (never expected).
     """
     from retarget.mapping.optimised.costs import Weights
-    from retarget.mapping.optimised.problem import Options, Problem
+    from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
     from retarget.metrics.pose import prepare
 
     if mode not in MODES:
         raise UnknownNameError("optimised mode", mode, MODES)
     if demo.n_frames == 0:
         raise InputError("demonstration has zero frames", file=demo.source or None)
-    if model is None:
-        from retarget.robot import load_model
-
-        model = load_model()
-    if collision is None:
-        from retarget.robot import load_collision_model
-
-        collision = load_collision_model(model)
-    from retarget.robot import home_pose, load_limits
-
+    model, collision, q_home, limits = robot_defaults(model, collision)
     w = Weights.from_mapping(weights)
     opt = Options.from_mapping(options)
     t0 = time.perf_counter()
     torso = prepare(demo, mirror=mirror)
-    q_home = np.asarray(home_pose(), dtype=float)
-    q_home = q_home[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
-    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
                       q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits)
     independent = demo.kind == "key_poses"

@@ -156,21 +156,11 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
         mirror: reflect the performer (robot's left arm follows their right).
     """
     from retarget.mapping.optimised.costs import Weights
-    from retarget.mapping.optimised.problem import Options, Problem
-    from retarget.robot import home_pose, load_limits
+    from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
 
-    if model is None:
-        from retarget.robot import load_model
-
-        model = load_model()
-    if collision is None:
-        from retarget.robot import load_collision_model
-
-        collision = load_collision_model(model)
+    model, collision, q_home, limits = robot_defaults(model, collision)
     w = Weights.from_mapping(weights)
     opt = Options.from_mapping(options)
-    q_home = np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
-    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
     # a placeholder frame until the first step: the robot at home, seen as a skeleton
     from retarget.mapping.optimised.synthetic import demonstration_from_robot
     from retarget.metrics.pose import prepare

@@ -223,6 +223,28 @@ class Problem:
         return H, g, cost
 
 
+def robot_defaults(model: Any = None, collision: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
+    """``(model, collision, q_home, limits)`` for a :class:`Problem`.
+
+    ``model`` / ``collision`` default to QTrobot's (loaded here); ``q_home`` is the home
+    pose (rad) in ``model.joint_names`` order; ``limits`` are the model's own, else the
+    default joint limits reordered to ``model.joint_names``.
+    """
+    from retarget.robot import QT_JOINT_NAMES, home_pose, load_limits
+
+    if model is None:
+        from retarget.robot import load_model
+
+        model = load_model()
+    if collision is None:
+        from retarget.robot import load_collision_model
+
+        collision = load_collision_model(model)
+    q_home = np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
+    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
+    return model, collision, q_home, limits
+
+
 def violation(contacts: list[Any], buffer_m: float) -> float:
     """Σ max(0, margin + buffer − distance) over contacts, metres (the merit's penalty)."""
     return float(sum(max(0.0, c.margin + buffer_m - c.distance) for c in contacts))
