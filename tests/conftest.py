@@ -33,3 +33,29 @@ def shared_dir() -> Path:
 def sample_path() -> Path:
     """Path of the bundled Kinect v2 sample recording (Ges01_wavehand.csv)."""
     return SAMPLE
+
+
+@pytest.fixture(scope="module")
+def model():
+    """QTrobot's default robot model (``retarget.robot.load_model()``), one per test module."""
+    from retarget.robot import load_model
+
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def collision(model):
+    """QTrobot's collision model on ``model``, one per test module."""
+    from retarget.robot import load_collision_model
+
+    return load_collision_model(model)
+
+
+@pytest.fixture(scope="module")
+def linear_motion_file(tmp_path_factory) -> Path:
+    """``motion.json`` written by ``retarget run SAMPLE --method linear`` (the CLI entry point)."""
+    from retarget.cli.main import main
+
+    out = tmp_path_factory.mktemp("linear_motion") / "motion.json"
+    assert main(["run", str(SAMPLE), "--method", "linear", "--out", str(out)]) == 0
+    return out

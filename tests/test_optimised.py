@@ -10,17 +10,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from retarget.errors import InputError, UnknownNameError
-from retarget.robot import QT_JOINT_NAMES, load_collision_model, load_model
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
-
-
-@pytest.fixture(scope="module")
-def collision(model):
-    return load_collision_model(model)
+from retarget.robot import QT_JOINT_NAMES
 
 
 @pytest.fixture(scope="module")

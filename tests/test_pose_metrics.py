@@ -6,17 +6,7 @@ import numpy as np
 import pytest
 
 from retarget.motion import JointPath
-from retarget.robot import QT_JOINT_NAMES, home_pose, load_collision_model, load_model
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
-
-
-@pytest.fixture(scope="module")
-def collision(model):
-    return load_collision_model(model)
+from retarget.robot import QT_JOINT_NAMES, home_pose
 
 
 def _path(Q, fps=30.0):

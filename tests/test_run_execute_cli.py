@@ -10,22 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import SAMPLE
 from retarget.cli.main import main
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 
-SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
 
-
-@pytest.fixture(scope="module")
-def motion(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("run") / "motion.json"
-    assert main(["run", str(SAMPLE), "--method", "linear", "--out", str(out)]) == 0
-    return out
-
-
-def test_run_writes_canonical_motion(motion: Path) -> None:
-    d = json.loads(motion.read_text())
+def test_run_writes_canonical_motion(linear_motion_file: Path) -> None:
+    d = json.loads(linear_motion_file.read_text())
     for key in ("joint_names", "times", "positions", "method", "diagnostics"):
         assert key in d
     assert d["joint_names"] == list(QT_JOINT_NAMES) and d["method"] == "linear"
@@ -43,35 +35,35 @@ def test_run_presets_and_mirror_json(tmp_path, capsys, preset: str) -> None:
     assert JointPath.load(out).diagnostics["mirrored"]
 
 
-def test_execute_json_closed_and_open_loop(motion: Path, capsys, tmp_path) -> None:
+def test_execute_json_closed_and_open_loop(linear_motion_file: Path, capsys, tmp_path) -> None:
     png = tmp_path / "fig4.png"
-    assert main(["execute", str(motion), "--json", "--plot", str(png)]) == 0
+    assert main(["execute", str(linear_motion_file), "--json", "--plot", str(png)]) == 0
     closed = json.loads(capsys.readouterr().out)
     for key in ("tracking_error_deg_mean", "tracking_error_deg_std", "iterations_capped", "per_joint_mean_abs_deg"):
         assert key in closed
     assert closed["loop"] == "closed" and closed["gains"]["dt_s"] == pytest.approx(1 / 30)
     assert png.read_bytes()[:4] == b"\x89PNG"
-    assert main(["execute", str(motion), "--open-loop", "--json"]) == 0
+    assert main(["execute", str(linear_motion_file), "--open-loop", "--json"]) == 0
     opened = json.loads(capsys.readouterr().out)
     assert opened["loop"] == "open" and opened["gains"]["dt_s"] == 0.01
     assert opened["tracking_error_deg_mean"] < 1.0
 
 
-def test_execute_text_output_and_gain_sets(motion: Path, capsys) -> None:
-    assert main(["execute", str(motion), "--gains", "publish_action", "--noise-deg", "0.2", "--seed", "5"]) == 0
+def test_execute_text_output_and_gain_sets(linear_motion_file: Path, capsys) -> None:
+    assert main(["execute", str(linear_motion_file), "--gains", "publish_action", "--noise-deg", "0.2", "--seed", "5"]) == 0
     out = capsys.readouterr().out
     assert "E_t" in out and "RightElbowRoll" in out
 
 
-def test_execute_errors_are_one_line(tmp_path, capsys, motion: Path) -> None:
+def test_execute_errors_are_one_line(tmp_path, capsys, linear_motion_file: Path) -> None:
     assert main(["execute", str(tmp_path / "missing.json")]) == 2
     assert "cannot read motion file" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text("{")
     assert main(["execute", str(bad)]) == 2
-    assert main(["execute", str(motion), "--gains", "nope"]) == 2
+    assert main(["execute", str(linear_motion_file), "--gains", "nope"]) == 2
     assert "publish_action" in capsys.readouterr().err
-    assert main(["execute", str(motion), "--rate", "0"]) == 2
+    assert main(["execute", str(linear_motion_file), "--rate", "0"]) == 2
 
 
 def test_run_rejects_mode_for_linear_and_bad_file(tmp_path, capsys) -> None:
@@ -84,8 +76,8 @@ def test_run_rejects_mode_for_linear_and_bad_file(tmp_path, capsys) -> None:
     assert main(["run", str(SAMPLE), "--preset", "nope", "--out", str(tmp_path / "z.json")]) == 2
 
 
-def test_timed_motion_is_routed_to_tracking_hook(motion: Path, tmp_path, monkeypatch) -> None:
-    path = JointPath.load(motion)
+def test_timed_motion_is_routed_to_tracking_hook(linear_motion_file: Path, tmp_path, monkeypatch) -> None:
+    path = JointPath.load(linear_motion_file)
     timed = path.replace(velocity_limits=np.ones(8), acceleration_limits=np.ones(8))
     f = timed.save(tmp_path / "timed.json")
     calls = []
@@ -108,9 +100,9 @@ def test_timed_motion_is_routed_to_tracking_hook(motion: Path, tmp_path, monkeyp
     assert len(calls) == 1
 
 
-def test_execute_timed_motion_reports_tracking_and_clearance(motion: Path, tmp_path, capsys) -> None:
+def test_execute_timed_motion_reports_tracking_and_clearance(linear_motion_file: Path, tmp_path, capsys) -> None:
     """The real executor through the CLI: keyword API, collision-checked, E_t plot."""
-    short = JointPath.load(motion)
+    short = JointPath.load(linear_motion_file)
     keep = short.times <= short.times[0] + 1.0
     short = short.replace(times=short.times[keep], positions=short.positions[keep])
     src = short.save(tmp_path / "short.json")
@@ -132,8 +124,8 @@ def test_execute_timed_motion_reports_tracking_and_clearance(motion: Path, tmp_p
     assert far["tracking_error_deg_max"] > out["tracking_error_deg_max"]
 
 
-def test_execute_back_to_back(motion: Path, capsys, tmp_path) -> None:
-    assert main(["execute", str(motion), str(motion), "--json", "--plot", str(tmp_path / "f.png")]) == 0
+def test_execute_back_to_back(linear_motion_file: Path, capsys, tmp_path) -> None:
+    assert main(["execute", str(linear_motion_file), str(linear_motion_file), "--json", "--plot", str(tmp_path / "f.png")]) == 0
     out = json.loads(capsys.readouterr().out)
     assert len(out["motions"]) == 2 and out["targets"] == 2 * out["motions"][0]["targets"]
     assert (tmp_path / "f_0.png").exists() and (tmp_path / "f_1.png").exists()

@@ -8,19 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from retarget.robot import load_collision_model, load_model
-
 SOLVERS = Path(__file__).resolve().parents[1] / "solvers"
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
-
-
-@pytest.fixture(scope="module")
-def collision(model):
-    return load_collision_model(model)
 
 
 def _random_q(model, seed: int, n: int) -> np.ndarray:
