@@ -210,8 +210,12 @@ class TrajectorySolver:
     #: per-frame Levenberg-Marquardt iterations before the smoothed warm start (measured: the
     #: smoothed one alone reaches the same SQP iteration count and error, 0.1 ms/frame sooner)
     frame_warm_iterations = 0
-    #: multiplier updates of the augmented-Lagrangian warm start
-    outer_rounds = 3
+    #: multiplier updates of the augmented-Lagrangian warm start, and Gauss-Newton steps per
+    #: round. Measured (MSRC-12 P1_1_1 and P1_1_10, Kinect v2 wave-hand and chicken-wing): 3
+    #: rounds of 4 left chicken-wing 3.5 mm short of its rows, so the SQP ran (1.9 ms/frame);
+    #: 4 of 6 meet them on all four (0.5 ms/frame there), direction error within ±0.3°.
+    outer_rounds = 4
+    inner_iterations = 6
 
     def smoothed_warm_start(self, Q: np.ndarray, iterations: int = 4, collision_weight: float = 3e3,
                             rtol: float = 1e-3, outer: int = 1, growth: float = 10.0,
@@ -331,7 +335,7 @@ class TrajectorySolver:
         tolerance = 0.5 * opt.buffer_m
         Q, warm_steps, worst = self.smoothed_warm_start(
             warm_start(p, p.initial_guess(), iterations=self.frame_warm_iterations), outer=self.outer_rounds,
-            tolerance_m=tolerance)
+            iterations=self.inner_iterations, tolerance_m=tolerance)
         extra_rows: list[list[DistanceRow]] = [[] for _ in range(N)]
         active_pairs: list[set[str]] = [set() for _ in range(N)]
         status, iterations, reason = "max_iterations", 0, ""
