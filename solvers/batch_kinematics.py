@@ -143,33 +143,76 @@ class BatchKinematics:
         return self._compute_numpy(Q)
 
     # ----------------------------------------------------------------- helpers
+    def _numpy_tables(self) -> None:
+        """Constant arrays of :meth:`_compute_numpy`, built on its first call: per joint the
+        cross-product matrix of its axis and its square (Rodrigues), per frame its parent
+        joint and placement, and one (frame, ancestor joint, column) triple per Jacobian
+        column, so that all frames' Jacobians are a few whole-array operations."""
+        slot = {0: 0}
+        self._rodrigues_tables = []
+        for jid, _parent, _Rp, _tp, axis in self._joints:
+            slot[jid] = len(slot)
+            K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+            self._rodrigues_tables.append((K, K @ K))
+        self._slot = slot
+        self._frame_parent = np.array([slot[parent] for _f, parent, _R, _t, _a in self._frames], dtype=int)
+        self._frame_R = np.array([Rf for _f, _p, Rf, _t, _a in self._frames]).reshape(-1, 3, 3)
+        self._frame_t = np.array([tf for _f, _p, _R, tf, _a in self._frames]).reshape(-1, 3)
+        fi, ji, ci = [], [], []
+        for k, (_fid, _parent, _Rf, _tf, ancestors) in enumerate(self._frames):
+            for j in ancestors:
+                fi.append(k)
+                ji.append(slot[j])
+                ci.append(self._col_of_joint[j])
+        self._jac_index = (np.array(fi, dtype=int), np.array(ji, dtype=int), np.array(ci, dtype=int))
+
     def _compute_numpy(self, Q: np.ndarray) -> KinematicState:
+        if not hasattr(self, "_jac_index"):
+            self._numpy_tables()
         N = Q.shape[0]
-        R = {0: np.broadcast_to(np.eye(3), (N, 3, 3))}
-        o = {0: np.zeros((N, 3))}
-        axis_world: dict[int, np.ndarray] = {}
-        for jid, parent, Rp, tp, axis in self._joints:
-            Rpar = R[parent]
-            Rbase = Rpar @ Rp
-            o[jid] = o[parent] + Rpar @ tp
-            R[jid] = Rbase @ _rodrigues(axis, Q[:, self._col_of_joint[jid]])
-            axis_world[jid] = Rbase @ axis
+        n_slots = len(self._slot)
+        Rj = np.empty((N, n_slots, 3, 3))  # joint frames (slot 0: the root)
+        oj = np.empty((N, n_slots, 3))
+        aj = np.empty((N, n_slots, 3))  # joint axes in the root frame
+        Rj[:, 0] = np.eye(3)
+        oj[:, 0] = 0.0
+        aj[:, 0] = 0.0
+        slot = self._slot
+
+        def times(M: np.ndarray, C: np.ndarray) -> np.ndarray:
+            """``M (N, 3, 3) @ C`` for a constant ``C`` ((3, 3) or (3,)), as one 2-D product
+            (NumPy's stacked matmul of 3×3 matrices is several times slower)."""
+            return (M.reshape(-1, 3) @ C).reshape(M.shape[:-1] + C.shape[1:])
+
+        for (jid, parent, Rp, tp, axis), (K, K2) in zip(self._joints, self._rodrigues_tables):
+            s, ps = slot[jid], slot[parent]
+            Rpar = Rj[:, ps]
+            Rbase = times(Rpar, Rp)
+            oj[:, s] = oj[:, ps] + times(Rpar, tp)
+            angle = Q[:, self._col_of_joint[jid]]
+            # Rbase · (I + sin K + (1 − cos) K²)
+            Rj[:, s] = Rbase + np.sin(angle)[:, None, None] * times(Rbase, K) + (1.0 - np.cos(angle))[:, None, None] * (
+                times(Rbase, K2))
+            aj[:, s] = times(Rbase, axis)
         F = len(self._frames)
-        pos = np.empty((N, F, 3))
         rot = np.empty((N, F, 3, 3))
+        pos = np.empty((N, F, 3))
+        for k, ps in enumerate(self._frame_parent):
+            rot[:, k] = times(Rj[:, ps], self._frame_R[k])
+            pos[:, k] = oj[:, ps] + times(Rj[:, ps], self._frame_t[k])
         jl = np.zeros((N, F, 3, self.nq))
         ja = np.zeros((N, F, 3, self.nq))
-        for k, (_fid, parent, Rf, tf, ancestors) in enumerate(self._frames):
-            rot[:, k] = R[parent] @ Rf
-            pos[:, k] = o[parent] + R[parent] @ tf
-            for j in ancestors:
-                a = axis_world[j]
-                col = self._col_of_joint[j]
-                ja[:, k, :, col] = a
-                r = pos[:, k] - o[j]
-                jl[:, k, 0, col] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]
-                jl[:, k, 1, col] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
-                jl[:, k, 2, col] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
+        fi, ji, ci = self._jac_index
+        if fi.size:
+            a = aj[:, ji]  # (N, M, 3)
+            r = pos[:, fi] - oj[:, ji]
+            lin = np.empty_like(a)
+            lin[..., 0] = a[..., 1] * r[..., 2] - a[..., 2] * r[..., 1]
+            lin[..., 1] = a[..., 2] * r[..., 0] - a[..., 0] * r[..., 2]
+            lin[..., 2] = a[..., 0] * r[..., 1] - a[..., 1] * r[..., 0]
+            # mixed advanced indices around a slice: the indexed axes come first, (M, N, 3)
+            jl[:, fi, :, ci] = lin.transpose(1, 0, 2)
+            ja[:, fi, :, ci] = a.transpose(1, 0, 2)
         return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
 
     def _compute_pinocchio(self, Q: np.ndarray) -> KinematicState:

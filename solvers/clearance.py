@@ -85,6 +85,9 @@ class BatchClearance:
         self._t_local = np.array([np.asarray(g.placement)[:3, 3] for g in self.geometries])
         self._radius = np.array([g.bounding_radius for g in self.geometries])
         self._half_axis, self._capsule_radius = enclosing_capsules(self.geometries)
+        #: each enclosing capsule's half-axis in its link's frame (poses then need only the
+        #: link rotations: no per-geometry rotation products)
+        self._half_link = np.einsum("gij,gj->gi", self._R_local, self._half_axis)
         self._objects = [fcl.CollisionObject(g.fcl_geometry(), fcl.Transform()) for g in self.geometries]
         self.pa = np.array([names.index(p.a) for p in self.pairs])
         self.pb = np.array([names.index(p.b) for p in self.pairs])
@@ -109,6 +112,9 @@ class BatchClearance:
         #: optional ``Q (K, nq) -> (K, P)`` clearances by the same closed form (e.g. a
         #: compiled function), used for a few configurations at a time
         self.bounds_function: Any = None
+        # the closed-form clearances of the last path seen (the exact check of frames and
+        # the certification of the segments between them start from the same numbers)
+        self._path_bounds: tuple[bytes, np.ndarray] | None = None
 
     def pair_name(self, i: int) -> str:
         """``"a|b"`` geometry names of pair ``i``."""
@@ -117,6 +123,8 @@ class BatchClearance:
     # ------------------------------------------------------------ per-configuration cache
     def _remember(self, Q: np.ndarray, lb: np.ndarray) -> None:
         if Q.shape[0] > 2:
+            if self.all_exact:
+                self._path_bounds = (Q.tobytes(), lb.copy())
             return
         for q, row in zip(Q, lb):
             self._bounds_cache[q.tobytes()] = row
@@ -124,16 +132,22 @@ class BatchClearance:
             del self._bounds_cache[next(iter(self._bounds_cache))]
 
     def _cached_bounds(self, Q: np.ndarray) -> np.ndarray | None:
-        """``(N, P)`` closed-form clearances of ``Q`` if all are cached (small N only)."""
-        if Q.shape[0] > 2 or not self.all_exact:
+        """``(N, P)`` closed-form clearances of ``Q`` if cached: per configuration for small
+        N, else the last path's (see :meth:`_remember`); only when they are exact."""
+        if not self.all_exact:
             return None
+        if Q.shape[0] > 2:
+            last = self._path_bounds
+            return last[1].copy() if last is not None and last[0] == Q.tobytes() else None
         rows = [self._bounds_cache.get(q.tobytes()) for q in Q]
         return None if any(r is None for r in rows) else np.stack(rows)
 
     # ------------------------------------------------------------ geometry poses
     def _poses(self, Q: np.ndarray, kin: Any = None):
-        """Geometry poses ``R (N, G, 3, 3)``, ``p (N, G, 3)`` at ``Q``; ``kin`` may be a
-        KinematicState of ``Q`` (from a BatchKinematics covering :attr:`links`) to reuse."""
+        """Per geometry: its link's rotation ``R (N, G, 3, 3)`` and the geometry's origin
+        ``p (N, G, 3)`` at ``Q`` (the geometry's own rotation is ``R[n, g] @ _R_local[g]``,
+        formed only where FCL needs it); ``kin`` may be a KinematicState of ``Q`` (from a
+        BatchKinematics covering :attr:`links`) to reuse."""
         self._batch += 1
         if kin is None:
             kin = self.kin.compute(Q)
@@ -142,10 +156,8 @@ class BatchClearance:
             kin = type(kin)(kin.q, self.links, kin.positions[:, idx], kin.rotations[:, idx],
                             kin.jac_linear[:, idx], kin.jac_angular[:, idx])
         Rl = kin.rotations[:, self._link_of]  # (N, G, 3, 3)
-        pl = kin.positions[:, self._link_of]
-        R = Rl @ self._R_local
-        p = pl + np.einsum("ngij,gj->ngi", Rl, self._t_local)
-        return kin, R, p
+        p = kin.positions[:, self._link_of] + np.einsum("ngij,gj->ngi", Rl, self._t_local)
+        return kin, Rl, p
 
     def _pair_contacts(self, R: np.ndarray, p: np.ndarray):
         """Closed-form contacts of every pair's enclosing capsules, ``(N, P)`` arrays.
@@ -156,7 +168,7 @@ class BatchClearance:
         """
         from solvers.collision import capsule_contacts
 
-        h = np.einsum("ngij,gj->ngi", R, self._half_axis)
+        h = np.einsum("ngij,gj->ngi", R, self._half_link)
         return capsule_contacts(p[:, self.pa] - h[:, self.pa], p[:, self.pa] + h[:, self.pa],
                                 self._capsule_radius[self.pa],
                                 p[:, self.pb] - h[:, self.pb], p[:, self.pb] + h[:, self.pb],
@@ -167,8 +179,8 @@ class BatchClearance:
         from solvers.collision import capsule_contacts
 
         a, b = self.pa[i], self.pb[i]
-        ha = np.einsum("mij,mj->mi", R[n, a], self._half_axis[a])
-        hb = np.einsum("mij,mj->mi", R[n, b], self._half_axis[b])
+        ha = np.einsum("mij,mj->mi", R[n, a], self._half_link[a])
+        hb = np.einsum("mij,mj->mi", R[n, b], self._half_link[b])
         return capsule_contacts(p[n, a] - ha, p[n, a] + ha, self._capsule_radius[a],
                                 p[n, b] - hb, p[n, b] + hb, self._capsule_radius[b])
 
@@ -184,7 +196,7 @@ class BatchClearance:
             return
         obj = self._objects[g]
         if not self._is_sphere[g]:  # a sphere's distance ignores its orientation
-            obj.setRotation(R[n, g])
+            obj.setRotation(R[n, g] @ self._R_local[g])
         obj.setTranslation(p[n, g])
         self._posed[g] = (self._batch, n)
 

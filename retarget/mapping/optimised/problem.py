@@ -240,9 +240,17 @@ def robot_defaults(model: Any = None, collision: Any = None) -> tuple[Any, Any, 
         from retarget.robot import load_collision_model
 
         collision = load_collision_model(model)
-    q_home = np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in model.joint_names]]
-    limits = getattr(model, "limits", None) or load_limits().reordered(model.joint_names)
-    return model, collision, q_home, limits
+    limits = getattr(model, "limits", None)
+    key = tuple(model.joint_names)
+    if key not in _ROBOT_FILES:  # home pose and default limits: files read once (~3 ms of YAML)
+        _ROBOT_FILES[key] = (np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in key]],
+                             load_limits().reordered(key))
+    q_home, default_limits = _ROBOT_FILES[key]
+    return model, collision, q_home.copy(), limits or default_limits
+
+
+#: per joint order: the home pose and the default limits (package data that does not change)
+_ROBOT_FILES: dict[tuple[str, ...], tuple[np.ndarray, Any]] = {}
 
 
 def violation(contacts: list[Any], buffer_m: float) -> float:
