@@ -34,6 +34,9 @@ import numpy as np
 
 SHARED = Path(os.environ.get("RETARGET_SHARED") or Path(__file__).resolve().parents[2] / "shared")
 DEFAULT_FILE = SHARED / "data" / "msrc12" / "P1_1_1_p19.csv"
+#: contact-heavy clips (arms close to the body: many active collision rows), compared too
+CONTACT_CLIPS = (SHARED / "data" / "laban_kinect_v2" / "Ges01_wavehand.csv",
+                 SHARED / "data" / "laban_kinect_v2" / "Ges06_chickenwing.csv")
 
 
 def _load(file: Path, frames: int):
@@ -139,12 +142,36 @@ def _solver_sweep(demo, model, collision) -> None:
             print(f"  trajectory {solver:8s} failed: {str(exc).splitlines()[0][:80]}")
 
 
+def _compare_clip(file: Path, frames: int, model, collision, repeats: int) -> None:
+    """Both modes and the peer on one more clip: ms/frame, speed-ups, quality."""
+    demo = _load(file, frames)
+    n = demo.n_frames
+    print(f"\n{file.name}: {n} frames, {demo.fps:.0f} Hz")
+    peer = _peer(demo, model, repeats=repeats)
+    rows = {}
+    for mode in ("streaming", "trajectory"):
+        times, path = _time_ours(demo, mode, model, collision, repeats=repeats)
+        rows[mode] = times
+        d = path.diagnostics
+        extra = (f", SQP iterations {d.get('sqp_iterations')} (warm-start steps {d.get('warm_start_steps')})"
+                 if mode == "trajectory" else "")
+        print(f"  optimised {mode:10s} {_fmt(times, n)}  {_quality(demo, path, model, collision)}{extra}")
+    if peer is not None:
+        times, path = peer
+        print(f"  dex-retargeting  {_fmt(times, n)}  {_quality(demo, path, model, collision)}")
+        for mode in ("streaming", "trajectory"):
+            print(f"  {mode:10s} speed-up over peer: {min(times) / min(rows[mode]):5.1f}x (min/min), "
+                  f"{float(np.median(times) / np.median(rows[mode])):5.1f}x (median/median)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--file", type=Path, default=DEFAULT_FILE, help="recording (default: an MSRC-12 file)")
     parser.add_argument("--frames", type=int, default=600)
     parser.add_argument("--repeats", type=int, default=3, help="runs of each method (min and median reported)")
     parser.add_argument("--solvers", action="store_true", help="also sweep the QP solvers")
+    parser.add_argument("--no-contact-clips", action="store_true",
+                        help="skip the contact-heavy Kinect v2 clips (wave-hand, chicken-wing)")
     args = parser.parse_args(argv)
     if not args.file.exists():
         print(f"recording not found: {args.file} (set RETARGET_SHARED or pass --file)")
@@ -183,6 +210,10 @@ def main(argv: list[str] | None = None) -> int:
             verdict = "meets" if best >= target else "MISSES"
             print(f"  {mode:10s} speed-up over peer: {best:5.1f}x per frame (min/min), {typical:5.1f}x "
                   f"(median/median); {verdict} the {target:.0f}x target")
+    if not args.no_contact_clips:
+        for clip in CONTACT_CLIPS:
+            if clip.exists():
+                _compare_clip(clip, args.frames, model, collision, args.repeats)
     if args.solvers:
         _solver_sweep(demo, model, collision)
     return 0

@@ -18,6 +18,8 @@ noise-induced direction error of trajectory mode while biasing noise-free motion
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, fields
 from typing import Any, Protocol, runtime_checkable
 
@@ -312,15 +314,19 @@ def _difference_operator(times: np.ndarray, nq: int, order: int):
     N = len(times)
     if N <= order:
         return sps.csr_matrix((0, N * nq))
-    D = sps.eye(N, format="csr")
-    for _ in range(order):
-        D = (sps.eye(D.shape[0] - 1, D.shape[0], 1) - sps.eye(D.shape[0] - 1, D.shape[0])) @ D
     dt = np.diff(np.asarray(times, dtype=float))
     dt = np.where(dt > 0, dt, np.median(dt[dt > 0]) if np.any(dt > 0) else REFERENCE_DT_S)
     # rows k use the interval(s) starting at frame k; residual in rad per reference frame^order
     step = np.convolve(dt, np.full(order, 1.0 / order), mode="valid")  # mean of dt[k:k+order]
-    S = sps.diags((REFERENCE_DT_S / step) ** order)
-    return sps.kron(S @ D, sps.eye(nq), format="csr")
+    scale = (REFERENCE_DT_S / step) ** order  # (N - order,)
+    # the order-th forward difference: frame k + i weighted (-1)^(order - i) C(order, i), the
+    # same for every joint (written out: the sparse kron/product form costs ~2 ms per call)
+    coeffs = np.array([(-1.0) ** (order - i) * math.comb(order, i) for i in range(order + 1)])
+    k = np.arange(N - order)
+    rows = (k[:, None, None] * nq + np.arange(nq)[None, None, :]).repeat(order + 1, axis=1)
+    cols = (k[:, None, None] + np.arange(order + 1)[None, :, None]) * nq + np.arange(nq)[None, None, :]
+    vals = np.broadcast_to(scale[:, None, None] * coeffs[None, :, None], rows.shape)
+    return sps.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=((N - order) * nq, N * nq))
 
 
 class VelocityCost:
