@@ -278,13 +278,31 @@ def test_starved_solver_still_returns_a_safe_motion_and_says_why(model, collisio
 
     demo = demonstration_through_body("head", n_frames=20)
     path = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
-                              options={"max_iterations": 1})
+                              options={"max_iterations": 1, "sqp_on_segment_violations": True})
     _assert_safe(path, model, collision)
     statuses = {f["status"] for f in path.diagnostics["frames"]}
     assert statuses <= {"solved", "max_iterations", "repaired", "fallback", "qp_failed"}
     assert path.diagnostics["sqp_status"] == "max_iterations"
     for fb in path.diagnostics["fallbacks"]:
         assert fb["reason"]
+
+
+def test_segment_violations_alone_are_repaired_without_the_sqp(model, collision):
+    """A demonstration whose warm start holds at every frame but crosses the body between
+    frames: by default the failing frames are re-solved alone (no SQP), and the result is as
+    safe as with the SQP."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("head", n_frames=20)
+    repaired = retarget_optimised(demo, mode="trajectory", model=model, collision=collision)
+    _assert_safe(repaired, model, collision)
+    assert repaired.diagnostics["sqp_iterations"] == 0
+    assert repaired.diagnostics["status_counts"].get("repaired", 0) > 0
+    with_sqp = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
+                                  options={"sqp_on_segment_violations": True})
+    _assert_safe(with_sqp, model, collision)
+    assert with_sqp.diagnostics["sqp_iterations"] > 0
 
 
 def test_mirror_drives_the_other_arm(model, collision):

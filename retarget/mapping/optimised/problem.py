@@ -63,6 +63,13 @@ class Options:
             the result). Measured on four recordings (MSRC-12 P1_1_1, P1_1_10, Kinect v2
             wave-hand, chicken-wing): mean direction error 8.70/17.73/10.74/31.48° without,
             8.69/17.65/10.23/31.48° with, at 1.1-2.8× the time.
+        sqp_on_segment_violations: trajectory: when the warm start's frames all hold but the
+            exact check finds segments between frames that cross a collision (fast motions),
+            run the SQP with segment rows (True) or go straight to the frame-by-frame repair
+            of the failing frames (False, default). Measured on 8 MSRC-12 clips that hit this
+            (P1_1_4, 6, 7, 8, 9, 12): the SQP often spent its 12 iterations there (3-7 ms/frame),
+            the repair 0.3-1.3 ms/frame; mean direction error within 0.1° except P1_1_8
+            (+0.6°). The output is verified and collision-free either way.
     """
 
     streaming_solver: str = "daqp"
@@ -78,6 +85,7 @@ class Options:
     initial: str = "linear"
     respect_velocity: bool = True
     always_sqp: bool = False
+    sqp_on_segment_violations: bool = False
     compiled_streaming: bool = True
 
     @classmethod

@@ -14,7 +14,9 @@ Start: an augmented-Lagrangian Gauss-Newton solve of the same problem (frame cos
 terms, distance constraints as an augmented penalty; one banded Cholesky per step, see
 :meth:`TrajectorySolver.smoothed_warm_start`). When its rows all hold and the exact check
 of frames and segments passes, that is the result (``sqp_iterations`` 0; the QP is never
-built); otherwise (or with ``Options.always_sqp``) the SQP below continues from it.
+built). When its frames hold and only segments between frames fail, the failing frames are
+repaired alone (below; ``Options.sqp_on_segment_violations`` runs the SQP instead);
+otherwise (or with ``Options.always_sqp``) the SQP below continues from it.
 
 Iterate: linearise at the current path, solve, step (trust region), until the
 steps are small and the exact check of every frame *and* every segment between
@@ -342,10 +344,16 @@ class TrajectorySolver:
         radius = np.full(N, opt.trust_region_rad)
         rejected = 0
         sqp_needed = True
-        if not opt.always_sqp and worst <= tolerance and not self._violations(Q):
-            # every distance row holds at the augmented-Lagrangian optimum and the exact check
-            # of frames and segments passes: the SQP would only confirm it
-            status, sqp_needed = "solved", False
+        if not opt.always_sqp and worst <= tolerance:
+            violations = self._violations(Q)
+            if not violations:
+                # every distance row holds at the augmented-Lagrangian optimum and the exact
+                # check of frames and segments passes: the SQP would only confirm it
+                status, sqp_needed = "solved", False
+            elif not opt.sqp_on_segment_violations and all(row.t_b > 0.0 for _k, row in violations):
+                # the frames hold; only some segments between them cross a collision: the
+                # repair below re-solves just those frames (see Options.sqp_on_segment_violations)
+                status, sqp_needed = "solved", False
         # the first linearisation skips the segment check: the first steps move the path a lot
         if sqp_needed:
             self._build_qp()
