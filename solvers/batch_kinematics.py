@@ -150,10 +150,11 @@ class BatchKinematics:
         column, so that all frames' Jacobians are a few whole-array operations."""
         slot = {0: 0}
         self._rodrigues_tables = []
-        for jid, _parent, _Rp, _tp, axis in self._joints:
+        for jid, _parent, Rp, _tp, axis in self._joints:
             slot[jid] = len(slot)
             K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-            self._rodrigues_tables.append((K, K @ K))
+            # the joint's placement folded in: Rp · (I + sin K + (1 − cos) K²) = Rp + sin RpK + ...
+            self._rodrigues_tables.append((Rp @ K, Rp @ (K @ K), Rp @ axis))
         self._slot = slot
         self._frame_parent = np.array([slot[parent] for _f, parent, _R, _t, _a in self._frames], dtype=int)
         self._frame_R = np.array([Rf for _f, _p, Rf, _t, _a in self._frames]).reshape(-1, 3, 3)
@@ -184,16 +185,20 @@ class BatchKinematics:
             (NumPy's stacked matmul of 3×3 matrices is several times slower)."""
             return (M.reshape(-1, 3) @ C).reshape(M.shape[:-1] + C.shape[1:])
 
-        for (jid, parent, Rp, tp, axis), (K, K2) in zip(self._joints, self._rodrigues_tables):
+        for (jid, parent, Rp, tp, _axis), (RpK, RpK2, Rp_axis) in zip(self._joints, self._rodrigues_tables):
             s, ps = slot[jid], slot[parent]
-            Rpar = Rj[:, ps]
-            Rbase = times(Rpar, Rp)
-            oj[:, s] = oj[:, ps] + times(Rpar, tp)
             angle = Q[:, self._col_of_joint[jid]]
-            # Rbase · (I + sin K + (1 − cos) K²)
-            Rj[:, s] = Rbase + np.sin(angle)[:, None, None] * times(Rbase, K) + (1.0 - np.cos(angle))[:, None, None] * (
-                times(Rbase, K2))
-            aj[:, s] = times(Rbase, axis)
+            # joint frame in its parent's: Rp · (I + sin K + (1 − cos) K²) (Rodrigues)
+            local = Rp + np.sin(angle)[:, None, None] * RpK + (1.0 - np.cos(angle))[:, None, None] * RpK2
+            if ps == 0:  # child of the root (identity): no products
+                Rj[:, s] = local
+                oj[:, s] = tp
+                aj[:, s] = Rp_axis
+                continue
+            Rpar = Rj[:, ps]
+            Rj[:, s] = Rpar @ local
+            oj[:, s] = oj[:, ps] + times(Rpar, tp)
+            aj[:, s] = times(Rpar, Rp_axis)
         F = len(self._frames)
         rot = np.empty((N, F, 3, 3))
         pos = np.empty((N, F, 3))
