@@ -562,3 +562,22 @@ def test_robot_defaults_follow_the_model_joint_order(collision) -> None:
     np.testing.assert_array_equal(q_home, np.asarray(home_pose(), float)[::-1])
     assert tuple(limits.names) == reversed_model.joint_names
     np.testing.assert_array_equal(limits.lower, np.asarray(load_limits().lower)[::-1])
+
+
+def test_remembered_path_bounds_follow_the_path(model, collision, checker):
+    """The last path's closed-form bounds are shared by the frame and segment checks; a
+    changed path (even one joint of one frame) must not reuse them."""
+    from retarget.mapping.optimised.constraints import CollisionChecker
+
+    rng = np.random.default_rng(31)
+    Q = _random_q(model, rng, 12)
+    fresh = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model)
+    c1, _ = checker.clearances(Q)
+    Q2 = Q.copy()
+    Q2[5, 2] += 0.7
+    c2, _ = checker.clearances(Q2)
+    np.testing.assert_allclose(c1, fresh.clearances(Q)[0], atol=1e-12)
+    np.testing.assert_allclose(c2, fresh.clearances(Q2)[0], atol=1e-12)
+    assert c1[5] != c2[5]
+    for got, want in zip(checker.segments_clearance(Q2), fresh.segments_clearance(Q2)):
+        np.testing.assert_array_equal(got, want)
