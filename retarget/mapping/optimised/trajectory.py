@@ -251,12 +251,18 @@ class TrajectorySolver:
             kin = p.kin.compute(Qx)
             return (kin, *p.frame_blocks(kin, frames))
 
-        def evaluate(Qx: np.ndarray, terms: tuple[Any, ...]):
+        def evaluate(Qx: np.ndarray, terms: tuple[Any, ...], known: tuple[Any, ...] | None = None):
+            """Augmented Gauss-Newton blocks at Qx; ``known``: the near pairs of Qx found with
+            a larger reach (the same arrays, filtered, without a new contact query)."""
             kin, H, g, cost = terms
             H, g = H.copy(), g.copy()
             # only pairs whose augmented term can be active need rows: c + λ/μ > 0
             reach = p.options.buffer_m + float(np.max(multipliers, initial=0.0)) / mu + 1e-3
-            n, i, d, grad = p.checker.contact_arrays(Qx, reach, kin)
+            if known is not None and reach <= known[4]:
+                keep = known[2] - p.checker.margins[known[1]] < reach
+                n, i, d, grad = (x[keep] for x in known[:4])
+            else:
+                n, i, d, grad = p.checker.contact_arrays(Qx, reach, kin)
             c = target[i] - d  # > 0: violated
             r = c + multipliers[n, i] / mu
             on = r > 0
@@ -265,7 +271,7 @@ class TrajectorySolver:
             np.add.at(g, n_on, -mu * r_on[:, None] * grad_on)
             Hq = self.H_path @ Qx.ravel()
             merit = float(np.sum(cost) + 0.5 * mu * np.sum(r_on * r_on) + 0.5 * Qx.ravel() @ Hq)
-            return H, g.ravel() + Hq, merit, (n, i, c)
+            return H, g.ravel() + Hq, merit, (n, i, c, d, grad, reach)
 
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
         lower_flat, upper_flat, n_var = np.tile(p.lower, N), np.tile(p.upper, N), N * nq
@@ -310,7 +316,7 @@ class TrajectorySolver:
                         break
                 else:
                     lam *= 10.0
-            n, i, c = near
+            n, i, c, d, grad, reach = near
             worst = float(np.max(c, initial=-np.inf))
             if round_ == outer or worst <= tolerance_m:
                 break
@@ -318,7 +324,8 @@ class TrajectorySolver:
             mu *= growth
             multipliers[:] = 0.0  # pairs no longer near have λ = 0 (their constraints are slack)
             multipliers[n, i] = updated
-            H, g, merit, near = evaluate(Q, terms)  # same path: only the augmented term changed
+            # same path: only the augmented term changed
+            H, g, merit, near = evaluate(Q, terms, known=(n, i, d, grad, reach))
         return Q, steps, worst
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
