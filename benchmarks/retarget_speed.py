@@ -11,12 +11,12 @@ streaming QP under every CasADi conic plugin and the trajectory QP under the spa
 ones. The peer is optional (``pip install torch==2.13.0 dex-retargeting``, extra
 ``bench``); without it the peer rows are skipped with a message.
 
-Measured (2 shared cores, MSRC-12 P1_1_1_p19, 600 frames, three runs of three; the machine
-was shared, one run of three was slowed ~1.4x throughout): trajectory 0.110/0.111/0.160 ms/frame
-min, peer 1.89/2.11/1.89: 17.1x/19.0x/11.8x (min/min). Streaming 0.55-0.82, 2.3-3.8x. The
-contact-heavy Kinect v2 clips (``CONTACT_CLIPS``, ~160 frames, where per-call set-up and the
-exact checks weigh more): wave-hand trajectory 0.28-0.37 ms/frame, 4.9-7.1x; chicken-wing
-0.43-0.59, 3.9-7.1x (it used to need the SQP after the warm start: 1.8-1.9 ms/frame, 1.2x).
+Measured (2 shared cores, three runs of three, min per run): MSRC-12 P1_1_1_p19 (600 frames):
+trajectory 0.107-0.111 ms/frame, peer 1.73-1.94: 15.8-17.5x (min/min); streaming 0.53-0.60,
+3.0-3.4x. The contact-heavy Kinect v2 clips (``CONTACT_CLIPS``, ~160 frames, where per-call
+set-up and the exact checks weigh more): wave-hand trajectory 0.27-0.42 ms/frame, 4.8-6.1x;
+chicken-wing 0.41-0.44, 5.5-6.0x (it used to need the SQP after the warm start: 1.8-1.9
+ms/frame, 1.2x). Streaming ~3x on both.
 
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
