@@ -441,7 +441,9 @@ def _dedupe(q: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(keep), owner
 
 
-def _smooth(q: np.ndarray, sigma: float) -> np.ndarray:
+def smooth_path(q: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing of ``(N, n)`` waypoints along the path (``sigma`` in waypoints),
+    end points kept; what timing applies before TOPPRA (then each change is capped)."""
     from scipy.ndimage import gaussian_filter1d
 
     out = gaussian_filter1d(q, sigma, axis=0, mode="nearest")
@@ -659,7 +661,7 @@ def time_parameterise(
         return _finalise(tp, lower, upper)
 
     if opt.smooth_sigma > 0 and qk.shape[0] > 4:
-        sm = qk + np.clip(_smooth(qk, opt.smooth_sigma) - qk, -opt.smooth_max_change, opt.smooth_max_change)
+        sm = qk + np.clip(smooth_path(qk, opt.smooth_sigma) - qk, -opt.smooth_max_change, opt.smooth_max_change)
         if lower is not None and upper is not None:
             sm = np.clip(sm, lower, upper)
         report.append(f"smoothed (sigma {opt.smooth_sigma:g} frames, max change {np.abs(sm - qk).max():.3g} rad)")

@@ -11,6 +11,7 @@ from retarget.demo import run_demo
 from retarget.execution.tracking import execute_timed
 from retarget.motion import JointPath
 from retarget.viz.figures import executed_on_source_clock
+from solvers.timing import TimingOptions, smooth_path
 
 SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
 
@@ -23,14 +24,21 @@ def test_executed_curve_lines_up_with_the_mapped_frames(tmp_path: Path) -> None:
     lead = timed.diagnostics["parts"][0]["duration_s"]
     assert ft.shape == (mapped.n_frames,) and np.all(np.diff(ft) >= 0)
     assert ft[0] >= lead - 1e-9 and ft[-1] <= timed.duration_s + 1e-9  # inside the motion part
-    # the timed motion passes each mapped pose at that time (up to the timing's smoothing, up to
-    # 0.12 rad on this recording's noisy hand: hence medians), and not without the lead-in offset
-    def median_error_deg(times: np.ndarray) -> float:
-        at = np.column_stack([np.interp(times, timed.times, timed.positions[:, j]) for j in range(8)])
-        return float(np.degrees(np.median(np.max(np.abs(at - mapped.positions), axis=1))))
+    # the timed motion passes each (timing-smoothed) mapped pose at that time, and not without the
+    # lead-in offset. Against the raw mapped poses the smoothing alone moves the noisy hand by up to
+    # its cap (0.25 rad), so the tight check is against the path timing actually followed.
+    sigma = float(timed.diagnostics["timing"]["smooth_sigma"])
+    cap = TimingOptions().smooth_max_change
+    q = mapped.positions
+    followed = q if sigma == 0 else q + np.clip(smooth_path(q, sigma) - q, -cap, cap)
 
-    assert median_error_deg(ft) < 0.5
-    assert median_error_deg(ft - lead) > 4 * median_error_deg(ft) + 0.5
+    def max_error_deg(times: np.ndarray, reference: np.ndarray) -> float:
+        at = np.column_stack([np.interp(times, timed.times, timed.positions[:, j]) for j in range(8)])
+        return float(np.degrees(np.max(np.abs(at - reference))))
+
+    assert max_error_deg(ft, followed) < 0.01
+    assert max_error_deg(ft, mapped.positions) <= np.degrees(cap) + 0.01
+    assert max_error_deg(ft - lead, followed) > 1.0
     executed = executed_on_source_clock(
         execute_timed(timed), SimpleNamespace(diagnostics={"timing": {"waypoint_times": ft}}), mapped)
     assert np.allclose(executed.times, mapped.times)
