@@ -1,7 +1,7 @@
 """Speed of the optimised retargeting (both modes, collision constraints on) against
 dex-retargeting's VectorOptimizer on the same frames and link vectors.
 
-    /work/venv/bin/python benchmarks/retarget_speed.py [--file REC] [--frames 600] [--solvers]
+    python benchmarks/retarget_speed.py [--file REC] [--frames 600] [--solvers]
 
 Prints ms/frame per method (min and median over ``--repeats`` runs, all methods in the same
 run on the same frames; the machine may be shared, so both are shown), the speed-up over the peer against the
