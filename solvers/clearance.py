@@ -217,20 +217,9 @@ class BatchClearance:
         d = fcl.distance(oa, ob, self._request, result)
         if sign_only:
             return float(d), _NO_POINT, _NO_POINT, _NO_POINT
-        if d <= 0.0:
-            result = fcl.DistanceResult()
-            d = fcl.distance(oa, ob, self._signed, result)
-        wa = np.array(result.nearest_points[0], dtype=float)
-        wb = np.array(result.nearest_points[1], dtype=float)
-        delta = wb - wa if d > 0 else wa - wb
-        norm = float(np.linalg.norm(delta))
-        if norm > 1e-9:
-            normal = delta / norm
-        else:
-            centre = p[n, b] - p[n, a]
-            c = float(np.linalg.norm(centre))
-            normal = centre / c if c > 1e-12 else np.zeros(3)
-        return float(d), wa, wb, normal
+        from solvers.collision import fcl_witness
+
+        return fcl_witness(fcl, oa, ob, d, result, self._signed, p[n, b] - p[n, a])
 
     # ------------------------------------------------------------ exact checks
     def clearances(self, Q: np.ndarray, *, exact: bool = True) -> tuple[np.ndarray, np.ndarray]:

@@ -481,20 +481,9 @@ class CollisionModel:
         ga, gb = self._by_name[pair.a], self._by_name[pair.b]
         if d <= 0.0 and _is_round(ga) and _is_round(gb):
             return self._round_distances([pair])[0]
-        if d <= 0.0:  # unsigned query: -1 and zero points when penetrating
-            result = fcl.DistanceResult()
-            d = fcl.distance(oa, ob, self._signed_request, result)
-        pa = np.array(result.nearest_points[0], dtype=float)
-        pb = np.array(result.nearest_points[1], dtype=float)
-        delta = pb - pa if d > 0 else pa - pb
-        norm = float(np.linalg.norm(delta))
-        if norm > 1e-9:
-            normal = delta / norm
-        else:  # touching: witness points coincide; fall back to the centre line
-            centre = self._world[pair.b][:3, 3] - self._world[pair.a][:3, 3]
-            c = float(np.linalg.norm(centre))
-            normal = centre / c if c > 1e-12 else np.zeros(3)
-        return PairDistance(pair, float(d), pa, pb, normal, ga.link, gb.link)
+        centre = self._world[pair.b][:3, 3] - self._world[pair.a][:3, 3]
+        d, pa, pb, normal = fcl_witness(fcl, oa, ob, d, result, self._signed_request, centre)
+        return PairDistance(pair, d, pa, pb, normal, ga.link, gb.link)
 
     def _core_segment(self, g: Geometry) -> tuple[np.ndarray, np.ndarray]:
         T = self._world[g.name]
@@ -568,3 +557,28 @@ class CollisionModel:
 
     def __repr__(self) -> str:
         return f"CollisionModel({len(self.geometries)} geometries, {len(self.pairs)} pairs)"
+
+
+def fcl_witness(fcl: Any, oa: Any, ob: Any, d: float, result: Any, signed_request: Any,
+                centre: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Complete an unsigned FCL distance query ``(d, result)`` of objects ``oa``, ``ob``.
+
+    python-fcl's unsigned query returns -1 and zero witness points when the objects
+    penetrate, so a penetrating pair is asked again with ``signed_request``. Returns
+    (signed distance m, point on a, point on b, unit normal from a to b), world frame;
+    when the witness points coincide (touching) the normal falls back to ``centre``
+    (the vector from a's origin to b's).
+    """
+    if d <= 0.0:
+        result = fcl.DistanceResult()
+        d = fcl.distance(oa, ob, signed_request, result)
+    pa = np.array(result.nearest_points[0], dtype=float)
+    pb = np.array(result.nearest_points[1], dtype=float)
+    delta = pb - pa if d > 0 else pa - pb
+    norm = float(np.linalg.norm(delta))
+    if norm > 1e-9:
+        normal = delta / norm
+    else:
+        c = float(np.linalg.norm(centre))
+        normal = centre / c if c > 1e-12 else np.zeros(3)
+    return float(d), pa, pb, normal

@@ -385,13 +385,10 @@ class TrajectorySolver:
             Q_new = np.clip(Q + dQ, p.lower, p.upper)
             if frame_step.max() < opt.step_tolerance_rad:
                 Q = Q_new
-                violations = self._violations(Q)
-                if not violations:
+                lin = self._exact_or_relinearise(Q, extra_rows)
+                if lin is None:
                     status = "solved"
                     break
-                for k, row in violations:
-                    extra_rows[k].append(row)
-                lin = self._linearise(Q, extra_rows)
                 continue
             lin_new = self._linearise(Q_new, extra_rows)
             predicted = lin["value"] - self._predicted_value(lin, dQ, res.x[self.n:])
@@ -406,13 +403,10 @@ class TrajectorySolver:
                 stalled |= (total_act >= 0.9 * total_pred) and bool(np.all(frame_step < 0.9 * radius))
                 Q, lin = Q_new, lin_new
                 if stalled:  # creeping along a flat valley: the path no longer changes the cost
-                    violations = self._violations(Q)
-                    if not violations:
+                    lin = self._exact_or_relinearise(Q, extra_rows)
+                    if lin is None:
                         status = "solved"
                         break
-                    for k, row in violations:
-                        extra_rows[k].append(row)
-                    lin = self._linearise(Q, extra_rows)
                     continue
                 radius = np.where(poor, 0.5 * frame_step, radius)
                 radius = np.where(good, np.minimum(2.0 * radius, opt.trust_region_rad), radius)
@@ -458,6 +452,16 @@ class TrajectorySolver:
                 out += [(int(k), DistanceRow(int(k), x.pair, x.distance, x.margin, x.gradient, 1 - tk, tk))
                         for x in contacts]
         return out
+
+    def _exact_or_relinearise(self, Q: np.ndarray, extra_rows: list[list[DistanceRow]]) -> dict | None:
+        """None when ``Q`` passes the exact check; otherwise the violated pairs join
+        ``extra_rows`` (in place) and the path is linearised again with them."""
+        violations = self._violations(Q)
+        if not violations:
+            return None
+        for k, row in violations:
+            extra_rows[k].append(row)
+        return self._linearise(Q, extra_rows)
 
     def _violations(self, Q: np.ndarray) -> list[tuple[int, DistanceRow]]:
         """Exact check of frames and segments; each violation as a linearised row."""
