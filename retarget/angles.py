@@ -39,6 +39,18 @@ Angles (degrees, in :data:`HUMAN_ANGLE_NAMES` order)
     projection vanishes and the pitch is undefined: the previous frame's value
     is held (the first defined value for leading frames, 0 if none) and the
     frame is reported in :attr:`HumanAngles.pitch_held`. This is not an error.
+
+    ``pitch_rule="robot"`` (used by the ``calibrated`` preset; ``paper`` and ``code``
+    keep the literal rule above) changes two things, both toward what QTrobot's arm
+    does: (1) where the upper arm lies near the shoulder line (its sagittal part below
+    :data:`FOREARM_PLANE_FRACTION` of its length), the pitch is taken increasingly from
+    the forearm's sagittal direction - QTrobot's upper arm and forearm always lie in one
+    plane through the shoulder line, which its shoulder pitch turns, and the elbow bends
+    toward the pitch direction - so "upper arm sideways, forearm up" reads 180 (forearm
+    up), not an undefined projection; (2) the angle is unwrapped over time (the 360°
+    branch nearest the previous frame) as long as it stays within
+    :data:`PITCH_HYSTERESIS_DEG` of the branch above, so jitter of an arm near the cut
+    does not flip the robot from +140° to -140°.
 ``HP`` (head pitch)
     Signed angle in the sagittal plane from ``l_45`` (collar -> neck) to
     ``l_56`` (neck -> head); bowing the head forward is positive, tilting it
@@ -73,6 +85,15 @@ PITCH_UNDEFINED_FRACTION = float(np.sin(np.radians(3.0)))
 #: Lower end of the shoulder-pitch branch (deg): the middle of the unreachable arc
 #: between Table II's 176.4 and -66.5 + 360.
 PITCH_BRANCH_LOW_DEG = (176.4 + (-66.5 + 360.0)) / 2.0 - 360.0
+
+#: ``pitch_rule="robot"``: below this sagittal fraction of the upper arm (sin 30°) the forearm's
+#: sagittal direction takes over the pitch, linearly, fully at the shoulder line.
+FOREARM_PLANE_FRACTION = 0.5
+#: ``pitch_rule="robot"``: how far (deg) the unwrapped pitch may leave the branch
+#: ``(PITCH_BRANCH_LOW_DEG, PITCH_BRANCH_LOW_DEG + 360]`` before it is wrapped back.
+PITCH_HYSTERESIS_DEG = 60.0
+
+PITCH_RULES: tuple[str, ...] = ("table1", "robot")
 
 
 @dataclass(frozen=True)
@@ -147,6 +168,42 @@ def shoulder_pitch(upper_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(defined, pitch, np.nan), defined
 
 
+def robot_shoulder_pitch(upper_arm: np.ndarray, forearm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flexion (deg) of the plane QTrobot's arm would use (``pitch_rule="robot"``), per frame.
+
+    The sagittal direction ``w = û_s + β f̂_s`` with ``û_s``, ``f̂_s`` the x-z parts of the
+    unit upper arm and forearm and ``β = max(0, 1 − |û_s| / FOREARM_PLANE_FRACTION)``;
+    ``pitch = atan2(w_x, −w_z)`` on the same branch as :func:`shoulder_pitch`.
+    Returns ``(pitch, defined)``; undefined (NaN) where ``w`` vanishes (whole arm along the
+    shoulder line, or the forearm cancelling the upper arm).
+    """
+    u = np.asarray(upper_arm, dtype=float)
+    f = np.asarray(forearm, dtype=float)
+    un = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), MIN_LINK_M)
+    fn = f / np.maximum(np.linalg.norm(f, axis=-1, keepdims=True), MIN_LINK_M)
+    su = np.hypot(un[:, 0], un[:, 2])
+    beta = np.clip(1.0 - su / FOREARM_PLANE_FRACTION, 0.0, 1.0)
+    wx = un[:, 0] + beta * fn[:, 0]
+    wz = un[:, 2] + beta * fn[:, 2]
+    defined = np.hypot(wx, wz) > PITCH_UNDEFINED_FRACTION
+    pitch = np.degrees(np.arctan2(wx, -wz))
+    pitch = np.where(pitch <= PITCH_BRANCH_LOW_DEG, pitch + 360.0, pitch)
+    return np.where(defined, pitch, np.nan), defined
+
+
+def unwrap_pitch(pitch_deg: np.ndarray, hysteresis_deg: float = PITCH_HYSTERESIS_DEG) -> np.ndarray:
+    """Continuous pitch: each frame on the 360° branch nearest the previous frame's, unless
+    that leaves ``(PITCH_BRANCH_LOW_DEG − h, PITCH_BRANCH_LOW_DEG + 360 + h]`` (then the
+    canonical branch). Input without NaN (holds filled in)."""
+    out = np.asarray(pitch_deg, dtype=float).copy()
+    lo, hi = PITCH_BRANCH_LOW_DEG - hysteresis_deg, PITCH_BRANCH_LOW_DEG + 360.0 + hysteresis_deg
+    for i in range(1, out.size):
+        cand = out[i] + 360.0 * np.round((out[i - 1] - out[i]) / 360.0)
+        if lo < cand <= hi:
+            out[i] = cand
+    return out
+
+
 def _hold(values: np.ndarray, defined: np.ndarray) -> np.ndarray:
     """Fill undefined entries with the previous defined value (first defined, or 0, at the start)."""
     out = values.copy()
@@ -170,16 +227,22 @@ def _signed_sagittal(a: np.ndarray, b: np.ndarray, demo: Demonstration, joint: s
     return np.degrees(np.arctan2(az * bx - ax * bz, ax * bx + az * bz))
 
 
-def human_angles(demo: Demonstration) -> HumanAngles:
+def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAngles:
     """The seven Table I angles of every frame (degrees; see the module docstring).
 
     Args:
         demo: a cleaned demonstration; converted to the torso frame if it is in
             the performer frame.
+        pitch_rule: ``"table1"`` (the paper's projection, held where undefined) or
+            ``"robot"`` (forearm plane near the shoulder line, unwrapped over time).
     Raises:
         DegenerateSkeletonError: a link of zero length or with NaN coordinates.
         InputError: a joint the angles need is missing.
     """
+    if pitch_rule not in PITCH_RULES:
+        from retarget.errors import UnknownNameError
+
+        raise UnknownNameError("pitch rule", pitch_rule, PITCH_RULES)
     if demo.frame != "torso":
         from retarget.skeleton.body_frame import to_torso_frame
 
@@ -203,10 +266,15 @@ def human_angles(demo: Demonstration) -> HumanAngles:
 
     held: dict[str, tuple[int, ...]] = {}
     pitches = {}
-    for name, shoulder, elbow in (("RSP", p3, p2), ("LSP", p7, p8)):
-        raw, defined = shoulder_pitch(elbow - shoulder)
+    for name, shoulder, elbow, wrist in (("RSP", p3, p2, p1), ("LSP", p7, p8, p9)):
+        if pitch_rule == "robot":
+            raw, defined = robot_shoulder_pitch(elbow - shoulder, wrist - elbow)
+        else:
+            raw, defined = shoulder_pitch(elbow - shoulder)
         held[name] = tuple(int(i) for i in np.flatnonzero(~defined))
         pitches[name] = _hold(raw, defined)
+        if pitch_rule == "robot":
+            pitches[name] = unwrap_pitch(pitches[name])
 
     if demo.has("neck"):
         p5 = demo.joint("neck")

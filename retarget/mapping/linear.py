@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.angles import HUMAN_ANGLE_NAMES, HumanAngles, human_angles
+from retarget.angles import HUMAN_ANGLE_NAMES, PITCH_RULES, HumanAngles, human_angles
 from retarget.errors import InputError, UnknownNameError
 from retarget.execution.limits import joint_limits
 from retarget.motion import JointPath
@@ -66,6 +66,7 @@ class MappingPreset:
     joints: dict[str, JointRange]
     clamp_human: bool = False
     description: str = ""
+    pitch_rule: str = "table1"
 
 
 def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
@@ -97,8 +98,12 @@ def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
         missing = [j for j in MAPPED_JOINTS if j not in joints]
         if missing:
             raise InputError(f"preset {name!r} lacks joints {', '.join(missing)}", file=source)
+        rule = str(body.get("pitch_rule", "table1"))
+        if rule not in PITCH_RULES:
+            raise InputError(f"preset {name!r}: pitch_rule must be one of {', '.join(PITCH_RULES)}, got {rule!r}",
+                             file=source)
         out[str(name)] = MappingPreset(str(name), joints, bool(body.get("clamp_human", False)),
-                                       str(body.get("description", "")).strip())
+                                       str(body.get("description", "")).strip(), rule)
     return out
 
 
@@ -199,7 +204,7 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
     if not lower[0] <= head_yaw <= upper[0]:
         raise InputError(f"head_yaw {head_yaw:.3f} rad outside HeadYaw limits "
                          f"[{lower[0]:.3f}, {upper[0]:.3f}]")
-    angles = human_angles(demo)
+    angles = human_angles(demo, pitch_rule=chosen.pitch_rule)
     q, clipped = map_angles(angles, chosen, head_yaw=head_yaw, lower=lower, upper=upper)
     diagnostics = {
         "preset": chosen.name,
@@ -209,6 +214,7 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         "clipped_total": int(sum(clipped.values())),
         "pitch_held_frames": {k: len(v) for k, v in angles.pitch_held.items()},
         "head_pitch_source": angles.head_pitch_source,
+        "pitch_rule": chosen.pitch_rule,
         "mirrored": bool(mirror),
         "head_yaw_rad": float(head_yaw),
         "observed_joints": list(MAPPED_JOINTS),

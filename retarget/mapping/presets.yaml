@@ -41,10 +41,18 @@ code:
 calibrated:
   description: >-
     The same linear equation with robot ranges oriented to QTrobot's real joint signs (URDF FK):
-    human and robot poses agree geometrically. Right pitch = flexion - 90 (arm down -90, forward 0,
-    up +90), left pitch = 90 - flexion, roll = -human roll (0 = sideways, towards -90 = into the
-    sagittal plane), elbow = -human elbow, head pitch = human head pitch (+ = look down).
+    right pitch = flexion - 90 (arm down -90, forward 0, up +90), left pitch = 90 - flexion,
+    roll = -human roll (0 = sideways, towards -90 = into the sagittal plane), elbow = -human
+    elbow, head pitch = human head pitch (+ = look down). Pitch rule "robot": near the shoulder
+    line the pitch comes from the forearm's plane, and it is unwrapped over time (no +140/-140
+    flips). What it reproduces (checked by FK on hand-built poses): the upper arm wherever the
+    robot can reach it, and the forearm when the elbow bends toward the pitch direction
+    (goalpost, forearm forward from a sideways arm). What it cannot: Table I's roll and elbow
+    are unsigned, so poses whose best robot pose needs the other bending side (a "W": upper
+    arms out and down, forearms up) land 100-150 deg off; the joint limits are only clipped,
+    never traded between joints; collisions are not avoided. It is a per-joint baseline.
   clamp_human: false
+  pitch_rule: robot
   joints:
     HeadPitch:          {angle: HP,  human: [-70.0, 85.0],  robot: [-70.0, 85.0]}
     RightShoulderPitch: {angle: RSP, human: [-66.5, 176.4], robot: [-156.5, 86.4]}

@@ -86,6 +86,7 @@ def retarget_optimised(
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
+    from retarget.mapping.arm_seed import optimiser_start, seed_collisions
     from retarget.metrics.pose import prepare
 
     if mode not in MODES:
@@ -97,8 +98,10 @@ def retarget_optimised(
     opt = Options.from_mapping(options)
     t0 = time.perf_counter()
     torso = prepare(demo, mirror=mirror)
+    # start and pull target: each arm's global per-frame optimum, chosen continuously
+    q_start, seed = optimiser_start(torso, model)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
-                      q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits)
+                      q_linear=q_start, q_home=q_home, limits=limits)
     independent = demo.kind == "key_poses"
     if mode == "streaming" or independent:
         from retarget.mapping.optimised.streaming import StreamingSolver
@@ -133,6 +136,10 @@ def retarget_optimised(
         "time_ms": elapsed_ms,
         "ms_per_frame": elapsed_ms / problem.N,
         "frames": [r.as_dict() for r in reports],
+        # where even the best reachable arm pose violates a collision margin: there the
+        # margins, not the mapping, cost accuracy
+        "best_pose": seed.diagnostics(),
+        "best_pose_collision_frames": [int(k) for k in seed_collisions(problem.checker, q_start)],
     }
     path = JointPath(joint_names=tuple(model.joint_names), times=torso.times, positions=Q,
                      method="optimised", diagnostics=diagnostics, source=demo.source, labels=demo.labels)

@@ -11,6 +11,7 @@ set_demonstration`); the kinematics, collision checker and QP are built once.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -78,6 +79,8 @@ class LiveRetargeter:
         self.mirror = bool(mirror)
         self.solver = StreamingSolver(problem, respect_velocity=velocity_bounds)
         self.solver.prepare()  # the first live frame should not pay for building it
+        #: the previous frame's best reachable pose (model order): the seed continues from it
+        self._seed_previous: np.ndarray | None = None
         self._order = [list(problem.model.joint_names).index(n) for n in QT_JOINT_NAMES]
         self._model_order = [QT_JOINT_NAMES.index(n) for n in problem.model.joint_names]
 
@@ -93,6 +96,7 @@ class LiveRetargeter:
         """
         self.solver.t_previous = None
         self.solver._cache = None
+        self._seed_previous = None
         if q is None:
             self.solver.q_previous = None
             return
@@ -106,6 +110,7 @@ class LiveRetargeter:
         if p.checker.clearance(qm) < 0.0:
             raise InputError("reset pose is in self-collision")
         self.solver.q_previous = np.clip(qm, p.lower, p.upper)
+        self._seed_previous = self.solver.q_previous.copy()
         if t is not None:
             if not np.isfinite(t):
                 raise InputError(f"reset time must be finite, got {t!r}")
@@ -124,14 +129,19 @@ class LiveRetargeter:
         Raises:
             InputError: malformed frame, or joints needed for the torso frame missing.
         """
-        from retarget.mapping.optimised import _linear_guess
+        from retarget.mapping.arm_seed import optimiser_start
         from retarget.metrics.pose import prepare
 
         t0 = time.perf_counter()
         p = self.problem
         torso = prepare(one_frame_demonstration(positions, joint_names, t), mirror=self.mirror)
-        p.set_demonstration(torso, _linear_guess(torso, p.model))
-        q, report = self.solver.step(0)
+        # the frame's best reachable arm pose, continuous with the previous output (as offline)
+        prev_t = self.solver.t_previous
+        q_start, _seed = optimiser_start(torso, p.model, previous=self._seed_previous,
+                                         previous_dt_s=math.nan if prev_t is None else float(t) - prev_t)
+        self._seed_previous = q_start[0].copy()
+        p.set_demonstration(torso, q_start)
+        q, report = self.solver.step(0, guess=q_start[0])
         if not (np.all(q >= p.lower) and np.all(q <= p.upper)) or not report.min_clearance_m >= 0.0:
             raise VerificationError("live optimised pose left the limits or collides (solver bug)")
         return LiveStep(q=q[self._order].copy(), status=report.status, sqp_iterations=report.iterations,

@@ -252,6 +252,9 @@ class StreamingSolver:
             self.smooth.set_reference(q_prev)
             extra = [self.smooth]
         dt = self._dt(k)
+        if guess is not None and q_prev is not None and self.respect_velocity and math.isfinite(dt):
+            # a seed farther than one bounded step: start at the bound toward it
+            q = np.clip(q, q_prev - p.velocity * dt, q_prev + p.velocity * dt)
         if self._compiled is None:
             self.prepare()
         if self._compiled:
@@ -354,7 +357,7 @@ class StreamingSolver:
             if independent:
                 self.q_previous = self.t_previous = None
                 Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
-            else:
-                Q[k], rep = self.step(k)
+            else:  # from the frame's best reachable pose (continuous across frames by construction)
+                Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
             reports.append(rep)
         return Q, reports
