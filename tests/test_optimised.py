@@ -278,7 +278,9 @@ def test_starved_solver_still_returns_a_safe_motion_and_says_why(model, collisio
 
     demo = demonstration_through_body("head", n_frames=20)
     path = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
-                              options={"max_iterations": 1, "sqp_on_segment_violations": True})
+                              options={"max_iterations": 1, "sqp_on_segment_violations": True,
+                                       "initial": "linear"},  # the best-pose seed solves it in one
+                              neutral_head="off")
     _assert_safe(path, model, collision)
     statuses = {f["status"] for f in path.diagnostics["frames"]}
     assert statuses <= {"solved", "max_iterations", "repaired", "fallback", "qp_failed"}
@@ -295,12 +297,14 @@ def test_segment_violations_alone_are_repaired_without_the_sqp(model, collision)
     from retarget.mapping.optimised.synthetic import demonstration_through_body
 
     demo = demonstration_through_body("head", n_frames=20)
-    repaired = retarget_optimised(demo, mode="trajectory", model=model, collision=collision)
+    linear_start = {"initial": "linear"}  # the best-pose seed avoids these crossings altogether
+    repaired = retarget_optimised(demo, mode="trajectory", model=model, collision=collision, options=linear_start,
+                                  neutral_head="off")
     _assert_safe(repaired, model, collision)
     assert repaired.diagnostics["sqp_iterations"] == 0
     assert repaired.diagnostics["status_counts"].get("repaired", 0) > 0
     with_sqp = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
-                                  options={"sqp_on_segment_violations": True})
+                                  options={"sqp_on_segment_violations": True, **linear_start}, neutral_head="off")
     _assert_safe(with_sqp, model, collision)
     assert with_sqp.diagnostics["sqp_iterations"] > 0
 
@@ -391,7 +395,8 @@ def test_live_retargeter_matches_offline_streaming_and_never_collides(model, col
 
     for demo in (demonstration_from_robot(model, random_joint_path(model, collision, 30, seed=5, speed=0.5)),
                  demonstration_through_body("torso", n_frames=25)):
-        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision)
+        # live has no recording to take a neutral head from
+        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision, neutral_head="off")
         live = live_retargeter(model=model, collision=collision)
         steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
         Q = np.array([s.q for s in steps])

@@ -370,11 +370,11 @@ def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous:
                     previous_dt_s: float = math.nan) -> tuple[np.ndarray, Seed]:
     """The optimiser's start and pull target: ``(N, nq)`` (model order) and its :class:`Seed`.
 
-    The head (and HeadYaw) comes from the linear mapping of ``demo`` (torso frame, mirrored
-    already, neutral head applied), the arms from :func:`seed_path`.
+    The head (and HeadYaw) comes from the linear ``calibrated`` mapping of ``demo`` (torso
+    frame, mirrored already, neutral head already applied: not applied again), the arms from :func:`seed_path`.
     """
     from retarget.mapping.linear import retarget_linear
 
-    lin = retarget_linear(demo, model=model).reordered(tuple(model.joint_names)).positions
+    lin = retarget_linear(demo, model=model, neutral_head="off").reordered(tuple(model.joint_names)).positions
     seed = seed_path(demo, model, lin, continuous=continuous, previous=previous, previous_dt_s=previous_dt_s)
     return seed.q, seed

@@ -67,6 +67,7 @@ class MappingPreset:
     clamp_human: bool = False
     description: str = ""
     pitch_rule: str = "table1"
+    neutral_head: str = "off"
 
 
 def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
@@ -103,7 +104,8 @@ def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
             raise InputError(f"preset {name!r}: pitch_rule must be one of {', '.join(PITCH_RULES)}, got {rule!r}",
                              file=source)
         out[str(name)] = MappingPreset(str(name), joints, bool(body.get("clamp_human", False)),
-                                       str(body.get("description", "")).strip(), rule)
+                                       str(body.get("description", "")).strip(), rule,
+                                       str(body.get("neutral_head", "off")))
     return out
 
 
@@ -175,7 +177,7 @@ def map_angles(angles: HumanAngles, preset: MappingPreset, *, head_yaw: float = 
 
 def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: bool = False,
                     head_yaw: float = 0.0, ranges_file: str | os.PathLike[str] | None = None,
-                    model: Any = None) -> JointPath:
+                    model: Any = None, neutral_head: str | float | None = None) -> JointPath:
     """The paper's method: Table I angles, then the linear mapping, clipped to the limits.
 
     Args:
@@ -187,6 +189,9 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         ranges_file: YAML/JSON file with presets in the layout of ``presets.yaml``.
         model: a robot model with ``joint_names``, ``lower``, ``upper`` (rad);
             default: the v1 limits of ``retarget.robot``.
+        neutral_head: ``"auto"``, ``"off"`` or a lean in degrees
+            (:mod:`retarget.skeleton.neutral_head`); None: the preset's choice (``calibrated``:
+            auto; ``paper``/``code``: off, literal), off for key-pose sets.
     Returns:
         A :class:`JointPath` in radians, QT_JOINT_NAMES order, ``method="linear"``;
         diagnostics: preset, ranges, clipped counts, held pitch frames, head-pitch source.
@@ -204,6 +209,11 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
     if not lower[0] <= head_yaw <= upper[0]:
         raise InputError(f"head_yaw {head_yaw:.3f} rad outside HeadYaw limits "
                          f"[{lower[0]:.3f}, {upper[0]:.3f}]")
+    from retarget.skeleton.neutral_head import apply_neutral_head
+
+    if neutral_head is None:
+        neutral_head = "off" if demo.kind == "key_poses" else chosen.neutral_head
+    demo, head_neutral = apply_neutral_head(demo, neutral_head)
     angles = human_angles(demo, pitch_rule=chosen.pitch_rule)
     q, clipped = map_angles(angles, chosen, head_yaw=head_yaw, lower=lower, upper=upper)
     diagnostics = {
@@ -215,6 +225,7 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         "pitch_held_frames": {k: len(v) for k, v in angles.pitch_held.items()},
         "head_pitch_source": angles.head_pitch_source,
         "pitch_rule": chosen.pitch_rule,
+        "neutral_head": head_neutral.as_dict(),
         "mirrored": bool(mirror),
         "head_yaw_rad": float(head_yaw),
         "observed_joints": list(MAPPED_JOINTS),

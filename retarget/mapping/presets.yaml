@@ -51,8 +51,10 @@ calibrated:
     are unsigned, so poses whose best robot pose needs the other bending side (a "W": upper
     arms out and down, forearms up) land 100-150 deg off; the joint limits are only clipped,
     never traded between joints; collisions are not avoided. It is a per-joint baseline.
+    Neutral head "auto": the recording's median head lean is taken as looking ahead.
   clamp_human: false
   pitch_rule: robot
+  neutral_head: auto
   joints:
     HeadPitch:          {angle: HP,  human: [-70.0, 85.0],  robot: [-70.0, 85.0]}
     RightShoulderPitch: {angle: RSP, human: [-66.5, 176.4], robot: [-156.5, 86.4]}

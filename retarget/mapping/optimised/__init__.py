@@ -50,7 +50,7 @@ def live_retargeter(**kwargs: Any) -> Any:
 def _linear_guess(demo: Demonstration, model: Any) -> np.ndarray:
     from retarget.mapping.linear import retarget_linear
 
-    lin = retarget_linear(demo, model=model)  # demo is already torso-frame and mirrored
+    lin = retarget_linear(demo, model=model, neutral_head="off")  # torso-frame, mirrored, neutral head applied
     return lin.reordered(tuple(model.joint_names)).positions
 
 
@@ -63,6 +63,7 @@ def retarget_optimised(
     model: Any = None,
     collision: Any = None,
     options: dict[str, Any] | Any = None,
+    neutral_head: str | float | None = None,
 ) -> JointPath:
     """Collision-free robot motion whose link directions follow the demonstration.
 
@@ -74,6 +75,8 @@ def retarget_optimised(
         model: ``solvers.robot_model.RobotModel`` (default ``retarget.robot.load_model()``).
         collision: ``solvers.collision.CollisionModel`` (default: loaded for ``model``).
         options: solver options overriding :class:`~.problem.Options`.
+        neutral_head: ``"auto"`` (default; off for key-pose sets), ``"off"`` or the performer's
+            neutral head lean in degrees (:mod:`retarget.skeleton.neutral_head`).
 
     Returns:
         A :class:`JointPath` (radians, QT_JOINT_NAMES order, ``method="optimised"``), every
@@ -98,8 +101,15 @@ def retarget_optimised(
     opt = Options.from_mapping(options)
     t0 = time.perf_counter()
     torso = prepare(demo, mirror=mirror)
+    from retarget.skeleton.neutral_head import apply_neutral_head
+
+    if neutral_head is None:
+        neutral_head = "off" if demo.kind == "key_poses" else "auto"
+    torso, head_neutral = apply_neutral_head(torso, neutral_head)
     # start and pull target: each arm's global per-frame optimum, chosen continuously
     q_start, seed = optimiser_start(torso, model)
+    if opt.initial == "linear":  # the paper's mapping as start and pull target (as before the seed)
+        q_start = _linear_guess(torso, model)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
                       q_linear=q_start, q_home=q_home, limits=limits)
     independent = demo.kind == "key_poses"
@@ -138,6 +148,7 @@ def retarget_optimised(
         "frames": [r.as_dict() for r in reports],
         # where even the best reachable arm pose violates a collision margin: there the
         # margins, not the mapping, cost accuracy
+        "neutral_head": head_neutral.as_dict(),
         "best_pose": seed.diagnostics(),
         "best_pose_collision_frames": [int(k) for k in seed_collisions(problem.checker, q_start)],
     }

@@ -72,11 +72,14 @@ class LiveRetargeter:
     mapping, with no velocity bound and no segment check).
     """
 
-    def __init__(self, problem: Any, *, mirror: bool, velocity_bounds: bool) -> None:
+    def __init__(self, problem: Any, *, mirror: bool, velocity_bounds: bool,
+                 neutral_head: str | float = "off") -> None:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
         self.problem = problem
         self.mirror = bool(mirror)
+        #: "off" or a given neutral head lean (deg): a live stream has no recording median
+        self.neutral_head = neutral_head
         self.solver = StreamingSolver(problem, respect_velocity=velocity_bounds)
         self.solver.prepare()  # the first live frame should not pay for building it
         #: the previous frame's best reachable pose (model order): the seed continues from it
@@ -134,7 +137,10 @@ class LiveRetargeter:
 
         t0 = time.perf_counter()
         p = self.problem
+        from retarget.skeleton.neutral_head import apply_neutral_head
+
         torso = prepare(one_frame_demonstration(positions, joint_names, t), mirror=self.mirror)
+        torso, _neutral = apply_neutral_head(torso, self.neutral_head)
         # the frame's best reachable arm pose, continuous with the previous output (as offline)
         prev_t = self.solver.t_previous
         q_start, _seed = optimiser_start(torso, p.model, previous=self._seed_previous,
@@ -155,7 +161,7 @@ class LiveRetargeter:
 
 def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[str, float] | Any = None,
                     options: dict[str, Any] | Any = None, velocity_bounds: bool = True,
-                    mirror: bool = False) -> LiveRetargeter:
+                    mirror: bool = False, neutral_head: str | float = "off") -> LiveRetargeter:
     """A :class:`LiveRetargeter` (streaming mode, collision constraints on).
 
     Args:
@@ -164,6 +170,8 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
         velocity_bounds: bound each step by the servo velocity limits × time since the
             previous step.
         mirror: reflect the performer (robot's left arm follows their right).
+        neutral_head: ``"off"`` or the performer's neutral head lean in degrees
+            (:mod:`retarget.skeleton.neutral_head`; ``"auto"`` needs a recording).
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
@@ -178,4 +186,4 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
     seed = prepare(demonstration_from_robot(model, q_home[None]))
     problem = Problem(seed, model=model, collision=collision, weights=w, options=opt,
                       q_linear=q_home[None], q_home=q_home, limits=limits)
-    return LiveRetargeter(problem, mirror=mirror, velocity_bounds=velocity_bounds)
+    return LiveRetargeter(problem, mirror=mirror, velocity_bounds=velocity_bounds, neutral_head=neutral_head)

@@ -53,7 +53,9 @@ class Options:
             closest pairs are used; the next SQP iteration sees any that were left out).
         segment_tolerance_m: the continuous collision check between frames is exact to
             this distance (bisection with a motion bound).
-        initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``.
+        initial: start (and pull target) of the SQP: ``"seed"`` (each arm's best reachable
+            pose per frame, chosen continuously: :mod:`retarget.mapping.arm_seed`), ``"linear"``
+            (the paper's mapping) or ``"home"``.
         respect_velocity: streaming: bound each step by the servo velocity limits × frame
             interval (offline, timing is the timing stage's job, so never in trajectory mode).
         compiled_streaming: streaming: linearise each frame by one CasADi function (same
@@ -82,7 +84,7 @@ class Options:
     buffer_m: float = 0.004
     max_rows_per_frame: int = 4
     segment_tolerance_m: float = 1e-4
-    initial: str = "linear"
+    initial: str = "seed"
     respect_velocity: bool = True
     always_sqp: bool = False
     sqp_on_segment_violations: bool = False
@@ -98,8 +100,8 @@ class Options:
         for key in values:
             if key not in names:
                 raise UnknownNameError("optimiser option", key, names)
-        if values.get("initial", "linear") not in ("linear", "home"):
-            raise UnknownNameError("initial guess", values["initial"], ("linear", "home"))
+        if values.get("initial", "seed") not in ("seed", "linear", "home"):
+            raise UnknownNameError("initial guess", values["initial"], ("seed", "linear", "home"))
         return cls(**values)
 
 

@@ -357,7 +357,9 @@ class StreamingSolver:
             if independent:
                 self.q_previous = self.t_previous = None
                 Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
-            else:  # from the frame's best reachable pose (continuous across frames by construction)
+            elif self.p.options.initial == "seed":  # the frame's best reachable pose (continuous)
                 Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
+            else:
+                Q[k], rep = self.step(k)
             reports.append(rep)
         return Q, reports
