@@ -396,7 +396,8 @@ def test_live_retargeter_matches_offline_streaming_and_never_collides(model, col
     for demo in (demonstration_from_robot(model, random_joint_path(model, collision, 30, seed=5, speed=0.5)),
                  demonstration_through_body("torso", n_frames=25)):
         # live has no recording to take a neutral head from
-        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision, neutral_head="off")
+        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision, neutral_head="off",
+                                     options={"respect_velocity": True})  # live bounds speed, offline not
         live = live_retargeter(model=model, collision=collision)
         steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
         Q = np.array([s.q for s in steps])
@@ -426,6 +427,8 @@ def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
     vmax = np.asarray(limits.reordered(QT_JOINT_NAMES).velocity)
     assert np.all(np.abs(s1.q - s.q) <= vmax * dt + 1e-9)
     assert abs(s1.q[i] - q_far[i]) > np.deg2rad(10)  # so the bound did bind
+    # and the step says how far behind it is: the rest of the way at the servo's speed
+    assert s.lag_ms == 0.0 and s1.lag_ms >= 1e3 * (abs(s1.q[i] - q_far[i]) - np.deg2rad(3)) / vmax[i]
     live.reset(np.asarray(home_pose(), dtype=float), t=2.0)  # with a time reference: bounded at once
     s3 = live.step(demo.positions[1], demo.joint_names, 2.0 + dt)
     assert np.all(np.abs(s3.q - np.asarray(home_pose())) <= vmax * dt + 1e-9)

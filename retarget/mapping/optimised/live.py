@@ -37,6 +37,9 @@ class LiveStep:
         min_clearance_m: exact smallest clearance (distance − margin) of ``q``, metres.
         active_pairs: collision pairs that got distance rows ("a|b").
         solve_ms: wall time of the step, milliseconds.
+        lag_ms: how far the output is behind the performer because of the velocity bound: the
+            time the servos need, at their velocity limits, to cover what is left to this
+            frame's best reachable pose (0 where the bound did not bind), milliseconds.
     """
 
     q: np.ndarray
@@ -45,6 +48,7 @@ class LiveStep:
     min_clearance_m: float
     active_pairs: tuple[str, ...]
     solve_ms: float
+    lag_ms: float = 0.0
 
 
 def one_frame_demonstration(positions: np.ndarray, joint_names: Sequence[str], t: float) -> Demonstration:
@@ -147,12 +151,27 @@ class LiveRetargeter:
                                          previous_dt_s=math.nan if prev_t is None else float(t) - prev_t)
         self._seed_previous = q_start[0].copy()
         p.set_demonstration(torso, q_start)
+        q_before = self.solver.q_previous
         q, report = self.solver.step(0, guess=q_start[0])
+        lag_ms = self._lag_ms(q_before, q, q_start[0], prev_t, float(t))
         if not (np.all(q >= p.lower) and np.all(q <= p.upper)) or not report.min_clearance_m >= 0.0:
             raise VerificationError("live optimised pose left the limits or collides (solver bug)")
         return LiveStep(q=q[self._order].copy(), status=report.status, sqp_iterations=report.iterations,
                         min_clearance_m=float(report.min_clearance_m),
-                        active_pairs=tuple(report.active_pairs), solve_ms=(time.perf_counter() - t0) * 1e3)
+                        active_pairs=tuple(report.active_pairs), solve_ms=(time.perf_counter() - t0) * 1e3,
+                        lag_ms=lag_ms)
+
+    def _lag_ms(self, q_before: np.ndarray | None, q: np.ndarray, target: np.ndarray,
+                t_before: float | None, t: float) -> float:
+        """See :attr:`LiveStep.lag_ms` (model joint order in, milliseconds out)."""
+        if q_before is None or t_before is None or not self.solver.respect_velocity:
+            return 0.0
+        v = self.problem.velocity
+        dt = t - t_before if t > t_before else 1.0 / 30.0
+        bound = np.abs(q - q_before) >= v * dt * (1.0 - 1e-6)
+        if not bound.any():
+            return 0.0
+        return float(np.max(np.abs(target - q) / v)) * 1e3
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         """``retarget.ros`` StreamingRetargeter protocol: the pose only."""

@@ -57,7 +57,9 @@ class Options:
             pose per frame, chosen continuously: :mod:`retarget.mapping.arm_seed`), ``"linear"``
             (the paper's mapping) or ``"home"``.
         respect_velocity: streaming: bound each step by the servo velocity limits × frame
-            interval (offline, timing is the timing stage's job, so never in trajectory mode).
+            interval. Off by default: offline, speed is the timing stage's job (it lagged the
+            performer by 8° mean direction error on robot round trips, 38° on a fast MSRC-12
+            clip); the live retargeter turns it on and reports its lag in ms instead.
         compiled_streaming: streaming: linearise each frame by one CasADi function (same
             numbers, ~5× less Python; :mod:`.compiled`) when the problem allows it.
         always_sqp: trajectory: run the SQP even when the augmented-Lagrangian warm start
@@ -85,7 +87,7 @@ class Options:
     max_rows_per_frame: int = 4
     segment_tolerance_m: float = 1e-4
     initial: str = "seed"
-    respect_velocity: bool = True
+    respect_velocity: bool = False
     always_sqp: bool = False
     sqp_on_segment_violations: bool = False
     compiled_streaming: bool = True
