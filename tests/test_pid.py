@@ -151,3 +151,42 @@ def test_non_finite_target_is_input_error() -> None:
     q[1, 4] = np.nan
     with pytest.raises(InputError, match="frame 1, joint RightElbowRoll"):
         reproduce_motion(JointPath(QT_JOINT_NAMES, [0, 1, 2], q), OpenLoopRobot())
+
+
+# ------------------------------------------------------------------ literal stopping rule (issue 12)
+
+def test_literal_stopping_rule_runs_every_joint_once_and_stops_on_negative_error() -> None:
+    """Alg. 1 as printed: do-while on the signed e >= epsilon. A joint already at its target
+    still gets one iteration; a joint that must move down gets exactly one; the robust rule
+    skips the first and drives the second to within epsilon."""
+    q0 = np.asarray(AUTHORS_START_POSE, float)
+    target = q0.copy()
+    j_down = QT_JOINT_NAMES.index("RightShoulderPitch")
+    j_up = QT_JOINT_NAMES.index("RightElbowRoll")
+    target[j_down] -= np.radians(30.0)
+    target[j_up] += np.radians(20.0)
+    path = JointPath(QT_JOINT_NAMES, np.array([0.0]), target[None], method="test")
+    lit = reproduce_motion(path, SimulatedRobot(), PIDConfig(stopping="literal", dt_s=None), start=q0)
+    rob = reproduce_motion(path, SimulatedRobot(), PIDConfig(dt_s=None), start=q0)
+    assert np.all(lit.iterations[0] >= 1)  # at least one iteration per joint
+    assert lit.iterations[0, j_down] == 1  # signed e < epsilon after one step: stop
+    assert lit.iterations[0, j_up] > 1  # positive error: loops like the robust rule
+    still = [k for k in range(len(QT_JOINT_NAMES)) if k not in (j_down, j_up)]
+    assert np.all(rob.iterations[0, still] == 0)  # robust: joints already there are skipped
+    assert abs(rob.achieved[0, j_down] - target[j_down]) < np.radians(1.0)
+    # ... although right after that one step the joint was still far from its target
+    after = int(lit.iterations[0, :j_down + 1].sum()) - 1
+    assert target[j_down] - lit.trace_measured[after, j_down] < -np.radians(1.0)
+    with pytest.raises(ValueError):
+        PIDConfig(stopping="sometimes")
+
+
+def test_e_t_paper_eq_is_the_signed_mean_beside_the_absolute_one() -> None:
+    t = np.radians([[1.0, -1.0, 2.0]])
+    a = np.zeros((1, 3))
+    rep = tracking_report(t, a, ("a", "b", "c"))
+    assert rep.e_t_eq_deg[0] == pytest.approx(2.0 / 3.0)  # (1 - 1 + 2) / 3: signs cancel
+    assert rep.e_t_deg[0] == pytest.approx(4.0 / 3.0)
+    d = rep.to_dict()
+    assert d["e_t_paper_eq_signed_deg_mean"] == pytest.approx(2.0 / 3.0)
+    assert d["mean_abs_joint_error_deg_mean"] == pytest.approx(4.0 / 3.0)

@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="PID dt in s (default: the gain set's in open loop, the control period in closed loop)")
     g.add_argument("--epsilon-deg", type=float, default=None, help="per-joint tolerance, deg (default 1)")
     g.add_argument("--max-iterations", type=int, default=None, help="cap per joint and target (default 20)")
+    g.add_argument("--stopping", choices=("robust", "literal"), default="robust",
+                   help="per-joint loop: robust |e| >= epsilon (default: drives every joint within epsilon) "
+                        "or literal Alg. 1 (signed e >= epsilon, at least one iteration per joint)")
     g.add_argument("--start", choices=("authors", "home", "current"), default=None,
                    help="start pose: the authors' (default for untimed motions), the robot's home, or none "
                         "(timed motions: default the motion's first frame)")
@@ -151,6 +154,7 @@ def execute_untimed(path, args: argparse.Namespace, robot=None):
         raise InputError(f"--rate must be > 0 Hz, got {args.rate}")
     overrides = {k: v for k, v in (("kp", args.kp), ("ki", args.ki), ("kd", args.kd),
                                    ("max_iterations", args.max_iterations)) if v is not None}
+    overrides["stopping"] = args.stopping
     if args.epsilon_deg is not None:
         if not args.epsilon_deg > 0:
             raise InputError("--epsilon-deg must be > 0")
@@ -200,15 +204,18 @@ def summarise(result, path, args: argparse.Namespace, name: str) -> dict:
         "execution_time_s": float(result.trace_times[-1]) if result.trace_times.size else 0.0,
         "gains": {"name": args.gains, "kp": cfg.kp, "ki": cfg.ki, "kd": cfg.kd, "dt_s": cfg.dt_s,
                   "epsilon_deg": float(__import__("math").degrees(cfg.epsilon_rad)),
-                  "max_iterations": cfg.max_iterations, "derivative_start": cfg.derivative_start},
+                  "max_iterations": cfg.max_iterations, "derivative_start": cfg.derivative_start,
+                  "stopping": cfg.stopping},
         "control_rate_hz": args.rate,
     }
 
 
 def _print(summary: dict) -> None:
     print(f"{summary['motion']}: {summary['targets']} targets, {summary['loop']} loop, "
-          f"E_t {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
-          f"(max {summary['tracking_error_deg_max']:.2f}), {summary['iterations_capped']} loops capped, "
+          f"mean |joint error| {summary['tracking_error_deg_mean']:.2f} +- {summary['tracking_error_deg_std']:.2f} deg "
+          f"(max {summary['tracking_error_deg_max']:.2f}), E_t (paper Eq., signed) "
+          f"{summary['e_t_paper_eq_signed_deg_mean']:+.2f} +- {summary['e_t_paper_eq_signed_deg_std']:.2f} deg, "
+          f"{summary['iterations_capped']} loops capped, "
           f"{summary['clipped_commands']} commands clipped")
     for j, v in summary["per_joint_mean_abs_deg"].items():
         print(f"  {j:20s} {v:6.2f} deg")

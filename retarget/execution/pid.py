@@ -1,5 +1,12 @@
 """The paper's executor (Alg. 1): per target, per joint, iterate a PID law until |e| < epsilon.
 
+Stopping rule (``PIDConfig.stopping``): the default ``"robust"`` loops while ``|e| >= epsilon``
+and skips a joint already within epsilon. The printed algorithm (``"literal"``) loops while
+the *signed* ``e >= epsilon`` and runs every joint at least once (a do-while): a joint that
+must move down (e < 0) gets exactly one PID step and is then left wherever that step took it,
+so its error can stay far above epsilon. ``"robust"`` is the default because only it drives
+every joint to within epsilon; ``"literal"`` is there to reproduce the paper's loop.
+
 For each target ``theta_t`` and each joint ``j`` in turn::
 
     e_int <- 0
@@ -55,6 +62,8 @@ class PIDConfig:
         epsilon_rad: a joint's loop stops once ``|e| < epsilon_rad``.
         max_iterations: cap on iterations per joint per target.
         derivative_start: ``"error"`` (``e_prev = e`` at loop start) or ``"zero"``.
+        stopping: ``"robust"`` (``|e| >= epsilon``, may skip a joint) or ``"literal"``
+            (Alg. 1 as printed: signed ``e >= epsilon``, at least one iteration per joint).
     """
 
     kp: float = 1.0
@@ -64,6 +73,7 @@ class PIDConfig:
     epsilon_rad: float = float(np.radians(1.0))
     max_iterations: int = 20
     derivative_start: Literal["error", "zero"] = "error"
+    stopping: Literal["robust", "literal"] = "robust"
 
     def __post_init__(self) -> None:
         if self.dt_s is not None and not self.dt_s > 0:
@@ -74,6 +84,21 @@ class PIDConfig:
             raise ValueError("max_iterations must be >= 1")
         if self.derivative_start not in ("error", "zero"):
             raise ValueError("derivative_start must be 'error' or 'zero'")
+        if self.stopping not in STOPPING_RULES:
+            raise ValueError(f"stopping must be one of {', '.join(STOPPING_RULES)}, got {self.stopping!r}")
+
+
+#: Alg. 1 stopping rules (see the module docstring).
+STOPPING_RULES: tuple[str, ...] = ("robust", "literal")
+
+
+def _keep_going(e: float, k: int, cfg: PIDConfig) -> bool:
+    """Whether a joint's loop runs another iteration (``k`` done so far)."""
+    if k >= cfg.max_iterations:
+        return False
+    if cfg.stopping == "literal":
+        return k == 0 or e >= cfg.epsilon_rad
+    return abs(e) >= cfg.epsilon_rad
 
 
 #: Named gain sets from the authors' code (natalialqp/SBDL).
@@ -197,7 +222,7 @@ def reproduce_motion(path: JointPath, robot: RobotInterface, config: PIDConfig =
             e_prev = e if cfg.derivative_start == "error" else 0.0
             e_int = 0.0
             k = 0
-            while abs(e) >= cfg.epsilon_rad and k < cfg.max_iterations:
+            while _keep_going(e, k, cfg):
                 e_dot = (e - e_prev) / dt
                 e_int += e * dt
                 u = theta_hat[j] + cfg.kp * e + cfg.ki * e_int + cfg.kd * e_dot
@@ -218,7 +243,8 @@ def reproduce_motion(path: JointPath, robot: RobotInterface, config: PIDConfig =
                 e = targets[t, j] - theta_hat[j]
                 k += 1
             iterations[t, j] = k
-            capped[t, j] = k >= cfg.max_iterations and abs(e) >= cfg.epsilon_rad
+            capped[t, j] = k >= cfg.max_iterations and (
+                e >= cfg.epsilon_rad if cfg.stopping == "literal" else abs(e) >= cfg.epsilon_rad)
         achieved[t] = theta_hat
 
     return ExecutionResult(

@@ -1,9 +1,13 @@
 """Execution tracking errors: the paper's E_t (Eq. avg_tracking_error) and per-joint errors.
 
-The printed equation averages the *signed* differences ``theta_R - theta_bar`` over
-the joints, so errors of opposite sign cancel; the paper's figures show
-magnitudes. Here E_t averages the **absolute** differences; the signed version
-is reported alongside for fidelity.
+Two figures per target, named apart:
+
+* **E_t (paper Eq.)** - ``e_t_eq_deg``: the printed equation, the *signed* mean over the joints
+  of ``theta_target - theta_achieved``. Errors of opposite sign cancel, so it can be 0 while
+  every joint is off; it is reported for fidelity to the paper.
+* **mean absolute joint error** - ``e_t_deg`` (historically called E_t in this project): the
+  mean over the joints of ``|theta_target - theta_achieved|``; what the paper's figures show in
+  magnitude, and what the project's bounds and headline numbers use.
 """
 
 from __future__ import annotations
@@ -34,9 +38,10 @@ class TrackingReport:
 
     Attributes:
         joint_names: the joints averaged over (n).
-        e_t_deg: ``(T,)`` E_t per target (absolute).
-        e_t_signed_deg: ``(T,)`` E_t with signed differences, as printed in the paper.
-        mean_deg / std_deg / max_deg: statistics of ``e_t_deg`` over the targets.
+        e_t_deg: ``(T,)`` mean absolute joint error per target.
+        e_t_signed_deg: ``(T,)`` E_t as the paper's Eq. (signed mean over joints); also
+            :attr:`e_t_eq_deg`.
+        mean_deg / std_deg / max_deg: statistics of ``e_t_deg`` (absolute) over the targets.
         per_joint_mean_abs_deg / per_joint_max_abs_deg: per joint over the targets.
     """
 
@@ -49,8 +54,24 @@ class TrackingReport:
     per_joint_mean_abs_deg: dict[str, float]
     per_joint_max_abs_deg: dict[str, float]
 
+    @property
+    def e_t_eq_deg(self) -> np.ndarray:
+        """``(T,)`` E_t of the paper's Eq.: signed mean over the joints, degrees."""
+        return self.e_t_signed_deg
+
+    @property
+    def eq_mean_deg(self) -> float:
+        return float(np.mean(self.e_t_signed_deg))
+
+    @property
+    def eq_std_deg(self) -> float:
+        return float(np.std(self.e_t_signed_deg))
+
     def to_dict(self) -> dict[str, Any]:
         return {
+            "e_t_paper_eq_signed_deg_mean": self.eq_mean_deg,
+            "e_t_paper_eq_signed_deg_std": self.eq_std_deg,
+            "mean_abs_joint_error_deg_mean": self.mean_deg,
             "joints": list(self.joint_names),
             "tracking_error_deg_mean": self.mean_deg,
             "tracking_error_deg_std": self.std_deg,
