@@ -1,7 +1,8 @@
 """The paper's method on the authors' published key poses (shared/reference/paper_data).
 
 Prints (1) per joint the mean absolute difference between each linear preset and
-the authors' robot targets, (2) how well the robot arm segments (by forward
+the authors' chosen robot poses (their hand-set pose per key pose, not the output of
+their mapping), (2) how well the robot arm segments (by forward
 kinematics) follow the performer's own segments, and (3) E_t of Alg. 1 per
 participant x action on the simulated QTrobot.
 
@@ -28,7 +29,7 @@ def main() -> None:
     ap.add_argument("--figures", metavar="DIR", default=None, help="write the paper's Fig. 4 and Fig. 5 here")
     args = ap.parse_args()
 
-    print("Mean |ours - authors' target| per joint, deg (mirrored, as the authors' targets are)")
+    print("Mean |ours - authors' chosen robot pose| per joint, deg (mirrored, as the authors' poses are)")
     diffs = preset_differences(args.paper_dir)
     print(f"{'preset':12s}" + "".join(f"{j[:12]:>13s}" for j in QT_JOINT_NAMES))
     for name, row in diffs.items():

@@ -13,8 +13,9 @@ frame); the summary pools the frames of every file. ``linear`` is the default
 (calibrated) preset. On the paper authors' key poses (``kind == "key_poses"`` with
 their ``robot_angles_qt.csv`` beside the file) each method also reports
 ``target_diff_deg_mean`` and ``target_diff_deg`` per joint: the mean absolute
-difference to the authors' robot targets. Those targets mirror the performer, so key
-poses are always compared with ``mirror=True``.
+difference to the authors' chosen robot poses (hand-set per key pose, not their
+mapping's output; see :mod:`retarget.paper_eval`). Those poses mirror the performer,
+so key poses are always compared with ``mirror=True``.
 
 The per-file work is :func:`compare_file` (wrapped by :func:`compare_one`, a
 top-level function of picklable arguments); :func:`compare_files` runs it in this
@@ -42,7 +43,7 @@ METHODS: tuple[str, ...] = ("linear", "volumetric", "optimised")
 
 
 def _targets_for(demo: Any) -> Any:
-    """The authors' robot targets aligned to a key-pose demonstration, or None."""
+    """The authors' chosen robot poses aligned to a key-pose demonstration, or None."""
     if demo.kind != "key_poses" or not demo.source or demo.labels is None:
         return None
     from retarget.paper_eval import TARGETS_FILE, load_author_targets

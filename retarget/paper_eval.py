@@ -1,21 +1,26 @@
 """Evaluation on the paper authors' published key poses (``shared/reference/paper_data``).
 
 ``combined_actions_filtered.csv`` holds one Nuitrack key pose per participant and
-action (257 rows, 19 participants x 14 actions); ``robot_angles_qt.csv`` holds the
-authors' QTrobot targets for the same rows (radians). Their targets are mirrored:
-the robot's left arm follows the performer's right, so the comparison runs our
-mapping with ``mirror=True``.
+action (257 rows, 19 participants x 14 actions); ``robot_angles_qt.csv`` holds, for
+the same rows, **the authors' own chosen robot pose** for each key pose (radians): the
+angle vectors they set by hand as training data for their learning method. It is *not*
+the output of their linear mapping - no per-joint affine map of the Table I angles fits
+it (R² 0.27-0.59 for the arm joints, 0.00 for HeadPitch, measured by
+``benchmarks/mapping_quality.py``) - so it is no fidelity reference for a mapping; it says
+how close a method comes to the pose the authors wanted the robot to show. Those poses are
+mirrored: the robot's left arm follows the performer's right, so the comparison runs our
+mapping with ``mirror=True``. (Function names keep the word "targets" for compatibility.)
 
 * :func:`preset_differences`: per joint, the mean absolute difference (deg)
-  between each linear preset and the authors' targets.
-* :func:`tracking_table`: E_t (Eq. avg_tracking_error, absolute, deg) of executing
+  between each linear preset and the authors' chosen robot poses.
+* :func:`tracking_table`: mean absolute joint error (deg; the paper's E_t in magnitude) of executing
   our targets with Alg. 1, per participant x action. Each participant's poses run
   back to back in the file's order, from the authors' start pose, as the paper's
   executions ran actions in sequence.
 
 The key poses are read by the ``nuitrack_paper`` reader
 (:mod:`retarget.skeleton.readers.nuitrack_paper`, which documents the file
-layout); this module reads only the authors' targets and evaluates.
+layout); this module reads only the authors' chosen robot poses and evaluates.
 """
 
 from __future__ import annotations
@@ -85,7 +90,8 @@ def load_key_poses(paper_dir: str | os.PathLike[str] | None = None) -> Demonstra
 
 
 def load_author_targets(paper_dir: str | os.PathLike[str] | None = None) -> JointPath:
-    """The authors' robot targets (radians, QT_JOINT_NAMES order), one row per key pose."""
+    """The authors' chosen robot pose per key pose (radians, QT_JOINT_NAMES order; hand-set
+    training data, not their mapping's output)."""
     path = Path(paper_dir or default_paper_dir()) / TARGETS_FILE
     rows = _rows(path)
     q = np.empty((len(rows), len(QT_JOINT_NAMES)))
@@ -103,7 +109,7 @@ def _aligned(demo: Demonstration, targets: JointPath) -> tuple[Demonstration, Jo
         index = {lab: i for i, lab in enumerate(targets.labels or ())}
         missing = [lab for lab in demo.labels or () if lab not in index]
         if missing:
-            raise InputError(f"key poses without authors' targets: {', '.join(missing[:5])}")
+            raise InputError(f"key poses without the authors' chosen robot pose: {', '.join(missing[:5])}")
         order = [index[lab] for lab in demo.labels]
         targets = targets.replace(positions=targets.positions[order], times=targets.times[order],
                                   labels=tuple(demo.labels))
@@ -120,7 +126,7 @@ def our_targets(demo: Demonstration, preset: str = "calibrated", *, mirror: bool
 def preset_differences(paper_dir: str | os.PathLike[str] | None = None,
                        presets: Sequence[str] = ("calibrated", "paper", "code"), *,
                        mirror: bool = True) -> dict[str, dict[str, float]]:
-    """Per preset and joint, the mean absolute difference (deg) to the authors' targets.
+    """Per preset and joint, the mean absolute difference (deg) to the authors' chosen robot poses.
 
     HeadYaw is included for completeness (ours is held at 0; theirs varies).
     """
@@ -281,8 +287,8 @@ def segment_direction_errors(paper_dir: str | os.PathLike[str] | None = None,
 
     Args:
         against: ``"human"`` (the performer's own segments, torso frame; the
-            authors' targets are included as the row ``"authors"``) or
-            ``"authors"`` (the robot segments of the authors' targets).
+            authors' chosen robot poses are included as the row ``"authors"``) or
+            ``"authors"`` (the robot segments of the authors' chosen poses).
 
     Joint-space differences overstate disagreement where the arm points along
     the shoulder line (roll near 0), where shoulder pitch barely moves the arm;

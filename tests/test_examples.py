@@ -143,7 +143,7 @@ def test_compare_linear_vs_optimised_writes_both_motions_and_figures(work) -> No
 @pytest.mark.skipif(not PAPER_DATA.exists(), reason=f"paper data not found at {PAPER_DATA}")
 def test_paper_keyposes_prints_its_three_tables(work) -> None:
     text = ok(run("paper_keyposes.py", "--paper-dir", PAPER_DATA, cwd=work["root"], library=work["library"]))
-    assert text.startswith("Mean |ours - authors' target| per joint, deg")
+    assert text.startswith("Mean |ours - authors' chosen robot pose| per joint, deg")
     assert "Mean angle between robot segment (FK) and the performer's segment, deg" in text
     assert "E_t (deg) of Alg. 1, closed loop, preset calibrated, per participant x action" in text
     lines = text.splitlines()

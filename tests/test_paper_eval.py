@@ -35,7 +35,7 @@ def test_key_poses_and_targets_align() -> None:
 
 @needs_paper
 def test_initial_pose_agrees_with_authors_for_calibrated() -> None:
-    """Arms hanging ('initial'): calibrated shoulder pitches are within 15 deg of the authors' targets."""
+    """Arms hanging ('initial'): calibrated shoulder pitches are within 15 deg of the authors' chosen robot poses."""
     from retarget.paper_eval import _aligned, load_author_targets, load_key_poses, our_targets
     from retarget.robot import QT_JOINT_NAMES
 
