@@ -295,7 +295,7 @@ class TrajectorySolver:
                 rhs = -g
                 if held.any():
                     free = (~held).astype(float)
-                    for u in range(1, self.bandwidth + 1):
+                    for u in range(1, min(self.bandwidth, n_var - 1) + 1):  # short paths: fewer diagonals
                         ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
                     ab[0, held] = 1.0
                     rhs = np.where(held, 0.0, rhs)

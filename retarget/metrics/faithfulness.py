@@ -1,0 +1,82 @@
+"""Is a robot motion a faithful rendering of the performer's? Checks of issue 12.
+
+* :func:`branch_flips`: frames where an arm joint of the robot moves more than
+  :data:`FLIP_JOINT_DEG` between two frames while the performer's arm links (upper arm and
+  forearm, torso frame) turn by less than half of that: the robot swings the long way round
+  although the performer barely moved.
+* :func:`head_limit_fraction`: share of frames with HeadPitch within
+  :data:`NEAR_LIMIT_DEG` of one of its limits (a head pinned to the floor or the ceiling).
+* :func:`facing_angle_deg`: the median angle between the performer's chest normal and the
+  performer frame's forward axis (x: towards the sensor for the depth formats): below
+  :data:`FACING_DEG` the performer faces the sensor.
+
+All functions take a :class:`~retarget.skeleton.demonstration.Demonstration` (any frame) and
+a :class:`~retarget.motion.JointPath` (radians); degrees out.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from retarget.motion import JointPath
+from retarget.skeleton.demonstration import Demonstration
+
+FLIP_JOINT_DEG = 45.0
+NEAR_LIMIT_DEG = 1.0
+FACING_DEG = 45.0
+
+_ARM = {"right": ("RightShoulderPitch", "RightShoulderRoll", "RightElbowRoll"),
+        "left": ("LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll")}
+
+
+def _link_turn_deg(dirs: np.ndarray) -> np.ndarray:
+    """``(N-1,)`` angle (deg) each unit direction ``(N, 3)`` turns between frames (NaN-safe: 0)."""
+    c = np.clip(np.sum(dirs[1:] * dirs[:-1], axis=1), -1.0, 1.0)
+    return np.nan_to_num(np.degrees(np.arccos(c)))
+
+
+def branch_flips(demo: Demonstration, path: JointPath, *, mirror: bool = False) -> list[dict[str, Any]]:
+    """Every branch flip: ``{"frame", "joint", "joint_step_deg", "link_turn_deg"}``.
+
+    ``frame`` is the later of the two frames; the link turn is the larger of the upper arm's
+    and the forearm's turn of the arm that drives the joint (after mirroring, if asked).
+    """
+    from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
+
+    dirs, _valid = human_directions(prepare(demo, mirror=mirror), ARM_LINKS)
+    q = np.degrees(path.reordered(tuple(path.joint_names)).positions)
+    names = list(path.joint_names)
+    out: list[dict[str, Any]] = []
+    for k, side in enumerate(("right", "left")):
+        turn = np.maximum(_link_turn_deg(dirs[:, 2 * k]), _link_turn_deg(dirs[:, 2 * k + 1]))
+        for joint in _ARM[side]:
+            step = np.abs(np.diff(q[:, names.index(joint)]))
+            for f in np.flatnonzero((step > FLIP_JOINT_DEG) & (turn < 0.5 * step)):
+                out.append({"frame": int(f + 1), "joint": joint, "joint_step_deg": float(step[f]),
+                            "link_turn_deg": float(turn[f])})
+    return sorted(out, key=lambda d: d["frame"])
+
+
+def head_limit_fraction(path: JointPath, lower_rad: float, upper_rad: float) -> float:
+    """Fraction of frames with HeadPitch within :data:`NEAR_LIMIT_DEG` of ``lower``/``upper``."""
+    hp = path.positions[:, list(path.joint_names).index("HeadPitch")]
+    tol = np.radians(NEAR_LIMIT_DEG)
+    near = (hp <= lower_rad + tol) | (hp >= upper_rad - tol)
+    return float(np.mean(near)) if near.size else 0.0
+
+
+def facing_angle_deg(demo: Demonstration) -> float:
+    """Median angle (deg) between the torso's forward axis and the performer frame's x axis."""
+    from retarget.skeleton.body_frame import torso_origin_and_rotation
+
+    if demo.frame == "torso":
+        return 0.0
+    _o, R = torso_origin_and_rotation(demo)
+    fwd = R[:, :, 0]
+    horiz = np.hypot(fwd[:, 0], fwd[:, 1])
+    ok = horiz > 1e-6
+    if not ok.any():
+        return float("nan")
+    return float(np.median(np.degrees(np.arccos(np.clip(fwd[ok, 0] / horiz[ok], -1.0, 1.0)))))
