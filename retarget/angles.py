@@ -42,15 +42,16 @@ Angles (degrees, in :data:`HUMAN_ANGLE_NAMES` order)
 
     ``pitch_rule="robot"`` (used by the ``calibrated`` preset; ``paper`` and ``code``
     keep the literal rule above) changes two things, both toward what QTrobot's arm
-    does: (1) where the upper arm lies near the shoulder line (its sagittal part below
-    :data:`FOREARM_PLANE_FRACTION` of its length), the pitch is taken increasingly from
-    the forearm's sagittal direction - QTrobot's upper arm and forearm always lie in one
-    plane through the shoulder line, which its shoulder pitch turns, and the elbow bends
-    toward the pitch direction - so "upper arm sideways, forearm up" reads 180 (forearm
-    up), not an undefined projection; (2) the angle is unwrapped over time (the 360°
-    branch nearest the previous frame) as long as it stays within
-    :data:`PITCH_HYSTERESIS_DEG` of the branch above, so jitter of an arm near the cut
-    does not flip the robot from +140° to -140°.
+    does. (1) QTrobot's upper arm and forearm always lie in one plane through the
+    shoulder line, which its shoulder pitch turns, and the elbow bends toward the pitch
+    direction; the pitch is the plane that best holds both links
+    (:func:`robot_shoulder_pitch`; the upper arm dominates where it is out of the
+    shoulder line, the forearm decides near it), so "upper arm sideways, forearm up"
+    reads 180 (forearm up), not an undefined projection. (2) It is followed over time
+    (:func:`follow_pitch`): the 360° branch nearest the previous frame (within
+    :data:`PITCH_HYSTERESIS_DEG` of the branch above), moving only as far as the plane
+    is defined, so an arm passing through the shoulder line or jittering near the cut
+    does not flip the robot from +140° to -140°. This makes the angle causal-stateful.
 ``HP`` (head pitch)
     Signed angle in the sagittal plane from ``l_45`` (collar -> neck) to
     ``l_56`` (neck -> head); bowing the head forward is positive, tilting it
@@ -86,9 +87,19 @@ PITCH_UNDEFINED_FRACTION = float(np.sin(np.radians(3.0)))
 #: between Table II's 176.4 and -66.5 + 360.
 PITCH_BRANCH_LOW_DEG = (176.4 + (-66.5 + 360.0)) / 2.0 - 360.0
 
-#: ``pitch_rule="robot"``: below this sagittal fraction of the upper arm (sin 30°) the forearm's
-#: sagittal direction takes over the pitch, linearly, fully at the shoulder line.
-FOREARM_PLANE_FRACTION = 0.5
+#: ``pitch_rule="robot"``: weight of the forearm against the upper arm when fitting the arm's
+#: plane (the upper arm dominates wherever it is out of the shoulder line, as in Table I).
+FOREARM_PLANE_WEIGHT = 0.5
+#: ``pitch_rule="robot"``: eigenvalue gap of the plane fit at which the pitch is fully defined
+#: (an upper arm 30° out of the shoulder line alone gives 0.25).
+PLANE_DEFINED_GAP = 0.25
+#: ``pitch_rule="robot"``: below this one-sidedness of the links in their plane, ``pitch`` and
+#: ``pitch + 180`` count as equally good and continuity decides.
+SIDED_CLEAR = 0.5
+#: ``pitch_rule="robot"``: fastest pitch change followed, deg/s, and per frame (as the optimiser's
+#: seed, :mod:`retarget.mapping.arm_seed`; a branch flip is > 45° in one frame).
+MAX_PITCH_RATE_DEG_S = 690.0
+MAX_PITCH_STEP_DEG = 34.0
 #: ``pitch_rule="robot"``: how far (deg) the unwrapped pitch may leave the branch
 #: ``(PITCH_BRANCH_LOW_DEG, PITCH_BRANCH_LOW_DEG + 360]`` before it is wrapped back.
 PITCH_HYSTERESIS_DEG = 60.0
@@ -168,39 +179,80 @@ def shoulder_pitch(upper_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(defined, pitch, np.nan), defined
 
 
-def robot_shoulder_pitch(upper_arm: np.ndarray, forearm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Flexion (deg) of the plane QTrobot's arm would use (``pitch_rule="robot"``), per frame.
+def robot_shoulder_pitch(upper_arm: np.ndarray, forearm: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flexion (deg) of the arm plane QTrobot would use (``pitch_rule="robot"``), and its weight.
 
-    The sagittal direction ``w = û_s + β f̂_s`` with ``û_s``, ``f̂_s`` the x-z parts of the
-    unit upper arm and forearm and ``β = max(0, 1 − |û_s| / FOREARM_PLANE_FRACTION)``;
-    ``pitch = atan2(w_x, −w_z)`` on the same branch as :func:`shoulder_pitch`.
-    Returns ``(pitch, defined)``; undefined (NaN) where ``w`` vanishes (whole arm along the
-    shoulder line, or the forearm cancelling the upper arm).
+    QTrobot's upper arm and forearm always lie in one plane through the shoulder line, which
+    the shoulder pitch turns, with both links on the side the pitch points to. The plane that
+    best holds the performer's two links: the principal direction ``e`` of
+    ``M = ŝ_u ŝ_uᵀ + FOREARM_PLANE_WEIGHT · ŝ_f ŝ_fᵀ`` (``ŝ`` = x-z parts of the unit links),
+    signed so that the links lie on its positive side; ``pitch = atan2(e_x, −e_z)`` on the
+    branch of :func:`shoulder_pitch`. An upper arm well out of the shoulder line dominates
+    (Table I's projection); near the shoulder line the forearm decides.
+
+    Returns ``(pitch, weight, sided)``: ``weight`` in [0, 1] says how well the plane is
+    defined (the eigenvalue gap of ``M`` over :data:`PLANE_DEFINED_GAP`; 0 = the whole arm
+    along the shoulder line, where any pitch gives the same arm); ``sided`` in [0, 1] how
+    clearly the links lie on one side of the shoulder line within it (0: on both sides, where
+    ``pitch`` and ``pitch + 180`` are equally good).
     """
     u = np.asarray(upper_arm, dtype=float)
     f = np.asarray(forearm, dtype=float)
     un = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), MIN_LINK_M)
     fn = f / np.maximum(np.linalg.norm(f, axis=-1, keepdims=True), MIN_LINK_M)
-    su = np.hypot(un[:, 0], un[:, 2])
-    beta = np.clip(1.0 - su / FOREARM_PLANE_FRACTION, 0.0, 1.0)
-    wx = un[:, 0] + beta * fn[:, 0]
-    wz = un[:, 2] + beta * fn[:, 2]
-    defined = np.hypot(wx, wz) > PITCH_UNDEFINED_FRACTION
-    pitch = np.degrees(np.arctan2(wx, -wz))
+    su, sf = un[:, [0, 2]], fn[:, [0, 2]]
+    M = su[:, :, None] * su[:, None, :] + FOREARM_PLANE_WEIGHT * sf[:, :, None] * sf[:, None, :]
+    evals, evecs = np.linalg.eigh(M)  # ascending
+    e = evecs[:, :, 1]
+    side = np.einsum("ij,ij->i", su + FOREARM_PLANE_WEIGHT * sf, e)
+    e = np.where((side < 0)[:, None], -e, e)
+    weight = np.clip((evals[:, 1] - evals[:, 0]) / PLANE_DEFINED_GAP, 0.0, 1.0)
+    total = np.linalg.norm(su, axis=1) + FOREARM_PLANE_WEIGHT * np.linalg.norm(sf, axis=1)
+    sided = np.clip(np.abs(side) / np.maximum(total, MIN_LINK_M), 0.0, 1.0)
+    pitch = np.degrees(np.arctan2(e[:, 0], -e[:, 1]))
     pitch = np.where(pitch <= PITCH_BRANCH_LOW_DEG, pitch + 360.0, pitch)
-    return np.where(defined, pitch, np.nan), defined
+    return pitch, weight, sided
 
 
-def unwrap_pitch(pitch_deg: np.ndarray, hysteresis_deg: float = PITCH_HYSTERESIS_DEG) -> np.ndarray:
-    """Continuous pitch: each frame on the 360° branch nearest the previous frame's, unless
-    that leaves ``(PITCH_BRANCH_LOW_DEG − h, PITCH_BRANCH_LOW_DEG + 360 + h]`` (then the
-    canonical branch). Input without NaN (holds filled in)."""
-    out = np.asarray(pitch_deg, dtype=float).copy()
+def follow_pitch(pitch_deg: np.ndarray, weight: np.ndarray, sided: np.ndarray | None = None,
+                 times: np.ndarray | None = None, hysteresis_deg: float = PITCH_HYSTERESIS_DEG) -> np.ndarray:
+    """Continuous pitch over time (``pitch_rule="robot"``), causal.
+
+    Each frame's pitch is put on the 360° branch nearest the previous output (unless that
+    leaves ``(PITCH_BRANCH_LOW_DEG − h, PITCH_BRANCH_LOW_DEG + 360 + h]``: then the canonical
+    branch), and the output moves toward it by ``weight`` (1 = all the way): where the plane
+    is ill-defined the pitch follows slowly instead of jumping. Where the links lie on both
+    sides of the shoulder line (``sided`` below :data:`SIDED_CLEAR`) the plane's other
+    direction (``pitch + 180``) is as good, and the one nearer the previous output is taken.
+    Each step is at most :data:`MAX_PITCH_RATE_DEG_S` × the frame interval (``times``, s; at
+    most :data:`MAX_PITCH_STEP_DEG`): where the best plane swaps sides the pitch goes round
+    over a few frames instead of jumping the long way in one.
+    """
+    raw = np.asarray(pitch_deg, dtype=float)
+    w = np.asarray(weight, dtype=float)
+    sd = np.ones_like(raw) if sided is None else np.asarray(sided, dtype=float)
+    if times is None:
+        dt = np.full(raw.size, 1.0 / 30.0)
+    else:
+        dt = np.diff(np.asarray(times, dtype=float), prepend=-np.inf)
+        dt = np.where(dt > 0, dt, 1.0 / 30.0)
+    max_step = np.minimum(MAX_PITCH_RATE_DEG_S * dt, MAX_PITCH_STEP_DEG)
+    out = raw.copy()
     lo, hi = PITCH_BRANCH_LOW_DEG - hysteresis_deg, PITCH_BRANCH_LOW_DEG + 360.0 + hysteresis_deg
-    for i in range(1, out.size):
-        cand = out[i] + 360.0 * np.round((out[i - 1] - out[i]) / 360.0)
-        if lo < cand <= hi:
-            out[i] = cand
+    first = int(np.argmax(w > 0)) if np.any(w > 0) else 0
+    out[: first + 1] = raw[first]
+    def nearest(p: float, prev: float) -> float:
+        cand = p + 360.0 * np.round((prev - p) / 360.0)
+        return cand if lo < cand <= hi else p
+
+    for i in range(first + 1, out.size):
+        cand = nearest(raw[i], out[i - 1])
+        if sd[i] < SIDED_CLEAR:
+            other = nearest(raw[i] + 180.0, out[i - 1])
+            if abs(other - out[i - 1]) < abs(cand - out[i - 1]):
+                cand = other
+        out[i] = out[i - 1] + float(np.clip(w[i] * (cand - out[i - 1]), -max_step[i], max_step[i]))
     return out
 
 
@@ -268,13 +320,13 @@ def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAng
     pitches = {}
     for name, shoulder, elbow, wrist in (("RSP", p3, p2, p1), ("LSP", p7, p8, p9)):
         if pitch_rule == "robot":
-            raw, defined = robot_shoulder_pitch(elbow - shoulder, wrist - elbow)
-        else:
-            raw, defined = shoulder_pitch(elbow - shoulder)
+            raw, weight, sided = robot_shoulder_pitch(elbow - shoulder, wrist - elbow)
+            held[name] = tuple(int(i) for i in np.flatnonzero(weight == 0))
+            pitches[name] = follow_pitch(raw, weight, sided, demo.times)
+            continue
+        raw, defined = shoulder_pitch(elbow - shoulder)
         held[name] = tuple(int(i) for i in np.flatnonzero(~defined))
         pitches[name] = _hold(raw, defined)
-        if pitch_rule == "robot":
-            pitches[name] = unwrap_pitch(pitches[name])
 
     if demo.has("neck"):
         p5 = demo.joint("neck")

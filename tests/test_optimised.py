@@ -401,7 +401,9 @@ def test_live_retargeter_matches_offline_streaming_and_never_collides(model, col
         live = live_retargeter(model=model, collision=collision)
         steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
         Q = np.array([s.q for s in steps])
-        np.testing.assert_allclose(Q, offline.positions, atol=1e-6)
+        # 1e-5: the per-frame best-pose seed is refined from the same grid pose, in a batch
+        # offline and one frame at a time live (round-off order only)
+        np.testing.assert_allclose(Q, offline.positions, atol=1e-5)
         qm = Q[:, [QT_JOINT_NAMES.index(n) for n in model.joint_names]]
         assert model.within_limits(qm)
         assert min(collision.min_clearance(q).clearance for q in qm) >= 0.0
@@ -428,7 +430,9 @@ def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
     assert np.all(np.abs(s1.q - s.q) <= vmax * dt + 1e-9)
     assert abs(s1.q[i] - q_far[i]) > np.deg2rad(10)  # so the bound did bind
     # and the step says how far behind it is: the rest of the way at the servo's speed
-    assert s.lag_ms == 0.0 and s1.lag_ms >= 1e3 * (abs(s1.q[i] - q_far[i]) - np.deg2rad(3)) / vmax[i]
+    # (to this frame's best reachable pose, itself continuous: <= 12 rad/s x 20 ms from the last)
+    assert s.lag_ms == 0.0
+    assert s1.lag_ms >= 1e3 * (abs(s1.q[i] - q_far[i]) - 12.0 * dt - np.deg2rad(3)) / vmax[i] > 50.0
     live.reset(np.asarray(home_pose(), dtype=float), t=2.0)  # with a time reference: bounded at once
     s3 = live.step(demo.positions[1], demo.joint_names, 2.0 + dt)
     assert np.all(np.abs(s3.q - np.asarray(home_pose())) <= vmax * dt + 1e-9)

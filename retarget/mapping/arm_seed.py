@@ -16,8 +16,8 @@ minimum is found globally instead:
    :func:`max_pitch_step_rad` forbidden. Among near-equal solutions the one continuous with
    the previous frame wins; where the performer's arm passes through the sector the robot
    cannot reach (behind the back, pitch beyond ±140°), the path holds at the limit or goes
-   round over several frames - it never jumps the long way round in one frame. Roll and elbow
-   are then chosen at that pitch, preferring the previous frame's among near-equal ones.
+   round over several frames - it never jumps the long way round in one frame. Roll, then
+   elbow, are chosen at that pitch by the same kind of pass (same bound and change cost).
 3. **Refinement.** A few box-constrained Gauss-Newton steps on the three joints (the
    direction residuals' Jacobians from the same kinematics) polish the grid pose to the
    local - now global - optimum (grid step 4° → < 0.1° left).
@@ -48,15 +48,16 @@ ARM_JOINTS: dict[str, tuple[str, str, str]] = {
 GRID_STEP_DEG = 4.0
 #: Cost per rad² of pitch change between frames in the Viterbi pass: 0.02 rad² cost ≈ the
 #: direction cost of a 8° link error, so a 1 rad swing is taken only for a clear gain.
-PITCH_CHANGE_WEIGHT = 0.02
+PITCH_CHANGE_WEIGHT = 0.2
 #: Fastest pitch change between two frames the continuous path allows, rad/s, and its cap
 #: per frame (a branch flip in the issue's sense is > 45° in one frame).
 MAX_PITCH_RATE_RAD_S = 12.0
 MAX_PITCH_STEP_RAD = math.radians(34.0)
-#: Two costs closer than this count as "near-equal" when choosing roll/elbow continuously.
-NEAR_EQUAL_COST = 2e-3
 #: Gauss-Newton refinement iterations.
 REFINE_ITERATIONS = 6
+#: Refinement prior toward the grid pose, per rad²: a 1 rad drift costs as much as a 1.8° link
+#: error, so well-observed joints move freely (< 2° to go) and unobserved ones stay.
+REFINE_PRIOR = 1e-3
 
 
 def max_pitch_step_rad(dt_s: float) -> float:
@@ -97,6 +98,7 @@ class _ArmGrid:
         lo = np.asarray(model.lower, dtype=float)[self.cols]
         hi = np.asarray(model.upper, dtype=float)[self.cols]
         self.lower, self.upper = lo, hi
+        self.step_deg = float(step_deg)
         axes = [np.linspace(a, b, max(2, int(math.ceil(math.degrees(b - a) / step_deg)) + 1)) for a, b in zip(lo, hi)]
         self.pitch = axes[0]
         P, R, E = np.meshgrid(*axes, indexing="ij")
@@ -226,7 +228,7 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
         start = None if previous is None else int(np.argmin(np.abs(g.pitch - previous[0])))
         steps[0] = max_pitch_step_rad(previous_dt_s)
         pitch_idx = _viterbi(per_pitch, g.pitch, steps, start)
-        flat = _continuous_roll_elbow(g, per_pitch_arg, per_pitch, pitch_idx, tu, tf, wu, wf, previous)
+        flat = _continuous_roll_elbow(g, pitch_idx, tu, tf, wu, wf, steps, previous)
     else:
         flat = global_flat
     q = _refine(g, g.poses[flat].copy(), tu, tf, wu, wf)
@@ -246,40 +248,43 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
     return ArmOptimum(q=q, error_deg=err, global_error_deg=gerr, held=err > gerr + 5.0)
 
 
-def _continuous_roll_elbow(g: _ArmGrid, per_pitch_arg: np.ndarray, per_pitch: np.ndarray, pitch_idx: np.ndarray,
-                           tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
+def _continuous_roll_elbow(g: _ArmGrid, pitch_idx: np.ndarray, tu: np.ndarray, tf: np.ndarray,
+                           wu: np.ndarray, wf: np.ndarray, steps: np.ndarray,
                            previous: np.ndarray | None) -> np.ndarray:
-    """Flat grid indices: at each frame's pitch, the roll/elbow closest to the previous frame's
-    among those within :data:`NEAR_EQUAL_COST` of the best."""
+    """Flat grid indices: at each frame's chosen pitch, a Viterbi pass over the roll (elbow at
+    its best), then one over the elbow at the chosen roll, with the same step bound and
+    change cost as the pitch: continuous among near-equal solutions."""
     nP, nR, nE = g.shape
     N = pitch_idx.size
-    flat = np.empty(N, dtype=np.int64)
-    block = g.poses.reshape(nP, nR * nE, 3)
-    prev = None if previous is None else np.asarray(previous, dtype=float)[1:]
-    for k in range(N):
-        p = pitch_idx[k]
-        best = per_pitch_arg[k, p]
-        if prev is not None:
-            Ub = g.U.reshape(nP, nR * nE, 3)[p]
-            Fb = g.F.reshape(nP, nR * nE, 3)[p]
-            c = (wu[k] + wf[k]) - Ub @ tu[k] - Fb @ tf[k]
-            near = np.flatnonzero(c <= per_pitch[k, p] + NEAR_EQUAL_COST)
-            if near.size > 1:
-                best = int(near[np.argmin(np.sum((block[p, near, 1:] - prev) ** 2, axis=1))])
-        flat[k] = p * nR * nE + best
-        prev = block[p, best, 1:]
-    return flat
+    U = g.U.reshape(nP, nR, nE, 3)[pitch_idx]  # (N, R, E, 3)
+    F = g.F.reshape(nP, nR, nE, 3)[pitch_idx]
+    C = (wu + wf)[:, None, None] - np.einsum("nrec,nc->nre", U, tu) - np.einsum("nrec,nc->nre", F, tf)
+    roll_axis = g.poses.reshape(nP, nR, nE, 3)[0, :, 0, 1]
+    elbow_axis = g.poses.reshape(nP, nR, nE, 3)[0, 0, :, 2]
+    start_r = None if previous is None else int(np.argmin(np.abs(roll_axis - previous[1])))
+    r_idx = _viterbi(C.min(axis=2), roll_axis, steps, start_r)
+    start_e = None if previous is None else int(np.argmin(np.abs(elbow_axis - previous[2])))
+    e_idx = _viterbi(C[np.arange(N), r_idx], elbow_axis, steps, start_e)
+    return (pitch_idx * nR + r_idx) * nE + e_idx
 
 
 def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
             iterations: int = REFINE_ITERATIONS) -> np.ndarray:
-    """Box-constrained Gauss-Newton on ``‖u(q) − tu‖² + ‖f(q) − tf‖²`` per frame (batched)."""
+    """Box-constrained Gauss-Newton on ``‖u(q) − tu‖² + ‖f(q) − tf‖² + μ‖q − q_grid‖²`` per
+    frame (batched), each joint within 1.5 grid steps of the grid pose. The small prior
+    (:data:`REFINE_PRIOR`) and the box keep a joint the targets hardly observe (the pitch of an
+    arm along the shoulder line, or any joint of a pose the robot cannot reach) where the
+    continuous grid choice put it, instead of letting it slide along a flat valley."""
     from retarget.mapping.optimised.costs import _unit_jacobian
 
     if q.shape[0] == 0:
         return q
     lam = 1e-3
     cols = g.cols
+    q_grid = q.copy()
+    mu = math.sqrt(REFINE_PRIOR)
+    # within its grid cell's neighbourhood: the refinement polishes, it does not choose again
+    reach = 1.5 * np.radians(g.step_deg)
 
     def residual(qa: np.ndarray, jac: bool):
         kin = g.kin.compute(g.full(qa))
@@ -288,12 +293,13 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         if not jac:
             u = vu / np.linalg.norm(vu, axis=1, keepdims=True)
             f = vf / np.linalg.norm(vf, axis=1, keepdims=True)
-            return np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None]], axis=1), None
+            return np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None], mu * (qa - q_grid)], axis=1), None
         Jl = kin.jac_linear[..., cols]
         u, Ju = _unit_jacobian(vu, Jl[:, 1] - Jl[:, 0])
         f, Jf = _unit_jacobian(vf, Jl[:, 2] - Jl[:, 1])
-        r = np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None]], axis=1)
-        J = np.concatenate([Ju * wu[:, None, None], Jf * wf[:, None, None]], axis=1)
+        r = np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None], mu * (qa - q_grid)], axis=1)
+        J = np.concatenate([Ju * wu[:, None, None], Jf * wf[:, None, None],
+                            np.broadcast_to(mu * np.eye(3), (qa.shape[0], 3, 3))], axis=1)
         return r, J
 
     r, J = residual(q, True)
@@ -303,7 +309,7 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         H = Jt @ J + lam * np.eye(3)
         step = -np.linalg.solve(H, (Jt @ r[..., None]))[..., 0]
         step = np.clip(step, -0.2, 0.2)
-        q_new = np.clip(q + step, g.lower, g.upper)
+        q_new = np.clip(np.clip(q + step, q_grid - reach, q_grid + reach), g.lower, g.upper)
         r_new, J_new = residual(q_new, True)
         cost_new = np.einsum("ij,ij->i", r_new, r_new)
         better = cost_new < cost

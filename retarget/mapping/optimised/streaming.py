@@ -134,6 +134,25 @@ class StreamingSolver:
             if self._compiled:
                 self.p.checker.bounds_function = self._compiled.clearances
 
+    def _step_bound(self, q_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
+        """Largest per-joint change from the previous frame (rad), or None (unbounded).
+
+        With ``respect_velocity``: the servo velocity limits × dt (live). Otherwise, when the
+        frames start from the continuous best-pose seed (``initial="seed"``), the seed's own
+        continuity bound (:func:`retarget.mapping.arm_seed.max_pitch_step_rad`, far above any
+        servo): where the best pose swings round (an arm passing the shoulder line) the output
+        follows over a few frames instead of flipping in one.
+        """
+        if q_prev is None or not math.isfinite(dt):
+            return None
+        if self.respect_velocity:
+            return self.p.velocity * dt
+        if self.p.options.initial == "seed":
+            from retarget.mapping.arm_seed import max_pitch_step_rad
+
+            return np.full(self.p.nq, max_pitch_step_rad(dt))
+        return None
+
     def _dt(self, k: int) -> float:
         t = self.p.times
         if self.t_previous is None:
@@ -252,9 +271,10 @@ class StreamingSolver:
             self.smooth.set_reference(q_prev)
             extra = [self.smooth]
         dt = self._dt(k)
-        if guess is not None and q_prev is not None and self.respect_velocity and math.isfinite(dt):
+        step_bound = self._step_bound(q_prev, dt)
+        if guess is not None and step_bound is not None:
             # a seed farther than one bounded step: start at the bound toward it
-            q = np.clip(q, q_prev - p.velocity * dt, q_prev + p.velocity * dt)
+            q = np.clip(q, q_prev - step_bound, q_prev + step_bound)
         if self._compiled is None:
             self.prepare()
         if self._compiled:
@@ -269,8 +289,8 @@ class StreamingSolver:
             report.iterations = it + 1
             active.update(lin["active"].tolist())
             box = limit_box(q, p.lower, p.upper).intersect(trust_box(q, radius))
-            if q_prev is not None and self.respect_velocity and math.isfinite(dt):
-                box = box.intersect(velocity_box(q, q_prev, p.velocity, dt))
+            if step_bound is not None:
+                box = box.intersect(velocity_box(q, q_prev, step_bound, 1.0))
             box = Box(np.minimum(box.lower, 0.0), np.maximum(box.upper, 0.0))  # Δq = 0 always allowed
             lbx = np.concatenate([box.lower, np.zeros(self.rows)])
             ubx = np.concatenate([box.upper, np.full(self.rows, INF)])

@@ -497,7 +497,10 @@ class TrajectorySolver:
         first = int(np.argmax(unsafe))
         # bounded steps keep each re-solved frame near its safe predecessor, so the repaired
         # stretch slides along the obstacle instead of jumping through it
-        repair = StreamingSolver(p, respect_velocity=True)
+        # (with the best-pose seed: its continuity bound, so that the stretch does not lag
+        # behind and jump back when the trajectory's frames are safe again)
+        seeded = p.options.initial == "seed"
+        repair = StreamingSolver(p, respect_velocity=not seeded)
         repair.q_previous = Q[first - 1].copy() if first > 0 else None
         repair.t_previous = float(p.times[first - 1]) if first > 0 else None
         q_prev = repair.q_previous
@@ -507,7 +510,8 @@ class TrajectorySolver:
                 reports[k].min_clearance_m = float(ck)
                 repair.q_previous, repair.t_previous = Q[k].copy(), float(p.times[k])
             else:
-                Q[k], rep = repair.step(k)  # warm start: the safe predecessor
+                # warm start: the safe predecessor (seeded: the trajectory's value, within the bound)
+                Q[k], rep = repair.step(k, guess=Q[k] if seeded else None)
                 rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
                     f": {rep.reason}" if rep.reason else "")
                 if rep.status != "fallback":
