@@ -213,7 +213,9 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
 
     if neutral_head is None:
         neutral_head = "off" if demo.kind == "key_poses" else chosen.neutral_head
-    demo, head_neutral = apply_neutral_head(demo, neutral_head)
+    hp = QT_JOINT_NAMES.index("HeadPitch")
+    demo, head_neutral = apply_neutral_head(demo, neutral_head,
+                                            head_range_deg=(float(np.degrees(lower[hp])), float(np.degrees(upper[hp]))))
     angles = human_angles(demo, pitch_rule=chosen.pitch_rule)
     q, clipped = map_angles(angles, chosen, head_yaw=head_yaw, lower=lower, upper=upper)
     diagnostics = {

@@ -18,6 +18,16 @@ Angles are sagittal leans: ``atan2(v_x, v_z)`` of a link ``v`` in the torso fram
 
 Rotations are about the torso's y axis, so the head's sideways position is untouched.
 
+Range (``head_range_deg``, given by the mappings from the robot's HeadPitch limits): the head
+link's lean relative to neutral is then passed through a soft limiter,
+``hi·(2/π)·atan(π/2·lean/hi)`` forward and the same with ``lo`` backward: slope 1 at 0 (small
+nods 1:1), compressed toward the limits, within 1° of them only for leans beyond ~90° (a tanh
+limiter reached them at ~2× the range, which MSR Action3D's head swings still did in 22 % of
+a punching clip's frames). QTrobot's head pitches -15°..+25°
+while a performer's head (and a depth tracker's noisy head joint: MSR Action3D's swings 20-40°
+within a second while the performer punches) moves far more; mapped 1:1 the robot head sits
+pinned at a limit for long stretches instead of showing the motion.
+
 Neutral (``neutral_head`` option of the mappings):
 
 * ``"auto"``: the median lean over the tracked frames (robust to looking around; a performer
@@ -81,8 +91,20 @@ def _median_lean(v: np.ndarray, ok: np.ndarray) -> float:
     return float(np.median(_lean_deg(v[good]))) if good.any() else 0.0
 
 
-def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto") -> tuple[Demonstration, HeadNeutral]:
+def soft_limit_deg(lean_deg: np.ndarray, lo_deg: float, hi_deg: float) -> np.ndarray:
+    """``r·(2/π)·atan(π/2·x/r)`` with ``r = hi`` for x ≥ 0 and ``r = lo`` for x < 0
+    (``lo < 0 < hi``), degrees: slope 1 at 0, asymptotes ``lo`` and ``hi``."""
+    x = np.asarray(lean_deg, dtype=float)
+    k = 2.0 / np.pi
+    return np.where(x >= 0, hi_deg * k * np.arctan(x / (k * hi_deg)), lo_deg * k * np.arctan(x / (k * lo_deg)))
+
+
+def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto",
+                       head_range_deg: tuple[float, float] | None = None) -> tuple[Demonstration, HeadNeutral]:
     """The torso-frame demonstration with its neutral head upright (see the module docstring).
+
+    ``head_range_deg``: ``(lo, hi)`` (lo < 0 < hi) soft range of the head lean after the
+    neutral is removed, or None (no limiter). Not applied with ``neutral="off"``.
 
     Raises:
         InputError: ``demo`` not in the torso frame, or an unknown ``neutral`` choice.
@@ -122,4 +144,21 @@ def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto") -> tu
     else:
         head_lean, source = float(neutral), "given"
     P[:, ih] = _rotate_about(P[:, ih], base, -head_lean)
+    if head_range_deg is not None:
+        lo, hi = float(head_range_deg[0]), float(head_range_deg[1])
+        if not lo < 0.0 < hi:
+            raise InputError(f"head range must have lo < 0 < hi degrees, got {head_range_deg}")
+        lean = _lean_deg(P[:, ih] - base)
+        P[:, ih] = _rotate_about_each(P[:, ih], base, soft_limit_deg(lean, lo, hi) - lean)
     return demo.replace(positions=P), HeadNeutral(float(neck_lean), float(head_lean), source)
+
+
+def _rotate_about_each(points: np.ndarray, pivot: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
+    """:func:`_rotate_about` with one angle per row."""
+    a = np.radians(np.asarray(angle_deg, dtype=float))
+    c, s = np.cos(a), np.sin(a)
+    d = points - pivot
+    out = d.copy()
+    out[:, 0] = c * d[:, 0] + s * d[:, 2]
+    out[:, 2] = -s * d[:, 0] + c * d[:, 2]
+    return pivot + out

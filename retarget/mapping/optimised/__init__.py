@@ -105,7 +105,9 @@ def retarget_optimised(
 
     if neutral_head is None:
         neutral_head = "off" if demo.kind == "key_poses" else "auto"
-    torso, head_neutral = apply_neutral_head(torso, neutral_head)
+    hp = list(model.joint_names).index("HeadPitch")
+    torso, head_neutral = apply_neutral_head(torso, neutral_head, head_range_deg=(
+        float(np.degrees(model.lower[hp])), float(np.degrees(model.upper[hp]))))
     # start and pull target: each arm's global per-frame optimum, chosen continuously
     q_start, seed = optimiser_start(torso, model)
     if opt.initial == "linear":  # the paper's mapping as start and pull target (as before the seed)

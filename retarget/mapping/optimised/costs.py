@@ -60,7 +60,10 @@ class Weights:
             Measured (hand driven through the head, 40 frames, trajectory mode): the head's
             deviation from the linear mapping fell from mean 2.7° / max 11.2° (0) to 1.3° / 6.3°
             (0.3), direction error unchanged; on an MSRC-12 clip 0.34° → 0.29° mean. Larger
-            weights were not better there (another local solution), so 0.3.
+            weights were not better there (another local solution), so 0.3 - with the linear
+            start. With the best-pose seed (issue 12) 1.0: at 0.3 collision avoidance tilted the
+            head to a limit in 10 % of a Kinect v2 wave clip's frames (0 % at 1.0; mean direction
+            error 10.33° → 10.41°).
         previous_frame: streaming only: distance to the previous output frame (rad).
         velocity: trajectory only: joint velocity in rad per reference frame (1/30 s).
         acceleration: trajectory only: joint acceleration in rad per reference frame².
@@ -73,7 +76,7 @@ class Weights:
     keypoints: float = 0.0
     linear_pull: float = 0.002
     head_yaw_hold: float = 1.0
-    head_pitch_hold: float = 0.3
+    head_pitch_hold: float = 1.0
     previous_frame: float = 0.1
     velocity: float = 0.03
     acceleration: float = 1.0

@@ -144,7 +144,9 @@ class LiveRetargeter:
         from retarget.skeleton.neutral_head import apply_neutral_head
 
         torso = prepare(one_frame_demonstration(positions, joint_names, t), mirror=self.mirror)
-        torso, _neutral = apply_neutral_head(torso, self.neutral_head)
+        hp = list(p.model.joint_names).index("HeadPitch")
+        torso, _neutral = apply_neutral_head(torso, self.neutral_head, head_range_deg=(
+            float(np.degrees(p.lower[hp])), float(np.degrees(p.upper[hp]))))
         # the frame's best reachable arm pose, continuous with the previous output (as offline)
         prev_t = self.solver.t_previous
         q_start, _seed = optimiser_start(torso, p.model, previous=self._seed_previous,

@@ -1,0 +1,258 @@
+"""Faithful arm and head motions (issue 12): canonical poses against the robot's best reachable
+pose (by FK), the best-pose seed, no branch flips, a natural head, offline streaming."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from retarget.robot import QT_JOINT_NAMES
+from tests.conftest import DATA, requires_shared
+
+
+def _brute_force_best(model, directions: np.ndarray, step_deg: float = 3.0) -> np.ndarray:
+    """``(P, 2)`` the smallest upper-arm + forearm error (deg) per pose and arm over a joint grid,
+    by the robot's full forward kinematics (independent of retarget.mapping.arm_seed)."""
+    from retarget.metrics.pose import ROBOT_ARM_FRAMES
+    from solvers.batch_kinematics import BatchKinematics
+
+    names = list(model.joint_names)
+    out = np.empty((directions.shape[0], 2))
+    for k, side in enumerate(("right", "left")):
+        prefix = "Right" if side == "right" else "Left"
+        cols = [names.index(prefix + j) for j in ("ShoulderPitch", "ShoulderRoll", "ElbowRoll")]
+        axes = [np.arange(model.lower[c], model.upper[c] + 1e-9, np.radians(step_deg)) for c in cols]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        kin = BatchKinematics(model.pinocchio_model, model.joint_names, ROBOT_ARM_FRAMES[side])
+        best = np.full(directions.shape[0], np.inf)
+        for s in range(0, grid.shape[0], 2048):
+            Q = np.zeros((min(2048, grid.shape[0] - s), len(names)))
+            Q[:, cols] = grid[s:s + 2048]
+            p = kin.compute(Q).positions
+            u = p[:, 1] - p[:, 0]
+            f = p[:, 2] - p[:, 1]
+            u /= np.linalg.norm(u, axis=1, keepdims=True)
+            f /= np.linalg.norm(f, axis=1, keepdims=True)
+            e = (np.degrees(np.arccos(np.clip(directions[:, 2 * k] @ u.T, -1, 1)))
+                 + np.degrees(np.arccos(np.clip(directions[:, 2 * k + 1] @ f.T, -1, 1))))
+            best = np.minimum(best, e.min(axis=1))
+        out[:, k] = best
+    return out
+
+
+def _arm_errors(demo, path, model) -> np.ndarray:
+    from retarget.metrics.pose import pose_error_deg
+
+    e = pose_error_deg(demo, path, model=model)[0]
+    return np.array([e[0] + e[1], e[2] + e[3]])
+
+
+@pytest.fixture(scope="module")
+def canonical(model):
+    from retarget.skeleton.canonical_poses import CANONICAL_POSES, arm_directions
+
+    names = list(CANONICAL_POSES)
+    return names, _brute_force_best(model, np.stack([arm_directions(n) for n in names]))
+
+
+def test_canonical_skeletons_point_where_they_say(model):
+    from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
+    from retarget.skeleton.canonical_poses import CANONICAL_POSES, arm_directions, canonical_skeleton
+
+    for name in CANONICAL_POSES:
+        dirs, valid = human_directions(prepare(canonical_skeleton(name)), ARM_LINKS)
+        assert valid.all()
+        np.testing.assert_allclose(dirs[0], arm_directions(name), atol=1e-9)
+
+
+def test_optimised_is_within_15_deg_of_the_best_reachable_pose(model, collision, canonical):
+    """Every arm of every canonical pose, both modes, unless the best pose itself violates a
+    collision margin - and that is then reported in the diagnostics."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.skeleton.canonical_poses import canonical_skeleton
+
+    names, best = canonical
+    reported = set()
+    for i, name in enumerate(names):
+        demo = canonical_skeleton(name)
+        for mode in ("trajectory", "streaming"):
+            path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+            err = _arm_errors(demo, path, model)
+            if path.diagnostics["best_pose_collision_frames"]:
+                reported.add(name)
+                continue
+            assert np.all(err <= best[i] + 15.0), (name, mode, err, best[i])
+    # the goalpost (forearm 180 deg off before) must be among the poses checked, not excused
+    assert "goalpost" not in reported and "upper_sideways_forearm_forward" not in reported
+    assert reported <= {"arms_down", "arms_up", "one_up_one_down", "hands_in_front"}
+
+
+def test_linear_calibrated_is_within_35_deg_of_the_best_reachable_pose(model, canonical):
+    """Except the W pose, which Table I's unsigned roll cannot express (documented in presets.yaml)."""
+    from retarget.mapping.linear import retarget_linear
+    from retarget.skeleton.canonical_poses import canonical_skeleton
+
+    names, best = canonical
+    for i, name in enumerate(names):
+        demo = canonical_skeleton(name)
+        err = _arm_errors(demo, retarget_linear(demo, model=model), model)
+        if name == "w_pose":
+            assert np.all(err > best[i] + 35.0)  # honestly out of reach for this baseline
+            continue
+        assert np.all(err <= best[i] + 35.0), (name, err, best[i])
+
+
+def test_paper_and_code_presets_stay_literal():
+    from retarget.angles import human_angles
+    from retarget.mapping.linear import get_preset, retarget_linear
+    from retarget.skeleton.canonical_poses import canonical_skeleton
+
+    demo = canonical_skeleton("goalpost")
+    for preset in ("paper", "code"):
+        p = get_preset(preset)
+        assert p.pitch_rule == "table1" and p.neutral_head == "off"
+        path = retarget_linear(demo, preset=preset)
+        rsp = p.joints["RightShoulderPitch"]
+        expected = np.radians(rsp.map(human_angles(demo).column("RSP"), clamp_human=p.clamp_human))
+        got = path.positions[:, QT_JOINT_NAMES.index("RightShoulderPitch")]
+        np.testing.assert_allclose(got, np.clip(expected, -2.44346, 2.44346), atol=1e-9)
+
+
+def test_grid_directions_equal_the_full_forward_kinematics(model):
+    """arm_seed builds the forearm of every grid pose by Rodrigues about the elbow axis."""
+    from retarget.mapping.arm_seed import arm_grid
+
+    for side in ("right", "left"):
+        g = arm_grid(model, side)
+        idx = np.random.default_rng(3).choice(g.poses.shape[0], 300, replace=False)
+        U, F = g.directions(g.poses[idx])
+        np.testing.assert_allclose(U, g.U[idx], atol=1e-12)
+        np.testing.assert_allclose(F, g.F[idx], atol=1e-12)
+
+
+def _sweep_through_shoulder_line(n: int = 40):
+    """Right arm straight, raised sideways from down to up in the frontal plane (passes the
+    shoulder line, where QTrobot must swing its pitch by 180 deg)."""
+    from retarget.skeleton.canonical_poses import skeleton_from_directions
+
+    a = np.linspace(-np.pi / 2 + 0.3, np.pi / 2 - 0.3, n)
+    right = np.stack([np.full(n, 0.05), -np.cos(a), np.sin(a)], 1)
+    left = np.tile([0.05, 0.2, -1.0], (n, 1))
+    return skeleton_from_directions(np.stack([right, right, left, left], axis=1))
+
+
+def test_seed_goes_round_continuously_where_the_arm_passes_the_shoulder_line(model):
+    from retarget.mapping.arm_seed import MAX_PITCH_STEP_RAD, seed_path
+    from retarget.metrics.pose import prepare
+
+    demo = prepare(_sweep_through_shoulder_line())
+    seed = seed_path(demo, model, np.zeros((demo.n_frames, len(model.joint_names))))
+    arm = seed.arms["right"]
+    assert np.max(np.abs(np.diff(arm.q, axis=0))) <= MAX_PITCH_STEP_RAD + 1e-9
+    assert np.degrees(arm.q[0, 0]) < -50 and np.degrees(arm.q[-1, 0]) > 50  # it did go round
+    assert np.median(arm.error_deg) < 10.0  # the elbow cannot straighten beyond -7 deg
+    free = seed_path(demo, model, np.zeros((demo.n_frames, len(model.joint_names))), continuous=False)
+    assert np.all(free.arms["right"].error_deg <= arm.error_deg + 1e-6)
+
+
+def test_no_branch_flips_through_the_shoulder_line(model, collision):
+    from retarget.mapping.linear import retarget_linear
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.metrics.faithfulness import branch_flips
+
+    demo = _sweep_through_shoulder_line()
+    assert branch_flips(demo, retarget_linear(demo, model=model)) == []
+    for mode in ("trajectory", "streaming"):
+        assert branch_flips(demo, retarget_optimised(demo, mode=mode, model=model, collision=collision)) == []
+
+
+def test_branch_flip_metric_counts_a_long_way_round(model):
+    from retarget.metrics.faithfulness import branch_flips
+    from retarget.motion import JointPath
+    from retarget.skeleton.canonical_poses import canonical_skeleton
+
+    demo = canonical_skeleton("arms_sideways")
+    demo = demo.replace(positions=np.repeat(demo.positions, 3, 0), times=np.arange(3) / 30.0,
+                        valid=np.repeat(demo.valid, 3, 0), confidence=np.repeat(demo.confidence, 3, 0))
+    q = np.zeros((3, 8))
+    q[1, QT_JOINT_NAMES.index("RightShoulderPitch")] = np.radians(120.0)  # a swing, links still
+    flips = branch_flips(demo, JointPath(QT_JOINT_NAMES, demo.times, q, method="test"))
+    assert [f["frame"] for f in flips] == [1, 2]
+
+
+def test_neutral_head_maps_looking_ahead_to_zero(model, collision):
+    """A skeleton whose head link leans 20 deg forward throughout (as sensors place it) and
+    nods +-8 deg: HeadPitch follows the nod around 0, not pinned at the +25 deg limit."""
+    from retarget.mapping.linear import retarget_linear
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.skeleton.canonical_poses import arm_directions, skeleton_from_directions
+
+    n = 30
+    nod = 8.0 * np.sin(np.linspace(0, 2 * np.pi, n))
+    frames = [skeleton_from_directions(arm_directions("arms_down"), head_pitch_deg=20.0 + x) for x in nod]
+    demo = frames[0].replace(positions=np.concatenate([f.positions for f in frames]), times=np.arange(n) / 30.0,
+                             valid=np.concatenate([f.valid for f in frames]),
+                             confidence=np.concatenate([f.confidence for f in frames]))
+    from retarget.skeleton.neutral_head import soft_limit_deg
+
+    hp = QT_JOINT_NAMES.index("HeadPitch")
+    lo, hi = np.degrees(model.lower[list(model.joint_names).index("HeadPitch")]), np.degrees(
+        model.upper[list(model.joint_names).index("HeadPitch")])
+    lin = retarget_linear(demo, model=model)
+    assert lin.diagnostics["neutral_head"]["head_lean_deg"] == pytest.approx(20.0, abs=0.5)
+    np.testing.assert_allclose(np.degrees(lin.positions[:, hp]), soft_limit_deg(nod - np.median(nod), lo, hi),
+                               atol=0.05)
+    off = retarget_linear(demo, model=model, neutral_head="off")
+    assert np.degrees(off.positions[:, hp]).min() > 11.0  # literal: bowed all the time
+    given = retarget_linear(demo, model=model, neutral_head=20.0)
+    np.testing.assert_allclose(np.degrees(given.positions[:, hp]), soft_limit_deg(nod, lo, hi), atol=0.05)
+    # the soft range: 1:1 near 0, never within 1 deg of a limit below twice the range
+    assert soft_limit_deg(np.array([1.0]), lo, hi)[0] == pytest.approx(1.0, abs=0.01)
+    assert soft_limit_deg(np.array([1.5 * hi]), lo, hi)[0] < hi - 1.0
+    opt = retarget_optimised(demo, model=model, collision=collision)
+    assert abs(np.median(np.degrees(opt.positions[:, hp]))) < 2.0
+    assert np.ptp(np.degrees(opt.positions[:, hp])) > 8.0  # the nod is kept
+
+
+def test_offline_streaming_follows_fast_round_trips(model, collision):
+    """Offline streaming does not bound per-frame speed (timing does): round trip < 3 deg."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from retarget.metrics.pose import pose_error_deg
+
+    demo = demonstration_from_robot(model, random_joint_path(model, collision, 60, seed=1, speed=3.0))
+    for mode in ("streaming", "trajectory"):
+        path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+        assert np.nanmean(pose_error_deg(demo, path, model=model)) < 3.0
+    assert path.diagnostics["options"]["respect_velocity"] is False
+
+
+# ----------------------------------------------------------------------------- shared recordings
+_RECORDINGS = ("bandai_namco_bvh/dataset-2_wave-both-hands_active_001.bvh", "msrc12/P1_1_1_p19.csv",
+               "laban_kinect_v2/Ges01_wavehand.csv", "msr_action3d/a01_s01_e01_skeleton3D.txt")
+
+
+@requires_shared
+@pytest.mark.shared
+@pytest.mark.parametrize("name", _RECORDINGS)
+def test_no_branch_flips_and_a_natural_head_on_recordings(name, model, collision):
+    from retarget.mapping.linear import retarget_linear
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.metrics.faithfulness import FACING_DEG, branch_flips, facing_angle_deg, head_limit_fraction
+    from retarget.metrics.pose import frame_clearance
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = clean(load(DATA / name))
+    demo = demo.select_frames(slice(0, min(300, demo.n_frames)))
+    faces = facing_angle_deg(demo) < FACING_DEG and not name.endswith(".bvh")
+    hp = list(model.joint_names).index("HeadPitch")
+    for method, path in (("linear", retarget_linear(demo, model=model)),
+                         ("trajectory", retarget_optimised(demo, mode="trajectory", model=model, collision=collision)),
+                         ("streaming", retarget_optimised(demo, mode="streaming", model=model, collision=collision))):
+        assert branch_flips(demo, path) == [], method
+        if faces:
+            assert head_limit_fraction(path.reordered(tuple(model.joint_names)), model.lower[hp], model.upper[hp]) <= 0.10
+        if method != "linear":
+            q = path.reordered(tuple(model.joint_names)).positions
+            assert np.all(frame_clearance(q, collision) >= 0.0)
