@@ -107,6 +107,7 @@ def canonical_section(model, collision) -> None:
     print("1. Canonical poses: upper-arm + forearm direction error per arm (deg), R / L")
     print(f"{'pose':32s} {'best':>11s} {'linear':>11s} {'opt. traj':>11s} {'opt. stream':>11s}  best pose collides")
     worst = {"linear": 0.0, "trajectory": 0.0, "streaming": 0.0}
+    linear_but_w = 0.0
     for i, name in enumerate(names):
         demo = canonical_skeleton(name)
         lin = arm_errors(demo, retarget_linear(demo, model=model), model)[0]
@@ -121,9 +122,12 @@ def canonical_section(model, collision) -> None:
             excess = e - best[i]
             if key == "linear" or not collides:
                 worst[key] = max(worst[key], float(np.max(excess)))
+            if key == "linear" and name != "w_pose":
+                linear_but_w = max(linear_but_w, float(np.max(excess)))
         cells = "".join(f" {e[0]:5.1f}/{e[1]:5.1f}" for e in (best[i], *row))
         print(f"{name:32s}{cells}  {'yes' if collides else 'no'}")
-    print(f"   largest excess over the best reachable: linear {worst['linear']:.1f} deg (target <= 35), "
+    print(f"   largest excess over the best reachable: linear {worst['linear']:.1f} deg ({linear_but_w:.1f} "
+          f"without the W pose, which Table I's unsigned roll cannot express; target <= 35), "
           f"optimised trajectory {worst['trajectory']:.1f}, streaming {worst['streaming']:.1f} deg "
           f"(target <= 15; poses whose best pose collides excluded)\n")
 

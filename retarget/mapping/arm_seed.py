@@ -43,9 +43,9 @@ ARM_JOINTS: dict[str, tuple[str, str, str]] = {
     "right": ("RightShoulderPitch", "RightShoulderRoll", "RightElbowRoll"),
     "left": ("LeftShoulderPitch", "LeftShoulderRoll", "LeftElbowRoll"),
 }
-#: Grid spacing of the global search, degrees. 4° measured: 0.03-0.1° from the refined optimum
-#: after refinement on the canonical poses, ~25 ms per 600 frames and arm.
-GRID_STEP_DEG = 4.0
+#: Grid spacing of the global search, degrees (~17 k poses per arm; 4° gave the same canonical
+#: errors at twice the scoring time).
+GRID_STEP_DEG = 5.0
 #: Cost per rad² of pitch change between frames in the Viterbi pass: 0.02 rad² cost ≈ the
 #: direction cost of a 8° link error, so a 1 rad swing is taken only for a clear gain.
 PITCH_CHANGE_WEIGHT = 0.2
@@ -75,7 +75,7 @@ class ArmOptimum:
         q: ``(N, 3)`` pitch, roll, elbow (rad) of the arm, inside the joint limits.
         error_deg: ``(N,)`` upper-arm + forearm direction error of ``q`` (deg; tracked links only).
         global_error_deg: ``(N,)`` the same for the per-frame global optimum without the
-            continuity preference (≤ ``error_deg``; equal except where continuity held the arm).
+            continuity preference, at grid resolution (≤ ``error_deg``).
         held: ``(N,)`` frames whose chosen pose is more than 5° worse than the global optimum
             (the arm holds or goes round instead of jumping).
     """
@@ -108,6 +108,8 @@ class _ArmGrid:
         self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, self.frames)
         self.nq = len(names)
         self.U, self.F = self._grid_directions(axes)
+        # scoring in float32: the grid only has to pick the right cell
+        self.U32, self.F32 = self.U.astype(np.float32), self.F.astype(np.float32)
 
     def _grid_directions(self, axes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Directions of every grid pose from the FK of the pitch × roll grid alone: the
@@ -215,10 +217,12 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
     best_cost = np.empty(N)
     chunk = max(1, 2_000_000 // g.poses.shape[0])
     for s in range(0, N, chunk):
-        c = (wu[s:s + chunk, None] + wf[s:s + chunk, None]) - tu[s:s + chunk] @ g.U.T - tf[s:s + chunk] @ g.F.T
+        tu32, tf32 = tu[s:s + chunk].astype(np.float32), tf[s:s + chunk].astype(np.float32)
+        c = (wu[s:s + chunk, None] + wf[s:s + chunk, None]).astype(np.float32) - tu32 @ g.U32.T - tf32 @ g.F32.T
         c = c.reshape(-1, nP, nR * nE)
         per_pitch_arg[s:s + chunk] = np.argmin(c, axis=2)
         per_pitch[s:s + chunk] = np.take_along_axis(c, per_pitch_arg[s:s + chunk, :, None], axis=2)[..., 0]
+        del c
         best_cost[s:s + chunk] = per_pitch[s:s + chunk].min(axis=1)
     global_idx = np.argmin(per_pitch, axis=1)
     global_flat = global_idx * nR * nE + per_pitch_arg[np.arange(N), global_idx]
@@ -232,11 +236,10 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
     else:
         flat = global_flat
     q = _refine(g, g.poses[flat].copy(), tu, tf, wu, wf)
-    q_global = _refine(g, g.poses[global_flat].copy(), tu, tf, wu, wf) if continuous else q
     u, f = g.directions(q)
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
-    gu, gf = g.directions(q_global)
-    gerr = np.minimum(_direction_errors_deg(gu, gf, tu, tf, wu, wf), err)
+    # the global optimum at grid resolution (only reported: the grid cell of the refined pose)
+    gerr = np.minimum(_direction_errors_deg(g.U[global_flat], g.F[global_flat], tu, tf, wu, wf), err)
     untracked = (wu + wf) == 0
     if untracked.any():  # hold the last tracked pose
         tracked = np.flatnonzero(~untracked)
@@ -314,8 +317,7 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         cost_new = np.einsum("ij,ij->i", r_new, r_new)
         better = cost_new < cost
         q[better], r[better], J[better], cost[better] = q_new[better], r_new[better], J_new[better], cost_new[better]
-        if np.max(np.abs(step[better]), initial=0.0) < 1e-5:
-            break
+        # no early stop: a fixed count makes a frame's result the same in a batch and alone (live)
     return q
 
 

@@ -10,8 +10,11 @@ same layout. A reversed range (``min_R > max_R``) flips the direction. The resul
 is clipped to the robot model's joint limits and clipped values are counted.
 
 Presets: ``calibrated`` (default; robot ranges oriented to QTrobot's real joint
-signs, so the robot pose matches the human pose), ``paper`` (Tables II/III
-literally) and ``code`` (the ranges of the authors' released code).
+signs, shoulder pitch from the arm's plane and followed over time, neutral head; it
+reproduces the upper arm wherever the robot can, the forearm only where the elbow bends
+toward the pitch direction: see ``presets.yaml`` and ``docs/mapping.md``), ``paper``
+(Tables II/III literally) and ``code`` (the ranges of the authors' released code); the
+last two keep Table I's literal pitch and the skeleton's head as recorded.
 HeadYaw is not observed by this method and is held at ``head_yaw`` (radians).
 """
 

@@ -510,8 +510,7 @@ class TrajectorySolver:
                 reports[k].min_clearance_m = float(ck)
                 repair.q_previous, repair.t_previous = Q[k].copy(), float(p.times[k])
             else:
-                # warm start: the safe predecessor (seeded: the trajectory's value, within the bound)
-                Q[k], rep = repair.step(k, guess=Q[k] if seeded else None)
+                Q[k], rep = repair.step(k)  # warm start: the safe predecessor
                 rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
                     f": {rep.reason}" if rep.reason else "")
                 if rep.status != "fallback":
