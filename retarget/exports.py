@@ -8,6 +8,8 @@ Formats (:data:`FORMATS`):
         radians, rad/s, rad/s^2, ``time_from_start`` as ``{secs, nsecs}``).
     ``stream``: the per-part command stream in degrees at a fixed rate, as the
         ``/qt_robot/<part>_position/command`` topics (``std_msgs/Float64MultiArray``) take it.
+    ``qtrobot-gesture``: QTrobot's gesture XML (:mod:`retarget.gesture_export`, 20 Hz points
+        verified as the gesture player interpolates them).
 
 Exporting a motion whose playback check found a collision is refused unless
 ``force=True`` (:class:`~retarget.errors.VerificationError`).
@@ -30,7 +32,7 @@ from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.motion import JointPath, write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 
-FORMATS: tuple[str, ...] = ("json", "csv", "ros", "stream")
+FORMATS: tuple[str, ...] = ("json", "csv", "ros", "stream", "qtrobot-gesture")
 UNITS: tuple[str, ...] = ("deg", "rad")
 
 #: Command topic of each part (QTROBOT_FACTS.md §2).
@@ -260,11 +262,20 @@ def _load_json(path: str | Path, fmt: str) -> dict[str, Any]:
 
 
 def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg", rate_hz: float = 30.0,
-           force: bool = False, collision_model: Any | None = None) -> Path:
-    """Write ``motion`` in format ``fmt`` (one of :data:`FORMATS`); refuses colliding motions unless ``force``."""
+           force: bool = False, collision_model: Any | None = None, gesture_name: str | None = None,
+           gesture_rate_hz: float = 20.0) -> Path:
+    """Write ``motion`` in format ``fmt`` (one of :data:`FORMATS`); refuses colliding motions unless ``force``.
+
+    ``gesture_name`` and ``gesture_rate_hz``: the gesture's ``<name>`` and point rate (``qtrobot-gesture``).
+    """
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
     refuse_if_colliding(motion, force=force, collision_model=collision_model)
+    if fmt == "qtrobot-gesture":
+        from retarget.gesture_export import export_gesture
+
+        return export_gesture(motion, path, name=gesture_name, rate_hz=gesture_rate_hz, force=force,
+                              collision_model=collision_model).path
     if fmt in ("ros", "stream") and not motion.is_timed:
         raise InputError(f"export {fmt!r} needs a timed motion (run retarget time first)", file=motion.source or None)
     if fmt == "json":
@@ -278,7 +289,8 @@ def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg",
 
 def read_export(path: str | Path, fmt: str) -> JointPath:
     """Read any export back into a JointPath (radians)."""
-    readers = {"json": JointPath.load, "csv": read_csv, "ros": read_ros, "stream": read_stream}
+    readers = {"json": JointPath.load, "csv": read_csv, "ros": read_ros, "stream": read_stream,
+               "qtrobot-gesture": JointPath.load}
     if fmt not in readers:
         raise UnknownNameError("export format", fmt, FORMATS)
     return readers[fmt](path)

@@ -194,6 +194,10 @@ class JointPath:
             raise InputError(f"cannot read motion file ({exc.strerror})", file=str(path)) from None
         if not text.strip():
             raise InputError("motion file is empty", file=str(path))
+        if text.lstrip("\ufeff \t\r\n").startswith("<"):  # QTrobot gesture XML (retarget.qtrobot_gesture)
+            from retarget.qtrobot_gesture import load_gesture_motion
+
+            return load_gesture_motion(path)
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:

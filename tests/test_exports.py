@@ -29,7 +29,8 @@ def timed() -> JointPath:
     return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"), limits=LIMITS)
 
 
-@pytest.mark.parametrize("fmt", FORMATS)
+# qtrobot-gesture is verified against the robot's own limits: its round trip is in tests/test_gesture.py
+@pytest.mark.parametrize("fmt", [f for f in FORMATS if f != "qtrobot-gesture"])
 def test_round_trip(fmt: str, timed: JointPath, tmp_path: Path) -> None:
     out = export(timed, fmt, tmp_path / f"m.{fmt}")
     back = read_export(out, fmt).reordered(QT_JOINT_NAMES)

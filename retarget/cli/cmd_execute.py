@@ -128,6 +128,9 @@ def _print_timed(summary: dict) -> None:
           f"{'n/a' if clearance is None else f'{1000 * clearance:.1f} mm'}, "
           f"{summary['collision_samples']} colliding samples, max velocity ratio "
           f"{summary['max_velocity_ratio']:.3f}")
+    pb = summary.get("playback") or {}
+    if pb.get("first_contact_pair"):
+        print(f"  first contact {' / '.join(pb['first_contact_pair'])} at {pb['first_contact_time_s']:.3f} s")
     for j, v in summary["per_joint_max_abs_deg"].items():
         print(f"  {j:20s} max {v:6.2f} deg")
     if summary.get("plot"):

@@ -25,12 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("name")
     r = acts.add_parser("remove", help="delete a motion")
     r.add_argument("name")
-    e = acts.add_parser("export", help="export a motion (json, csv, ros, stream)")
+    e = acts.add_parser("export", help="export a motion (json, csv, ros, stream, qtrobot-gesture)")
     e.add_argument("name")
-    e.add_argument("--format", default="json", choices=("json", "csv", "ros", "stream"))
+    e.add_argument("--format", default="json", choices=("json", "csv", "ros", "stream", "qtrobot-gesture"))
     e.add_argument("--out", required=True)
     e.add_argument("--units", default="deg", choices=("deg", "rad"), help="csv units (default deg)")
-    e.add_argument("--rate", type=float, default=30.0, help="stream rate, Hz (default 30)")
+    e.add_argument("--rate", type=float, default=None,
+                   help="stream rate, Hz (default 30); qtrobot-gesture point rate (default 20)")
     e.add_argument("--force", action="store_true",
                    help="export even if the motion collides (it is re-checked on 5 ms samples first)")
     p.set_defaults(func=run)
@@ -75,8 +76,10 @@ def run(args: argparse.Namespace) -> int:
             from retarget.robot import load_collision_model
 
             collision_model = load_collision_model()
-        path = lib.export(args.name, args.format, args.out, units=args.units, rate_hz=args.rate, force=args.force,
-                          collision_model=collision_model)
+        rates = {"gesture_rate_hz": args.rate or 20.0, "gesture_name": args.name} if args.format == "qtrobot-gesture" \
+            else {"rate_hz": args.rate or 30.0}
+        path = lib.export(args.name, args.format, args.out, units=args.units, force=args.force,
+                          collision_model=collision_model, **rates)
         out = {"exported": args.name, "format": args.format, "out": str(path)}
         text = f"wrote {path}"
     print(json.dumps(out, indent=1) if args.json else text)

@@ -33,6 +33,8 @@ COMMANDS: tuple[str, ...] = (
     "play",
     "live",
     "record",
+    "gestures",
+    "convert",
 )
 
 
