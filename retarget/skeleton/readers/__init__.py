@@ -17,6 +17,8 @@ Formats (:data:`FORMATS`, tried in this order by :func:`detect_format`):
 ``nuitrack_paper`` the paper authors' key-pose CSV (``"[ x y z]"`` cells)
 ``nuitrack_csv``  Nuitrack App CSV Recorder (``JOINT_<NAME>.x/.y/.z``)
 ``canonical``     this project's ``.skel.json`` (lossless; see :mod:`.canonical`)
+``columns``       any tracker's delimited text through a column map (YAML; see :mod:`.columns`):
+                  never detected from content, chosen by ``format="columns"`` or a map beside the file
 
 For live Nuitrack messages (ROS, millimetres) see
 :func:`retarget.skeleton.readers.nuitrack.nuitrack_joint_array_to_performer`.
@@ -42,6 +44,7 @@ FORMATS: dict[str, str] = {
     "kinect_v2": "retarget.skeleton.readers.kinect_v2",
     "msrc12": "retarget.skeleton.readers.msrc12",
     "msr_action3d": "retarget.skeleton.readers.msr_action3d",
+    "columns": "retarget.skeleton.readers.columns",
 }
 
 #: Extensions that name one format; used when the content matches no reader, so
@@ -87,16 +90,22 @@ def detect_format(path: str | Path) -> str:
             return name
     if p.suffix.lower() in EXTENSIONS:
         return EXTENSIONS[p.suffix.lower()]
-    raise InputError(f"unrecognised recording format; valid formats: {', '.join(FORMATS)}",
+    from retarget.skeleton.readers.columns import find_map
+
+    if find_map(p) is not None:  # a column map beside the file says how to read it
+        return "columns"
+    raise InputError(f"unrecognised recording format; valid formats: {', '.join(FORMATS)} (another tracker's "
+                     "text files: write a column map, see docs/formats.md, and use --format columns --map MAP.yaml)",
                      file=str(p))
 
 
-def load(path: str | Path, format: str | None = None) -> "Demonstration":  # noqa: A002
+def load(path: str | Path, format: str | None = None, **options) -> "Demonstration":  # noqa: A002, ANN003
     """Read a recording into a performer-frame :class:`Demonstration`.
 
     Args:
         path: the recording.
         format: one of :data:`FORMATS`, or None to detect it from the content.
+        options: passed to the reader (e.g. ``map=`` for ``columns``).
 
     Raises:
         UnknownNameError: ``format`` is not a known name (the message lists them).
@@ -106,7 +115,7 @@ def load(path: str | Path, format: str | None = None) -> "Demonstration":  # noq
     """
     name = detect_format(path) if format is None else format
     module = _module(name)
-    return module.read(path)
+    return module.read(path, **options)
 
 
 def save_canonical(demo: "Demonstration", path: str | Path) -> Path:
