@@ -44,6 +44,16 @@ EXTENSION = ".skel.json"
 
 _TAGS = ("__tuple__", "__ndarray__", "__npscalar__", "__float__", "__dict__")
 
+#: JSON Schema of the format, shipped in the package (``retarget/skeleton/skel.schema.json``).
+SCHEMA_FILE = "skel.schema.json"
+
+
+def schema() -> dict[str, Any]:
+    """The format's JSON Schema (draft 2020-12) as a dict (docs/formats.md describes it)."""
+    from importlib import resources
+
+    return json.loads(resources.files("retarget.skeleton").joinpath(SCHEMA_FILE).read_text(encoding="utf-8"))
+
 
 def looks_like(head: str) -> bool:
     s = head.lstrip()
