@@ -31,8 +31,9 @@ from retarget.playback import PlaybackReport, playback_times
 MAX_RATE_HZ = 200.0
 #: Largest deviation of the interpolated points from the timed trajectory, degrees.
 DEFAULT_TOLERANCE_DEG = 0.25
-#: Slack on the limit ratios (divided differences of rounded values), dimensionless.
-RATIO_SLACK = 1e-6
+#: Slack on the limit ratios, dimensionless: the written values are rounded to decimals chosen
+#: (:func:`decimals_for`) so that rounding moves an acceleration by at most this fraction of its limit.
+RATIO_SLACK = 1e-3
 
 _BATCHES: dict[int, Any] = {}
 
@@ -45,6 +46,8 @@ def _batch(collision_model: Any):  # noqa: ANN202 - solvers.clearance.BatchClear
         robot = collision_model.model
         b = BatchClearance(collision_model, tuple(robot.joint_names), robot.pinocchio_model)
         _BATCHES[id(collision_model)] = b
+        while len(_BATCHES) > 4:  # they hold their models: keep the few in use
+            del _BATCHES[next(iter(_BATCHES))]
     return b
 
 
@@ -79,6 +82,13 @@ def batch_playback(motion: JointPath, collision_model: Any, *, max_step_s: float
         first_contact_time_s=first_t, first_contact_pair=first_pair,
         min_clearance_m=float(clear[w]), min_clearance_time_s=float(times[w]), min_clearance_pair=pairs[w],
         max_step_s=float(np.max(np.diff(times))) if times.size > 1 else 0.0)
+
+
+def decimals_for(rate_hz: float, smallest_acceleration_deg: float) -> int:
+    """Decimals whose rounding changes no point acceleration by more than ``RATIO_SLACK`` of the
+    smallest limit: two-times second divided differences of errors <= 0.5e-d each are <= 2e-d / h^2."""
+    h = 1.0 / rate_hz
+    return max(2, int(math.ceil(-math.log10(0.5 * RATIO_SLACK * smallest_acceleration_deg * h * h))))
 
 
 def resample(motion: JointPath, rate_hz: float) -> JointPath:
@@ -162,10 +172,11 @@ class GestureExport:
     check: PointsCheck
     tried_rates_hz: tuple[float, ...]
     forced: bool
+    decimals: int = 2
 
     def as_dict(self) -> dict[str, Any]:
         return {"out": str(self.path), "name": self.name, "parts": list(self.parts), **self.check.as_dict(),
-                "tried_rates_hz": list(self.tried_rates_hz), "forced": self.forced}
+                "tried_rates_hz": list(self.tried_rates_hz), "forced": self.forced, "decimals": self.decimals}
 
 
 def export_gesture(motion: JointPath, path: str | Path, *, name: str | None = None, rate_hz: float = 20.0,
@@ -207,7 +218,8 @@ def export_gesture(motion: JointPath, path: str | Path, *, name: str | None = No
     source_collides: bool | None = None
     while True:
         tried.append(rate)
-        gesture = gesture_from_motion(resample(motion, rate), name, start_ns=start_ns, profile=profile)
+        dec = decimals_for(rate, math.degrees(float(np.min(limits.acceleration))))
+        gesture = gesture_from_motion(resample(motion, rate), name, start_ns=start_ns, profile=profile, decimals=dec)
         points = to_joint_path(gesture, profile=profile)  # exactly what a reader gets back
         chk = check_points(motion, points, limits, cm, tolerance_deg, rate)
         retry = list(chk.failures)
@@ -225,4 +237,4 @@ def export_gesture(motion: JointPath, path: str | Path, *, name: str | None = No
                                 "use force to export anyway")
     out = write_gesture(gesture, path)
     return GestureExport(path=out, name=name, parts=gesture.parts, check=chk, tried_rates_hz=tuple(tried),
-                         forced=bool(force and not chk.ok))
+                         forced=bool(force and not chk.ok), decimals=gesture.decimals)

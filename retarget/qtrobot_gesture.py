@@ -41,10 +41,13 @@ from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 FORMAT = "qtrobot-gesture"
 #: Rate of QTrobot's gesture recorder (97 points over 4.80 s in the published example).
 RECORDER_RATE_HZ = 20.0
-#: Decimals written per joint value (as the published example: ``-35.50``).
+#: Fewest decimals written per joint value (the published example has 2: ``-35.50``); exports
+#: write more where the rounding would be visible in the points' accelerations.
 DECIMALS = 2
 #: A part is written when one of its joints leaves home (or moves) by more than this, degrees.
 STILL_TOLERANCE_DEG = 0.05
+#: Largest |value| read, degrees (one turn: QTrobot's joints span at most +-140 deg).
+MAX_ABS_DEG = 360.0
 INTERPOLATION = "linear between points (assumed for QTrobot's gesture player)"
 
 _JOINT_PART = {j: part for part, joints in QT_PARTS.items() for j in joints}
@@ -67,6 +70,7 @@ class Gesture:
         times_ns: ``(K,)`` point times, integer nanoseconds of the recorder's clock.
         joint_names: joints of the listed parts (``QT_PARTS`` order).
         readings_deg: ``(K, len(joint_names))`` robot readings, degrees.
+        decimals: decimals :func:`to_xml` writes.
     """
 
     name: str
@@ -75,6 +79,7 @@ class Gesture:
     times_ns: tuple[int, ...]
     joint_names: tuple[str, ...]
     readings_deg: np.ndarray
+    decimals: int = DECIMALS
 
     @property
     def times_s(self) -> np.ndarray:
@@ -188,7 +193,10 @@ def parse(data: bytes | str, *, file: str | None = None) -> Gesture:
             if el.tag in seen:
                 raise _fail(f"{where}: joint {el.tag} given twice", file)
             seen.add(el.tag)
-            values[k - 1, index[el.tag]] = _number(el.text, f"{where}: {el.tag}", file)
+            v = _number(el.text, f"{where}: {el.tag}", file)
+            if abs(v) > MAX_ABS_DEG:
+                raise _fail(f"{where}: {el.tag} {v:g} is beyond one turn: values must be degrees", file)
+            values[k - 1, index[el.tag]] = v
         missing = [j for j in joints if j not in seen]
         if missing:
             raise _fail(f"{where}: no value for {', '.join(missing)} (every point holds every joint of the "
@@ -271,8 +279,8 @@ def moving_parts(motion: JointPath, tolerance_deg: float = STILL_TOLERANCE_DEG) 
 
 
 def gesture_from_motion(motion: JointPath, name: str, *, parts: tuple[str, ...] | None = None,
-                        start_ns: int | None = None, profile: Any = None) -> Gesture:
-    """The motion's samples as gesture points: readings (deg, rounded to :data:`DECIMALS`, rounded
+                        start_ns: int | None = None, profile: Any = None, decimals: int = DECIMALS) -> Gesture:
+    """The motion's samples as gesture points: readings (deg, rounded to ``decimals``, rounded
     inward where rounding would cross a limit), parts that move, ns times from ``start_ns``
     (default: now, like the recorder's clock)."""
     from retarget.robot import active_profile
@@ -286,8 +294,8 @@ def gesture_from_motion(motion: JointPath, name: str, *, parts: tuple[str, ...] 
     lower, upper = lim.lower, lim.upper
     if cal is not None:
         q, lower, upper = cal.to_robot(q, joints), cal.to_robot(lower, joints), cal.to_robot(upper, joints)
-    deg = np.round(np.degrees(q), DECIMALS)
-    step = 10.0 ** -DECIMALS
+    deg = np.round(np.degrees(q), decimals)
+    step = 10.0 ** -decimals
     lo, hi = np.degrees(lower), np.degrees(upper)
     deg = np.where(deg < lo, np.ceil(lo / step - 1e-9) * step, deg)
     deg = np.where(deg > hi, np.floor(hi / step + 1e-9) * step, deg)
@@ -295,7 +303,7 @@ def gesture_from_motion(motion: JointPath, name: str, *, parts: tuple[str, ...] 
     rel = np.round((motion.times - motion.times[0]) * 1e9).astype(np.int64)
     return Gesture(name=name, parts=tuple(p for p in QT_PARTS if p in parts),
                    duration_s=float(rel[-1]) * 1e-9, times_ns=tuple(int(t0 + r) for r in rel),
-                   joint_names=joints, readings_deg=deg)
+                   joint_names=joints, readings_deg=deg, decimals=decimals)
 
 
 def to_xml(g: Gesture) -> str:
@@ -311,7 +319,7 @@ def to_xml(g: Gesture) -> str:
     for t, row in zip(g.times_ns, g.readings_deg):
         pt = ET.SubElement(wp, "point", time=str(int(t)))
         for i in order:
-            ET.SubElement(pt, g.joint_names[i]).text = f"{row[i] + 0.0:.{DECIMALS}f}"
+            ET.SubElement(pt, g.joint_names[i]).text = f"{row[i] + 0.0:.{g.decimals}f}"
     ET.indent(root, space="    ")
     return ET.tostring(root, encoding="unicode") + "\n"
 

@@ -33,7 +33,8 @@ def same_skeleton_two_ways(sample_path: Path, tmp_path: Path) -> tuple[Path, Pat
     ticks, xyz = kinect_rows(sample_path)
     kin = tmp_path / "take_kinect.csv"
     kin.write_text("".join(
-        f"{int(t)}," + ",".join(f"{float(x)!r},{float(y)!r},{float(z)!r},2" for x, y, z in frame) + ",\n" for t, frame in zip(ticks, xyz)))
+        f"{int(t)}," + ",".join(f"{float(x)!r},{float(y)!r},{float(z)!r},2" for x, y, z in frame) + ",\n"
+        for t, frame in zip(ticks, xyz)))
     # our tracker: x = the performer's right (Kinect x), y DOWN, z = the performer's forward; millimetres;
     # the joints in another order, the time (ms) in the middle, a confidence column for one joint
     mine = xyz * np.array([1.0, -1.0, -1.0]) * 1000.0
@@ -126,7 +127,8 @@ MAP_ERRORS = [
     ({"joints": {"right_thumb": [0, 1, 2]}, "rate_hz": 30}, r"unknown joint in .*'right_thumb'; valid: head"),
     ({"joints": {"head": [0, 1, 2]}}, "exactly one of 'rate_hz'"),
     ({"joints": {"head": [0, 1, 2]}, "rate_hz": 30, "time": {"column": 3}}, "exactly one of"),
-    ({"joints": {"head": [0, 1, 2]}, "rate_hz": 30, "units": "furlong"}, r"unknown units .*'furlong'; valid: m, cm, mm"),
+    ({"joints": {"head": [0, 1, 2]}, "rate_hz": 30, "units": "furlong"},
+     r"unknown units .*'furlong'; valid: m, cm, mm"),
     ({"joints": {"head": [0, 1, 2]}, "rate_hz": 30, "axes": {"x": "up", "y": "down", "z": "left"}},
      "point two source axes along one performer axis"),
     ({"joints": {"head": [0, 1, 2]}, "rate_hz": 30, "axes": {"x": "sideways", "y": "up", "z": "left"}},
@@ -155,7 +157,8 @@ ARM_HEADER = "t," + ",".join(f"{n}_{a}" for n in ARMS for a in "xyz")
 
 
 @pytest.mark.parametrize("rows, match", [
-    (["0," + ",".join(["1"] * 17) + ",oops"], r"line 3, frame 0, joint left_wrist: left_wrist.z 'oops' is not a number"),
+    (["0," + ",".join(["1"] * 17) + ",oops"],
+     r"line 3, frame 0, joint left_wrist: left_wrist.z 'oops' is not a number"),
     (["0," + ",".join(["1"] * 17)], r"line 3, frame 0: expected 19 columns, got 18"),
     (["1," + ",".join(["1"] * 18), "0.5," + ",".join(["1"] * 18)], r"line 4, frame 1: timestamp goes backwards"),
 ])

@@ -113,6 +113,15 @@ def test_library_export_and_gestures_export_cli(timed: JointPath, tmp_path: Path
     assert read_export(tmp_path / "g.xml", "qtrobot-gesture").n_frames == len(g.times_ns)
 
 
+def test_a_motion_timed_at_its_acceleration_limit_exports_at_20_hz(tmp_path: Path) -> None:
+    """Optimal timing runs at the acceleration limit: the written (rounded) points must not exceed it."""
+    timed = time_motion(right_arm_motion(), policy="optimal")
+    assert timed.diagnostics["timing"]["check"]["max_acceleration_ratio"] > 0.99
+    res = export_gesture(timed, tmp_path / "fast.xml")
+    assert res.tried_rates_hz == (20.0,) and res.check.ok
+    assert res.check.max_acceleration_ratio <= 1.001 and res.decimals >= 3
+
+
 def test_coarse_points_that_deviate_raise_the_rate(tmp_path: Path) -> None:
     """Points at 0.5 Hz cut the trajectory's corners; the export doubles the rate until they follow it."""
     timed = time_motion(right_arm_motion(), policy="demonstrated")

@@ -52,16 +52,23 @@ def test_the_published_example_reads_as_degrees_and_nanoseconds() -> None:
 
 @pytest.mark.parametrize("edit, match", [
     (lambda s: s[:s.index("<waypoints")] + "</gesture>", "missing <waypoints>"),
-    (lambda s: s.replace("<LeftShoulderPitch>88.30", "<LeftShoulderPitch>eighty", 1), r"point 1 \(time 1549893042577720547\): LeftShoulderPitch: 'eighty' is not a number"),
+    (lambda s: s.replace("<LeftShoulderPitch>88.30", "<LeftShoulderPitch>eighty", 1),
+     r"point 1 \(time 1549893042577720547\): LeftShoulderPitch: 'eighty' is not a number"),
     (lambda s: s.replace("<RightElbowRoll>-34.20", "<RightElbowRoll>nan", 1), "point 1 .* not finite"),
-    (lambda s: s.replace('time="1549893042677720547"', 'time="1549893042600000000"'), r"point 3 \(time 1549893042600000000\): time does not increase"),
+    (lambda s: s.replace('time="1549893042677720547"', 'time="1549893042600000000"'),
+     r"point 3 \(time 1549893042600000000\): time does not increase"),
     (lambda s: s.replace('time="1549893042627720547"', 'time="later"'), "point 2: time 'later' is not a number"),
-    (lambda s: s.replace("LeftElbowRoll>-35.40</LeftElbowRoll", "LeftElbow>-35.40</LeftElbow", 1), r"unknown joint at .*happy.xml point 2 .*'LeftElbow'; valid: HeadYaw"),
-    (lambda s: s.replace("<LeftShoulderRoll>-60.60</LeftShoulderRoll>", "", 1), "point 1 .* no value for LeftShoulderRoll"),
-    (lambda s: s.replace("<LeftShoulderRoll>-60.60</LeftShoulderRoll>", "<HeadYaw>1</HeadYaw>", 1), "point 1 .* HeadYaw belongs to part head"),
+    (lambda s: s.replace("LeftElbowRoll>-35.40</LeftElbowRoll", "LeftElbow>-35.40</LeftElbow", 1),
+     r"unknown joint at .*happy.xml point 2 .*'LeftElbow'; valid: HeadYaw"),
+    (lambda s: s.replace("<LeftShoulderRoll>-60.60</LeftShoulderRoll>", "", 1),
+     "point 1 .* no value for LeftShoulderRoll"),
+    (lambda s: s.replace("<LeftShoulderRoll>-60.60</LeftShoulderRoll>", "<HeadYaw>1</HeadYaw>", 1),
+     "point 1 .* HeadYaw belongs to part head"),
     (lambda s: s.replace('count="3"', 'count="97"'), "count=\"97\" but 3 <point>"),
-    (lambda s: s.replace("<part>left_arm</part>", "<part>tail</part>"), "unknown part in .*happy.xml 'tail'; valid: head, right_arm, left_arm"),
-    (lambda s: s.replace("<duration>0.10</duration>", "<duration>long</duration>"), "<duration>: 'long' is not a number"),
+    (lambda s: s.replace("<part>left_arm</part>", "<part>tail</part>"),
+     "unknown part in .*happy.xml 'tail'; valid: head, right_arm, left_arm"),
+    (lambda s: s.replace("<duration>0.10</duration>", "<duration>long</duration>"),
+     "<duration>: 'long' is not a number"),
     (lambda s: s.replace("<gesture>", "<motion>").replace("</gesture>", "</motion>"), "root element is <motion>"),
     (lambda s: s[: len(s) // 2], "malformed XML"),
 ])
@@ -124,3 +131,8 @@ def test_damaged_files_only_raise_retarget_errors(cut: int, junk: str, where: in
         parse(text, file="d.xml")
     except (InputError, UnknownNameError):
         pass
+
+
+def test_radians_written_as_degrees_are_caught() -> None:
+    with pytest.raises(InputError, match=r"point 2 .*LeftElbowRoll -3540 is beyond one turn"):
+        parse(GOOD.replace("-35.40", "-3540"), file="rad.xml")

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "Exit status 1 if any gesture is unsafe or unreadable.")
     c.add_argument("dir", metavar="DIR", help="gesture folder (or one gesture file)")
     c.add_argument("--json", action="store_true", help="print the results as JSON")
-    c.add_argument("--report", metavar="DIR", help="write report.md, report.json and a clearance plot per unsafe gesture")
+    c.add_argument("--report", metavar="DIR",
+                   help="write report.md, report.json and a clearance plot per unsafe gesture")
     c.set_defaults(func=run_check)
     e = acts.add_parser("export", help="write a timed motion as a gesture XML",
                         description="Resample a timed motion (retarget time) at --rate Hz and write it as a QTrobot "
