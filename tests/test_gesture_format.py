@@ -133,6 +133,6 @@ def test_damaged_files_only_raise_retarget_errors(cut: int, junk: str, where: in
         pass
 
 
-def test_radians_written_as_degrees_are_caught() -> None:
+def test_values_beyond_one_turn_are_caught() -> None:
     with pytest.raises(InputError, match=r"point 2 .*LeftElbowRoll -3540 is beyond one turn"):
         parse(GOOD.replace("-35.40", "-3540"), file="rad.xml")
