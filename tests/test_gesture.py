@@ -169,3 +169,15 @@ def test_gesture_import_holds_home_for_unlisted_parts(tmp_path: Path) -> None:
     np.testing.assert_allclose(m.positions[:, 2:], np.tile(HOME[2:], (3, 1)))
     np.testing.assert_allclose(np.degrees(m.column("HeadPitch")), [0, 1, 2])
     assert (description_dir() / "qtrobot.urdf").exists()
+
+
+def test_view_and_play_take_a_gesture(tmp_path: Path, capsys) -> None:
+    p = tmp_path / "nod.xml"
+    p.write_text("<gesture><name>nod</name><parts><part>head</part></parts><duration>0.5</duration>"
+                 "<waypoints count=\"11\">"
+                 + "".join(f"<point time=\"{k * 50_000_000}\"><HeadYaw>0</HeadYaw><HeadPitch>{k}</HeadPitch></point>"
+                           for k in range(11)) + "</waypoints></gesture>")
+    assert main(["view", str(p), "--html", str(tmp_path / "v.html")]) == 0
+    assert (tmp_path / "v.html").stat().st_size > 1000
+    assert main(["play", str(p), "--robot", "sim", "--dry-run", str(tmp_path / "o.json")]) == 0
+    assert "dry run written" in capsys.readouterr().out
