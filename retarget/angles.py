@@ -322,7 +322,8 @@ def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAng
         if pitch_rule == "robot":
             raw, weight, sided = robot_shoulder_pitch(elbow - shoulder, wrist - elbow)
             held[name] = tuple(int(i) for i in np.flatnonzero(weight == 0))
-            pitches[name] = follow_pitch(raw, weight, sided, demo.times)
+            # key-pose sets are independent poses, not a time series: nothing to follow
+            pitches[name] = raw if demo.kind == "key_poses" else follow_pitch(raw, weight, sided, demo.times)
             continue
         raw, defined = shoulder_pitch(elbow - shoulder)
         held[name] = tuple(int(i) for i in np.flatnonzero(~defined))

@@ -60,8 +60,12 @@ def test_preset_differences_and_segment_errors() -> None:
     assert diffs["paper"]["RightShoulderPitch"] > diffs["calibrated"]["RightShoulderPitch"]
     seg = segment_direction_errors(PAPER, against="human")
     assert "authors" in seg
-    # calibrated reproduces the performer's upper-arm direction (roll limit -75 deg aside)
-    assert seg["calibrated"]["right_upper_arm"] < 10.0 and seg["calibrated"]["left_upper_arm"] < 10.0
+    # calibrated follows the performer's upper arm (roll limit -75 deg aside) and, with the arm-plane
+    # pitch (pitch_rule "robot"), the forearm better than Table I's projection: measured upper arm
+    # 13 deg / forearm 49-50 deg, with the literal projection 3 / 62-63 deg
+    for side in ("right", "left"):
+        assert seg["calibrated"][f"{side}_upper_arm"] < 15.0
+        assert seg["calibrated"][f"{side}_forearm"] < 55.0
     assert seg["paper"]["right_upper_arm"] > 45.0
 
 
