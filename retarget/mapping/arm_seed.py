@@ -20,7 +20,7 @@ minimum is found globally instead:
    elbow, are chosen at that pitch by the same kind of pass (same bound and change cost).
 3. **Refinement.** A few box-constrained Gauss-Newton steps on the three joints (the
    direction residuals' Jacobians from the same kinematics) polish the grid pose to the
-   local - now global - optimum (grid step 4° → < 0.1° left).
+   local - now global - optimum (within 1.5 grid steps of the grid pose).
 
 Collision margins are not considered here: the optimiser starts from this pose and keeps the
 margins; :func:`seed_collisions` lists the frames where the best pose itself violates one
