@@ -17,8 +17,10 @@ difference to the authors' robot targets. Those targets mirror the performer, so
 poses are always compared with ``mirror=True``.
 
 The per-file work is :func:`compare_file` (wrapped by :func:`compare_one`, a
-top-level function of picklable arguments); :func:`compare_files` runs it in this
-process or fans the files out to a process pool (``workers``), with a tqdm bar.
+top-level function of picklable arguments); :func:`compare_files` runs it through
+:mod:`retarget.batch` - in this process, a process pool or a Dask cluster (``engine``,
+``workers``, ``scheduler``), with a tqdm bar - storing each file's result as it
+finishes (``out_dir``, resumable) and pooling the summary from the stored results.
 Folders are expanded by :func:`collect_recordings` (recursively; each file gets
 a ``dataset``: the first sub-folder). A file that cannot be read, or whose
 comparison crashes, gives ``{"file": ..., "error": "..."}`` and is left out of
@@ -57,7 +59,9 @@ def _targets_for(demo: Any) -> Any:
     return targets.positions[[index[lab] for lab in demo.labels]]
 
 
-def _load(path: str, max_frames: int | None) -> Any:
+def load_recording(path: str, max_frames: int | None = None) -> Any:
+    """A recording read and cleaned as every comparison sees it (key poses are not cleaned:
+    they are no time series), cut to its first ``max_frames`` frames."""
     from retarget.skeleton.cleaning import clean
     from retarget.skeleton.readers import load
 
@@ -94,7 +98,7 @@ def compare_file(source: str | os.PathLike[str] | Any, methods: Sequence[str] = 
     given = isinstance(source, Demonstration)
     entry: dict[str, Any] = {"file": str(source.source if given else source)}
     try:
-        demo = source if given else _load(str(source), max_frames)
+        demo = source if given else load_recording(str(source), max_frames)
     except RetargetError as exc:
         entry["error"] = str(exc)
         return (entry, {}, {}) if return_motions else (entry, {})
@@ -144,13 +148,20 @@ def collect_recordings(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[P
     Raises:
         InputError: an argument that does not exist, or no recording found at all.
     """
+    return [(path, dataset) for path, dataset, _ in collect_items(inputs)]
+
+
+def collect_items(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[Path, str, str]]:
+    """:func:`collect_recordings` with each file's path relative to its argument (a file
+    argument: its name), from which batch runs derive the file's key in their output folder."""
     from retarget.skeleton.readers import detect_format
 
-    out: list[tuple[Path, str]] = []
+    inputs = list(inputs)
+    out: list[tuple[Path, str, str]] = []
     for arg in inputs:
         p = Path(arg)
         if p.is_file():
-            out.append((p, p.parent.name or "."))
+            out.append((p, p.parent.name or ".", p.name))
         elif p.is_dir():
             for f in sorted(x for x in p.rglob("*") if x.is_file()):
                 rel = f.relative_to(p)
@@ -160,7 +171,7 @@ def collect_recordings(inputs: Iterable[str | os.PathLike[str]]) -> list[tuple[P
                     detect_format(f)
                 except InputError:
                     continue
-                out.append((f, rel.parts[0] if len(rel.parts) > 1 else (p.resolve().name or ".")))
+                out.append((f, rel.parts[0] if len(rel.parts) > 1 else (p.resolve().name or "."), rel.as_posix()))
         else:
             raise InputError("no such file or folder", file=str(p))
     if not out:
@@ -180,42 +191,13 @@ def compare_one(path: str, methods: Sequence[str], options: Mapping[str, Any] | 
         return {"file": path, "error": f"{type(exc).__name__}: {exc}"}, {}
 
 
-def _split(result: Any, path: str) -> PerFileResult:
+def split_result(result: Any, path: str) -> PerFileResult:
     """A per-file function may return ``(entry, evaluations)`` or just the entry."""
     if isinstance(result, tuple) and len(result) == 2:
         return dict(result[0]), dict(result[1] or {})
     if isinstance(result, Mapping):
         return dict(result), {}
     return {"file": path, "error": f"per-file comparison returned {type(result).__name__}"}, {}
-
-
-def _run(func: PerFile, files: Sequence[str], methods: tuple[str, ...], options: Mapping[str, Any],
-         workers: int, progress: bool) -> list[PerFileResult]:
-    """``func`` on every file, in this process or a process pool; results in input order."""
-    from tqdm import tqdm
-
-    records: list[PerFileResult | None] = [None] * len(files)
-    bar = tqdm(total=len(files), desc="compare", unit="file", disable=not progress, dynamic_ncols=True)
-    try:
-        if workers == 1:
-            for i, f in enumerate(files):
-                records[i] = _split(func(f, methods, options), f)
-                bar.update(1)
-        else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(func, f, methods, options): i for i, f in enumerate(files)}
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        records[i] = _split(fut.result(), files[i])
-                    except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
-                        records[i] = ({"file": files[i], "error": f"{type(exc).__name__}: {exc}"}, {})
-                    bar.update(1)
-    finally:
-        bar.close()
-    return [r for r in records if r is not None]
 
 
 def compare_files(
@@ -230,55 +212,103 @@ def compare_files(
     model: Any = None,
     collision: Any = None,
     per_file: PerFile | None = None,
+    engine: str | Any = "local",
+    scheduler: str | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Every method on every file, in the JSON shape of the module docstring.
+
+    Each file's result is stored as it finishes (:mod:`retarget.batch.store`: under
+    ``out_dir``, or a temporary folder); the summary is then pooled from the stored
+    per-frame arrays in file order, so it is the same whichever engine ran the files.
 
     Args:
         paths: recording files and/or folders (see :func:`collect_recordings`).
         methods: names registered in :mod:`retarget.mapping`.
-        workers: processes (``None``: one per core); 1 runs in this process and
-            shares one robot model (``model``/``collision``) among all files.
-        progress: a tqdm bar over files (stderr).
+        workers: processes or Dask workers (``None``: one per core); with the local engine 1
+            runs in this process and shares one robot model (``model``/``collision``) among all files.
+        progress: a tqdm bar over files (stderr): done, failed, remaining, files/s.
         mirror: the robot mirrors the performer (key poses: always, see above).
         mode: the optimised method's mode.
         max_frames: use only the first frames of each file (quick runs).
         per_file: replaces :func:`compare_one` (a picklable top-level function
             ``(path, methods, options) -> (entry, evaluations)`` or ``-> entry``).
+        engine: ``"local"`` (process pool), ``"dask"`` (a LocalCluster, or ``scheduler``'s
+            cluster), or a :class:`retarget.batch.engines.Engine`.
+        scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler (``engine="dask"``).
+        out_dir: keep the per-file results and manifest there (``results/``, ``manifest.json``).
+        resume: skip files ``out_dir`` already holds a result for (failed ones are redone).
+        overwrite: discard the results of an earlier run in ``out_dir``.
 
     Returns:
         ``files`` (input order, each entry with its ``dataset``), ``summary`` (the
         frames of every file pooled, per method that returned evaluations),
-        ``methods`` and ``settings``.
+        ``methods``, ``settings`` and ``engine`` (name, workers, where).
 
     Raises:
-        UnknownNameError: a method that is not registered.
-        InputError: a path that does not exist, or no recording at all.
+        UnknownNameError: a method or engine that is not registered.
+        InputError: a path that does not exist, no recording at all, an ``out_dir`` that is
+            a file or holds another run, Dask not installed.
     """
+    import tempfile
+
+    from retarget.batch.engines import make_engine
+    from retarget.batch.runner import run_batch
     from retarget.mapping import METHODS as REGISTERED
-    from retarget.metrics.pose import summarise_evaluations
 
     for m in methods:
         if m not in REGISTERED:
             raise UnknownNameError("method", m, REGISTERED)
     methods = tuple(methods)
-    items = collect_recordings(paths)
-    files = [str(f) for f, _ in items]
-    workers = min(max(1, int(workers or os.cpu_count() or 1)), len(items))
     settings = {"mirror": mirror, "mode": mode, "max_frames": max_frames}
-    options: dict[str, Any] = dict(settings)
-    if workers == 1 and per_file is None:
-        from retarget.robot import load_collision_model, load_model
+    context = None
+    if isinstance(engine, str):
+        from retarget.robot import active_profile
 
-        options["model"] = model = load_model() if model is None else model
-        options["collision"] = load_collision_model(model) if collision is None else collision
-    records = _run(per_file or compare_one, files, methods, options, workers, progress)
-    entries, pooled = [], {m: [] for m in methods}
-    for (f, dataset), (entry, evaluations) in zip(items, records):
-        entries.append({**entry, "file": str(f), "dataset": dataset})
-        for m, ev in evaluations.items():
-            pooled.setdefault(m, []).append(ev)
-    summary = {m: summarise_evaluations(evs) for m, evs in pooled.items() if evs}
-    return {"files": entries, "summary": summary, "methods": list(methods), "settings": settings}
+        engine = make_engine(engine, workers=workers, scheduler=scheduler, profile=active_profile())
+    if per_file is None and (model is not None or collision is not None):
+        from retarget.batch.tasks import worker_context, WorkerContext
+        from retarget.robot import active_profile, load_collision_model
+
+        base = worker_context(active_profile())
+        model = base.model if model is None else model
+        context = WorkerContext(base.profile, model, load_collision_model(model) if collision is None else collision)
+    with tempfile.TemporaryDirectory(prefix="retarget-compare-") if out_dir is None else _nothing(out_dir) as out:
+        run = run_batch("compare", paths, out, methods=methods, settings=settings, engine=engine, resume=resume,
+                        overwrite=overwrite, progress=progress, per_file=per_file, context=context)
+        summary = pooled_summary(run, methods)
+    return {"files": run.files, "summary": summary, "methods": list(methods), "settings": settings,
+            "engine": run.engine}
+
+
+class _nothing:
+    """``with _nothing(x) as y`` gives ``x`` (an output folder that outlives the call)."""
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def __enter__(self) -> Any:
+        return self.value
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def pooled_summary(run: Any, methods: Sequence[str]) -> dict[str, Any]:
+    """Per method, the metrics pooled over the frames of every file without error, read from
+    the stored per-frame arrays in manifest order (the order fixes the floating-point sums)."""
+    from retarget.batch.store import decode_evaluations
+    from retarget.metrics.pose import summarise_evaluations
+
+    pooled: dict[str, list[Any]] = {m: [] for m in methods}
+    for rec, entry in zip(run.recordings, run.files):
+        if "error" in entry:
+            continue
+        for m, ev in decode_evaluations(run.store.read_arrays(rec.key), methods).items():
+            pooled[m].append(ev)
+    return {m: summarise_evaluations(evs) for m, evs in pooled.items() if evs}
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -26,6 +26,7 @@ COMMANDS: tuple[str, ...] = (
     "run",
     "execute",
     "compare",
+    "batch",
     "time",
     "library",
     "author",

@@ -1,0 +1,215 @@
+"""The per-file work of a batch run, as picklable top-level functions of small arguments.
+
+A :class:`Task` names a recording by its path (the worker reads it: the client never
+holds recordings), the job's settings and the robot profile the client resolved (a
+worker's own environment does not decide the robot). :func:`run_task` returns an
+:class:`Outcome` and raises only if the process itself is going down: a file that fails
+for its own reasons (bad input, a solver that gives up) is an outcome with a one-line
+``error``, so an engine never retries it.
+
+The robot model, its collision model and the optimiser's compiled CasADi functions
+(cached by :mod:`retarget.mapping.optimised.compiled` per model) are set up once per
+process and profile (:func:`worker_context`), not per file; engines warm it when a
+worker starts.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+#: What a batch task does with its recording.
+KINDS: tuple[str, ...] = ("compare", "run", "time")
+#: Longest error line kept for a failed file.
+MAX_ERROR_CHARS = 500
+
+
+@dataclass(frozen=True)
+class Task:
+    """One recording to process.
+
+    Attributes:
+        kind: one of :data:`KINDS`.
+        file: the recording's path, as every worker can reach it.
+        dataset: its dataset name (recorded in its entry).
+        key: its key in the output folder (:func:`retarget.batch.store.recording_keys`).
+        methods: mapping method names (``run``/``time``: the first one only).
+        options: the job's settings (JSON-ready: mirror, mode, max_frames, timing options).
+        profile: the :class:`retarget.robot.RobotProfile` to work under.
+        per_file: ``compare`` only: replaces :func:`retarget.compare.compare_one`.
+    """
+
+    kind: str
+    file: str
+    dataset: str
+    key: str
+    methods: tuple[str, ...]
+    options: Mapping[str, Any]
+    profile: Any
+    per_file: Callable[..., Any] | None = None
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a task produced (small: the recording itself never comes back).
+
+    Attributes:
+        key: the task's key.
+        entry: JSON-ready per-file entry; ``"error"`` in it = the file failed.
+        arrays: per-frame arrays for pooled summaries (``"<method>.<field>"``).
+        motions: motion files to write, name relative to ``motions/`` -> JSON text.
+        worker: ``host:pid`` of the process that ran it.
+        seconds: wall time of the task, s.
+    """
+
+    key: str
+    entry: dict[str, Any]
+    arrays: dict[str, Any] = field(default_factory=dict)
+    motions: dict[str, str] = field(default_factory=dict)
+    worker: str = ""
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return "error" not in self.entry
+
+
+@dataclass
+class WorkerContext:
+    """What a process sets up once per robot profile: the model and its collision model."""
+
+    profile: Any
+    model: Any
+    collision: Any
+
+
+_CONTEXTS: dict[Any, WorkerContext] = {}
+
+
+def worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def worker_context(profile: Any = None) -> WorkerContext:
+    """This process's model and collision model for ``profile`` (built on first use, then reused)."""
+    from retarget.robot import RobotProfile
+
+    profile = profile or RobotProfile()
+    ctx = _CONTEXTS.get(profile)
+    if ctx is None:
+        model = profile.load_model()
+        ctx = WorkerContext(profile, model, profile.load_collision_model(model))
+        _CONTEXTS[profile] = ctx
+    return ctx
+
+
+def warm(profile: Any = None) -> None:
+    """Set this process up before its first task: robot models and the mapping modules."""
+    worker_context(profile)
+    from retarget.mapping import METHODS, get_method
+
+    for name in METHODS:
+        get_method(name)
+
+
+def error_line(exc: BaseException) -> str:
+    """One line naming what went wrong (the library's errors already name file/frame/joint)."""
+    from retarget.errors import RetargetError
+    from solvers.errors import SolverError
+
+    text = str(exc) if isinstance(exc, (RetargetError, SolverError)) else f"{type(exc).__name__}: {exc}"
+    line = " ".join(text.split()) or type(exc).__name__
+    return line if len(line) <= MAX_ERROR_CHARS else line[: MAX_ERROR_CHARS - 3] + "..."
+
+
+def run_task(task: Task, context: WorkerContext | None = None) -> Outcome:
+    """Do ``task`` (see the module docstring); ``context`` overrides this process's cached one."""
+    from retarget.robot import using_profile
+
+    t0 = time.perf_counter()
+    arrays: dict[str, Any] = {}
+    motions: dict[str, str] = {}
+    with using_profile(task.profile):
+        try:
+            ctx = context or worker_context(task.profile)
+            work = {"compare": _compare, "run": _retarget, "time": _retarget_and_time}[task.kind]
+            entry, arrays, motions = work(task, ctx)
+        except Exception as exc:  # noqa: BLE001 - a file's own failure is its result, not the run's
+            entry = {"error": error_line(exc)}
+    entry = {**entry, "file": task.file, "dataset": task.dataset}
+    return Outcome(task.key, entry, arrays, motions, worker_id(), time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- kinds
+def _compare(task: Task, ctx: WorkerContext) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
+    from retarget.batch.store import encode_evaluations
+    from retarget.compare import compare_one, split_result
+
+    options = dict(task.options)
+    if task.per_file is None:
+        options.update(model=ctx.model, collision=ctx.collision)
+    entry, evaluations = split_result((task.per_file or compare_one)(task.file, task.methods, options), task.file)
+    return entry, encode_evaluations(evaluations), {}
+
+
+def _map(task: Task, ctx: WorkerContext) -> tuple[Any, Any]:
+    """The recording (cleaned, cut to ``max_frames``) and its mapped motion, stamped with the profile."""
+    from retarget.compare import load_recording
+    from retarget.mapping import get_method
+
+    opts = task.options
+    demo = load_recording(task.file, opts.get("max_frames"))
+    method = task.methods[0]
+    options: dict[str, Any] = {"mirror": bool(opts.get("mirror")), "model": ctx.model}
+    if method == "optimised":
+        options.update(mode=opts.get("mode") or "trajectory", collision=ctx.collision)
+    return demo, ctx.profile.stamp(get_method(method)(demo, **options))
+
+
+def _motion_text(path: Any) -> str:
+    import json
+
+    return json.dumps(path.to_dict(), indent=1)
+
+
+def _retarget(task: Task, ctx: WorkerContext) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
+    demo, path = _map(task, ctx)
+    diag = path.diagnostics
+    entry = {"motion": f"motions/{task.key}.json", "method": path.method, "frames": path.n_frames,
+             "duration_s": path.duration_s, "repairs": len(demo.repairs), "kind": demo.kind,
+             "clipped_total": diag.get("clipped_total"), "fallback_frames": len(diag.get("fallbacks", []) or []),
+             "robot": path.robot}
+    return entry, {}, {f"{task.key}.json": _motion_text(path)}
+
+
+def _retarget_and_time(task: Task, ctx: WorkerContext) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
+    """Map, time under the profile's servo limits, verify on the samples, check playback (5 ms)."""
+    from retarget.playback import with_playback_check
+    from retarget.timing import motion_limits, time_motion, verify_motion
+
+    opts = task.options
+    demo, path = _map(task, ctx)
+    limits = motion_limits(path)
+    cm = None if opts.get("no_collision_check") else ctx.collision
+    timed = time_motion(path, policy=opts.get("policy") or "optimal", limits=limits, dt=float(opts.get("dt", 0.005)),
+                        smooth_sigma=float(opts.get("smooth", 2.0)), collision_model=cm)
+    if opts.get("transitions"):
+        from retarget.timing import with_transitions
+
+        timed = with_transitions(timed, limits=limits, collision_model=cm)
+    timed = ctx.profile.stamp(timed, timed=True)
+    check = verify_motion(timed, limits)
+    playback = None
+    if cm is not None:
+        timed, report = with_playback_check(timed, cm)
+        playback = report.summary()
+    entry = {"motion": f"motions/{task.key}.json", "method": path.method, "frames": path.n_frames,
+             "source_duration_s": path.duration_s, "duration_s": timed.duration_s, "samples": timed.n_frames,
+             "policy": opts.get("policy") or "optimal", "repairs": len(demo.repairs), "kind": demo.kind,
+             "timing_report": list(timed.diagnostics.get("timing", {}).get("report", [])),
+             **check.as_dict(), "playback": playback, "robot": timed.robot}
+    return entry, {}, {f"{task.key}.json": _motion_text(timed)}
