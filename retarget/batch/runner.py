@@ -135,7 +135,7 @@ def run_batch(
                     res = Outcome(task.key, {"error": error_line(res), "file": task.file, "dataset": task.dataset})
                 store.write_result(res.key, res.entry, res.arrays, res.motions)
                 store.log({"run": run_id, "key": res.key, "ok": res.ok, "worker": res.worker,
-                           "seconds": round(res.seconds, 4), "at": time.time()})
+                           "seconds": round(res.seconds, 4), "setups": res.setups, "at": time.time()})
                 computed.append(res.key)
                 failed += not res.ok
                 bar.set_postfix(failed=failed, remaining=len(todo) - len(computed), refresh=False)

@@ -64,6 +64,8 @@ class Outcome:
         motions: motion files to write, name relative to ``motions/`` -> JSON text.
         worker: ``host:pid`` of the process that ran it.
         seconds: wall time of the task, s.
+        setups: robot model set-ups this process had made when the task ended (1 per profile
+            when the per-process reuse works).
     """
 
     key: str
@@ -72,6 +74,7 @@ class Outcome:
     motions: dict[str, str] = field(default_factory=dict)
     worker: str = ""
     seconds: float = 0.0
+    setups: int = 0
 
     @property
     def ok(self) -> bool:
@@ -88,6 +91,7 @@ class WorkerContext:
 
 
 _CONTEXTS: dict[Any, WorkerContext] = {}
+_SETUPS = [0]  # model set-ups made by this process (a fact the journal records)
 
 
 def worker_id() -> str:
@@ -104,6 +108,7 @@ def worker_context(profile: Any = None) -> WorkerContext:
         model = profile.load_model()
         ctx = WorkerContext(profile, model, profile.load_collision_model(model))
         _CONTEXTS[profile] = ctx
+        _SETUPS[0] += 1
     return ctx
 
 
@@ -141,7 +146,7 @@ def run_task(task: Task, context: WorkerContext | None = None) -> Outcome:
         except Exception as exc:  # noqa: BLE001 - a file's own failure is its result, not the run's
             entry = {"error": error_line(exc)}
     entry = {**entry, "file": task.file, "dataset": task.dataset}
-    return Outcome(task.key, entry, arrays, motions, worker_id(), time.perf_counter() - t0)
+    return Outcome(task.key, entry, arrays, motions, worker_id(), time.perf_counter() - t0, _SETUPS[0])
 
 
 # ----------------------------------------------------------------------------- kinds
