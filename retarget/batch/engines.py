@@ -8,8 +8,8 @@ client holds a bounded number of tasks and results whatever the dataset's size.
 Retries cover a worker that dies (killed, out of memory), never a file that fails for
 its own reasons (:func:`retarget.batch.tasks.run_task` returns those as outcomes):
 
-* :class:`LocalEngine` rebuilds a broken process pool and resubmits the tasks that were
-  in flight, each at most ``max_attempts`` times in all.
+* :class:`LocalEngine` rebuilds a broken process pool and reruns the tasks that were in
+  it one at a time (a death then is that task's own), each at most ``max_attempts`` times.
 * :class:`DaskEngine` leaves it to the scheduler: a task whose worker died is
   rescheduled on another worker; after ``max_attempts`` deaths it fails with
   ``KilledWorker`` (``distributed.scheduler.allowed-failures`` = ``max_attempts - 1``,
@@ -153,47 +153,61 @@ class LocalEngine:
         yield from self._pooled(func, iter(tasks))
 
     def _pooled(self, func: TaskFunc, tasks: Iterator[Any]) -> Iterator[tuple[Any, Any]]:
+        """A window of tasks on the pool. A dead worker breaks the whole pool and fails every
+        task in it, so those tasks are then run one at a time on a fresh pool: a death while
+        alone is that task's own, and a task that dies ``max_attempts`` times in all is lost."""
+        from collections import deque
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         pool = self._start()
-        pending: dict[Any, tuple[Any, int]] = {}
-
-        def submit(task: Any, attempt: int) -> None:
-            pending[pool.submit(func, task)] = (task, attempt)
-
+        pending: dict[Any, Any] = {}
+        suspects: deque[tuple[Any, int]] = deque()  # (task, deaths so far)
         exhausted = False
         try:
             while True:
+                if suspects:
+                    task, deaths = suspects.popleft()
+                    try:
+                        yield task, pool.submit(func, task).result()
+                    except BrokenProcessPool:
+                        pool = self._restart()
+                        if deaths + 1 < self.max_attempts:
+                            suspects.appendleft((task, deaths + 1))
+                        else:
+                            yield task, WorkerLost(f"its worker process died {deaths + 1} times while running it")
+                    except Exception as exc:  # noqa: BLE001 - the task's failure is reported, not raised
+                        yield task, exc
+                    continue
                 while not exhausted and len(pending) < self.window:
                     task = next(tasks, None)
                     if task is None:
                         exhausted = True
                     else:
-                        submit(task, 1)
+                        pending[pool.submit(func, task)] = task
                 if not pending:
                     return
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                lost: list[tuple[Any, int]] = []
+                broken = False
                 for fut in done:
-                    task, attempt = pending.pop(fut)
+                    task = pending.pop(fut)
                     try:
                         yield task, fut.result()
                     except BrokenProcessPool:
-                        lost.append((task, attempt))
-                    except Exception as exc:  # noqa: BLE001 - the task's failure is reported, not raised
+                        broken = True
+                        suspects.append((task, 1))
+                    except Exception as exc:  # noqa: BLE001
                         yield task, exc
-                if lost or any(isinstance(f.exception(), BrokenProcessPool) for f in pending if f.done()):
-                    lost += [pending.pop(f) for f in list(pending)]  # a broken pool fails everything in it
-                    self._shutdown()
-                    pool = self._start()
-                    for task, attempt in lost:
-                        if attempt < self.max_attempts:
-                            submit(task, attempt + 1)
-                        else:
-                            yield task, WorkerLost(f"a worker process died while running it, {attempt} times")
+                if broken:  # the rest of the pool's tasks fail with it: run them alone
+                    suspects.extend((task, 1) for task in pending.values())
+                    pending.clear()
+                    pool = self._restart()
         finally:
             self._shutdown()
+
+    def _restart(self) -> Any:
+        self._shutdown()
+        return self._start()
 
 
 # ----------------------------------------------------------------------------- dask
