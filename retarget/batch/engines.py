@@ -251,7 +251,7 @@ class DaskEngine:
             if self.scheduler is None:
                 n = max(1, int(self.requested or os.cpu_count() or 1))
                 self.cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                        host="127.0.0.1", dashboard_address=None,
+                                                        host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                                         silence_logs=logging.ERROR)
                 self.client = distributed.Client(self.cluster)
             else:
