@@ -252,6 +252,7 @@ def compare_files(
         InputError: a path that does not exist, no recording at all, an ``out_dir`` that is
             a file or holds another run, Dask not installed.
     """
+    import contextlib
     import tempfile
 
     from retarget.batch.engines import make_engine
@@ -269,31 +270,19 @@ def compare_files(
 
         engine = make_engine(engine, workers=workers, scheduler=scheduler, profile=active_profile())
     if per_file is None and (model is not None or collision is not None):
-        from retarget.batch.tasks import worker_context, WorkerContext
+        from retarget.batch.tasks import WorkerContext, worker_context
         from retarget.robot import active_profile, load_collision_model
 
         base = worker_context(active_profile())
         model = base.model if model is None else model
         context = WorkerContext(base.profile, model, load_collision_model(model) if collision is None else collision)
-    with tempfile.TemporaryDirectory(prefix="retarget-compare-") if out_dir is None else _nothing(out_dir) as out:
+    keep = contextlib.nullcontext(out_dir)  # an output folder that outlives the call
+    with tempfile.TemporaryDirectory(prefix="retarget-compare-") if out_dir is None else keep as out:
         run = run_batch("compare", paths, out, methods=methods, settings=settings, engine=engine, resume=resume,
                         overwrite=overwrite, progress=progress, per_file=per_file, context=context)
         summary = pooled_summary(run, methods)
     return {"files": run.files, "summary": summary, "methods": list(methods), "settings": settings,
             "engine": run.engine}
-
-
-class _nothing:
-    """``with _nothing(x) as y`` gives ``x`` (an output folder that outlives the call)."""
-
-    def __init__(self, value: Any) -> None:
-        self.value = value
-
-    def __enter__(self) -> Any:
-        return self.value
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def pooled_summary(run: Any, methods: Sequence[str]) -> dict[str, Any]:
