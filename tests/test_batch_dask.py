@@ -236,3 +236,24 @@ def test_resume_after_the_client_is_killed(dataset, reference, cluster, tmp_path
     assert sorted(second) == sorted(set(ref_files) - kept)  # exactly the rest, failed ones included
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["last_run"]["kept"] == len(kept) and manifest["last_run"]["computed"] == len(second)
+
+
+def test_batch_run_on_the_cluster_writes_the_local_motions(dataset, cluster, tmp_path):
+    from retarget.cli.main import main
+    from retarget.motion import JointPath
+
+    address, _client, hold = cluster
+    for p in hold.iterdir():
+        p.unlink()  # nothing held
+    local, remote = tmp_path / "local", tmp_path / "remote"
+    assert main(["batch", "run", str(dataset), "--out", str(local), "--workers", "1", "--max-frames", "30"]) == 1
+    res = subprocess.run(_cli("batch", "run", str(dataset), "--scheduler", address, "--out", str(remote),
+                              "--max-frames", "30", "--json"), capture_output=True, text=True, env=_env(),
+                         timeout=WAIT_S)
+    assert res.returncode == 1, res.stderr[-3000:]  # bad.csv failed, the rest done
+    summary = json.loads(res.stdout)
+    assert summary["done"] == 4 and summary["engine"]["engine"] == "dask"
+    assert _results(remote) == _results(local)
+    for path in sorted((local / "motions").rglob("*.json")):
+        a, b = JointPath.load(path), JointPath.load(remote / "motions" / path.relative_to(local / "motions"))
+        assert a.positions.tobytes() == b.positions.tobytes() and a.n_frames == 30
