@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from distributed import WorkerPlugin
+
+log = logging.getLogger(__name__)
 
 
 class WarmUp(WorkerPlugin):
@@ -17,4 +20,7 @@ class WarmUp(WorkerPlugin):
     def setup(self, worker: Any) -> None:
         from retarget.batch.tasks import warm
 
-        warm(self.profile)
+        try:
+            warm(self.profile)
+        except Exception as exc:  # noqa: BLE001 - each task then reports the same problem for its file
+            log.warning("retarget: could not set this worker up (%s); its tasks will report it", exc)
