@@ -246,10 +246,12 @@ def test_batch_run_on_the_cluster_writes_the_local_motions(dataset, cluster, tmp
     for p in hold.iterdir():
         p.unlink()  # nothing held
     local, remote = tmp_path / "local", tmp_path / "remote"
-    assert main(["batch", "run", str(dataset), "--out", str(local), "--workers", "1", "--max-frames", "30"]) == 1
-    res = subprocess.run(_cli("batch", "run", str(dataset), "--scheduler", address, "--out", str(remote),
-                              "--max-frames", "30", "--json"), capture_output=True, text=True, env=_env(),
-                         timeout=WAIT_S)
+    # the client's robot profile travels with the tasks: the workers' own environment does not choose it
+    assert main(["--robot-variant", "v2", "batch", "run", str(dataset), "--out", str(local), "--workers", "1",
+                 "--max-frames", "30"]) == 1
+    res = subprocess.run(_cli("--robot-variant", "v2", "batch", "run", str(dataset), "--scheduler", address,
+                              "--out", str(remote), "--max-frames", "30", "--json"),
+                         capture_output=True, text=True, env=_env(), timeout=WAIT_S)
     assert res.returncode == 1, res.stderr[-3000:]  # bad.csv failed, the rest done
     summary = json.loads(res.stdout)
     assert summary["done"] == 4 and summary["engine"]["engine"] == "dask"
@@ -257,3 +259,4 @@ def test_batch_run_on_the_cluster_writes_the_local_motions(dataset, cluster, tmp
     for path in sorted((local / "motions").rglob("*.json")):
         a, b = JointPath.load(path), JointPath.load(remote / "motions" / path.relative_to(local / "motions"))
         assert a.positions.tobytes() == b.positions.tobytes() and a.n_frames == 30
+        assert b.robot == "qtrobot-v2" and b.diagnostics["robot_profile"]["variant"] == "v2"

@@ -135,9 +135,10 @@ class LocalEngine:
     def _start(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        from retarget.batch.tasks import warm
+        from retarget.batch.tasks import warm_or_defer
 
-        self._pool = ProcessPoolExecutor(max_workers=self._workers, initializer=warm, initargs=(self.profile,))
+        self._pool = ProcessPoolExecutor(max_workers=self._workers, initializer=warm_or_defer,
+                                         initargs=(self.profile,))
         return self._pool
 
     def _shutdown(self) -> None:

@@ -121,6 +121,15 @@ def warm(profile: Any = None) -> None:
         get_method(name)
 
 
+def warm_or_defer(profile: Any = None) -> None:
+    """:func:`warm`, leaving a failure (an unreadable limits file on this node...) to be
+    reported by each task for its file instead of killing the worker at start."""
+    try:
+        warm(profile)
+    except Exception:  # noqa: BLE001 - run_task meets the same error and records it per file
+        pass
+
+
 def error_line(exc: BaseException) -> str:
     """One line naming what went wrong (the library's errors already name file/frame/joint)."""
     from retarget.errors import RetargetError
