@@ -5,9 +5,10 @@ Run: python benchmarks/batch_engines.py [--files 16] [--frames 60] [--methods li
 
 The work is real: ``--files`` clips cut from the bundled samples (``--frames`` frames each),
 compared with ``--methods``. For each engine and worker count it prints the wall time of the
-whole call (including starting the pool or the cluster), files/s over that wall time, and
-files/s between the first and the last finished file (from the journal: the steady rate
-once the workers are up). At equal workers the difference is the engine's overhead
+whole call (including starting and stopping the pool or the cluster), the time until the
+first file was stored (start-up + one file), files/s over the wall time, and files/s
+between the first and the last stored file (from the journal: the steady rate once the
+workers are up). At equal workers the difference is the engine's overhead
 (start-up, scheduling, serialising results); the benchmark also checks that every engine
 gave the local engine's summary, bit for bit (measured wall times aside).
 """
@@ -32,18 +33,18 @@ def make_clips(root: Path, n_files: int, frames: int) -> Path:
     return root
 
 
-def run_once(data: Path, engine: str, workers: int, methods: tuple[str, ...]) -> tuple[float, float, str]:
-    """(wall s, steady files/s, summary JSON) of one compare run."""
+def run_once(data: Path, engine: str, workers: int, methods: tuple[str, ...]) -> tuple[float, float, float, str]:
+    """(wall s, s until the first file finished, steady files/s, summary JSON) of one compare run."""
     from retarget.batch.store import ResultStore, stable_json, without_measured
     from retarget.compare import compare_files
 
     with tempfile.TemporaryDirectory() as out:
-        t0 = time.perf_counter()
+        t0, start = time.perf_counter(), time.time()
         result = compare_files([data], methods, engine=engine, workers=workers, out_dir=out)
         wall = time.perf_counter() - t0
-        stamps = sorted(j["at"] for j in ResultStore(out).journal())
+        stamps = sorted(j["at"] for j in ResultStore(out).journal())  # wall-clock time each file was stored
     steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 and stamps[-1] > stamps[0] else float("nan")
-    return wall, steady, stable_json(without_measured(result["summary"]))
+    return wall, stamps[0] - start, steady, stable_json(without_measured(result["summary"]))
 
 
 def main() -> int:
@@ -64,16 +65,17 @@ def main() -> int:
         data = make_clips(Path(tmp), args.files, args.frames)
         print(f"{args.files} files x {args.frames} frames, methods {','.join(methods)}; "
               f"best of {args.repeat} run(s)")
-        print(f"{'engine':<7} {'workers':>7} {'wall s':>8} {'files/s':>8} {'steady files/s':>15}  same summary")
+        print(f"{'engine':<7} {'workers':>7} {'wall s':>8} {'first file s':>12} {'files/s':>8} {'steady files/s':>15}"
+              "  same summary")
         reference = None
         walls: dict[tuple[str, int], float] = {}
         for workers in (1, 2):
             for engine in engines:
                 best = min((run_once(data, engine, workers, methods) for _ in range(args.repeat)), key=lambda r: r[0])
-                wall, steady, summary = best
+                wall, first, steady, summary = best
                 reference = reference or summary
                 walls[engine, workers] = wall
-                print(f"{engine:<7} {workers:>7} {wall:>8.2f} {args.files / wall:>8.2f} {steady:>15.2f}  "
+                print(f"{engine:<7} {workers:>7} {wall:>8.2f} {first:>12.2f} {args.files / wall:>8.2f} {steady:>15.2f}  "
                       f"{'yes' if summary == reference else 'NO'}")
         if "dask" in engines:
             for workers in (1, 2):
