@@ -34,6 +34,8 @@ COMMANDS: tuple[str, ...] = (
     "play",
     "live",
     "record",
+    "gestures",
+    "convert",
 )
 
 
