@@ -180,10 +180,9 @@ def human_angles(demo: Demonstration) -> HumanAngles:
         DegenerateSkeletonError: a link of zero length or with NaN coordinates.
         InputError: a joint the angles need is missing.
     """
-    if demo.frame != "torso":
-        from retarget.skeleton.body_frame import to_torso_frame
+    from retarget.links import prepare
 
-        demo = to_torso_frame(demo)
+    demo = prepare(demo)
     if demo.n_frames == 0:
         raise InputError("demonstration has zero frames", file=demo.source or None)
 

@@ -445,13 +445,13 @@ def run_demo(
         repairs=len(demo.repairs), mirrored=bool(mirror), methods=methods, checks=checks,
         files=files, stage_seconds=seconds, notes=tuple(notes), cleaning=cleaning,
     )
-    from retarget.motion import _jsonable, write_atomic
+    from retarget.motion import jsonable, write_atomic
 
     with _stage("report", seconds, progress, "report.md and summary.json"):
         files["summary"] = str(out / OUTPUT_FILES["summary"])  # listed in report.md, written last
         files.update(write_demo_report(result, {n: r.summary() for n, r in reports.items()}, out))
     try:  # after the report stage, so that summary.json holds every stage time
-        write_atomic(Path(files["summary"]), json.dumps(_jsonable(result.to_dict()), indent=1))
+        write_atomic(Path(files["summary"]), json.dumps(jsonable(result.to_dict()), indent=1))
     except OSError as exc:
         raise InputError(f"cannot write summary.json ({exc.strerror})", file=str(out)) from None
     return result

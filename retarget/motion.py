@@ -123,7 +123,7 @@ class JointPath:
             "method": self.method,
             "source": self.source,
             "robot": self.robot,
-            "diagnostics": _jsonable(self.diagnostics),
+            "diagnostics": jsonable(self.diagnostics),
         }
         if self.velocity_limits is not None:
             d["velocity_limits"] = self.velocity_limits.tolist()
@@ -247,14 +247,14 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     """Convert numpy scalars/arrays and NaN/inf inside nested containers for JSON."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         v = float(x)
         return v if math.isfinite(v) else None
@@ -263,3 +263,7 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+#: former private name, kept for code written against it
+_jsonable = jsonable

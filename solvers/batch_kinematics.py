@@ -68,11 +68,37 @@ def cross_matrix_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """``(N, 3, 3)`` rotations about a unit ``axis`` by ``angle (N,)``."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+class SymbolicKinematics:
+    """Forward kinematics as CasADi expressions of a symbolic configuration ``q``.
+
+    Built by :meth:`BatchKinematics.symbolic` from the same joint placements, axes and
+    Rodrigues tables as its NumPy path, so the numeric and symbolic FK are one definition.
+
+    Attributes:
+        q: the ``(nq,)`` CasADi SX symbol (``joint_names`` order), radians.
+        frame_names: frames available through :meth:`rotation` / :meth:`position`.
+    """
+
+    def __init__(self, q: Any, frame_names: tuple[str, ...], rotations: dict[str, Any],
+                 positions: dict[str, Any]) -> None:
+        self.q = q
+        self.frame_names = frame_names
+        self._rotations = rotations
+        self._positions = positions
+
+    def rotation(self, frame: str) -> Any:
+        """``3×3`` orientation of ``frame`` in the root frame (columns = frame axes)."""
+        try:
+            return self._rotations[frame]
+        except KeyError:
+            raise UnknownNameError("frame", frame, self.frame_names) from None
+
+    def position(self, frame: str) -> Any:
+        """``(3,)`` origin of ``frame`` in the root frame, metres."""
+        try:
+            return self._positions[frame]
+        except KeyError:
+            raise UnknownNameError("frame", frame, self.frame_names) from None
 
 
 class BatchKinematics:
@@ -141,6 +167,25 @@ class BatchKinematics:
         if Q.shape[0] <= 2:
             return self._compute_pinocchio(Q)
         return self._compute_numpy(Q)
+
+    def symbolic(self, q: Any) -> SymbolicKinematics:
+        """FK of the CasADi SX vector ``q`` (``joint_names`` order) at :attr:`frame_names`."""
+        import casadi as ca
+
+        if not hasattr(self, "_jac_index"):
+            self._numpy_tables()
+        R: dict[int, Any] = {0: ca.SX.eye(3)}
+        o: dict[int, Any] = {0: ca.SX.zeros(3)}
+        for (jid, parent, Rp, tp, _axis), (RpK, RpK2, _ax) in zip(self._joints, self._rodrigues_tables):
+            angle = q[self._col_of_joint[jid]]
+            local = ca.SX(Rp) + ca.sin(angle) * ca.SX(RpK) + (1.0 - ca.cos(angle)) * ca.SX(RpK2)
+            o[jid] = o[parent] + R[parent] @ ca.SX(tp)
+            R[jid] = R[parent] @ local
+        rotations, positions = {}, {}
+        for name, (_fid, parent, Rf, tf, _anc) in zip(self.frame_names, self._frames):
+            rotations[name] = R[parent] @ ca.SX(Rf)
+            positions[name] = o[parent] + R[parent] @ ca.SX(tf)
+        return SymbolicKinematics(q, self.frame_names, rotations, positions)
 
     # ----------------------------------------------------------------- helpers
     def _numpy_tables(self) -> None:

@@ -259,6 +259,37 @@ class BatchClearance:
             best[n] = found
         return best, arg
 
+    def symbolic_distances(self, fk: Any, crossing_m: float = 1e-9) -> tuple[Any, Any]:
+        """Every pair's capsule distance (m) as a CasADi expression of a symbolic configuration.
+
+        ``fk``: the :class:`~solvers.batch_kinematics.SymbolicKinematics` of :attr:`kin`'s
+        frames (``self.kin.symbolic(q)``). Returns ``(distances (P,), crossing (P,))``: the
+        same closed form as the numeric bounds (:func:`solvers.collision.segment_parameters`),
+        and 1 where two core segments are closer than ``crossing_m`` (the distance has no
+        gradient there). Exact only for sphere/capsule pairs (:attr:`all_exact`).
+        """
+        import casadi as ca
+
+        from solvers.collision import CasadiOps, segment_parameters
+
+        ops = CasadiOps()
+        dists, crossing = [], []
+        for a, b in zip(self.pa, self.pb):
+            ends = []
+            for g in (a, b):
+                link = self.links[self._link_of[g]]
+                Rl, pl = fk.rotation(link), fk.position(link)
+                centre = pl + Rl @ ca.SX(self._t_local[g])
+                half = Rl @ ca.SX(self._half_link[g])
+                ends.append((centre - half, centre + half))
+            (a0, a1), (b0, b1) = ends
+            d1, d2 = a1 - a0, b1 - b0
+            s, t = segment_parameters(d1, d2, a0 - b0, ops)
+            gap = ca.norm_2((b0 + t * d2) - (a0 + s * d1))
+            dists.append(gap - self._capsule_radius[a] - self._capsule_radius[b])
+            crossing.append(gap < crossing_m)
+        return ca.vertcat(*dists), ca.vertcat(*crossing)
+
     def clearance(self, q: np.ndarray) -> float:
         """Exact smallest clearance at ``q`` (metres)."""
         return float(self.clearances(np.asarray(q, dtype=float)[None])[0][0])

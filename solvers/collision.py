@@ -150,7 +150,7 @@ def segment_closest_points(
 
 
 #: Squared segment length (m²) below which a segment is treated as (nearly) a point.
-_DEGENERATE_M2 = 1e-12
+DEGENERATE_M2 = 1e-12
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -170,41 +170,78 @@ def _point_on_segment(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarr
     return s0 + t[..., None] * d
 
 
+class _NumpyOps:
+    """Array operations of :func:`segment_parameters` for NumPy arrays ``(..., 3)``."""
+
+    where = staticmethod(np.where)
+    logical_not = staticmethod(np.logical_not)
+    logical_or = staticmethod(np.logical_or)
+    dot = staticmethod(_dot)
+    clip01 = staticmethod(_clip01)
+
+
+class CasadiOps:
+    """The same operations on CasADi expressions (3-vectors), for symbolic distances."""
+
+    def __init__(self) -> None:
+        import casadi as ca
+
+        self.where = ca.if_else
+        self.logical_not = ca.logic_not
+        self.logical_or = ca.logic_or
+        self.dot = ca.dot
+        self.clip01 = lambda x: ca.fmin(ca.fmax(x, 0.0), 1.0)
+
+
+def segment_parameters(d1: Any, d2: Any, r: Any, ops: Any = _NumpyOps) -> tuple[Any, Any]:
+    """Fractions ``(s, t)`` of the closest points ``a0 + s·d1`` and ``b0 + t·d2`` of two segments.
+
+    ``d1 = a1 − a0``, ``d2 = b1 − b0``, ``r = a0 − b0``. The clamped parametric method (Ericson,
+    *Real-Time Collision Detection*, §5.1.9), with the point branches (a segment shorter than
+    √:data:`DEGENERATE_M2` is a point). Written once over ``ops`` (:class:`_NumpyOps` for
+    arrays, :class:`CasadiOps` for symbolic expressions), so the numeric distances and the
+    compiled ones are the same formulas.
+    """
+    a, e, b = ops.dot(d1, d1), ops.dot(d2, d2), ops.dot(d1, d2)
+    c, f = ops.dot(d1, r), ops.dot(d2, r)
+    denom = a * e - b * b
+    eps = DEGENERATE_M2
+    a_ok, e_ok = a > eps, e > eps
+    safe_a = ops.where(a_ok, a, 1.0)
+    safe_e = ops.where(e_ok, e, 1.0)
+    general = denom > eps * eps
+    s = ops.where(general, ops.clip01((b * f - c * e) / ops.where(general, denom, 1.0)), 0.0)
+    t = (b * s + f) / safe_e
+    s = ops.where(t < 0.0, ops.clip01(-c / safe_a), ops.where(t > 1.0, ops.clip01((b - c) / safe_a), s))
+    t = ops.clip01(t)
+    # points (spheres) and near-points
+    s = ops.where(a_ok, s, 0.0)
+    t = ops.where(a_ok, t, ops.clip01(f / safe_e))
+    t = ops.where(e_ok, t, 0.0)
+    s = ops.where(ops.logical_or(e_ok, ops.logical_not(a_ok)), s, ops.clip01(-c / safe_a))
+    return s, t
+
+
 def closest_points_batch(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Closest points of segments ``[a0, a1]`` and ``[b0, b1]``, arrays ``(..., 3)``, vectorised.
 
-    The clamped parametric method (Ericson, *Real-Time Collision Detection*, §5.1.9). Where a
-    segment is (nearly) a point its parametric system is ill-conditioned, so there the best
-    of that answer and the four endpoint-to-segment answers is taken (the minimum of a
-    convex distance over a segment shorter than 1e-6 m is within round-off of them).
+    :func:`segment_parameters` (the clamped parametric method). Where a segment is (nearly)
+    but not exactly a point its parametric system is ill-conditioned, so there the best of
+    that answer and the four endpoint-to-segment answers is taken (the minimum of a convex
+    distance over a segment shorter than 1e-6 m is within round-off of them).
     """
     if np.ndim(a0) == np.ndim(a1) == np.ndim(b0) == np.ndim(b1) == 1:
         ca, cb = closest_points_batch(*(np.asarray(x, dtype=float)[None] for x in (a0, a1, b0, b1)))
         return ca[0], cb[0]
     a0, a1, b0, b1 = np.broadcast_arrays(a0, a1, b0, b1)
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
-    c, f = _dot(d1, r), _dot(d2, r)
-    denom = a * e - b * b
-    eps = _DEGENERATE_M2
-    a_ok, e_ok = a > eps, e > eps
-    safe_a = np.where(a_ok, a, 1.0)
-    safe_e = np.where(e_ok, e, 1.0)
-    general = denom > eps * eps
-    s = np.where(general, _clip01((b * f - c * e) / np.where(general, denom, 1.0)), 0.0)
-    t = (b * s + f) / safe_e
-    s = np.where(t < 0.0, _clip01(-c / safe_a), np.where(t > 1.0, _clip01((b - c) / safe_a), s))
-    t = _clip01(t)
-    if not (a_ok.all() and e_ok.all()):  # points (spheres) and near-points
-        s = np.where(~a_ok, 0.0, s)
-        t = np.where(~a_ok, _clip01(f / safe_e), t)
-        t = np.where(~e_ok, 0.0, t)
-        s = np.where(~e_ok & a_ok, _clip01(-c / safe_a), s)
+    s, t = segment_parameters(d1, d2, r)
     ca, cb = a0 + s[..., None] * d1, b0 + t[..., None] * d2
+    a, e = _dot(d1, d1), _dot(d2, d2)
     # exact points (spheres: a == 0) are answered exactly above; only tiny non-zero segments
     # are at risk
-    degenerate = ((a > 0) & ~a_ok) | ((e > 0) & ~e_ok)
+    degenerate = ((a > 0) & (a <= DEGENERATE_M2)) | ((e > 0) & (e <= DEGENERATE_M2))
     if np.any(degenerate):
         idx = np.nonzero(degenerate)
         A0, A1, B0, B1 = (x[idx] for x in (a0, a1, b0, b1))

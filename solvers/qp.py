@@ -170,9 +170,6 @@ class ConicQP:
         """Rows and columns of A's structural non-zeros, in the order :meth:`solve` takes values."""
         return self._a_rows, self._a_cols
 
-    def reset_warm_start(self) -> None:
-        self._x0 = self._lam_a0 = self._lam_x0 = None
-
     def solve(
         self,
         H: Any,

@@ -10,6 +10,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from retarget.errors import InputError, UnknownNameError
+from retarget.mapping.optimised.costs import FrameTerm
 from retarget.robot import QT_JOINT_NAMES
 
 
@@ -502,23 +503,25 @@ def test_collision_model_distances_equal_the_optimiser_checker(model, collision,
 def test_compiled_linearisation_equals_numpy(model, collision):
     """The one-call CasADi linearisation gives the NumPy path's blocks, distances and gradients."""
     from retarget.mapping.optimised import live_retargeter
-    from retarget.mapping.optimised.compiled import build
+    from retarget.mapping.optimised.compiled import CompiledFrame, build
     from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
 
     demo = demonstration_from_robot(model, random_joint_path(model, collision, 3, seed=2))
     live = live_retargeter(model=model, collision=collision)
     live.step(demo.positions[0], demo.joint_names, 0.0)
     p, smooth = live.problem, live.solver.smooth
-    compiled = build(p, smooth)
+    terms = live.solver.terms()
+    compiled = build(p, terms)
     assert compiled is not None
     rng = np.random.default_rng(5)
+    smooth.weight = p.weights.previous_frame
     for _ in range(20):
         q, q_prev = rng.uniform(p.lower, p.upper), rng.uniform(p.lower, p.upper)
         smooth.set_reference(q_prev)
         kin = p.kin.compute(q[None])
-        H, g, cost = p.frame_blocks(kin, np.array([0]), [smooth])
+        H, g, cost = p.frame_blocks(kin, np.array([0]), terms)
         _n, i, d, grad = p.checker.contact_arrays(q[None], 10.0, kin)  # every pair
-        out = compiled.evaluate(q, compiled.parameters(0, q_prev))
+        out = compiled.evaluate(q, CompiledFrame.parameters(terms, 0))
         assert out is not None
         H2, g2, cost2, d2, J2 = out
         np.testing.assert_allclose(H2, H[0], atol=1e-9)
@@ -526,15 +529,84 @@ def test_compiled_linearisation_equals_numpy(model, collision):
         assert cost2 == pytest.approx(cost[0], abs=1e-12)
         np.testing.assert_allclose(d2[i], d, atol=1e-12)
         np.testing.assert_allclose(J2[i], grad, atol=1e-9)
-        value, d3 = compiled.value(q, compiled.parameters(0, q_prev))
+        value, d3 = compiled.value(q, CompiledFrame.parameters(terms, 0))
         assert value == pytest.approx(cost2, abs=1e-12) and np.allclose(d3, d2, atol=1e-15)
     Q = rng.uniform(p.lower, p.upper, size=(3, p.nq))
     _kin, R, P = p.checker._poses(Q)
     np.testing.assert_allclose(compiled.clearances(Q), p.checker._lower_bounds(R, P), atol=1e-12)
-    # without a previous frame the smoothing term is off
+    # without a previous frame the smoothing term is off (weight 0)
+    smooth.weight = 0.0
     kin = p.kin.compute(q[None])
     _H, _g, cost = p.frame_blocks(kin, np.array([0]))
-    assert compiled.value(q, compiled.parameters(0, None))[0] == pytest.approx(cost[0], abs=1e-12)
+    assert compiled.value(q, CompiledFrame.parameters(terms, 0))[0] == pytest.approx(cost[0], abs=1e-12)
+
+
+class JointTargetCost(FrameTerm):
+    """A cost written here, once: one joint's distance from a value (rad), ``r = q_j − value``
+    (the recipe of docs/optimiser.md: the NumPy residual and Jacobian, and the CasADi expression)."""
+
+    name = "joint_target"
+
+    def __init__(self, joint: int, value: float, weight: float) -> None:
+        self.joint, self.value, self.weight = joint, value, weight
+
+    def residuals(self, kin, frames):
+        n, nq = kin.q.shape
+        J = np.zeros((n, 1, nq))
+        J[:, 0, self.joint] = 1.0
+        return kin.q[:, [self.joint]] - self.value, J
+
+    def expression(self, fk, params):
+        return fk.q[self.joint] - self.value
+
+    def structure(self):
+        return (*super().structure(), self.joint, self.value)
+
+
+def test_a_new_cost_term_is_one_class_used_by_both_paths(model, collision):
+    """A term defined in this test: the NumPy blocks and the compiled linearisation agree to
+    1e-9, and streaming with and without the compiled path gives the same motion."""
+    from retarget.mapping.optimised import live_retargeter
+    from retarget.mapping.optimised.compiled import CompiledFrame, build
+    from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.streaming import StreamingSolver
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from retarget.links import prepare
+
+    live = live_retargeter(model=model, collision=collision)
+    p = live.problem
+    term = JointTargetCost(2, 0.4, 5.0)
+    p.frame_costs.append(term)
+    terms = live.solver.terms()
+    compiled = build(p, terms)
+    assert compiled is not None
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        q = rng.uniform(p.lower, p.upper)
+        kin = p.kin.compute(q[None])
+        H, g, cost = p.frame_blocks(kin, np.array([0]), [term])
+        H_all, g_all, cost_all = p.frame_blocks(kin, np.array([0]), terms)
+        out = compiled.evaluate(q, CompiledFrame.parameters(terms, 0))
+        np.testing.assert_allclose(out[0], H_all[0], atol=1e-9)
+        np.testing.assert_allclose(out[1], g_all[0], atol=1e-9)
+        assert out[2] == pytest.approx(cost_all[0], abs=1e-9)
+        assert cost[0] == pytest.approx(0.5 * 5.0 * (q[2] - 0.4) ** 2, abs=1e-12)  # known answer
+        assert g[0][2] == pytest.approx(5.0 * (q[2] - 0.4), abs=1e-12) and H[0][2, 2] == pytest.approx(5.0 + 1e-4)
+    model_, collision_, q_home, limits = robot_defaults(model, collision)
+    demo = prepare(demonstration_from_robot(model, random_joint_path(model, collision, 12, seed=4, speed=0.3)))
+    outputs = {}
+    for fast in (True, False):
+        problem = Problem(demo, model=model, collision=collision, weights=Weights(),
+                          options=Options.from_mapping({"compiled_streaming": fast}),
+                          q_linear=np.broadcast_to(q_home, (demo.n_frames, len(q_home))), q_home=q_home,
+                          limits=limits)
+        problem.frame_costs.append(JointTargetCost(2, 0.4, 5.0))
+        solver = StreamingSolver(problem)
+        solver.prepare()
+        assert bool(solver._compiled) is fast
+        outputs[fast] = solver.run()[0]
+    np.testing.assert_allclose(outputs[True], outputs[False], atol=1e-6)
 
 
 def test_streaming_same_motion_with_and_without_the_compiled_path(model, collision):

@@ -46,9 +46,9 @@ def run(args: argparse.Namespace) -> int:
                                            mirror=args.mirror, mode=args.mode, max_frames=args.max_frames))
     report = write_report(result, args.out) if args.out else None
     if args.json:
-        from retarget.motion import _jsonable
+        from retarget.motion import jsonable
 
-        print(json.dumps(_jsonable(result), indent=1))
+        print(json.dumps(jsonable(result), indent=1))
     else:
         print(format_table(result))
     if report is not None:

@@ -34,9 +34,9 @@ def run(args: argparse.Namespace) -> int:
     result = run_demo(args.file, args.out, mirror=bool(args.mirror), html=not args.no_html,
                       progress=None if args.quiet else progress)
     if args.json:
-        from retarget.motion import _jsonable
+        from retarget.motion import jsonable
 
-        print(json.dumps(_jsonable(result.to_dict()), indent=1))
+        print(json.dumps(jsonable(result.to_dict()), indent=1))
     else:
         print(format_summary(result))
     return 0 if result.ok else 1

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError, VerificationError
-from retarget.motion import JointPath, _jsonable, write_atomic
+from retarget.motion import JointPath, jsonable, write_atomic
 
 ENTRY_FORMAT = "retarget.library-entry"
 ENTRY_VERSION = 1
@@ -103,7 +103,7 @@ class LibraryEntry:
         return {
             "format": ENTRY_FORMAT, "version": ENTRY_VERSION, "name": self.name, "created": self.created,
             "source_demonstration": self.source_demonstration, "source_hash": self.source_hash,
-            "method": self.method, "parameters": _jsonable(self.parameters), "robot": self.robot,
+            "method": self.method, "parameters": jsonable(self.parameters), "robot": self.robot,
             "limits": {"joint_names": list(m.joint_names),
                        "velocity": None if m.velocity_limits is None else m.velocity_limits.tolist(),
                        "acceleration": None if m.acceleration_limits is None else m.acceleration_limits.tolist()},

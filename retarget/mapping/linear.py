@@ -30,6 +30,7 @@ import numpy as np
 from retarget.angles import HUMAN_ANGLE_NAMES, HumanAngles, human_angles
 from retarget.errors import InputError, UnknownNameError
 from retarget.execution.limits import joint_limits
+from retarget.links import prepare
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 from retarget.skeleton.demonstration import Demonstration
@@ -187,14 +188,7 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         diagnostics: preset, ranges, clipped counts, held pitch frames, head-pitch source.
     """
     chosen = get_preset(preset, ranges_file)
-    if demo.frame != "torso":
-        from retarget.skeleton.body_frame import to_torso_frame
-
-        demo = to_torso_frame(demo)
-    if mirror:
-        from retarget.skeleton.body_frame import mirror as mirror_demo
-
-        demo = mirror_demo(demo)
+    demo = prepare(demo, mirror=mirror)
     lower, upper = joint_limits(model)
     if not lower[0] <= head_yaw <= upper[0]:
         raise InputError(f"head_yaw {head_yaw:.3f} rad outside HeadYaw limits "

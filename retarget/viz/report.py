@@ -169,7 +169,7 @@ def write_report(
     """
     import shutil
 
-    from retarget.motion import _jsonable, write_atomic
+    from retarget.motion import jsonable, write_atomic
 
     out = Path(out_dir)
     fig_dir = out / "figures"
@@ -179,7 +179,7 @@ def write_report(
         result = summarise(list(result.get("files", [])), methods, summary=result.get("summary"),
                            settings=result.get("settings"))
     summary, stats, datasets = result["summary"], result["file_stats"], result["datasets"]
-    write_atomic(out / "report.json", json.dumps(_jsonable(dict(result)), indent=1))
+    write_atomic(out / "report.json", json.dumps(jsonable(dict(result)), indent=1))
     n_files, n_failed = len(result["files"]), len(result["failed"])
 
     metric_names: list[str] = []

@@ -63,6 +63,7 @@ def retarget_optimised(
     model: Any = None,
     collision: Any = None,
     options: dict[str, Any] | Any = None,
+    initial_guess: Any = None,
 ) -> JointPath:
     """Collision-free robot motion whose link directions follow the demonstration.
 
@@ -73,7 +74,11 @@ def retarget_optimised(
         weights: cost weights overriding :class:`~.costs.Weights` (mapping or instance).
         model: ``solvers.robot_model.RobotModel`` (default ``retarget.robot.load_model()``).
         collision: ``solvers.collision.CollisionModel`` (default: loaded for ``model``).
-        options: solver options overriding :class:`~.problem.Options`.
+        options: solver options (a flat mapping of names of :class:`~.problem.StreamingOptions`
+            and :class:`~.problem.TrajectoryOptions`, or an :class:`~.problem.Options`).
+        initial_guess: optional hook ``(problem, frames) -> (n, nq)`` starting configurations
+            (rad, model joint order) replacing ``options["initial"]``
+            (:meth:`~.problem.Problem.initial_guess`).
 
     Returns:
         A :class:`JointPath` (radians, QT_JOINT_NAMES order, ``method="optimised"``), every
@@ -86,7 +91,7 @@ def retarget_optimised(
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
-    from retarget.metrics.pose import prepare
+    from retarget.links import prepare
 
     if mode not in MODES:
         raise UnknownNameError("optimised mode", mode, MODES)
@@ -98,13 +103,14 @@ def retarget_optimised(
     t0 = time.perf_counter()
     torso = prepare(demo, mirror=mirror)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
-                      q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits)
+                      q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits,
+                      initial_guess=initial_guess)
     independent = demo.kind == "key_poses"
     if mode == "streaming" or independent:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
         Q, reports = StreamingSolver(problem).run(independent=independent)
-        summary: dict[str, Any] = {"qp_solver": opt.streaming_solver, "independent_poses": independent}
+        summary: dict[str, Any] = {"qp_solver": opt.streaming.streaming_solver, "independent_poses": independent}
     else:
         from retarget.mapping.optimised.trajectory import TrajectorySolver
 
@@ -125,7 +131,7 @@ def retarget_optimised(
         "mode": mode,
         "mirrored": bool(mirror),
         "weights": {k: getattr(w, k) for k in w.__dataclass_fields__},
-        "options": {k: getattr(opt, k) for k in opt.__dataclass_fields__},
+        "options": opt.as_dict(),
         **summary,
         "status_counts": statuses,
         "fallbacks": fallbacks,

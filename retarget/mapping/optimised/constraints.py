@@ -1,16 +1,20 @@
 """Constraints of the optimised mapping, and the safety checks of its output.
 
-* :class:`Box` — bounds on each step ``Δq`` (joint limits, streaming velocity
-  bounds and the SQP trust region all become one box, by intersection).
-* :class:`DistanceRow` — one linearised self-collision constraint
-  ``d + ∇d · Δq ≥ margin`` (``∇d`` from the witness points and the link Jacobians),
-  either at a frame or at an interpolated configuration between two frames.
-* :class:`CollisionChecker` — on top of :class:`solvers.clearance.BatchClearance`
-  (exact clearance of configurations): broad phase (bounding spheres within a
-  trigger distance), exact distances with gradients for the near pairs, and the
-  clearance of the straight joint-space segments between configurations, certified
-  by bisection with a motion bound (the path itself must be clear, not only its
-  samples).
+Each constraint gives typed rows of the SQP's QP over the per-frame steps ``Δq``:
+
+* boxes (:class:`Box`, elementwise bounds on ``Δq``): :class:`JointBox` (position limits),
+  :class:`VelocityBound` (streaming: servo velocity × frame interval) and the SQP trust
+  region (:func:`trust_box`), intersected into one box;
+* :class:`Rows` (linearised inequalities ``lb ≤ G·(a Δq_k + b Δq_{k+1})``):
+  :class:`FrameCollision` (every near pair at a frame, ``d + ∇d·Δq ≥ margin + buffer``) and
+  :class:`SegmentCollision` (the same at the worst point of a joint-space segment between
+  frames k and k+1, at fraction t: ``a = 1 − t, b = t``; or, when frame k is fixed, ``a = t``).
+
+:class:`CollisionChecker` — on top of :class:`solvers.clearance.BatchClearance` (exact
+clearance of configurations): broad phase (bounding spheres within a trigger distance),
+exact distances with gradients for the near pairs, and the clearance of the straight
+joint-space segments between configurations, certified by bisection with a motion bound
+(the path itself must be clear, not only its samples).
 
 Clearance = distance − margin (metres); a configuration is safe when every
 non-allowed pair has clearance ≥ 0.
@@ -42,37 +46,121 @@ class Box(NamedTuple):
         return Box(np.maximum(self.lower, other.lower), np.minimum(self.upper, other.upper))
 
 
-def limit_box(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> Box:
-    """Steps that keep ``q + Δq`` inside the position limits."""
-    return Box(lower - q, upper - q)
+    def containing_zero(self) -> "Box":
+        """The box widened to contain ``Δq = 0`` (staying put is always allowed)."""
+        return Box(np.minimum(self.lower, 0.0), np.maximum(self.upper, 0.0))
 
 
-def trust_box(q: np.ndarray, radius: float) -> Box:
-    """Steps of at most ``radius`` rad per joint (SQP trust region)."""
-    r = np.full_like(q, radius)
-    return Box(-r, r)
+class Rows(NamedTuple):
+    """Linear rows ``lb ≤ G·(a Δq_frame + b Δq_frame+1)`` of the QP (``M`` rows, arrays).
 
-
-def velocity_box(q: np.ndarray, q_previous: np.ndarray, max_velocity: np.ndarray, dt: float) -> Box:
-    """Streaming only: ``|q + Δq − q_previous| ≤ v_max · dt``."""
-    reach = np.asarray(max_velocity) * dt
-    return Box(q_previous - reach - q, q_previous + reach - q)
-
-
-class DistanceRow(NamedTuple):
-    """``distance + gradient · (t_a Δq_k + t_b Δq_{k+1}) ≥ margin + buffer``.
-
-    At a frame: ``t_a = 1, t_b = 0``. At the configuration interpolated at
-    fraction ``t`` between frames k and k+1: ``t_a = 1 − t, t_b = t``.
+    Attributes:
+        frame: ``(M,)`` frame index of each row.
+        G: ``(M, nq)`` gradient (m/rad for distance rows).
+        lb: ``(M,)`` lower bound (m): target − current value; the largest is the tightest.
+        a, b: ``(M,)`` weights of the frame's and the next frame's step.
+        pair: ``(M,)`` collision pair of each row (diagnostics).
     """
 
-    frame: int
-    pair: int
-    distance: float
-    margin: float
-    gradient: np.ndarray
-    t_a: float = 1.0
-    t_b: float = 0.0
+    frame: np.ndarray
+    G: np.ndarray
+    lb: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    pair: np.ndarray
+
+    @staticmethod
+    def empty(nq: int) -> "Rows":
+        return Rows(np.empty(0, int), np.empty((0, nq)), np.empty(0), np.empty(0), np.empty(0), np.empty(0, int))
+
+    @staticmethod
+    def distance(frame: np.ndarray, pair: np.ndarray, distance: np.ndarray, gradient: np.ndarray,
+                 target: np.ndarray, a: Any = 1.0, b: Any = 0.0) -> "Rows":
+        """Rows ``distance + gradient·Δ ≥ target`` (arrays ``(M,)``, gradient ``(M, nq)``)."""
+        M = len(pair)
+        return Rows(np.asarray(frame, dtype=int).reshape(M), np.asarray(gradient, dtype=float).reshape(M, -1),
+                    np.asarray(target - distance, dtype=float), np.broadcast_to(np.asarray(a, float), (M,)),
+                    np.broadcast_to(np.asarray(b, float), (M,)), np.asarray(pair, dtype=int))
+
+    def concat(self, *others: "Rows") -> "Rows":
+        return Rows(*(np.concatenate(parts) for parts in zip(self, *others)))
+
+
+class JointBox(NamedTuple):
+    """Position limits (rad): steps that keep ``q + Δq`` inside ``[lower, upper]``."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def box(self, Q: np.ndarray) -> Box:
+        """``(N·nq,)`` bounds of the steps of configurations ``Q (N, nq)``."""
+        return Box((self.lower - Q).ravel(), (self.upper - Q).ravel())
+
+
+class VelocityBound(NamedTuple):
+    """``|q + Δq − q_previous| ≤ velocity · dt`` (rad/s, s): streaming's servo bound."""
+
+    q_previous: np.ndarray
+    velocity: np.ndarray
+    dt: float
+
+    def box(self, Q: np.ndarray) -> Box:
+        reach = np.asarray(self.velocity) * self.dt
+        return Box((self.q_previous - reach - Q).ravel(), (self.q_previous + reach - Q).ravel())
+
+
+class FrameCollision(NamedTuple):
+    """Distance rows of every pair within ``trigger_m`` of its margin, at each frame.
+
+    Rows ask ``d + ∇d·Δq ≥ margin + buffer_m``; :meth:`penalty` is the merit's
+    ``Σ max(0, margin + merit_buffer·buffer − d)`` per frame (m).
+    """
+
+    checker: Any
+    trigger_m: float
+    buffer_m: float
+    merit_buffer: float = 1.0
+
+    def contacts(self, Q: np.ndarray, kin: Any = None) -> tuple[np.ndarray, ...]:
+        """``(frame, pair, distance, gradient)`` arrays of the near pairs of ``Q (N, nq)``."""
+        return self.checker.contact_arrays(Q, self.trigger_m, kin)
+
+    def rows(self, contacts: tuple[np.ndarray, ...]) -> Rows:
+        n, i, d, grad = contacts
+        return Rows.distance(n, i, d, grad, self.checker.margins[i] + self.buffer_m)
+
+    def penalty(self, contacts: tuple[np.ndarray, ...], n_frames: int) -> np.ndarray:
+        n, i, d, _grad = contacts
+        excess = np.maximum(0.0, self.checker.margins[i] + self.merit_buffer * self.buffer_m - d)
+        return np.bincount(n, weights=excess, minlength=n_frames)
+
+
+class SegmentCollision(NamedTuple):
+    """Distance rows at the worst interior point of joint-space segments that collide.
+
+    ``fixed_start``: the segment's start frame is not a variable (streaming: the previous
+    output), so the row acts on the end frame's step alone, weighted by the fraction t.
+    """
+
+    checker: Any
+    buffer_m: float
+    fixed_start: bool = False
+
+    def rows(self, Q: np.ndarray, starts: np.ndarray, fractions: np.ndarray, frames: np.ndarray | None = None
+             ) -> Rows:
+        """Rows of segments ``Q[starts] → Q[starts + 1]`` at ``fractions`` (row frames: ``frames``,
+        default ``starts``)."""
+        starts = np.asarray(starts, dtype=int)
+        if starts.size == 0:
+            return Rows.empty(Q.shape[1])
+        t = np.asarray(fractions, dtype=float)
+        Qt = Q[starts] + t[:, None] * (Q[starts + 1] - Q[starts])
+        n, i, d, grad = self.checker.contact_arrays(Qt, 0.0)
+        frame = (starts if frames is None else np.asarray(frames, dtype=int))[n]
+        target = self.checker.margins[i] + self.buffer_m
+        if self.fixed_start:
+            return Rows.distance(frame, i, d, grad, target, a=t[n], b=0.0)
+        return Rows.distance(frame, i, d, grad, target, a=1.0 - t[n], b=t[n])
 
 
 class Contact(NamedTuple):
@@ -136,6 +224,11 @@ class CollisionChecker(BatchClearance):
         #: (nq,): the same for any geometry
         self.levers = levers.max(axis=0)
         self._pair_levers = levers[self.pa] + levers[self.pb]  # (P, nq)
+
+    def remember(self, Q: np.ndarray, clearances: np.ndarray) -> None:
+        """Keep per-pair clearances ``(K, P)`` of ``Q`` computed elsewhere by the same closed
+        form (the compiled linearisation), so the exact check of ``Q`` reuses them."""
+        self._remember(Q, clearances)
 
     def _gradients(self, kin: Any, n: np.ndarray, i: np.ndarray, wa: np.ndarray, wb: np.ndarray,
                    normal: np.ndarray) -> np.ndarray:
@@ -240,8 +333,8 @@ class CollisionChecker(BatchClearance):
             lb[n, i] = self._query(R, p, n, i)[0] - self.margins[i]
         return lb
 
-    def segments_clearance(self, Q: np.ndarray, *, tolerance_m: float | None = None,
-                           endpoint_clearance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def segments_clearance(self, Q: np.ndarray, *, tolerance_m: float | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """Certify the straight joint-space segments between consecutive rows of ``Q``.
 
         Along a segment, a point of geometry g moves at most ``M_g = Σ_j |Δq_j| · lever_gj``
@@ -252,8 +345,7 @@ class CollisionChecker(BatchClearance):
         segment (capsule bounds: exact for sphere/capsule pairs, FCL values for other near pairs). Segments with a pair whose bound
         is negative are bisected (bounds at the midpoints) until certified, until a
         configuration with negative clearance is found, or until ``M_ab < tolerance_m``
-        (then the ends decide). ``endpoint_clearance`` is accepted for interface
-        compatibility and ignored (per-pair bounds are computed here).
+        (then the ends decide).
 
         Returns:
             ``(K-1,)`` per segment: ``+inf`` if certified clear, else the (negative)

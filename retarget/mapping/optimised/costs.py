@@ -3,9 +3,11 @@
 Every term is a weighted least-squares residual, linearised at the current
 configurations (Gauss-Newton): ``cost = weight · ‖r + J Δq‖²``. Two kinds:
 
-* :class:`FrameCost` terms act on each frame separately and return, for the
+* :class:`FrameTerm` terms act on each frame separately and return, for the
   frames being solved, ``r (n, m)`` and ``J (n, m, nq)`` from a
-  :class:`~solvers.batch_kinematics.KinematicState`.
+  :class:`~solvers.batch_kinematics.KinematicState`, and the same residual of one frame
+  as a CasADi expression (from which :mod:`.compiled` builds streaming's fast path).
+  A new cost is one subclass (see docs/optimiser.md).
 * :class:`PathCost` terms couple neighbouring frames and are linear in ``q``; they
   return a constant sparse operator ``D`` with ``r = D q`` over the stacked path.
 
@@ -19,20 +21,19 @@ noise-induced direction error of trajectory mode while biasing noise-free motion
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from retarget.metrics.pose import (
+from retarget.links import (
     ALL_LINKS,
     HUMAN_ARM_JOINTS,
     ROBOT_ARM_FRAMES,
     SAGITTAL,
     LinkCorrespondence,
-    _pick,
     arm_length,
+    pick_joint,
 )
 from retarget.skeleton.demonstration import Demonstration
 
@@ -97,20 +98,65 @@ class Weights:
         return cls(**{**{n: getattr(cls(), n) for n in names}, **values})
 
 
-@runtime_checkable
-class FrameCost(Protocol):
-    """A per-frame residual."""
+class FrameTerm:
+    """A per-frame least-squares cost ``½ · weight · ‖r(q)‖²`` (the protocol every frame term has).
 
-    name: str
-    weight: float
+    A term defines its residual twice from one class: numerically, batched over frames, at a
+    :class:`~solvers.batch_kinematics.KinematicState` (:meth:`residuals`: ``r (n, m)`` and its
+    Jacobian ``J (n, m, nq)``), and symbolically (:meth:`expression`: the CasADi residual of
+    one frame from a :class:`~solvers.batch_kinematics.SymbolicKinematics`, with the frame's
+    numbers as a parameter vector from :meth:`parameters`). The NumPy solvers stack
+    :meth:`blocks`; the compiled fast path (:mod:`.compiled`) stacks :meth:`expression` and
+    lets CasADi differentiate. A term without :meth:`expression` simply turns the compiled
+    path off (the NumPy path gives the same numbers).
 
+    Attributes:
+        name: shown in diagnostics.
+        weight: ``w`` of the cost (≥ 0; 0 = the term is off this frame).
+        frames: robot frames the term reads from the kinematic state.
+    """
+
+    name: str = "term"
+    weight: float = 1.0
+    frames: tuple[str, ...] = ()
+
+    # ---------------------------------------------------------------- NumPy
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``r (n, m)`` and ``J (n, m, nq)`` at ``kin`` for demonstration frames ``frames (n,)``."""
-        ...
+        raise NotImplementedError
 
     def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
-        """``r (n, m)`` alone (cheaper: for merit evaluations)."""
-        ...
+        """``r (n, m)`` alone (merit evaluations; override when cheaper than :meth:`residuals`)."""
+        return self.residuals(kin, frames)[0]
+
+    def blocks(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted Gauss-Newton blocks ``w JᵀJ (n, nq, nq)``, ``w Jᵀr (n, nq)``, cost ``½ w ‖r‖² (n,)``."""
+        r, J = self.residuals(kin, frames)
+        w = self.weight
+        Jt = J.transpose(0, 2, 1)
+        return w * (Jt @ J), w * (Jt @ r[..., None])[..., 0], 0.5 * w * np.einsum("nm,nm->n", r, r)
+
+    # ---------------------------------------------------------------- CasADi
+    #: length of the per-frame parameter vector of :meth:`expression`
+    parameter_size: int = 0
+
+    def parameters(self, k: int) -> np.ndarray:
+        """``(parameter_size,)`` numbers of demonstration frame ``k`` for :meth:`expression`."""
+        return np.zeros(self.parameter_size)
+
+    def expression(self, fk: Any, params: Any) -> Any:
+        """The residual of one frame as a CasADi SX column (same order and units as
+        :meth:`residuals`); ``params`` is the SX parameter vector. ``NotImplemented``: no
+        symbolic form (the compiled path is then off)."""
+        return NotImplemented
+
+    def structure(self) -> tuple[Any, ...]:
+        """What the symbolic expression depends on besides its parameters (a cache key)."""
+        return (type(self).__qualname__, self.name)
+
+
+#: the protocol's former name
+FrameCost = FrameTerm
 
 
 @runtime_checkable
@@ -128,15 +174,7 @@ class PathCost(Protocol):
 # --------------------------------------------------------------------------- direction
 
 
-def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``u = v/|v|`` and ``du/dq = (I − u uᵀ) Jv / |v|`` for ``v (n, 3)``, ``Jv (n, 3, nq)``."""
-    norm = np.linalg.norm(v, axis=1)
-    u = v / norm[:, None]
-    P = np.eye(3) - u[:, :, None] * u[:, None, :]
-    return u, (P @ Jv) / norm[:, None, None]
-
-
-class DirectionCost:
+class DirectionCost(FrameTerm):
     """Robot link directions (base_link) match human segment directions (torso frame).
 
     Residual (n, 3·L): ``u_robot(q) − u_human`` per link, scaled by √(link weight) and
@@ -152,6 +190,30 @@ class DirectionCost:
         self.scale = np.sqrt(np.asarray(link_weights, dtype=float))[None, :] * np.asarray(valid, dtype=float)
         self.links = links
         self.weight = weight
+        self.frames = tuple(dict.fromkeys(f for lk in links for f in (lk.robot_from, lk.robot_to) if f))
+        self.parameter_size = 4 * len(links)
+
+    def parameters(self, k: int) -> np.ndarray:
+        """Frame ``k``'s targets ``(3·L)`` then per-link scales ``(L)``."""
+        return np.concatenate([self.targets[k].ravel(), self.scale[k]])
+
+    def expression(self, fk: Any, params: Any) -> Any:
+        import casadi as ca
+
+        L = len(self.links)
+        out = []
+        for k, link in enumerate(self.links):
+            if link.robot_axis is not None:
+                v = fk.rotation(link.robot_from)[:, link.robot_axis]
+            else:
+                v = fk.position(link.robot_to) - fk.position(link.robot_from)
+            if link.sagittal:
+                v = v * ca.SX(SAGITTAL)
+            out.append((v / ca.norm_2(v) - params[3 * k: 3 * k + 3]) * params[3 * L + k])
+        return ca.vertcat(*out)
+
+    def structure(self) -> tuple[Any, ...]:
+        return (*super().structure(), self.links)
 
     def _index(self, kin: Any) -> tuple[Any, ...]:
         """Frame indices in ``kin`` (cached per frame list): vector links (from, to), axis links
@@ -212,19 +274,10 @@ class DirectionCost:
         return ((u - self.targets[frames]) * self.scale[frames][:, :, None]).reshape(len(frames), -1)
 
 
-def _cross_apply(r: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """``[r]× @ J`` for ``r (n, 3)`` and ``J (n, 3, k)``."""
-    out = np.empty_like(J)
-    out[:, 0] = r[:, 1, None] * J[:, 2] - r[:, 2, None] * J[:, 1]
-    out[:, 1] = r[:, 2, None] * J[:, 0] - r[:, 0, None] * J[:, 2]
-    out[:, 2] = r[:, 0, None] * J[:, 1] - r[:, 1, None] * J[:, 0]
-    return out
-
-
 # --------------------------------------------------------------------------- keypoints
 
 
-class KeypointCost:
+class KeypointCost(FrameTerm):
     """Elbow and hand positions relative to the shoulder, human offsets scaled to the robot.
 
     Residual (n, 12), metres: ``(p_robot − p_robot_shoulder) − s·(p_human − p_human_shoulder)``
@@ -233,17 +286,18 @@ class KeypointCost:
     """
 
     name = "keypoints"
+    parameter_size = 16
 
     def __init__(self, demo_torso: Demonstration, robot_arm_lengths: dict[str, float], weight: float) -> None:
         N = demo_torso.n_frames
         self.weight = weight
         self.targets = np.zeros((N, 4, 3))
         self.mask = np.zeros((N, 4))
-        self.frames: list[tuple[str, str]] = []
+        self._pairs: list[tuple[str, str]] = []
         for c, side in enumerate(("right", "left")):
-            s, e, h = (_pick(demo_torso, names) for names in HUMAN_ARM_JOINTS[side])
+            s, e, h = (pick_joint(demo_torso, names) for names in HUMAN_ARM_JOINTS[side])
             fs, fe, fh = ROBOT_ARM_FRAMES[side]
-            self.frames += [(fs, fe), (fs, fh)]
+            self._pairs += [(fs, fe), (fs, fh)]
             length = arm_length(demo_torso, side)
             if s is None or e is None or h is None or not np.isfinite(length) or length <= 0:
                 continue
@@ -252,26 +306,34 @@ class KeypointCost:
                 ok = s[1] & point[1]
                 self.targets[ok, 2 * c + j] = scale * (point[0] - s[0])[ok]
                 self.mask[:, 2 * c + j] = ok
+        self.frames = tuple(dict.fromkeys(f for pair in self._pairs for f in pair))
+
+    def parameters(self, k: int) -> np.ndarray:
+        """Frame ``k``'s four target offsets ``(12)`` then their masks ``(4)``."""
+        return np.concatenate([self.targets[k].ravel(), self.mask[k]])
+
+    def expression(self, fk: Any, params: Any) -> Any:
+        import casadi as ca
+
+        return ca.vertcat(*[(fk.position(fp) - fk.position(fs) - params[3 * k: 3 * k + 3]) * params[12 + k]
+                            for k, (fs, fp) in enumerate(self._pairs)])
 
     def residuals(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nq = kin.q.shape
         r = np.empty((n, 4, 3))
         J = np.empty((n, 4, 3, nq))
-        for k, (fs, fp) in enumerate(self.frames):
+        for k, (fs, fp) in enumerate(self._pairs):
             a, b = kin.index(fs), kin.index(fp)
             r[:, k] = kin.positions[:, b] - kin.positions[:, a] - self.targets[frames, k]
             J[:, k] = kin.jac_linear[:, b] - kin.jac_linear[:, a]
         m = self.mask[frames][:, :, None]
         return (r * m).reshape(n, 12), (J * m[..., None]).reshape(n, 12, nq)
 
-    def values(self, kin: Any, frames: np.ndarray) -> np.ndarray:
-        return self.residuals(kin, frames)[0]
-
 
 # --------------------------------------------------------------------------- postures
 
 
-class PostureCost:
+class PostureCost(FrameTerm):
     """Distance to a reference configuration per frame (rad): ``q − q_ref``.
 
     Used for the pull toward the linear mapping (reference = its output) and, in
@@ -288,6 +350,32 @@ class PostureCost:
 
     def set_reference(self, reference: np.ndarray) -> None:
         self.reference = np.atleast_2d(np.asarray(reference, dtype=float))
+
+    @property
+    def parameter_size(self) -> int:  # type: ignore[override]
+        return int(self.reference.shape[1])
+
+    def parameters(self, k: int) -> np.ndarray:
+        """Frame ``k``'s reference configuration (rad)."""
+        return self.reference[0] if self.reference.shape[0] == 1 else self.reference[k]
+
+    def expression(self, fk: Any, params: Any) -> Any:
+        import casadi as ca
+
+        r = fk.q - params
+        return r if self.joints is None else r * ca.SX(self.joints)
+
+    def structure(self) -> tuple[Any, ...]:
+        return (*super().structure(), None if self.joints is None else tuple(self.joints.tolist()))
+
+    def blocks(self, kin: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The Jacobian is the (masked) identity: the blocks need no products."""
+        n, nq = kin.q.shape
+        r = self.offsets(kin, frames)
+        diag = self.weight * (np.ones(nq) if self.joints is None else self.joints)
+        H = np.zeros((n, nq, nq))
+        H[:, range(nq), range(nq)] = diag
+        return H, diag * r, 0.5 * self.weight * np.einsum("nm,nm->n", r, r)
 
     def offsets(self, kin: Any, frames: np.ndarray) -> np.ndarray:
         """The residuals alone, ``(n, nq)`` rad (the Jacobian is the masked identity)."""

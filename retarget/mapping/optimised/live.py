@@ -125,7 +125,7 @@ class LiveRetargeter:
             InputError: malformed frame, or joints needed for the torso frame missing.
         """
         from retarget.mapping.optimised import _linear_guess
-        from retarget.metrics.pose import prepare
+        from retarget.links import prepare
 
         t0 = time.perf_counter()
         p = self.problem
@@ -163,7 +163,7 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
     opt = Options.from_mapping(options)
     # a placeholder frame until the first step: the robot at home, seen as a skeleton
     from retarget.mapping.optimised.synthetic import demonstration_from_robot
-    from retarget.metrics.pose import prepare
+    from retarget.links import prepare
 
     seed = prepare(demonstration_from_robot(model, q_home[None]))
     problem = Problem(seed, model=model, collision=collision, weights=w, options=opt,

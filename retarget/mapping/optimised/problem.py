@@ -1,8 +1,10 @@
-"""What both solve modes share: options, the cost terms built from a demonstration,
-the kinematics, the collision checker, and the per-frame diagnostics record."""
+"""What both solve modes share: options (:class:`StreamingOptions`, :class:`TrajectoryOptions`),
+the cost terms built from a demonstration, the initial-guess hook, the kinematics, the
+collision checker, and the per-frame diagnostics record."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -19,32 +21,20 @@ from retarget.mapping.optimised.costs import (
     Weights,
     link_weights,
 )
-from retarget.metrics.pose import ALL_LINKS, human_directions, robot_arm_length, robot_frames
+from retarget.links import ALL_LINKS, human_directions, robot_arm_length, robot_frames
 from retarget.skeleton.demonstration import Demonstration
 from solvers.batch_kinematics import BatchKinematics
 
 
 @dataclass(frozen=True)
-class Options:
-    """Solver settings (units in the names).
+class SQPOptions:
+    """Settings both solve modes share (units in the names).
 
     Attributes:
-        streaming_solver / trajectory_solver: CasADi conic plugin per mode, chosen by
-            measurement (``benchmarks/retarget_speed.py --solvers``). Streaming (12
-            variables: 8 steps + 4 slacks, dense): every plugin costs about the same
-            ~0.15-0.2 ms, dominated by CasADi's call overhead; ``daqp`` (dual active set)
-            is the most robust of the fast ones and gains nothing from warm starts.
-            Trajectory (154 frames: 1848 variables, sparse): ``osqp`` ~10-20 ms per solve,
-            ``proxqp`` 1.2-2.9 s and ``highs`` 1.8-4.7 s (both effectively dense here),
-            ``qrqp`` fails on the elastic rows; so ``osqp``, warm-started.
         max_iterations: SQP iterations per frame (streaming) or per path (trajectory).
         trust_region_rad: largest per-joint step of one SQP iteration.
         step_tolerance_rad: converged when the largest step is below this and every
             linearised distance holds at the true distances.
-        merit_rtol: trajectory mode: also converged when an accepted step lowers the merit
-            by less than this fraction (and the exact check passes). 5 % since the smoothed
-            warm start: on an MSRC-12 clip (600 frames) the third SQP iteration lowered the
-            merit 2.5 % and the mean direction error 0.01°.
         trigger_m: broad phase: pairs whose bounding spheres come within this distance
             (beyond their margin) get distance rows.
         buffer_m: distance rows ask for margin + buffer, so that linearisation error does
@@ -53,54 +43,153 @@ class Options:
             closest pairs are used; the next SQP iteration sees any that were left out).
         segment_tolerance_m: the continuous collision check between frames is exact to
             this distance (bisection with a motion bound).
-        initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``.
-        respect_velocity: streaming: bound each step by the servo velocity limits × frame
-            interval (offline, timing is the timing stage's job, so never in trajectory mode).
-        compiled_streaming: streaming: linearise each frame by one CasADi function (same
-            numbers, ~5× less Python; :mod:`.compiled`) when the problem allows it.
-        always_sqp: trajectory: run the SQP even when the augmented-Lagrangian warm start
-            already satisfies every distance row and the exact check (by default it is then
-            the result). Measured on four recordings (MSRC-12 P1_1_1, P1_1_10, Kinect v2
-            wave-hand, chicken-wing): mean direction error 8.70/17.73/10.74/31.48° without,
-            8.69/17.65/10.23/31.48° with, at 1.1-2.8× the time.
-        sqp_on_segment_violations: trajectory: when the warm start's frames all hold but the
-            exact check finds segments between frames that cross a collision (fast motions),
-            run the SQP with segment rows (True) or go straight to the frame-by-frame repair
-            of the failing frames (False, default). Measured on 8 MSRC-12 clips that hit this
-            (P1_1_4, 6, 7, 8, 9, 12): the SQP often spent its 12 iterations there (3-7 ms/frame),
-            the repair 0.3-1.3 ms/frame; mean direction error within 0.1° except P1_1_8
-            (+0.6°). The output is verified and collision-free either way.
+        initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``
+            (see :meth:`Problem.initial_guess` for the hook that replaces both).
+        merit_buffer: the merit penalises distances below margin + merit_buffer·buffer.
+        merit_rtol: also converged when an accepted step lowers the merit by less than this
+            fraction (and the exact check passes); 0 = off.
+        shrink_below / grow_above: trust-region ratio tests: a step whose actual merit
+            decrease is below ``shrink_below`` × the QP's prediction halves the radius
+            (to half the step); one above ``grow_above`` that hit the radius doubles it.
+        accurate_ratio: an accepted step with actual ≥ this × predicted that did not hit the
+            trust region (step < this × radius) ends the SQP, pending the exact check.
+        rejected_shrink: a rejected step sets the radius to this × the step.
     """
 
-    streaming_solver: str = "daqp"
-    trajectory_solver: str = "osqp"
     max_iterations: int = 12
     trust_region_rad: float = 0.6
     step_tolerance_rad: float = 5e-3
-    merit_rtol: float = 5e-2
     trigger_m: float = 0.04
     buffer_m: float = 0.004
     max_rows_per_frame: int = 4
     segment_tolerance_m: float = 1e-4
     initial: str = "linear"
+    merit_buffer: float = 1.0
+    merit_rtol: float = 0.0
+    shrink_below: float = 0.25
+    grow_above: float = 0.75
+    accurate_ratio: float = 0.9
+    rejected_shrink: float = 0.25
+
+
+@dataclass(frozen=True)
+class StreamingOptions(SQPOptions):
+    """Streaming mode (one frame at a time; also the trajectory's frame repair).
+
+    Attributes:
+        streaming_solver: CasADi conic plugin, chosen by measurement
+            (``benchmarks/retarget_speed.py --solvers``): 12 variables (8 steps + 4 slacks,
+            dense), every plugin costs about the same ~0.15-0.2 ms, dominated by CasADi's
+            call overhead; ``daqp`` (dual active set) is the most robust of the fast ones
+            and gains nothing from warm starts.
+        respect_velocity: bound each step by the servo velocity limits × frame interval.
+        compiled_streaming: linearise each frame by one CasADi function generated from the
+            terms (same numbers, ~5× less Python; :mod:`.compiled`) when every term has a
+            symbolic form and every pair is a sphere/capsule pair.
+        merit_buffer: 0.5: a step that the linearisation lets end slightly inside the buffer
+            (sliding along an obstacle) is not rejected for it (the exact check still asks
+            for the margin).
+    """
+
+    streaming_solver: str = "daqp"
     respect_velocity: bool = True
+    compiled_streaming: bool = True
+    merit_buffer: float = 0.5
+
+
+@dataclass(frozen=True)
+class TrajectoryOptions(SQPOptions):
+    """Trajectory mode (all frames in one sparse QP per SQP iteration).
+
+    Attributes:
+        trajectory_solver: CasADi conic plugin. 154 frames: 1848 variables, sparse:
+            ``osqp`` ~10-20 ms per solve, ``proxqp`` 1.2-2.9 s and ``highs`` 1.8-4.7 s (both
+            effectively dense here), ``qrqp`` fails on the elastic rows; so ``osqp``, warm-started.
+        merit_rtol: 5 % since the smoothed warm start: on an MSRC-12 clip (600 frames) the
+            third SQP iteration lowered the merit 2.5 % and the mean direction error 0.01°.
+        always_sqp: run the SQP even when the augmented-Lagrangian warm start already
+            satisfies every distance row and the exact check (by default it is then the
+            result). Measured on four recordings (MSRC-12 P1_1_1, P1_1_10, Kinect v2
+            wave-hand, chicken-wing): mean direction error 8.70/17.73/10.74/31.48° without,
+            8.69/17.65/10.23/31.48° with, at 1.1-2.8× the time.
+        sqp_on_segment_violations: when the warm start's frames all hold but the exact check
+            finds segments between frames that cross a collision (fast motions), run the SQP
+            with segment rows (True) or go straight to the frame-by-frame repair of the
+            failing frames (False, default). Measured on 8 MSRC-12 clips that hit this
+            (P1_1_4, 6, 7, 8, 9, 12): the SQP often spent its 12 iterations there (3-7
+            ms/frame), the repair 0.3-1.3 ms/frame; mean direction error within 0.1° except
+            P1_1_8 (+0.6°). The output is verified and collision-free either way.
+        warm_start_rounds / warm_start_iterations: multiplier updates of the
+            augmented-Lagrangian warm start and Gauss-Newton steps per round. Measured
+            (MSRC-12 P1_1_1 and P1_1_10, Kinect v2 wave-hand and chicken-wing): 3 rounds of
+            4 left chicken-wing 3.5 mm short of its rows, so the SQP ran (1.9 ms/frame); 4 of
+            6 meet them on all four (0.5 ms/frame there), direction error within ±0.3°.
+        warm_start_weight: the augmented term's first penalty μ (per m²); ×10 per round.
+    """
+
+    trajectory_solver: str = "osqp"
+    merit_rtol: float = 5e-2
     always_sqp: bool = False
     sqp_on_segment_violations: bool = False
-    compiled_streaming: bool = True
+    warm_start_rounds: int = 4
+    warm_start_iterations: int = 6
+    warm_start_weight: float = 3e3
+
+
+_SHARED = tuple(f.name for f in fields(SQPOptions))
+
+
+@dataclass(frozen=True)
+class Options:
+    """The options of both modes (a trajectory run repairs frames with the streaming solver).
+
+    :meth:`from_mapping` takes one flat mapping of option names, as callers and the CLI pass
+    them: a name of :class:`SQPOptions` sets both modes, a mode's own name only that mode.
+    Reading a name (``options.max_iterations``) gives the trajectory value, else the streaming one.
+    """
+
+    streaming: StreamingOptions = field(default_factory=StreamingOptions)
+    trajectory: TrajectoryOptions = field(default_factory=TrajectoryOptions)
+
+    @staticmethod
+    def names() -> list[str]:
+        """Every accepted option name."""
+        return list(dict.fromkeys([f.name for f in fields(TrajectoryOptions)]
+                                  + [f.name for f in fields(StreamingOptions)]))
 
     @classmethod
-    def from_mapping(cls, values: dict[str, Any] | None) -> "Options":
+    def from_mapping(cls, values: Any) -> "Options":
+        """Defaults overridden by ``values`` (flat mapping, Options, or one mode's options)."""
         if not values:
             return cls()
         if isinstance(values, Options):
             return values
-        names = [f.name for f in fields(cls)]
+        if isinstance(values, SQPOptions):
+            values = {f.name: getattr(values, f.name) for f in fields(values)}
+        names = cls.names()
         for key in values:
             if key not in names:
                 raise UnknownNameError("optimiser option", key, names)
         if values.get("initial", "linear") not in ("linear", "home"):
             raise UnknownNameError("initial guess", values["initial"], ("linear", "home"))
-        return cls(**values)
+        pick = {mode: {f.name for f in fields(mode)} for mode in (StreamingOptions, TrajectoryOptions)}
+        return cls(streaming=StreamingOptions(**{k: v for k, v in values.items() if k in pick[StreamingOptions]}),
+                   trajectory=TrajectoryOptions(**{k: v for k, v in values.items()
+                                                   if k in pick[TrajectoryOptions]}))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Flat ``{name: value}`` (the trajectory's value for shared names), for diagnostics."""
+        out = {f.name: getattr(self.streaming, f.name) for f in fields(self.streaming)}
+        out.update({f.name: getattr(self.trajectory, f.name) for f in fields(self.trajectory)})
+        return out
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        for mode in (self.trajectory, self.streaming):
+            if hasattr(mode, name):
+                return getattr(mode, name)
+        raise AttributeError(name)
 
 
 @dataclass
@@ -135,26 +224,32 @@ class Problem:
             with ``initial="linear"``, the starting guess), in model joint order.
         q_home: a collision-free configuration, the last-resort fallback.
         limits: ``JointLimits`` (velocity used in streaming), model joint order.
+        initial_guess: optional hook ``(problem, frames (n,)) -> (n, nq)`` (rad, model
+            order): the SQP's starting configurations of those frames, replacing
+            ``options.initial`` (see :meth:`initial_guess`).
     """
 
     def __init__(self, demo: Demonstration, *, model: Any, collision: Any, weights: Weights,
-                 options: Options, q_linear: np.ndarray, q_home: np.ndarray, limits: Any) -> None:
+                 options: Options, q_linear: np.ndarray, q_home: np.ndarray, limits: Any,
+                 initial_guess: Callable[["Problem", np.ndarray], np.ndarray] | None = None) -> None:
         if demo.n_frames == 0:
             raise InputError("demonstration has zero frames", file=demo.source or None)
         self.model = model
         self.weights = weights
-        self.options = options
+        self.options = Options.from_mapping(options)
         self.nq = len(model.joint_names)
         self.lower = np.asarray(model.lower, dtype=float)
         self.upper = np.asarray(model.upper, dtype=float)
         self.velocity = np.asarray(limits.velocity, dtype=float)
         self.q_home = np.asarray(q_home, dtype=float)
+        self.initial_guess_hook = initial_guess
         self.checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model,
-                                        segment_tolerance_m=options.segment_tolerance_m)
-        # one kinematics pass serves the costs and the collision rows
-        frames = tuple(dict.fromkeys(robot_frames() + self.checker.links))
-        self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
+                                        segment_tolerance_m=self.options.segment_tolerance_m)
         self.set_demonstration(demo, q_linear)
+        # one kinematics pass serves the costs and the collision rows
+        frames = tuple(dict.fromkeys(robot_frames() + tuple(f for t in self.frame_costs for f in t.frames)
+                                     + self.checker.links))
+        self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
         self.path_costs: list[Any] = []
         if weights.velocity > 0:
             self.path_costs.append(VelocityCost(weights.velocity))
@@ -182,51 +277,55 @@ class Problem:
             self.frame_costs.append(KeypointCost(demo, lengths, weights.keypoints))
         if weights.linear_pull > 0:
             self.frame_costs.append(PostureCost("linear_pull", self.q_linear, weights.linear_pull))
-        if weights.head_yaw_hold > 0 and "HeadYaw" in model.joint_names:
-            mask = np.array([n == "HeadYaw" for n in model.joint_names], dtype=float)
-            self.frame_costs.append(PostureCost("head_yaw_hold", self.q_linear, weights.head_yaw_hold, mask))
-        if weights.head_pitch_hold > 0 and "HeadPitch" in model.joint_names:
-            mask = np.array([n == "HeadPitch" for n in model.joint_names], dtype=float)
-            self.frame_costs.append(PostureCost("head_pitch_hold", self.q_linear, weights.head_pitch_hold, mask))
+        for joint, name, weight in (("HeadYaw", "head_yaw_hold", weights.head_yaw_hold),
+                                    ("HeadPitch", "head_pitch_hold", weights.head_pitch_hold)):
+            if weight > 0 and joint in model.joint_names:
+                mask = np.array([n == joint for n in model.joint_names], dtype=float)
+                self.frame_costs.append(PostureCost(name, self.q_linear, weight, mask))
+
+    def initial_guess(self, frames: np.ndarray | None = None) -> np.ndarray:
+        """``(n, nq)`` starting configurations of ``frames`` (default: every frame), rad.
+
+        The one hook for the SQP's start: the ``initial_guess`` callable given to the
+        problem if any, else ``options.initial`` (the linear mapping or the home pose).
+        Always inside the joint limits.
+        """
+        frames = np.arange(self.N) if frames is None else np.asarray(frames, dtype=int)
+        if self.initial_guess_hook is not None:
+            q0 = np.asarray(self.initial_guess_hook(self, frames), dtype=float).reshape(len(frames), self.nq)
+        elif self.options.initial == "home":
+            q0 = np.broadcast_to(self.q_home, (len(frames), self.nq))
+        else:
+            q0 = self.q_linear[frames]
+        return np.clip(q0, self.lower, self.upper)
 
     def initial_guess_frame(self, k: int) -> np.ndarray:
-        return self.q_home.copy() if self.options.initial == "home" else self.q_linear[k].copy()
+        return self.initial_guess(np.array([k]))[0]
 
-    def initial_guess(self) -> np.ndarray:
-        if self.options.initial == "home":
-            return np.broadcast_to(self.q_home, (self.N, self.nq)).copy()
-        return self.q_linear.copy()
-
-    def frame_values(self, kin: Any, frames: np.ndarray, extra: list[Any] = ()) -> np.ndarray:
+    def frame_values(self, kin: Any, frames: np.ndarray, terms: Sequence[Any] | None = None) -> np.ndarray:
         """``(n,)`` frame costs alone (no Jacobians), same scaling as :meth:`frame_blocks`."""
         cost = np.zeros(len(frames))
-        for term in (*self.frame_costs, *extra):
-            r = term.values(kin, frames)
-            cost += 0.5 * term.weight * np.einsum("nm,nm->n", r, r)
+        for term in self.frame_costs if terms is None else terms:
+            if term.weight > 0:
+                r = term.values(kin, frames)
+                cost += 0.5 * term.weight * np.einsum("nm,nm->n", r, r)
         return cost
 
-    def frame_blocks(self, kin: Any, frames: np.ndarray, extra: list[Any] = ()
+    def frame_blocks(self, kin: Any, frames: np.ndarray, terms: Sequence[Any] | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gauss-Newton blocks of the frame costs: ``H_k (n, nq, nq)``, ``g_k (n, nq)`` and the
-        cost ``(n,)``, all in the QP's ½-scaling (``½ Σ w‖r + JΔq‖²`` ≈ ``cost + gᵀΔq + ½ΔqᵀHΔq``)."""
+        """Gauss-Newton blocks of the frame terms (default: :attr:`frame_costs`): ``H_k (n, nq,
+        nq)``, ``g_k (n, nq)`` and the cost ``(n,)``, all in the QP's ½-scaling
+        (``½ Σ w‖r + JΔq‖²`` ≈ ``cost + gᵀΔq + ½ΔqᵀHΔq``), damping included."""
         n = len(frames)
         H = np.zeros((n, self.nq, self.nq))
         g = np.zeros((n, self.nq))
         cost = np.zeros(n)
-        for term in (*self.frame_costs, *extra):
-            if isinstance(term, PostureCost):  # J is the (masked) identity: no products needed
-                r = term.offsets(kin, frames)
-                diag = term.weight * (np.ones(self.nq) if term.joints is None else term.joints)
-                H[:, range(self.nq), range(self.nq)] += diag
-                g += diag * r
-                cost += 0.5 * term.weight * np.einsum("nm,nm->n", r, r)
-                continue
-            r, J = term.residuals(kin, frames)
-            w = term.weight
-            Jt = J.transpose(0, 2, 1)
-            H += w * (Jt @ J)
-            g += w * (Jt @ r[..., None])[..., 0]
-            cost += 0.5 * w * np.einsum("nm,nm->n", r, r)
+        for term in self.frame_costs if terms is None else terms:
+            if term.weight > 0:
+                Ht, gt, ct = term.blocks(kin, frames)
+                H += Ht
+                g += gt
+                cost += ct
         H += self.weights.damping * np.eye(self.nq)
         return H, g, cost
 
@@ -259,66 +358,3 @@ def robot_defaults(model: Any = None, collision: Any = None) -> tuple[Any, Any, 
 
 #: per joint order: the home pose and the default limits (package data that does not change)
 _ROBOT_FILES: dict[tuple[str, ...], tuple[np.ndarray, Any]] = {}
-
-
-def violation(contacts: list[Any], buffer_m: float) -> float:
-    """Σ max(0, margin + buffer − distance) over contacts, metres (the merit's penalty)."""
-    return float(sum(max(0.0, c.margin + buffer_m - c.distance) for c in contacts))
-
-
-def collision_blocks(problem: Problem, Q: np.ndarray, kin: Any, weight: float, extra_m: float = 0.0
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Soft collision penalty ``½ w Σ max(0, margin + buffer + extra − d)²`` as Gauss-Newton
-    blocks. A soft penalty settles where it balances the other costs, short of its target by a
-    few millimetres: ``extra_m`` aims beyond the hard rows' target so that it lands past it."""
-    N, nq = Q.shape
-    H = np.zeros((N, nq, nq))
-    g = np.zeros((N, nq))
-    cost = np.zeros(N)
-    buffer = problem.options.buffer_m + extra_m
-    n, i, d, grad = problem.checker.contact_arrays(Q, buffer, kin)
-    r = problem.checker.margins[i] + buffer - d
-    on = r > 0
-    n, r, grad = n[on], r[on], grad[on]
-    np.add.at(H, n, weight * grad[:, :, None] * grad[:, None, :])
-    np.add.at(g, n, -weight * r[:, None] * grad)
-    np.add.at(cost, n, 0.5 * weight * r * r)
-    return H, g, cost
-
-
-def warm_start(problem: Problem, Q: np.ndarray, iterations: int = 6, collision_weight: float = 1e4) -> np.ndarray:
-    """Per-frame Levenberg-Marquardt on the frame costs plus a soft collision penalty.
-
-    No smoothing and no hard constraints: a cheap, vectorised way (one batched 8×8
-    solve per frame and iteration, closed-form capsule contacts) to bring the SQP's
-    starting point close to the collision-free direction optimum, so that the path QP
-    needs few iterations. Each frame keeps its own damping: raised ×10 when its step
-    made its cost worse (step undone), lowered ×3 when it helped. Steps stay within
-    the limits.
-    """
-    N, nq = Q.shape
-    frames = np.arange(N)
-    Q = np.clip(np.asarray(Q, dtype=float).copy(), problem.lower, problem.upper)
-    if iterations <= 0:
-        return Q
-    lam = np.full(N, 1e-3)
-
-    def blocks(Qx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        kin = problem.kin.compute(Qx)
-        H, g, cost = problem.frame_blocks(kin, frames)
-        Hc, gc, cc = collision_blocks(problem, Qx, kin, collision_weight)
-        return H + Hc, g + gc, cost + cc
-
-    H, g, cost = blocks(Q)
-    eye = np.eye(nq)
-    for _ in range(iterations):
-        dQ = -np.linalg.solve(H + lam[:, None, None] * eye, g[..., None])[..., 0]
-        dQ = np.clip(dQ, -problem.options.trust_region_rad, problem.options.trust_region_rad)
-        Q_new = np.clip(Q + dQ, problem.lower, problem.upper)
-        H_new, g_new, cost_new = blocks(Q_new)
-        better = cost_new < cost
-        Q[better], H[better], g[better], cost[better] = Q_new[better], H_new[better], g_new[better], cost_new[better]
-        lam = np.where(better, lam / 3.0, lam * 10.0)
-        if np.max(np.abs(dQ[better]), initial=0.0) < problem.options.step_tolerance_rad:
-            break
-    return Q

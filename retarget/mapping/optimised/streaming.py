@@ -1,13 +1,13 @@
 """Streaming mode: one frame at a time, warm-started from the previous output.
 
-Per frame, an SQP: linearise the cost terms (Gauss-Newton) and the near
-collision pairs at the current guess, solve one 8-variable QP (built once, fixed
-pattern: dense H, ``max_rows_per_frame`` distance rows), step, repeat until the
-step is small and the *true* distances hold — at the frame and along the
-joint-space segment from the previous output. A frame that does not get there
-falls back to the nearest safe configuration on that segment (see
-:func:`safe_along_segment`). Live use: :class:`StreamingSolver` keeps its state
-between calls of :meth:`StreamingSolver.step`.
+Per frame, the SQP of :func:`~.sqp.trust_region_sqp` on a dense one-frame
+:class:`~.sqp.QPLayout` (8 steps + ``max_rows_per_frame`` elastic distance rows, built
+once): linearise the cost terms (Gauss-Newton; by one compiled CasADi call when the terms
+allow, :mod:`.compiled`) and the near collision pairs at the current guess, solve, step,
+repeat until the step is small and the *true* distances hold — at the frame and along the
+joint-space segment from the previous output. A frame that does not get there falls back
+to the nearest safe configuration on that segment (see :func:`safe_along_segment`). Live
+use: :class:`StreamingSolver` keeps its state between calls of :meth:`StreamingSolver.step`.
 """
 
 from __future__ import annotations
@@ -20,16 +20,16 @@ import numpy as np
 
 from retarget.mapping.optimised.constraints import (
     SLACK_LINEAR,
-    SLACK_QUADRATIC,
     Box,
-    limit_box,
-    trust_box,
-    velocity_box,
+    FrameCollision,
+    JointBox,
+    Rows,
+    SegmentCollision,
+    VelocityBound,
 )
 from retarget.mapping.optimised.costs import PostureCost
 from retarget.mapping.optimised.problem import FrameReport, Problem
-from solvers.errors import QPError
-from solvers.qp import INF, ConicQP
+from retarget.mapping.optimised.sqp import Linearisation, QPLayout, trust_region_sqp
 
 
 def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
@@ -59,28 +59,6 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
     return q_safe + lo * d, lo
 
 
-#: The merit penalises distances below margin + MERIT_BUFFER·buffer, while the QP's rows ask
-#: for margin + buffer: a step that the linearisation lets end slightly inside the buffer (sliding
-#: along an obstacle) is then not rejected for it (the exact check still asks for the margin).
-MERIT_BUFFER = 0.5
-
-
-def _unconstrained_if_feasible(lin: dict[str, Any], box: Box, rows: int) -> np.ndarray | None:
-    """The QP's solution when no constraint is active, else None.
-
-    The Gauss-Newton step ``Δq = −H⁻¹g`` (zero slacks) minimises the strictly convex QP
-    without constraints; if it lies in the box and satisfies every distance row, it is the
-    constrained optimum too (all multipliers zero), so the QP call (~0.1 ms) is skipped.
-    (A box-only active set in NumPy was measured slower than the QP call when bounds bind.)
-    """
-    dq = -np.linalg.solve(lin["Hk"], lin["gk"])
-    if np.any(dq < box.lower) or np.any(dq > box.upper):
-        return None
-    if np.any(lin["A"][:, : dq.size] @ dq < lin["lba"]):
-        return None
-    return np.concatenate([dq, np.zeros(rows)])
-
-
 def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) -> tuple[bool, float, str]:
     """Exact check of one output frame and of the segment from the previous one."""
     c, pair = checker.clearance_with_pair(q)
@@ -94,43 +72,55 @@ def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) ->
 
 
 class StreamingSolver:
-    """Frame-by-frame retargeting with one pre-built QP.
+    """Frame-by-frame retargeting with one pre-built QP (the :class:`~.sqp.SQPModel` of one frame).
 
     Args:
         problem: the :class:`~retarget.mapping.optimised.problem.Problem`.
+        respect_velocity: bound each step by the servo velocity (default: the option).
     """
 
     def __init__(self, problem: Problem, *, respect_velocity: bool | None = None) -> None:
         self.p = problem
-        self.respect_velocity = (problem.options.respect_velocity if respect_velocity is None
-                                 else respect_velocity)
-        nq, S = problem.nq, problem.options.max_rows_per_frame
-        self.rows = S
-        # variables: Δq (nq) and one elastic slack per distance row (see trajectory.SLACK_*)
-        h_pattern = np.zeros((nq + S, nq + S), dtype=bool)
-        h_pattern[:nq, :nq] = True
-        h_pattern[range(nq, nq + S), range(nq, nq + S)] = True
-        a_pattern = np.hstack([np.ones((S, nq), dtype=bool), np.eye(S, dtype=bool)])
-        self.qp = ConicQP(h_pattern, a_pattern, solver=problem.options.streaming_solver)
-        self._H = np.zeros((nq + S, nq + S))
-        self._H[range(nq, nq + S), range(nq, nq + S)] = SLACK_QUADRATIC
-        self._A = np.hstack([np.zeros((S, nq)), np.eye(S)])
-        self.smooth = PostureCost("previous_frame", problem.q_home, problem.weights.previous_frame)
+        self.options = opt = problem.options.streaming
+        self.respect_velocity = opt.respect_velocity if respect_velocity is None else respect_velocity
+        nq = problem.nq
+        self.layout = QPLayout(1, nq, opt.max_rows_per_frame, np.ones((nq, nq), dtype=bool),
+                               solver=opt.streaming_solver, warm_start=False)
+        # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
+        self.lower, self.upper = problem.lower, problem.upper
+        self.joint_box = JointBox(problem.lower, problem.upper)
+        self.frame_collision = FrameCollision(problem.checker, opt.trigger_m, opt.buffer_m, opt.merit_buffer)
+        self.segment_collision = SegmentCollision(problem.checker, opt.buffer_m, fixed_start=True)
+        #: the previous-frame smoothing term (weight 0 while there is no previous frame)
+        self.smooth = PostureCost("previous_frame", problem.q_home, 0.0)
         self.q_previous: np.ndarray | None = None
         self.t_previous: float | None = None
         # kinematics and contacts of the last linearised configuration: the next frame
         # starts where this one ended, so its first linearisation reuses them
         self._cache: tuple[bytes, Any, tuple[np.ndarray, ...]] | None = None
         #: the one-call CasADi linearisation (:mod:`.compiled`), built on first use if possible
-        self._compiled: Any = None if problem.options.compiled_streaming else False
+        self._compiled: Any = None if opt.compiled_streaming else False
+        self._compiled_for: Any = None
+        # the frame being solved
+        self._k = 0
+        self._terms: list[Any] = []
         self._params: np.ndarray | None = None
+        self._segment_rows = Rows.empty(nq)
+        self._velocity: VelocityBound | None = None
+        self._verified: tuple[bool, float, str] | None = None
+        self._active: set[int] = set()
+
+    def terms(self) -> list[Any]:
+        """The frame terms of a step: the problem's, then the previous-frame term."""
+        return [*self.p.frame_costs, self.smooth]
 
     def prepare(self) -> None:
         """Build the compiled linearisation now (~50 ms) rather than on the first step."""
-        if self._compiled is None:
+        if self._compiled is not False and self._compiled_for is not self.p.frame_costs:
             from retarget.mapping.optimised.compiled import build
 
-            self._compiled = build(self.p, self.smooth) or False
+            self._compiled = build(self.p, self.terms()) or False
+            self._compiled_for = self.p.frame_costs
             if self._compiled:
                 self.p.checker.bounds_function = self._compiled.clearances
 
@@ -144,28 +134,20 @@ class StreamingSolver:
             dt = float(np.median(dts[dts > 0])) if np.any(dts > 0) else 1.0 / 30.0
         return dt
 
-    def _rows(self, i: np.ndarray, d: np.ndarray, grad: np.ndarray,
-              segment_rows: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, np.ndarray]:
-        """The QP's distance rows: the ``rows`` tightest of the near pairs and segment rows."""
-        p, opt = self.p, self.p.options
-        target = p.checker.margins[i] + opt.buffer_m  # rows ask d + ∇d·Δq ≥ target
-        frac = np.ones(i.size)
-        if segment_rows is not None:  # (fraction, pair, distance, gradient) between frames
-            ts, si, sd, sg = segment_rows
-            i, d, grad, frac = (np.concatenate([x, y]) for x, y in ((i, si), (d, sd), (grad, sg), (frac, ts)))
-            target = np.concatenate([target, p.checker.margins[si] + opt.buffer_m])
-        order = np.argsort(d - target)[: self.rows]
-        A = self._A.copy()
-        lba = np.full(self.rows, -INF)
-        A[: order.size, : p.nq] = frac[order, None] * grad[order]
-        lba[: order.size] = target[order] - d[order]
-        return A, lba
+    # ------------------------------------------------------------ the SQPModel protocol
+    def _linearisation(self, q: np.ndarray, cost: float, contacts: tuple[np.ndarray, ...],
+                       blocks: tuple[np.ndarray, np.ndarray] | None, state: Any) -> Linearisation:
+        value = np.array([cost + SLACK_LINEAR * float(self.frame_collision.penalty(contacts, 1)[0])])
+        qp = None
+        if blocks is not None:
+            rows = self.frame_collision.rows(contacts).concat(self._segment_rows)
+            qp, _kept = self.layout.numbers(blocks[0], blocks[1], q[None], rows)
+        return Linearisation(q[None], np.array([cost]), value, float(value[0]), blocks, qp,
+                             (contacts[0], contacts[1]), state)
 
-    def _linearise_compiled(self, k: int, q: np.ndarray, segment_rows: tuple[np.ndarray, ...] | None,
-                            model: bool) -> dict[str, Any] | None:
-        """:meth:`_linearise` by one CasADi call; None where it does not apply (crossing cores)."""
-        p, opt = self.p, self.p.options
-        cf = self._compiled
+    def _linearise_compiled(self, q: np.ndarray, model: bool) -> Linearisation | None:
+        """:meth:`linearise` by one CasADi call; None where it does not apply (crossing cores)."""
+        cf, checker = self._compiled, self.p.checker
         if model:
             out = cf.evaluate(q, self._params)
             if out is None:
@@ -173,162 +155,101 @@ class StreamingSolver:
             Hk, gk, cost, d_all, J_all = out
         else:
             cost, d_all = cf.value(q, self._params)
-        clearance = d_all - p.checker.margins
+        clearance = d_all - checker.margins
         # the same closed form the checker evaluates (tests: equal to 1e-9), so its exact
         # check of q need not recompute the kinematics
-        p.checker._remember(q[None], clearance[None])
-        near = np.flatnonzero(clearance < opt.trigger_m)
-        lin = {"k": k, "q": q, "segment_rows": segment_rows, "active": near, "cost": cost,
-               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near] + MERIT_BUFFER
-                                                                  * opt.buffer_m - d_all[near])))}
-        lin["merit"] = cost + lin["penalty"]
-        if model:
-            lin["A"], lin["lba"] = self._rows(near, d_all[near], J_all[near], segment_rows)
-            H = self._H.copy()
-            H[: p.nq, : p.nq] = Hk
-            lin.update(H=H, g=np.concatenate([gk, np.full(self.rows, SLACK_LINEAR)]), Hk=Hk, gk=gk)
-        return lin
+        checker.remember(q[None], clearance[None])
+        near = np.flatnonzero(clearance < self.options.trigger_m)
+        contacts = (np.zeros(near.size, dtype=int), near, d_all[near], J_all[near] if model else None)
+        return self._linearisation(q, cost, contacts, (Hk[None], gk[None]) if model else None, None)
 
-    def _linearise(self, k: int, q: np.ndarray, extra: list[Any],
-                   segment_rows: tuple[np.ndarray, ...] | None, *, model: bool = True) -> dict[str, Any]:
-        """QP numbers at ``q`` and the merit (frame costs + collision penalty).
-
-        With ``model=False`` only the merit (what the trust-region test needs);
-        :meth:`_with_model` adds the Gauss-Newton blocks and rows when the next QP needs them.
-        """
+    def linearise(self, Q: np.ndarray, *, model: bool = True) -> Linearisation:
+        """The merit at ``Q (1, nq)`` (frame costs + collision penalty) and, with ``model``,
+        the QP's numbers."""
+        q = Q[0]
         if self._compiled:
-            lin = self._linearise_compiled(k, q, segment_rows, model)
+            lin = self._linearise_compiled(q, model)
             if lin is not None:
-                lin["extra"] = extra
                 return lin
-        p, opt = self.p, self.p.options
+        p = self.p
         key = q.tobytes()
         if self._cache is not None and self._cache[0] == key:
-            kin, near = self._cache[1], self._cache[2]  # the previous frame ended here
+            kin, contacts = self._cache[1], self._cache[2]  # the previous frame ended here
         else:
             kin = p.kin.compute(q[None])
-            _n, i, d, grad = p.checker.contact_arrays(q[None], opt.trigger_m, kin)
-            near = (i, d, grad)
-            self._cache = (key, kin, near)
-        A, lba = self._rows(*near, segment_rows)
-        lin = {"k": k, "kin": kin, "extra": extra, "A": A, "lba": lba, "active": near[0],
-               "penalty": SLACK_LINEAR * float(np.sum(np.maximum(0.0, p.checker.margins[near[0]] + MERIT_BUFFER
-                                                                  * opt.buffer_m - near[1])))}
-        if model:
-            return self._with_model(lin)
-        lin["cost"] = float(p.frame_values(kin, np.array([k]), extra)[0])
-        lin["merit"] = lin["cost"] + lin["penalty"]
-        return lin
+            contacts = self.frame_collision.contacts(q[None], kin)
+            self._cache = (key, kin, contacts)
+        frames = np.array([self._k])
+        if not model:
+            return self._linearisation(q, float(p.frame_values(kin, frames, self._terms)[0]), contacts, None, kin)
+        Hb, gb, cost = p.frame_blocks(kin, frames, self._terms)
+        return self._linearisation(q, float(cost[0]), contacts, (Hb, gb), kin)
 
-    def _with_model(self, lin: dict[str, Any]) -> dict[str, Any]:
-        if "Hk" in lin:
-            return lin
-        if "kin" not in lin:  # a compiled merit evaluation: evaluate the model there
-            return self._linearise(lin["k"], lin["q"], lin["extra"], lin["segment_rows"])
-        p = self.p
-        Hk, gk, cost = p.frame_blocks(lin["kin"], np.array([lin["k"]]), lin["extra"])
-        H = self._H.copy()
-        H[: p.nq, : p.nq] = Hk[0]
-        lin.update(H=H, g=np.concatenate([gk[0], np.full(self.rows, SLACK_LINEAR)]), Hk=Hk[0], gk=gk[0],
-                   cost=float(cost[0]), merit=float(cost[0]) + lin["penalty"])
-        return lin
+    def with_model(self, lin: Linearisation) -> Linearisation:
+        return lin if lin.qp is not None else self.linearise(lin.Q, model=True)
+
+    def step_box(self, Q: np.ndarray, radius: np.ndarray) -> Box:
+        box = self.joint_box.box(Q).intersect(Box(-radius, radius))
+        if self._velocity is not None:
+            box = box.intersect(self._velocity.box(Q))
+        return box.containing_zero()
+
+    def exact_check(self, Q: np.ndarray) -> Linearisation | None:
+        q, q_prev = Q[0], self.q_previous
+        self._verified = frame_is_safe(self.p.checker, q, q_prev)
+        if self._verified[0]:
+            return None
+        # a violation the rows did not see (between frames or out of slots)
+        if q_prev is not None:
+            cs, tfrac = self.p.checker.segment_clearance(q_prev, q)
+            if cs < 0.0 and 0.0 < tfrac < 1.0:
+                self._segment_rows = self.segment_collision.rows(np.stack([q_prev, q]), np.array([0]),
+                                                                 np.array([tfrac]), frames=np.array([0]))
+        return self.linearise(Q, model=True)
+
+    def note(self, lin: Linearisation) -> None:
+        self._active.update(lin.active[1].tolist())
+
+    # ------------------------------------------------------------ frames
+    def _start_frame(self, k: int) -> None:
+        """Per-frame state: terms (previous-frame reference), velocity box, compiled parameters."""
+        p, q_prev = self.p, self.q_previous
+        self._k = k
+        self.smooth.weight = p.weights.previous_frame if q_prev is not None else 0.0
+        if q_prev is not None:
+            self.smooth.set_reference(q_prev)
+        self._terms = self.terms()
+        dt = self._dt(k)
+        self._velocity = (VelocityBound(q_prev, p.velocity, dt)
+                          if q_prev is not None and self.respect_velocity and math.isfinite(dt) else None)
+        self.prepare()
+        if self._compiled:
+            self._params = self._compiled.parameters(self._terms, k)
+        self._segment_rows = Rows.empty(p.nq)
+        self._verified = None
+        self._active = set()
 
     def step(self, k: int, guess: np.ndarray | None = None) -> tuple[np.ndarray, FrameReport]:
         """Solve frame ``k`` of the problem; returns the configuration and its report.
 
-        SQP with a trust region that shrinks when the merit (frame costs + collision
-        penalty) does not drop as the QP predicted, and grows when it does.
+        Starts at ``guess`` if given, else the previous output, else the problem's
+        :meth:`~.problem.Problem.initial_guess`.
         """
-        p, opt = self.p, self.p.options
+        p = self.p
         t0 = time.perf_counter()
         report = FrameReport()
         q_prev = self.q_previous
         if guess is not None:
             q = np.clip(np.asarray(guess, dtype=float), p.lower, p.upper)
         else:
-            q = q_prev.copy() if q_prev is not None else p.initial_guess()[k]
-        extra = []
-        if q_prev is not None and self.smooth.weight > 0:
-            self.smooth.set_reference(q_prev)
-            extra = [self.smooth]
-        dt = self._dt(k)
-        if self._compiled is None:
-            self.prepare()
-        if self._compiled:
-            self._params = self._compiled.parameters(k, q_prev if extra else None)
-        segment_rows: tuple[np.ndarray, ...] | None = None
-        active: set[int] = set()
-        status = "max_iterations"
-        verified: tuple[bool, float, str] | None = None
-        radius = opt.trust_region_rad
-        lin = self._linearise(k, q, extra, segment_rows)
-        for it in range(opt.max_iterations):
-            report.iterations = it + 1
-            active.update(lin["active"].tolist())
-            box = limit_box(q, p.lower, p.upper).intersect(trust_box(q, radius))
-            if q_prev is not None and self.respect_velocity and math.isfinite(dt):
-                box = box.intersect(velocity_box(q, q_prev, p.velocity, dt))
-            box = Box(np.minimum(box.lower, 0.0), np.maximum(box.upper, 0.0))  # Δq = 0 always allowed
-            lbx = np.concatenate([box.lower, np.zeros(self.rows)])
-            ubx = np.concatenate([box.upper, np.full(self.rows, INF)])
-            lin = self._with_model(lin)
-            x = _unconstrained_if_feasible(lin, box, self.rows)
-            if x is None:
-                try:
-                    # cold start: on an 8-variable QP warm starting measured no faster (DAQP) or slower
-                    x = self.qp.solve(lin["H"], lin["g"], lin["A"], lin["lba"], None, lbx, ubx,
-                                      warm_start=False).x
-                except QPError as exc:
-                    status, report.reason = "qp_failed", str(exc)
-                    break
-            dq = x[: p.nq]
-            step = float(np.max(np.abs(dq)))
-            q_new = np.clip(q + dq, p.lower, p.upper)
-            if step < opt.step_tolerance_rad:
-                q = q_new
-                verified = frame_is_safe(p.checker, q, q_prev)
-                if verified[0]:
-                    status = "solved"
-                    break
-                # a violation the rows did not see (between frames or out of slots)
-                if q_prev is not None:
-                    cs, tfrac = p.checker.segment_clearance(q_prev, q)
-                    if cs < 0.0 and 0.0 < tfrac < 1.0:
-                        q_t = q_prev + tfrac * (q - q_prev)
-                        _n, si, sd, sg = p.checker.contact_arrays(q_t[None], 0.0)
-                        segment_rows = (np.full(si.size, tfrac), si, sd, sg)
-                lin = self._linearise(k, q, extra, segment_rows)
-                continue
-            lin_new = self._linearise(k, q_new, extra, segment_rows, model=False)
-            predicted = lin["merit"] - (lin["cost"] + lin["gk"] @ dq + 0.5 * dq @ lin["Hk"] @ dq
-                                        + SLACK_LINEAR * float(np.sum(x[p.nq:])))
-            actual = lin["merit"] - lin_new["merit"]
-            if actual < 0.0 and predicted <= 1e-6 * (1e-3 + abs(lin["merit"])):
-                # the model promised (next to) nothing and the step made it worse: q is already
-                # a stationary point up to round-off; stop here, pending the exact check
-                verified = frame_is_safe(p.checker, q, q_prev)
-                if verified[0]:
-                    status = "solved"
-                    break
-            if actual >= 0.0:
-                q, lin = q_new, lin_new
-                if actual >= 0.9 * predicted and step < 0.9 * radius:
-                    # The Gauss-Newton model was accurate and the trust region did not bind:
-                    # the next step would be tiny. Converged, pending the exact check.
-                    verified = frame_is_safe(p.checker, q, q_prev)
-                    if verified[0]:
-                        status = "solved"
-                        break
-                if actual < 0.25 * predicted:
-                    radius = 0.5 * step
-                elif actual > 0.75 * predicted and step > 0.9 * radius:
-                    radius = min(2.0 * radius, opt.trust_region_rad)
-            else:
-                radius = 0.25 * step
-            radius = max(radius, 0.5 * opt.step_tolerance_rad)
-        report.status = status
-        report.active_pairs = sorted(p.checker.pair_name(i) for i in active)
-        safe, c, why = verified if status == "solved" and verified else frame_is_safe(p.checker, q, q_prev)
+            q = q_prev.copy() if q_prev is not None else p.initial_guess_frame(k)
+        self._start_frame(k)
+        result = trust_region_sqp(self, self.linearise(q[None], model=True), self.options)
+        q = result.Q[0]
+        report.iterations, report.status, report.reason = result.iterations, result.status, result.reason
+        report.active_pairs = sorted(p.checker.pair_name(i) for i in self._active)
+        solved = result.status == "solved" and self._verified is not None
+        safe, c, why = self._verified if solved else frame_is_safe(p.checker, q, q_prev)
         if not safe:
             base = q_prev if q_prev is not None else p.q_home
             q, tfrac = safe_along_segment(p.checker, base, q)
@@ -346,7 +267,7 @@ class StreamingSolver:
 
         With ``independent`` (key-pose sets) each frame is solved on its own: no previous
         frame (no smoothing, no velocity bound, no segment check), started from the
-        linear mapping, falling back toward the home pose.
+        initial guess, falling back toward the home pose.
         """
         Q = np.empty((self.p.N, self.p.nq))
         reports = []
