@@ -653,3 +653,43 @@ def test_remembered_path_bounds_follow_the_path(model, collision, checker):
     assert c1[5] != c2[5]
     for got, want in zip(checker.segments_clearance(Q2), fresh.segments_clearance(Q2)):
         np.testing.assert_array_equal(got, want)
+
+
+def test_options_route_flat_names_to_each_mode():
+    """One flat mapping (as the CLI passes it): shared names set both modes, a mode's own name
+    that mode only; unknown names list the valid ones; diagnostics get a flat dict."""
+    from retarget.mapping.optimised.problem import Options, StreamingOptions, TrajectoryOptions
+
+    opt = Options.from_mapping({"max_iterations": 3, "respect_velocity": False, "always_sqp": True})
+    assert opt.streaming.max_iterations == opt.trajectory.max_iterations == 3
+    assert opt.streaming.respect_velocity is False and opt.trajectory.always_sqp is True
+    assert not hasattr(opt.trajectory, "respect_velocity") and not hasattr(opt.streaming, "always_sqp")
+    assert opt.max_iterations == 3 and opt.respect_velocity is False  # flat reading still works
+    assert opt.streaming.merit_buffer == 0.5 and opt.trajectory.merit_buffer == 1.0  # per-mode defaults
+    flat = opt.as_dict()
+    assert flat["always_sqp"] is True and flat["streaming_solver"] == "daqp"
+    json.dumps(flat)
+    from_mode = Options.from_mapping(StreamingOptions(max_iterations=2))
+    assert from_mode.trajectory.max_iterations == 2 and from_mode.trajectory.merit_buffer == 1.0
+    assert isinstance(Options().trajectory, TrajectoryOptions)
+    with pytest.raises(UnknownNameError, match="warm_start_rounds"):
+        Options.from_mapping({"warm_start_round": 2})
+
+
+def test_initial_guess_hook_starts_the_sqp(model, collision):
+    """The one initial-guess hook: called with the frames to start, its poses (clipped to the
+    limits) are where streaming's first frame and the trajectory start."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+
+    demo = demonstration_from_robot(model, random_joint_path(model, collision, 6, seed=1))
+    seen = []
+
+    def hook(problem, frames):
+        seen.append(np.asarray(frames).tolist())
+        return np.broadcast_to(problem.q_home, (len(frames), problem.nq)) + 10.0  # far outside: clipped
+
+    for mode in ("trajectory", "streaming"):
+        path = retarget_optimised(demo, mode=mode, model=model, collision=collision, initial_guess=hook)
+        _assert_safe(path, model, collision)
+    assert seen[0] == list(range(6)) and seen[1] == [0]

@@ -103,3 +103,43 @@ def test_single_configurations_are_remembered_and_bounds_function_used(model, co
     batch.bounds_function = bounds
     other = _random_q(model, 14, 2)
     assert np.all(batch.clearances(other)[0] == 0.5) and calls == [(2, model.nq)]
+
+
+def test_symbolic_kinematics_is_the_numeric_kinematics(model):
+    """The CasADi FK (BatchKinematics.symbolic) gives the NumPy/Pinocchio FK's frames to 1e-12."""
+    import casadi as ca
+
+    from solvers.batch_kinematics import BatchKinematics
+
+    frames = ("RightHand_link", "LeftElbowRoll_link", "HeadPitch_link")
+    kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
+    q = ca.SX.sym("q", model.nq)
+    fk = kin.symbolic(q)
+    f = ca.Function("fk", [q], [ca.vertcat(*[ca.vertcat(ca.vec(fk.rotation(n)), fk.position(n)) for n in frames])])
+    Q = _random_q(model, 3, 4)
+    state = kin.compute(Q)
+    for n, qn in enumerate(Q):
+        out = np.asarray(f(qn)).ravel().reshape(len(frames), 12)
+        for k in range(len(frames)):
+            np.testing.assert_allclose(out[k, :9].reshape(3, 3, order="F"), state.rotations[n, k], atol=1e-12)
+            np.testing.assert_allclose(out[k, 9:], state.positions[n, k], atol=1e-12)
+
+
+def test_segment_parameters_are_the_same_formulas_symbolically():
+    """segment_parameters over CasADi expressions gives the NumPy closest points (parallel,
+    crossing, point-like and general segments)."""
+    import casadi as ca
+
+    from solvers.segments import CasadiOps, closest_points_batch, segment_parameters
+
+    x = ca.SX.sym("x", 12)
+    a0, a1, b0, b1 = x[0:3], x[3:6], x[6:9], x[9:12]
+    s, t = segment_parameters(a1 - a0, b1 - b0, a0 - b0, CasadiOps())
+    f = ca.Function("closest", [x], [ca.vertcat(a0 + s * (a1 - a0), b0 + t * (b1 - b0))])
+    rng = np.random.default_rng(8)
+    cases = [rng.normal(size=12) for _ in range(20)]
+    cases += [np.r_[0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0.0], np.r_[0, 0, 0, 1, 0, 0, 0.5, -1, 0, 0.5, 1, 0.0],
+              np.r_[0.2, 0.3, 0, 0.2, 0.3, 0, 0, 0, 0, 1, 0, 0.0]]
+    for c in cases:
+        want = np.concatenate(closest_points_batch(c[0:3], c[3:6], c[6:9], c[9:12]))
+        np.testing.assert_allclose(np.asarray(f(c)).ravel(), want, atol=1e-12)

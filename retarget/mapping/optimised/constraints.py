@@ -78,11 +78,15 @@ class Rows(NamedTuple):
                  target: np.ndarray, a: Any = 1.0, b: Any = 0.0) -> "Rows":
         """Rows ``distance + gradient·Δ ≥ target`` (arrays ``(M,)``, gradient ``(M, nq)``)."""
         M = len(pair)
-        return Rows(np.asarray(frame, dtype=int).reshape(M), np.asarray(gradient, dtype=float).reshape(M, -1),
-                    np.asarray(target - distance, dtype=float), np.broadcast_to(np.asarray(a, float), (M,)),
-                    np.broadcast_to(np.asarray(b, float), (M,)), np.asarray(pair, dtype=int))
+        a = a if isinstance(a, np.ndarray) else np.full(M, float(a))
+        b = b if isinstance(b, np.ndarray) else np.full(M, float(b))
+        return Rows(np.asarray(frame, dtype=int), np.asarray(gradient, dtype=float).reshape(M, -1),
+                    np.asarray(target - distance, dtype=float), a, b, np.asarray(pair, dtype=int))
 
     def concat(self, *others: "Rows") -> "Rows":
+        others = tuple(o for o in others if o.frame.size)
+        if not others:
+            return self
         return Rows(*(np.concatenate(parts) for parts in zip(self, *others)))
 
 
@@ -132,6 +136,8 @@ class FrameCollision(NamedTuple):
     def penalty(self, contacts: tuple[np.ndarray, ...], n_frames: int) -> np.ndarray:
         n, i, d, _grad = contacts
         excess = np.maximum(0.0, self.checker.margins[i] + self.merit_buffer * self.buffer_m - d)
+        if n_frames == 1:
+            return np.array([excess.sum()])
         return np.bincount(n, weights=excess, minlength=n_frames)
 
 

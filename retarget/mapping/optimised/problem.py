@@ -164,8 +164,10 @@ class Options:
             return cls()
         if isinstance(values, Options):
             return values
-        if isinstance(values, SQPOptions):
-            values = {f.name: getattr(values, f.name) for f in fields(values)}
+        if isinstance(values, SQPOptions):  # one mode's options: the names it changed
+            default = type(values)()
+            values = {f.name: getattr(values, f.name) for f in fields(values)
+                      if getattr(values, f.name) != getattr(default, f.name)}
         names = cls.names()
         for key in values:
             if key not in names:

@@ -149,6 +149,7 @@ class QPLayout:
         blocks = sps.kron(sps.eye(N), np.asarray(block_mask, dtype=float), format="csc")
         H_path = sps.csr_matrix((n, n)) if H_path is None else sps.csr_matrix(H_path)
         self.H_path = H_path
+        self._has_path = bool(H_path.nnz)
         pattern = sps.block_diag([blocks + abs(H_path) + sps.eye(n), sps.eye(m)], format="csc")
         pattern.data[:] = 1.0
         # distance-row slots: row (k, s) spans the columns of frames k and k+1
@@ -163,6 +164,7 @@ class QPLayout:
         bi, bj = np.nonzero(block_mask)
         kk = np.repeat(np.arange(N), bi.size)
         self.block_ij = (bi, bj)
+        self._dense_blocks = bool(np.all(block_mask))  # nonzero() then lists them in ravel order
         self.h_block_pos = find_h(kk * nq + np.tile(bi, N), kk * nq + np.tile(bj, N))
         coo = H_path.tocoo()
         self.h_base = np.zeros(self.qp.h_nnz)
@@ -182,6 +184,7 @@ class QPLayout:
         has_next = frame_of_row < N - 1
         self.a_pos[:, 1, :].flat[np.flatnonzero(has_next)] = find_a(rows[has_next], cols[has_next] + nq)
         self._g_slack = np.full(m, SLACK_LINEAR)
+        self._zeros_m, self._inf_m = np.zeros(m), np.full(m, INF)
 
     def place(self, rows: Rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rows]:
         """The ``rows_per_frame`` tightest rows of each frame in their slots:
@@ -191,13 +194,19 @@ class QPLayout:
         lba = np.full(self.m, -INF)
         if rows.frame.size == 0:
             return A, lba, np.empty(0, int), rows
-        order = np.lexsort((-rows.lb, rows.frame))  # by frame, tightest (largest lb) first
-        f = rows.frame[order]
-        start = np.searchsorted(f, f, side="left")
-        rank = np.arange(f.size) - start
-        keep = order[rank < S]
-        kept = Rows(*(x[keep] for x in rows))
-        slot = kept.frame * S + (rank[rank < S])
+        if N == 1:  # one frame (streaming): the tightest rows
+            if rows.frame.size <= S:
+                kept, slot = rows, np.arange(rows.frame.size)
+            else:
+                keep = np.argsort(-rows.lb)[:S]
+                kept, slot = Rows(*(x[keep] for x in rows)), np.arange(S)
+        else:
+            order = np.lexsort((-rows.lb, rows.frame))  # by frame, tightest (largest lb) first
+            f = rows.frame[order]
+            rank = np.arange(f.size) - np.searchsorted(f, f, side="left")
+            keep, rank = order[rank < S], rank[rank < S]
+            kept = Rows(*(x[keep] for x in rows))
+            slot = kept.frame * S + rank
         A[self.a_pos[slot, 0].ravel()] = (kept.a[:, None] * kept.G).ravel()
         nxt = self.a_pos[slot, 1]
         ok = (nxt[:, 0] >= 0) & (kept.b != 0.0)
@@ -210,9 +219,10 @@ class QPLayout:
                 ) -> tuple[QPNumbers, Rows]:
         """The QP at ``Q``: frame blocks, path terms, rows; and the rows kept."""
         H = self.h_base.copy()
-        H[self.h_block_pos] += H_blocks[:, self.block_ij[0], self.block_ij[1]].ravel()
+        H[self.h_block_pos] += (H_blocks.ravel() if self._dense_blocks
+                                else H_blocks[:, self.block_ij[0], self.block_ij[1]].ravel())
         g = g_blocks.ravel()
-        if self.H_path.nnz:
+        if self._has_path:
             g = g + self.H_path @ Q.ravel()
         A, lba, _slot, kept = self.place(rows)
         return QPNumbers(H, np.concatenate([g, self._g_slack]), A, lba, kept), kept
@@ -234,9 +244,9 @@ class QPLayout:
             rows = numbers.rows
             if (np.all(dq >= box.lower) and np.all(dq <= box.upper)
                     and np.all((rows.a[:, None] * rows.G) @ dq >= rows.lb)):
-                return np.concatenate([dq, np.zeros(self.m)])
-        lbx = np.concatenate([box.lower, np.zeros(self.m)])
-        ubx = np.concatenate([box.upper, np.full(self.m, INF)])
+                return np.concatenate([dq, self._zeros_m])
+        lbx = np.concatenate([box.lower, self._zeros_m])
+        ubx = np.concatenate([box.upper, self._inf_m])
         return self.qp.solve(numbers.H, numbers.g, numbers.A, numbers.lba, None, lbx, ubx,
                              warm_start=self.warm_start).x
 
@@ -277,42 +287,37 @@ def trust_region_sqp(model: SQPModel, lin: Linearisation, options: Any) -> SQPRe
         frame_step = np.max(np.abs(dQ), axis=1)
         Q_new = np.clip(Q + dQ, model.lower, model.upper)
         if frame_step.max() < opt.step_tolerance_rad:
-            Q = Q_new
-            checked = model.exact_check(Q)
-            if checked is None:
-                status = "solved"
-                break
-            lin = checked
-            continue
-        lin_new = model.linearise(Q_new, model=False)
-        predicted = lin.value - layout.predicted_value(lin, x)
-        actual = lin.value - lin_new.value
-        total_pred, total_act = float(np.sum(predicted)), float(np.sum(actual))
-        poor = actual < opt.shrink_below * predicted - 1e-12
-        good = (actual > opt.grow_above * predicted) & (frame_step > opt.accurate_ratio * radius)
-        converged = False
-        if lin_new.merit <= lin.merit + 1e-12 * abs(lin.merit):
-            # creeping along a flat valley (the merit no longer changes), or the QP model was
-            # accurate and no trust region bound (the next step would be tiny): converged,
-            # pending the exact check
-            converged = opt.merit_rtol > 0 and lin.merit - lin_new.merit < opt.merit_rtol * abs(lin.merit)
-            converged |= total_act >= opt.accurate_ratio * total_pred and bool(
-                np.all(frame_step < opt.accurate_ratio * radius))
-            Q, lin = Q_new, lin_new
-            radius = np.where(poor, 0.5 * frame_step, radius)
-            radius = np.where(good, np.minimum(2.0 * radius, opt.trust_region_rad), radius)
+            Q, check = Q_new, True
         else:
-            rejected += 1
-            # the model promised (next to) nothing and the step made it worse: Q is already a
-            # stationary point up to round-off
-            converged = total_pred <= 1e-6 * (1e-3 + abs(lin.merit))
-            shrink = poor if poor.any() else np.ones(N, dtype=bool)
-            radius = np.where(shrink, opt.rejected_shrink * frame_step, radius)
-        radius = np.maximum(radius, 0.5 * opt.step_tolerance_rad)
-        if converged:
+            lin_new = model.linearise(Q_new, model=False)
+            predicted = lin.value - layout.predicted_value(lin, x)
+            actual = lin.value - lin_new.value
+            total_pred, total_act = float(np.sum(predicted)), float(np.sum(actual))
+            poor = actual < opt.shrink_below * predicted - 1e-12
+            good = (actual > opt.grow_above * predicted) & (frame_step > opt.accurate_ratio * radius)
+            if lin_new.merit <= lin.merit + 1e-12 * abs(lin.merit):
+                # creeping along a flat valley (the merit no longer changes), or the QP model was
+                # accurate and no trust region bound (the next step would be tiny): converged,
+                # pending the exact check
+                check = opt.merit_rtol > 0 and lin.merit - lin_new.merit < opt.merit_rtol * abs(lin.merit)
+                check |= total_act >= opt.accurate_ratio * total_pred and bool(
+                    np.all(frame_step < opt.accurate_ratio * radius))
+                Q, lin = Q_new, lin_new
+                if not check:
+                    radius = np.where(poor, 0.5 * frame_step, radius)
+                    radius = np.where(good, np.minimum(2.0 * radius, opt.trust_region_rad), radius)
+            else:
+                rejected += 1
+                # the model promised (next to) nothing and the step made it worse: Q is already
+                # a stationary point up to round-off
+                check = total_pred <= 1e-6 * (1e-3 + abs(lin.merit))
+                shrink = poor if poor.any() else np.ones(N, dtype=bool)
+                radius = np.where(shrink, opt.rejected_shrink * frame_step, radius)
+            radius = np.maximum(radius, 0.5 * opt.step_tolerance_rad)
+        if check:
             checked = model.exact_check(Q)
             if checked is None:
                 status = "solved"
                 break
-            lin = checked
+            lin = checked  # the violations are rows now: the next step sees them
     return SQPResult(Q=Q, status=status, iterations=iterations, rejected=rejected, reason=reason)

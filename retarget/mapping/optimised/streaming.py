@@ -105,7 +105,7 @@ class StreamingSolver:
         self._k = 0
         self._terms: list[Any] = []
         self._params: np.ndarray | None = None
-        self._segment_rows = Rows.empty(nq)
+        self._no_rows = self._segment_rows = Rows.empty(nq)
         self._velocity: VelocityBound | None = None
         self._verified: tuple[bool, float, str] | None = None
         self._active: set[int] = set()
@@ -225,7 +225,7 @@ class StreamingSolver:
         self.prepare()
         if self._compiled:
             self._params = self._compiled.parameters(self._terms, k)
-        self._segment_rows = Rows.empty(p.nq)
+        self._segment_rows = self._no_rows
         self._verified = None
         self._active = set()
 

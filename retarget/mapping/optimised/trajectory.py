@@ -139,6 +139,42 @@ class TrajectorySolver:
             self.active_pairs[k].add(self.p.checker.pair_name(pair))
 
     # ------------------------------------------------------------ solve
+    def _banded_step(self, H: np.ndarray, g: np.ndarray, Q: np.ndarray, lam: float) -> np.ndarray | None:
+        """The damped Gauss-Newton step ``(H_blocks + H_path + λI) Δq = −g`` by one banded
+        Cholesky solve, ``(N, nq)``; None if the system is not positive definite.
+
+        Projected Newton (Bertsekas): joints at a limit that the gradient pushes outward are
+        held this step (clipping them after the solve would spoil the other joints' step).
+        """
+        from scipy.linalg import LinAlgError, solveh_banded
+
+        p = self.p
+        N, nq = Q.shape
+        n_var = N * nq
+        if getattr(self, "_band_cols", None) is None or self._band_cols[0] != N:
+            frames = np.arange(N)
+            self._band_cols = (N, {u: (frames[:, None] * nq + np.arange(nq - u)[None]).ravel() for u in range(nq)})
+        cols = self._band_cols[1]
+        ab = self.ab_path.copy()
+        for u in range(nq):  # the frame blocks' lower diagonals
+            i = np.arange(nq - u)
+            ab[u, cols[u]] += H[:, i + u, i].ravel()
+        ab[0] += lam
+        q_flat = Q.ravel()
+        held = (((q_flat <= np.tile(p.lower, N) + 1e-9) & (g > 0))
+                | ((q_flat >= np.tile(p.upper, N) - 1e-9) & (g < 0)))
+        rhs = -g
+        if held.any():
+            free = (~held).astype(float)
+            for u in range(1, self.bandwidth + 1):
+                ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
+            ab[0, held] = 1.0
+            rhs = np.where(held, 0.0, rhs)
+        try:
+            return solveh_banded(ab, rhs, lower=True, check_finite=False).reshape(N, nq)
+        except (LinAlgError, ValueError):
+            return None
+
     def smoothed_warm_start(self, Q: np.ndarray, iterations: int = 4, collision_weight: float = 3e3,
                             rtol: float = 1e-3, outer: int = 1, growth: float = 10.0,
                             tolerance_m: float = 0.0) -> tuple[np.ndarray, int, float]:
@@ -158,8 +194,6 @@ class TrajectorySolver:
             The path, the Gauss-Newton steps taken, and the largest remaining violation of
             ``margin + buffer − d`` over the near pairs (m; ≤ 0 means every row holds).
         """
-        from scipy.linalg import LinAlgError, solveh_banded
-
         p, opt = self.p, self.options
         N, nq = Q.shape
         frames = np.arange(N)
@@ -194,34 +228,14 @@ class TrajectorySolver:
             return H, g.ravel() + Hq, merit, (n, i, c, d, grad, reach)
 
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
-        lower_flat, upper_flat, n_var = np.tile(p.lower, N), np.tile(p.upper, N), N * nq
         terms = frame_terms(Q)
         H, g, merit, near = evaluate(Q, terms)
         lam = 1e-3
         steps = 0
-        cols = {u: (frames[:, None] * nq + np.arange(nq - u)[None]).ravel() for u in range(nq)}
         for round_ in range(outer + 1):
             for _ in range(iterations):
-                ab = self.ab_path.copy()
-                for u in range(nq):  # the frame blocks' lower diagonals
-                    i = np.arange(nq - u)
-                    ab[u, cols[u]] += H[:, i + u, i].ravel()
-                ab[0] += lam
-                # projected Newton (Bertsekas): joints at a limit that the gradient pushes
-                # outward are held this step (clipping them after the solve would spoil the
-                # other joints' step)
-                q_flat = Q.ravel()
-                held = ((q_flat <= lower_flat + 1e-9) & (g > 0)) | ((q_flat >= upper_flat - 1e-9) & (g < 0))
-                rhs = -g
-                if held.any():
-                    free = (~held).astype(float)
-                    for u in range(1, self.bandwidth + 1):
-                        ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
-                    ab[0, held] = 1.0
-                    rhs = np.where(held, 0.0, rhs)
-                try:
-                    dQ = solveh_banded(ab, rhs, lower=True, check_finite=False).reshape(N, nq)
-                except (LinAlgError, ValueError):
+                dQ = self._banded_step(H, g, Q, lam)
+                if dQ is None:
                     break
                 steps += 1
                 dQ = np.clip(dQ, -opt.trust_region_rad, opt.trust_region_rad)
