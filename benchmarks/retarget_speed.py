@@ -97,7 +97,7 @@ def _peer(demo, model, repeats=1):
     except ImportError as exc:
         print(f"peer skipped: dex-retargeting not importable ({exc}); pip install torch==2.13.0 dex-retargeting")
         return None
-    from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
+    from retarget.links import ARM_LINKS, human_directions, prepare
     from retarget.motion import JointPath
     from retarget.robot import home_pose, urdf_path
 
