@@ -693,3 +693,31 @@ def test_initial_guess_hook_starts_the_sqp(model, collision):
         path = retarget_optimised(demo, mode=mode, model=model, collision=collision, initial_guess=hook)
         _assert_safe(path, model, collision)
     assert seen[0] == list(range(6)) and seen[1] == [0]
+
+
+def test_qp_layout_places_the_tightest_rows_of_each_frame_in_its_slots():
+    """Known answer: 3 frames, 2 slots each; frame 0 has three rows (the loosest is left out),
+    a segment row of frame 1 spans frames 1 and 2 with weights (1 − t, t), the last frame's
+    row has no next frame; the QP then holds exactly those rows."""
+    from retarget.mapping.optimised.constraints import Rows
+    from retarget.mapping.optimised.sqp import QPLayout
+    from solvers.qp import INF
+
+    nq = 2
+    layout = QPLayout(3, nq, 2, np.ones((nq, nq), dtype=bool), solver="osqp")
+    G = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 0.0], [0.0, 3.0]])
+    rows = Rows(frame=np.array([0, 0, 0, 1, 2]), G=G, lb=np.array([-0.3, 0.1, 0.2, 0.05, 0.4]),
+                a=np.array([1.0, 1.0, 1.0, 0.75, 1.0]), b=np.array([0.0, 0.0, 0.0, 0.25, 0.0]),
+                pair=np.arange(5))
+    A_vals, lba, slot, kept = layout.place(rows)
+    assert sorted(kept.pair.tolist()) == [1, 2, 3, 4]  # row 0 (the loosest of frame 0) is out
+    rr, cc = layout.qp.a_index()
+    A = np.zeros((layout.m, layout.n + layout.m))
+    A[rr, cc] = A_vals
+    np.testing.assert_array_equal(A[:, layout.n:], np.eye(layout.m))  # one slack per slot
+    np.testing.assert_allclose(lba, [0.2, 0.1, 0.05, -INF, 0.4, -INF])
+    np.testing.assert_allclose(A[0, :layout.n], [1, 1, 0, 0, 0, 0])  # frame 0, tightest first
+    np.testing.assert_allclose(A[1, :layout.n], [0, 1, 0, 0, 0, 0])
+    np.testing.assert_allclose(A[2, :layout.n], [0, 0, 1.5, 0, 0.5, 0])  # segment row: 0.75·G | 0.25·G
+    np.testing.assert_allclose(A[4, :layout.n], [0, 0, 0, 0, 0, 3])
+    assert not A[3, :layout.n].any() and not A[5, :layout.n].any()
