@@ -194,12 +194,14 @@ class QPLayout:
         lba = np.full(self.m, -INF)
         if rows.frame.size == 0:
             return A, lba, np.empty(0, int), rows
-        if N == 1:  # one frame (streaming): the tightest rows
-            if rows.frame.size <= S:
-                kept, slot = rows, np.arange(rows.frame.size)
-            else:
+        if N == 1:  # one frame (streaming): the tightest rows, no next frame
+            if rows.frame.size > S:
                 keep = np.argsort(-rows.lb)[:S]
-                kept, slot = Rows(*(x[keep] for x in rows)), np.arange(S)
+                rows = Rows(*(x[keep] for x in rows))
+            M = rows.frame.size
+            A[self.a_pos[:M, 0].ravel()] = (rows.a[:, None] * rows.G).ravel()
+            lba[:M] = rows.lb
+            return A, lba, np.arange(M), rows
         else:
             order = np.lexsort((-rows.lb, rows.frame))  # by frame, tightest (largest lb) first
             f = rows.frame[order]
@@ -253,9 +255,12 @@ class QPLayout:
     def predicted_value(self, lin: Linearisation, x: np.ndarray) -> np.ndarray:
         """``(N,)`` per-frame value the QP model predicts after step ``x``."""
         N, nq = self.N, self.nq
-        dQ = x[: self.n].reshape(N, nq)
         Hb, gb = lin.blocks
-        quad = np.einsum("ni,ni->n", gb, dQ) + 0.5 * np.einsum("ni,nij,nj->n", dQ, Hb, dQ)
+        if N == 1:
+            dq = x[:nq]
+            return lin.cost + (gb[0] @ dq + 0.5 * dq @ Hb[0] @ dq + SLACK_LINEAR * x[nq:].sum())
+        dQ = x[: self.n].reshape(N, nq)
+        quad = np.einsum("ni,ni->n", gb + 0.5 * (Hb @ dQ[..., None])[..., 0], dQ)  # gᵀΔq + ½ΔqᵀHΔq
         return lin.cost + quad + SLACK_LINEAR * x[self.n:].reshape(N, self.S).sum(axis=1)
 
 
