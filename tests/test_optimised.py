@@ -600,13 +600,21 @@ def test_a_new_cost_term_is_one_class_used_by_both_paths(model, collision):
         problem = Problem(demo, model=model, collision=collision, weights=Weights(),
                           options=Options.from_mapping({"compiled_streaming": fast}),
                           q_linear=np.broadcast_to(q_home, (demo.n_frames, len(q_home))), q_home=q_home,
-                          limits=limits)
-        problem.frame_costs.append(JointTargetCost(2, 0.4, 5.0))
+                          limits=limits, extra_terms=[JointTargetCost(2, 0.4, 5.0)])
+        assert isinstance(problem.frame_costs[-1], JointTargetCost)
         solver = StreamingSolver(problem)
         solver.prepare()
         assert bool(solver._compiled) is fast
         outputs[fast] = solver.run()[0]
     np.testing.assert_allclose(outputs[True], outputs[False], atol=1e-6)
+    # the NumPy (trajectory) path uses it too: the joint is pulled toward the value
+    from retarget.mapping.optimised import retarget_optimised
+
+    names = tuple(model.joint_names)
+    free = retarget_optimised(demo, model=model, collision=collision).reordered(names).positions
+    held = retarget_optimised(demo, model=model, collision=collision,
+                              extra_terms=[JointTargetCost(2, 0.4, 5.0)]).reordered(names).positions
+    assert np.mean(np.abs(held[:, 2] - 0.4)) < 0.5 * np.mean(np.abs(free[:, 2] - 0.4))
 
 
 def test_streaming_same_motion_with_and_without_the_compiled_path(model, collision):

@@ -64,6 +64,7 @@ def retarget_optimised(
     collision: Any = None,
     options: dict[str, Any] | Any = None,
     initial_guess: Any = None,
+    extra_terms: Any = (),
 ) -> JointPath:
     """Collision-free robot motion whose link directions follow the demonstration.
 
@@ -79,6 +80,7 @@ def retarget_optimised(
         initial_guess: optional hook ``(problem, frames) -> (n, nq)`` starting configurations
             (rad, model joint order) replacing ``options["initial"]``
             (:meth:`~.problem.Problem.initial_guess`).
+        extra_terms: further cost terms (:class:`~.costs.FrameTerm` objects) on every frame.
 
     Returns:
         A :class:`JointPath` (radians, QT_JOINT_NAMES order, ``method="optimised"``), every
@@ -104,7 +106,7 @@ def retarget_optimised(
     torso = prepare(demo, mirror=mirror)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
                       q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits,
-                      initial_guess=initial_guess)
+                      initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
     if mode == "streaming" or independent:
         from retarget.mapping.optimised.streaming import StreamingSolver

@@ -229,11 +229,14 @@ class Problem:
         initial_guess: optional hook ``(problem, frames (n,)) -> (n, nq)`` (rad, model
             order): the SQP's starting configurations of those frames, replacing
             ``options.initial`` (see :meth:`initial_guess`).
+        extra_terms: further :class:`~.costs.FrameTerm` objects, added to the frame costs of
+            every demonstration this problem is given (both solver paths use them).
     """
 
     def __init__(self, demo: Demonstration, *, model: Any, collision: Any, weights: Weights,
                  options: Options, q_linear: np.ndarray, q_home: np.ndarray, limits: Any,
-                 initial_guess: Callable[["Problem", np.ndarray], np.ndarray] | None = None) -> None:
+                 initial_guess: Callable[["Problem", np.ndarray], np.ndarray] | None = None,
+                 extra_terms: Sequence[Any] = ()) -> None:
         if demo.n_frames == 0:
             raise InputError("demonstration has zero frames", file=demo.source or None)
         self.model = model
@@ -245,6 +248,7 @@ class Problem:
         self.velocity = np.asarray(limits.velocity, dtype=float)
         self.q_home = np.asarray(q_home, dtype=float)
         self.initial_guess_hook = initial_guess
+        self.extra_terms = list(extra_terms)
         self.checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model,
                                         segment_tolerance_m=self.options.segment_tolerance_m)
         self.set_demonstration(demo, q_linear)
@@ -284,6 +288,7 @@ class Problem:
             if weight > 0 and joint in model.joint_names:
                 mask = np.array([n == joint for n in model.joint_names], dtype=float)
                 self.frame_costs.append(PostureCost(name, self.q_linear, weight, mask))
+        self.frame_costs += self.extra_terms
 
     def initial_guess(self, frames: np.ndarray | None = None) -> np.ndarray:
         """``(n, nq)`` starting configurations of ``frames`` (default: every frame), rad.
