@@ -18,6 +18,11 @@ set-up and the exact checks weigh more): wave-hand trajectory 0.27-0.42 ms/frame
 chicken-wing 0.41-0.44, 5.5-6.0x (it used to need the SQP after the warm start: 1.8-1.9
 ms/frame, 1.2x). Streaming ~3x on both.
 
+After the optimisation-core redesign (terms with one protocol, one SQP driver; issue 11), on the
+same clip with the machine loaded (load average 7-10, so absolute times 2-5x the above), four runs
+of the new code: streaming 3.7-5.7x, trajectory 24-51x (min/min); the old code in the same window
+2.3-3.7x and 15-29x; pose error and collision frames identical to the old code's.
+
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
 one frame at a time from the previous result, inside the joint limits; it has no
