@@ -54,9 +54,9 @@ def run(args: argparse.Namespace) -> int:
     result = {**with_statistics(raw), "engine": ran}  # which engine, how many workers: in report.json too
     report = write_report(result, args.out, notes=[engine_note(ran)]) if args.out else None
     if args.json:
-        from retarget.motion import _jsonable
+        from retarget.motion import jsonable
 
-        print(json.dumps(_jsonable(result), indent=1))
+        print(json.dumps(jsonable(result), indent=1))
     else:
         print(format_table(result))
         print(engine_note(ran), file=sys.stderr)
