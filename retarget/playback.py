@@ -10,7 +10,7 @@ sample is checked against the collision model (``solvers.collision``). A
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,11 @@ from typing import Any
 import numpy as np
 
 from retarget.motion import JointPath
+
+
+#: Samples evaluated at once by the batch clearance (bounds memory: ~P x 8 floats per sample
+#: per intermediate array, a few MB per chunk for QTrobot's 28 pairs).
+CHUNK_SAMPLES = 4096
 
 
 @dataclass(frozen=True)
@@ -28,7 +33,8 @@ class PlaybackReport:
         times: ``(K,)`` sample times, s.
         clearance_m: ``(K,)`` smallest clearance (distance - margin) over all pairs, m.
         distance_m: ``(K,)`` smallest distance over all pairs (no margin), m.
-        worst_pair: per sample, the pair ``(a, b)`` of ``clearance_m``.
+        worst_pair_index: ``(K,)`` per sample, the index into ``pair_names`` of ``clearance_m``.
+        pair_names: the collision pairs ``(a, b)`` checked.
         collision_samples: samples with a distance <= 0.
         margin_violation_samples: samples with a clearance < 0.
         first_contact_time_s / first_contact_pair: first sample with a distance <= 0 (None if none).
@@ -39,7 +45,8 @@ class PlaybackReport:
     times: np.ndarray
     clearance_m: np.ndarray
     distance_m: np.ndarray
-    worst_pair: tuple[tuple[str, str], ...]
+    worst_pair_index: np.ndarray
+    pair_names: tuple[tuple[str, str], ...]
     collision_samples: int
     margin_violation_samples: int
     first_contact_time_s: float | None
@@ -52,6 +59,11 @@ class PlaybackReport:
     @property
     def collides(self) -> bool:
         return self.collision_samples > 0
+
+    @property
+    def worst_pair(self) -> tuple[tuple[str, str], ...]:
+        """Per sample, the pair ``(a, b)`` of ``clearance_m``."""
+        return tuple(self.pair_names[int(i)] for i in self.worst_pair_index)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready facts (no curves)."""
@@ -73,55 +85,148 @@ def playback_times(motion: JointPath, max_step_s: float = 0.005) -> np.ndarray:
     t = motion.times
     if t.size < 2:
         return t.copy()
-    pieces = []
-    for a, b in zip(t[:-1], t[1:]):
-        k = max(1, int(math.ceil((b - a) / max_step_s - 1e-9)))
-        pieces.append(np.linspace(a, b, k + 1)[:-1])
-    pieces.append(t[-1:])
-    return np.concatenate(pieces)
+    gaps = np.diff(t)
+    k = np.maximum(1, np.ceil(gaps / max_step_s - 1e-9).astype(int))
+    if np.all(k == 1):
+        return t.copy()
+    seg = np.repeat(np.arange(gaps.size), k)
+    frac = (np.arange(seg.size) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    return np.concatenate([t[seg] + frac * gaps[seg], t[-1:]])
+
+
+def _batch_for(collision_model: Any, names: tuple[str, ...]):
+    """The model's :class:`solvers.clearance.BatchClearance` (cached on the model), or None for
+    models that only answer ``distances(q)`` (stand-ins in tests)."""
+    robot = getattr(collision_model, "model", None)
+    if not (hasattr(collision_model, "geometries") and hasattr(robot, "pinocchio_model")):
+        return None
+    cache = getattr(collision_model, "_playback_batches", None)
+    if cache is None:
+        cache = {}
+        try:
+            collision_model._playback_batches = cache
+        except AttributeError:
+            pass
+    if names not in cache:
+        from solvers.clearance import BatchClearance
+
+        cache[names] = BatchClearance(collision_model, names, robot.pinocchio_model)
+    return cache[names]
+
+
+def _sample_distances(collision_model: Any, Q: np.ndarray):
+    """``(K, P)`` distances and ``(P,)`` margins, one ``distances(q)`` call per sample (stand-ins)."""
+    rows, pairs = [], None
+    for q in Q:
+        ds = collision_model.distances(q)
+        pairs = pairs or [pd.pair for pd in ds]
+        rows.append([pd.distance for pd in ds])
+    margins = np.array([float(p.margin) for p in pairs or ()])
+    return np.array(rows).reshape(Q.shape[0], -1), margins, tuple((p.a, p.b) for p in pairs or ())
+
+
+def _interp_rows(times: np.ndarray, m: JointPath) -> np.ndarray:
+    if m.n_frames < 2:
+        return np.repeat(m.positions[:1], times.size, axis=0)
+    i = np.clip(np.searchsorted(m.times, times, side="right") - 1, 0, m.n_frames - 2)
+    t0, t1 = m.times[i], m.times[i + 1]
+    w = np.clip((times - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0, 1.0)[:, None]
+    return (1.0 - w) * m.positions[i] + w * m.positions[i + 1]
 
 
 def check_playback(motion: JointPath, collision_model: Any, *, max_step_s: float = 0.005,
-                   joint_names: tuple[str, ...] | None = None) -> PlaybackReport:
+                   joint_names: tuple[str, ...] | None = None, progress: Any = None) -> PlaybackReport:
     """Check every sample (step <= ``max_step_s``) of ``motion`` against ``collision_model``.
+
+    A real :class:`solvers.collision.CollisionModel` is evaluated in whole chunks of
+    :data:`CHUNK_SAMPLES` samples (:meth:`solvers.clearance.BatchClearance.pair_distances`:
+    closed form for sphere/capsule pairs, FCL only for other shapes), so memory stays bounded
+    on long motions; any other object answering ``distances(q)`` is asked sample by sample.
 
     Args:
         motion: timed (or untimed: then its frames are checked at their times).
         collision_model: a ``solvers.collision.CollisionModel`` (``distances(q)``), joints in
             ``joint_names`` order (default: the model's ``joint_names`` if it has them, else
             the motion's order).
+        progress: optional callable ``(samples_done)`` called after each chunk (progress bars).
     """
     if max_step_s <= 0:
         raise ValueError("max_step_s must be > 0")
-    names = joint_names or tuple(getattr(getattr(collision_model, "model", None), "joint_names", ()) or
-                                 motion.joint_names)
-    m = motion.reordered(names) if tuple(motion.joint_names) != tuple(names) else motion
+    names = tuple(joint_names or getattr(getattr(collision_model, "model", None), "joint_names", ()) or
+                  motion.joint_names)
+    m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
     times = playback_times(m, max_step_s)
-    q = np.column_stack([np.interp(times, m.times, m.positions[:, j]) for j in range(len(names))]) \
-        if m.n_frames > 1 else m.positions.copy()
+    batch = _batch_for(collision_model, names)
     clear = np.empty(times.size)
     dist = np.empty(times.size)
-    pairs: list[tuple[str, str]] = []
-    first_t = first_pair = None
-    for k in range(times.size):
-        ds = collision_model.distances(q[k])
-        c = [pd.distance - pd.pair.margin for pd in ds]
-        i = int(np.argmin(c))
-        clear[k] = c[i]
-        dist[k] = min(pd.distance for pd in ds)
-        pairs.append((ds[i].pair.a, ds[i].pair.b))
-        if first_t is None and dist[k] <= 0.0:
-            hit = min(ds, key=lambda pd: pd.distance)
-            first_t, first_pair = float(times[k]), (hit.pair.a, hit.pair.b)
+    worst = np.empty(times.size, dtype=np.int64)
+    nearest = np.empty(times.size, dtype=np.int64)
+    pair_names: tuple[tuple[str, str], ...] = ()
+    for lo in range(0, times.size, CHUNK_SAMPLES):
+        Q = _interp_rows(times[lo:lo + CHUNK_SAMPLES], m)
+        if batch is not None:
+            D, margins = batch.pair_distances(Q), batch.margins
+            pair_names = tuple((p.a, p.b) for p in batch.pairs)
+        else:
+            D, margins, pair_names = _sample_distances(collision_model, Q)
+        C = D - margins
+        worst[lo:lo + Q.shape[0]] = np.argmin(C, axis=1)
+        nearest[lo:lo + Q.shape[0]] = np.argmin(D, axis=1)
+        clear[lo:lo + Q.shape[0]] = np.min(C, axis=1)
+        dist[lo:lo + Q.shape[0]] = np.min(D, axis=1)
+        if progress is not None:
+            progress(Q.shape[0])
+    return _report(times, clear, dist, worst, nearest, pair_names)
+
+
+def _report(times: np.ndarray, clear: np.ndarray, dist: np.ndarray, worst: np.ndarray, nearest: np.ndarray,
+            pair_names: tuple[tuple[str, str], ...]) -> PlaybackReport:
+    hit = dist <= 0.0
+    first = int(np.argmax(hit)) if hit.any() else None
     w = int(np.argmin(clear))
     return PlaybackReport(
-        times=times, clearance_m=clear, distance_m=dist, worst_pair=tuple(pairs),
-        collision_samples=int(np.count_nonzero(dist <= 0.0)),
+        times=times, clearance_m=clear, distance_m=dist, worst_pair_index=worst, pair_names=pair_names,
+        collision_samples=int(np.count_nonzero(hit)),
         margin_violation_samples=int(np.count_nonzero(clear < 0.0)),
-        first_contact_time_s=first_t, first_contact_pair=first_pair,
-        min_clearance_m=float(clear[w]), min_clearance_time_s=float(times[w]), min_clearance_pair=pairs[w],
+        first_contact_time_s=None if first is None else float(times[first]),
+        first_contact_pair=None if first is None else pair_names[int(nearest[first])],
+        min_clearance_m=float(clear[w]), min_clearance_time_s=float(times[w]),
+        min_clearance_pair=pair_names[int(worst[w])],
         max_step_s=float(np.max(np.diff(times))) if times.size > 1 else 0.0,
     )
+
+
+def join_reports(reports: list[PlaybackReport], offsets_s: list[float]) -> PlaybackReport:
+    """One report for motions played one after another: ``reports[i]`` shifted by ``offsets_s[i]``.
+
+    The parts of a bracketed motion meet at a shared sample (the last of one is the first
+    of the next), which is kept once, so no sample is checked twice to build this report.
+    """
+    if len(reports) != len(offsets_s) or not reports:
+        raise ValueError("need one offset per report")
+    names = reports[0].pair_names
+    keep = [np.ones(r.times.size, bool) for r in reports]
+    for k in range(1, len(reports)):
+        keep[k][0] = False if reports[k].times.size > 1 else keep[k][0]
+    cat = lambda f: np.concatenate([f(r)[m] for r, m in zip(reports, keep)])  # noqa: E731
+    times = np.concatenate([r.times[m] + o for r, m, o in zip(reports, keep, offsets_s)])
+    remap = [np.array([names.index(p) for p in r.pair_names], dtype=np.int64) if r.pair_names != names
+             else np.arange(len(names)) for r in reports]
+    worst = np.concatenate([rm[r.worst_pair_index][m] for r, m, rm in zip(reports, keep, remap)])
+    dist = cat(lambda r: r.distance_m)
+    # the nearest pair is only needed at the first contact: take it from that part's report
+    nearest = worst.copy()
+    hit = dist <= 0.0
+    if hit.any():
+        k = int(np.argmax(hit))
+        t = times[k]
+        for r, o in zip(reports, offsets_s):
+            if r.first_contact_pair is not None and abs(r.first_contact_time_s + o - t) < 1e-9:
+                nearest[k] = names.index(r.first_contact_pair)
+                break
+    out = _report(times, cat(lambda r: r.clearance_m), dist, worst, nearest, names)
+    steps = [r.max_step_s for r in reports]
+    return dataclasses.replace(out, max_step_s=max(steps + [out.max_step_s]))
 
 
 def with_playback_check(motion: JointPath, collision_model: Any, **kwargs: Any) -> tuple[JointPath, PlaybackReport]:

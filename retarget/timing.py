@@ -8,14 +8,17 @@ samples and accelerations twice the second divided differences, so
 :func:`verify_motion` reproduces from the file exactly the numbers that
 :func:`time_motion` reported.
 
-Collisions: with a collision model, :func:`time_motion` plays the timed samples
-back and reduces the smoothing where smoothing alone brought a contact.
+What timing did is the motion's :class:`retarget.timed.TimingRecord` (policy, check,
+smoothing, parts, binding limit, clock mapping robot time to the performer's time),
+stored as ``diagnostics["timing"]`` and read with :func:`retarget.timed.timing_of`.
 
-Transitions: :func:`transition` is a timed move, at rest at both ends, between
-two poses (with a collision model: collision-free, through home if the straight
-move is not); :func:`with_transitions` brackets a motion with a move from a start
-pose (home, or the robot's current pose) to its first frame and back home.
-Limits and the home pose come from :mod:`retarget.robot` (one source).
+Collisions: with a collision model, :func:`time_checked` plays the timed samples
+back once (whole batches) and reduces the smoothing where smoothing alone brought a
+contact. Transitions (planned, collision-free moves from rest to rest) are in
+:mod:`retarget.transitions` (``transition`` and ``with_transitions`` are still
+importable from here); :mod:`retarget.pipeline` composes time -> transitions ->
+playback check for every command. Limits and the home pose come from
+:mod:`retarget.robot` (one source).
 """
 
 from __future__ import annotations
@@ -83,34 +86,34 @@ def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
         raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(lim.names)}") from None
 
 
-def _timed_path(path: JointPath, timed, dt: float, lim: Limits, extra: dict[str, Any]) -> JointPath:
+def _timed_path(path: JointPath, timed, dt: float, lim: Limits, smooth_sigma: float, report: tuple[str, ...]
+                ) -> JointPath:
+    from retarget.timed import TimingRecord, binding_limit, with_timing
+
     times, q = timed.dense(dt)
     diag = dict(path.diagnostics)
     diag.pop("playback", None)  # it described the untimed samples
-    diag["timing"] = {
-        "policy": timed.policy,
-        "method": timed.method,
-        "report": list(timed.report),
-        "check": timed.check.as_dict(),
-        "dt": float(times[1] - times[0]) if times.size > 1 else dt,
-        "interpolation": INTERPOLATION_RULE,
-        "waypoint_times": timed.waypoint_times,
-        "source_method": path.method,
-        "source_duration_s": path.duration_s,
-        **extra,
-    }
-    return JointPath(
+    diag.pop("timing", None)
+    out = JointPath(
         joint_names=path.joint_names, times=times, positions=q, method="timed",
         diagnostics=diag, source=path.source, robot=path.robot,
         velocity_limits=lim.velocity, acceleration_limits=lim.acceleration,
     )
+    performer = path.duration_s if path.n_frames > 1 and np.all(np.diff(path.times) >= 0) else None
+    record = TimingRecord(
+        policy=timed.policy, method=timed.method, dt=float(times[1] - times[0]) if times.size > 1 else dt,
+        check=timed.check.as_dict(), report=tuple(timed.report) + report, smooth_sigma=float(smooth_sigma),
+        source_method=path.method, source_duration_s=path.duration_s,
+        waypoint_times=tuple(float(x) for x in timed.waypoint_times),
+        clock_source=tuple(float(x) for x in path.times - path.times[0]),
+        binding=binding_limit(out, performer), interpolation=INTERPOLATION_RULE,
+    )
+    return with_timing(out, record)
 
 
 #: Smoothing (frames) tried in turn by :func:`time_motion` with a collision model when the
 #: smoothed motion collides and the unsmoothed one does not (values below the requested one).
 SMOOTHING_RETRY_SIGMAS: tuple[float, ...] = (1.0, 0.5, 0.0)
-#: Step (s) of the cheap pre-check that rejects a grossly colliding smoothing before the 5 ms check.
-COARSE_CHECK_STEP_S = 0.02
 
 
 def time_motion(
@@ -122,56 +125,58 @@ def time_motion(
     smooth_sigma: float = 2.0,
     collision_model: Any | None = None,
 ) -> JointPath:
-    """Time ``path`` under the servo limits; the result is verified (``diagnostics["timing"]``).
+    """Time ``path`` under the servo limits; the result is verified (:func:`retarget.timed.timing_of`).
 
     Args:
         path: untimed (or timed) motion; for ``policy="demonstrated"`` its
             ``times`` are the human's timing.
-        policy: ``"optimal"`` or ``"demonstrated"``.
-        limits: per-joint limits; default: the robot variant's servo limits.
+        policy: ``"optimal"`` (shortest time) or ``"demonstrated"`` (the performer's speed
+            wherever the servos can follow it, slowed only where they cannot).
+        limits: per-joint limits; default: the robot profile's (:func:`motion_limits`).
         dt: sampling step (s) of the stored samples, <= the control period.
         smooth_sigma: Gaussian smoothing (frames) before timing; recordings are noisy and
             every wiggle costs a slow-down (on ../shared data, sigma 2 makes optimal
             timings 2-4x shorter). 0 disables.
-        collision_model: a ``solvers.collision.CollisionModel``. Smoothing cuts corners and
-            can push an arm into the body, so with a model the timed samples are played
-            back (:func:`retarget.playback.check_playback`, 5 ms) and, if they collide
-            while ``path`` (its frames, linear in between) does not, the motion is re-timed
-            with less smoothing (:data:`SMOOTHING_RETRY_SIGMAS`, down to 0). Each rejected
-            sigma is listed in ``diagnostics["timing"]["rejected_smoothing"]``; the sigma
-            used is ``diagnostics["timing"]["smooth_sigma"]`` and the playback summary is
-            ``diagnostics["playback"]``. A colliding ``path`` is timed once, as asked, and
-            ``diagnostics["timing"]["source_collides"]`` says so.
+        collision_model: a ``solvers.collision.CollisionModel``: see :func:`time_checked`.
 
     Raises:
         VerificationError: the timing fails its own check (names the motion).
     """
+    return time_checked(path, policy=policy, limits=limits, dt=dt, smooth_sigma=smooth_sigma,
+                        collision_model=collision_model)[0]
+
+
+def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | None = None, dt: float = 0.005,
+                 smooth_sigma: float = 2.0, collision_model: Any | None = None):
+    """:func:`time_motion`, also returning the 5 ms playback report (None without a model).
+
+    Smoothing cuts corners and can push an arm into the body, so with a model the timed
+    samples are played back once (:func:`retarget.playback.check_playback`, whole batches)
+    and, if they collide while ``path`` (its frames, linear in between) does not, the
+    motion is re-timed with less smoothing (:data:`SMOOTHING_RETRY_SIGMAS`, down to 0).
+    The record lists each rejected sigma (``rejected_smoothing``) and whether the source
+    collides (``source_collides``: a colliding source is timed once, as asked); the
+    playback summary is ``diagnostics["playback"]``.
+    """
     lim = motion_limits(path, limits)
     if collision_model is None:
-        return _time_once(path, policy, lim, dt, smooth_sigma)
+        return _time_once(path, policy, lim, dt, smooth_sigma), None
     from retarget.playback import check_playback
+    from retarget.timed import timing_of, with_timing
 
     source = check_playback(path, collision_model)
     sigmas = [smooth_sigma]
     if not source.collides:
         sigmas += [s for s in SMOOTHING_RETRY_SIGMAS if s < smooth_sigma]
     rejected: list[dict[str, Any]] = []
-    for k, sigma in enumerate(sigmas):
+    for sigma in sigmas:
         timed = _time_once(path, policy, lim, dt, sigma)
-        last = k == len(sigmas) - 1
-        if not last:
-            coarse = _coarse_playback(timed, collision_model)
-            if coarse.collides:
-                rejected.append(_rejection(sigma, coarse))
-                continue
         report = check_playback(timed, collision_model)
-        if not report.collides or last:
+        if not report.collides:
             break
         rejected.append(_rejection(sigma, report))
-    tim = dict(timed.diagnostics["timing"])
-    tim["smooth_sigma"] = float(sigma)
-    tim["source_collides"] = source.collides
-    tim["rejected_smoothing"] = rejected
+    if report.collides:
+        rejected.pop()  # the last one tried is the one kept
     notes = [f"smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
              f"untimed one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first "
              f"contact {' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s)" for r in rejected]
@@ -183,21 +188,10 @@ def time_motion(
         notes.append(f"the timed motion collides even without smoothing ({report.collision_samples} samples, "
                      f"first contact {' / '.join(report.first_contact_pair or ())} at "
                      f"{report.first_contact_time_s:.2f} s)")
-    tim["report"] = list(tim["report"]) + notes
-    return timed.replace(diagnostics={**timed.diagnostics, "timing": tim, "playback": report.summary()})
-
-
-def _coarse_playback(timed: JointPath, collision_model: Any):
-    """Playback of every ``COARSE_CHECK_STEP_S`` only (a cheap filter; a pass proves nothing)."""
-    from retarget.playback import check_playback
-
-    step = float(timed.times[1] - timed.times[0]) if timed.n_frames > 1 else COARSE_CHECK_STEP_S
-    every = max(1, int(round(COARSE_CHECK_STEP_S / step)))
-    if every == 1 or timed.n_frames <= 2:
-        return check_playback(timed, collision_model)
-    idx = np.unique(np.r_[np.arange(0, timed.n_frames, every), timed.n_frames - 1])
-    thin = timed.replace(times=timed.times[idx], positions=timed.positions[idx])
-    return check_playback(thin, collision_model, max_step_s=COARSE_CHECK_STEP_S)
+    rec = timing_of(timed)
+    rec = rec.replace(source_collides=source.collides, rejected_smoothing=tuple(rejected),
+                      report=rec.report + tuple(notes))
+    return with_timing(timed, rec, playback=report.summary()), report
 
 
 def _rejection(sigma: float, report: Any) -> dict[str, Any]:
@@ -211,10 +205,7 @@ def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigm
     from solvers.timing import TimingOptions, time_parameterise
 
     q = np.clip(path.positions, lim.lower, lim.upper)
-    extra: dict[str, Any] = {"smooth_sigma": float(smooth_sigma)}
     clipped = int(np.count_nonzero(np.abs(q - path.positions) > 1e-12))
-    if clipped:
-        extra["clipped_to_position_limits"] = clipped
     try:
         timed = time_parameterise(
             q, lim.velocity, lim.acceleration, policy=policy,  # type: ignore[arg-type]
@@ -225,9 +216,8 @@ def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigm
     except TimingError as exc:
         raise VerificationError(f"timing {path.source or 'motion'} failed (smoothing sigma {smooth_sigma:g}): "
                                 f"{exc}") from None
-    if clipped:
-        timed = dataclasses.replace(timed, report=timed.report + (f"clipped {clipped} values to position limits",))
-    return _timed_path(path, timed, dt, lim, extra)
+    notes = (f"clipped {clipped} values to position limits",) if clipped else ()
+    return _timed_path(path, timed, dt, lim, smooth_sigma, notes)
 
 
 def verify_motion(path: JointPath, limits: Limits | None = None):
@@ -248,93 +238,6 @@ def verify_motion(path: JointPath, limits: Limits | None = None):
     if path.n_frames > 1 and np.any(np.diff(path.times) <= 0):
         raise InputError("timed motion has repeated sample times", file=path.source or None)
     return verify_samples(path.times, path.positions, path.velocity_limits, path.acceleration_limits, lower, upper)
-
-
-def transition(
-    q_from: np.ndarray,
-    q_to: np.ndarray,
-    *,
-    joint_names: Sequence[str] = QT_JOINT_NAMES,
-    limits: Limits | None = None,
-    dt: float = 0.005,
-    speed_fraction: float = 0.5,
-    robot: str = "qtrobot-v1",
-    collision_model: Any | None = None,
-) -> JointPath:
-    """A joint-space move from rest to rest, timed at ``speed_fraction`` of the limits.
-
-    Without ``collision_model`` it is the straight move. With one, the move is played
-    back (:func:`retarget.playback.check_playback`, every sample) and must not bring
-    a contact of its own: contact that runs on into an end pose which itself collides
-    belongs to that pose (the motion being joined), not to the move. If the straight
-    move collides, it is routed through the home pose (two straight moves, resting at
-    home); ``diagnostics["transition"]`` says which route was taken.
-
-    Raises:
-        VerificationError: no collision-free route; names the pair, the time and the poses.
-    """
-    names = tuple(joint_names)
-    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-    kw = dict(joint_names=names, limits=limits, dt=dt, speed_fraction=speed_fraction, robot=robot)
-    straight = _straight_move(q_from, q_to, **kw)
-    if collision_model is None:
-        return straight
-    contact = _own_contact(straight, collision_model)
-    if contact is None:
-        return _with_route(straight, None, collision_model)
-    q_home = home(names)
-    routes = [] if (np.allclose(q_from, q_home) or np.allclose(q_to, q_home)) else [("home", q_home)]
-    for via, q_via in routes:
-        legs = [_straight_move(q_from, q_via, **kw), _straight_move(q_via, q_to, **kw)]
-        if all(_own_contact(leg, collision_model) is None for leg in legs):
-            return _with_route(concatenate(legs, method="transition"), via, collision_model)
-    t, pair = contact
-    tried = "the straight move" + (" and the route through home" if routes else "")
-    raise VerificationError(
-        f"transition from {np.round(np.degrees(q_from), 1).tolist()} deg to "
-        f"{np.round(np.degrees(q_to), 1).tolist()} deg collides: {tried} collide "
-        f"(straight move: {pair[0]} / {pair[1]} at t={t:.3f} s)")
-
-
-def _straight_move(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: tuple[str, ...], limits: Limits | None,
-                   dt: float, speed_fraction: float, robot: str) -> JointPath:
-    base = JointPath(joint_names, np.array([0.0, 1.0]), np.vstack([q_from, q_to]), method="transition", robot=robot)
-    lim = motion_limits(base, limits)
-    slow = Limits(lim.names, lim.lower, lim.upper, lim.velocity * speed_fraction, lim.acceleration * speed_fraction)
-    out = time_motion(base, policy="optimal", limits=slow, dt=dt, smooth_sigma=0.0)
-    return out.replace(method="transition", velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
-
-
-def _own_contact(move: JointPath, collision_model: Any) -> tuple[float, tuple[str, str]] | None:
-    """First contact of ``move`` that is not the contact of an end pose running on into it.
-
-    Returns ``(time s, pair)`` or None. The colliding run touching a colliding first or last
-    sample is the joined motion's contact: a move into (or out of) a colliding pose must
-    end (or start) in it.
-    """
-    from retarget.playback import check_playback
-
-    rep = check_playback(move, collision_model)
-    hit = rep.distance_m <= 0.0
-    if not hit.any():
-        return None
-    own = hit.copy()
-    if hit[0]:
-        own[: int(np.argmin(hit)) if not hit.all() else hit.size] = False
-    if hit[-1]:
-        own[hit.size - (int(np.argmin(hit[::-1])) if not hit.all() else hit.size):] = False
-    if not own.any():
-        return None
-    k = int(np.argmax(own))
-    names = tuple(getattr(getattr(collision_model, "model", None), "joint_names", ()) or move.joint_names)
-    m = move.reordered(names) if tuple(move.joint_names) != names else move
-    q = np.array([np.interp(rep.times[k], m.times, m.positions[:, j]) for j in range(len(names))])
-    worst = min(collision_model.distances(q), key=lambda pd: pd.distance)
-    return float(rep.times[k]), (worst.pair.a, worst.pair.b)
-
-
-def _with_route(move: JointPath, via: str | None, collision_model: Any) -> JointPath:
-    return move.replace(diagnostics={**move.diagnostics, "transition": {"via": via, "collision_checked": True}})
 
 
 def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPath:
@@ -364,53 +267,26 @@ def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPa
             vel = np.minimum(vel, p.reordered(first.joint_names).velocity_limits)
             acc = np.minimum(acc, p.reordered(first.joint_names).acceleration_limits)
     diag = {"parts": [{"source": p.source, "method": p.method, "duration_s": p.duration_s} for p in parts],
-            "seams_s": seams, "timing": dict(first.diagnostics.get("timing", {}))}
-    diag["timing"].pop("waypoint_times", None)
+            "seams_s": seams}
+    from retarget.timed import Part, TimingRecord, timing_of
+
+    rec = timing_of(first) or TimingRecord(policy="", method="", dt=float(times[0][1] - times[0][0])
+                                           if times[0].size > 1 else 0.005)
+    starts = [0.0] + seams
+    typed = tuple(Part("transition" if p.method == "transition" else "motion", float(t0), p.duration_s,
+                       p.source, (p.diagnostics.get("transition", {}).get("via") or "straight")
+                       if p.method == "transition" else None) for p, t0 in zip(parts, starts))
+    diag["timing"] = rec.replace(parts=typed, waypoint_times=(), clock_source=(), binding=None).to_dict()
     # a transition has no source: the motion keeps the first recording it came from
     source = next((p.source for p in parts if p.source), "")
     return JointPath(first.joint_names, np.concatenate(times), np.vstack(qs), method=method, diagnostics=diag,
                      source=source, robot=first.robot, velocity_limits=vel, acceleration_limits=acc)
 
 
-def with_transitions(
-    motion: JointPath,
-    *,
-    start: np.ndarray | None = None,
-    end: np.ndarray | None | bool = None,
-    limits: Limits | None = None,
-    collision_model: Any | None = None,
-    speed_fraction: float = 0.5,
-) -> JointPath:
-    """``motion`` (timed) bracketed by a move from ``start`` (default home) to its first frame
-    and from its last frame to ``end`` (default home; ``False`` for none). Verified.
+def __getattr__(name: str) -> Any:
+    # transitions live in retarget.transitions (they need time_motion); the old names stay here
+    if name in ("transition", "with_transitions", "plan_transition", "bracket"):
+        from retarget import transitions
 
-    With ``collision_model`` only the added moves are checked (see :func:`transition`:
-    routed through home if the straight move collides, else :class:`VerificationError`);
-    whether ``motion`` itself collides is for the playback check to report
-    (:func:`retarget.playback.check_playback`). ``diagnostics["timing"]["transition_routes"]``
-    lists the route of each move (``None``: straight; ``"home"``: through home).
-    """
-    if not motion.is_timed:
-        raise InputError("time the motion before adding transitions", file=motion.source or None)
-    names = motion.joint_names
-    q_home = home(names)
-    q_start = q_home if start is None else np.asarray(start, dtype=float)
-    kw = dict(joint_names=names, limits=limits, robot=motion.robot, collision_model=collision_model,
-              speed_fraction=speed_fraction, dt=float(motion.diagnostics.get("timing", {}).get("dt", 0.005)))
-    parts = [transition(q_start, motion.positions[0], **kw), motion]
-    if end is not False:
-        q_end = q_home if end is None or end is True else np.asarray(end, dtype=float)
-        parts.append(transition(motion.positions[-1], q_end, **kw))
-    out = concatenate(parts, method=motion.method)
-    # the motion's own diagnostics (mapping, observed joints, ...) still describe it
-    diag = {**{k: v for k, v in motion.diagnostics.items() if k not in ("timing", "playback")}, **out.diagnostics}
-    routes = [p.diagnostics.get("transition", {}).get("via") for p in parts if p is not motion]
-    diag["timing"] = {**dict(motion.diagnostics.get("timing", {})), "transitions": True,
-                      "transition_routes": routes, "transitions_collision_checked": collision_model is not None}
-    diag["timing"].pop("waypoint_times", None)
-    out = out.replace(diagnostics=diag)
-    check = verify_motion(out, limits)
-    if not check.ok:
-        raise VerificationError(f"motion with transitions fails its check: {check.as_dict()}")
-    diag["timing"]["check"] = check.as_dict()
-    return out.replace(diagnostics=diag)
+        return getattr(transitions, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

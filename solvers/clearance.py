@@ -267,3 +267,26 @@ class BatchClearance:
         """Exact smallest clearance at ``q`` (metres) and its pair's :meth:`pair_name`."""
         c, i = self.clearances(np.asarray(q, dtype=float)[None])
         return float(c[0]), self.pair_name(int(i[0]))
+
+    def pair_distances(self, Q: np.ndarray) -> np.ndarray:
+        """``(N, P)`` signed distance (m, no margin) of every pair in every configuration of ``Q``.
+
+        Sphere/capsule pairs come from the closed form (exact, penetration depth included);
+        any other pair is queried with FCL only where its lower bound could be the
+        configuration's smallest distance or smallest clearance (its bound is below the
+        exact pairs' minimum of either), elsewhere its entry is that lower bound. So the
+        row minima of the result and of ``result - margins`` are exact.
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        _kin, R, p = self._poses(Q)
+        dist = self._pair_contacts(R, p).distance
+        if self.all_exact:
+            return dist
+        exact = self.bound_is_exact & (not self.fcl_everywhere)
+        inf = np.full(dist.shape, np.inf)
+        d_floor = np.min(np.where(exact, dist, inf), axis=1)
+        c_floor = np.min(np.where(exact, dist - self.margins, inf), axis=1)
+        need = ~exact & ((dist < d_floor[:, None]) | (dist - self.margins < c_floor[:, None]))
+        for n, i in zip(*np.nonzero(need)):
+            dist[n, i] = self._query(R, p, int(n), int(i))[0]
+        return dist

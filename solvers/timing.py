@@ -75,9 +75,13 @@ class TimingOptions:
         grid_edge_fraction: TOPPRA gridpoints sit this fraction of a segment
             inside each end (chosen by measurement, see benchmarks/timing_speed.py).
         retry_edge_fraction: the same on the retry after a controllability failure.
-        max_gridpoints: cap on gridpoints; longer paths use a uniform grid.
+        max_gridpoints: cap on gridpoints (a safety net: the grid grows with the path, three
+            points per segment, so long recordings keep their detail; beyond the cap a
+            uniform grid is used).
         limit_margin: plan with limits scaled by ``1 - limit_margin``.
         max_rescales: uniform time stretches tried before giving up.
+        local_repairs: TOPPRA re-runs with ds/dt bounded where the dense check fails, before
+            any uniform stretch.
     """
 
     dt: float = 0.005
@@ -87,9 +91,10 @@ class TimingOptions:
     smooth_max_change: float = 0.25
     grid_edge_fraction: float = 0.01
     retry_edge_fraction: float = 0.1
-    max_gridpoints: int = 6000
+    max_gridpoints: int = 1_500_000
     limit_margin: float = 2e-3
     max_rescales: int = 8
+    local_repairs: int = 6
 
 
 @dataclass(frozen=True)
@@ -345,6 +350,13 @@ class TimedPath:
             out = (p0, p1 * sd[:, None], p2 * sd[:, None] ** 2 + p1 * sdd[:, None])
         return tuple(o[0] for o in out) if scalar else out  # type: ignore[return-value]
 
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """``(K, n)`` positions at times ``t`` (s): :meth:`sample` without the derivatives."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.path_q.shape[0] == 1 or self._path is None:
+            return np.repeat(self.path_q[:1], t.size, axis=0)
+        return self._path(self.law(t)[0], 0)
+
     def dense(self, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Uniform samples ``(times (K,), positions (K, n))`` with step ``<= dt``."""
         return dense_samples(self, self.dt if dt is None else dt)
@@ -360,7 +372,10 @@ def dense_times(duration: float, dt: float) -> np.ndarray:
 
 def dense_samples(timed: TimedPath, dt: float) -> tuple[np.ndarray, np.ndarray]:
     t = dense_times(timed.duration, dt)
-    return t, timed.sample(t)[0]
+    q = np.empty((t.size, timed.n_joints))
+    for lo in range(0, t.size, CHECK_CHUNK):  # chunks: evaluation temporaries stay small
+        q[lo:lo + CHECK_CHUNK] = timed.positions(t[lo:lo + CHECK_CHUNK])
+    return t, q
 
 
 def finite_differences(times: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -424,9 +439,78 @@ def verify_timed(
     *,
     dt: float | None = None,
 ) -> TimingCheck:
-    """Dense check of ``timed`` at step ``dt`` (default: its own) against its limits."""
-    t, q = timed.dense(dt)
-    return verify_samples(t, q, timed.velocity_limits, timed.acceleration_limits, lower, upper)
+    """Dense check of ``timed`` at step ``dt`` (default: its own) against its limits.
+
+    The same numbers as :func:`verify_samples` on ``timed.dense(dt)``, computed chunk by chunk
+    (:data:`CHECK_CHUNK` samples) so memory stays bounded on long motions.
+    """
+    return _dense_scan(timed.positions, timed.duration, timed.dt if dt is None else dt, timed.velocity_limits,
+                       timed.acceleration_limits, lower, upper).check
+
+
+#: Samples per chunk of the dense check (bounds its memory on long motions).
+CHECK_CHUNK = 1 << 16
+
+
+@dataclass(frozen=True)
+class _Scan:
+    check: TimingCheck
+    sample_ratio: np.ndarray | None  # (K,) per sample max(|v|/vmax, sqrt(|a|/amax)), if asked
+    outside: np.ndarray  # (n,) largest excursion outside [lower, upper] per joint column, rad
+
+
+def _dense_scan(positions, duration: float, dt: float, vmax, amax, lower=None, upper=None, *,
+                per_sample: bool = False) -> _Scan:
+    """Divided-difference ratios of the uniform samples of ``positions(t) -> (K, n)``, chunked.
+
+    Chunks overlap by two samples so every divided difference is formed exactly once
+    from the same numbers as on the whole array.
+    """
+    t_all = dense_times(duration, dt)
+    K = t_all.size
+    vmax = np.asarray(vmax, dtype=float)
+    amax = np.asarray(amax, dtype=float)
+    vbest = abest = 0.0
+    vj = aj = 0
+    n = vmax.size
+    outside = np.zeros(n)
+    ratio = np.zeros(K) if per_sample else None
+    lo = 0
+    while lo < K:
+        hi = min(K, lo + CHECK_CHUNK)
+        a0 = max(0, lo - 2)
+        t = t_all[a0:hi]
+        q = positions(t)
+        if lower is not None:
+            outside = np.maximum(outside, np.max(np.asarray(lower) - q[lo - a0:], axis=0, initial=0.0))
+        if upper is not None:
+            outside = np.maximum(outside, np.max(q[lo - a0:] - np.asarray(upper), axis=0, initial=0.0))
+        v, a = finite_differences(t, q)
+        vr = np.abs(v) / vmax
+        ar = np.abs(a) / amax
+        # with two samples of overlap, the chunk's first velocity (pair lo-2, lo-1) was counted
+        # by the previous chunk; its first acceleration (triple lo-2, lo-1, lo) is new
+        vr_new = vr[1:] if lo else vr
+        ar_new = ar
+        if vr_new.size and vr_new.max() > vbest:
+            vbest = float(vr_new.max())
+            vj = int(np.unravel_index(np.argmax(vr_new), vr_new.shape)[1])
+        if ar_new.size and ar_new.max() > abest:
+            abest = float(ar_new.max())
+            aj = int(np.unravel_index(np.argmax(ar_new), ar_new.shape)[1])
+        if ratio is not None:
+            rs = np.zeros(t.size)
+            if vr.size:
+                rv = vr.max(axis=1)
+                rs[:-1] = np.maximum(rs[:-1], rv)
+                rs[1:] = np.maximum(rs[1:], rv)
+            if ar.size:
+                rs[1:-1] = np.maximum(rs[1:-1], np.sqrt(ar.max(axis=1)))
+            ratio[a0:hi] = np.maximum(ratio[a0:hi], rs)
+        lo = hi
+    viol = float(outside.max(initial=0.0))
+    check = TimingCheck(vbest, abest, viol, vj, aj, int(K))
+    return _Scan(check, ratio, outside)
 
 
 # --------------------------------------------------------------------------- planning
@@ -476,44 +560,17 @@ def _gridpoints(s: np.ndarray, edge_fraction: float, cap: int) -> np.ndarray:
 
 
 def _toppra_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
-                grid: np.ndarray, sd_max: float | None) -> TimeLaw | None:
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+                grid: np.ndarray, sd_max: np.ndarray | None) -> TimeLaw | None:
+    """The time-optimal law on ``grid`` (TOPPRA's problem, solved by :func:`solvers.topp.reachability_sd`:
+    the same speeds as toppra's seidel solver, tests/test_topp.py, in closed-form steps);
+    ``sd_max`` (per gridpoint, or None) bounds ds/dt."""
+    from solvers.topp import reachability_sd
 
-    cons = [
-        constraint.JointVelocityConstraint(np.vstack([-vmax, vmax]).T),
-        constraint.JointAccelerationConstraint(np.vstack([-amax, amax]).T),
-    ]
-    if sd_max is not None:
-        # ds/dt <= sd_max as the velocity limit of a virtual joint q_v(s) = s
-        cons.append(_path_speed_constraint(sd_max))
-    inst = algo.TOPPRA(cons, path, gridpoints=grid, solver_wrapper="seidel")
-    sdd_vec, sd_vec, _ = inst.compute_parameterization(0.0, 0.0)
-    if sd_vec is None or np.any(~np.isfinite(sd_vec)):
+    bound = None if sd_max is None else np.broadcast_to(np.asarray(sd_max, float), grid.shape)
+    sd_vec = reachability_sd(grid, path(grid, 1), path(grid, 2), vmax, amax, bound)
+    if np.any(~np.isfinite(sd_vec)):
         return None
-    sd_vec = np.maximum(np.asarray(sd_vec, dtype=float), 0.0)
     return _const_accel_law(grid, sd_vec)
-
-
-def _path_speed_constraint(sd_max: float):
-    """``ds/dt <= sd_max``: toppra's second-order form with a_i = 0, b_i = 1 bounding x = sd^2."""
-    import toppra.constraint as constraint
-
-    class PathSpeed(constraint.LinearConstraint):
-        def __init__(self) -> None:
-            super().__init__()
-            self.dof = 1
-            self.discretization_type = constraint.DiscretizationType.Collocation
-            self.identical = True
-
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            n = len(gridpoints)
-            xbound = np.zeros((n, 2))
-            xbound[:, 0] = 0.0
-            xbound[:, 1] = sd_max**2
-            return None, None, None, None, None, None, xbound
-
-    return PathSpeed()
 
 
 def _const_accel_law(grid: np.ndarray, sd: np.ndarray) -> TimeLaw | None:
@@ -556,9 +613,36 @@ def _uniform_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
     return TimeLaw(t, s, sd, sdd)
 
 
-def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float) -> TimingCheck:
+def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float, *,
+               per_sample: bool = False) -> _Scan:
     timed = _assemble(path, law, np.zeros(1), vmax, amax, "", "", (), dt)
-    return verify_timed(timed)
+    return _dense_scan(timed.positions, law.duration, dt, vmax, amax, per_sample=per_sample)
+
+
+def _local_bounds(law: TimeLaw, grid: np.ndarray, scan: _Scan, dt: float, bound: np.ndarray | None,
+                  safety: float) -> np.ndarray | None:
+    """Per-gridpoint ds/dt bounds that slow the law only where its dense samples exceed the
+    limits: each gridpoint next to a sample with ratio r > 1 gets ``sd / (r * safety)``.
+
+    Returns the new bounds (``bound`` tightened), or None if nothing exceeds.
+    """
+    r = scan.sample_ratio
+    if r is None or r.max() <= 1.0:
+        return None
+    t = dense_times(law.duration, dt)
+    over = np.flatnonzero(r > 1.0)
+    s = law(t[over])[0]
+    i = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, grid.size - 2)
+    # a sample between gridpoints i and i+1 is governed by both (constant path acceleration);
+    # one more on each side, since a finite difference spans neighbouring intervals
+    worst = np.full(grid.size, 1.0)
+    for j in (i - 1, i, i + 1, i + 2):
+        jj = np.clip(j, 0, grid.size - 1)
+        np.maximum.at(worst, jj, r[over])
+    sd_now = np.interp(grid, law.s, law.sd)
+    new = np.where(worst > 1.0, sd_now / (worst * safety), np.inf)
+    base = np.full(grid.size, np.inf) if bound is None else np.asarray(bound, float)
+    return np.minimum(base, new)
 
 
 def _assemble(path, law, wp_times, vmax, amax, policy, method, report, dt, check=None) -> TimedPath:
@@ -636,7 +720,7 @@ def time_parameterise(
         if keep.size < N:
             report.append(f"dropped {N - keep.size} waypoints with repeated timestamps")
         s = td[keep]
-        sd_max: float | None = 1.0
+        sd_max: np.ndarray | None = np.ones(s.size)  # the performer's speed: ds/dt <= 1
     else:
         keep, owner = _dedupe(q, opt.dedupe_tolerance)
         if keep.size < N:
@@ -702,27 +786,29 @@ def _columns_outside(tp: TimedPath, lower, upper) -> np.ndarray:
     """Joint columns whose dense samples leave ``[lower, upper]`` by more than the tolerance."""
     if lower is None or upper is None:
         return np.zeros(tp.n_joints, dtype=bool)
-    q = tp.dense()[1]
-    return np.any(q < np.asarray(lower) - POSITION_TOLERANCE, axis=0) | \
-        np.any(q > np.asarray(upper) + POSITION_TOLERANCE, axis=0)
+    scan = _dense_scan(tp.positions, tp.duration, tp.dt, tp.velocity_limits, tp.acceleration_limits, lower, upper)
+    return scan.outside > POSITION_TOLERANCE
 
 
 def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, vmax: np.ndarray,
-          amax: np.ndarray, sd_max: float | None, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
-    """TOPPRA (or the uniform fallback) on the path through ``(s, qk)``, stretched until the
-    dense velocity and acceleration checks hold. Appends what it did to ``report``."""
+          amax: np.ndarray, sd_max: np.ndarray | None, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
+    """TOPPRA (or the uniform fallback) on the path through ``(s, qk)``, slowed locally where
+    the dense velocity and acceleration checks fail, then (rarely) stretched until they hold.
+    Appends what it did to ``report``."""
     path = _path_for(s, qk, pchip)
     shape_preserving = bool(pchip.any())
     plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
 
     law = None
     method = "toppra"
+    grid = s
     attempts = [(opt.grid_edge_fraction, opt.max_gridpoints), (opt.retry_edge_fraction, 2 * opt.max_gridpoints)]
     for k, (frac, cap) in enumerate(attempts):
         grid = _gridpoints(s, frac, cap) if shape_preserving else (
             _spline_gridpoints(s, cap) if k == 0 else _gridpoints(s, frac, cap))
+        bound = None if sd_max is None else np.interp(grid, s, sd_max)
         try:
-            law = _toppra_law(path, plan_v, plan_a, grid, sd_max)
+            law = _toppra_law(path, plan_v, plan_a, grid, bound)
         except Exception as exc:  # toppra raises assorted errors on degenerate input
             report.append(f"TOPPRA failed with {len(grid)} gridpoints ({type(exc).__name__}: {exc})")
             law = None
@@ -731,12 +817,20 @@ def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, v
                 report.append(f"TOPPRA succeeded on retry with {len(grid)} gridpoints")
             break
         report.append(f"TOPPRA not controllable with {len(grid)} gridpoints")
+    uniform = _uniform_law(path, plan_v, plan_a, None if sd_max is None else float(np.min(sd_max)))
+    if law is not None and law.duration > 2.0 * uniform.duration:
+        # a near-stop from round-off would stretch the motion (and its dense samples) without bound
+        report.append(f"optimal law {law.duration:.3g} s is slower than the safe uniform timing "
+                      f"({uniform.duration:.3g} s): using the uniform one")
+        law = None
     if law is None:
-        law = _uniform_law(path, plan_v, plan_a, sd_max)
+        law = uniform
         method = "uniform-fallback"
         report.append("fell back to a safe uniform (trapezoidal) timing")
-
-    check = _check_law(path, law, vmax, amax, opt.dt)
+        scan = _check_law(path, law, vmax, amax, opt.dt)
+    else:
+        law, scan = _repair_locally(path, law, grid, bound, plan_v, plan_a, vmax, amax, report, opt)
+    check = scan.check
     for k in range(opt.max_rescales):
         if check.max_velocity_ratio <= 1.0 and check.max_acceleration_ratio <= 1.0:
             break
@@ -745,9 +839,36 @@ def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, v
         law = law.stretched(factor)
         report.append(f"stretched time by {factor:.6f} (dense check: velocity ratio "
                       f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f})")
-        check = _check_law(path, law, vmax, amax, opt.dt)
+        check = _check_law(path, law, vmax, amax, opt.dt).check
     wp_times = law.time_at(s)[owner]
     return _assemble(path, law, wp_times, vmax, amax, policy, method, report, opt.dt)
+
+
+def _repair_locally(path, law: TimeLaw, grid: np.ndarray, bound: np.ndarray | None, plan_v, plan_a, vmax, amax,
+                    report: list[str], opt: TimingOptions) -> tuple[TimeLaw, _Scan]:
+    """Re-run TOPPRA with ds/dt bounded at the gridpoints where the dense samples exceed the
+    limits (:func:`_local_bounds`): between gridpoints the path's derivatives change, which
+    TOPPRA's per-gridpoint constraints do not see. Slowing only there keeps the rest of the
+    motion (the performer's timing, or the fastest one) instead of stretching all of it."""
+    scan = _check_law(path, law, vmax, amax, opt.dt, per_sample=True)
+    first = scan.check
+    for k in range(opt.local_repairs):
+        new = _local_bounds(law, grid, scan, opt.dt, bound, safety=1.0 + 0.01 * 2**k)
+        if new is None:
+            break
+        try:
+            trial = _toppra_law(path, plan_v, plan_a, grid, new)
+        except Exception:  # noqa: BLE001 - toppra's assorted errors: keep the last good law
+            trial = None
+        if trial is None:
+            break
+        law, bound = trial, new
+        scan = _check_law(path, law, vmax, amax, opt.dt, per_sample=True)
+    if scan.check is not first:
+        report.append(f"slowed locally where the dense check exceeded the limits (velocity ratio "
+                      f"{first.max_velocity_ratio:.4f}, acceleration ratio {first.max_acceleration_ratio:.4f} "
+                      f"before; {scan.check.max_velocity_ratio:.4f}, {scan.check.max_acceleration_ratio:.4f} after)")
+    return law, scan
 
 
 def _finalise(tp: TimedPath, lower, upper) -> TimedPath:

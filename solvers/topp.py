@@ -1,0 +1,147 @@
+"""Time-optimal path parameterisation by reachability, for joint velocity/acceleration boxes.
+
+The problem TOPPRA solves (Pham & Pham, "A new approach to time-optimal path
+parameterization based on reachability analysis", IEEE T-RO 2018), specialised to
+the constraints our timing uses, so that each step has a closed form instead of a
+small LP solved in Python (toppra's seidel wrapper: ~100-300 µs per gridpoint; this:
+a few µs, which makes 10^5-frame recordings time in seconds).
+
+Discretisation (TOPPRA's collocation): on gridpoints ``s_0 < ... < s_N`` the state is
+``x_i = sd_i^2`` and the control ``u_i = sdd_i`` with ``x_{i+1} = x_i + 2 Δ_i u_i``;
+at each gridpoint, for every joint ``j`` (``q'``, ``q''`` the path derivatives there):
+
+* velocity: ``|q'_ij| sqrt(x_i) <= v_j``, and the path-speed bound ``x_i <= sd_max_i^2``;
+* acceleration: ``-a_j <= q'_ij u_i + q''_ij x_i <= a_j``.
+
+For a fixed ``x`` the acceleration rows bound ``u`` between lines in ``x``
+(``u <= a_j/|q'_j| + β_j x`` and ``u >= -a_j/|q'_j| + β_j x``, ``β_j = -q''_j/q'_j``), so
+the largest ``x`` with a feasible ``u`` is the smallest crossing of an upper and a
+lower line: the backward pass (controllable sets ``[0, K_i]``) is a minimum over
+joint pairs, the part independent of ``K_{i+1}`` vectorised over all gridpoints. The
+forward pass takes the largest feasible ``u`` at each step (greedy = time-optimal).
+``x = 0`` (rest) is always feasible, so a rest-to-rest problem is always controllable.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: |q'| below this (per unit of path parameter) leaves ``u`` unconstrained by that joint.
+TINY_DERIVATIVE = 1e-12
+#: gridpoints per block of the vectorised pair minimum (bounds memory: block x n^2 floats).
+BLOCK = 8192
+
+
+def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                    sd_max: np.ndarray | None = None, *, interpolate: bool = True) -> np.ndarray:
+    """Path speeds ``sd (N+1,)`` at the gridpoints of the time-optimal rest-to-rest law.
+
+    Args:
+        grid: ``(N+1,)`` strictly increasing path parameter values.
+        d1, d2: ``(N+1, n)`` first and second derivatives of the path at ``grid``.
+        vmax, amax: ``(n,)`` positive joint velocity and acceleration limits.
+        sd_max: optional ``(N+1,)`` upper bound of ``ds/dt`` per gridpoint.
+        interpolate: also bound the acceleration at each interval's far end with the
+            interval's ``u`` (toppra's default for joint accelerations; fewer overshoots
+            between gridpoints); else collocation only.
+    """
+    grid = np.asarray(grid, dtype=float)
+    d1 = np.asarray(d1, dtype=float)
+    d2 = np.asarray(d2, dtype=float)
+    M = grid.size
+    delta2 = 2.0 * np.diff(grid)  # (N,) 2 Δ_i
+    with np.errstate(divide="ignore", over="ignore"):
+        xmax = np.min((vmax / np.maximum(np.abs(d1), 1e-300)) ** 2, axis=1)
+    if sd_max is not None:
+        xmax = np.minimum(xmax, np.square(np.asarray(sd_max, dtype=float)))
+    # acceleration rows c u + e x in [-a, a]: at gridpoint i (collocation) and, with the
+    # same u_i, at gridpoint i+1 where x_{i+1} = x_i + 2Δ_i u_i (toppra's "interpolation"
+    # scheme: the bound then also holds at the interval's far end)
+    c, e, lim = d1, d2, np.asarray(amax, dtype=float)
+    if interpolate and M > 1:
+        c_next = np.vstack([d1[1:] + delta2[:, None] * d2[1:], d1[-1:]])
+        e_next = np.vstack([d2[1:], d2[-1:]])
+        c, e, lim = np.hstack([d1, c_next]), np.hstack([d2, e_next]), np.concatenate([lim, lim])
+    absd = np.abs(c)
+    moving = absd > TINY_DERIVATIVE
+    safe = np.where(moving, absd, 1.0)
+    alpha = np.where(moving, lim / safe, np.inf)  # half-width of the u band at x = 0
+    beta = np.where(moving, -e / np.where(moving, c, 1.0), 0.0)
+    with np.errstate(divide="ignore"):
+        # a row that does not involve u bounds x alone: |e| x <= a
+        still = ~moving & (np.abs(e) > 0)
+        xmax = np.minimum(xmax, np.min(np.where(still, lim / np.where(still, np.abs(e), 1.0), np.inf), axis=1))
+    xloc = np.minimum(xmax, _pair_bound(alpha, beta, moving))
+    # x_{i+1} >= 0: the lower line -x / (2Δ) against each upper line
+    w = beta[:-1] + 1.0 / delta2[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cap = np.where(moving[:-1] & (w < 0), alpha[:-1] / -w, np.inf)
+    xloc[:-1] = np.minimum(xloc[:-1], cap.min(axis=1, initial=np.inf))
+    xloc = np.maximum(xloc, 0.0)
+
+    # backward: K_i = min(xloc_i, min_k (K_{i+1} + 2Δ a_k/|c_k|) / (1 + 2Δ β_k) over 1 + 2Δ β_k > 0);
+    # each term grows with K_{i+1} >= 0, so a row whose value at K = 0 is >= xloc_i never binds
+    P = delta2[:, None] * alpha[:-1]
+    Q = 1.0 + delta2[:, None] * beta[:-1]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        binds = moving[:-1] & (Q > 0) & (P / np.where(Q > 0, Q, 1.0) < xloc[:-1, None])
+    start, P_flat, Q_flat = _ragged(binds, P, Q)
+    xl = xloc.tolist()
+    K = [0.0] * M
+    for i in range(M - 2, -1, -1):
+        k_next = K[i + 1]
+        best = xl[i]
+        for j in range(start[i], start[i + 1]):
+            v = (k_next + P_flat[j]) / Q_flat[j]
+            if v < best:
+                best = v
+        K[i] = best if best > 0.0 else 0.0
+
+    # forward: the largest u keeping x_{i+1} in [0, K_{i+1}] and the acceleration rows; a row
+    # u <= α + β x binds only if it is below (K_{i+1} - x) / (2Δ) somewhere on x in [0, K_i]
+    Ka = np.asarray(K)
+    up = np.where(moving, alpha, np.inf)[:-1]
+    bet = beta[:-1]
+    with np.errstate(invalid="ignore"):
+        h0 = up - (Ka[1:] / delta2)[:, None]  # row minus the K line at x = 0
+        h1 = up + bet * Ka[:-1, None] - ((Ka[1:] - Ka[:-1]) / delta2)[:, None]  # at x = K_i
+    binds = moving[:-1] & ((h0 < 0) | (h1 < 0))
+    start, A_flat, B_flat = _ragged(binds, up, bet)
+    d2l = delta2.tolist()
+    x = [0.0] * M
+    for i in range(M - 1):
+        xi = x[i]
+        k1 = K[i + 1]
+        u = (k1 - xi) / d2l[i]
+        for j in range(start[i], start[i + 1]):
+            v = A_flat[j] + B_flat[j] * xi
+            if v < u:
+                u = v
+        nxt = xi + d2l[i] * u
+        x[i + 1] = 0.0 if nxt < 0.0 else (k1 if nxt > k1 else nxt)
+    x[-1] = 0.0
+    return np.sqrt(np.asarray(x))
+
+
+def _ragged(mask: np.ndarray, *values: np.ndarray) -> tuple[list[int], ...]:
+    """Row offsets ``(M+1,)`` and the flat masked entries of each ``values`` array (as lists:
+    the scalar loops above are several times faster on Python floats than on NumPy scalars)."""
+    start = np.concatenate([[0], np.cumsum(mask.sum(axis=1))]).tolist()
+    return (start, *(v[mask].tolist() for v in values))
+
+
+def _pair_bound(alpha: np.ndarray, beta: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """``(M,)`` largest x at which every joint's upper u-line stays above every lower one:
+    ``min over (j, k) with β_j < β_k of (α_j + α_k) / (β_k - β_j)`` (``inf`` if none)."""
+    M = alpha.shape[0]
+    out = np.full(M, np.inf)
+    for lo in range(0, M, BLOCK):
+        a = alpha[lo:lo + BLOCK]
+        b = beta[lo:lo + BLOCK]
+        m = moving[lo:lo + BLOCK]
+        gap = b[:, None, :] - b[:, :, None]  # [.., j, k] = β_k - β_j
+        ok = (gap > 0) & m[:, :, None] & m[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            val = np.where(ok, (a[:, :, None] + a[:, None, :]) / np.where(ok, gap, 1.0), np.inf)
+        out[lo:lo + BLOCK] = val.reshape(val.shape[0], -1).min(axis=1)
+    return out
