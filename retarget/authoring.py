@@ -56,11 +56,10 @@ def _finish(out: JointPath, op: dict[str, Any], parent: JointPath, limits: Limit
     check = verify_motion(out, limits)
     if not check.ok:
         raise VerificationError(f"{op['op']} produced a motion outside the limits: {check.as_dict()}")
-    diag = dict(out.diagnostics)
-    diag["authoring"] = _history(parent, op)
-    diag.setdefault("timing", {})
-    diag["timing"] = {**diag["timing"], "check": check.as_dict()}
-    out = out.replace(diagnostics=diag)
+    from retarget.timed import TimingRecord, timing_of, with_timing
+
+    rec = timing_of(out) or TimingRecord(policy="", method="", dt=_dt(parent))
+    out = with_timing(out, rec.replace(check=check.as_dict()), authoring=_history(parent, op))
     if collision_model is not None:
         from retarget.playback import with_playback_check
 
@@ -79,11 +78,17 @@ def _retime(times: np.ndarray, q: np.ndarray, parent: JointPath, limits: Limits 
                     source=parent.source, robot=parent.robot)
     lim = limits if limits is not None else Limits(parent.joint_names, *_position_limits(parent),
                                                    parent.velocity_limits, parent.acceleration_limits)
-    out = time_motion(src, policy="demonstrated", limits=lim, smooth_sigma=0.0,
-                      dt=float(parent.diagnostics.get("timing", {}).get("dt", 0.005)))
+    out = time_motion(src, policy="demonstrated", limits=lim, smooth_sigma=0.0, dt=_dt(parent))
     diag = {k: v for k, v in parent.diagnostics.items() if k not in ("timing", "playback")}
     diag["timing"] = out.diagnostics["timing"]
     return out.replace(diagnostics=diag)
+
+
+def _dt(m: JointPath) -> float:
+    from retarget.timed import timing_of
+
+    rec = timing_of(m)
+    return rec.dt if rec is not None else 0.005
 
 
 def _position_limits(m: JointPath) -> tuple[np.ndarray, np.ndarray]:
@@ -130,6 +135,7 @@ def join(first: JointPath, second: JointPath, *, limits: Limits | None = None, c
         first.joint_names, *_position_limits(first),
         np.minimum(first.velocity_limits, second.velocity_limits),
         np.minimum(first.acceleration_limits, second.acceleration_limits))
+    # planned: a route through safe intermediate poses where the straight move collides
     tr = transition(first.positions[-1], second.positions[0], joint_names=first.joint_names, limits=lim,
                     robot=first.robot, collision_model=collision_model, speed_fraction=speed_fraction)
     out = concatenate([first, tr, second])
@@ -158,8 +164,21 @@ def speed_scale(motion: JointPath, factor: float, *, limits: Limits | None = Non
     t = (motion.times - motion.times[0]) / factor
     out = _retime(t, motion.positions, motion, limits)
     achieved = motion.duration_s / out.duration_s if out.duration_s > 0 else factor
-    return _finish(out, {"op": "speed_scale", "factor": factor, "achieved_factor": achieved},
+    return _finish(out, {"op": "speed_scale", "factor": factor, "achieved_factor": achieved,
+                         "reason": _speed_reason(out, factor, achieved)},
                    motion, limits, collision_model, allow_collision)
+
+
+def _speed_reason(out: JointPath, factor: float, achieved: float) -> str:
+    """Why ``achieved`` differs from the asked ``factor`` (or that it does not)."""
+    from retarget.timed import binding_limit
+
+    if achieved >= factor * 0.99:
+        return f"reached {achieved:.2f}x as asked"
+    b = binding_limit(out)
+    what = f"{b.joint} {b.limit} limit" if b is not None else "the servo limits"
+    return (f"reached {achieved:.2f}x of the asked {factor:g}x: faster would exceed the {what} "
+            "(the motion already runs at the limits there)")
 
 
 def mirror(motion: JointPath, *, limits: Limits | None = None, collision_model: Any | None = None,

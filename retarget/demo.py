@@ -202,42 +202,29 @@ def _finite(x: Any) -> bool:
 
 
 def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any, Any]:
-    """Timed motion (collision-safe smoothing), transitions from/to home, 5 ms playback.
-
-    :func:`retarget.timing.time_motion` reduces the smoothing where it would make a
-    collision-free motion collide (rejected sigmas in ``diagnostics["timing"]``), and
-    :func:`retarget.timing.with_transitions` checks only the moves it adds; whether the
-    motion collides is reported by the playback.
+    """Timed motion (collision-safe smoothing), planned transitions from/to home, 5 ms playback:
+    :func:`retarget.pipeline.time_pipeline`, as ``retarget time --transitions``.
 
     Returns:
         (timed motion with ``diagnostics["playback"]``, its :class:`~retarget.playback.PlaybackReport`).
     """
-    import numpy as np
+    from retarget.pipeline import time_pipeline
 
-    from retarget.playback import with_playback_check
-    from retarget.timing import time_motion, with_transitions
-
-    core = time_motion(path, policy=policy, collision_model=collision)
-    timed = with_transitions(core, collision_model=collision)
-    # when each mapped frame is reached on the clock of the whole timed motion (after the lead-in
-    # transition), so that the execution can be drawn on the mapped motion's time axis
-    lead = float((timed.diagnostics.get("parts") or [{"duration_s": 0.0}])[0]["duration_s"])
-    wt = np.asarray(core.diagnostics["timing"].get("waypoint_times", ()), float)
-    if wt.shape != (path.n_frames,):  # uniform stretch of the source clock over the motion part
-        span = path.duration_s or 1.0
-        wt = (path.times - path.times[0]) / span * core.duration_s
-    timed = timed.replace(diagnostics={**timed.diagnostics, "timing": {
-        **timed.diagnostics["timing"], "source_frame_times": (lead + wt).tolist()}})
-    return with_playback_check(timed, collision)
+    res = time_pipeline(path, policy=policy, collision_model=collision, transitions=True)
+    return res.motion, res.playback
 
 
 def _smoothing_notes(name: str, timed: Any) -> list[str]:
     """One note per smoothing that :func:`~retarget.timing.time_motion` rejected for a collision."""
-    tim = timed.diagnostics.get("timing", {})
+    from retarget.timed import timing_of
+
+    rec = timing_of(timed)
+    if rec is None:
+        return []
     return [f"{name}: smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
             f"mapped one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first contact "
             f"{' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s); "
-            f"timed with sigma {tim['smooth_sigma']:g}" for r in tim.get("rejected_smoothing", ())]
+            f"timed with sigma {rec.smooth_sigma:g}" for r in rec.rejected_smoothing]
 
 
 def run_demo(
@@ -362,7 +349,10 @@ def run_demo(
                 timed[name] = profile.stamp(timed[name], timed=True)
             except VerificationError as exc:
                 raise VerificationError(f"timing the {name} motion: {exc}") from None
-            sigma = timed[name].diagnostics["timing"]["smooth_sigma"]
+            from retarget.timed import timing_of
+
+            record = timing_of(timed[name])
+            sigma = record.smooth_sigma
             notes += _smoothing_notes(name, timed[name])
             rep = reports[name]
             methods[name].update({
@@ -371,11 +361,14 @@ def run_demo(
                 "timed_min_clearance_m": rep.min_clearance_m,
             })
             check = verify_motion(timed[name])
-            parts = timed[name].diagnostics.get("parts") or []
+            part = record.motion_part()
             methods[name].update({
                 "timed_duration_s": timed[name].duration_s, "timed_ok": bool(check.ok),
                 # the motion alone, without the transitions from and to home
-                "timed_motion_s": float(parts[1]["duration_s"]) if len(parts) == 3 else None,
+                "timed_motion_s": part.duration_s if part is not None else None,
+                "timed_slowdown": (part.duration_s / paths[name].duration_s
+                                   if part is not None and paths[name].duration_s > 0 else None),
+                "timed_binding": None if record.binding is None else f"{record.binding.joint} {record.binding.limit}",
                 "timing_smooth_sigma": sigma,
                 "max_velocity_ratio": float(check.max_velocity_ratio),
                 "max_acceleration_ratio": float(check.max_acceleration_ratio),
@@ -401,15 +394,11 @@ def run_demo(
     with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
         from retarget.viz.figures import clearance_figure, joint_angles_figure, save_figure
 
-        from types import SimpleNamespace
-
         from retarget.viz.figures import executed_on_source_clock
 
         curves = {n: paths[n] for n in TIMED_METHODS}
-        on_clock = SimpleNamespace(diagnostics={"timing": {
-            "waypoint_times": timed["optimised"].diagnostics["timing"]["source_frame_times"]}})
         curves["executed (optimised, timed)"] = executed_on_source_clock(
-            executions["optimised"], on_clock, paths["optimised"])
+            executions["optimised"], timed["optimised"], paths["optimised"])
         files["joint_angles"] = str(save_figure(
             joint_angles_figure(curves, title=f"{src.name}: joint angles, linear vs optimised vs executed"),
             out / OUTPUT_FILES["joint_angles"]))

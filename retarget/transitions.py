@@ -259,3 +259,82 @@ def with_transitions(motion: JointPath, *, start: np.ndarray | None = None, end:
     checked for collisions (whether ``motion`` itself collides is for the playback check)."""
     return bracket(motion, start=start, end=end, limits=limits, collision_model=collision_model,
                    speed_fraction=speed_fraction)[0]
+
+
+def time_key_poses(poses: JointPath, *, hold_s: float = 1.0, limits: Limits | None = None, dt: float = 0.005,
+                   collision_model: Any | None = None, speed_fraction: float = 0.5, progress: Any | None = None):
+    """Independent key poses (e.g. one per person) timed as a sequence: from home to each pose
+    in turn (a planned transition, :func:`plan_transition`), holding each ``hold_s`` seconds,
+    and back home - never one trajectory through different people.
+
+    Returns ``(timed motion, joined playback report or None)``; ``progress(k)`` is called per pose.
+    """
+    from retarget.playback import join_reports
+    from retarget.timed import Part, TimingRecord, with_timing
+
+    if hold_s < 0:
+        raise InputError(f"hold must be >= 0 s, got {hold_s}")
+    names = poses.joint_names
+    lim = motion_limits(poses, limits)
+    q = np.clip(poses.positions, lim.lower, lim.upper)
+    kw = dict(joint_names=names, limits=lim, dt=dt, speed_fraction=speed_fraction, robot=poses.robot,
+              collision_model=collision_model)
+    pieces, reports, kinds = [], [], []
+    current = home(names)
+    for k, target in enumerate([*q, home(names)]):
+        move, rep = plan_transition(current, target, **kw)
+        pieces.append(move)
+        reports.append(rep)
+        kinds.append(("transition", move.diagnostics.get("transition", {}).get("via") or "straight"))
+        if k < q.shape[0] and hold_s > 0:
+            n = max(1, int(np.ceil(hold_s / dt)))
+            hold = JointPath(names, np.linspace(0.0, hold_s, n + 1), np.repeat(target[None], n + 1, axis=0),
+                             method="hold", robot=poses.robot, velocity_limits=lim.velocity,
+                             acceleration_limits=lim.acceleration)
+            pieces.append(hold)
+            reports.append(None if collision_model is None else _hold_report(hold, collision_model))
+            kinds.append(("hold", None))
+        current = target
+        if progress is not None:
+            progress(k)
+    out = concatenate(pieces, method="timed")
+    starts = np.concatenate([[0.0], np.cumsum([p.duration_s for p in pieces])[:-1]])
+    held = tuple(float(s) + (p.duration_s if kind == "hold" else 0.0) for s, p, (kind, _r) in
+                 zip(starts, pieces, kinds) if kind == "hold")
+    check = verify_motion(out, lim)
+    if not check.ok:
+        raise VerificationError(f"key-pose sequence fails its check: {check.as_dict()}")
+    record = TimingRecord(
+        policy="key-poses", method="transitions", dt=dt, check=check.as_dict(),
+        report=(f"{q.shape[0]} independent key poses timed as a sequence: a transition to each, held "
+                f"{hold_s:g} s, then home",),
+        source_method=poses.method, source_duration_s=poses.duration_s,
+        # pose k of the file is reached at the end of its transition and held until held[k]
+        waypoint_times=tuple(h - hold_s for h in held) if held else (),
+        clock_source=tuple(float(t) for t in poses.times - poses.times[0])[:len(held)],
+        parts=tuple(Part(kind, float(s), p.duration_s, "", route) for s, p, (kind, route) in
+                    zip(starts, pieces, kinds)))
+    joined = None
+    diag = {k: v for k, v in poses.diagnostics.items() if k not in ("timing", "playback")}
+    if collision_model is not None:
+        joined = join_reports(reports, [float(s) for s in starts])
+        diag["playback"] = joined.summary()
+    out = out.replace(diagnostics={**diag, "parts": out.diagnostics.get("parts"), "seams_s": out.diagnostics.get("seams_s")},
+                      source=poses.source)
+    return with_timing(out, record), joined
+
+
+def _hold_report(hold: JointPath, collision_model: Any):
+    """A hold's playback: one pose, checked once, repeated over the hold's samples."""
+    import dataclasses
+
+    from retarget.playback import check_playback, playback_times
+
+    one = check_playback(hold.replace(times=hold.times[:1], positions=hold.positions[:1]), collision_model)
+    t = playback_times(hold)
+    rep = lambda a: np.repeat(a, t.size)  # noqa: E731
+    return dataclasses.replace(one, times=t, clearance_m=rep(one.clearance_m), distance_m=rep(one.distance_m),
+                               worst_pair_index=rep(one.worst_pair_index),
+                               collision_samples=one.collision_samples * t.size,
+                               margin_violation_samples=one.margin_violation_samples * t.size,
+                               max_step_s=float(np.max(np.diff(t))) if t.size > 1 else 0.0)

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from types import SimpleNamespace
-
 import numpy as np
 
 from retarget.demo import run_demo
 from retarget.execution.tracking import execute_timed
 from retarget.motion import JointPath
+from retarget.timed import timing_of
 from retarget.viz.figures import executed_on_source_clock
 from solvers.timing import TimingOptions, smooth_path
 
@@ -20,14 +19,15 @@ def test_executed_curve_lines_up_with_the_mapped_frames(tmp_path: Path) -> None:
     res = run_demo(SAMPLE, tmp_path / "d", html=False, max_frames=40, progress=lambda _line: None)
     mapped = JointPath.load(res.files["optimised"])
     timed = JointPath.load(res.files["optimised_timed"])
-    ft = np.asarray(timed.diagnostics["timing"]["source_frame_times"])
-    lead = timed.diagnostics["parts"][0]["duration_s"]
+    record = timing_of(timed)
+    ft = np.asarray(record.waypoint_times)  # on the whole timed motion's clock, lead-in included
+    lead = record.parts[0].duration_s
     assert ft.shape == (mapped.n_frames,) and np.all(np.diff(ft) >= 0)
     assert ft[0] >= lead - 1e-9 and ft[-1] <= timed.duration_s + 1e-9  # inside the motion part
     # the timed motion passes each (timing-smoothed) mapped pose at that time, and not without the
     # lead-in offset. Against the raw mapped poses the smoothing alone moves the noisy hand by up to
     # its cap (0.25 rad), so the tight check is against the path timing actually followed.
-    sigma = float(timed.diagnostics["timing"]["smooth_sigma"])
+    sigma = record.smooth_sigma
     cap = TimingOptions().smooth_max_change
     q = mapped.positions
     followed = q if sigma == 0 else q + np.clip(smooth_path(q, sigma) - q, -cap, cap)
@@ -40,7 +40,7 @@ def test_executed_curve_lines_up_with_the_mapped_frames(tmp_path: Path) -> None:
     assert max_error_deg(ft, mapped.positions) <= np.degrees(cap) + 0.01
     assert max_error_deg(ft - lead, followed) > 1.0
     executed = executed_on_source_clock(
-        execute_timed(timed), SimpleNamespace(diagnostics={"timing": {"waypoint_times": ft}}), mapped)
+        execute_timed(timed), timed, mapped)
     assert np.allclose(executed.times, mapped.times)
     assert np.degrees(np.median(np.max(np.abs(executed.positions - mapped.positions), axis=1))) < 2.0
     assert Path(res.files["joint_angles"]).stat().st_size > 0

@@ -69,9 +69,16 @@ def _load(ref: str, library_dir: str | None):
 
 
 def _summary(motion, out: str) -> dict:
+    from retarget.timed import timing_of
+
     pb = motion.diagnostics.get("playback", {})
-    check = motion.diagnostics.get("timing", {}).get("check", {})
+    rec = timing_of(motion)
+    check = dict(rec.check) if rec is not None else {}
+    ops = motion.diagnostics.get("authoring", [])
+    speed = next((o for o in reversed(ops) if o.get("op") == "speed_scale"), None)
     return {"out": out, "duration_s": motion.duration_s, "samples": motion.n_frames,
+            "speed": None if speed is None else {"asked": speed["factor"], "reached": speed["achieved_factor"],
+                                                 "reason": speed.get("reason")},
             "authoring": motion.diagnostics.get("authoring", []),
             "max_velocity_ratio": check.get("max_velocity_ratio"),
             "max_acceleration_ratio": check.get("max_acceleration_ratio"),
@@ -100,21 +107,25 @@ def _author(args: argparse.Namespace, first, second, profile) -> int:  # noqa: A
     kw = {"allow_collision": args.allow_collision}
     if not args.no_collision_check:
         kw["collision_model"] = profile.load_collision_model()
+    from retarget.cli.progress import stage_bar
+
     op = args.operation
-    if op == "trim":
-        results = [authoring.trim(first, args.start, args.end, **kw)]
-    elif op == "segment":
-        if "{i}" not in args.out:
-            raise InputError(f"--out must contain {{i}} for the piece number, got {args.out!r}")
-        results = authoring.segment(first, args.at, **kw)
-    elif op == "loop":
-        results = [authoring.loop(first, args.repeats, **kw)]
-    elif op == "join":
-        results = [authoring.join(first, second, **kw)]
-    elif op == "speed":
-        results = [authoring.speed_scale(first, args.factor, **kw)]
-    else:
-        results = [authoring.mirror(first, **kw)]
+    with stage_bar([op], desc=f"retarget author {op}", disable=args.json) as advance:
+        advance(op)
+        if op == "trim":
+            results = [authoring.trim(first, args.start, args.end, **kw)]
+        elif op == "segment":
+            if "{i}" not in args.out:
+                raise InputError(f"--out must contain {{i}} for the piece number, got {args.out!r}")
+            results = authoring.segment(first, args.at, **kw)
+        elif op == "loop":
+            results = [authoring.loop(first, args.repeats, **kw)]
+        elif op == "join":
+            results = [authoring.join(first, second, **kw)]
+        elif op == "speed":
+            results = [authoring.speed_scale(first, args.factor, **kw)]
+        else:
+            results = [authoring.mirror(first, **kw)]
     outs = [args.out.replace("{i}", str(i + 1)) for i in range(len(results))] if op == "segment" else [args.out]
     summaries = []
     for motion, out in zip(results, outs):
@@ -127,4 +138,6 @@ def _author(args: argparse.Namespace, first, second, profile) -> int:  # noqa: A
             clear = s["min_clearance_m"]
             print(f"wrote {s['out']} ({s['duration_s']:.2f} s, {s['samples']} samples"
                   + ("" if clear is None else f", min clearance {1000 * clear:.1f} mm") + ")")
+            if s.get("speed"):
+                print(f"  speed: {s['speed']['reason']}")
     return 0

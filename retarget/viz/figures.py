@@ -272,15 +272,22 @@ def _value(table: Mapping[str, Mapping[str, Mapping[str, Any]]], ds: str, method
 def executed_on_source_clock(execution: Any, timed: Any, source: Any) -> Any:
     """The executed joint angles at the instants the timed motion passed each source frame.
 
-    Timing stretches the human's clock non-uniformly; ``diagnostics["timing"]["waypoint_times"]``
-    says when each source frame is reached, so the execution can be drawn on the source's
-    time axis next to the untimed methods. Falls back to a uniform stretch.
+    Timing stretches the human's clock non-uniformly; the timed motion's record
+    (:func:`retarget.timed.timing_of`: ``waypoint_times``, on the clock of the whole timed
+    motion, transitions included) says when each source frame is reached, so the execution
+    can be drawn on the source's time axis next to the untimed methods. Falls back to a
+    uniform stretch.
     """
     from retarget.motion import JointPath
+    from retarget.timed import timing_of
     from retarget.viz.animation import resample_rows
 
     t_exec = execution.times - execution.times[0]
-    wt = (timed.diagnostics.get("timing") or {}).get("waypoint_times")
+    if isinstance(timed, JointPath):
+        rec = timing_of(timed)
+        wt = None if rec is None else rec.waypoint_times
+    else:
+        wt = (timed.diagnostics.get("timing") or {}).get("waypoint_times")
     wt = np.asarray([] if wt is None else wt, float)
     if wt.shape != (source.n_frames,):
         span = source.duration_s or 1.0
