@@ -20,11 +20,11 @@ from pathlib import Path
 from retarget.authoring import trim
 from retarget.library import Library
 from retarget.mapping import get_method
-from retarget.playback import with_playback_check
+from retarget.pipeline import time_pipeline
 from retarget.robot import load_collision_model, load_model
 from retarget.skeleton.cleaning import clean
 from retarget.skeleton.readers import load
-from retarget.timing import time_motion, with_transitions
+from retarget.timed import timing_of
 
 
 def main() -> int:
@@ -43,22 +43,28 @@ def main() -> int:
           f"{len(demo.repairs)} repairs by cleaning")
     collision = load_collision_model(load_model())
     motion = get_method("optimised")(demo)
-    # Timing smooths noisy paths first (shorter, gentler motions); with the collision model it
-    # plays the timed samples back and reduces the smoothing (2 -> 1 -> 0.5 -> 0 frames) where
-    # smoothing alone would cut a corner into the body.
-    timed = time_motion(motion, policy="demonstrated", smooth_sigma=2.0, collision_model=collision)
-    timing = timed.diagnostics["timing"]
-    for rejected in timing["rejected_smoothing"]:
+    # One pipeline (as `retarget time --transitions`): timing smooths noisy paths first (shorter,
+    # gentler motions); with the collision model it plays the timed samples back and reduces the
+    # smoothing (2 -> 1 -> 0.5 -> 0 frames) where smoothing alone would cut a corner into the body;
+    # the optional trim is applied to the timed motion; then planned transitions from and to home
+    # are added and the whole motion's playback report is joined from its checked pieces.
+    trimming = args.start is not None or args.end is not None
+
+    def cut(timed):
+        end = args.end if args.end is not None else timed.duration_s
+        return trim(timed, args.start or 0.0, end, collision_model=collision, allow_collision=True)
+
+    res = time_pipeline(motion, policy="demonstrated", smooth_sigma=2.0, collision_model=collision,
+                        transitions=True, edit=cut if trimming else None)
+    timing = timing_of(res.timed)
+    for rejected in timing.rejected_smoothing:
         print(f"  smoothing {rejected['smooth_sigma']:g} frames rejected: contact at "
               f"{rejected['first_contact_time_s']:.2f} s ({' - '.join(rejected['first_contact_pair'])})")
-    print(f"optimised mapping, timed (smoothing {timing['smooth_sigma']:g} frames): {timed.duration_s:.2f} s")
-    if args.start is not None or args.end is not None:
-        timed = trim(timed, args.start or 0.0, args.end if args.end is not None else timed.duration_s,
-                     collision_model=collision, allow_collision=True)
-        print(f"trimmed to {timed.duration_s:.2f} s")
-    safe = with_transitions(timed, collision_model=collision)
-    checked, report = with_playback_check(safe, collision)
-    print(f"with home transitions: {checked.duration_s:.2f} s; min clearance {100 * report.min_clearance_m:.1f} cm "
+    print(f"optimised mapping, timed (smoothing {timing.smooth_sigma:g} frames): {res.timed.duration_s:.2f} s")
+    if trimming:
+        print(f"trimmed to {res.core.duration_s:.2f} s")
+    checked, report = res.motion, res.playback
+    print(f"with home transitions: {checked.duration_s:.2f} s; min clearance {1e3 * report.min_clearance_m:.0f} mm "
           f"({' - '.join(report.min_clearance_pair)}), {report.collision_samples} colliding samples")
     if report.collides:
         print("refusing to store a colliding motion")

@@ -44,7 +44,7 @@ MIRROR: dict[str, tuple[str, float]] = {
 
 def _require_timed(m: JointPath) -> None:
     if not m.is_timed:
-        raise InputError("authoring needs a timed motion (run retarget time first)", file=m.source or None)
+        raise InputError("authoring needs a timed motion (run retarget time first)")
 
 
 def _history(m: JointPath, op: dict[str, Any]) -> list[dict[str, Any]]:

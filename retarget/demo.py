@@ -144,7 +144,7 @@ class DemoResult:
 HEADLINE_KEYS: tuple[tuple[str, str, str], ...] = (
     ("pose_error_deg_mean", "pose error (deg)", "{:.1f}"),
     ("collision_frames", "collision frames", "{:d}"),
-    ("min_clearance_m", "min clearance (cm)", "cm"),
+    ("min_clearance_m", "min clearance (mm)", "mm"),
     ("alg1_e_t_deg", "E_t Alg. 1 (deg)", "pm"),
     ("timed_duration_s", "timed duration (s)", "{:.2f}"),
     ("max_velocity_ratio", "max velocity ratio", "{:.3f}"),
@@ -454,8 +454,8 @@ def _cell(m: dict[str, Any], key: str, fmt: str) -> str:
     v = m.get(key)
     if v is None:
         return "-"
-    if fmt == "cm":
-        return f"{100 * v:.1f}"
+    if fmt == "mm":
+        return f"{1000 * v:.0f}"
     return fmt.format(v)
 
 
@@ -509,7 +509,7 @@ def report_notes(result: DemoResult, playback: dict[str, dict[str, Any]] | None 
             m = result.methods[n]
             lines.append(f"* {n}: pose error {_cell(m, 'pose_error_deg_mean', '{:.1f}')} deg, "
                          f"{m.get('collision_frames')} collision frames, "
-                         f"min clearance {_cell(m, 'min_clearance_m', 'cm')} cm")
+                         f"min clearance {_cell(m, 'min_clearance_m', 'mm')} mm")
         lines.append("")
     opt = result.methods.get("optimised", {})
     if opt.get("solver_status"):
@@ -526,7 +526,7 @@ def report_notes(result: DemoResult, playback: dict[str, dict[str, Any]] | None 
             m = result.methods[name]
             lines.append(f"* {name}: {m['timed_duration_s']:.2f} s ({_cell(m, 'timed_motion_s', '{:.2f}')} s motion "
                          f"+ transitions; the human took {result.duration_s:.2f} s), "
-                         f"min clearance {100 * pb.get('min_clearance_m', float('nan')):.2f} cm "
+                         f"min clearance {1000 * pb.get('min_clearance_m', float('nan')):.1f} mm "
                          f"({' / '.join(pb.get('min_clearance_pair') or ())}), "
                          f"{pb.get('collision_samples', 0)} colliding samples, "
                          f"{pb.get('margin_violation_samples', 0)} inside a margin{contact}")
@@ -555,7 +555,10 @@ def write_demo_report(result: DemoResult, playback: dict[str, dict[str, Any]], o
 
     record = {"file": result.recording, "dataset": Path(result.recording).parent.name or ".",
               "methods": result.methods, "error": None}
-    md = write_report({"methods": list(result.methods), "files": [record]}, out,
+    # one recording: its frames are all the frames, so its metrics are the pooled summary
+    summary = {name: {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+               for name, m in result.methods.items()}
+    md = write_report({"methods": list(result.methods), "files": [record], "summary": summary}, out,
                       title=f"retarget demo: {Path(result.recording).name}", figures=False,
                       extra_figures={cap: result.files[k] for k, cap in FIGURE_CAPTIONS.items() if k in result.files},
                       notes=report_notes(result, playback))

@@ -57,7 +57,7 @@ def refuse_if_colliding(motion: JointPath, *, force: bool = False, collision_mod
         rep = check_playback(motion, collision_model)
         n, pair = rep.collision_samples, rep.first_contact_pair
     if n and not force:
-        raise VerificationError(f"motion collides at {n} samples (first: {pair}); use force to export anyway")
+        raise VerificationError(f"motion collides at {n} samples (first: {pair}); pass --force to export anyway")
 
 
 def _velocities(motion: JointPath) -> tuple[np.ndarray, np.ndarray]:

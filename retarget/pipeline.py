@@ -26,12 +26,14 @@ class PipelineResult:
         motion: the timed motion (``diagnostics["timing"]``: its :class:`~retarget.timed.TimingRecord`;
             ``diagnostics["playback"]``: the playback summary when checked).
         playback: the 5 ms playback report of the whole motion (None without a collision model).
-        core: the timed motion alone, before transitions were added.
+        core: the timed motion alone (edited, if asked), before transitions were added.
+        timed: the timing stage's output (before any edit).
     """
 
     motion: JointPath
     playback: Any | None
     core: JointPath
+    timed: JointPath | None = None
 
     @property
     def record(self):
@@ -43,7 +45,8 @@ class PipelineResult:
 def time_pipeline(path: JointPath, *, policy: str = "optimal", limits: Any | None = None, dt: float = 0.005,
                   smooth_sigma: float = 2.0, collision_model: Any | None = None, transitions: bool = False,
                   start: np.ndarray | None = None, end: np.ndarray | None | bool = None,
-                  speed_fraction: float = 0.5, progress: Any | None = None) -> PipelineResult:
+                  speed_fraction: float = 0.5, edit: Any | None = None,
+                  progress: Any | None = None) -> PipelineResult:
     """Time ``path``, add transitions if asked, and playback-check the result.
 
     Args:
@@ -52,6 +55,8 @@ def time_pipeline(path: JointPath, *, policy: str = "optimal", limits: Any | Non
         collision_model: checks the smoothing, plans the transitions and plays everything back.
         transitions: bracket the motion by moves from ``start`` (default home) and back to
             ``end`` (default home; ``False``: none).
+        edit: optional ``(timed motion) -> timed motion`` applied before the transitions (e.g.
+            :func:`retarget.authoring.trim`); the edited motion is played back once.
         progress: optional ``(stage: str) -> None`` told as each stage starts (progress bars).
     """
     from retarget.timing import time_checked
@@ -61,10 +66,19 @@ def time_pipeline(path: JointPath, *, policy: str = "optimal", limits: Any | Non
         progress("time")
     core, report = time_checked(path, policy=policy, limits=limits, dt=dt, smooth_sigma=smooth_sigma,
                                 collision_model=collision_model)
+    timed = core
+    if edit is not None:
+        if progress is not None:
+            progress("edit")
+        core = edit(core)
+        if collision_model is not None:
+            from retarget.playback import check_playback
+
+            report = check_playback(core, collision_model)
     motion = core
     if transitions:
         if progress is not None:
             progress("transitions")
         motion, report = bracket(core, start=start, end=end, limits=limits, collision_model=collision_model,
                                  speed_fraction=speed_fraction, motion_report=report)
-    return PipelineResult(motion, report, core)
+    return PipelineResult(motion, report, core, timed)

@@ -243,15 +243,15 @@ def plot_clearance(report: PlaybackReport, path: str | Path, *, title: str = "")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 3))
-    ax.plot(report.times, 100 * report.clearance_m, lw=1, label="clearance (distance - margin)")
-    ax.plot(report.times, 100 * report.distance_m, lw=0.8, alpha=0.6, label="distance")
+    ax.plot(report.times, 1000 * report.clearance_m, lw=1, label="clearance (distance - margin)")
+    ax.plot(report.times, 1000 * report.distance_m, lw=0.8, alpha=0.6, label="distance")
     ax.axhline(0.0, color="k", lw=0.5)
     if report.first_contact_time_s is not None:
         ax.axvline(report.first_contact_time_s, color="r", ls="--",
                    label=f"first contact {report.first_contact_pair}")
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("cm")
-    ax.set_title(title or f"min clearance {100 * report.min_clearance_m:.1f} cm ({report.min_clearance_pair})")
+    ax.set_ylabel("mm")
+    ax.set_title(title or f"min clearance {1000 * report.min_clearance_m:.0f} mm ({report.min_clearance_pair})")
     ax.legend(fontsize=7)
     fig.tight_layout()
     path = Path(path)

@@ -125,6 +125,21 @@ class TimingCheck:
             and self.position_violation <= POSITION_TOLERANCE
         )
 
+    def describe(self, joint_names: Sequence[str] | None = None) -> str:
+        """One line naming what exceeds (ratios, degrees outside the position limits, joints)."""
+        def joint(i: int) -> str:
+            return joint_names[i] if joint_names is not None and 0 <= i < len(joint_names) else f"column {i}"
+
+        bad = []
+        if self.max_velocity_ratio > 1.0 + RATIO_TOLERANCE:
+            bad.append(f"velocity {self.max_velocity_ratio:.3g}x its limit ({joint(self.worst_velocity_joint)})")
+        if self.max_acceleration_ratio > 1.0 + RATIO_TOLERANCE:
+            bad.append(f"acceleration {self.max_acceleration_ratio:.3g}x its limit "
+                       f"({joint(self.worst_acceleration_joint)})")
+        if self.position_violation > POSITION_TOLERANCE:
+            bad.append(f"position {math.degrees(self.position_violation):.1f} deg outside the joint limits")
+        return "; ".join(bad) if bad else "within the limits"
+
     def as_dict(self) -> dict[str, float | int | bool]:
         return {
             "max_velocity_ratio": self.max_velocity_ratio,

@@ -467,7 +467,7 @@ def test_cli_time_checks_collisions_and_warns(tmp_path: Path, monkeypatch: pytes
     model["cm"] = BoxObstacle([0.2, -1.0], [0.3, 1.0])
     assert main(["time", str(src), "--out", str(out)]) == 0
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert len(err) == 1 and "WARNING" in err[0] and "Head / RightForearm" in err[0] and "forced" in err[0]
+    assert len(err) == 1 and "WARNING" in err[0] and "Head / RightForearm" in err[0] and "--force" in err[0]
     assert JointPath.load(out).diagnostics["playback"]["collision_samples"] > 0
     # --no-collision-check: the model is not consulted, the sigma 2 smoothing is kept
     model["cm"] = None

@@ -96,8 +96,15 @@ def run(args: argparse.Namespace) -> int:
         note = None if motion is None else profile_change_note(motion, profile)
         if note:
             print(f"retarget author: warning: {name}: {note}", file=sys.stderr)
+    from retarget.errors import InputError
+
     with using_profile(profile):
-        return _author(args, first, second, profile)
+        try:
+            return _author(args, first, second, profile)
+        except InputError as exc:
+            # name the motion file the user gave, not the recording it was made from
+            raise InputError(exc.message, file=args.motion, line=exc.line, frame=exc.frame,
+                             joint=exc.joint) from None
 
 
 def _author(args: argparse.Namespace, first, second, profile) -> int:  # noqa: ANN001 - JointPaths, RobotProfile

@@ -28,11 +28,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from retarget.demo import format_summary, run_demo
 
-    def progress(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
+    from retarget.cli.progress import count_bar
+    from retarget.demo import STAGES
 
-    result = run_demo(args.file, args.out, mirror=bool(args.mirror), html=not args.no_html,
-                      progress=None if args.quiet else progress)
+    bar = count_bar(len(STAGES), desc="retarget demo", unit="stage", disable=args.quiet)
+    started: list[str] = []
+
+    def progress(line: str) -> None:
+        if bar.disable:
+            print(line, file=sys.stderr, flush=True)  # no terminal: one line per stage
+        else:
+            bar.update(1 if started else 0)
+            bar.set_postfix_str(line)
+        started.append(line)
+
+    try:
+        result = run_demo(args.file, args.out, mirror=bool(args.mirror), html=not args.no_html,
+                          progress=None if args.quiet else progress)
+    finally:
+        bar.close()
     if args.json:
         from retarget.motion import _jsonable
 

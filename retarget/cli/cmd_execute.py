@@ -115,9 +115,20 @@ def execute_timed_cli(execute_timed, path, args: argparse.Namespace, name: str) 
 
         authors = dict(zip(QT_JOINT_NAMES, np.asarray(AUTHORS_START_POSE, float)))
         start = np.array([authors[j] for j in path.joint_names])
+    from pathlib import Path
+
+    # --plot: the per-joint target-vs-executed plot; E_t and clearance go beside it (*_clearance.png)
+    side = None if args.plot is None else str(Path(args.plot).with_name(Path(args.plot).stem + "_clearance.png"))
     result = execute_timed(path, servo_config=servo, control_rate_hz=args.rate, start=start,
-                           collision_model=load_collision_model(), plot=args.plot, seed=args.seed)
-    return {"motion": name, "method": path.method, **result.to_dict()}
+                           collision_model=load_collision_model(), plot=side, seed=args.seed)
+    out = {"motion": name, "method": path.method, **result.to_dict()}
+    if args.plot is not None:
+        from retarget.viz.figures import save_figure, timed_tracking_figure
+
+        out["plot"] = str(save_figure(timed_tracking_figure(result, title=f"{name}: target vs executed"),
+                                      args.plot))
+        out["clearance_plot"] = side
+    return out
 
 
 def _print_timed(summary: dict) -> None:
@@ -239,16 +250,24 @@ def _execute(args: argparse.Namespace, paths: list, notes: list[str]) -> int:
     if len(paths) == 1 and paths[0].is_timed and not (args.alg1 or args.open_loop):
         hook = _timed_hook()
         if hook is not None:
-            summary = execute_timed_cli(hook, paths[0], args, args.motion[0])
+            from retarget.cli.progress import stage_bar
+
+            with stage_bar(["track"], desc=f"retarget execute {args.motion[0]}", disable=args.json) as advance:
+                advance("track and play back")
+                summary = execute_timed_cli(hook, paths[0], args, args.motion[0])
             summary["robot_profile_notes"] = notes
             if args.json:
                 print(json.dumps(summary, indent=1))
             else:
                 _print_timed(summary)
             return 0
+    from retarget.cli.progress import count_bar
+
     summaries, robot, e_all = [], None, []
+    bar = count_bar(len(paths), desc="retarget execute", unit="motion", disable=args.json)
     for k, (name, path) in enumerate(zip(args.motion, paths)):
         result, robot = execute_untimed(path, args, robot)
+        bar.update(1)
         summary = summarise(result, path, args, name)
         e_all.append(result.report().e_t_deg)
         if args.plot:
@@ -259,6 +278,7 @@ def _execute(args: argparse.Namespace, paths: list, notes: list[str]) -> int:
                 png = png.with_name(f"{png.stem}_{k}{png.suffix or '.png'}")
             summary["plot"] = str(plot_tracking(result, png, title=f"{name} ({summary['loop']} loop)"))
         summaries.append(summary)
+    bar.close()
     if len(summaries) == 1:
         out = summaries[0]
     else:

@@ -145,7 +145,7 @@ class Library:
         """Store ``motion`` under ``name``; it must be timed and pass its limit check."""
         target = self._file(name)
         if target.exists() and not overwrite:
-            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or overwrite")
+            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or pass --overwrite")
         if require_timed:
             if not motion.is_timed:
                 raise InputError(f"motion {name!r} is not timed; run retarget time first")
@@ -154,7 +154,13 @@ class Library:
 
             chk = verify_samples(motion.times, motion.positions, vel, acc)
             if not chk.ok:
-                raise VerificationError(f"motion {name!r} exceeds its limits: {chk.as_dict()}")
+                from retarget.timing import verify_motion
+
+                try:  # the message also says how far outside the profile's position limits it goes
+                    chk = verify_motion(motion)
+                except Exception:  # noqa: BLE001 - no profile limits: the stored-limit check alone
+                    pass
+                raise VerificationError(f"motion {name!r} exceeds its limits: {chk.describe(motion.joint_names)}")
         src = source_demonstration if source_demonstration is not None else motion.source
         entry = LibraryEntry(
             demonstration=_read_demonstration(src),

@@ -206,7 +206,7 @@ def clearance_figure(
     *,
     title: str = "",
 ) -> Figure:
-    """Clearance (distance - margin, cm) over time per method; below 0 is a collision.
+    """Clearance (distance - margin, mm) over time per method; below 0 is a collision.
 
     Args:
         series: label -> ``(times_s, clearance_m)``.
@@ -215,11 +215,11 @@ def clearance_figure(
     fig, ax = plt.subplots(figsize=(8, 3))
     for i, (label, (t, c)) in enumerate(series.items()):
         c = np.asarray(c, float)
-        ax.plot(t, 100 * c, color=_colour(label, i), lw=1.2,
-                label=f"{label} (min {100 * np.nanmin(c):.1f} cm)")
+        ax.plot(t, 1000 * c, color=_colour(label, i), lw=1.2,
+                label=f"{label} (min {1000 * np.nanmin(c):.0f} mm)")
     ax.axhline(0.0, color="r", lw=0.8, ls="--")
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("clearance (cm)")
+    ax.set_ylabel("clearance (mm)")
     ax.legend(fontsize=7)
     ax.set_title(title or "self-collision clearance", fontsize=10)
     fig.tight_layout()
@@ -294,3 +294,28 @@ def executed_on_source_clock(execution: Any, timed: Any, source: Any) -> Any:
         wt = (source.times - source.times[0]) / span * timed.duration_s
     q = resample_rows(t_exec, execution.measured, wt)
     return JointPath(tuple(execution.joint_names), source.times, q, method="executed")
+
+
+def timed_tracking_figure(execution: Any, *, joints: Sequence[str] | None = None, title: str = "") -> Figure:
+    """Per joint, the timed target and the executed angle (degrees) over time, plus E_t.
+
+    ``execution``: a :class:`retarget.execution.tracking.TimedExecutionResult` (``times``,
+    ``reference``, ``measured``, ``e_t_deg``, ``joint_names``, ``observed_joints``).
+    """
+    plt = _plt()
+    names = tuple(joints) if joints is not None else tuple(execution.observed_joints or execution.joint_names)
+    cols = [list(execution.joint_names).index(j) for j in names]
+    fig, axes = plt.subplots(len(cols) + 1, 1, figsize=(8, 1.5 * (len(cols) + 1)), sharex=True, squeeze=False)
+    t = np.asarray(execution.times)
+    for ax, j, name in zip(axes[:, 0], cols, names):
+        ax.plot(t, np.degrees(execution.reference[:, j]), color="tab:blue", lw=1, label="target")
+        ax.plot(t, np.degrees(execution.measured[:, j]), color="tab:orange", lw=1, ls="--", label="executed")
+        ax.set_ylabel(f"{name}\n[deg]", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[-1, 0].plot(t, execution.e_t_deg, color="tab:red", lw=1)
+    axes[-1, 0].set_ylabel("E_t [deg]", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(title or f"target vs executed (E_t mean {np.mean(execution.e_t_deg):.2f} deg)", fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -143,6 +143,10 @@ def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
     return lines
 
 
+#: Metrics that are totals over the pooled frames (no spread over files applies).
+POOLED_TOTALS = frozenset({"collision_frames", "limit_violations", "frames"})
+
+
 def _means(stats: Mapping[str, Mapping[str, Mapping[str, Any]]], key: str) -> dict[str, dict[str, Any]]:
     return {m: {k: s.get(key) for k, s in per.items()} for m, per in stats.items()}
 
@@ -193,8 +197,11 @@ def write_report(
         from retarget.viz.figures import dataset_bars_figure, save_figure
 
         overall = {"all files": {m: dict(summary.get(m) or {}) for m in methods}}
-        spread = {"all files": _means(stats, "std")} if n_files > 1 else None
-        images.append(("Pose error and collision frames, all files (pooled; bars: std over files)",
+        # error bars (std over files) belong on per-frame means; a pooled total (collision frames of
+        # all files) is one count, not a mean of the files, so it gets none
+        spread = ({"all files": {m: {k: v for k, v in per.items() if k not in POOLED_TOTALS}
+                                 for m, per in _means(stats, "std").items()}} if n_files > 1 else None)
+        images.append(("Pose error and collision frames, all files (pooled; error bars on means: std over files)",
                        save_figure(dataset_bars_figure(overall, metrics=bar_metrics, spread=spread,
                                                        title=" vs ".join(methods) + ", all files"),
                                    fig_dir / "bars_overall.png")))
