@@ -237,3 +237,29 @@ def test_msrc12_auto_segmentation_agrees_with_the_tagstreams():
     # Measured: 114 segments for 120 instances, precision 0.94, recall 0.89.
     assert precision >= 0.85 and recall >= 0.80, (precision, recall)
     assert label_inside == label_total
+
+
+def raise_wave_lower(seed: int = 0) -> Demonstration:
+    """Right arm raised sideways-forward in 0.8 s, a 3 s wave of the hand (wrist and hand
+    swing +-4 cm at 1.5 Hz while the elbow holds still: too little for the mean speed of all
+    energy joints to pass its "on" level), lowered in 0.8 s."""
+    demo = swing_demo([(1.0, 1.6, 3.0)], 7.0, seed=seed)
+    t = demo.times
+    wave = (t >= 1.8) & (t < 4.8)
+    pos = demo.positions.copy()
+    sway = np.where(wave, 0.04 * np.sin(2 * np.pi * 1.5 * (t - 1.8)), 0.0)
+    for j, gain in (("right_wrist", 0.8), ("right_hand", 1.0)):
+        pos[:, NAMES.index(j), 1] += gain * sway
+    return demo.replace(positions=pos)
+
+
+def test_raise_wave_lower_finds_the_wave_between_raise_and_lower():
+    demo = raise_wave_lower()
+    strokes = segment(demo, options=SegmentationOptions(split_at="pauses")).segments
+    assert len(strokes) == 3, strokes  # raise, wave, lower
+    raise_, wave, lower = strokes
+    assert abs(wave.start - frames(1.8)) <= TOL and abs(wave.stop - frames(4.8)) <= TOL
+    assert raise_.stop <= wave.start and wave.stop <= lower.start
+    # at the move level (split at rest) it is still one move, wave included
+    (move,) = segment(demo).segments
+    assert move.start <= frames(1.0) + TOL and move.stop >= frames(5.6) - TOL

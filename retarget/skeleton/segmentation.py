@@ -37,6 +37,7 @@ __all__ = [
     "SegmentationOptions",
     "active_mask",
     "body_pose",
+    "hand_energy",
     "match_points",
     "motion_energy",
     "segment",
@@ -237,6 +238,51 @@ def _merge_away_from_rest(runs: list[list[int]], pose: np.ndarray, tolerance: fl
     return out
 
 
+#: Per side, the joints of the hand: their speed alone finds a wave (a hand moving while the
+#: arm holds still), which the mean over all energy joints dilutes below the "on" level.
+_HAND_JOINTS = {"right": ("right_wrist", "right_hand"), "left": ("left_wrist", "left_hand")}
+
+
+def hand_energy(demo: Demonstration, options: SegmentationOptions | None = None) -> np.ndarray:
+    """``(frames,)`` the larger over the two sides of the mean speed (m/s) of that side's
+    wrist and hand relative to the trunk, smoothed as :func:`motion_energy` (zeros if absent)."""
+    opt = options or SegmentationOptions()
+    sides = [tuple(j for j in joints if demo.has(j)) for joints in _HAND_JOINTS.values()]
+    curves = [motion_energy(demo, SegmentationOptions(joints=js, reference=opt.reference, smooth_s=opt.smooth_s))
+              for js in sides if js]
+    return np.max(curves, axis=0) if curves else np.zeros(demo.n_frames)
+
+
+def _hand_moves_between(demo: Demonstration, runs: list[tuple[int, int]],
+                        opt: SegmentationOptions) -> list[tuple[int, int]]:
+    """Moves of a hand alone inside the pauses between strokes (e.g. the wave between raising
+    and lowering an arm): runs where :func:`hand_energy` passes the hysteresis levels of
+    :func:`thresholds` - the recording's resting level, the pause's own peak - for at least
+    ``min_segment_s``. A still hold stays below the ``min_on_speed`` floor."""
+    if len(runs) < 2:
+        return []
+    hand = hand_energy(demo, opt)
+    rest = float(np.percentile(hand, opt.rest_percentile))
+    t = demo.times
+    out = []
+    for (_a, b), (c, _d) in zip(runs[:-1], runs[1:]):
+        if c - b < 2:
+            continue
+        # the strokes' peaks would hide a gentle wave: the levels come from the pause itself
+        peak = float(np.percentile(hand[b:c], opt.peak_percentile))
+        on = rest + max(opt.on_fraction * (peak - rest), opt.min_on_speed)
+        off = min(rest + opt.off_fraction * (peak - rest), on)
+        state = False
+        mask = np.zeros(c - b, dtype=bool)
+        for i, e in enumerate(hand[b:c]):
+            state = e > on if not state else e >= off
+            mask[i] = state
+        for x, y in _runs(mask):
+            if t[b + y - 1] - t[b + x] >= opt.min_segment_s:
+                out.append((b + x, b + y))
+    return out
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     m = np.concatenate(([False], np.asarray(mask, bool), [False]))
     edges = np.flatnonzero(np.diff(m.astype(np.int8)))
@@ -287,7 +333,10 @@ def segment(demo: Demonstration, method: Method = "auto", *,
     active = active_mask(energy, demo.times, opt, pose=body_pose(demo, opt))
     if method == "auto":
         name = label or str(demo.metadata.get("action") or "move")
-        spans = _pad(_runs(active), demo.times, opt.pad_s)
+        runs = _runs(active)
+        if opt.split_at == "pauses" and opt.joints is None:
+            runs = sorted(runs + _hand_moves_between(demo, runs, opt))
+        spans = _pad(runs, demo.times, opt.pad_s)
         segs = tuple(Segment(f"{name}/{i}", a, b) for i, (a, b) in enumerate(spans))
         return demo.replace(segments=segs)
 
