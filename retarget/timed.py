@@ -252,3 +252,37 @@ def source_clock(parts: Sequence[tuple[JointPath, TimingRecord | None, float]]) 
         wt += [start + t for t in rec.waypoint_times]
         src += [offset + s for s in rec.clock_source]
     return tuple(wt), tuple(src)
+
+
+def on_clock_of(reference: JointPath, other: JointPath) -> JointPath:
+    """``other`` re-timed so that it plays in step with ``reference`` on the performer's clock.
+
+    Each motion's frames are placed at the robot time at which ``reference`` reaches the same
+    performer's instant: an untimed motion's times are the performer's; a timed one maps its
+    robot time to the performer's by its record (:meth:`TimingRecord.source_time`). Returns
+    ``other`` unchanged when ``reference`` carries no clock (then both are already on it, or
+    nothing relates them).
+    """
+    ref = timing_of(reference)
+    if ref is None or not ref.waypoint_times or not ref.clock_source:
+        return other
+    rec = timing_of(other) if other.is_timed else None
+    if other.is_timed:
+        if rec is None or not rec.waypoint_times or not rec.clock_source:
+            return other
+        performer = rec.source_time(other.times)
+    else:
+        performer = other.times - other.times[0]
+    t = ref.robot_time(performer)
+    keep = np.concatenate([[True], np.diff(t) > 1e-9])  # holds (before/after the mapped span) collapse
+    return other.replace(times=t[keep], positions=other.positions[keep])
+
+
+def demonstration_on_clock_of(reference: JointPath, demo: Any) -> Any:
+    """A Demonstration (performer's clock) re-timed to play in step with ``reference``."""
+    ref = timing_of(reference)
+    if ref is None or not ref.waypoint_times or not ref.clock_source:
+        return demo
+    t = ref.robot_time(demo.times - demo.times[0])
+    keep = np.concatenate([[True], np.diff(t) > 1e-9])
+    return demo.select_frames(np.flatnonzero(keep)).replace(times=t[keep])

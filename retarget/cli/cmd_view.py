@@ -46,6 +46,19 @@ def run(args: argparse.Namespace) -> int:
                              file=args.motion)
         skeleton_file = motion.source
     skeleton = load_skeleton(skeleton_file) if skeleton_file else None
+    # play everything on the performer's clock: the compared motion and the skeleton at the
+    # instants the (timed) motion reaches the same moment of the performance
+    from retarget.timed import demonstration_on_clock_of, on_clock_of
+
+    if compare is not None:
+        if not motion.is_timed and compare.is_timed:
+            motion = on_clock_of(compare, motion)
+        else:
+            compare = on_clock_of(motion, compare)
+    if skeleton is not None:
+        timed = motion if motion.is_timed else compare
+        if timed is not None and timed.is_timed:
+            skeleton = demonstration_on_clock_of(timed, skeleton)
     scene = build_scene(motion, compare=compare, skeleton=skeleton, layout=args.layout, fps=args.fps,
                         collision_model=None if args.no_collision else "auto",
                         show_collision=args.show_collision)
