@@ -553,12 +553,11 @@ def write_demo_report(result: DemoResult, playback: dict[str, dict[str, Any]], o
     """``report.md`` and ``report.json`` via :func:`retarget.viz.report.write_report`; returns their paths."""
     from retarget.viz.report import write_report
 
+    # a compare file entry: the methods' metrics at the top level (as retarget compare writes them);
+    # one recording, so its metrics are also the frame-pooled summary
     record = {"file": result.recording, "dataset": Path(result.recording).parent.name or ".",
-              "methods": result.methods, "error": None}
-    # one recording: its frames are all the frames, so its metrics are the pooled summary
-    summary = {name: {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-               for name, m in result.methods.items()}
-    md = write_report({"methods": list(result.methods), "files": [record], "summary": summary}, out,
+              "error": None, **result.methods}
+    md = write_report({"methods": list(result.methods), "files": [record]}, out,
                       title=f"retarget demo: {Path(result.recording).name}", figures=False,
                       extra_figures={cap: result.files[k] for k, cap in FIGURE_CAPTIONS.items() if k in result.files},
                       notes=report_notes(result, playback))
@@ -580,7 +579,8 @@ def format_summary(result: DemoResult) -> str:
     failed = [k for k, ok in result.checks.items() if not ok]
     lines.append("checks: all passed" if not failed else f"checks FAILED: {', '.join(failed)}")
     lines += [f"note: {n}" for n in result.notes]
-    lines.append(f"report folder: {result.out_dir}  ({result.total_seconds:.1f} s)")
+    lines.append(f"report folder: {result.out_dir}  ({result.total_seconds:.1f} s: "
+                 + ", ".join(f"{k} {v:.1f}" for k, v in result.stage_seconds.items()) + ")")
     if "scene" in result.files:
         lines.append(f"  open {result.files['scene']} in a browser (performer | linear | optimised)")
     lines.append(f"  {result.files.get('report', '')}")

@@ -95,7 +95,7 @@ def test_cli_progress_goes_to_stderr_one_line_per_stage(cli_run) -> None:
     _, _, stderr = cli_run
     from retarget.demo import STAGES
 
-    lines = [ln for ln in stderr.splitlines() if ln.startswith("[")]
+    lines = [ln for ln in stderr.splitlines() if ln.startswith("[")]  # no terminal: one line per stage
     assert [ln.split("]")[0] for ln in lines] == [f"[{k}/{len(STAGES)}" for k in range(1, len(STAGES) + 1)]
     assert "Traceback" not in stderr
 
@@ -262,3 +262,31 @@ def test_key_poses_are_refused_with_one_line(tmp_path, capsys) -> None:
     assert main(["demo", str(rec), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "key poses, not a motion" in err
+
+
+def test_report_summary_table_is_filled_and_clearance_is_in_mm(cli_run) -> None:
+    summary, out, _ = cli_run
+    text = (out / "report.md").read_text()
+    pooled = text.split("## Summary (all frames of all files pooled", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in pooled.splitlines() if ln.startswith("| ") and not ln.startswith("| metric")]
+    assert any(ln.startswith("| pose_error_deg_mean |") for ln in rows)
+    cells = dict((ln.split("|")[1].strip(), ln.split("|")[2].strip()) for ln in rows)
+    assert cells["pose_error_deg_mean"] == f"{summary['methods']['linear']['pose_error_deg_mean']:.3g}"
+    assert "min clearance (mm)" in text and " cm" not in text
+
+
+def test_pooled_totals_get_no_error_bars(tmp_path, monkeypatch) -> None:
+    from retarget.viz import figures, report
+
+    seen = {}
+
+    def capture(summary, *, metrics, spread=None, title=""):
+        seen.setdefault("spread", spread)
+        return figures._plt().figure()
+
+    monkeypatch.setattr(figures, "dataset_bars_figure", capture)
+    files = [{"file": f"f{i}.csv", "dataset": "d", "error": None,
+              "linear": {"pose_error_deg_mean": 10.0 + i, "collision_frames": 40 * i}} for i in range(3)]
+    report.write_report({"methods": ["linear"], "files": files}, tmp_path)
+    spread = seen["spread"]["all files"]["linear"]
+    assert "pose_error_deg_mean" in spread and "collision_frames" not in spread
