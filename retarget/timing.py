@@ -23,7 +23,6 @@ playback check for every command. Limits and the home pose come from
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from typing import Any
 

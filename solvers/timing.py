@@ -12,13 +12,18 @@ and the dense samples are checked again: a column found outside is re-timed with
 PCHIP, so position limits hold by construction and an excursion is repaired,
 never raised. Measured on noisy paths the
 spline times about 1.6x shorter than PCHIP, whose second derivative jumps at
-every knot (benchmarks/timing_speed.py). The time law
-``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
-evaluated as constant path acceleration between gridpoints (TOPPRA's
-``ParametrizeConstAccel`` rule; the default spline parametrizer overshoots the
-limits, toppra#150). Even the constant-acceleration rule overshoots by about
-0.1 %, so we plan with slightly lowered limits and, if the dense check still
-fails, stretch time uniformly until it holds.
+every knot (benchmarks/timing_speed.py). The time law ``s(t)`` is the
+time-optimal one of TOPPRA's problem (reachability analysis), solved in
+closed-form steps by :mod:`solvers.topp` (the same speeds as toppra's seidel
+solver, tests/test_topp.py, at a few µs instead of ~100 µs per gridpoint), on a
+grid that grows with the path (three points per segment: long recordings keep
+their detail), and evaluated as constant path acceleration between gridpoints
+(TOPPRA's ``ParametrizeConstAccel`` rule; the default spline parametrizer
+overshoots the limits, toppra#150). Between gridpoints the path's derivatives
+change, so the dense samples can still exceed the limits slightly: there, and
+only there, ds/dt is bounded at the neighbouring gridpoints and the law solved
+again (:func:`_repair_locally`); a last uniform stretch (rarely needed, a few
+0.1 %) closes what remains. Limits are planned slightly lowered.
 
 The contract of every timed path is its dense samples: :meth:`TimedPath.dense`
 samples at a uniform step ``dt <= control period`` and :func:`verify_samples`
@@ -32,8 +37,10 @@ Policies:
     ``"optimal"``: shortest time within the limits (path parameter = a
         velocity-limited arc length).
     ``"demonstrated"``: path parameter = the demonstration's time, with the
-        extra bound ``ds/dt <= 1``: the human's timing is kept where the servos
-        can follow and slowed only where they cannot; never sped up.
+        per-gridpoint bound ``ds/dt <= 1`` (the performer's speed): the human's
+        timing is kept where the servos can follow and slowed only where they
+        cannot; never sped up. Its duration lies between the performer's and the
+        performer's plus the optimal one (1 / min(1, x) <= 1 + 1 / x per point).
 """
 
 from __future__ import annotations
@@ -46,15 +53,27 @@ from typing import Literal
 import numpy as np
 
 from solvers.errors import TimingError
+from solvers.timing_check import (  # noqa: F401 - re-exported: the timing API in one place
+    CHECK_CHUNK,
+    POSITION_TOLERANCE,
+    RATIO_TOLERANCE,
+    TimingCheck,
+    _dense_scan,
+    _Scan,
+    dense_times,
+    finite_differences,
+    verify_samples,
+)
+from solvers.timing_paths import (  # noqa: F401
+    MixedPath,
+    ShapePreservingPath,
+    SplinePath,
+    _columns_leaving_limits,
+    cubic_range,
+)
 
 Policy = Literal["optimal", "demonstrated"]
 POLICIES: tuple[str, ...] = ("optimal", "demonstrated")
-
-#: Bound of the strict check: ratios up to this count as within the limits.
-RATIO_TOLERANCE = 1e-6
-#: Excursions (rad) outside the position limits up to this count as inside (round-off).
-POSITION_TOLERANCE = 1e-9
-
 
 @dataclass(frozen=True)
 class TimingOptions:
@@ -95,61 +114,6 @@ class TimingOptions:
     limit_margin: float = 2e-3
     max_rescales: int = 8
     local_repairs: int = 6
-
-
-@dataclass(frozen=True)
-class TimingCheck:
-    """Dense check of a timed trajectory.
-
-    Attributes:
-        max_velocity_ratio: max over samples and joints of |q̇| / v_max.
-        max_acceleration_ratio: max over samples and joints of |q̈| / a_max.
-        position_violation: largest excursion (rad) outside [lower, upper]; 0 if inside.
-        worst_velocity_joint / worst_acceleration_joint: column index of the worst joint.
-        n_samples: samples checked.
-        ok: both ratios <= 1 + RATIO_TOLERANCE and no position violation (> POSITION_TOLERANCE rad).
-    """
-
-    max_velocity_ratio: float
-    max_acceleration_ratio: float
-    position_violation: float
-    worst_velocity_joint: int
-    worst_acceleration_joint: int
-    n_samples: int
-
-    @property
-    def ok(self) -> bool:
-        return (
-            self.max_velocity_ratio <= 1.0 + RATIO_TOLERANCE
-            and self.max_acceleration_ratio <= 1.0 + RATIO_TOLERANCE
-            and self.position_violation <= POSITION_TOLERANCE
-        )
-
-    def describe(self, joint_names: Sequence[str] | None = None) -> str:
-        """One line naming what exceeds (ratios, degrees outside the position limits, joints)."""
-        def joint(i: int) -> str:
-            return joint_names[i] if joint_names is not None and 0 <= i < len(joint_names) else f"column {i}"
-
-        bad = []
-        if self.max_velocity_ratio > 1.0 + RATIO_TOLERANCE:
-            bad.append(f"velocity {self.max_velocity_ratio:.3g}x its limit ({joint(self.worst_velocity_joint)})")
-        if self.max_acceleration_ratio > 1.0 + RATIO_TOLERANCE:
-            bad.append(f"acceleration {self.max_acceleration_ratio:.3g}x its limit "
-                       f"({joint(self.worst_acceleration_joint)})")
-        if self.position_violation > POSITION_TOLERANCE:
-            bad.append(f"position {math.degrees(self.position_violation):.1f} deg outside the joint limits")
-        return "; ".join(bad) if bad else "within the limits"
-
-    def as_dict(self) -> dict[str, float | int | bool]:
-        return {
-            "max_velocity_ratio": self.max_velocity_ratio,
-            "max_acceleration_ratio": self.max_acceleration_ratio,
-            "position_violation": self.position_violation,
-            "worst_velocity_joint": self.worst_velocity_joint,
-            "worst_acceleration_joint": self.worst_acceleration_joint,
-            "n_samples": self.n_samples,
-            "ok": self.ok,
-        }
 
 
 @dataclass(frozen=True)
@@ -196,122 +160,6 @@ class TimeLaw:
                            ds / np.where(v0 > 0, v0, np.inf))
         tau = np.nan_to_num(tau, nan=0.0, posinf=0.0)
         return np.clip(self.t[i] + np.maximum(tau, 0.0), 0.0, self.duration)
-
-
-class ShapePreservingPath:
-    """PCHIP through ``(s_i, q_i)``; the geometric path TOPPRA sees (its
-    ``AbstractGeometricPath`` protocol: ``__call__(s, order)``, ``dof``, ``path_interval``)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
-        from scipy.interpolate import PchipInterpolator
-
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        self._pp = [PchipInterpolator(self.s, self.q, axis=0)]
-        self._pp += [self._pp[0].derivative(1), self._pp[0].derivative(2)]
-
-    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
-        return self._pp[order](np.clip(ss, self.s[0], self.s[-1]))
-
-    def eval(self, ss):  # noqa: D102 - toppra protocol
-        return self(ss, 0)
-
-    def evald(self, ss):  # noqa: D102
-        return self(ss, 1)
-
-    def evaldd(self, ss):  # noqa: D102
-        return self(ss, 2)
-
-    @property
-    def dof(self) -> int:
-        return int(self.q.shape[1])
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self.s[0], self.s[-1]])
-
-    @property
-    def waypoints(self):
-        return self.s, self.q
-
-    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """Exact ``(min, max)`` per joint over the whole path (see :func:`cubic_range`)."""
-        pp = self._pp[0]
-        return cubic_range(pp.x, pp.c.reshape(4, pp.c.shape[1], -1))
-
-
-class SplinePath(ShapePreservingPath):
-    """Natural cubic spline through ``(s_i, q_i)`` (C2): continuous path acceleration, so
-    TOPPRA's gridpoint constraints bound it between gridpoints too. May overshoot
-    the waypoints slightly (about 1 mrad on noisy recordings)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
-        from scipy.interpolate import CubicSpline
-
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        spline = CubicSpline(self.s, self.q, axis=0, bc_type="natural")
-        self._pp = [spline, spline.derivative(1), spline.derivative(2)]
-
-
-class MixedPath(ShapePreservingPath):
-    """The natural spline for most joints, PCHIP for the joints in ``pchip_columns``
-    (those whose spline would leave the position limits)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray, pchip_columns: np.ndarray) -> None:
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        self.mask = np.asarray(pchip_columns, dtype=bool)
-        self._spline = SplinePath(s, q)
-        self._pchip = ShapePreservingPath(s, q[:, self.mask])
-
-    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
-        out = np.array(self._spline(ss, order), copy=True)
-        out[..., self.mask] = self._pchip(ss, order)
-        return out
-
-    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self._spline.value_range()
-        lo[self.mask], hi[self.mask] = self._pchip.value_range()
-        return lo, hi
-
-
-def cubic_range(x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact smallest and largest value, per column, of a piecewise cubic.
-
-    Args:
-        x: ``(m+1,)`` breakpoints.
-        c: ``(4, m, n)`` coefficients in scipy's ``PPoly`` layout: on segment ``i``,
-            ``sum_k c[k, i] (s - x[i])^(3-k)``.
-
-    Each segment's extremes are at its ends or at the real roots of the
-    derivative inside it, so this sees excursions of any width (a sampled check
-    misses those in short segments, where a path that nearly stops puts them).
-    """
-    h = np.diff(np.asarray(x, dtype=float))[:, None]
-    a, b, cc, d = (np.asarray(c[k], dtype=float) for k in range(4))
-    cands = [d, ((a * h + b) * h + cc) * h + d]
-    # roots of 3a t^2 + 2b t + cc, with a linear fallback where the cubic term vanishes
-    disc = b * b - 3.0 * a * cc
-    root = np.sqrt(np.maximum(disc, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cubic = np.abs(a) > 1e-300
-        roots = [np.where(cubic, (-b + root) / (3.0 * a), -cc / (2.0 * b)),
-                 np.where(cubic, (-b - root) / (3.0 * a), np.nan)]
-    for t in roots:
-        ok = np.isfinite(t) & (t > 0.0) & (t < h) & (disc >= 0.0)
-        t = np.where(ok, t, 0.0)
-        cands.append(np.where(ok, ((a * t + b) * t + cc) * t + d, d))
-    stack = np.stack(cands)
-    return stack.min(axis=(0, 1)), stack.max(axis=(0, 1))
-
-
-def _columns_leaving_limits(path: ShapePreservingPath, lower, upper) -> np.ndarray:
-    """Joint columns whose interpolant leaves ``[lower, upper]`` anywhere (exact, not sampled)."""
-    if lower is None or upper is None:
-        return np.zeros(path.dof, dtype=bool)
-    lo, hi = path.value_range()
-    return (lo < np.asarray(lower) - POSITION_TOLERANCE) | (hi > np.asarray(upper) + POSITION_TOLERANCE)
 
 
 @dataclass(frozen=True)
@@ -377,74 +225,12 @@ class TimedPath:
         return dense_samples(self, self.dt if dt is None else dt)
 
 
-def dense_times(duration: float, dt: float) -> np.ndarray:
-    """Uniform times from 0 to ``duration`` inclusive, step ``duration / ceil(duration / dt) <= dt``."""
-    if duration <= 0:
-        return np.zeros(1)
-    k = max(1, int(math.ceil(duration / dt - 1e-9)))
-    return np.linspace(0.0, duration, k + 1)
-
-
 def dense_samples(timed: TimedPath, dt: float) -> tuple[np.ndarray, np.ndarray]:
     t = dense_times(timed.duration, dt)
     q = np.empty((t.size, timed.n_joints))
     for lo in range(0, t.size, CHECK_CHUNK):  # chunks: evaluation temporaries stay small
         q[lo:lo + CHECK_CHUNK] = timed.positions(t[lo:lo + CHECK_CHUNK])
     return t, q
-
-
-def finite_differences(times: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First divided differences ``(K-1, n)`` and twice the second ``(K-2, n)``.
-
-    ``2 q[t0, t1, t2]`` is the acceleration of the quadratic through three samples.
-    """
-    t = np.asarray(times, dtype=float)
-    q = np.asarray(positions, dtype=float)
-    if t.size < 2:
-        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
-    h = np.diff(t)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.diff(q, axis=0) / h[:, None]
-        a = 2.0 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None] if t.size > 2 else np.zeros((0, q.shape[1]))
-    return v, a
-
-
-def verify_samples(
-    times: np.ndarray,
-    positions: np.ndarray,
-    velocity_limits: np.ndarray,
-    acceleration_limits: np.ndarray,
-    lower: np.ndarray | None = None,
-    upper: np.ndarray | None = None,
-) -> TimingCheck:
-    """Check dense samples: divided-difference velocity/acceleration ratios and position limits.
-
-    Velocities are first divided differences, accelerations twice the second
-    divided differences (exact for piecewise-quadratic motion, and averages of
-    the continuous values otherwise).
-    """
-    t = np.asarray(times, dtype=float)
-    q = np.asarray(positions, dtype=float)
-    vmax = np.asarray(velocity_limits, dtype=float)
-    amax = np.asarray(acceleration_limits, dtype=float)
-    if t.size and np.any(np.diff(t) <= 0):
-        raise TimingError("sample times must be strictly increasing")
-    v, a = finite_differences(t, q)
-    vr = np.abs(v) / vmax if v.size else np.zeros((1, q.shape[1]))
-    ar = np.abs(a) / amax if a.size else np.zeros((1, q.shape[1]))
-    viol = 0.0
-    if lower is not None:
-        viol = max(viol, float(np.max(np.asarray(lower) - q, initial=0.0)))
-    if upper is not None:
-        viol = max(viol, float(np.max(q - np.asarray(upper), initial=0.0)))
-    return TimingCheck(
-        max_velocity_ratio=float(vr.max()),
-        max_acceleration_ratio=float(ar.max()),
-        position_violation=viol,
-        worst_velocity_joint=int(np.unravel_index(np.argmax(vr), vr.shape)[1]),
-        worst_acceleration_joint=int(np.unravel_index(np.argmax(ar), ar.shape)[1]),
-        n_samples=int(t.size),
-    )
 
 
 def verify_timed(
@@ -461,71 +247,6 @@ def verify_timed(
     """
     return _dense_scan(timed.positions, timed.duration, timed.dt if dt is None else dt, timed.velocity_limits,
                        timed.acceleration_limits, lower, upper).check
-
-
-#: Samples per chunk of the dense check (bounds its memory on long motions).
-CHECK_CHUNK = 1 << 16
-
-
-@dataclass(frozen=True)
-class _Scan:
-    check: TimingCheck
-    sample_ratio: np.ndarray | None  # (K,) per sample max(|v|/vmax, sqrt(|a|/amax)), if asked
-    outside: np.ndarray  # (n,) largest excursion outside [lower, upper] per joint column, rad
-
-
-def _dense_scan(positions, duration: float, dt: float, vmax, amax, lower=None, upper=None, *,
-                per_sample: bool = False) -> _Scan:
-    """Divided-difference ratios of the uniform samples of ``positions(t) -> (K, n)``, chunked.
-
-    Chunks overlap by two samples so every divided difference is formed exactly once
-    from the same numbers as on the whole array.
-    """
-    t_all = dense_times(duration, dt)
-    K = t_all.size
-    vmax = np.asarray(vmax, dtype=float)
-    amax = np.asarray(amax, dtype=float)
-    vbest = abest = 0.0
-    vj = aj = 0
-    n = vmax.size
-    outside = np.zeros(n)
-    ratio = np.zeros(K) if per_sample else None
-    lo = 0
-    while lo < K:
-        hi = min(K, lo + CHECK_CHUNK)
-        a0 = max(0, lo - 2)
-        t = t_all[a0:hi]
-        q = positions(t)
-        if lower is not None:
-            outside = np.maximum(outside, np.max(np.asarray(lower) - q[lo - a0:], axis=0, initial=0.0))
-        if upper is not None:
-            outside = np.maximum(outside, np.max(q[lo - a0:] - np.asarray(upper), axis=0, initial=0.0))
-        v, a = finite_differences(t, q)
-        vr = np.abs(v) / vmax
-        ar = np.abs(a) / amax
-        # with two samples of overlap, the chunk's first velocity (pair lo-2, lo-1) was counted
-        # by the previous chunk; its first acceleration (triple lo-2, lo-1, lo) is new
-        vr_new = vr[1:] if lo else vr
-        ar_new = ar
-        if vr_new.size and vr_new.max() > vbest:
-            vbest = float(vr_new.max())
-            vj = int(np.unravel_index(np.argmax(vr_new), vr_new.shape)[1])
-        if ar_new.size and ar_new.max() > abest:
-            abest = float(ar_new.max())
-            aj = int(np.unravel_index(np.argmax(ar_new), ar_new.shape)[1])
-        if ratio is not None:
-            rs = np.zeros(t.size)
-            if vr.size:
-                rv = vr.max(axis=1)
-                rs[:-1] = np.maximum(rs[:-1], rv)
-                rs[1:] = np.maximum(rs[1:], rv)
-            if ar.size:
-                rs[1:-1] = np.maximum(rs[1:-1], np.sqrt(ar.max(axis=1)))
-            ratio[a0:hi] = np.maximum(ratio[a0:hi], rs)
-        lo = hi
-    viol = float(outside.max(initial=0.0))
-    check = TimingCheck(vbest, abest, viol, vj, aj, int(K))
-    return _Scan(check, ratio, outside)
 
 
 # --------------------------------------------------------------------------- planning
