@@ -214,26 +214,26 @@ def binding_limit(path: JointPath, source_duration_s: float | None = None, *,
                   near: float = 0.95) -> Binding | None:
     """Which joint and limit bind in a timed motion, from its samples (divided differences,
     as :func:`solvers.timing.verify_samples`)."""
-    from solvers.timing import finite_differences
+    from solvers.timing import CHECK_CHUNK, finite_differences
 
     if not path.is_timed or path.n_frames < 3:
         return None
-    v, a = finite_differences(path.times, path.positions)
-    rv = np.abs(v[1:]) / path.velocity_limits
-    ra = np.abs(a) / path.acceleration_limits
-    both = np.concatenate([rv, ra], axis=1)  # (K-2, 2n)
-    worst = np.argmax(both, axis=1)
-    close = both[np.arange(both.shape[0]), worst] >= near
-    if not close.any():
-        return None
-    counts = np.bincount(worst[close], minlength=both.shape[1])
-    k = int(np.argmax(counts))
     n = len(path.joint_names)
-    slow = None
-    if source_duration_s:
-        slow = float(path.duration_s / source_duration_s)
-    return Binding(path.joint_names[k % n], "velocity" if k < n else "acceleration",
-                   float(counts[k] / both.shape[0]), slow)
+    counts = np.zeros(2 * n, dtype=np.int64)
+    total = 0
+    for lo in range(0, path.n_frames - 2, CHECK_CHUNK):  # chunks (overlap 2): bounded memory
+        hi = min(path.n_frames, lo + CHECK_CHUNK + 2)
+        v, a = finite_differences(path.times[lo:hi], path.positions[lo:hi])
+        both = np.concatenate([np.abs(v[1:]) / path.velocity_limits, np.abs(a) / path.acceleration_limits], axis=1)
+        worst = np.argmax(both, axis=1)
+        close = both[np.arange(both.shape[0]), worst] >= near
+        counts += np.bincount(worst[close], minlength=2 * n)
+        total += both.shape[0]
+    if not counts.any():
+        return None
+    k = int(np.argmax(counts))
+    slow = float(path.duration_s / source_duration_s) if source_duration_s else None
+    return Binding(path.joint_names[k % n], "velocity" if k < n else "acceleration", float(counts[k] / total), slow)
 
 
 def source_clock(parts: Sequence[tuple[JointPath, TimingRecord | None, float]]) -> tuple[tuple[float, ...], ...]:

@@ -110,9 +110,6 @@ def _timed_path(path: JointPath, timed, dt: float, lim: Limits, smooth_sigma: fl
     return with_timing(out, record)
 
 
-#: Smoothing (frames) tried in turn by :func:`time_motion` with a collision model when the
-#: smoothed motion collides and the unsmoothed one does not (values below the requested one).
-SMOOTHING_RETRY_SIGMAS: tuple[float, ...] = (1.0, 0.5, 0.0)
 
 
 def time_motion(
@@ -152,8 +149,9 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     Smoothing cuts corners and can push an arm into the body, so with a model the timed
     samples are played back once (:func:`retarget.playback.check_playback`, whole batches)
     and, if they collide while ``path`` (its frames, linear in between) does not, the
-    motion is re-timed with less smoothing (:data:`SMOOTHING_RETRY_SIGMAS`, down to 0).
-    The record lists each rejected sigma (``rejected_smoothing``) and whether the source
+    motion is re-timed with the smoothing off near the contacts only (the rest keeps it,
+    ``extra["unsmoothed_frames"]`` lists the windows), and if that still collides, with
+    no smoothing. The record lists each rejected attempt (``rejected_smoothing``) and whether the source
     collides (``source_collides``: a colliding source is timed once, as asked); the
     playback summary is ``diagnostics["playback"]``.
     """
@@ -164,21 +162,32 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     from retarget.timed import timing_of, with_timing
 
     source = check_playback(path, collision_model)
-    sigmas = [smooth_sigma]
-    if not source.collides:
-        sigmas += [s for s in SMOOTHING_RETRY_SIGMAS if s < smooth_sigma]
+    timed = _time_once(path, policy, lim, dt, smooth_sigma)
+    report = check_playback(timed, collision_model)
     rejected: list[dict[str, Any]] = []
-    for sigma in sigmas:
-        timed = _time_once(path, policy, lim, dt, sigma)
-        report = check_playback(timed, collision_model)
-        if not report.collides:
-            break
-        rejected.append(_rejection(sigma, report))
-    if report.collides:
-        rejected.pop()  # the last one tried is the one kept
-    notes = [f"smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
+    local: list[tuple[int, int]] = []
+    if report.collides and not source.collides and smooth_sigma > 0:
+        rejected.append(_rejection(smooth_sigma, report))
+        # smoothing off only around the contacts (the rest keeps its smoothing and its speed),
+        # then, if that still collides, off everywhere: at most three timings, usually two
+        for widen in (1.0, None):
+            local = [] if widen is None else _contact_frames(timed, report, path.n_frames, 6 * smooth_sigma)
+            trial = _time_once(_locally_smoothed(path, lim, smooth_sigma, local), policy, lim, dt, 0.0) \
+                if local else _time_once(path, policy, lim, dt, 0.0)
+            trial_report = check_playback(trial, collision_model)
+            timed, report = trial, trial_report
+            if not report.collides:
+                break
+            if local:
+                rejected.append({**_rejection(smooth_sigma, report), "local": True})
+        sigma_used = smooth_sigma if local and not report.collides else 0.0
+        timed = _with_sigma(timed, sigma_used, local if sigma_used else [])
+    notes = [f"smoothing sigma {r['smooth_sigma']:g}{' (off near the contacts)' if r.get('local') else ''} "
+             f"rejected: the timed motion collides although the "
              f"untimed one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first "
              f"contact {' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s)" for r in rejected]
+    if local and not report.collides:
+        notes.append(f"smoothing off near the contacts only (frames {', '.join(f'{a}-{b - 1}' for a, b in local)})")
     if source.collides:
         notes.append(f"the untimed motion itself collides ({source.collision_samples} samples, first contact "
                      f"{' / '.join(source.first_contact_pair or ())} at {source.first_contact_time_s:.2f} s): "
@@ -191,6 +200,49 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     rec = rec.replace(source_collides=source.collides, rejected_smoothing=tuple(rejected),
                       report=rec.report + tuple(notes))
     return with_timing(timed, rec, playback=report.summary()), report
+
+
+def _contact_frames(timed: JointPath, report: Any, n_frames: int, pad_frames: float) -> list[tuple[int, int]]:
+    """Source-frame windows ``[a, b)`` around the timed motion's contacts (``pad_frames`` each side)."""
+    from retarget.timed import timing_of
+
+    rec = timing_of(timed)
+    wt = np.asarray(rec.waypoint_times if rec is not None else ())
+    hit = report.distance_m <= 0.0
+    if wt.size != n_frames or not hit.any():
+        return []
+    frames = np.unique(np.clip(np.searchsorted(wt, report.times[hit]), 0, n_frames - 1))
+    pad = int(np.ceil(pad_frames))
+    mask = np.zeros(n_frames, dtype=bool)
+    for f in frames:
+        mask[max(0, f - pad):f + pad + 1] = True
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _locally_smoothed(path: JointPath, lim: Limits, sigma: float, windows: list[tuple[int, int]]) -> JointPath:
+    """``path`` with the timing's smoothing applied except inside ``windows`` (blended over
+    ``2 sigma`` frames at their edges), as waypoints to time without further smoothing."""
+    from solvers.timing import TimingOptions, smooth_path
+
+    q = np.clip(path.positions, lim.lower, lim.upper)
+    cap = TimingOptions().smooth_max_change
+    smooth = np.clip(q + np.clip(smooth_path(q, sigma) - q, -cap, cap), lim.lower, lim.upper)
+    w = np.ones(path.n_frames)
+    for a, b in windows:
+        w[a:b] = 0.0
+    ramp = max(1, int(np.ceil(2 * sigma)))
+    kernel = np.ones(2 * ramp + 1) / (2 * ramp + 1)
+    w = np.minimum(w, np.convolve(np.pad(w, ramp, mode="edge"), kernel, mode="valid"))  # soft edges, zeros kept
+    return path.replace(positions=q + w[:, None] * (smooth - q))
+
+
+def _with_sigma(timed: JointPath, sigma: float, windows: list[tuple[int, int]]) -> JointPath:
+    from retarget.timed import timing_of, with_timing
+
+    rec = timing_of(timed)
+    extra = {**rec.extra, "unsmoothed_frames": [list(w) for w in windows]} if windows else rec.extra
+    return with_timing(timed, rec.replace(smooth_sigma=float(sigma), extra=extra))
 
 
 def _rejection(sigma: float, report: Any) -> dict[str, Any]:

@@ -373,11 +373,17 @@ def test_smoothing_that_collides_is_reduced_and_reported() -> None:
     timed = time_motion(m, limits=LIMITS, collision_model=INSIDE_CORNER)
     tim = timed.diagnostics["timing"]
     assert not check_playback(timed, INSIDE_CORNER).collides
-    assert tim["smooth_sigma"] < 2.0 and tim["source_collides"] is False
-    rejected = [r["smooth_sigma"] for r in tim["rejected_smoothing"]]
-    assert rejected[0] == 2.0 and tim["smooth_sigma"] not in rejected
-    assert rejected == [s for s in (2.0, 1.0, 0.5, 0.0) if s > tim["smooth_sigma"]]
-    assert all(r["first_contact_pair"] == ["Head", "RightForearm"] for r in tim["rejected_smoothing"])
+    assert tim["source_collides"] is False
+    rejected = tim["rejected_smoothing"]
+    assert rejected[0]["smooth_sigma"] == 2.0 and not rejected[0].get("local")
+    # smoothing is switched off only near the contact (the corner), else everywhere
+    if tim["smooth_sigma"] == 2.0:
+        (a, b), = tim["unsmoothed_frames"]
+        assert a <= 10 < b  # around the corner at frame 10 (this short path: all of it)
+        assert any("off near the contacts only" in ln for ln in tim["report"])
+    else:
+        assert tim["smooth_sigma"] == 0.0 and rejected[-1].get("local")
+    assert all(r["first_contact_pair"] == ["Head", "RightForearm"] for r in rejected)
     assert sum("rejected" in ln for ln in tim["report"]) == len(rejected)
     assert timed.diagnostics["playback"]["collision_samples"] == 0
     assert verify_motion(timed, LIMITS).ok
