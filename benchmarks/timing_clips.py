@@ -55,8 +55,10 @@ def main() -> None:
     files = [Path(r) for r in args.recordings] or [SHARED / "data" / r for r in DEFAULT]
     print(f"{'recording':>34} {'T_h':>6} {'T_opt':>6} {'T_dem':>6} {'in':>3} {'chk s':>6} {'no s':>6} "
           f"{'ratio':>5} {'routes':>20} {'pb':>3} {'exec':>4} ok")
-    for f in files:
+    for k, f in enumerate(files):
         path = JointPath.load(mapped(f, args.method, work))
+        if k == 0:  # warm-up: imports and first-call costs belong to neither column
+            time_pipeline(path, collision_model=cm, transitions=True)
         t0 = time.perf_counter()
         time_pipeline(path, transitions=True)
         unchecked = time.perf_counter() - t0

@@ -152,7 +152,8 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     motion is re-timed with the smoothing off near the contacts only (the rest keeps it,
     ``extra["unsmoothed_frames"]`` lists the windows), and if that still collides, with
     no smoothing. The record lists each rejected attempt (``rejected_smoothing``) and whether the source
-    collides (``source_collides``: a colliding source is timed once, as asked); the
+    collides (``source_collides``, checked only when the timed motion collides: a colliding
+    source is timed once, as asked); the
     playback summary is ``diagnostics["playback"]``.
     """
     lim = motion_limits(path, limits)
@@ -161,11 +162,12 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     from retarget.playback import check_playback
     from retarget.timed import timing_of, with_timing
 
-    source = check_playback(path, collision_model)
     timed = _time_once(path, policy, lim, dt, smooth_sigma)
     report = check_playback(timed, collision_model)
     rejected: list[dict[str, Any]] = []
     local: list[tuple[int, int]] = []
+    # whether the untimed motion collides matters only when the timed one does (checked then)
+    source = check_playback(path, collision_model) if report.collides else None
     if report.collides and not source.collides and smooth_sigma > 0:
         rejected.append(_rejection(smooth_sigma, report))
         # smoothing off only around the contacts (the rest keeps its smoothing and its speed),
@@ -188,7 +190,7 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
              f"contact {' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s)" for r in rejected]
     if local and not report.collides:
         notes.append(f"smoothing off near the contacts only (frames {', '.join(f'{a}-{b - 1}' for a, b in local)})")
-    if source.collides:
+    if source is not None and source.collides:
         notes.append(f"the untimed motion itself collides ({source.collision_samples} samples, first contact "
                      f"{' / '.join(source.first_contact_pair or ())} at {source.first_contact_time_s:.2f} s): "
                      "smoothing not reduced")
@@ -197,7 +199,7 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
                      f"first contact {' / '.join(report.first_contact_pair or ())} at "
                      f"{report.first_contact_time_s:.2f} s)")
     rec = timing_of(timed)
-    rec = rec.replace(source_collides=source.collides, rejected_smoothing=tuple(rejected),
+    rec = rec.replace(source_collides=False if source is None else source.collides, rejected_smoothing=tuple(rejected),
                       report=rec.report + tuple(notes))
     return with_timing(timed, rec, playback=report.summary()), report
 
