@@ -589,7 +589,7 @@ def _repair_locally(path, law: TimeLaw, grid: np.ndarray, bound: np.ndarray | No
     scan = _check_law(path, law, vmax, amax, opt.dt, per_sample=True)
     first = scan.check
     for k in range(opt.local_repairs):
-        new = _local_bounds(law, grid, scan, opt.dt, bound, safety=1.0 + 0.01 * 2**k)
+        new = _local_bounds(law, grid, scan, opt.dt, bound, safety=1.0 + 0.002 * 2**k)
         if new is None:
             break
         try:
