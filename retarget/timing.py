@@ -162,18 +162,33 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     from retarget.playback import check_playback
     from retarget.timed import timing_of, with_timing
 
-    timed = _time_once(path, policy, lim, dt, smooth_sigma)
-    report = check_playback(timed, collision_model)
     rejected: list[dict[str, Any]] = []
     local: list[tuple[int, int]] = []
+    source = None
+    if smooth_sigma > 0 and path.n_frames > 4:
+        # cheap first look, at the frames only: smoothing that moves a frame into contact is
+        # switched off around it before timing (saves a timing and a 5 ms check per contact)
+        frames_raw, frames_smooth = _frame_contacts(path, lim, smooth_sigma, collision_model)
+        new = frames_smooth & ~frames_raw
+        if new.any() and not frames_raw.any():  # a colliding source is timed as asked
+            local = _windows(np.flatnonzero(new), path.n_frames, 6 * smooth_sigma)
+            rejected.append({"smooth_sigma": float(smooth_sigma), "collision_samples": int(new.sum()),
+                             "first_contact_time_s": float(path.times[np.argmax(new)] - path.times[0]),
+                             "first_contact_pair": list(_frame_pair(path, lim, smooth_sigma, collision_model,
+                                                                    int(np.argmax(new)))),
+                             "step_s": 0.0, "frames": True})
+    timed = (_time_once(_locally_smoothed(path, lim, smooth_sigma, local), policy, lim, dt, 0.0) if local
+             else _time_once(path, policy, lim, dt, smooth_sigma))
+    report = check_playback(timed, collision_model)
     # whether the untimed motion collides matters only when the timed one does (checked then)
     source = check_playback(path, collision_model) if report.collides else None
     if report.collides and not source.collides and smooth_sigma > 0:
-        rejected.append(_rejection(smooth_sigma, report))
+        rejected.append({**_rejection(smooth_sigma, report), "local": bool(local)})
         # smoothing off only around the contacts (the rest keeps its smoothing and its speed),
         # then, if that still collides, off everywhere: at most three timings, usually two
         for widen in (1.0, None):
-            local = [] if widen is None else _contact_frames(timed, report, path.n_frames, 6 * smooth_sigma)
+            local = [] if widen is None else sorted(set(local) | set(
+                _contact_frames(timed, report, path.n_frames, 6 * smooth_sigma)))
             trial = _time_once(_locally_smoothed(path, lim, smooth_sigma, local), policy, lim, dt, 0.0) \
                 if local else _time_once(path, policy, lim, dt, 0.0)
             trial_report = check_playback(trial, collision_model)
@@ -184,10 +199,14 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
                 rejected.append({**_rejection(smooth_sigma, report), "local": True})
         sigma_used = smooth_sigma if local and not report.collides else 0.0
         timed = _with_sigma(timed, sigma_used, local if sigma_used else [])
+    elif local:
+        timed = _with_sigma(timed, smooth_sigma, local)
     notes = [f"smoothing sigma {r['smooth_sigma']:g}{' (off near the contacts)' if r.get('local') else ''} "
-             f"rejected: the timed motion collides although the "
-             f"untimed one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first "
-             f"contact {' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s)" for r in rejected]
+             "rejected: " + (f"it moves {r['collision_samples']} frames into contact" if r.get("frames") else
+                             f"the timed motion collides although the untimed one does not "
+                             f"({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms")
+             + f"{'' if r.get('frames') else ','} first contact {' / '.join(r['first_contact_pair'])} at "
+             f"{r['first_contact_time_s']:.2f} s" + ("" if r.get("frames") else ")") for r in rejected]
     if local and not report.collides:
         notes.append(f"smoothing off near the contacts only (frames {', '.join(f'{a}-{b - 1}' for a, b in local)})")
     if source is not None and source.collides:
@@ -204,6 +223,37 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     return with_timing(timed, rec, playback=report.summary()), report
 
 
+def _frame_contacts(path: JointPath, lim: Limits, sigma: float, collision_model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per source frame: in contact (distance <= 0) as recorded, and after the timing's smoothing."""
+    from retarget.playback import check_playback
+
+    raw = path.replace(positions=np.clip(path.positions, lim.lower, lim.upper))
+    smooth = _locally_smoothed(path, lim, sigma, [])
+    out = []
+    for m in (raw, smooth):  # frames only: a step as long as the motion
+        frames = m.replace(times=np.arange(m.n_frames, dtype=float))
+        out.append(check_playback(frames, collision_model, max_step_s=float(m.n_frames)).distance_m <= 0.0)
+    return out[0], out[1]
+
+
+def _frame_pair(path: JointPath, lim: Limits, sigma: float, collision_model: Any, k: int) -> tuple[str, str]:
+    from retarget.playback import check_playback
+
+    q = _locally_smoothed(path, lim, sigma, []).positions[k:k + 1]
+    rep = check_playback(path.replace(times=np.zeros(1), positions=q), collision_model)
+    return rep.first_contact_pair or rep.min_clearance_pair
+
+
+def _windows(frames: np.ndarray, n_frames: int, pad_frames: float) -> list[tuple[int, int]]:
+    """Frame windows ``[a, b)`` covering ``frames`` widened by ``pad_frames`` each side."""
+    pad = int(np.ceil(pad_frames))
+    mask = np.zeros(n_frames, dtype=bool)
+    for f in frames:
+        mask[max(0, f - pad):f + pad + 1] = True
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
 def _contact_frames(timed: JointPath, report: Any, n_frames: int, pad_frames: float) -> list[tuple[int, int]]:
     """Source-frame windows ``[a, b)`` around the timed motion's contacts (``pad_frames`` each side)."""
     from retarget.timed import timing_of
@@ -214,12 +264,7 @@ def _contact_frames(timed: JointPath, report: Any, n_frames: int, pad_frames: fl
     if wt.size != n_frames or not hit.any():
         return []
     frames = np.unique(np.clip(np.searchsorted(wt, report.times[hit]), 0, n_frames - 1))
-    pad = int(np.ceil(pad_frames))
-    mask = np.zeros(n_frames, dtype=bool)
-    for f in frames:
-        mask[max(0, f - pad):f + pad + 1] = True
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+    return _windows(frames, n_frames, pad_frames)
 
 
 def _locally_smoothed(path: JointPath, lim: Limits, sigma: float, windows: list[tuple[int, int]]) -> JointPath:
