@@ -111,3 +111,27 @@ def test_colliding_result_is_refused_unless_allowed(tmp_path: Path, capsys) -> N
     assert "colliding" in capsys.readouterr().err and not out.exists()
     assert main(["author", "mirror", str(f), "--out", str(out), "--allow-collision", "--json"]) == 0
     assert _json(capsys)["collision_samples"] > 0 and out.exists()
+
+
+def test_speed_says_the_factor_reached_and_why(timed: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "fast.json"
+    assert main(["author", "speed", str(timed), "--factor", "4", "--out", str(out), "--no-collision-check"]) == 0
+    text = capsys.readouterr().out
+    src, got = JointPath.load(timed), _checked(out)
+    reached = src.duration_s / got.duration_s
+    assert reached < 4  # optimally timed already: it cannot go 4x faster ...
+    assert f"reached {reached:.2f}x of the asked 4x" in text and "limit" in text  # ... and it says so
+
+
+def test_trim_error_names_the_motion_file(timed: Path, tmp_path: Path, capsys) -> None:
+    assert main(["author", "trim", str(timed), "--start", "5", "--end", "90", "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert str(timed) in err and "Ges01_wavehand" not in err
+
+
+def test_execute_plot_draws_target_vs_executed_per_joint(timed: Path, tmp_path: Path, capsys) -> None:
+    png = tmp_path / "exec.png"
+    assert main(["execute", str(timed), "--plot", str(png), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["plot"] == str(png) and png.stat().st_size > 10_000
+    assert Path(res["clearance_plot"]).stat().st_size > 1000

@@ -221,3 +221,24 @@ def test_cli_refuses_start_without_transitions_and_negative_smoothing(tmp_path: 
     assert main(["time", str(src), "--out", out, "--no-collision-check"]) == 0
     text = capsys.readouterr().out
     assert "slower than the performer" in text and ("binding:" in text or "no limit binds" in text)
+
+
+def test_limit_check_describes_what_exceeds_in_words() -> None:
+    from solvers.timing import TimingCheck
+
+    bad = TimingCheck(1.5, 0.5, np.radians(57.0), 2, 4, 100)
+    text = bad.describe(QT_JOINT_NAMES)
+    assert "velocity 1.5x its limit (RightShoulderPitch)" in text and "57.0 deg outside" in text
+    assert "acceleration" not in text and TimingCheck(0.9, 0.9, 0.0, 0, 0, 3).describe() == "within the limits"
+
+
+def test_library_refusal_names_the_position_excursion(tmp_path: Path) -> None:
+    from retarget.errors import VerificationError
+    from retarget.library import Library
+
+    m = time_motion(performer(n=30), limits=LIMITS)
+    q = m.positions.copy()
+    q[:, 3] += np.radians(60.0)  # RightShoulderRoll far outside QTrobot's range, and jumping there
+    q[0, 3] = m.positions[0, 3]
+    with pytest.raises(VerificationError, match=r"deg outside the joint limits"):
+        Library(tmp_path / "lib").add("x", m.replace(positions=q))
