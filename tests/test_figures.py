@@ -98,13 +98,14 @@ def test_fig5_mean_line_and_band(tmp_path):
     assert _png_ok(save_figure(fig, tmp_path / "fig5.png"))
 
 
-def test_clearance_in_cm_with_minimum_in_legend(tmp_path):
+def test_clearance_in_mm_with_minimum_in_legend(tmp_path):
+    """One unit for clearance everywhere (demo, compare, playback plots): millimetres."""
     t = np.linspace(0, 1, 11)
     fig = clearance_figure({"linear": (t, 0.05 - 0.1 * t), "optimised": (t, 0.02 + 0 * t)})
     (ax,) = fig.axes
     lin = ax.get_lines()[0]
-    assert np.allclose(lin.get_ydata(), 100 * (0.05 - 0.1 * t))
-    assert "min -5.0 cm" in lin.get_label()
+    assert np.allclose(lin.get_ydata(), 1000 * (0.05 - 0.1 * t))
+    assert "min -50 mm" in lin.get_label() and ax.get_ylabel() == "clearance (mm)"
     assert _png_ok(save_figure(fig, tmp_path / "clearance.png"))
 
 
