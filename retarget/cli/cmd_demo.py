@@ -48,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.json:
-        from retarget.motion import _jsonable
+        from retarget.motion import jsonable
 
-        print(json.dumps(_jsonable(result.to_dict()), indent=1))
+        print(json.dumps(jsonable(result.to_dict()), indent=1))
     else:
         print(format_summary(result))
     return 0 if result.ok else 1
