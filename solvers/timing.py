@@ -12,13 +12,18 @@ and the dense samples are checked again: a column found outside is re-timed with
 PCHIP, so position limits hold by construction and an excursion is repaired,
 never raised. Measured on noisy paths the
 spline times about 1.6x shorter than PCHIP, whose second derivative jumps at
-every knot (benchmarks/timing_speed.py). The time law
-``s(t)`` comes from TOPPRA (reachability analysis, seidel solver) and is
-evaluated as constant path acceleration between gridpoints (TOPPRA's
-``ParametrizeConstAccel`` rule; the default spline parametrizer overshoots the
-limits, toppra#150). Even the constant-acceleration rule overshoots by about
-0.1 %, so we plan with slightly lowered limits and, if the dense check still
-fails, stretch time uniformly until it holds.
+every knot (benchmarks/timing_speed.py). The time law ``s(t)`` is the
+time-optimal one of TOPPRA's problem (reachability analysis), solved in
+closed-form steps by :mod:`solvers.topp` (the same speeds as toppra's seidel
+solver, tests/test_topp.py, at a few µs instead of ~100 µs per gridpoint), on a
+grid that grows with the path (three points per segment: long recordings keep
+their detail), and evaluated as constant path acceleration between gridpoints
+(TOPPRA's ``ParametrizeConstAccel`` rule; the default spline parametrizer
+overshoots the limits, toppra#150). Between gridpoints the path's derivatives
+change, so the dense samples can still exceed the limits slightly: there, and
+only there, ds/dt is bounded at the neighbouring gridpoints and the law solved
+again (:func:`_repair_locally`); a last uniform stretch (rarely needed, a few
+0.1 %) closes what remains. Limits are planned slightly lowered.
 
 The contract of every timed path is its dense samples: :meth:`TimedPath.dense`
 samples at a uniform step ``dt <= control period`` and :func:`verify_samples`
@@ -32,8 +37,10 @@ Policies:
     ``"optimal"``: shortest time within the limits (path parameter = a
         velocity-limited arc length).
     ``"demonstrated"``: path parameter = the demonstration's time, with the
-        extra bound ``ds/dt <= 1``: the human's timing is kept where the servos
-        can follow and slowed only where they cannot; never sped up.
+        per-gridpoint bound ``ds/dt <= 1`` (the performer's speed): the human's
+        timing is kept where the servos can follow and slowed only where they
+        cannot; never sped up. Its duration lies between the performer's and the
+        performer's plus the optimal one (1 / min(1, x) <= 1 + 1 / x per point).
 """
 
 from __future__ import annotations
@@ -46,15 +53,27 @@ from typing import Literal
 import numpy as np
 
 from solvers.errors import TimingError
+from solvers.timing_check import (  # noqa: F401 - re-exported: the timing API in one place
+    CHECK_CHUNK,
+    POSITION_TOLERANCE,
+    RATIO_TOLERANCE,
+    TimingCheck,
+    _dense_scan,
+    _Scan,
+    dense_times,
+    finite_differences,
+    verify_samples,
+)
+from solvers.timing_paths import (  # noqa: F401
+    MixedPath,
+    ShapePreservingPath,
+    SplinePath,
+    _columns_leaving_limits,
+    cubic_range,
+)
 
 Policy = Literal["optimal", "demonstrated"]
 POLICIES: tuple[str, ...] = ("optimal", "demonstrated")
-
-#: Bound of the strict check: ratios up to this count as within the limits.
-RATIO_TOLERANCE = 1e-6
-#: Excursions (rad) outside the position limits up to this count as inside (round-off).
-POSITION_TOLERANCE = 1e-9
-
 
 @dataclass(frozen=True)
 class TimingOptions:
@@ -75,9 +94,13 @@ class TimingOptions:
         grid_edge_fraction: TOPPRA gridpoints sit this fraction of a segment
             inside each end (chosen by measurement, see benchmarks/timing_speed.py).
         retry_edge_fraction: the same on the retry after a controllability failure.
-        max_gridpoints: cap on gridpoints; longer paths use a uniform grid.
+        max_gridpoints: cap on gridpoints (a safety net: the grid grows with the path, three
+            points per segment, so long recordings keep their detail; beyond the cap a
+            uniform grid is used).
         limit_margin: plan with limits scaled by ``1 - limit_margin``.
         max_rescales: uniform time stretches tried before giving up.
+        local_repairs: TOPPRA re-runs with ds/dt bounded where the dense check fails, before
+            any uniform stretch.
     """
 
     dt: float = 0.005
@@ -87,49 +110,10 @@ class TimingOptions:
     smooth_max_change: float = 0.25
     grid_edge_fraction: float = 0.01
     retry_edge_fraction: float = 0.1
-    max_gridpoints: int = 6000
+    max_gridpoints: int = 1_500_000
     limit_margin: float = 2e-3
     max_rescales: int = 8
-
-
-@dataclass(frozen=True)
-class TimingCheck:
-    """Dense check of a timed trajectory.
-
-    Attributes:
-        max_velocity_ratio: max over samples and joints of |q̇| / v_max.
-        max_acceleration_ratio: max over samples and joints of |q̈| / a_max.
-        position_violation: largest excursion (rad) outside [lower, upper]; 0 if inside.
-        worst_velocity_joint / worst_acceleration_joint: column index of the worst joint.
-        n_samples: samples checked.
-        ok: both ratios <= 1 + RATIO_TOLERANCE and no position violation (> POSITION_TOLERANCE rad).
-    """
-
-    max_velocity_ratio: float
-    max_acceleration_ratio: float
-    position_violation: float
-    worst_velocity_joint: int
-    worst_acceleration_joint: int
-    n_samples: int
-
-    @property
-    def ok(self) -> bool:
-        return (
-            self.max_velocity_ratio <= 1.0 + RATIO_TOLERANCE
-            and self.max_acceleration_ratio <= 1.0 + RATIO_TOLERANCE
-            and self.position_violation <= POSITION_TOLERANCE
-        )
-
-    def as_dict(self) -> dict[str, float | int | bool]:
-        return {
-            "max_velocity_ratio": self.max_velocity_ratio,
-            "max_acceleration_ratio": self.max_acceleration_ratio,
-            "position_violation": self.position_violation,
-            "worst_velocity_joint": self.worst_velocity_joint,
-            "worst_acceleration_joint": self.worst_acceleration_joint,
-            "n_samples": self.n_samples,
-            "ok": self.ok,
-        }
+    local_repairs: int = 6
 
 
 @dataclass(frozen=True)
@@ -176,122 +160,6 @@ class TimeLaw:
                            ds / np.where(v0 > 0, v0, np.inf))
         tau = np.nan_to_num(tau, nan=0.0, posinf=0.0)
         return np.clip(self.t[i] + np.maximum(tau, 0.0), 0.0, self.duration)
-
-
-class ShapePreservingPath:
-    """PCHIP through ``(s_i, q_i)``; the geometric path TOPPRA sees (its
-    ``AbstractGeometricPath`` protocol: ``__call__(s, order)``, ``dof``, ``path_interval``)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
-        from scipy.interpolate import PchipInterpolator
-
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        self._pp = [PchipInterpolator(self.s, self.q, axis=0)]
-        self._pp += [self._pp[0].derivative(1), self._pp[0].derivative(2)]
-
-    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
-        return self._pp[order](np.clip(ss, self.s[0], self.s[-1]))
-
-    def eval(self, ss):  # noqa: D102 - toppra protocol
-        return self(ss, 0)
-
-    def evald(self, ss):  # noqa: D102
-        return self(ss, 1)
-
-    def evaldd(self, ss):  # noqa: D102
-        return self(ss, 2)
-
-    @property
-    def dof(self) -> int:
-        return int(self.q.shape[1])
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self.s[0], self.s[-1]])
-
-    @property
-    def waypoints(self):
-        return self.s, self.q
-
-    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """Exact ``(min, max)`` per joint over the whole path (see :func:`cubic_range`)."""
-        pp = self._pp[0]
-        return cubic_range(pp.x, pp.c.reshape(4, pp.c.shape[1], -1))
-
-
-class SplinePath(ShapePreservingPath):
-    """Natural cubic spline through ``(s_i, q_i)`` (C2): continuous path acceleration, so
-    TOPPRA's gridpoint constraints bound it between gridpoints too. May overshoot
-    the waypoints slightly (about 1 mrad on noisy recordings)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
-        from scipy.interpolate import CubicSpline
-
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        spline = CubicSpline(self.s, self.q, axis=0, bc_type="natural")
-        self._pp = [spline, spline.derivative(1), spline.derivative(2)]
-
-
-class MixedPath(ShapePreservingPath):
-    """The natural spline for most joints, PCHIP for the joints in ``pchip_columns``
-    (those whose spline would leave the position limits)."""
-
-    def __init__(self, s: np.ndarray, q: np.ndarray, pchip_columns: np.ndarray) -> None:
-        self.s = np.asarray(s, dtype=float)
-        self.q = np.asarray(q, dtype=float)
-        self.mask = np.asarray(pchip_columns, dtype=bool)
-        self._spline = SplinePath(s, q)
-        self._pchip = ShapePreservingPath(s, q[:, self.mask])
-
-    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
-        out = np.array(self._spline(ss, order), copy=True)
-        out[..., self.mask] = self._pchip(ss, order)
-        return out
-
-    def value_range(self) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self._spline.value_range()
-        lo[self.mask], hi[self.mask] = self._pchip.value_range()
-        return lo, hi
-
-
-def cubic_range(x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact smallest and largest value, per column, of a piecewise cubic.
-
-    Args:
-        x: ``(m+1,)`` breakpoints.
-        c: ``(4, m, n)`` coefficients in scipy's ``PPoly`` layout: on segment ``i``,
-            ``sum_k c[k, i] (s - x[i])^(3-k)``.
-
-    Each segment's extremes are at its ends or at the real roots of the
-    derivative inside it, so this sees excursions of any width (a sampled check
-    misses those in short segments, where a path that nearly stops puts them).
-    """
-    h = np.diff(np.asarray(x, dtype=float))[:, None]
-    a, b, cc, d = (np.asarray(c[k], dtype=float) for k in range(4))
-    cands = [d, ((a * h + b) * h + cc) * h + d]
-    # roots of 3a t^2 + 2b t + cc, with a linear fallback where the cubic term vanishes
-    disc = b * b - 3.0 * a * cc
-    root = np.sqrt(np.maximum(disc, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cubic = np.abs(a) > 1e-300
-        roots = [np.where(cubic, (-b + root) / (3.0 * a), -cc / (2.0 * b)),
-                 np.where(cubic, (-b - root) / (3.0 * a), np.nan)]
-    for t in roots:
-        ok = np.isfinite(t) & (t > 0.0) & (t < h) & (disc >= 0.0)
-        t = np.where(ok, t, 0.0)
-        cands.append(np.where(ok, ((a * t + b) * t + cc) * t + d, d))
-    stack = np.stack(cands)
-    return stack.min(axis=(0, 1)), stack.max(axis=(0, 1))
-
-
-def _columns_leaving_limits(path: ShapePreservingPath, lower, upper) -> np.ndarray:
-    """Joint columns whose interpolant leaves ``[lower, upper]`` anywhere (exact, not sampled)."""
-    if lower is None or upper is None:
-        return np.zeros(path.dof, dtype=bool)
-    lo, hi = path.value_range()
-    return (lo < np.asarray(lower) - POSITION_TOLERANCE) | (hi > np.asarray(upper) + POSITION_TOLERANCE)
 
 
 @dataclass(frozen=True)
@@ -345,76 +213,24 @@ class TimedPath:
             out = (p0, p1 * sd[:, None], p2 * sd[:, None] ** 2 + p1 * sdd[:, None])
         return tuple(o[0] for o in out) if scalar else out  # type: ignore[return-value]
 
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """``(K, n)`` positions at times ``t`` (s): :meth:`sample` without the derivatives."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.path_q.shape[0] == 1 or self._path is None:
+            return np.repeat(self.path_q[:1], t.size, axis=0)
+        return self._path(self.law(t)[0], 0)
+
     def dense(self, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Uniform samples ``(times (K,), positions (K, n))`` with step ``<= dt``."""
         return dense_samples(self, self.dt if dt is None else dt)
 
 
-def dense_times(duration: float, dt: float) -> np.ndarray:
-    """Uniform times from 0 to ``duration`` inclusive, step ``duration / ceil(duration / dt) <= dt``."""
-    if duration <= 0:
-        return np.zeros(1)
-    k = max(1, int(math.ceil(duration / dt - 1e-9)))
-    return np.linspace(0.0, duration, k + 1)
-
-
 def dense_samples(timed: TimedPath, dt: float) -> tuple[np.ndarray, np.ndarray]:
     t = dense_times(timed.duration, dt)
-    return t, timed.sample(t)[0]
-
-
-def finite_differences(times: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First divided differences ``(K-1, n)`` and twice the second ``(K-2, n)``.
-
-    ``2 q[t0, t1, t2]`` is the acceleration of the quadratic through three samples.
-    """
-    t = np.asarray(times, dtype=float)
-    q = np.asarray(positions, dtype=float)
-    if t.size < 2:
-        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
-    h = np.diff(t)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.diff(q, axis=0) / h[:, None]
-        a = 2.0 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None] if t.size > 2 else np.zeros((0, q.shape[1]))
-    return v, a
-
-
-def verify_samples(
-    times: np.ndarray,
-    positions: np.ndarray,
-    velocity_limits: np.ndarray,
-    acceleration_limits: np.ndarray,
-    lower: np.ndarray | None = None,
-    upper: np.ndarray | None = None,
-) -> TimingCheck:
-    """Check dense samples: divided-difference velocity/acceleration ratios and position limits.
-
-    Velocities are first divided differences, accelerations twice the second
-    divided differences (exact for piecewise-quadratic motion, and averages of
-    the continuous values otherwise).
-    """
-    t = np.asarray(times, dtype=float)
-    q = np.asarray(positions, dtype=float)
-    vmax = np.asarray(velocity_limits, dtype=float)
-    amax = np.asarray(acceleration_limits, dtype=float)
-    if t.size and np.any(np.diff(t) <= 0):
-        raise TimingError("sample times must be strictly increasing")
-    v, a = finite_differences(t, q)
-    vr = np.abs(v) / vmax if v.size else np.zeros((1, q.shape[1]))
-    ar = np.abs(a) / amax if a.size else np.zeros((1, q.shape[1]))
-    viol = 0.0
-    if lower is not None:
-        viol = max(viol, float(np.max(np.asarray(lower) - q, initial=0.0)))
-    if upper is not None:
-        viol = max(viol, float(np.max(q - np.asarray(upper), initial=0.0)))
-    return TimingCheck(
-        max_velocity_ratio=float(vr.max()),
-        max_acceleration_ratio=float(ar.max()),
-        position_violation=viol,
-        worst_velocity_joint=int(np.unravel_index(np.argmax(vr), vr.shape)[1]),
-        worst_acceleration_joint=int(np.unravel_index(np.argmax(ar), ar.shape)[1]),
-        n_samples=int(t.size),
-    )
+    q = np.empty((t.size, timed.n_joints))
+    for lo in range(0, t.size, CHECK_CHUNK):  # chunks: evaluation temporaries stay small
+        q[lo:lo + CHECK_CHUNK] = timed.positions(t[lo:lo + CHECK_CHUNK])
+    return t, q
 
 
 def verify_timed(
@@ -424,9 +240,13 @@ def verify_timed(
     *,
     dt: float | None = None,
 ) -> TimingCheck:
-    """Dense check of ``timed`` at step ``dt`` (default: its own) against its limits."""
-    t, q = timed.dense(dt)
-    return verify_samples(t, q, timed.velocity_limits, timed.acceleration_limits, lower, upper)
+    """Dense check of ``timed`` at step ``dt`` (default: its own) against its limits.
+
+    The same numbers as :func:`verify_samples` on ``timed.dense(dt)``, computed chunk by chunk
+    (:data:`CHECK_CHUNK` samples) so memory stays bounded on long motions.
+    """
+    return _dense_scan(timed.positions, timed.duration, timed.dt if dt is None else dt, timed.velocity_limits,
+                       timed.acceleration_limits, lower, upper).check
 
 
 # --------------------------------------------------------------------------- planning
@@ -476,44 +296,17 @@ def _gridpoints(s: np.ndarray, edge_fraction: float, cap: int) -> np.ndarray:
 
 
 def _toppra_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
-                grid: np.ndarray, sd_max: float | None) -> TimeLaw | None:
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+                grid: np.ndarray, sd_max: np.ndarray | None) -> TimeLaw | None:
+    """The time-optimal law on ``grid`` (TOPPRA's problem, solved by :func:`solvers.topp.reachability_sd`:
+    the same speeds as toppra's seidel solver, tests/test_topp.py, in closed-form steps);
+    ``sd_max`` (per gridpoint, or None) bounds ds/dt."""
+    from solvers.topp import reachability_sd
 
-    cons = [
-        constraint.JointVelocityConstraint(np.vstack([-vmax, vmax]).T),
-        constraint.JointAccelerationConstraint(np.vstack([-amax, amax]).T),
-    ]
-    if sd_max is not None:
-        # ds/dt <= sd_max as the velocity limit of a virtual joint q_v(s) = s
-        cons.append(_path_speed_constraint(sd_max))
-    inst = algo.TOPPRA(cons, path, gridpoints=grid, solver_wrapper="seidel")
-    sdd_vec, sd_vec, _ = inst.compute_parameterization(0.0, 0.0)
-    if sd_vec is None or np.any(~np.isfinite(sd_vec)):
+    bound = None if sd_max is None else np.broadcast_to(np.asarray(sd_max, float), grid.shape)
+    sd_vec = reachability_sd(grid, path(grid, 1), path(grid, 2), vmax, amax, bound)
+    if np.any(~np.isfinite(sd_vec)):
         return None
-    sd_vec = np.maximum(np.asarray(sd_vec, dtype=float), 0.0)
     return _const_accel_law(grid, sd_vec)
-
-
-def _path_speed_constraint(sd_max: float):
-    """``ds/dt <= sd_max``: toppra's second-order form with a_i = 0, b_i = 1 bounding x = sd^2."""
-    import toppra.constraint as constraint
-
-    class PathSpeed(constraint.LinearConstraint):
-        def __init__(self) -> None:
-            super().__init__()
-            self.dof = 1
-            self.discretization_type = constraint.DiscretizationType.Collocation
-            self.identical = True
-
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            n = len(gridpoints)
-            xbound = np.zeros((n, 2))
-            xbound[:, 0] = 0.0
-            xbound[:, 1] = sd_max**2
-            return None, None, None, None, None, None, xbound
-
-    return PathSpeed()
 
 
 def _const_accel_law(grid: np.ndarray, sd: np.ndarray) -> TimeLaw | None:
@@ -556,9 +349,36 @@ def _uniform_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
     return TimeLaw(t, s, sd, sdd)
 
 
-def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float) -> TimingCheck:
+def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float, *,
+               per_sample: bool = False) -> _Scan:
     timed = _assemble(path, law, np.zeros(1), vmax, amax, "", "", (), dt)
-    return verify_timed(timed)
+    return _dense_scan(timed.positions, law.duration, dt, vmax, amax, per_sample=per_sample)
+
+
+def _local_bounds(law: TimeLaw, grid: np.ndarray, scan: _Scan, dt: float, bound: np.ndarray | None,
+                  safety: float) -> np.ndarray | None:
+    """Per-gridpoint ds/dt bounds that slow the law only where its dense samples exceed the
+    limits: each gridpoint next to a sample with ratio r > 1 gets ``sd / (r * safety)``.
+
+    Returns the new bounds (``bound`` tightened), or None if nothing exceeds.
+    """
+    r = scan.sample_ratio
+    if r is None or r.max() <= 1.0:
+        return None
+    t = dense_times(law.duration, dt)
+    over = np.flatnonzero(r > 1.0)
+    s = law(t[over])[0]
+    i = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, grid.size - 2)
+    # a sample between gridpoints i and i+1 is governed by both (constant path acceleration);
+    # one more on each side, since a finite difference spans neighbouring intervals
+    worst = np.full(grid.size, 1.0)
+    for j in (i - 1, i, i + 1, i + 2):
+        jj = np.clip(j, 0, grid.size - 1)
+        np.maximum.at(worst, jj, r[over])
+    sd_now = np.interp(grid, law.s, law.sd)
+    new = np.where(worst > 1.0, sd_now / (worst * safety), np.inf)
+    base = np.full(grid.size, np.inf) if bound is None else np.asarray(bound, float)
+    return np.minimum(base, new)
 
 
 def _assemble(path, law, wp_times, vmax, amax, policy, method, report, dt, check=None) -> TimedPath:
@@ -636,7 +456,7 @@ def time_parameterise(
         if keep.size < N:
             report.append(f"dropped {N - keep.size} waypoints with repeated timestamps")
         s = td[keep]
-        sd_max: float | None = 1.0
+        sd_max: np.ndarray | None = np.ones(s.size)  # the performer's speed: ds/dt <= 1
     else:
         keep, owner = _dedupe(q, opt.dedupe_tolerance)
         if keep.size < N:
@@ -702,27 +522,29 @@ def _columns_outside(tp: TimedPath, lower, upper) -> np.ndarray:
     """Joint columns whose dense samples leave ``[lower, upper]`` by more than the tolerance."""
     if lower is None or upper is None:
         return np.zeros(tp.n_joints, dtype=bool)
-    q = tp.dense()[1]
-    return np.any(q < np.asarray(lower) - POSITION_TOLERANCE, axis=0) | \
-        np.any(q > np.asarray(upper) + POSITION_TOLERANCE, axis=0)
+    scan = _dense_scan(tp.positions, tp.duration, tp.dt, tp.velocity_limits, tp.acceleration_limits, lower, upper)
+    return scan.outside > POSITION_TOLERANCE
 
 
 def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, vmax: np.ndarray,
-          amax: np.ndarray, sd_max: float | None, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
-    """TOPPRA (or the uniform fallback) on the path through ``(s, qk)``, stretched until the
-    dense velocity and acceleration checks hold. Appends what it did to ``report``."""
+          amax: np.ndarray, sd_max: np.ndarray | None, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
+    """TOPPRA (or the uniform fallback) on the path through ``(s, qk)``, slowed locally where
+    the dense velocity and acceleration checks fail, then (rarely) stretched until they hold.
+    Appends what it did to ``report``."""
     path = _path_for(s, qk, pchip)
     shape_preserving = bool(pchip.any())
     plan_v, plan_a = vmax * (1 - opt.limit_margin), amax * (1 - opt.limit_margin)
 
     law = None
     method = "toppra"
+    grid = s
     attempts = [(opt.grid_edge_fraction, opt.max_gridpoints), (opt.retry_edge_fraction, 2 * opt.max_gridpoints)]
     for k, (frac, cap) in enumerate(attempts):
         grid = _gridpoints(s, frac, cap) if shape_preserving else (
             _spline_gridpoints(s, cap) if k == 0 else _gridpoints(s, frac, cap))
+        bound = None if sd_max is None else np.interp(grid, s, sd_max)
         try:
-            law = _toppra_law(path, plan_v, plan_a, grid, sd_max)
+            law = _toppra_law(path, plan_v, plan_a, grid, bound)
         except Exception as exc:  # toppra raises assorted errors on degenerate input
             report.append(f"TOPPRA failed with {len(grid)} gridpoints ({type(exc).__name__}: {exc})")
             law = None
@@ -731,12 +553,20 @@ def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, v
                 report.append(f"TOPPRA succeeded on retry with {len(grid)} gridpoints")
             break
         report.append(f"TOPPRA not controllable with {len(grid)} gridpoints")
+    uniform = _uniform_law(path, plan_v, plan_a, None if sd_max is None else float(np.min(sd_max)))
+    if law is not None and law.duration > 2.0 * uniform.duration:
+        # a near-stop from round-off would stretch the motion (and its dense samples) without bound
+        report.append(f"optimal law {law.duration:.3g} s is slower than the safe uniform timing "
+                      f"({uniform.duration:.3g} s): using the uniform one")
+        law = None
     if law is None:
-        law = _uniform_law(path, plan_v, plan_a, sd_max)
+        law = uniform
         method = "uniform-fallback"
         report.append("fell back to a safe uniform (trapezoidal) timing")
-
-    check = _check_law(path, law, vmax, amax, opt.dt)
+        scan = _check_law(path, law, vmax, amax, opt.dt)
+    else:
+        law, scan = _repair_locally(path, law, grid, bound, plan_v, plan_a, vmax, amax, report, opt)
+    check = scan.check
     for k in range(opt.max_rescales):
         if check.max_velocity_ratio <= 1.0 and check.max_acceleration_ratio <= 1.0:
             break
@@ -745,9 +575,36 @@ def _plan(s: np.ndarray, qk: np.ndarray, pchip: np.ndarray, owner: np.ndarray, v
         law = law.stretched(factor)
         report.append(f"stretched time by {factor:.6f} (dense check: velocity ratio "
                       f"{check.max_velocity_ratio:.6f}, acceleration ratio {check.max_acceleration_ratio:.6f})")
-        check = _check_law(path, law, vmax, amax, opt.dt)
+        check = _check_law(path, law, vmax, amax, opt.dt).check
     wp_times = law.time_at(s)[owner]
     return _assemble(path, law, wp_times, vmax, amax, policy, method, report, opt.dt)
+
+
+def _repair_locally(path, law: TimeLaw, grid: np.ndarray, bound: np.ndarray | None, plan_v, plan_a, vmax, amax,
+                    report: list[str], opt: TimingOptions) -> tuple[TimeLaw, _Scan]:
+    """Re-run TOPPRA with ds/dt bounded at the gridpoints where the dense samples exceed the
+    limits (:func:`_local_bounds`): between gridpoints the path's derivatives change, which
+    TOPPRA's per-gridpoint constraints do not see. Slowing only there keeps the rest of the
+    motion (the performer's timing, or the fastest one) instead of stretching all of it."""
+    scan = _check_law(path, law, vmax, amax, opt.dt, per_sample=True)
+    first = scan.check
+    for k in range(opt.local_repairs):
+        new = _local_bounds(law, grid, scan, opt.dt, bound, safety=1.0 + 0.002 * 2**k)
+        if new is None:
+            break
+        try:
+            trial = _toppra_law(path, plan_v, plan_a, grid, new)
+        except Exception:  # noqa: BLE001 - toppra's assorted errors: keep the last good law
+            trial = None
+        if trial is None:
+            break
+        law, bound = trial, new
+        scan = _check_law(path, law, vmax, amax, opt.dt, per_sample=True)
+    if scan.check is not first:
+        report.append(f"slowed locally where the dense check exceeded the limits (velocity ratio "
+                      f"{first.max_velocity_ratio:.4f}, acceleration ratio {first.max_acceleration_ratio:.4f} "
+                      f"before; {scan.check.max_velocity_ratio:.4f}, {scan.check.max_acceleration_ratio:.4f} after)")
+    return law, scan
 
 
 def _finalise(tp: TimedPath, lower, upper) -> TimedPath:
