@@ -295,10 +295,9 @@ def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAng
         from retarget.errors import UnknownNameError
 
         raise UnknownNameError("pitch rule", pitch_rule, PITCH_RULES)
-    if demo.frame != "torso":
-        from retarget.skeleton.body_frame import to_torso_frame
+    from retarget.links import prepare
 
-        demo = to_torso_frame(demo)
+    demo = prepare(demo)
     if demo.n_frames == 0:
         raise InputError("demonstration has zero frames", file=demo.source or None)
 

@@ -259,6 +259,37 @@ class BatchClearance:
             best[n] = found
         return best, arg
 
+    def symbolic_distances(self, fk: Any, crossing_m: float = 1e-9) -> tuple[Any, Any]:
+        """Every pair's capsule distance (m) as a CasADi expression of a symbolic configuration.
+
+        ``fk``: the :class:`~solvers.batch_kinematics.SymbolicKinematics` of :attr:`kin`'s
+        frames (``self.kin.symbolic(q)``). Returns ``(distances (P,), crossing (P,))``: the
+        same closed form as the numeric bounds (:func:`solvers.collision.segment_parameters`),
+        and 1 where two core segments are closer than ``crossing_m`` (the distance has no
+        gradient there). Exact only for sphere/capsule pairs (:attr:`all_exact`).
+        """
+        import casadi as ca
+
+        from solvers.collision import CasadiOps, segment_parameters
+
+        ops = CasadiOps()
+        dists, crossing = [], []
+        for a, b in zip(self.pa, self.pb):
+            ends = []
+            for g in (a, b):
+                link = self.links[self._link_of[g]]
+                Rl, pl = fk.rotation(link), fk.position(link)
+                centre = pl + Rl @ ca.SX(self._t_local[g])
+                half = Rl @ ca.SX(self._half_link[g])
+                ends.append((centre - half, centre + half))
+            (a0, a1), (b0, b1) = ends
+            d1, d2 = a1 - a0, b1 - b0
+            s, t = segment_parameters(d1, d2, a0 - b0, ops)
+            gap = ca.norm_2((b0 + t * d2) - (a0 + s * d1))
+            dists.append(gap - self._capsule_radius[a] - self._capsule_radius[b])
+            crossing.append(gap < crossing_m)
+        return ca.vertcat(*dists), ca.vertcat(*crossing)
+
     def clearance(self, q: np.ndarray) -> float:
         """Exact smallest clearance at ``q`` (metres)."""
         return float(self.clearances(np.asarray(q, dtype=float)[None])[0][0])
@@ -267,3 +298,26 @@ class BatchClearance:
         """Exact smallest clearance at ``q`` (metres) and its pair's :meth:`pair_name`."""
         c, i = self.clearances(np.asarray(q, dtype=float)[None])
         return float(c[0]), self.pair_name(int(i[0]))
+
+    def pair_distances(self, Q: np.ndarray) -> np.ndarray:
+        """``(N, P)`` signed distance (m, no margin) of every pair in every configuration of ``Q``.
+
+        Sphere/capsule pairs come from the closed form (exact, penetration depth included);
+        any other pair is queried with FCL only where its lower bound could be the
+        configuration's smallest distance or smallest clearance (its bound is below the
+        exact pairs' minimum of either), elsewhere its entry is that lower bound. So the
+        row minima of the result and of ``result - margins`` are exact.
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        _kin, R, p = self._poses(Q)
+        dist = self._pair_contacts(R, p).distance
+        if self.all_exact:
+            return dist
+        exact = self.bound_is_exact & (not self.fcl_everywhere)
+        inf = np.full(dist.shape, np.inf)
+        d_floor = np.min(np.where(exact, dist, inf), axis=1)
+        c_floor = np.min(np.where(exact, dist - self.margins, inf), axis=1)
+        need = ~exact & ((dist < d_floor[:, None]) | (dist - self.margins < c_floor[:, None]))
+        for n, i in zip(*np.nonzero(need)):
+            dist[n, i] = self._query(R, p, int(n), int(i))[0]
+        return dist

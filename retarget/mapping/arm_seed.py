@@ -279,6 +279,14 @@ def _continuous_roll_elbow(g: _ArmGrid, pitch_idx: np.ndarray, tu: np.ndarray, t
     return (pitch_idx * nR + r_idx) * nE + e_idx
 
 
+def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``u = v/|v|`` and ``du/dq = (I − u uᵀ) Jv / |v|`` for ``v (n, 3)``, ``Jv (n, 3, k)``."""
+    norm = np.linalg.norm(v, axis=1)
+    u = v / norm[:, None]
+    P = np.eye(3) - u[:, :, None] * u[:, None, :]
+    return u, (P @ Jv) / norm[:, None, None]
+
+
 def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
             iterations: int = REFINE_ITERATIONS) -> np.ndarray:
     """Box-constrained Gauss-Newton on ``‖u(q) − tu‖² + ‖f(q) − tf‖² + μ‖q − q_grid‖²`` per
@@ -286,8 +294,6 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
     (:data:`REFINE_PRIOR`) and the box keep a joint the targets hardly observe (the pitch of an
     arm along the shoulder line, or any joint of a pose the robot cannot reach) where the
     continuous grid choice put it, instead of letting it slide along a flat valley."""
-    from retarget.mapping.optimised.costs import _unit_jacobian
-
     if q.shape[0] == 0:
         return q
     lam = 1e-3

@@ -63,6 +63,8 @@ def retarget_optimised(
     model: Any = None,
     collision: Any = None,
     options: dict[str, Any] | Any = None,
+    initial_guess: Any = None,
+    extra_terms: Any = (),
     neutral_head: str | float | None = None,
 ) -> JointPath:
     """Collision-free robot motion whose link directions follow the demonstration.
@@ -74,7 +76,12 @@ def retarget_optimised(
         weights: cost weights overriding :class:`~.costs.Weights` (mapping or instance).
         model: ``solvers.robot_model.RobotModel`` (default ``retarget.robot.load_model()``).
         collision: ``solvers.collision.CollisionModel`` (default: loaded for ``model``).
-        options: solver options overriding :class:`~.problem.Options`.
+        options: solver options (a flat mapping of names of :class:`~.problem.StreamingOptions`
+            and :class:`~.problem.TrajectoryOptions`, or an :class:`~.problem.Options`).
+        initial_guess: optional hook ``(problem, frames) -> (n, nq)`` starting configurations
+            (rad, model joint order) replacing ``options["initial"]``
+            (:meth:`~.problem.Problem.initial_guess`).
+        extra_terms: further cost terms (:class:`~.costs.FrameTerm` objects) on every frame.
         neutral_head: ``"auto"`` (default; off for key-pose sets), ``"off"`` or the performer's
             neutral head lean in degrees (:mod:`retarget.skeleton.neutral_head`).
 
@@ -89,8 +96,8 @@ def retarget_optimised(
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
+    from retarget.links import prepare
     from retarget.mapping.arm_seed import optimiser_start, seed_collisions
-    from retarget.metrics.pose import prepare
 
     if mode not in MODES:
         raise UnknownNameError("optimised mode", mode, MODES)
@@ -113,13 +120,14 @@ def retarget_optimised(
     if opt.initial == "linear":  # the paper's mapping as start and pull target (as before the seed)
         q_start = _linear_guess(torso, model)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
-                      q_linear=q_start, q_home=q_home, limits=limits)
+                      q_linear=q_start, q_home=q_home, limits=limits,
+                      initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
     if mode == "streaming" or independent:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
         Q, reports = StreamingSolver(problem).run(independent=independent)
-        summary: dict[str, Any] = {"qp_solver": opt.streaming_solver, "independent_poses": independent}
+        summary: dict[str, Any] = {"qp_solver": opt.streaming.streaming_solver, "independent_poses": independent}
     else:
         from retarget.mapping.optimised.trajectory import TrajectorySolver
 
@@ -140,7 +148,7 @@ def retarget_optimised(
         "mode": mode,
         "mirrored": bool(mirror),
         "weights": {k: getattr(w, k) for k in w.__dataclass_fields__},
-        "options": {k: getattr(opt, k) for k in opt.__dataclass_fields__},
+        "options": opt.as_dict(),
         **summary,
         "status_counts": statuses,
         "fallbacks": fallbacks,
