@@ -6,18 +6,23 @@ A local solver started from the linear mapping can settle in the wrong branch (f
 180° off in a goalpost pose) because the direction cost has several minima. Here the
 minimum is found globally instead:
 
-1. **Grid.** The robot's own forward kinematics of a grid over the three joints inside
-   their limits (:data:`GRID_STEP_DEG`; ~20 k poses per arm, computed once per model) gives
-   unit upper-arm and forearm directions ``U, F``. The cost of a grid pose against targets
-   ``u, f`` is ``(1 − u·U) + (1 − f·F)`` (≈ half the sum of squared angle errors): one matrix
-   product per frame batch.
-2. **Continuity.** The best grid pose per pitch value, then a Viterbi pass over the pitch
+1. **Grid, separable.** The robot's own forward kinematics of a grid over shoulder pitch ×
+   roll inside their limits (:data:`GRID_STEP_DEG`; ~1 k cells per arm, computed once per
+   model) gives each cell's unit upper-arm direction ``U`` and the forearm as a function of
+   the elbow ``e``: ``F(e)`` turns rigidly about the elbow axis, so ``f·F(e) = C0 + A cos e +
+   B sin e`` with ``C0, A, B`` linear in the target ``f``. The cost of a cell against targets
+   ``u, f`` is ``(1 − u·U) + (1 − max_e f·F(e))`` (≈ half the sum of squared angle errors),
+   the maximum over the elbow's limits in closed form (:func:`_best_on_interval`): the
+   elbow is exact, not on the grid, and ~1 k cells are scored instead of ~17 k poses.
+2. **Continuity.** The best cell per pitch value, then a Viterbi pass over the pitch
    column: cost + :data:`PITCH_CHANGE_WEIGHT` · Δpitch², with pitch changes larger than
    :func:`max_pitch_step_rad` forbidden. Among near-equal solutions the one continuous with
    the previous frame wins; where the performer's arm passes through the sector the robot
    cannot reach (behind the back, pitch beyond ±140°), the path holds at the limit or goes
-   round over several frames - it never jumps the long way round in one frame. Roll, then
-   elbow, are chosen at that pitch by the same kind of pass (same bound and change cost).
+   round over several frames - it never jumps the long way round in one frame. Roll is
+   chosen at that pitch by the same kind of pass (same bound and change cost); the elbow is
+   the cell's closed-form optimum, held at the last observed value where the forearm target
+   hardly depends on it (:data:`ELBOW_FLAT`: along the elbow axis, or untracked).
 3. **Refinement.** A few box-constrained Gauss-Newton steps on the three joints (the
    direction residuals' Jacobians from the same kinematics) polish the grid pose to the
    local - now global - optimum (within 1.5 grid steps of the grid pose).
@@ -53,8 +58,9 @@ PITCH_CHANGE_WEIGHT = 0.2
 #: per frame (a branch flip in the issue's sense is > 45° in one frame).
 MAX_PITCH_RATE_RAD_S = 12.0
 MAX_PITCH_STEP_RAD = math.radians(34.0)
-#: Gauss-Newton refinement iterations.
-REFINE_ITERATIONS = 6
+#: Gauss-Newton refinement iterations (with the exact elbow of the cell search, two gave the
+#: same seed errors as six on the speed benchmark's clips, ±0.01°; none: +0.3° mean).
+REFINE_ITERATIONS = 2
 #: Refinement prior toward the grid pose, per rad²: a 1 rad drift costs as much as a 1.8° link
 #: error, so well-observed joints move freely (< 2° to go) and unobserved ones stay.
 REFINE_PRIOR = 1e-3
@@ -107,10 +113,9 @@ class _ArmGrid:
         self.frames = ROBOT_ARM_FRAMES[side]
         self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, self.frames)
         self.nq = len(names)
+        self.roll = axes[1]
+        self.elbow_range = (float(axes[2][0]), float(axes[2][-1]))
         self.U, self.F = self._grid_directions(axes)
-        # scoring in float32: the grid only has to pick the right cell
-        # (one contiguous (6, G) operand: one product with K = 6 measured ~7x faster than two with K = 3)
-        self.UF32 = np.ascontiguousarray(np.concatenate([self.U, self.F], axis=1).T.astype(np.float32))
 
     def _grid_directions(self, axes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Directions of every grid pose from the FK of the pitch × roll grid alone: the
@@ -127,6 +132,17 @@ class _ArmGrid:
         v /= np.linalg.norm(v, axis=1, keepdims=True)
         a = kin.jac_angular[:, 2, :, self.cols[2]]  # elbow axis, world
         a /= np.linalg.norm(a, axis=1, keepdims=True)
+        # per (pitch, roll) cell, for the closed-form elbow (:func:`_score_cells`); float32:
+        # the scores only have to pick the right cell
+        # f·F(e) = f·k0 + (f·vp) cos e + (f·(a × v)) sin e with k0 = (a·v) a, vp = v − k0
+        self.cell_uu, self.cell_v, self.cell_a, self.cell_axv = u, v, a, np.cross(a, v)
+        self.cell_dot = np.sum(a * v, axis=1)
+        k0 = self.cell_dot[:, None] * a
+
+        def f32(x: np.ndarray) -> np.ndarray:  # (3, C)
+            return np.ascontiguousarray(x.T.astype(np.float32))
+
+        self.cell_u, self.cell_k0, self.cell_vp, self.cell_axv32 = f32(u), f32(k0), f32(v - k0), f32(self.cell_axv)
         e = axes[2][None, :, None]
         av = np.cross(a, v)[:, None]
         f = (v[:, None] * np.cos(e) + av * np.sin(e)
@@ -168,31 +184,92 @@ def _direction_errors_deg(u: np.ndarray, f: np.ndarray, tu: np.ndarray, tf: np.n
     return np.degrees(wu * np.arccos(cu) + wf * np.arccos(cf))
 
 
-def _viterbi(cost: np.ndarray, pitch: np.ndarray, max_step: np.ndarray, start: int | None) -> np.ndarray:
-    """Pitch indices minimising Σ cost + weight·Δpitch² with |Δpitch| ≤ max_step per frame."""
+def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, start: int | None) -> np.ndarray:
+    """Indices into ``axis`` minimising Σ cost + weight·Δ² with |Δ| ≤ max_step per frame."""
     N, P = cost.shape
-    d = pitch[:, None] - pitch[None, :]
+    d = axis[:, None] - axis[None, :]
     trans = PITCH_CHANGE_WEIGHT * d * d
+    absd = np.abs(d)
     total = cost[0].copy()
     if start is not None:
-        total = total + trans[:, start] + np.where(np.abs(d[:, start]) > max_step[0], np.inf, 0.0)
-    back = np.zeros((N, P), dtype=np.int32)
-    absd = np.abs(d)
-    masked: dict[float, np.ndarray] = {}  # per step bound (usually one value): the transition costs
-    rows = np.arange(P)
+        total = total + trans[:, start] + np.where(absd[:, start] > max_step[0], np.inf, 0.0)
+    # per step bound (usually one value): the bounded transition costs, laid out (to, from)
+    # (keyed by how many distinct differences a bound allows: the frame intervals jitter)
+    levels = np.unique(absd)
+    keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
+    masked = [np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf) for k in keys]
+    back = np.zeros((N, P), dtype=np.intp)
     for k in range(1, N):
-        step = float(max_step[k])
-        if step not in masked:
-            masked[step] = np.where(absd > step, np.inf, trans)
-        cand = masked[step] + total[None, :]  # (to, from)
-        b = cand.argmin(axis=1)
-        back[k] = b
-        total = cand[rows, b] + cost[k]
-    path = np.empty(N, dtype=np.int32)
+        cand = masked[which[k]] + total
+        back[k] = b = cand.argmin(axis=1)
+        total = cand[_ROWS[:P], b] + cost[k]
+    path = np.empty(N, dtype=np.intp)
     path[-1] = int(np.argmin(total))
     for k in range(N - 1, 0, -1):
         path[k - 1] = back[k, path[k]]
     return path
+
+
+_ROWS = np.arange(1024)
+#: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
+#: forearm target and the elbow axis) the elbow is unobserved: it holds the previous frame's value.
+ELBOW_FLAT = 0.05
+
+
+def _elbow_terms(tf: np.ndarray, v: np.ndarray, a: np.ndarray, av: np.ndarray, dot_av):
+    """``f·F(e) = C0 + A cos e + B sin e`` (forearm ``F`` = ``v`` turned about ``a`` by ``e``):
+    ``(C0, A, B)`` for targets ``tf (n, 3)`` against one cell's vectors per row."""
+    fa = np.einsum("ij,ij->i", tf, a)
+    C0 = fa * dot_av
+    return C0, np.einsum("ij,ij->i", tf, v) - C0, np.einsum("ij,ij->i", tf, av)
+
+
+def _best_on_interval(A: np.ndarray, B: np.ndarray, lo: float, hi: float, want_angle: bool):
+    """Max of ``A cos e + B sin e`` over ``e ∈ [lo, hi]`` (hi − lo < π): the value, and the
+    angle if ``want_angle``. Inside the interval the peak ``hypot(A, B)``, else the better end."""
+    cl, sl, ch, sh = math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi)
+    inside = (cl * B - sl * A >= 0) & (A * sh - B * ch >= 0)
+    end_lo, end_hi = A * cl + B * sl, A * ch + B * sh
+    value = np.where(inside, np.hypot(A, B), np.maximum(end_lo, end_hi))
+    if not want_angle:
+        return value, None
+    angle = np.where(inside, np.clip(np.arctan2(B, A), lo, hi), np.where(end_lo >= end_hi, lo, hi))
+    return value, angle
+
+
+def _project(t: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``t (n, 3) @ M (3, C)`` by broadcasting: a K = 3 BLAS product measured 4-40x slower
+    (thread start-up on a shared machine)."""
+    out = t[:, 0:1] * M[0]
+    out += t[:, 1:2] * M[1]
+    out += t[:, 2:3] * M[2]
+    return out
+
+
+def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``(N, pitch, roll)`` direction cost of every (pitch, roll) cell with its best elbow
+    inside the limits, in closed form: the upper arm does not depend on the elbow, the
+    forearm is a sinusoid in it (:func:`_best_on_interval`). ~1 k cells instead of the
+    ~17 k poses of the 3-D grid, and the elbow is exact instead of on the grid."""
+    nP, nR, _ = g.shape
+    lo, hi = g.elbow_range
+    cl, sl, ch, sh = math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi)
+    tu32, tf32 = tu.astype(np.float32), tf.astype(np.float32)
+    # cost = w − u·tu − C0 − max over the elbow interval of (A cos e + B sin e)
+    A = _project(tf32, g.cell_vp)
+    B = _project(tf32, g.cell_axv32)
+    end = np.maximum(A * np.float32(cl) + B * np.float32(sl), A * np.float32(ch) + B * np.float32(sh))
+    inside = (np.float32(cl) * B >= np.float32(sl) * A) & (np.float32(sh) * A >= np.float32(ch) * B)
+    A *= A
+    B *= B
+    A += B
+    np.sqrt(A, out=A)
+    np.copyto(end, A, where=inside)
+    cost = _project(tu32, g.cell_u)
+    cost += _project(tf32, g.cell_k0)
+    cost += end
+    np.subtract(w.astype(np.float32)[:, None], cost, out=cost)
+    return cost.reshape(-1, nP, nR)
 
 
 def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore: np.ndarray,
@@ -218,36 +295,32 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
     wf = np.asarray(valid_fore, dtype=float)
     tu = np.nan_to_num(np.asarray(target_upper, dtype=float)) * wu[:, None]
     tf = np.nan_to_num(np.asarray(target_fore, dtype=float)) * wf[:, None]
-    nP, nR, nE = g.shape
-    per_pitch = np.empty((N, nP))
-    per_pitch_arg = np.empty((N, nP), dtype=np.int64)
-    best_cost = np.empty(N)
-    chunk = max(1, 2_000_000 // g.poses.shape[0])
-    for s in range(0, N, chunk):
-        T = np.concatenate([tu[s:s + chunk], tf[s:s + chunk]], axis=1).astype(np.float32)
-        c = np.dot(T, g.UF32)
-        np.subtract((wu[s:s + chunk, None] + wf[s:s + chunk, None]).astype(np.float32), c, out=c)
-        c = c.reshape(-1, nP, nR * nE)
-        per_pitch_arg[s:s + chunk] = np.argmin(c, axis=2)
-        per_pitch[s:s + chunk] = np.take_along_axis(c, per_pitch_arg[s:s + chunk, :, None], axis=2)[..., 0]
-        del c
-        best_cost[s:s + chunk] = per_pitch[s:s + chunk].min(axis=1)
-    global_idx = np.argmin(per_pitch, axis=1)
-    global_flat = global_idx * nR * nE + per_pitch_arg[np.arange(N), global_idx]
+    nP, nR, _ = g.shape
+    cost = _score_cells(g, tu, tf, wu + wf)
+    frames = np.arange(N)
+    global_cell = np.argmin(cost.reshape(N, -1), axis=1)
     if continuous and N > 0:
         dt = np.diff(np.asarray(times, dtype=float), prepend=np.nan)
         steps = np.array([max_pitch_step_rad(x) for x in dt])
-        start = None if previous is None else int(np.argmin(np.abs(g.pitch - previous[0])))
         steps[0] = max_pitch_step_rad(previous_dt_s)
-        pitch_idx = _viterbi(per_pitch, g.pitch, steps, start)
-        flat = _continuous_roll_elbow(g, pitch_idx, tu, tf, wu, wf, steps, previous)
+        start = None if previous is None else int(np.argmin(np.abs(g.pitch - previous[0])))
+        p_idx = _viterbi(cost.min(axis=2), g.pitch, steps, start)
+        start_r = None if previous is None else int(np.argmin(np.abs(g.roll - previous[1])))
+        r_idx = _viterbi(cost[frames, p_idx], g.roll, steps, start_r)
+        cell = p_idx * nR + r_idx
     else:
-        flat = global_flat
-    q = _refine(g, g.poses[flat].copy(), tu, tf, wu, wf)
+        cell = global_cell
+    elbow, _ = _cell_elbow(g, cell, tu, tf)
+    if continuous and N > 0:
+        elbow = _hold_unobserved_elbow(g, cell, tf, elbow, previous)
+    q = np.stack([g.pitch[cell // nR], g.roll[cell % nR], elbow], axis=1)
+    q = _refine(g, q, tu, tf, wu, wf)
     u, f = g.directions(q)
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
-    # the global optimum at grid resolution (only reported: the grid cell of the refined pose)
-    gerr = np.minimum(_direction_errors_deg(g.U[global_flat], g.F[global_flat], tu, tf, wu, wf), err)
+    # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
+    _, (cu, cf) = _cell_elbow(g, global_cell, tu, tf)
+    gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
+    gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
     if untracked.any():  # hold the last tracked pose
         tracked = np.flatnonzero(~untracked)
@@ -259,24 +332,31 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
     return ArmOptimum(q=q, error_deg=err, global_error_deg=gerr, held=err > gerr + 5.0)
 
 
-def _continuous_roll_elbow(g: _ArmGrid, pitch_idx: np.ndarray, tu: np.ndarray, tf: np.ndarray,
-                           wu: np.ndarray, wf: np.ndarray, steps: np.ndarray,
+def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray):
+    """Best elbow (rad) of each frame's (pitch, roll) cell, and the cosines of its upper-arm
+    and forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`)."""
+    v, a, av, dot_av = g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell]
+    C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
+    value, elbow = _best_on_interval(A, B, *g.elbow_range, True)
+    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value)
+
+
+def _hold_unobserved_elbow(g: _ArmGrid, cell: np.ndarray, tf: np.ndarray, elbow: np.ndarray,
                            previous: np.ndarray | None) -> np.ndarray:
-    """Flat grid indices: at each frame's chosen pitch, a Viterbi pass over the roll (elbow at
-    its best), then one over the elbow at the chosen roll, with the same step bound and
-    change cost as the pitch: continuous among near-equal solutions."""
-    nP, nR, nE = g.shape
-    N = pitch_idx.size
-    U = g.U.reshape(nP, nR, nE, 3)[pitch_idx]  # (N, R, E, 3)
-    F = g.F.reshape(nP, nR, nE, 3)[pitch_idx]
-    C = (wu + wf)[:, None, None] - np.einsum("nrec,nc->nre", U, tu) - np.einsum("nrec,nc->nre", F, tf)
-    roll_axis = g.poses.reshape(nP, nR, nE, 3)[0, :, 0, 1]
-    elbow_axis = g.poses.reshape(nP, nR, nE, 3)[0, 0, :, 2]
-    start_r = None if previous is None else int(np.argmin(np.abs(roll_axis - previous[1])))
-    r_idx = _viterbi(C.min(axis=2), roll_axis, steps, start_r)
-    start_e = None if previous is None else int(np.argmin(np.abs(elbow_axis - previous[2])))
-    e_idx = _viterbi(C[np.arange(N), r_idx], elbow_axis, steps, start_e)
-    return (pitch_idx * nR + r_idx) * nE + e_idx
+    """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked)
+    keep the last observed frame's elbow (``previous`` before the first, else the first
+    observed one): continuous where the choice is free."""
+    _, A, B = _elbow_terms(tf, g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell])
+    observed = np.hypot(A, B) >= ELBOW_FLAT
+    if observed.all():
+        return elbow
+    idx = np.maximum.accumulate(np.where(observed, np.arange(elbow.size), -1))
+    if observed.any():
+        first = float(elbow[np.argmax(observed)])
+    else:
+        first = float(np.clip(-math.pi / 2, *g.elbow_range))
+    lead = first if previous is None else float(np.clip(previous[2], *g.elbow_range))
+    return np.where(idx >= 0, elbow[np.maximum(idx, 0)], lead)
 
 
 def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
