@@ -184,33 +184,37 @@ def _direction_errors_deg(u: np.ndarray, f: np.ndarray, tu: np.ndarray, tf: np.n
     return np.degrees(wu * np.arccos(cu) + wf * np.arccos(cf))
 
 
-def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, start: int | None) -> np.ndarray:
-    """Indices into ``axis`` minimising Σ cost + weight·Δ² with |Δ| ≤ max_step per frame."""
-    N, P = cost.shape
+def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: list[int | None]) -> np.ndarray:
+    """Indices into ``axis`` minimising Σ cost + weight·Δ² with |Δ| ≤ max_step per frame.
+
+    ``cost`` is ``(S, N, P)``: S independent sequences (both arms) in one pass over the
+    frames; ``starts`` the index before frame 0 per sequence (or None). Returns ``(S, N)``."""
+    S, N, P = cost.shape
     d = axis[:, None] - axis[None, :]
     trans = PITCH_CHANGE_WEIGHT * d * d
     absd = np.abs(d)
-    total = cost[0].copy()
-    if start is not None:
-        total = total + trans[:, start] + np.where(absd[:, start] > max_step[0], np.inf, 0.0)
-    # per step bound (usually one value): the bounded transition costs, laid out (to, from)
-    # (keyed by how many distinct differences a bound allows: the frame intervals jitter)
+    total = cost[:, 0].copy()
+    for i, start in enumerate(starts):
+        if start is not None:
+            total[i] += trans[:, start] + np.where(absd[:, start] > max_step[0], np.inf, 0.0)
+    # per step bound, the bounded transition costs laid out (to, from), keyed by how many
+    # distinct differences the bound allows (the frame intervals jitter: few keys, not one per frame)
     levels = np.unique(absd)
     keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
     masked = [np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf) for k in keys]
-    back = np.zeros((N, P), dtype=np.intp)
+    back = np.zeros((N, S, P), dtype=np.intp)
+    sides, rows = np.arange(S)[:, None], np.arange(P)[None, :]
     for k in range(1, N):
-        cand = masked[which[k]] + total
-        back[k] = b = cand.argmin(axis=1)
-        total = cand[_ROWS[:P], b] + cost[k]
-    path = np.empty(N, dtype=np.intp)
-    path[-1] = int(np.argmin(total))
+        cand = masked[which[k]] + total[:, None, :]  # (S, to, from)
+        back[k] = b = cand.argmin(axis=2)
+        total = cand[sides, rows, b] + cost[:, k]
+    path = np.empty((S, N), dtype=np.intp)
+    path[:, -1] = np.argmin(total, axis=1)
     for k in range(N - 1, 0, -1):
-        path[k - 1] = back[k, path[k]]
+        path[:, k - 1] = back[k, sides[:, 0], path[:, k]]
     return path
 
 
-_ROWS = np.arange(1024)
 #: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
 #: forearm target and the elbow axis) the elbow is unobserved: it holds the previous frame's value.
 ELBOW_FLAT = 0.05
@@ -290,26 +294,52 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
         previous_dt_s: time from ``previous`` to frame 0 (s; NaN: one 30 Hz frame).
     """
     g = arm_grid(model, side, step_deg)
-    N = target_upper.shape[0]
-    wu = np.asarray(valid_upper, dtype=float)
-    wf = np.asarray(valid_fore, dtype=float)
-    tu = np.nan_to_num(np.asarray(target_upper, dtype=float)) * wu[:, None]
-    tf = np.nan_to_num(np.asarray(target_fore, dtype=float)) * wf[:, None]
-    nP, nR, _ = g.shape
-    cost = _score_cells(g, tu, tf, wu + wf)
-    frames = np.arange(N)
-    global_cell = np.argmin(cost.reshape(N, -1), axis=1)
+    return _best_arms([g], [(target_upper, target_fore, valid_upper, valid_fore)], times, continuous,
+                      [previous], previous_dt_s)[0]
+
+
+def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, continuous: bool,
+               previous: list[np.ndarray | None], previous_dt_s: float) -> list[ArmOptimum]:
+    """:func:`best_arm_poses` of several arms (``targets``: per arm upper, fore, valid upper,
+    valid fore), their continuity passes in one loop over the frames where the grids agree."""
+    weighted = []
+    for target_upper, target_fore, valid_upper, valid_fore in targets:
+        wu = np.asarray(valid_upper, dtype=float)
+        wf = np.asarray(valid_fore, dtype=float)
+        tu = np.nan_to_num(np.asarray(target_upper, dtype=float)) * wu[:, None]
+        tf = np.nan_to_num(np.asarray(target_fore, dtype=float)) * wf[:, None]
+        weighted.append((tu, tf, wu, wf))
+    costs = [_score_cells(g, tu, tf, wu + wf) for g, (tu, tf, wu, wf) in zip(grids, weighted)]
+    N = costs[0].shape[0]
+    global_cells = [np.argmin(c.reshape(N, -1), axis=1) for c in costs]  # each frame's own optimum
+    cells = list(global_cells)
     if continuous and N > 0:
         dt = np.diff(np.asarray(times, dtype=float), prepend=np.nan)
         steps = np.array([max_pitch_step_rad(x) for x in dt])
         steps[0] = max_pitch_step_rad(previous_dt_s)
-        start = None if previous is None else int(np.argmin(np.abs(g.pitch - previous[0])))
-        p_idx = _viterbi(cost.min(axis=2), g.pitch, steps, start)
-        start_r = None if previous is None else int(np.argmin(np.abs(g.roll - previous[1])))
-        r_idx = _viterbi(cost[frames, p_idx], g.roll, steps, start_r)
-        cell = p_idx * nR + r_idx
-    else:
-        cell = global_cell
+        same = all(c.shape == costs[0].shape and np.array_equal(g.pitch, grids[0].pitch)
+                   and np.array_equal(g.roll, grids[0].roll) for g, c in zip(grids, costs))
+        groups = [list(range(len(grids)))] if same else [[i] for i in range(len(grids))]
+        for group in groups:
+            g0 = grids[group[0]]
+            frames = np.arange(N)
+            starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.pitch - previous[i][0])))
+                      for i in group]
+            p_idx = _viterbi(np.stack([costs[i].min(axis=2) for i in group]), g0.pitch, steps, starts)
+            starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.roll - previous[i][1])))
+                      for i in group]
+            r_idx = _viterbi(np.stack([costs[i][frames, p_idx[j]] for j, i in enumerate(group)]),
+                             g0.roll, steps, starts)
+            for j, i in enumerate(group):
+                cells[i] = p_idx[j] * g0.shape[1] + r_idx[j]
+    return [_arm_optimum(g, cell, global_cell, *w, continuous, prev)
+            for g, cell, global_cell, w, prev in zip(grids, cells, global_cells, weighted, previous)]
+
+
+def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.ndarray, tf: np.ndarray,
+                 wu: np.ndarray, wf: np.ndarray, continuous: bool, previous: np.ndarray | None) -> ArmOptimum:
+    """The chosen cells' closed-form elbows, refined, with their errors and the global one's."""
+    N, nR = cell.size, g.shape[1]
     elbow, _ = _cell_elbow(g, cell, tu, tf)
     if continuous and N > 0:
         elbow = _hold_unobserved_elbow(g, cell, tf, elbow, previous)
@@ -450,13 +480,13 @@ def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = T
 
     targets, valid = human_directions(demo, ARM_LINKS)
     Q = np.array(q_base, dtype=float, copy=True)
+    sides = ("right", "left")
+    grids = [arm_grid(model, side) for side in sides]
+    prev = [None if previous is None else np.asarray(previous, dtype=float)[g.cols] for g in grids]
+    opts = _best_arms(grids, [(targets[:, 2 * k], targets[:, 2 * k + 1], valid[:, 2 * k], valid[:, 2 * k + 1])
+                              for k in range(len(sides))], demo.times, continuous, prev, previous_dt_s)
     arms = {}
-    for k, side in enumerate(("right", "left")):
-        g = arm_grid(model, side)
-        prev = None if previous is None else np.asarray(previous, dtype=float)[g.cols]
-        opt = best_arm_poses(model, side, targets[:, 2 * k], targets[:, 2 * k + 1], valid[:, 2 * k],
-                             valid[:, 2 * k + 1], demo.times, continuous=continuous, previous=prev,
-                             previous_dt_s=previous_dt_s)
+    for side, g, opt in zip(sides, grids, opts):
         Q[:, g.cols] = opt.q
         arms[side] = opt
     return Seed(q=Q, arms=arms)
