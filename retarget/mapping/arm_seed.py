@@ -142,7 +142,8 @@ class _ArmGrid:
         def f32(x: np.ndarray) -> np.ndarray:  # (3, C)
             return np.ascontiguousarray(x.T.astype(np.float32))
 
-        self.cell_u, self.cell_k0, self.cell_vp, self.cell_axv32 = f32(u), f32(k0), f32(v - k0), f32(self.cell_axv)
+        self.cell_u = f32(u)
+        self.cell_f = np.concatenate([f32(v - k0), f32(self.cell_axv), f32(k0)], axis=1)  # A | B | C0 terms
         e = axes[2][None, :, None]
         av = np.cross(a, v)[:, None]
         f = (v[:, None] * np.cos(e) + av * np.sin(e)
@@ -242,12 +243,9 @@ def _best_on_interval(A: np.ndarray, B: np.ndarray, lo: float, hi: float, want_a
 
 
 def _project(t: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``t (n, 3) @ M (3, C)`` by broadcasting: a K = 3 BLAS product measured 4-40x slower
-    (thread start-up on a shared machine)."""
-    out = t[:, 0:1] * M[0]
-    out += t[:, 1:2] * M[1]
-    out += t[:, 2:3] * M[2]
-    return out
+    """``t (n, 3) @ M (3, C)`` by NumPy's own einsum loop: a K = 3 BLAS product measured
+    4-40x slower (thread start-up on a shared machine), broadcasting ~2x slower."""
+    return np.einsum("nk,kc->nc", t, M)
 
 
 def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -260,8 +258,9 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     cl, sl, ch, sh = math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi)
     tu32, tf32 = tu.astype(np.float32), tf.astype(np.float32)
     # cost = w − u·tu − C0 − max over the elbow interval of (A cos e + B sin e)
-    A = _project(tf32, g.cell_vp)
-    B = _project(tf32, g.cell_axv32)
+    C = nP * nR
+    X = _project(tf32, g.cell_f)  # (n, 3C): A | B | C0
+    A, B, C0 = X[:, :C], X[:, C:2 * C], X[:, 2 * C:]
     end = np.maximum(A * np.float32(cl) + B * np.float32(sl), A * np.float32(ch) + B * np.float32(sh))
     inside = (np.float32(cl) * B >= np.float32(sl) * A) & (np.float32(sh) * A >= np.float32(ch) * B)
     A *= A
@@ -270,7 +269,7 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     np.sqrt(A, out=A)
     np.copyto(end, A, where=inside)
     cost = _project(tu32, g.cell_u)
-    cost += _project(tf32, g.cell_k0)
+    cost += C0
     cost += end
     np.subtract(w.astype(np.float32)[:, None], cost, out=cost)
     return cost.reshape(-1, nP, nR)
@@ -344,8 +343,7 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
     if continuous and N > 0:
         elbow = _hold_unobserved_elbow(g, cell, tf, elbow, previous)
     q = np.stack([g.pitch[cell // nR], g.roll[cell % nR], elbow], axis=1)
-    q = _refine(g, q, tu, tf, wu, wf)
-    u, f = g.directions(q)
+    q, u, f = _refine(g, q, tu, tf, wu, wf)  # and the refined pose's link directions
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
     # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
     _, (cu, cf) = _cell_elbow(g, global_cell, tu, tf)
@@ -398,14 +396,15 @@ def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
-            iterations: int = REFINE_ITERATIONS) -> np.ndarray:
+            iterations: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Box-constrained Gauss-Newton on ``‖u(q) − tu‖² + ‖f(q) − tf‖² + μ‖q − q_grid‖²`` per
     frame (batched), each joint within 1.5 grid steps of the grid pose. The small prior
     (:data:`REFINE_PRIOR`) and the box keep a joint the targets hardly observe (the pitch of an
     arm along the shoulder line, or any joint of a pose the robot cannot reach) where the
     continuous grid choice put it, instead of letting it slide along a flat valley."""
     if q.shape[0] == 0:
-        return q
+        return q, np.zeros((0, 3)), np.zeros((0, 3))
+    iterations = REFINE_ITERATIONS if iterations is None else iterations
     lam = 1e-3
     cols = g.cols
     q_grid = q.copy()
@@ -420,16 +419,16 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         if not jac:
             u = vu / np.linalg.norm(vu, axis=1, keepdims=True)
             f = vf / np.linalg.norm(vf, axis=1, keepdims=True)
-            return np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None], mu * (qa - q_grid)], axis=1), None
+            return np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None], mu * (qa - q_grid)], axis=1), None, u, f
         Jl = kin.jac_linear[..., cols]
         u, Ju = _unit_jacobian(vu, Jl[:, 1] - Jl[:, 0])
         f, Jf = _unit_jacobian(vf, Jl[:, 2] - Jl[:, 1])
         r = np.concatenate([(u - tu) * wu[:, None], (f - tf) * wf[:, None], mu * (qa - q_grid)], axis=1)
         J = np.concatenate([Ju * wu[:, None, None], Jf * wf[:, None, None],
                             np.broadcast_to(mu * np.eye(3), (qa.shape[0], 3, 3))], axis=1)
-        return r, J
+        return r, J, u, f
 
-    r, J = residual(q, True)
+    r, J, u, f = residual(q, True)
     cost = np.einsum("ij,ij->i", r, r)
     for _ in range(iterations):
         Jt = J.transpose(0, 2, 1)
@@ -437,12 +436,13 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         step = -np.linalg.solve(H, (Jt @ r[..., None]))[..., 0]
         step = np.clip(step, -0.2, 0.2)
         q_new = np.clip(np.clip(q + step, q_grid - reach, q_grid + reach), g.lower, g.upper)
-        r_new, J_new = residual(q_new, True)
+        r_new, J_new, u_new, f_new = residual(q_new, True)
         cost_new = np.einsum("ij,ij->i", r_new, r_new)
         better = cost_new < cost
         q[better], r[better], J[better], cost[better] = q_new[better], r_new[better], J_new[better], cost_new[better]
+        u[better], f[better] = u_new[better], f_new[better]
         # no early stop: a fixed count makes a frame's result the same in a batch and alone (live)
-    return q
+    return q, u, f
 
 
 @dataclass(frozen=True)
