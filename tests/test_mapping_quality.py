@@ -130,6 +130,31 @@ def test_grid_directions_equal_the_full_forward_kinematics(model):
         np.testing.assert_allclose(F, g.F[idx], atol=1e-12)
 
 
+def test_cell_scores_equal_the_best_elbow_of_a_fine_sweep(model):
+    """The seed scores each pitch × roll cell with its best elbow in closed form: it must match
+    a 0.25° sweep of the elbow through the full forward kinematics (and never beat it by more
+    than the sweep's resolution), for random targets, some links untracked."""
+    from retarget.mapping.arm_seed import _score_cells, arm_grid
+
+    rng = np.random.default_rng(5)
+    g = arm_grid(model, "right")
+    n = 6
+    tu, tf = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    tu /= np.linalg.norm(tu, axis=1, keepdims=True)
+    tf /= np.linalg.norm(tf, axis=1, keepdims=True)
+    wu, wf = np.array([1, 1, 1, 1, 0, 1.0]), np.array([1, 1, 1, 0, 1, 1.0])
+    tu, tf = tu * wu[:, None], tf * wf[:, None]
+    cost = _score_cells(g, tu, tf, wu + wf)
+    nP, nR, _ = g.shape
+    cells = rng.choice(nP * nR, 40, replace=False)
+    elbows = np.linspace(*g.elbow_range, int(np.degrees(g.elbow_range[1] - g.elbow_range[0]) * 4) + 1)
+    for c in cells:
+        q = np.stack([np.full(elbows.size, g.pitch[c // nR]), np.full(elbows.size, g.roll[c % nR]), elbows], 1)
+        U, F = g.directions(q)
+        swept = ((wu + wf)[:, None] - tu @ U.T - tf @ F.T).min(axis=1)
+        np.testing.assert_allclose(cost[:, c // nR, c % nR], swept, atol=2e-5)
+
+
 def _sweep_through_shoulder_line(n: int = 40):
     """Right arm straight, raised sideways from down to up in the frontal plane (passes the
     shoulder line, where QTrobot must swing its pitch by 180 deg)."""
