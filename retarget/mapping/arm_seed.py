@@ -204,11 +204,13 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
     masked = [np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf) for k in keys]
     back = np.zeros((N, S, P), dtype=np.intp)
-    sides, rows = np.arange(S)[:, None], np.arange(P)[None, :]
+    sides = np.arange(S)[:, None]
+    cand = np.empty((S, P, P))  # (S, to, from)
+    flat, offset = cand.reshape(-1), (np.arange(S * P) * P).reshape(S, P)
     for k in range(1, N):
-        cand = masked[which[k]] + total[:, None, :]  # (S, to, from)
-        back[k] = b = cand.argmin(axis=2)
-        total = cand[sides, rows, b] + cost[:, k]
+        np.add(masked[which[k]], total[:, None, :], out=cand)
+        b = cand.argmin(axis=2, out=back[k])
+        np.add(flat[offset + b], cost[:, k], out=total)
     path = np.empty((S, N), dtype=np.intp)
     path[:, -1] = np.argmin(total, axis=1)
     for k in range(N - 1, 0, -1):
@@ -254,6 +256,22 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     forearm is a sinusoid in it (:func:`_best_on_interval`). ~1 k cells instead of the
     ~17 k poses of the 3-D grid, and the elbow is exact instead of on the grid."""
     nP, nR, _ = g.shape
+    out = np.empty((tu.shape[0], nP, nR), dtype=np.float32)
+    # in chunks of frames whose (chunk, C) temporaries stay in cache: measured 3x faster than
+    # the whole batch at once (600 frames)
+    for s in range(0, tu.shape[0], SCORE_CHUNK):
+        out[s:s + SCORE_CHUNK] = _score_chunk(g, tu[s:s + SCORE_CHUNK], tf[s:s + SCORE_CHUNK],
+                                              w[s:s + SCORE_CHUNK]).reshape(-1, nP, nR)
+    return out
+
+
+#: Frames scored at once (see :func:`_score_cells`).
+SCORE_CHUNK = 128
+
+
+def _score_chunk(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """:func:`_score_cells` of a few frames, ``(n, C)``."""
+    nP, nR, _ = g.shape
     lo, hi = g.elbow_range
     cl, sl, ch, sh = math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi)
     tu32, tf32 = tu.astype(np.float32), tf.astype(np.float32)
@@ -272,7 +290,7 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     cost += C0
     cost += end
     np.subtract(w.astype(np.float32)[:, None], cost, out=cost)
-    return cost.reshape(-1, nP, nR)
+    return cost
 
 
 def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore: np.ndarray,
