@@ -281,3 +281,30 @@ def test_no_branch_flips_and_a_natural_head_on_recordings(name, model, collision
         if method != "linear":
             q = path.reordered(tuple(model.joint_names)).positions
             assert np.all(frame_clearance(q, collision) >= 0.0)
+
+
+def test_seed_viterbi_is_the_brute_force_best_bounded_path():
+    """The banded Viterbi of the seed's continuity passes against every path of a small case
+    (uneven bounds, a start cell, two sequences at once)."""
+    import itertools
+
+    from retarget.mapping.arm_seed import PITCH_CHANGE_WEIGHT, _viterbi
+
+    rng = np.random.default_rng(11)
+    axis = np.radians(np.arange(7) * 5.0)
+    steps = np.radians(np.array([12.0, 11.0, 16.0, 5.0, 10.0]))
+    cost = rng.random((2, steps.size, axis.size)) * 0.05
+    starts = [3, None]
+    got = _viterbi(cost, axis, steps, starts)
+    for i in range(2):
+        best, best_path = np.inf, None
+        for path in itertools.product(range(axis.size), repeat=steps.size):
+            seq = ([starts[i]] if starts[i] is not None else []) + list(path)
+            jumps = np.diff(axis[seq])
+            bound = steps[1:] if starts[i] is None else steps
+            if np.any(np.abs(jumps) > bound + 1e-12):
+                continue
+            total = cost[i, np.arange(steps.size), path].sum() + PITCH_CHANGE_WEIGHT * np.sum(jumps ** 2)
+            if total < best:
+                best, best_path = total, path
+        assert tuple(got[i]) == best_path
