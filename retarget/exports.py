@@ -9,8 +9,10 @@ Formats (:data:`FORMATS`):
     ``stream``: the per-part command stream in degrees at a fixed rate, as the
         ``/qt_robot/<part>_position/command`` topics (``std_msgs/Float64MultiArray``) take it.
 
-Exporting a motion whose playback check found a collision is refused unless
-``force=True`` (:class:`~retarget.errors.VerificationError`).
+Exporting a motion that leaves the active robot profile's position limits, whose timed samples
+exceed its velocity/acceleration limits (the profile's, not the ones written in the file), or
+whose playback check finds a collision is refused unless ``force=True``
+(:class:`~retarget.errors.VerificationError`).
 """
 
 from __future__ import annotations
@@ -264,9 +266,16 @@ def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg",
     """Write ``motion`` in format ``fmt`` (one of :data:`FORMATS`); refuses colliding motions unless ``force``."""
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
-    refuse_if_colliding(motion, force=force, collision_model=collision_model)
     if fmt in ("ros", "stream") and not motion.is_timed:
         raise InputError(f"export {fmt!r} needs a timed motion (run retarget time first)", file=motion.source or None)
+    if not force:
+        # the active profile's limits, never the ones the file claims; speeds of timed motions only
+        # (an untimed motion is frames, not a playable trajectory; ros/stream need a timed one)
+        from retarget.safety import check_motion
+
+        check_motion(motion, speeds=motion.is_timed, collisions=collision_model is not None,
+                     collision_model=collision_model).raise_unless(force, "export", recorded=False)
+        refuse_if_colliding(motion, force=force)
     if fmt == "json":
         return motion.save(path)
     if fmt == "csv":

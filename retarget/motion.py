@@ -27,12 +27,10 @@ import numpy as np
 
 from retarget.errors import InputError, UnknownNameError
 
-MOTION_FORMAT = "retarget.motion"
-MOTION_VERSION = 1
+from retarget.schema import MAX_ABS_POSITION_RAD, MOTION_FORMAT, MOTION_VERSION, validate_motion_dict
 
-#: Largest |position| a motion file may hold, rad (one turn): QTrobot's joints span at most
-#: ±140°, so a larger value means the file is not in radians (e.g. degrees written by mistake).
-MAX_ABS_POSITION_RAD = 2 * math.pi
+__all__ = ["MAX_ABS_POSITION_RAD", "MOTION_FORMAT", "MOTION_VERSION", "JointPath", "load_robot_motion",
+           "parse_json", "write_atomic"]
 
 
 @dataclass(frozen=True)
@@ -135,48 +133,19 @@ class JointPath:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], *, file: str | None = None) -> "JointPath":
-        if not isinstance(d, dict) or d.get("format") != MOTION_FORMAT:
-            raise InputError(f"not a motion file (expected \"format\": \"{MOTION_FORMAT}\")", file=file)
-        for key in ("joint_names", "times", "positions"):
-            if key not in d:
-                raise InputError(f"motion file lacks the key {key!r}", file=file)
-        try:
-            q = np.asarray(d["positions"], dtype=float)
-            t = np.asarray(d["times"], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"non-numeric times or positions ({exc})", file=file) from None
-        names = tuple(d["joint_names"])
-        if q.size == 0 and t.size == 0:
-            raise InputError("motion has zero frames (empty times and positions)", file=file)
-        if q.ndim != 2 or q.shape[1] != len(names):
-            raise InputError(f"positions must be frames x {len(names)}, got shape {q.shape}", file=file)
-        if t.shape != (q.shape[0],):
-            raise InputError(f"{t.size} times for {q.shape[0]} frames", file=file)
-        if q.shape[0] == 0:
-            raise InputError("motion has zero frames", file=file)
-        bad = np.argwhere(~np.isfinite(q))
-        if bad.size:
-            f, j = bad[0]
-            raise InputError("non-finite joint value", file=file, frame=int(f), joint=names[j])
-        big = np.argwhere(np.abs(q) > MAX_ABS_POSITION_RAD)
-        if big.size:
-            f, j = big[0]
-            raise InputError(f"joint value {q[f, j]:.4g} is beyond one turn ({MAX_ABS_POSITION_RAD:.4f} rad): "
-                             f"positions must be radians (degrees written by mistake?)",
-                             file=file, frame=int(f), joint=names[j])
-        if np.any(~np.isfinite(t)) or np.any(np.diff(t) < 0):
-            raise InputError("times must be finite and non-decreasing", file=file)
+        """A motion from its parsed JSON, validated field by field (see :func:`validate_motion_dict`)."""
+        v = validate_motion_dict(d, file=file)
         return cls(
-            joint_names=names,
-            times=t,
-            positions=q,
-            method=str(d.get("method", "")),
-            diagnostics=dict(d.get("diagnostics", {})),
-            source=str(d.get("source", "")),
-            robot=str(d.get("robot", "qtrobot-v1")),
-            velocity_limits=d.get("velocity_limits"),
-            acceleration_limits=d.get("acceleration_limits"),
-            labels=tuple(d["labels"]) if d.get("labels") is not None else None,
+            joint_names=v["joint_names"],
+            times=v["times"],
+            positions=v["positions"],
+            method=v["method"],
+            diagnostics=v["diagnostics"],
+            source=v["source"],
+            robot=v["robot"],
+            velocity_limits=v["velocity_limits"],
+            acceleration_limits=v["acceleration_limits"],
+            labels=v["labels"],
         )
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -187,18 +156,37 @@ class JointPath:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> "JointPath":
+        """Read a motion file: a regular file within the size bound, JSON, validated on load.
+
+        Raises:
+            InputError: one line naming the file and the field (and frame/joint) at fault.
+        """
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise InputError(f"cannot read motion file ({exc.strerror})", file=str(path)) from None
-        if not text.strip():
+        from retarget.bounds import read_bytes_bounded
+
+        raw = read_bytes_bounded(path, what="motion file")
+        if not raw.strip():
             raise InputError("motion file is empty", file=str(path))
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"invalid JSON ({exc.msg})", file=str(path), line=exc.lineno) from None
+        d = parse_json(raw, file=str(path))
         return cls.from_dict(d, file=str(path))
+
+
+def parse_json(raw: bytes | str, *, file: str | None = None) -> Any:
+    """JSON text -> Python, with one-line errors (bad UTF-8, syntax, nesting beyond the bound)."""
+    from retarget.bounds import MAX_JSON_DEPTH, json_depth
+
+    try:
+        text = raw.decode("utf-8") if isinstance(raw, bytes) else raw
+        d = json.loads(text)
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text", file=file) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON ({exc.msg})", file=file, line=exc.lineno) from None
+    except RecursionError:
+        raise InputError(f"JSON nested deeper than {MAX_JSON_DEPTH} levels", file=file) from None
+    if json_depth(d) > MAX_JSON_DEPTH:
+        raise InputError(f"JSON nested deeper than {MAX_JSON_DEPTH} levels", file=file)
+    return d
 
 
 def _active_robot_name() -> str:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import dataclasses
+import functools
 import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -155,45 +158,114 @@ class RobotProfile:
         return cls(values["variant"] or "v1", values["limits"], values["calibration"])
 
 
-#: The profile the command line configured (``retarget --robot-variant ...``), see :func:`using_profile`.
-_CONFIGURED: list[RobotProfile] = []
+# --------------------------------------------------------------------------- robot context
+@dataclass(frozen=True)
+class RobotContext:
+    """Everything safety-relevant about the robot one command works with, from one profile.
+
+    The CLI builds it once from its options and the environment (:func:`using_profile`);
+    model, collision model, limits, home and calibration are loaded on first use (so
+    ``retarget library list`` does not pay for Pinocchio) and then fixed for the command.
+    Nothing inside a motion or library entry contributes to it: a motion's recorded profile
+    is provenance (:func:`motion_profile`), compared with this one and reported.
+    """
+
+    profile: "RobotProfile" = dataclasses.field(default_factory=lambda: RobotProfile())
+
+    @functools.cached_property
+    def limits(self):  # noqa: ANN201 - solvers.robot_model.JointLimits (QT_JOINT_NAMES order)
+        return self.profile.load_limits()
+
+    @functools.cached_property
+    def model(self):  # noqa: ANN201 - solvers.robot_model.RobotModel
+        return self.profile.load_model()
+
+    @functools.cached_property
+    def collision_model(self):  # noqa: ANN201 - solvers.collision.CollisionModel
+        return load_collision_model(self.model)
+
+    @functools.cached_property
+    def calibration(self):  # noqa: ANN201 - solvers.robot_model.Calibration | None
+        return None if self.profile.calibration is None else load_calibration(self.profile.calibration)
+
+    @functools.cached_property
+    def home(self):  # noqa: ANN201 - (8,) np.ndarray, QT_JOINT_NAMES order, radians
+        q = named_pose("home")
+        q.setflags(write=False)
+        return q
+
+
+#: The context of the running command (set once by the CLI, see :func:`using_profile`).
+_ACTIVE: contextvars.ContextVar["RobotContext | None"] = contextvars.ContextVar("retarget_robot", default=None)
+#: Default contexts by environment profile, so repeated API calls load the files once.
+_DEFAULT_CONTEXTS: dict = {}
+
+
+@contextlib.contextmanager
+def using_context(context: RobotContext) -> Iterator[RobotContext]:
+    """Make ``context`` the active robot context inside the block."""
+    token = _ACTIVE.set(context)
+    try:
+        yield context
+    finally:
+        _ACTIVE.reset(token)
 
 
 @contextlib.contextmanager
 def using_profile(profile: RobotProfile | None) -> Iterator[RobotProfile | None]:
-    """Make ``profile`` the configured profile inside the block (None: leave it as it is)."""
+    """Make ``profile`` (as a :class:`RobotContext`) active inside the block (None: leave it as it is)."""
     if profile is None:
         yield None
         return
-    _CONFIGURED.append(profile)
-    try:
+    with using_context(RobotContext(profile)):
         yield profile
-    finally:
-        _CONFIGURED.pop()
+
+
+def active_context() -> RobotContext:
+    """The command's :class:`RobotContext`; outside one, the environment's profile (else stock V1)."""
+    ctx = _ACTIVE.get()
+    if ctx is not None:
+        return ctx
+    profile = RobotProfile.from_env() or RobotProfile()
+    key = (profile, _file_key(profile.limits), _file_key(profile.calibration))  # an edited file is read again
+    ctx = _DEFAULT_CONTEXTS.get(key)
+    if ctx is None:
+        ctx = _DEFAULT_CONTEXTS[key] = RobotContext(profile)
+    return ctx
 
 
 def configured_profile() -> RobotProfile | None:
     """The profile the user chose: the command line's (:func:`using_profile`), else the environment's, else None."""
-    return _CONFIGURED[-1] if _CONFIGURED else RobotProfile.from_env()
+    ctx = _ACTIVE.get()
+    return ctx.profile if ctx is not None else RobotProfile.from_env()
 
 
 def active_profile() -> RobotProfile:
-    """:func:`configured_profile`, or the default QTrobot V1 with its stock limits."""
-    return configured_profile() or RobotProfile()
+    """The active context's profile: :func:`configured_profile`, or the default QTrobot V1."""
+    return active_context().profile
 
 
-def motion_profile(path: Any) -> RobotProfile:
-    """The profile a motion is recorded as made (and, once timed, timed) under."""
+def motion_profile(path: Any) -> RobotProfile | None:
+    """The profile a motion *records* it was made (and, once timed, timed) under: provenance only.
+
+    Never used to load limits (a motion file cannot choose its own safety limits); None if the
+    record is missing or malformed.
+    """
     diag = getattr(path, "diagnostics", {}) or {}
-    timing = diag.get("timing", {}) if isinstance(diag.get("timing"), Mapping) else {}
-    return RobotProfile.from_description(timing.get("robot_profile") or diag.get("robot_profile"),
-                                         str(getattr(path, "robot", "qtrobot-v1")))
+    if not isinstance(diag, Mapping):
+        return None
+    timing = diag.get("timing") if isinstance(diag.get("timing"), Mapping) else {}
+    record = timing.get("robot_profile") or diag.get("robot_profile")
+    try:
+        return RobotProfile.from_description(record if isinstance(record, Mapping) else None,
+                                             str(getattr(path, "robot", "qtrobot-v1")))
+    except Exception:  # noqa: BLE001 - a malformed record is only missing provenance
+        return None
 
 
-def profile_for_motion(path: Any) -> RobotProfile:
-    """Limits a motion is checked/timed/played under: the user's profile if one is configured,
-    else the one the motion records (so a V2 motion is checked as V2 without repeating the option)."""
-    return configured_profile() or motion_profile(path)
+def profile_for_motion(path: Any) -> RobotProfile:  # noqa: ARG001 - kept for callers: the motion has no say
+    """Profile a motion is checked/timed/played under: always the active one (never the motion's record)."""
+    return active_profile()
 
 
 def profile_change_note(path: Any, profile: RobotProfile, limits=None) -> str | None:  # noqa: ANN001
@@ -214,7 +286,8 @@ def profile_change_note(path: Any, profile: RobotProfile, limits=None) -> str | 
     if recorded == profile and not differs:
         return None
     what = f"; speed limits differ for {', '.join(differs)}" if differs else ""
-    return (f"timed under {recorded.label()}, re-verified under {profile.label()}{what}: "
+    made = recorded.label() if recorded is not None else "an unrecorded profile"
+    return (f"timed under {made}, re-verified under {profile.label()}{what}: "
             "re-time it (retarget time) for this robot")
 
 
@@ -239,6 +312,8 @@ def load_limits(variant: str | None = None, overrides=None, calibration=None):
         solvers.errors.DescriptionError: a bad file, naming the file and key.
     """
     if variant is None:
+        if overrides is None and calibration is None:
+            return active_context().limits
         profile = active_profile()
         variant = profile.variant
         overrides = profile.limits if overrides is None else overrides
@@ -290,6 +365,8 @@ def load_model(variant: str | None = None, calibration=None, overrides=None):
     from solvers.robot_model import RobotModel
 
     if variant is None:
+        if calibration is None and overrides is None:
+            return active_context().model
         profile = active_profile()
         variant = profile.variant
         calibration = profile.calibration if calibration is None else calibration
@@ -316,7 +393,8 @@ def load_collision_model(model=None):
     """
     from solvers.collision import CollisionModel
 
-    model = load_model() if model is None else model
+    if model is None:
+        return active_context().collision_model
     return CollisionModel(model, urdf_path(), description_dir() / COLLISION_FILE)
 
 
@@ -338,8 +416,11 @@ def pose_names() -> tuple[str, ...]:
 
 
 def home_pose():
-    """Arms-down home configuration (SRDF right/left_arm_home), (8,) QT_JOINT_NAMES order, radians."""
-    return named_pose("home")
+    """Arms-down home configuration (SRDF right/left_arm_home), (8,) QT_JOINT_NAMES order, radians.
+
+    The active :class:`RobotContext`'s (one home for the project); a fresh, writable copy.
+    """
+    return active_context().home.copy()
 
 
 def _read_poses() -> dict[str, tuple[float, ...]]:

@@ -44,8 +44,8 @@ INTERPOLATION_RULE = (
 Limits = JointLimits
 
 
-def robot_limits(variant: str = "v1") -> Limits:
-    """Servo limits of a robot variant: :func:`retarget.robot.load_limits` (QT_JOINT_NAMES order)."""
+def robot_limits(variant: str | None = None) -> Limits:
+    """Servo limits of a robot variant (default: the active robot context's), QT_JOINT_NAMES order."""
     from retarget.robot import load_limits
 
     return load_limits(variant)
@@ -63,19 +63,14 @@ def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
 
 
 def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
-    """``limits`` in the motion's joint order; default: the limits of
-    :func:`retarget.robot.profile_for_motion` (the robot profile the user configured, else the
-    one the motion records: its variant, limits-override and calibration files).
+    """``limits`` in the motion's joint order; default: the active robot context's limits
+    (:func:`retarget.robot.load_limits`), never limits the motion file records.
 
     Raises:
         VerificationError: the limits lack a joint of the motion (the message lists theirs).
     """
     if limits is None:
-        from retarget.robot import profile_for_motion
-
-        profile = profile_for_motion(path)
-        stock = profile.limits is None and profile.calibration is None
-        limits = robot_limits(profile.variant) if stock else profile.load_limits()
+        limits = robot_limits()
     lim = limits
     try:
         return lim.reordered(path.joint_names)

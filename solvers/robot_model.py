@@ -49,19 +49,36 @@ _UNITS = ("degrees", "radians")
 # --------------------------------------------------------------------------- YAML helpers
 
 
+#: Largest limits/calibration/description YAML read (bytes): real ones are a few kB.
+_MAX_DESCRIPTION_BYTES = 1_000_000
+
+
 def _read_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping, turning every failure into a DescriptionError naming the file."""
     import yaml
 
+    import stat
+
     path = Path(path)
     try:
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):  # a FIFO would block, a device never end
+            raise DescriptionError(f"{path}: not a regular file")
+        if st.st_size > _MAX_DESCRIPTION_BYTES:
+            raise DescriptionError(f"{path}: {st.st_size} bytes, more than a description file "
+                                   f"({_MAX_DESCRIPTION_BYTES} bytes) can be")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DescriptionError(f"{path}: cannot read ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError:
+        raise DescriptionError(f"{path}: not UTF-8 text") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise DescriptionError(f"{path}: not valid YAML ({exc})") from exc
+        # position only: the parser's snippet would echo the file's content into the message
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise DescriptionError(f"{path}: not valid YAML{where}") from None
     if data is None:
         raise DescriptionError(f"{path}: file is empty")
     if not isinstance(data, dict):
@@ -69,9 +86,15 @@ def _read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def _names(keys: Any) -> str:
+    """A few file keys for a message, shortened (a message must not reproduce a file)."""
+    shown = sorted(str(k)[:32] for k in keys)
+    return ", ".join(shown[:5]) + (f" and {len(shown) - 5} more" if len(shown) > 5 else "")
+
+
 def _scale(units: Any, where: str) -> float:
     if units not in _UNITS:
-        raise DescriptionError(f"{where}: key 'units' must be one of {', '.join(_UNITS)}, got {units!r}")
+        raise DescriptionError(f"{where}: key 'units' must be one of {', '.join(_UNITS)}, got {str(units)[:32]!r}")
     return math.pi / 180.0 if units == "degrees" else 1.0
 
 
@@ -82,7 +105,7 @@ def _joint_table(
     unknown_top = set(data) - {"units", "joints", "variant", "source", "notes", "robot", "date"}
     if unknown_top:
         raise DescriptionError(
-            f"{where}: unknown top-level key(s) {', '.join(sorted(map(str, unknown_top)))}; "
+            f"{where}: unknown top-level key(s) {_names(unknown_top)}; "
             "valid: units, joints, variant, source, notes, robot, date"
         )
     joints = data.get("joints")
@@ -92,7 +115,7 @@ def _joint_table(
     for name, entry in joints.items():
         if valid_joints is not None and name not in valid_joints:
             raise DescriptionError(
-                f"{where}: joints.{name}: unknown joint; valid: {', '.join(valid_joints)}"
+                f"{where}: joints.{str(name)[:32]}: unknown joint; valid: {', '.join(valid_joints)}"
             )
         if not isinstance(entry, dict):
             raise DescriptionError(f"{where}: joints.{name} must be a mapping of {', '.join(allowed_keys)}")
@@ -103,7 +126,7 @@ def _joint_table(
                     f"{where}: joints.{name}.{key}: unknown key; valid: {', '.join(allowed_keys)}"
                 )
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise DescriptionError(f"{where}: joints.{name}.{key} must be a finite number, got {value!r}")
+                raise DescriptionError(f"{where}: joints.{name}.{key} must be a finite number, got {type(value).__name__}")
             row[key] = float(value)
         table[str(name)] = row
     return table

@@ -15,13 +15,15 @@ from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 from retarget.timing import Limits, time_motion
 
-LIMITS = Limits(QT_JOINT_NAMES, np.full(8, -2.5), np.full(8, 2.5), np.full(8, 2.0), np.full(8, 8.0))
-
-
 def make_timed(seed: int = 0) -> JointPath:
+    """A small random walk about home, inside the stock limits, timed under the active profile."""
+    from retarget.robot import home_pose, load_limits
+
     rng = np.random.default_rng(seed)
-    q = np.clip(np.cumsum(rng.normal(0, 0.03, (30, 8)), axis=0), -2, 2)
-    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(30) / 30, q, method="linear"), limits=LIMITS)
+    lim = load_limits()
+    walk = np.cumsum(rng.normal(0, 0.01, (30, 8)), axis=0) * [1, 1, 1, 0, 0, 1, 0, 0]  # head and arm pitch:
+    q = np.clip(home_pose() + walk, lim.lower + 0.05, lim.upper - 0.05)               # clear of the body
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(30) / 30, q, method="linear"))
 
 
 def test_add_list_show_remove(tmp_path: Path) -> None:
@@ -71,6 +73,7 @@ def test_survives_a_crash_during_add(tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(os, "replace", crash)
     with pytest.raises(KeyboardInterrupt):
         lib.add("wave", make_timed(1), overwrite=True)
+    monkeypatch.setattr(os, "link", crash)  # a new name is linked in (exclusive), not renamed
     with pytest.raises(KeyboardInterrupt):
         lib.add("new", make_timed(2))
     monkeypatch.undo()
@@ -114,7 +117,7 @@ def test_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.Cap
     capsys.readouterr()
     assert main(["library", "--json", "show", "wave"]) == 0
     shown = json.loads(capsys.readouterr().out)
-    assert shown["parameters"] == {"preset": "paper"} and shown["limits"]["velocity"] == [2.0] * 8
+    assert shown["parameters"] == {"preset": "paper"} and shown["limits"]["velocity"] == make_timed().velocity_limits.tolist()
     assert main(["library", "export", "wave", "--format", "csv", "--out", str(tmp_path / "w.csv")]) == 0
     assert (tmp_path / "w.csv").exists()
     assert main(["library", "show", "nope"]) == 2
@@ -139,7 +142,8 @@ def test_entry_carries_its_source_demonstration_and_survives_the_file_moving(tmp
     demo = load(sample)
     motion = time_motion(get_method("linear")(demo.select_frames(slice(0, 30))).replace(source=str(sample)))
     lib = Library(tmp_path / "lib")
-    lib.add("wave", motion)
+    assert lib.add("copy-not-asked", motion).demonstration is None  # the motion's own source is only text
+    lib.add("wave", motion, source_demonstration=str(sample))
     sample.unlink()
     entry = Library(tmp_path / "lib").get("wave")
     stored = entry.source()
@@ -160,3 +164,6 @@ def test_entry_without_a_readable_recording_has_no_demonstration(tmp_path):
     motion = time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], q, source=str(tmp_path / "missing.csv")))
     entry = Library(tmp_path / "lib").add("m", motion)
     assert entry.demonstration is None and Library(tmp_path / "lib").get("m").source() is None
+    assert entry.source_demonstration.endswith("missing.csv") and entry.source_hash is None
+    with pytest.raises(InputError, match="missing.csv"):  # named explicitly: it must be readable
+        Library(tmp_path / "lib").add("m2", motion, source_demonstration=str(tmp_path / "missing.csv"))

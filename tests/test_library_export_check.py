@@ -5,8 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from retarget.cli.main import main
+from retarget.errors import VerificationError
 from retarget.library import Library
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES, home_pose, load_collision_model
@@ -22,7 +24,9 @@ def test_unchecked_colliding_entry_is_not_exported(tmp_path: Path, capsys) -> No
     timed = time_motion(JointPath(QT_JOINT_NAMES, np.linspace(0, 3, 3), np.vstack([h, INSIDE, h]), method="test"))
     assert "playback" not in timed.diagnostics  # timed without the collision check
     lib = tmp_path / "lib"
-    Library(lib).add("sneaky", timed)
+    with pytest.raises(VerificationError, match="self-collision"):  # add checks at 5 ms itself
+        Library(lib).add("sneaky", timed)
+    assert Library(lib).add("sneaky", timed, force=True).verification["forced"]
     out = tmp_path / "m.csv"
     assert main(["library", "--library", str(lib), "export", "sneaky", "--format", "csv", "--out", str(out)]) == 2
     assert "collides" in capsys.readouterr().err and not out.exists()

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
 import re
+import tempfile
+import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError, VerificationError
-from retarget.motion import JointPath, _jsonable, write_atomic
+from retarget.motion import JointPath, _jsonable, parse_json
+
+#: Temporary files older than this (seconds) are leftovers of a crashed write and are removed.
+STALE_TEMPORARY_S = 600.0
 
 ENTRY_FORMAT = "retarget.library-entry"
 ENTRY_VERSION = 1
@@ -42,23 +48,30 @@ def content_hash(motion: JointPath) -> str:
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
 
-def _file_hash(path: str) -> str | None:
-    try:
-        return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError:
-        return None
+def _file_hash(raw: bytes) -> str:
+    return "sha256:" + hashlib.sha256(raw).hexdigest()
 
 
-def _read_demonstration(path: str | None) -> dict[str, Any] | None:
-    """The recording at ``path`` in canonical form, or None if there is none or it can't be read."""
-    if not path or not Path(path).is_file():
-        return None
+def _read_source(path: str) -> tuple[str, dict[str, Any] | None]:
+    """Hash and canonical form of the recording the user named with ``source``.
+
+    Only a regular file within the size bound is opened (a FIFO would hang, a device never
+    end); a file that is not a readable recording is refused rather than copied.
+    """
+    from retarget.bounds import read_bytes_bounded
     from retarget.skeleton.readers import canonical, load
 
-    try:
-        return canonical.to_dict(load(path))
-    except RetargetError:
-        return None
+    digest = _file_hash(read_bytes_bounded(path, what="source recording"))
+    return digest, canonical.to_dict(load(path))
+
+
+def _os_error(exc: OSError, root: Path) -> RetargetError:
+    """One line for a library folder that cannot be written."""
+    reason = {errno.EACCES: "is not writable (permission denied)", errno.EPERM: "is not writable (permission denied)",
+              errno.EROFS: "is on a read-only file system", errno.ENOSPC: "is on a full disk (no space left)",
+              errno.EDQUOT: "is over its disk quota", errno.ENOTDIR: "is not a folder (a file is in the way)",
+              errno.EISDIR: "holds a folder where an entry should be"}.get(exc.errno)
+    return RetargetError(f"library folder {root} {reason or f'cannot be written ({exc.strerror or exc})'}")
 
 
 @dataclass(frozen=True)
@@ -76,6 +89,8 @@ class LibraryEntry:
         method / parameters: how the motion was made.
         robot: robot variant; limits are in ``motion.velocity_limits`` etc.
         created: ISO 8601 UTC time of ``add``.
+        verification: what ``add`` checked under which profile (``profile``, ``problems``,
+            ``forced``: stored despite failures with ``--force``, ``notes``, speed ratios).
         content_hash: :func:`content_hash` of ``motion``.
     """
 
@@ -89,6 +104,7 @@ class LibraryEntry:
     created: str = ""
     content_hash: str = ""
     demonstration: dict[str, Any] | None = None
+    verification: dict[str, Any] = field(default_factory=dict)
 
     def source(self):  # noqa: ANN201 - Demonstration | None, imported lazily
         """The stored source demonstration, or None."""
@@ -108,13 +124,22 @@ class LibraryEntry:
                        "velocity": None if m.velocity_limits is None else m.velocity_limits.tolist(),
                        "acceleration": None if m.acceleration_limits is None else m.acceleration_limits.tolist()},
             "duration_s": m.duration_s, "content_hash": self.content_hash, "motion": m.to_dict(),
-            "demonstration": self.demonstration,
+            "demonstration": self.demonstration, "verification": _jsonable(self.verification),
         }
 
     def summary(self) -> dict[str, Any]:
         return {"name": self.name, "duration_s": self.motion.duration_s, "method": self.method,
                 "robot": self.robot, "created": self.created, "content_hash": self.content_hash,
-                "source_demonstration": self.source_demonstration}
+                "source_demonstration": self.source_demonstration,
+                "forced": bool(self.verification.get("forced"))}
+
+
+#: Types of a library entry's top-level fields (checked on load).
+_ENTRY_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "name": str, "created": str, "source_demonstration": str, "source_hash": str, "method": str,
+    "parameters": dict, "robot": str, "content_hash": str, "motion": dict, "demonstration": dict,
+    "verification": dict,
+}
 
 
 class Library:
@@ -141,52 +166,110 @@ class Library:
 
     def add(self, name: str, motion: JointPath, *, method: str | None = None,
             parameters: dict[str, Any] | None = None, source_demonstration: str | None = None,
-            overwrite: bool = False, require_timed: bool = True) -> LibraryEntry:
-        """Store ``motion`` under ``name``; it must be timed and pass its limit check."""
+            overwrite: bool = False, require_timed: bool = True, force: bool = False,
+            context: Any = None) -> LibraryEntry:
+        """Store ``motion`` under ``name`` once it passes the checks of the active robot profile.
+
+        Checks (:func:`retarget.safety.check_motion`): every QTrobot joint and no other, position
+        limits, velocity and acceleration of the samples, self-collision at 5 ms playback, all
+        under ``context`` (default: the active :class:`~retarget.robot.RobotContext`), never
+        under limits the motion claims. ``force`` stores a failing motion and records the
+        failures in the entry's ``verification`` (``forced: true``). A recording is copied into the entry only when
+        named by ``source_demonstration``; the motion's own ``source`` is kept as text.
+
+        Concurrent adds of one new name store exactly one; the others raise RetargetError.
+        """
+        from retarget.safety import check_motion
+
         target = self._file(name)
+        self._check_root()
         if target.exists() and not overwrite:
             raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or overwrite")
-        if require_timed:
-            if not motion.is_timed:
-                raise InputError(f"motion {name!r} is not timed; run retarget time first")
-            vel, acc = motion.velocity_limits, motion.acceleration_limits
-            from solvers.timing import verify_samples
-
-            chk = verify_samples(motion.times, motion.positions, vel, acc)
-            if not chk.ok:
-                raise VerificationError(f"motion {name!r} exceeds its limits: {chk.as_dict()}")
-        src = source_demonstration if source_demonstration is not None else motion.source
+        if require_timed and not motion.is_timed:
+            raise InputError(f"motion {name!r} is not timed; run retarget time first")
+        report = check_motion(motion, context=context)
+        report.raise_unless(force, f"motion {name!r}")
+        verification = {"profile": report.profile, "forced": bool(report.problems), "problems": list(report.problems),
+                         "notes": list(report.notes), "max_velocity_ratio": report.max_velocity_ratio,
+                         "max_acceleration_ratio": report.max_acceleration_ratio,
+                         "collision_samples": report.collision_samples}
+        digest = demo = None
+        if source_demonstration:
+            digest, demo = _read_source(source_demonstration)
+        timing = motion.diagnostics.get("timing")
+        made_by = timing.get("source_method") if isinstance(timing, dict) else None
         entry = LibraryEntry(
-            demonstration=_read_demonstration(src),
-            name=name, motion=motion, source_demonstration=src or "",
-            source_hash=_file_hash(src) if src else None,
-            method=method if method is not None else str(motion.diagnostics.get("timing", {}).get("source_method", motion.method)),
-            parameters=dict(parameters or {}), robot=motion.robot,
+            demonstration=demo,
+            name=name, motion=motion, source_demonstration=source_demonstration or motion.source or "",
+            source_hash=digest,
+            method=method if method is not None else str(made_by or motion.method),
+            parameters=dict(parameters or {}), robot=motion.robot, verification=verification,
             created=datetime.now(timezone.utc).isoformat(timespec="seconds"), content_hash=content_hash(motion),
         )
-        write_atomic(target, json.dumps(entry.to_dict(), indent=1))
+        self._write(target, json.dumps(entry.to_dict(), indent=1), overwrite=overwrite, name=name)
+        self.clean_temporaries(older_than_s=STALE_TEMPORARY_S)
         return entry
 
+    def _check_root(self) -> None:
+        """Create the folder if needed; a file in its place or an unwritable one gets one line."""
+        if self.root.exists() and not self.root.is_dir():
+            raise RetargetError(f"library folder {self.root} is a file, not a folder")
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _os_error(exc, self.root) from None
+
+    def _write(self, target: Path, text: str, *, overwrite: bool, name: str) -> None:
+        """Write through a temporary file; without ``overwrite``, link it in only if the name is free."""
+        tmp = None
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=self.root)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(fd, 0o666 & ~umask)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            if overwrite:
+                os.replace(tmp, target)
+            else:
+                os.link(tmp, target)  # atomic and exclusive: fails if another process took the name
+        except FileExistsError:
+            raise RetargetError(f"motion {name!r} was added to {self.root} by someone else meanwhile; "
+                                "not stored (remove it or overwrite)") from None
+        except OSError as exc:
+            raise _os_error(exc, self.root) from None
+        finally:
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
+
     def get(self, name: str) -> LibraryEntry:
+        """The entry ``name``, validated (schema, motion, content hash)."""
+        from retarget.bounds import read_bytes_bounded
+
         validate_name(name)
         path = self.root / f"{name}.json"
         if not path.exists():
             raise UnknownNameError("motion", name, self.names() or ["(library is empty)"])
-        try:
-            d = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise InputError(f"corrupt library entry ({exc.msg})", file=str(path), line=exc.lineno) from None
+        d = parse_json(read_bytes_bounded(path, what="library entry"), file=str(path))
         if not isinstance(d, dict) or d.get("format") != ENTRY_FORMAT:
             raise InputError(f"not a library entry (expected format {ENTRY_FORMAT!r})", file=str(path))
-        motion = JointPath.from_dict(d.get("motion"), file=str(path))
+        for key, kinds in _ENTRY_FIELDS.items():
+            if key in d and d[key] is not None and not isinstance(d[key], kinds):
+                raise InputError(f"field {key!r} has the wrong type ({type(d[key]).__name__})", file=str(path))
+        if not isinstance(d.get("motion"), dict):
+            raise InputError("field 'motion' must be an object", file=str(path))
+        motion = JointPath.from_dict(d["motion"], file=str(path))
         h = content_hash(motion)
         if h != d.get("content_hash"):
             raise InputError("content hash mismatch: the entry was modified or damaged", file=str(path))
-        return LibraryEntry(name=d["name"], motion=motion, source_demonstration=d.get("source_demonstration", ""),
-                            source_hash=d.get("source_hash"), method=d.get("method", ""),
-                            parameters=d.get("parameters", {}), robot=d.get("robot", motion.robot),
-                            created=d.get("created", ""), content_hash=h,
-                            demonstration=d.get("demonstration"))
+        return LibraryEntry(name=str(d.get("name") or name), motion=motion,
+                            source_demonstration=d.get("source_demonstration") or "",
+                            source_hash=d.get("source_hash"), method=d.get("method") or "",
+                            parameters=d.get("parameters") or {}, robot=d.get("robot") or motion.robot,
+                            created=d.get("created") or "", content_hash=h,
+                            demonstration=d.get("demonstration"), verification=d.get("verification") or {})
 
     def list(self) -> list[dict[str, Any]]:
         """Summaries of every readable entry; unreadable ones carry an ``error``."""
@@ -202,12 +285,18 @@ class Library:
         self.get(name)  # raises with the valid names if absent
         (self.root / f"{name}.json").unlink()
 
-    def clean_temporaries(self) -> int:
-        """Delete leftovers of interrupted writes; returns how many."""
+    def clean_temporaries(self, older_than_s: float = 0.0) -> int:
+        """Delete leftovers of interrupted writes (older than ``older_than_s``: a concurrent
+        writer's file is younger); returns how many."""
         n = 0
+        now = time.time()
         for p in self.root.glob(".*.tmp") if self.root.is_dir() else []:
-            p.unlink(missing_ok=True)
-            n += 1
+            try:
+                if now - p.lstat().st_mtime >= older_than_s:
+                    p.unlink()
+                    n += 1
+            except OSError:
+                continue
         return n
 
     def export(self, name: str, fmt: str, path: str | os.PathLike[str], **kwargs: Any) -> Path:

@@ -238,27 +238,22 @@ def robot_defaults(model: Any = None, collision: Any = None) -> tuple[Any, Any, 
     pose (rad) in ``model.joint_names`` order; ``limits`` are the model's own, else the
     default joint limits reordered to ``model.joint_names``.
     """
-    from retarget.robot import QT_JOINT_NAMES, home_pose, load_limits
+    from retarget.robot import QT_JOINT_NAMES, active_context
 
+    ctx = active_context()  # one source: the command's robot context (its files are read once there)
     if model is None:
-        from retarget.robot import load_model
-
-        model = load_model()
+        model = ctx.model
     if collision is None:
-        from retarget.robot import load_collision_model
-
-        collision = load_collision_model(model)
-    limits = getattr(model, "limits", None)
+        collision = ctx.collision_model if model is ctx.model else _collision_for(model)
     key = tuple(model.joint_names)
-    if key not in _ROBOT_FILES:  # home pose and default limits: files read once (~3 ms of YAML)
-        _ROBOT_FILES[key] = (np.asarray(home_pose(), dtype=float)[[QT_JOINT_NAMES.index(n) for n in key]],
-                             load_limits().reordered(key))
-    q_home, default_limits = _ROBOT_FILES[key]
-    return model, collision, q_home.copy(), limits or default_limits
+    q_home = np.asarray(ctx.home, dtype=float)[[QT_JOINT_NAMES.index(n) for n in key]]
+    return model, collision, q_home, getattr(model, "limits", None) or ctx.limits.reordered(key)
 
 
-#: per joint order: the home pose and the default limits (package data that does not change)
-_ROBOT_FILES: dict[tuple[str, ...], tuple[np.ndarray, Any]] = {}
+def _collision_for(model: Any) -> Any:
+    from retarget.robot import load_collision_model
+
+    return load_collision_model(model)
 
 
 def violation(contacts: list[Any], buffer_m: float) -> float:
