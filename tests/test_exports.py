@@ -24,9 +24,13 @@ LIMITS = Limits(QT_JOINT_NAMES, np.full(8, -2.5), np.full(8, 2.5), V, A)
 
 @pytest.fixture(scope="module")
 def timed() -> JointPath:
-    rng = np.random.default_rng(0)
-    q = np.clip(np.cumsum(rng.normal(0, 0.03, (40, 8)), axis=0), -2, 2)
-    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"), limits=LIMITS)
+    from retarget.robot import home_pose, load_limits
+
+    rng = np.random.default_rng(0)  # head and arm pitch about home: inside the stock limits, clear of the body
+    lim = load_limits()
+    walk = np.cumsum(rng.normal(0, 0.03, (40, 8)), axis=0) * [1, 1, 1, 0, 0, 1, 0, 0]
+    q = np.clip(home_pose() + walk, lim.lower + 0.05, lim.upper - 0.05)
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"))
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
@@ -108,7 +112,8 @@ def test_bad_csv_is_a_clear_error(tmp_path: Path) -> None:
 def test_round_trip_property(q: np.ndarray, fmt: str, units: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     t = np.arange(q.shape[0]) * 0.005
     m = JointPath(QT_JOINT_NAMES, t, q, velocity_limits=np.ones(8), acceleration_limits=np.ones(8))
-    out = export(m, fmt, tmp_path_factory.mktemp("rt") / f"m.{fmt}", units=units)
+    # the format, not the safety check, is under test here (arbitrary joint values): force
+    out = export(m, fmt, tmp_path_factory.mktemp("rt") / f"m.{fmt}", units=units, force=True)
     back = read_export(out, fmt).reordered(QT_JOINT_NAMES)
     np.testing.assert_allclose(back.positions, q, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(back.times, t, atol=1e-9)

@@ -131,6 +131,10 @@ def test_kinect_v2_random_valid_round_trip(tmp_path, data) -> None:
     ticks = np.cumsum(steps)
     p = tmp_path / "r.csv"
     p.write_text("".join(kinect_v2_line(int(t), xyz[f], state[f]) for f, t in enumerate(ticks)))
+    if n > 1 and not any(steps[1:]):  # a recording with no duration is refused (docs/safety.md)
+        with pytest.raises(InputError, match="timestamps are equal"):
+            load(p)
+        return
     demo = load(p)
     assert demo.format == "kinect_v2"
     np.testing.assert_allclose(demo.times, (ticks - ticks[0]) / 1e7)

@@ -18,8 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     a.add_argument("motion", help="timed motion JSON (from retarget time)")
     a.add_argument("--method", help="how it was made (default: from the motion)")
     a.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="parameters to record")
-    a.add_argument("--source", help="source demonstration (default: the motion's source)")
+    a.add_argument("--source", help="recording to store in the entry (a regular file; default: none, the "
+                                    "motion's own source is kept as text only)")
     a.add_argument("--overwrite", action="store_true")
+    a.add_argument("--force", action="store_true",
+                   help="store even if the motion fails the checks under the active robot profile (limits, "
+                        "speeds, self-collision at 5 ms); the failures are recorded in the entry")
     acts.add_parser("list", help="list stored motions")
     s = acts.add_parser("show", help="show one motion's record")
     s.add_argument("name")
@@ -28,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = acts.add_parser("export", help="export a motion (json, csv, ros, stream)")
     e.add_argument("name")
     e.add_argument("--format", default="json", choices=("json", "csv", "ros", "stream"))
-    e.add_argument("--out", required=True)
+    e.add_argument("--out", required=True, help="file to write (its folder must exist unless --mkdir)")
+    e.add_argument("--mkdir", action="store_true", help="create the folder of --out if it does not exist")
     e.add_argument("--units", default="deg", choices=("deg", "rad"), help="csv units (default deg)")
     e.add_argument("--rate", type=float, default=30.0, help="stream rate, Hz (default 30)")
     e.add_argument("--force", action="store_true",
@@ -41,7 +46,11 @@ def run(args: argparse.Namespace) -> int:
     from retarget.library import Library
     from retarget.motion import JointPath
 
+    from retarget.errors import RetargetError
+
     lib = Library(args.library)
+    if lib.root.exists() and not lib.root.is_dir():
+        raise RetargetError(f"library folder {lib.root} is a file, not a folder")
     if args.action == "add":
         params = {}
         for kv in args.param:
@@ -50,9 +59,16 @@ def run(args: argparse.Namespace) -> int:
             k, v = kv.split("=", 1)
             params[k] = v
         entry = lib.add(args.name, JointPath.load(args.motion), method=args.method, parameters=params,
-                        source_demonstration=args.source, overwrite=args.overwrite)
+                        source_demonstration=args.source, overwrite=args.overwrite, force=args.force)
         out = entry.summary()
-        text = f"added {entry.name} ({entry.motion.duration_s:.2f} s) to {lib.root}"
+        ver = entry.verification
+        text = f"added {entry.name} ({entry.motion.duration_s:.2f} s) to {lib.root}, verified under {ver['profile']}"
+        if ver.get("forced"):
+            text += f"; FORCED despite: {'; '.join(ver['problems'])}"
+        for note in ver.get("notes", []):
+            import sys
+
+            print(f"note: {note}", file=sys.stderr)
     elif args.action == "list":
         out = lib.list()
         text = "\n".join(f"{e['name']:24s} {e.get('duration_s', 0):7.2f} s  {e.get('method', '')}  {e.get('created', '')}"

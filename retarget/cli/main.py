@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import retarget
+from retarget.cli._io import OUTPUTS, add_mkdir_option, check_outputs
 
 #: Sub-commands in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -64,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built yet
             raise
         module.register(sub)
+        if name in OUTPUTS and "file" in OUTPUTS[name].values() and name in sub.choices:
+            add_mkdir_option(sub.choices[name])
     return parser
 
 
@@ -111,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from solvers.errors import SolverError
 
     try:
+        check_outputs(args)  # before any work: a bad --out must not cost the results
         with using_profile(robot_profile(args)):
             code = int(args.func(args) or 0)
         sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
@@ -127,6 +131,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file system refusal: read-only, full disk, wrong type of path
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"retarget {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
+    except (RecursionError, MemoryError) as exc:
+        what = "input nested too deeply" if isinstance(exc, RecursionError) else "out of memory"
+        print(f"retarget {args.command}: error: {what}; see docs/safety.md for the input bounds", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - last resort: one line, not a traceback (RETARGET_DEBUG=1 shows it)
+        import os
+
+        if os.environ.get("RETARGET_DEBUG"):
+            raise
+        print(f"retarget {args.command}: internal error ({type(exc).__name__}: {str(exc)[:200]}); "
+              "set RETARGET_DEBUG=1 for the traceback and please report it", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

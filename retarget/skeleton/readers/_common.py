@@ -28,12 +28,11 @@ KINECT_TO_PERFORMER = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0
 
 
 def read_text(path: str | Path) -> str:
-    """The whole file as text; empty or unreadable files raise :class:`InputError`."""
+    """The whole file as text; empty, unreadable, non-regular or too large files raise :class:`InputError`."""
+    from retarget.bounds import read_bytes_bounded
+
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror or exc})", file=str(p)) from None
+    raw = read_bytes_bounded(p, what="recording")  # a regular file within the size bound (no FIFO)
     if not raw.strip():
         raise InputError("file is empty", file=str(p))
     try:
@@ -126,6 +125,19 @@ def check_times(times: np.ndarray, *, file: str, line_of: Any, scale: float = 1.
     return (times - times[0]) * scale
 
 
+def check_recording_times(times: np.ndarray, *, file: str) -> None:
+    """Refuse absurd recordings: all timestamps equal, or beyond the bounds of :mod:`retarget.bounds`
+    (duration, frame count, gap between frames: e.g. an 11-day clock jump inside one take)."""
+    from retarget.bounds import check_times as check_bounds
+
+    if times.size > 1 and times[-1] == times[0]:
+        raise InputError(f"all {times.size} timestamps are equal: the recording has no duration "
+                         "(a broken clock or a wrong time column?)", file=file)
+    gap = float(np.max(np.diff(times))) if times.size > 1 else 0.0
+    if times.size:
+        check_bounds(float(times[0]), float(times[-1]), int(times.size), gap, file=file)
+
+
 def build_demonstration(
     *,
     path: str | Path,
@@ -193,6 +205,8 @@ def build_demonstration(
         p = p @ np.asarray(to_performer, dtype=float).T
     if scale != 1.0:
         p = p * scale
+    times = np.asarray(times, dtype=float)
+    check_recording_times(times, file=file)
     meta = dict(metadata or {})
     meta.setdefault("source_joints", {n: source_names[canonical_of[n]] for n in names
                                       if n in canonical_of})
@@ -202,7 +216,7 @@ def build_demonstration(
     return Demonstration(
         positions=p,
         joint_names=names,
-        times=np.asarray(times, dtype=float),
+        times=times,
         valid=v,
         confidence=np.clip(c, 0.0, 1.0),
         source=file,

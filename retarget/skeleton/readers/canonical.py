@@ -27,6 +27,7 @@ Non-finite numbers are written as ``{"__float__": ...}``, so the file is strict 
 from __future__ import annotations
 
 import gzip
+import io
 import json
 import math
 from pathlib import Path
@@ -219,14 +220,17 @@ def write(demo: Demonstration, path: str | Path) -> Path:
 
 def read(path: str | Path) -> Demonstration:
     """Read a ``.skel.json`` (or ``.skel.json.gz``) file."""
+    from retarget.bounds import MAX_FILE_MB, read_bytes_bounded
+
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror or exc})", file=str(p)) from None
+    raw = read_bytes_bounded(p, what="recording")
     if raw[:2] == b"\x1f\x8b":
         try:
-            raw = gzip.decompress(raw)
+            with gzip.GzipFile(fileobj=io.BytesIO(raw)) as gz:  # bounded: a small file may inflate hugely
+                limit = int(MAX_FILE_MB.value() * 1e6)
+                raw = gz.read(limit + 1)
+            if len(raw) > limit:
+                MAX_FILE_MB.check(len(raw) / 1e6, file=str(p))
         except (OSError, EOFError) as exc:
             raise InputError(f"corrupt gzip data ({exc})", file=str(p)) from None
     if not raw.strip():
@@ -237,4 +241,6 @@ def read(path: str | Path) -> Demonstration:
         raise InputError("not UTF-8 text", file=str(p)) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON ({exc.msg})", file=str(p), line=exc.lineno) from None
+    except RecursionError:
+        raise InputError("JSON nested too deeply", file=str(p)) from None
     return from_dict(d, file=str(p))

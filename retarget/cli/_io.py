@@ -1,0 +1,102 @@
+"""Output paths of every command, checked before any work (stdlib only).
+
+A command's file outputs are named in :data:`OUTPUTS` (argparse ``dest`` -> ``"file"`` or
+``"dir"``). Before the command runs, :func:`check_outputs` refuses:
+
+- a file output that is a directory, or that names one of the command's inputs (an existing
+  file given in any other argument): ``run in.csv --out in.csv`` must not destroy the recording;
+- a file output in a folder that does not exist, unless ``--mkdir`` was given;
+- a folder output (``compare --out``, ``demo --out``: documented to create the folder) that is an
+  existing file, so the command does not fail after all its work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from retarget.errors import InputError
+
+#: command -> {argparse dest of an output: "file" | "dir"}. ``library`` is checked for ``export``.
+OUTPUTS: dict[str, dict[str, str]] = {
+    "run": {"out": "file"},
+    "time": {"out": "file"},
+    "author": {"out": "file"},
+    "execute": {"plot": "file"},
+    "view": {"html": "file", "png": "file"},
+    "record": {"out": "file"},
+    "play": {"dry_run": "file", "report": "file"},
+    "library": {"out": "file"},
+    "compare": {"out": "dir"},
+    "demo": {"out": "dir"},
+}
+
+
+def _option(dest: str) -> str:
+    return f"--{dest.replace('_', '-')}" if dest not in ("out",) else "--out"
+
+
+def _inputs(args: argparse.Namespace, outputs: dict[str, str]) -> list[Path]:
+    """Existing files named by any argument that is not an output."""
+    found: list[Path] = []
+    for key, value in vars(args).items():
+        if key in outputs or key == "func":
+            continue
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(v, str) and v and os.path.isfile(v):
+                found.append(Path(v))
+    return found
+
+
+def check_output_file(path: str | os.PathLike[str], *, inputs: list[Path] = (), mkdir: bool = False,  # type: ignore[assignment]
+                      option: str = "--out") -> Path:
+    """Refuse an output file that is a directory, an input, or in a missing folder (unless ``mkdir``)."""
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{option} {p} is a directory; name a file")
+    for src in inputs:
+        try:
+            same = p.exists() and os.path.samefile(p, src)
+        except OSError:
+            same = False
+        if same or p.resolve() == src.resolve():
+            raise InputError(f"{option} {p} is also an input of this command; writing it would destroy the input")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        if not mkdir:
+            raise InputError(f"{option} {p}: folder {parent} does not exist (pass --mkdir to create it)")
+    elif not parent.is_dir():
+        raise InputError(f"{option} {p}: {parent} is not a folder")
+    elif not os.access(parent, os.W_OK):
+        raise InputError(f"{option} {p}: folder {parent} is not writable")
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], *, option: str = "--out") -> Path:
+    """Refuse an output folder that is an existing non-folder (the command creates the folder)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{option} {p} exists and is not a folder; name a folder (it is created if missing)")
+    return p
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check the outputs of ``args.command`` (see :data:`OUTPUTS`) before it runs."""
+    outputs = OUTPUTS.get(getattr(args, "command", None) or "", {})
+    inputs = _inputs(args, outputs)
+    for dest, kind in outputs.items():
+        value = getattr(args, dest, None)
+        if not isinstance(value, str) or not value:
+            continue
+        if kind == "dir":
+            check_output_dir(value, option=_option(dest))
+        else:
+            check_output_file(value, inputs=inputs, mkdir=bool(getattr(args, "mkdir", False)), option=_option(dest))
+
+
+def add_mkdir_option(parser: argparse.ArgumentParser) -> None:
+    """``--mkdir``: create a missing output folder instead of refusing."""
+    if not any("--mkdir" in a.option_strings for a in parser._actions):
+        parser.add_argument("--mkdir", action="store_true",
+                            help="create the output file's folder if it does not exist (default: refuse)")
