@@ -226,23 +226,19 @@ def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigm
 
 
 def verify_motion(path: JointPath, limits: Limits | None = None):
-    """Re-verify a timed motion from its samples and stored limits -> :class:`solvers.timing.TimingCheck`.
+    """Re-verify a timed motion from its samples -> :class:`solvers.timing.TimingCheck`.
 
-    Position limits come from ``limits`` (default: the robot variant's, if available).
+    All limits (position, velocity, acceleration) come from ``limits`` (default: the active
+    robot context's), never from the limits the motion file claims (docs/safety.md).
     """
     from solvers.timing import verify_samples
 
     if not path.is_timed:
         raise InputError("motion is not timed (no velocity_limits / acceleration_limits)", file=path.source or None)
-    lower = upper = None
-    try:
-        lim = motion_limits(path, limits)
-        lower, upper = lim.lower, lim.upper
-    except RetargetError:
-        pass
+    lim = motion_limits(path, limits)
     if path.n_frames > 1 and np.any(np.diff(path.times) <= 0):
         raise InputError("timed motion has repeated sample times", file=path.source or None)
-    return verify_samples(path.times, path.positions, path.velocity_limits, path.acceleration_limits, lower, upper)
+    return verify_samples(path.times, path.positions, lim.velocity, lim.acceleration, lim.lower, lim.upper)
 
 
 def transition(

@@ -109,11 +109,13 @@ def test_limits_override_file_changes_the_timing_and_is_recorded(v2_motion: Path
     assert main(["--robot-variant", "v2", "--limits", str(slow), "time", str(v2_motion), "--out", str(slowed),
                  "--no-collision-check", "--smooth", "0"]) == 0
     a, b = json.loads(stock.read_text()), json.loads(slowed.read_text())
-    # without options the motion's own profile (V2) times it
-    assert a["robot"] == "qtrobot-v2" and a["diagnostics"]["timing"]["robot_profile"]["variant"] == "v2"
+    # without options the active profile (stock V1) times it, never the one the motion records
+    # (a motion file cannot choose its limits); the difference is reported
+    assert a["robot"] == "qtrobot-v1" and a["diagnostics"]["timing"]["robot_profile"]["variant"] == "v1"
+    assert "made for qtrobot-v2, timed under qtrobot-v1" in capsys.readouterr().err
     k = b["joint_names"].index("RightShoulderPitch")
     assert b["velocity_limits"][k] == pytest.approx(np.radians(15.0))
-    assert a["velocity_limits"][k] == pytest.approx(np.radians(60.0))
+    assert a["velocity_limits"][k] == pytest.approx(load_limits("v1").velocity[k])
     assert b["times"][-1] > 1.5 * a["times"][-1]
     assert b["diagnostics"]["timing"]["robot_profile"]["limits_file"] == str(slow.resolve())
     assert b["diagnostics"]["robot_profile"]["variant"] == "v2"  # what the motion was made under stays
@@ -130,10 +132,10 @@ def test_timed_motion_reverified_under_other_limits_says_so(v2_motion: Path, tmp
     capsys.readouterr()
     assert main(["--robot-variant", "v2", "--limits", str(slow), "execute", str(timed), "--json"]) == 0
     cap = capsys.readouterr()
-    assert "timed under qtrobot-v2" in cap.err and "slow.yaml" in cap.err and "RightShoulderPitch" in cap.err
+    assert "timed under qtrobot-v1" in cap.err and "slow.yaml" in cap.err and "RightShoulderPitch" in cap.err
     assert json.loads(cap.out)["robot_profile_notes"]
-    assert main(["--robot-variant", "v1", "play", str(timed), "--dry-run", str(tmp_path / "dry.json")]) in (0, 2)
-    assert "timed under qtrobot-v2" in capsys.readouterr().out
+    assert main(["--robot-variant", "v2", "play", str(timed), "--dry-run", str(tmp_path / "dry.json")]) in (0, 2)
+    assert "timed under qtrobot-v1" in capsys.readouterr().out
     assert main(["execute", str(timed), "--json"]) == 0
     cap = capsys.readouterr()
     assert "timed under" not in cap.err and json.loads(cap.out)["robot_profile_notes"] == []

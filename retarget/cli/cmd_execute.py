@@ -231,6 +231,18 @@ def run(args: argparse.Namespace) -> int:
         return _execute(args, paths, notes)
 
 
+def _speed_verdict(summary: dict) -> int:
+    """1 (with a warning) if the timed motion is faster than the active profile's limits allow."""
+    ratios = {k: summary.get(f"max_{k}_ratio") or 0.0 for k in ("velocity", "acceleration")}
+    over = {k: r for k, r in ratios.items() if r > 1.0 + 1e-6}
+    if not over:
+        return 0
+    what = ", ".join(f"{k} {r:.3g}x" for k, r in over.items())
+    print(f"retarget execute: warning: {summary['motion']} exceeds the robot profile's limits ({what} its "
+          "limit): re-time it (retarget time) before sending it to a robot", file=sys.stderr)
+    return 1
+
+
 def _execute(args: argparse.Namespace, paths: list, notes: list[str]) -> int:
     from pathlib import Path
 
@@ -245,7 +257,7 @@ def _execute(args: argparse.Namespace, paths: list, notes: list[str]) -> int:
                 print(json.dumps(summary, indent=1))
             else:
                 _print_timed(summary)
-            return 0
+            return _speed_verdict(summary)
     summaries, robot, e_all = [], None, []
     for k, (name, path) in enumerate(zip(args.motion, paths)):
         result, robot = execute_untimed(path, args, robot)
