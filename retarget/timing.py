@@ -78,7 +78,20 @@ def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
         raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(lim.names)}") from None
 
 
+def _guard_size(path: JointPath, dt: float, duration_s: float | None = None) -> None:
+    """Refuse before allocating: too many waypoints, or too many dense samples (retarget.bounds)."""
+    from retarget.bounds import MAX_FRAMES, MAX_TIMING_SAMPLES
+
+    MAX_FRAMES.check(path.n_frames, file=path.source or None)
+    if not dt > 0:
+        raise InputError(f"timing step must be > 0 s, got {dt}")
+    duration = path.duration_s if duration_s is None else duration_s
+    MAX_TIMING_SAMPLES.check(duration / dt, file=path.source or None,
+                             hint=f"{duration:.6g} s at a {dt:g} s step")
+
+
 def _timed_path(path: JointPath, timed, dt: float, lim: Limits, extra: dict[str, Any]) -> JointPath:
+    _guard_size(path, dt, float(timed.duration))
     times, q = timed.dense(dt)
     diag = dict(path.diagnostics)
     diag.pop("playback", None)  # it described the untimed samples
@@ -142,6 +155,7 @@ def time_motion(
         VerificationError: the timing fails its own check (names the motion).
     """
     lim = motion_limits(path, limits)
+    _guard_size(path, dt)
     if collision_model is None:
         return _time_once(path, policy, lim, dt, smooth_sigma)
     from retarget.playback import check_playback

@@ -187,15 +187,15 @@ class Library:
             raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or overwrite")
         if require_timed and not motion.is_timed:
             raise InputError(f"motion {name!r} is not timed; run retarget time first")
+        digest = demo = None
+        if source_demonstration:  # first: a bad source fails fast, before the 5 ms check
+            digest, demo = _read_source(source_demonstration)
         report = check_motion(motion, context=context)
         report.raise_unless(force, f"motion {name!r}")
         verification = {"profile": report.profile, "forced": bool(report.problems), "problems": list(report.problems),
                          "notes": list(report.notes), "max_velocity_ratio": report.max_velocity_ratio,
                          "max_acceleration_ratio": report.max_acceleration_ratio,
                          "collision_samples": report.collision_samples}
-        digest = demo = None
-        if source_demonstration:
-            digest, demo = _read_source(source_demonstration)
         timing = motion.diagnostics.get("timing")
         made_by = timing.get("source_method") if isinstance(timing, dict) else None
         entry = LibraryEntry(
@@ -216,6 +216,8 @@ class Library:
             raise RetargetError(f"library folder {self.root} is a file, not a folder")
         try:
             self.root.mkdir(parents=True, exist_ok=True)
+            if not os.access(self.root, os.W_OK | os.X_OK):
+                raise PermissionError(errno.EACCES, "permission denied", str(self.root))
         except OSError as exc:
             raise _os_error(exc, self.root) from None
 
