@@ -214,8 +214,9 @@ def using_context(context: RobotContext) -> Iterator[RobotContext]:
 @contextlib.contextmanager
 def using_profile(profile: RobotProfile | None) -> Iterator[RobotProfile | None]:
     """Make ``profile`` (as a :class:`RobotContext`) active inside the block (None: leave it as it is)."""
-    if profile is None:
-        yield None
+    current = _ACTIVE.get()
+    if profile is None or (current is not None and current.profile == profile):
+        yield profile  # nothing to change: keep the context (and what it has loaded)
         return
     with using_context(RobotContext(profile)):
         yield profile
