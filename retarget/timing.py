@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.errors import InputError, RetargetError, VerificationError
+from retarget.errors import InputError, VerificationError
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 from solvers.errors import UnknownNameError as SolverUnknownNameError

@@ -15,11 +15,8 @@ from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.exports import (COMMAND_TOPICS, FORMATS, command_stream, export, read_export, ros_trajectories)
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS
-from retarget.timing import Limits, time_motion
+from retarget.timing import time_motion
 
-V = np.full(8, 2.0)
-A = np.full(8, 8.0)
-LIMITS = Limits(QT_JOINT_NAMES, np.full(8, -2.5), np.full(8, 2.5), V, A)
 
 
 @pytest.fixture(scope="module")

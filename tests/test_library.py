@@ -13,7 +13,7 @@ from retarget.errors import InputError, RetargetError, UnknownNameError, Verific
 from retarget.library import Library, content_hash, default_library_dir, validate_name
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
-from retarget.timing import Limits, time_motion
+from retarget.timing import time_motion
 
 def make_timed(seed: int = 0) -> JointPath:
     """A small random walk about home, inside the stock limits, timed under the active profile."""

@@ -130,8 +130,10 @@ def test_timed_motion_reverified_under_other_limits_says_so(v2_motion: Path, tmp
     assert profile_change_note(path, profile_for_motion(path)) is None  # same profile: silent
     slow = _slow_limits(tmp_path)
     capsys.readouterr()
-    assert main(["--robot-variant", "v2", "--limits", str(slow), "execute", str(timed), "--json"]) == 0
+    # too fast for the slower limits: said so, and a non-zero exit (docs/safety.md)
+    assert main(["--robot-variant", "v2", "--limits", str(slow), "execute", str(timed), "--json"]) == 1
     cap = capsys.readouterr()
+    assert "exceeds the robot profile's limits" in cap.err
     assert "timed under qtrobot-v1" in cap.err and "slow.yaml" in cap.err and "RightShoulderPitch" in cap.err
     assert json.loads(cap.out)["robot_profile_notes"]
     assert main(["--robot-variant", "v2", "play", str(timed), "--dry-run", str(tmp_path / "dry.json")]) in (0, 2)

@@ -14,7 +14,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from retarget.errors import InputError, RetargetError, UnknownNameError, VerificationError
+from retarget.errors import InputError, RetargetError, UnknownNameError
 from retarget.motion import JointPath, _jsonable, parse_json
 
 #: Temporary files older than this (seconds) are leftovers of a crashed write and are removed.

@@ -48,7 +48,9 @@ def parse_float(text: str, *, file: str, line: int, what: str = "value",
     try:
         v = float(text)
     except ValueError:
-        raise InputError(f"{what} {text.strip()!r} is not a number", file=file, line=line,
+        cell = text.strip()  # shortened: a message must not reproduce a file that is not a recording
+        cell = cell if len(cell) <= 24 else cell[:20] + "..."
+        raise InputError(f"{what} {cell!r} is not a number", file=file, line=line,
                          frame=frame, joint=joint) from None
     if not math.isfinite(v):
         raise InputError(f"{what} is {text.strip()}", file=file, line=line, frame=frame,
