@@ -17,12 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+# VmHWM (peak resident set of this process image): ru_maxrss would carry the parent's peak over exec
 _PEAK = """
-import resource, sys
+import sys
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
 {setup}
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = hwm()
 {load}
-print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024.0)
+print((hwm() - base) / 1024.0)
 """
 
 
@@ -53,8 +58,7 @@ def main() -> int:
     mb = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
     with tempfile.TemporaryDirectory() as tmp:
         cases = [("kinect_v2 CSV", Path(tmp) / "k.csv", _kinect_v2,
-                  "from retarget.skeleton.readers import load", "load(sys.argv[0] if False else {f!r}, "
-                  "format='kinect_v2')"),
+                  "from retarget.skeleton.readers import load", "load({f!r}, format='kinect_v2')"),
                  ("motion JSON", Path(tmp) / "m.json", _motion,
                   "from retarget.motion import JointPath", "JointPath.load({f!r})")]
         print(f"{'input':16s} {'file MB':>8s} {'peak MB':>8s} {'x file':>7s}")

@@ -7,7 +7,6 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -15,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError
-from retarget.motion import JointPath, _jsonable, parse_json
+from retarget.motion import JointPath, _jsonable, parse_json, write_atomic
 
 #: Temporary files older than this (seconds) are leftovers of a crashed write and are removed.
 STALE_TEMPORARY_S = 600.0
@@ -223,28 +222,13 @@ class Library:
 
     def _write(self, target: Path, text: str, *, overwrite: bool, name: str) -> None:
         """Write through a temporary file; without ``overwrite``, link it in only if the name is free."""
-        tmp = None
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=self.root)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.fchmod(fd, 0o666 & ~umask)
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            if overwrite:
-                os.replace(tmp, target)
-            else:
-                os.link(tmp, target)  # atomic and exclusive: fails if another process took the name
+            write_atomic(target, text, exclusive=not overwrite)
         except FileExistsError:
             raise RetargetError(f"motion {name!r} was added to {self.root} by someone else meanwhile; "
                                 "not stored (remove it or overwrite)") from None
         except OSError as exc:
             raise _os_error(exc, self.root) from None
-        finally:
-            if tmp is not None:
-                Path(tmp).unlink(missing_ok=True)
 
     def get(self, name: str) -> LibraryEntry:
         """The entry ``name``, validated (schema, motion, content hash)."""
