@@ -10,6 +10,16 @@ from collections.abc import Callable, Iterable
 from typing import NoReturn
 
 
+#: Longest message text taken from an input (a message must never reproduce a file).
+MAX_MESSAGE_CHARS = 600
+
+
+def one_line(text: object, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line (newlines and tabs as spaces), shortened to ``limit`` characters."""
+    s = " ".join(str(text).split())
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
 class RetargetError(Exception):
     """Base class of every error raised by :mod:`retarget`."""
 
@@ -34,6 +44,7 @@ class InputError(RetargetError):
         frame: int | None = None,
         joint: str | None = None,
     ) -> None:
+        message = one_line(message)
         self.message = message
         self.file = file
         self.line = line

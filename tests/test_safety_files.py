@@ -40,6 +40,13 @@ def clear(tmp_path_factory) -> Path:
     return _clear_timed().save(tmp_path_factory.mktemp("clear") / "clear.json")
 
 
+@pytest.fixture(scope="module")
+def entry_text(tmp_path_factory, clear: Path) -> str:
+    root = tmp_path_factory.mktemp("entry")
+    Library(root).add("m", JointPath.load(clear))
+    return (root / "m.json").read_text()
+
+
 def _one_line_error(capsys, code: int, *needles: str) -> str:
     err = capsys.readouterr().err.strip()
     assert code == 2, err
@@ -332,3 +339,33 @@ def test_execute_of_a_too_fast_motion_fails(tmp_path: Path, clear: Path, capsys)
     assert main(["execute", str(f)]) == 1
     assert "exceeds the robot profile's limits" in capsys.readouterr().err
     assert main(["execute", str(clear)]) == 0
+
+
+def test_messages_are_one_bounded_line(tmp_path: Path, capsys) -> None:
+    """A file that is not what it claims is never reproduced in the message."""
+    bvh = tmp_path / "x.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET " + "SECRET " * 2000 + "\n}\n")
+    code = main(["inspect", str(bvh)])
+    err = _one_line_error(capsys, code, "x.bvh")
+    assert len(err) < 1100 and err.count("SECRET") < 100
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(["name", "motion", "parameters", "robot", "created", "content_hash", "verification",
+                            "demonstration", "format"]),
+       value=st.none() | st.integers() | st.text(max_size=4) | st.lists(st.integers(), max_size=3)
+       | st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+def test_library_entry_loader_fuzz(key: str, value, tmp_path_factory, entry_text: str) -> None:
+    """Any value in any field of an entry: a valid entry or one RetargetError, never another exception."""
+    root = tmp_path_factory.mktemp("fuzz")
+    lib = Library(root)
+    f = root / "m.json"
+    d = json.loads(entry_text)
+    d[key] = value
+    f.write_text(json.dumps(d))
+    try:
+        entry = lib.get("m")
+    except RetargetError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert entry.motion.n_frames > 1 and isinstance(entry.parameters, dict)

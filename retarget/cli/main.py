@@ -126,7 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, as other command-line tools report it
     except (RetargetError, SolverError) as exc:
-        print(f"retarget {args.command}: error: {exc}", file=sys.stderr)
+        from retarget.errors import one_line
+
+        print(f"retarget {args.command}: error: {one_line(exc, 1000)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)
