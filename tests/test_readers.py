@@ -790,7 +790,8 @@ def test_split_rows_counts_cells_and_locates_the_bad_line(tmp_path) -> None:
     assert (err.value.frame, err.value.joint) == (1, "a")
     f.write_text("1,2,3,\n\n4,5,6\n")
     rows, lines = split_rows(f, 3, what="values", split=lambda t: [c for c in t.strip().split(",") if c])
-    assert rows == [["1", "2", "3"], ["4", "5", "6"]] and lines == [1, 3]
+    assert [[float(c) for c in r] for r in rows] == [[1, 2, 3], [4, 5, 6]] and lines == [1, 3]
+    np.testing.assert_array_equal(rows.array(), [[1, 2, 3], [4, 5, 6]])  # parsed while read: 8 bytes a value
 
 
 def test_msrc12_line_with_missing_values_is_located(tmp_path) -> None:

@@ -9,6 +9,7 @@ the arms are there.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -58,24 +59,74 @@ def parse_float(text: str, *, file: str, line: int, what: str = "value",
     return v
 
 
+class ParsedRows(Sequence):
+    """Rows of numbers parsed while reading (8 bytes a value, not a Python string a cell).
+
+    What :func:`split_rows` returns: a sequence of rows (each the row's cells as strings, so
+    :func:`rows_to_array` can still name a bad cell) whose numbers are already in one flat
+    ``array('d')``. Only rows with a cell that is not a finite number keep their text.
+    """
+
+    def __init__(self, n_values: int) -> None:
+        self.n_values = n_values
+        self.values = array.array("d")
+        self.bad: dict[int, list[str]] = {}
+        self._count = 0
+
+    def append(self, cells: list[str]) -> None:
+        try:
+            vals = list(map(float, cells))
+            if not all(map(math.isfinite, vals)):
+                raise ValueError
+        except ValueError:
+            self.bad[self._count] = cells
+            vals = [math.nan] * self.n_values
+        self.values.extend(vals)
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, i):  # noqa: ANN001, ANN204 - Sequence protocol
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self._count))]
+        if i < 0:
+            i += self._count
+        if not 0 <= i < self._count:
+            raise IndexError(i)
+        if i in self.bad:
+            return self.bad[i]
+        return [repr(v) for v in self.values[i * self.n_values:(i + 1) * self.n_values]]
+
+    def array(self) -> np.ndarray:
+        return np.frombuffer(self.values, dtype=float).reshape(self._count, self.n_values)
+
+
 def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Sequence[int],
                   describe: Any) -> np.ndarray:
     """Convert rows of equal length to a float array, locating the first bad cell.
 
     Args:
-        rows: string cells, all of one length.
+        rows: string cells, all of one length (or :class:`ParsedRows`).
         first_line: 1-based file line number of each row.
         describe: ``describe(row_index, column) -> (what, joint, frame)`` used to
             name a bad cell in the error.
     """
-    try:
-        arr = np.array(rows, dtype=float)
-    except ValueError:
+    if isinstance(rows, ParsedRows):
+        if not rows.bad:
+            return rows.array()
         arr = None
+        order = sorted(rows.bad)
+    else:
+        try:
+            arr = np.array(rows, dtype=float)
+        except ValueError:
+            arr = None
+        order = range(len(rows))
     if arr is not None and np.isfinite(arr).all():
         return arr
-    for i, row in enumerate(rows):
-        for c, cell in enumerate(row):
+    for i in order:
+        for c, cell in enumerate(rows[i]):
             what, joint, frame = describe(i, c)
             parse_float(cell, file=file, line=first_line[i], what=what, joint=joint, frame=frame)
     raise AssertionError("unreachable: a bad cell must have been found")  # pragma: no cover
@@ -84,7 +135,7 @@ def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Seque
 def split_rows(path: str | Path, n_values: int, *, what: str,
                split: Callable[[str], list[str]] = str.split,
                locate: Callable[[int], Mapping[str, Any]] = lambda k: {"frame": k},
-               ) -> tuple[list[list[str]], list[int]]:
+               ) -> tuple[ParsedRows, list[int]]:
     """The cells of every non-blank line of a text file; each line must hold ``n_values``.
 
     Args:
@@ -93,14 +144,14 @@ def split_rows(path: str | Path, n_values: int, *, what: str,
         locate: row index -> ``frame``/``joint`` keywords of that error.
 
     Returns:
-        ``(rows, line_numbers)``: the string cells (for :func:`rows_to_array`) and
-        each row's 1-based line number.
+        ``(rows, line_numbers)``: the rows (:class:`ParsedRows`, for :func:`rows_to_array`)
+        and each row's 1-based line number.
 
     Raises:
         InputError: empty/unreadable file, or a line with another number of cells.
     """
     file = str(path)
-    rows: list[list[str]] = []
+    rows = ParsedRows(n_values)
     line_numbers: list[int] = []
     for k, (lineno, text) in enumerate(split_lines(read_text(path))):
         cells = split(text)
