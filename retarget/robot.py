@@ -197,7 +197,7 @@ class RobotContext:
 
 #: The context of the running command (set once by the CLI, see :func:`using_profile`).
 _ACTIVE: contextvars.ContextVar["RobotContext | None"] = contextvars.ContextVar("retarget_robot", default=None)
-#: Default contexts by environment profile, so repeated API calls load the files once.
+#: Contexts by profile and file state (:func:`context_for`), so the files are loaded once.
 _DEFAULT_CONTEXTS: dict = {}
 
 
@@ -218,7 +218,7 @@ def using_profile(profile: RobotProfile | None) -> Iterator[RobotProfile | None]
     if profile is None or (current is not None and current.profile == profile):
         yield profile  # nothing to change: keep the context (and what it has loaded)
         return
-    with using_context(RobotContext(profile)):
+    with using_context(context_for(profile)):
         yield profile
 
 
@@ -227,8 +227,13 @@ def active_context() -> RobotContext:
     ctx = _ACTIVE.get()
     if ctx is not None:
         return ctx
-    profile = RobotProfile.from_env() or RobotProfile()
-    key = (profile, _file_key(profile.limits), _file_key(profile.calibration))  # an edited file is read again
+    return context_for(RobotProfile.from_env() or RobotProfile())
+
+
+def context_for(profile: RobotProfile) -> RobotContext:
+    """The :class:`RobotContext` of ``profile``, built once per profile and state of its files
+    (an edited limits or calibration file gives a new context)."""
+    key = (profile, _file_key(profile.limits), _file_key(profile.calibration))
     ctx = _DEFAULT_CONTEXTS.get(key)
     if ctx is None:
         ctx = _DEFAULT_CONTEXTS[key] = RobotContext(profile)

@@ -3,9 +3,10 @@
 Global options choose the robot profile every command works with (one mechanism for all of
 them): ``retarget [--robot-variant v1|v2] [--limits FILE] [--calibration FILE] COMMAND ...``,
 also settable through ``RETARGET_ROBOT_VARIANT``, ``RETARGET_LIMITS``, ``RETARGET_CALIBRATION``
-(an option wins over its variable). They build a :class:`retarget.robot.RobotProfile` that is
-active while the command runs: ``load_limits()`` / ``load_model()`` / ``load_collision_model()``
-use it and motions written record it. A sub-command option with ``dest="alias_robot_<key>"``
+(an option wins over its variable). They build a :class:`retarget.robot.RobotProfile` and from
+it the one :class:`retarget.robot.RobotContext` that is active while the command runs:
+``load_limits()`` / ``load_model()`` / ``load_collision_model()`` / ``home_pose()`` read it and
+motions written record its profile. Nothing in an input file changes it (docs/safety.md). A sub-command option with ``dest="alias_robot_<key>"``
 (e.g. ``retarget run --calibration``) is an alias of the global one.
 """
 
@@ -110,12 +111,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     from retarget.errors import RetargetError
-    from retarget.robot import using_profile
+    from retarget.robot import RobotProfile, using_profile
     from solvers.errors import SolverError
 
     try:
         check_outputs(args)  # before any work: a bad --out must not cost the results
-        with using_profile(robot_profile(args)):
+        # one explicit robot context for the whole command (the stock V1 if nothing is configured)
+        with using_profile(robot_profile(args) or RobotProfile()):
             code = int(args.func(args) or 0)
         sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
         return code
