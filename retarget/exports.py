@@ -8,6 +8,8 @@ Formats (:data:`FORMATS`):
         radians, rad/s, rad/s^2, ``time_from_start`` as ``{secs, nsecs}``).
     ``stream``: the per-part command stream in degrees at a fixed rate, as the
         ``/qt_robot/<part>_position/command`` topics (``std_msgs/Float64MultiArray``) take it.
+    ``qtrobot-gesture``: QTrobot's gesture XML (:mod:`retarget.gesture_export`, 20 Hz points
+        verified as the gesture player interpolates them).
 
 Exporting a motion that leaves the active robot profile's position limits, whose timed samples
 exceed its velocity/acceleration limits (the profile's, not the ones written in the file), or
@@ -32,7 +34,7 @@ from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.motion import JointPath, write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 
-FORMATS: tuple[str, ...] = ("json", "csv", "ros", "stream")
+FORMATS: tuple[str, ...] = ("json", "csv", "ros", "stream", "qtrobot-gesture")
 UNITS: tuple[str, ...] = ("deg", "rad")
 
 #: Command topic of each part (QTROBOT_FACTS.md §2).
@@ -262,20 +264,31 @@ def _load_json(path: str | Path, fmt: str) -> dict[str, Any]:
 
 
 def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg", rate_hz: float = 30.0,
-           force: bool = False, collision_model: Any | None = None) -> Path:
-    """Write ``motion`` in format ``fmt`` (one of :data:`FORMATS`); refuses colliding motions unless ``force``."""
+           force: bool = False, collision_model: Any | None = None, gesture_name: str | None = None,
+           gesture_rate_hz: float = 20.0) -> Path:
+    """Write ``motion`` in format ``fmt`` (one of :data:`FORMATS`); refuses colliding motions unless ``force``.
+
+    ``gesture_name`` and ``gesture_rate_hz``: the gesture's ``<name>`` and point rate (``qtrobot-gesture``).
+    """
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
     if fmt in ("ros", "stream") and not motion.is_timed:
         raise InputError(f"export {fmt!r} needs a timed motion (run retarget time first)", file=motion.source or None)
+    gesture = fmt == "qtrobot-gesture"
     if not force:
         # the active profile's limits, never the ones the file claims; speeds of timed motions only
-        # (an untimed motion is frames, not a playable trajectory; ros/stream need a timed one)
+        # (an untimed motion is frames, not a playable trajectory; ros/stream need a timed one);
+        # a gesture's written points are checked again by export_gesture
         from retarget.safety import check_motion
 
         check_motion(motion, speeds=motion.is_timed, collisions=collision_model is not None,
                      collision_model=collision_model).raise_unless(force, "export", recorded=False)
         refuse_if_colliding(motion, force=force)
+    if gesture:
+        from retarget.gesture_export import export_gesture
+
+        return export_gesture(motion, path, name=gesture_name, rate_hz=gesture_rate_hz, force=force,
+                              collision_model=collision_model).path
     if fmt == "json":
         return motion.save(path)
     if fmt == "csv":
@@ -287,7 +300,8 @@ def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg",
 
 def read_export(path: str | Path, fmt: str) -> JointPath:
     """Read any export back into a JointPath (radians)."""
-    readers = {"json": JointPath.load, "csv": read_csv, "ros": read_ros, "stream": read_stream}
+    readers = {"json": JointPath.load, "csv": read_csv, "ros": read_ros, "stream": read_stream,
+               "qtrobot-gesture": JointPath.load}
     if fmt not in readers:
         raise UnknownNameError("export format", fmt, FORMATS)
     return readers[fmt](path)

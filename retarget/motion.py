@@ -167,6 +167,10 @@ class JointPath:
         raw = read_bytes_bounded(path, what="motion file")
         if not raw.strip():
             raise InputError("motion file is empty", file=str(path))
+        if raw.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"<"):  # QTrobot gesture XML (retarget.qtrobot_gesture)
+            from retarget.qtrobot_gesture import load_gesture_motion
+
+            return load_gesture_motion(path)
         d = parse_json(raw, file=str(path))
         return cls.from_dict(d, file=str(path))
 

@@ -30,6 +30,8 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "library": {"out": "file"},
     "compare": {"out": "dir"},
     "demo": {"out": "dir"},
+    "convert": {"out": "file"},
+    "gestures": {"out": "file", "report": "dir"},
 }
 
 
@@ -95,8 +97,14 @@ def check_outputs(args: argparse.Namespace) -> None:
             check_output_file(value, inputs=inputs, mkdir=bool(getattr(args, "mkdir", False)), option=_option(dest))
 
 
-def add_mkdir_option(parser: argparse.ArgumentParser) -> None:
-    """``--mkdir``: create a missing output folder instead of refusing."""
-    if not any("--mkdir" in a.option_strings for a in parser._actions):
+def add_mkdir_options(parser: argparse.ArgumentParser, dests: set[str]) -> None:
+    """``--mkdir`` (create a missing output folder instead of refusing) on ``parser`` and its
+    sub-parsers, wherever one of them takes a file output in ``dests``."""
+    takes = {a.dest for a in parser._actions}
+    if takes & dests and "--mkdir" not in {o for a in parser._actions for o in a.option_strings}:
         parser.add_argument("--mkdir", action="store_true",
                             help="create the output file's folder if it does not exist (default: refuse)")
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                add_mkdir_options(child, dests)

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import retarget
-from retarget.cli._io import OUTPUTS, add_mkdir_option, check_outputs
+from retarget.cli._io import OUTPUTS, add_mkdir_options, check_outputs
 
 #: Sub-commands in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -35,6 +35,8 @@ COMMANDS: tuple[str, ...] = (
     "play",
     "live",
     "record",
+    "gestures",
+    "convert",
 )
 
 
@@ -66,8 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built yet
             raise
         module.register(sub)
-        if name in OUTPUTS and "file" in OUTPUTS[name].values() and name in sub.choices:
-            add_mkdir_option(sub.choices[name])
+        if name in sub.choices:
+            add_mkdir_options(sub.choices[name], {d for d, kind in OUTPUTS.get(name, {}).items() if kind == "file"})
     return parser
 
 
