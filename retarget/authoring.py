@@ -77,21 +77,13 @@ def _retime(times: np.ndarray, q: np.ndarray, parent: JointPath, limits: Limits 
     idx = np.unique(np.append(np.arange(0, times.size, step), times.size - 1))
     src = JointPath(parent.joint_names, times[idx] - times[0], q[idx], method=parent.method,
                     source=parent.source, robot=parent.robot)
-    lim = limits if limits is not None else Limits(parent.joint_names, *_position_limits(parent),
-                                                   parent.velocity_limits, parent.acceleration_limits)
+    # the active robot profile's limits, never the ones the file claims (docs/safety.md)
+    lim = limits if limits is not None else motion_limits(parent)
     out = time_motion(src, policy="demonstrated", limits=lim, smooth_sigma=0.0,
                       dt=float(parent.diagnostics.get("timing", {}).get("dt", 0.005)))
     diag = {k: v for k, v in parent.diagnostics.items() if k not in ("timing", "playback")}
     diag["timing"] = out.diagnostics["timing"]
     return out.replace(diagnostics=diag)
-
-
-def _position_limits(m: JointPath) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        lim = motion_limits(m)
-        return lim.lower, lim.upper
-    except Exception:  # noqa: BLE001 - no robot limits available: the motion's own range
-        return m.positions.min(axis=0) - 1e-9, m.positions.max(axis=0) + 1e-9
 
 
 def _sample(m: JointPath, t: np.ndarray) -> np.ndarray:
@@ -126,10 +118,7 @@ def join(first: JointPath, second: JointPath, *, limits: Limits | None = None, c
     _require_timed(first)
     _require_timed(second)
     second = second.reordered(first.joint_names)
-    lim = limits if limits is not None else Limits(
-        first.joint_names, *_position_limits(first),
-        np.minimum(first.velocity_limits, second.velocity_limits),
-        np.minimum(first.acceleration_limits, second.acceleration_limits))
+    lim = limits if limits is not None else motion_limits(first)  # the active profile's (docs/safety.md)
     tr = transition(first.positions[-1], second.positions[0], joint_names=first.joint_names, limits=lim,
                     robot=first.robot, collision_model=collision_model, speed_fraction=speed_fraction)
     out = concatenate([first, tr, second])

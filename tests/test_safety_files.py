@@ -369,3 +369,14 @@ def test_library_entry_loader_fuzz(key: str, value, tmp_path_factory, entry_text
         assert "\n" not in str(exc)
         return
     assert entry.motion.n_frames > 1 and isinstance(entry.parameters, dict)
+
+
+def test_authoring_retimes_under_the_active_limits_not_the_files(clear: Path) -> None:
+    from retarget import authoring
+    from retarget.timing import verify_motion
+
+    good = JointPath.load(clear)
+    claims = good.replace(times=good.times / 4, velocity_limits=np.full(8, 1e9), acceleration_limits=np.full(8, 1e9))
+    out = authoring.speed_scale(claims, 1.0)
+    assert verify_motion(out).ok  # slowed to what the profile allows, not timed at the claimed 1e9
+    np.testing.assert_allclose(out.velocity_limits, load_limits().velocity)
