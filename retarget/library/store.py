@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError
-from retarget.motion import JointPath, _jsonable, parse_json, write_atomic
+from retarget.motion import JointPath, jsonable, parse_json, write_atomic
 
 #: Temporary files older than this (seconds) are leftovers of a crashed write and are removed.
 STALE_TEMPORARY_S = 600.0
@@ -118,12 +118,12 @@ class LibraryEntry:
         return {
             "format": ENTRY_FORMAT, "version": ENTRY_VERSION, "name": self.name, "created": self.created,
             "source_demonstration": self.source_demonstration, "source_hash": self.source_hash,
-            "method": self.method, "parameters": _jsonable(self.parameters), "robot": self.robot,
+            "method": self.method, "parameters": jsonable(self.parameters), "robot": self.robot,
             "limits": {"joint_names": list(m.joint_names),
                        "velocity": None if m.velocity_limits is None else m.velocity_limits.tolist(),
                        "acceleration": None if m.acceleration_limits is None else m.acceleration_limits.tolist()},
             "duration_s": m.duration_s, "content_hash": self.content_hash, "motion": m.to_dict(),
-            "demonstration": self.demonstration, "verification": _jsonable(self.verification),
+            "demonstration": self.demonstration, "verification": jsonable(self.verification),
         }
 
     def summary(self) -> dict[str, Any]:
