@@ -25,7 +25,7 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.motion import JointPath
-from retarget.playback import PlaybackReport, playback_times
+from retarget.playback import PlaybackReport
 
 #: Highest rate tried when the default one's interpolation fails a check, Hz.
 MAX_RATE_HZ = 200.0
@@ -35,53 +35,12 @@ DEFAULT_TOLERANCE_DEG = 0.25
 #: (:func:`decimals_for`) so that rounding moves an acceleration by at most this fraction of its limit.
 RATIO_SLACK = 1e-3
 
-_BATCHES: dict[int, Any] = {}
-
-
-def _batch(collision_model: Any):  # noqa: ANN202 - solvers.clearance.BatchClearance
-    from solvers.clearance import BatchClearance
-
-    b = _BATCHES.get(id(collision_model))
-    if b is None or b.collision is not collision_model:
-        robot = collision_model.model
-        b = BatchClearance(collision_model, tuple(robot.joint_names), robot.pinocchio_model)
-        _BATCHES[id(collision_model)] = b
-        while len(_BATCHES) > 4:  # they hold their models: keep the few in use
-            del _BATCHES[next(iter(_BATCHES))]
-    return b
-
-
 def batch_playback(motion: JointPath, collision_model: Any, *, max_step_s: float = 0.005) -> PlaybackReport:
-    """:func:`retarget.playback.check_playback`'s report, computed in one batch.
+    """:func:`retarget.playback.check_playback` (whole chunks of samples through
+    :class:`solvers.clearance.BatchClearance`: exact pair distances, contacts and first contact pair)."""
+    from retarget.playback import check_playback
 
-    Clearances of every <= ``max_step_s`` sample (linear between the motion's samples) come from
-    :class:`solvers.clearance.BatchClearance`; exact pair distances (contacts, first contact
-    pair) are queried only where the clearance is negative: elsewhere every distance is at
-    least its pair's margin, so no contact. ``distance_m`` there is the worst-clearance pair's.
-    """
-    names = tuple(collision_model.model.joint_names)
-    m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
-    times = playback_times(m, max_step_s)
-    q = np.column_stack([np.interp(times, m.times, m.positions[:, j]) for j in range(len(names))])
-    b = _batch(collision_model)
-    clear, arg = b.clearances(q)
-    pairs = [(b.pairs[i].a, b.pairs[i].b) for i in arg]
-    dist = clear + b.margins[arg]
-    first_t = first_pair = None
-    for k in np.flatnonzero(clear < 0.0):
-        ds = collision_model.distances(q[k])
-        hit = min(ds, key=lambda pd: pd.distance)
-        dist[k] = hit.distance
-        if first_t is None and hit.distance <= 0.0:
-            first_t, first_pair = float(times[k]), (hit.pair.a, hit.pair.b)
-    w = int(np.argmin(clear))
-    return PlaybackReport(
-        times=times, clearance_m=clear, distance_m=dist, worst_pair=tuple(pairs),
-        collision_samples=int(np.count_nonzero(dist <= 0.0)),
-        margin_violation_samples=int(np.count_nonzero(clear < 0.0)),
-        first_contact_time_s=first_t, first_contact_pair=first_pair,
-        min_clearance_m=float(clear[w]), min_clearance_time_s=float(times[w]), min_clearance_pair=pairs[w],
-        max_step_s=float(np.max(np.diff(times))) if times.size > 1 else 0.0)
+    return check_playback(motion, collision_model, max_step_s=max_step_s)
 
 
 def decimals_for(rate_hz: float, smallest_acceleration_deg: float) -> int:

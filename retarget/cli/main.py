@@ -28,6 +28,7 @@ COMMANDS: tuple[str, ...] = (
     "run",
     "execute",
     "compare",
+    "batch",
     "time",
     "library",
     "author",

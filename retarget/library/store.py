@@ -183,7 +183,7 @@ class Library:
         target = self._file(name)
         self._check_root()
         if target.exists() and not overwrite:
-            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or overwrite")
+            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or pass --overwrite")
         if require_timed and not motion.is_timed:
             raise InputError(f"motion {name!r} is not timed; run retarget time first")
         digest = demo = None
