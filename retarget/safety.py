@@ -122,8 +122,11 @@ def _position_problems(m: JointPath, lim: Any) -> list[str]:
     if not bad.size:
         return []
     f, j = (int(x) for x in bad[0])
-    return [f"{QT_JOINT_NAMES[j]} at {np.degrees(m.positions[f, j]):.4g} deg (frame {f}) is outside its limits "
-            f"[{np.degrees(lim.lower[j]):.4g}, {np.degrees(lim.upper[j]):.4g}] deg ({len(bad)} values outside)"]
+    q = m.positions[:, j]
+    excursion = float(np.degrees(max(np.max(lim.lower[j] - q), np.max(q - lim.upper[j]))))
+    return [f"{QT_JOINT_NAMES[j]} at {np.degrees(m.positions[f, j]):.4g} deg (frame {f}) is outside its limits: "
+            f"up to {excursion:.3g} deg outside the joint limits [{np.degrees(lim.lower[j]):.4g}, "
+            f"{np.degrees(lim.upper[j]):.4g}] deg ({len(bad)} values outside)"]
 
 
 def _provenance_note(motion: JointPath, ctx: RobotContext) -> str | None:

@@ -328,7 +328,7 @@ def test_outputs_are_checked_before_the_work(tmp_path: Path, capsys, monkeypatch
 
     monkeypatch.setattr(compare, "compare_files", lambda *a, **k: pytest.fail("compare ran before the check"))
     (tmp_path / "existing").write_text("keep me")
-    _one_line_error(capsys, main(["compare", str(rec), "--out", str(tmp_path / "existing")]), "not a folder")
+    _one_line_error(capsys, main(["compare", str(rec), "--out", str(tmp_path / "existing")]), "not a folder")  # noqa: E501
     assert (tmp_path / "existing").read_text() == "keep me"
 
 

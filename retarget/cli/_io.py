@@ -79,7 +79,7 @@ def check_output_dir(path: str | os.PathLike[str], *, option: str = "--out") -> 
     """Refuse an output folder that is an existing non-folder (the command creates the folder)."""
     p = Path(path)
     if p.exists() and not p.is_dir():
-        raise InputError(f"{option} {p} exists and is not a folder; name a folder (it is created if missing)")
+        raise InputError(f"{option} {p} is an existing file, not a folder; name a folder (it is created if missing)")
     return p
 
 

@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         note = profile_change_note(path, profile, limits)
         if note:
             notes.append(f"{args.motion}: {note}; re-timed now")
-    elif made != profile:
+    elif made is not None and made != profile:  # None: a malformed record (provenance only)
         notes.append(f"{args.motion}: made for {made.label()}, timed under {profile.label()}")
     cm = None if args.no_collision_check else profile.load_collision_model()
     stages = ["time"] + (["transitions"] if args.transitions else [])
