@@ -10,8 +10,11 @@ same layout. A reversed range (``min_R > max_R``) flips the direction. The resul
 is clipped to the robot model's joint limits and clipped values are counted.
 
 Presets: ``calibrated`` (default; robot ranges oriented to QTrobot's real joint
-signs, so the robot pose matches the human pose), ``paper`` (Tables II/III
-literally) and ``code`` (the ranges of the authors' released code).
+signs, shoulder pitch from the arm's plane and followed over time, neutral head; it
+reproduces the upper arm wherever the robot can, the forearm only where the elbow bends
+toward the pitch direction: see ``presets.yaml`` and ``docs/mapping.md``), ``paper``
+(Tables II/III literally) and ``code`` (the ranges of the authors' released code); the
+last two keep Table I's literal pitch and the skeleton's head as recorded.
 HeadYaw is not observed by this method and is held at ``head_yaw`` (radians).
 """
 
@@ -27,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.angles import HUMAN_ANGLE_NAMES, HumanAngles, human_angles
+from retarget.angles import HUMAN_ANGLE_NAMES, PITCH_RULES, HumanAngles, human_angles
 from retarget.errors import InputError, UnknownNameError
 from retarget.execution.limits import joint_limits
 from retarget.links import prepare
@@ -67,6 +70,8 @@ class MappingPreset:
     joints: dict[str, JointRange]
     clamp_human: bool = False
     description: str = ""
+    pitch_rule: str = "table1"
+    neutral_head: str = "off"
 
 
 def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
@@ -98,8 +103,13 @@ def _parse_presets(data: Any, source: str) -> dict[str, MappingPreset]:
         missing = [j for j in MAPPED_JOINTS if j not in joints]
         if missing:
             raise InputError(f"preset {name!r} lacks joints {', '.join(missing)}", file=source)
+        rule = str(body.get("pitch_rule", "table1"))
+        if rule not in PITCH_RULES:
+            raise InputError(f"preset {name!r}: pitch_rule must be one of {', '.join(PITCH_RULES)}, got {rule!r}",
+                             file=source)
         out[str(name)] = MappingPreset(str(name), joints, bool(body.get("clamp_human", False)),
-                                       str(body.get("description", "")).strip())
+                                       str(body.get("description", "")).strip(), rule,
+                                       str(body.get("neutral_head", "off")))
     return out
 
 
@@ -171,7 +181,7 @@ def map_angles(angles: HumanAngles, preset: MappingPreset, *, head_yaw: float = 
 
 def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: bool = False,
                     head_yaw: float = 0.0, ranges_file: str | os.PathLike[str] | None = None,
-                    model: Any = None) -> JointPath:
+                    model: Any = None, neutral_head: str | float | None = None) -> JointPath:
     """The paper's method: Table I angles, then the linear mapping, clipped to the limits.
 
     Args:
@@ -183,6 +193,9 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         ranges_file: YAML/JSON file with presets in the layout of ``presets.yaml``.
         model: a robot model with ``joint_names``, ``lower``, ``upper`` (rad);
             default: the v1 limits of ``retarget.robot``.
+        neutral_head: ``"auto"``, ``"off"`` or a lean in degrees
+            (:mod:`retarget.skeleton.neutral_head`); None: the preset's choice (``calibrated``:
+            auto; ``paper``/``code``: off, literal), off for key-pose sets.
     Returns:
         A :class:`JointPath` in radians, QT_JOINT_NAMES order, ``method="linear"``;
         diagnostics: preset, ranges, clipped counts, held pitch frames, head-pitch source.
@@ -193,7 +206,14 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
     if not lower[0] <= head_yaw <= upper[0]:
         raise InputError(f"head_yaw {head_yaw:.3f} rad outside HeadYaw limits "
                          f"[{lower[0]:.3f}, {upper[0]:.3f}]")
-    angles = human_angles(demo)
+    from retarget.skeleton.neutral_head import apply_neutral_head
+
+    if neutral_head is None:
+        neutral_head = "off" if demo.kind == "key_poses" else chosen.neutral_head
+    hp = QT_JOINT_NAMES.index("HeadPitch")
+    demo, head_neutral = apply_neutral_head(demo, neutral_head,
+                                            head_range_deg=(float(np.degrees(lower[hp])), float(np.degrees(upper[hp]))))
+    angles = human_angles(demo, pitch_rule=chosen.pitch_rule)
     q, clipped = map_angles(angles, chosen, head_yaw=head_yaw, lower=lower, upper=upper)
     diagnostics = {
         "preset": chosen.name,
@@ -203,6 +223,8 @@ def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: b
         "clipped_total": int(sum(clipped.values())),
         "pitch_held_frames": {k: len(v) for k, v in angles.pitch_held.items()},
         "head_pitch_source": angles.head_pitch_source,
+        "pitch_rule": chosen.pitch_rule,
+        "neutral_head": head_neutral.as_dict(),
         "mirrored": bool(mirror),
         "head_yaw_rad": float(head_yaw),
         "observed_joints": list(MAPPED_JOINTS),

@@ -124,6 +124,25 @@ class StreamingSolver:
             if self._compiled:
                 self.p.checker.bounds_function = self._compiled.clearances
 
+    def _step_bound(self, q_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
+        """Largest per-joint change from the previous frame (rad), or None (unbounded).
+
+        With ``respect_velocity``: the servo velocity limits × dt (live). Otherwise, when the
+        frames start from the continuous best-pose seed (``initial="seed"``), the seed's own
+        continuity bound (:func:`retarget.mapping.arm_seed.max_pitch_step_rad`, far above any
+        servo): where the best pose swings round (an arm passing the shoulder line) the output
+        follows over a few frames instead of flipping in one.
+        """
+        if q_prev is None or not math.isfinite(dt):
+            return None
+        if self.respect_velocity:
+            return self.p.velocity * dt
+        if self.p.options.initial == "seed":
+            from retarget.mapping.arm_seed import max_pitch_step_rad
+
+            return np.full(self.p.nq, max_pitch_step_rad(dt))
+        return None
+
     def _dt(self, k: int) -> float:
         t = self.p.times
         if self.t_previous is None:
@@ -220,8 +239,8 @@ class StreamingSolver:
             self.smooth.set_reference(q_prev)
         self._terms = self.terms()
         dt = self._dt(k)
-        self._velocity = (VelocityBound(q_prev, p.velocity, dt)
-                          if q_prev is not None and self.respect_velocity and math.isfinite(dt) else None)
+        self._bound = self._step_bound(q_prev, dt)
+        self._velocity = VelocityBound(q_prev, self._bound, 1.0) if self._bound is not None else None
         self.prepare()
         if self._compiled:
             self._params = self._compiled.parameters(self._terms, k)
@@ -244,6 +263,9 @@ class StreamingSolver:
         else:
             q = q_prev.copy() if q_prev is not None else p.initial_guess_frame(k)
         self._start_frame(k)
+        if guess is not None and self._bound is not None:
+            # a seed farther than one bounded step: start at the bound toward it
+            q = np.clip(q, q_prev - self._bound, q_prev + self._bound)
         result = trust_region_sqp(self, self.linearise(q[None], model=True), self.options)
         q = result.Q[0]
         report.iterations, report.status, report.reason = result.iterations, result.status, result.reason
@@ -274,6 +296,8 @@ class StreamingSolver:
         for k in range(self.p.N):
             if independent:
                 self.q_previous = self.t_previous = None
+                Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
+            elif self.p.options.initial == "seed":  # the frame's best reachable pose (continuous)
                 Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
             else:
                 Q[k], rep = self.step(k)
