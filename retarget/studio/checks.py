@@ -1,0 +1,224 @@
+"""What the studio computes with the library: checks, mapping, timing, execution summaries.
+
+Every function here calls the library's public functions (mapping registry, metrics,
+playback, timing, authoring, execution); results are JSON-ready dicts with numbers in
+SI units unless a key says otherwise (``_deg``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from retarget.motion import JointPath
+
+#: Curves sent to the page are decimated to at most this many points.
+MAX_PLOT_POINTS = 1500
+
+
+def decimate_index(n: int, limit: int = MAX_PLOT_POINTS) -> np.ndarray:
+    """Indices of at most ``limit`` evenly spread samples of ``n`` (first and last kept)."""
+    if n <= limit:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+
+
+def finite_list(x: Any, digits: int = 5) -> list:
+    """Array as (nested) lists rounded to ``digits``, non-finite values as None (JSON has no NaN)."""
+    a = np.round(np.asarray(x, dtype=float), digits)
+    obj = a.astype(object)
+    obj[~np.isfinite(a)] = None
+    return obj.tolist()
+
+
+def models() -> tuple[Any, Any]:
+    """The active robot profile's kinematic and collision models (cached by the library)."""
+    from retarget.robot import load_collision_model, load_model
+
+    model = load_model()
+    key = id(model)
+    cm = _COLLISION.get(key)
+    if cm is None:
+        cm = _COLLISION[key] = load_collision_model(model)
+    return model, cm
+
+
+_COLLISION: dict[int, Any] = {}
+
+
+def binding(check: Any, joint_names: tuple[str, ...]) -> dict[str, Any]:
+    """Which joint and which limit bind a timed motion (the larger ratio of its dense check)."""
+    d = check.as_dict() if hasattr(check, "as_dict") else dict(check)
+    v, a = float(d.get("max_velocity_ratio") or 0.0), float(d.get("max_acceleration_ratio") or 0.0)
+    kind = "velocity" if v >= a else "acceleration"
+    j = d.get("worst_velocity_joint" if kind == "velocity" else "worst_acceleration_joint")
+    joint = joint_names[int(j)] if j is not None and 0 <= int(j) < len(joint_names) else None
+    return {"joint": joint, "limit": kind, "ratio": v if kind == "velocity" else a,
+            "velocity_ratio": v, "acceleration_ratio": a}
+
+
+def check_motion(motion: JointPath, playback: Any = None) -> dict[str, Any]:
+    """Limits (positions; velocity/acceleration when timed) and the collision-checked playback
+    (every frame and between frames at <= 5 ms), with the clearance curve for the plot.
+
+    ``playback``: a :class:`retarget.playback.PlaybackReport` of this very motion, if one was
+    just computed (not computed twice)."""
+    from retarget.metrics.pose import limit_violations
+    from retarget.playback import check_playback
+    from retarget.timing import verify_motion
+
+    model, cm = models()
+    q = motion.reordered(model.joint_names).positions
+    out: dict[str, Any] = {"position_violations": int(limit_violations(q, model.lower, model.upper)),
+                           "timed": motion.is_timed}
+    if motion.is_timed:
+        chk = verify_motion(motion)
+        out["limits"] = chk.as_dict()
+        out["binding"] = binding(chk, motion.joint_names)
+        limits_ok = bool(chk.ok)
+    else:
+        limits_ok = out["position_violations"] == 0
+    rep = playback if playback is not None else check_playback(motion, cm)
+    out["playback"] = rep.summary()
+    idx = decimate_index(rep.times.size)
+    out["clearance"] = {"times": finite_list(rep.times[idx] - motion.times[0], 4),
+                        "clearance_m": finite_list(rep.clearance_m[idx])}
+    out["collision_intervals"] = intervals(rep.times - motion.times[0], rep.clearance_m < 0.0)
+    out["limits_ok"] = limits_ok
+    out["ok"] = limits_ok and rep.margin_violation_samples == 0
+    return out
+
+
+def intervals(times: np.ndarray, mask: np.ndarray) -> list[list[float]]:
+    """``[[start, end], ...]`` times of the runs where ``mask`` holds."""
+    mask = np.asarray(mask, bool)
+    if not mask.any():
+        return []
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    return [[round(float(times[a]), 4), round(float(times[b - 1]), 4)] for a, b in zip(edges[::2], edges[1::2])]
+
+
+def map_demonstration(demo: Any, linear: dict | None, optimised: dict | None, report: Any) -> dict[str, Any]:
+    """Map a cleaned demonstration with the chosen methods and evaluate each against it.
+
+    Returns ``{"motions": {method: JointPath}, "evaluations": {method: {summary, per-frame curves}}}``.
+    """
+    from retarget.errors import InputError
+    from retarget.mapping import get_method
+    from retarget.metrics.pose import evaluate, summarise_evaluations
+    from retarget.robot import active_profile
+
+    if not linear and not optimised:
+        raise InputError("choose at least one mapping: linear and/or optimised")
+    model, cm = models()
+    profile = active_profile()
+    motions: dict[str, JointPath] = {}
+    evaluations: dict[str, Any] = {}
+    runs = []
+    if linear:
+        opts = {"mirror": bool(linear.get("mirror")), "model": model}
+        if linear.get("preset"):
+            opts["preset"] = str(linear["preset"])
+        runs.append(("linear", opts))
+    if optimised:
+        opts = {"mirror": bool(optimised.get("mirror", linear.get("mirror") if linear else False)),
+                "model": model, "collision": cm, "mode": str(optimised.get("mode") or "trajectory")}
+        runs.append(("optimised", opts))
+    for k, (name, opts) in enumerate(runs):
+        report(0.05 + 0.8 * k / len(runs), f"mapping: {name}")
+        path = profile.stamp(get_method(name)(demo, **opts))
+        report(0.05 + 0.8 * (k + 0.7) / len(runs), f"evaluating: {name}")
+        ev = evaluate(demo, path, model=model, collision=cm, mirror=opts["mirror"])
+        motions[name] = path
+        t = path.times - path.times[0]
+        evaluations[name] = {
+            "summary": summarise_evaluations([ev]),
+            "options": {k2: v for k2, v in opts.items() if k2 in ("mirror", "preset", "mode")},
+            "times": finite_list(t, 4),
+            "pose_error_deg": finite_list(np.nanmean(np.where(np.isfinite(ev.pose_error_deg), ev.pose_error_deg, np.nan), axis=1)
+                                          if np.isfinite(ev.pose_error_deg).any() else np.full(len(t), np.nan), 3),
+            "clearance_m": finite_list(ev.clearance_m),
+            "collision_intervals": intervals(t, ev.clearance_m < 0.0),
+            "collision_frames": [int(i) for i in np.flatnonzero(ev.clearance_m < 0.0)],
+        }
+    return {"motions": motions, "evaluations": evaluations}
+
+
+def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) -> tuple[JointPath, dict[str, Any], Any]:
+    """Time under the servo limits (collision-safe smoothing), optional transitions from/to home,
+    5 ms playback check, PID-tracked execution on the simulated servo."""
+    from retarget.errors import UnknownNameError
+    from retarget.execution.tracking import execute_timed
+    from retarget.playback import with_playback_check
+    from retarget.robot import profile_for_motion
+    from retarget.timing import motion_limits, time_motion, with_transitions
+
+    if policy not in ("optimal", "demonstrated"):
+        raise UnknownNameError("timing policy", policy, ("optimal", "demonstrated"))
+    _, cm = models()
+    profile = profile_for_motion(motion)
+    limits = motion_limits(motion)
+    report(0.1, f"timing ({policy}) under the servo limits")
+    timed = time_motion(motion, policy=policy, limits=limits, collision_model=cm)
+    core_s = timed.duration_s
+    if transitions:
+        report(0.55, "transitions from and to home (collision-checked)")
+        timed = with_transitions(timed, limits=limits, collision_model=cm)
+    timed = profile.stamp(timed, timed=True)
+    report(0.65, "collision-checked playback (5 ms)")
+    timed, playback = with_playback_check(timed, cm)
+    report(0.8, "executing on the simulated servo (PID + feed-forward)")
+    res = execute_timed(timed)
+    idx = decimate_index(res.times.size)
+    tim = timed.diagnostics.get("timing", {})
+    info = {"policy": policy, "transitions": bool(transitions), "duration_s": timed.duration_s,
+            "motion_s": core_s, "source_duration_s": motion.duration_s, "samples": timed.n_frames,
+            "report": list(tim.get("report", [])), "smooth_sigma": tim.get("smooth_sigma"),
+            "execution": {k: v for k, v in res.to_dict().items() if k not in ("playback", "plot")},
+            "executed": {"times": finite_list(res.times[idx] - res.times[0], 4),
+                         "joint_names": list(res.joint_names),
+                         "reference_deg": finite_list(np.degrees(res.reference[idx]), 3),
+                         "measured_deg": finite_list(np.degrees(res.measured[idx]), 3)}}
+    return timed, info, playback
+
+
+def play_motion(motion: JointPath, report: Any) -> dict[str, Any]:
+    """Play on QTrobot when a ROS master answers at ``ROS_MASTER_URI``, else a dry run
+    (:class:`retarget.ros.backend.DryRunRobot`: what would be sent, nothing moves)."""
+    import os
+
+    from retarget.errors import VerificationError
+    from retarget.ros.backend import DryRunRobot
+    from retarget.ros.driver_sim import home_pose
+    from retarget.ros.limits import command_limits
+    from retarget.ros.player import check_motion as player_check
+    from retarget.ros.player import model_clearance, play
+
+    limits = command_limits()
+    _, cm = models()
+    check = player_check(motion, limits, clearance=model_clearance(collision_model=cm))
+    if not check.ok:
+        raise VerificationError(f"not played: {check.problems[0]}")
+    mode, note = "dry-run", "no ROS master configured (ROS_MASTER_URI unset)"
+    if os.environ.get("ROS_MASTER_URI"):
+        from retarget.ros.env import MasterUnreachableError, check_master
+
+        try:
+            check_master(timeout=1.0)
+            mode, note = "ros", f"ROS master at {os.environ['ROS_MASTER_URI']}"
+        except (MasterUnreachableError, Exception) as exc:  # noqa: BLE001 - any failure: dry run, said so
+            note = f"ROS master unreachable ({exc}); dry run instead"
+    report(0.2, f"playing ({mode})")
+    if mode == "ros":
+        from retarget.ros.backend import RosRobot
+
+        robot = RosRobot(node_name="retarget_studio", limits=limits)
+        robot.wait_for_state()
+    else:
+        robot = DryRunRobot(home_pose(), limits=limits)
+    rep = play(robot, motion, limits=limits, collision_model=cm)
+    out = {"mode": mode, "note": note, "notes": list(check.notes), **rep.summary()}
+    if mode == "dry-run":
+        out["commands_sent"] = len(robot.sent)
+    return out

@@ -1,0 +1,68 @@
+"""Run the studio: uvicorn on 127.0.0.1 (another address only when asked), browser opened."""
+
+from __future__ import annotations
+
+import os
+import threading
+import webbrowser
+from collections.abc import Sequence
+from pathlib import Path
+
+from retarget.errors import InputError
+from retarget.studio.paths import Roots, make_roots
+
+#: Hosts that mean "this machine only".
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def sample_dir() -> Path:
+    """The bundled sample recordings (a read-only root)."""
+    return Path(__file__).resolve().parents[1] / "data" / "samples"
+
+
+def build_config(*, roots: Sequence[str] = (), library: str | None = None, files: Sequence[str] = (),
+                 host: str = "127.0.0.1", port: int = 8765, max_upload_mb: float = 20.0):  # noqa: ANN201
+    """A :class:`~retarget.studio.app.StudioConfig` from command-line values.
+
+    Roots: the ``roots`` given (default: the current folder), each FILE's folder, and the
+    bundled samples (read-only). The library folder is created if missing.
+    """
+    from retarget.library import default_library_dir
+    from retarget.studio.app import StudioConfig
+
+    folders = [str(Path(r)) for r in roots] or [os.getcwd()]
+    for f in files:
+        p = Path(f)
+        if not p.is_file():
+            raise InputError("no such file", file=str(f))
+        folders.append(str(p.resolve().parent))
+    all_roots = make_roots(folders, read_only=[sample_dir()])
+    lib = Path(library).expanduser() if library else default_library_dir()
+    try:
+        lib.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the library folder ({exc.strerror})", file=str(lib)) from None
+    r = Roots(all_roots)
+    initial = tuple(loc for loc in (r.locate(f) for f in files) if loc is not None)
+    hosts = {"127.0.0.1", "localhost", "[::1]", host}
+    if not (1 <= max_upload_mb <= 2048):
+        raise InputError(f"--max-upload-mb must be in [1, 2048], got {max_upload_mb}")
+    return StudioConfig(roots=r, library_dir=lib.resolve(), allowed_hosts=tuple(sorted(hosts)),
+                        max_upload_bytes=int(max_upload_mb * 1024 * 1024), initial_files=initial)
+
+
+def serve(config, *, host: str = "127.0.0.1", port: int = 8765, open_browser: bool = True,  # noqa: ANN001
+          log_level: str = "warning") -> None:
+    """Serve until Ctrl-C; prints the URL, opens it unless ``open_browser`` is False."""
+    import uvicorn
+
+    from retarget.studio.app import create_app
+
+    app = create_app(config)
+    url = f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
+    if host not in LOOPBACK:
+        print(f"retarget studio: WARNING listening on {host}: other machines can reach it (token still required)")
+    print(f"retarget studio: {url}  (library {config.library_dir}; Ctrl-C to stop)", flush=True)
+    if open_browser:
+        threading.Timer(0.8, lambda: webbrowser.open(url)).start()
+    uvicorn.run(app, host=host, port=port, log_level=log_level, access_log=False)

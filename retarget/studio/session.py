@@ -1,0 +1,363 @@
+"""Per-tab authoring state: the opened recording, its mappings, and an undoable history.
+
+A :class:`Session` belongs to one browser tab (the page creates it and sends its id
+with every call), so two tabs never see each other's work. Every state of the working
+motion is a frozen :class:`Working`; edits push a new one (``undo``/``redo`` move along
+the list). Heavy work runs in :mod:`.jobs` (one worker): the methods here are called from
+that worker, never from the event loop.
+"""
+
+from __future__ import annotations
+
+import secrets
+import shutil
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import InputError, RetargetError, UnknownNameError
+from retarget.motion import JointPath
+from retarget.studio import checks
+
+#: Undo depth per session.
+MAX_HISTORY = 50
+#: Edit operations and what they need (see :meth:`Session.edit`).
+EDIT_OPS: tuple[str, ...] = ("trim", "segment", "piece", "loop", "join", "speed", "mirror", "use")
+
+
+@dataclass(frozen=True)
+class Working:
+    """One state of the working motion.
+
+    Attributes:
+        label: what made it ("map: optimised", "trim 1.00-2.50 s", ...).
+        motion: the motion (untimed right after mapping; timed after "time").
+        demo: the performer on the motion's clock (mapping output and frame-slices of it),
+            or None once the clock is the robot's (timed) and no longer the performer's.
+        pieces: the segments of the last cut (pick one with the "piece" edit), and
+            ``piece_demos`` the performer of each (untimed cuts) or nothing.
+        check: :func:`checks.check_motion` of ``motion``.
+        timing: the timing summary when this state came from "time" (else None).
+        cache: built scene payloads (filled lazily, by the job worker).
+    """
+
+    label: str
+    motion: JointPath
+    demo: Any = None
+    pieces: tuple[JointPath, ...] = ()
+    check: dict[str, Any] = field(default_factory=dict)
+    timing: dict[str, Any] | None = None
+    piece_demos: tuple[Any, ...] = ()
+    cache: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def summary(self) -> dict[str, Any]:
+        m = self.motion
+        return {"label": self.label, "frames": m.n_frames, "duration_s": m.duration_s, "timed": m.is_timed,
+                "method": m.method, "pieces": [{"index": i, "duration_s": p.duration_s}
+                                               for i, p in enumerate(self.pieces)],
+                "performer_aligned": self.demo is not None,
+                "authoring": list(m.diagnostics.get("authoring", [])), "check": self.check,
+                "timing": self.timing}
+
+
+def recording_info(demo: Any, label: str, fmt: str | None) -> dict[str, Any]:
+    """Frames, rate, duration, cleaning repairs and segments of a cleaned demonstration."""
+    from retarget.skeleton.cleaning import summarise
+
+    dt = np.diff(demo.times)
+    rate = float(1.0 / np.median(dt)) if dt.size and np.median(dt) > 0 else None
+    segs = list(demo.segments)
+    if not segs and demo.kind == "motion" and demo.n_frames > 3:
+        try:
+            from retarget.skeleton.segmentation import segment
+
+            segs = list(segment(demo).segments)
+        except Exception:  # noqa: BLE001 - segments are informative; a recording without any is fine
+            segs = []
+    t = demo.times - demo.times[0]
+    repairs = summarise(demo.repairs)
+    return {"name": label, "format": fmt, "kind": demo.kind, "frames": demo.n_frames, "rate_hz": rate,
+            "duration_s": float(t[-1]) if t.size else 0.0, "joints": len(demo.joint_names),
+            "repairs": {k: v for k, v in repairs.items() if k != "frames"},
+            "repaired_frames": list(repairs.get("frames", []))[:500],
+            "segments": [{"label": s.label, "start_s": float(t[s.start]), "end_s": float(t[min(s.stop, len(t)) - 1])}
+                         for s in segs if 0 <= s.start < len(t)]}
+
+
+class Session:
+    """The state of one tab. Methods that compute take ``report(progress, stage)``."""
+
+    def __init__(self, sid: str | None = None) -> None:
+        self.id = sid or secrets.token_hex(8)
+        self.lock = threading.RLock()
+        self.created = time.time()
+        self.recording: dict[str, Any] | None = None
+        self.demo: Any = None
+        self.mapped: dict[str, JointPath] = {}
+        self.evaluations: dict[str, Any] = {}
+        self.history: list[Working] = []
+        self.position = -1
+        self.mapping_scene: dict[str, Any] | None = None
+        self.tmp = Path(tempfile.mkdtemp(prefix="retarget-studio-"))
+
+    def close(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def working(self) -> Working:
+        if self.position < 0:
+            raise InputError("nothing to work on yet: open a recording and map it, or open a motion")
+        return self.history[self.position]
+
+    def push(self, state: Working) -> Working:
+        with self.lock:
+            del self.history[self.position + 1:]
+            self.history.append(state)
+            if len(self.history) > MAX_HISTORY:
+                del self.history[0]
+            self.position = len(self.history) - 1
+        return state
+
+    def undo(self) -> Working:
+        with self.lock:
+            if self.position <= 0:
+                raise InputError("nothing to undo")
+            self.position -= 1
+            return self.history[self.position]
+
+    def redo(self) -> Working:
+        with self.lock:
+            if self.position >= len(self.history) - 1:
+                raise InputError("nothing to redo")
+            self.position += 1
+            return self.history[self.position]
+
+    def state(self) -> dict[str, Any]:
+        with self.lock:
+            return {"session": self.id, "recording": self.recording,
+                    "mapped": {k: {"frames": m.n_frames, "duration_s": m.duration_s} for k, m in self.mapped.items()},
+                    "evaluations": {k: {"summary": v["summary"], "options": v["options"]}
+                                    for k, v in self.evaluations.items()},
+                    "working": self.working.summary() if self.position >= 0 else None,
+                    "history": [{"index": i, "label": w.label, "current": i == self.position}
+                                for i, w in enumerate(self.history)],
+                    "can_undo": self.position > 0, "can_redo": 0 <= self.position < len(self.history) - 1}
+
+    def _reset(self) -> None:
+        self.recording, self.demo, self.mapped, self.evaluations = None, None, {}, {}
+        self.history, self.position, self.mapping_scene = [], -1, None
+
+    # ------------------------------------------------------------------ open
+    def open_recording(self, path: Path, label: str, report: Any) -> dict[str, Any]:
+        """Read (format detected from the content) and clean a recording; mapping comes next."""
+        from retarget.skeleton.cleaning import clean
+        from retarget.skeleton.readers import detect_format, load
+
+        report(0.1, f"reading {label}")
+        try:
+            fmt = detect_format(path)
+            demo = load(path, format=fmt)
+            if demo.kind == "motion":
+                report(0.5, "cleaning")
+                demo = clean(demo)
+        except RetargetError as exc:  # name the file as the user knows it, not the server's copy
+            raise InputError(str(exc).replace(str(path), label)) from None
+        if demo.n_frames < 2:
+            raise InputError(f"only {demo.n_frames} usable frame(s)", file=label)
+        info = recording_info(demo, label, fmt)
+        with self.lock:
+            self._reset()
+            self.demo, self.recording = demo, info
+        return info
+
+    def open_motion(self, motion: JointPath, label: str, demo: Any = None) -> dict[str, Any]:
+        """A motion file or library motion becomes the working motion (checked now)."""
+        state = Working(f"open {label}", motion, demo=None, check=checks.check_motion(motion))
+        with self.lock:
+            self._reset()
+            if demo is not None:
+                self.recording = recording_info(demo, f"{label} (stored recording)", "canonical")
+                self.demo = demo
+            self.push(state)
+        return state.summary()
+
+    # ------------------------------------------------------------------ map
+    def map(self, linear: dict | None, optimised: dict | None, report: Any) -> dict[str, Any]:
+        if self.demo is None:
+            raise InputError("open a recording first")
+        out = checks.map_demonstration(self.demo, linear, optimised, report)
+        report(0.9, "checking the working motion")
+        first = "optimised" if "optimised" in out["motions"] else "linear"
+        motion = out["motions"][first]
+        state = Working(f"map: {first}", motion, demo=self.demo, check=checks.check_motion(motion))
+        with self.lock:
+            self.mapped, self.evaluations, self.mapping_scene = out["motions"], out["evaluations"], None
+            self.push(state)
+        return self.state()
+
+    # ------------------------------------------------------------------ edit
+    def edit(self, op: str, params: dict[str, Any], library: Any, report: Any) -> dict[str, Any]:
+        """Apply one authoring operation to the working motion; the result is checked and pushed."""
+        if op not in EDIT_OPS:
+            raise UnknownNameError("edit operation", op, EDIT_OPS)
+        cur = self.working
+        report(0.1, f"{op}")
+        new = _EDITS[op](self, cur, params, library)
+        report(0.7, "checking limits and collisions (every frame and between frames)")
+        check = checks.check_motion(new.motion)
+        # the motion carries its own 5 ms playback record, as `retarget time` writes it (exports read it)
+        motion = new.motion.replace(diagnostics={**new.motion.diagnostics, "playback": check["playback"]})
+        new = Working(new.label, motion, new.demo, new.pieces, check, new.timing, new.piece_demos)
+        self.push(new)
+        return self.state()
+
+    def time(self, policy: str, transitions: bool, report: Any) -> dict[str, Any]:
+        cur = self.working
+        timed, info, playback = checks.time_path(cur.motion, policy, transitions, report)
+        report(0.9, "checking the timed motion")
+        label = f"time ({policy}{', transitions' if transitions else ''}): {timed.duration_s:.2f} s"
+        self.push(Working(label, timed, demo=None, check=checks.check_motion(timed, playback), timing=info))
+        return self.state()
+
+
+# ---------------------------------------------------------------------- edit operations
+def _number(params: dict[str, Any], key: str, default: float | None = None) -> float:
+    value = params.get(key, default)
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{key} must be a number, got {value!r}") from None
+    if not np.isfinite(x):
+        raise InputError(f"{key} must be finite, got {value!r}")
+    return x
+
+
+def _frame_slice(cur: Working, start_s: float, end_s: float) -> Working:
+    """Untimed motion: keep the frames in ``[start_s, end_s]`` (and the performer's same frames)."""
+    m = cur.motion
+    t = m.times - m.times[0]
+    if not (0 <= start_s < end_s) or start_s > t[-1]:
+        raise InputError(f"range [{start_s:.3f}, {end_s:.3f}] s must be non-empty and inside [0, {t[-1]:.3f}] s")
+    idx = np.flatnonzero((t >= start_s - 1e-9) & (t <= end_s + 1e-9))
+    if idx.size < 2:
+        raise InputError(f"range [{start_s:.3f}, {end_s:.3f}] s holds fewer than 2 frames")
+    sl = slice(int(idx[0]), int(idx[-1]) + 1)
+    diag = {**m.diagnostics, "authoring": list(m.diagnostics.get("authoring", []))
+            + [{"op": "trim", "start_s": start_s, "end_s": end_s, "frames": [sl.start, sl.stop]}]}
+    motion = m.replace(times=m.times[sl] - m.times[sl.start], positions=m.positions[sl], diagnostics=diag)
+    demo = cur.demo.select_frames(sl) if cur.demo is not None and cur.demo.n_frames == m.n_frames else None
+    return Working(f"trim {start_s:.2f}-{end_s:.2f} s", motion, demo)
+
+
+def _trim(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    a, b = _number(p, "start_s", 0.0), _number(p, "end_s")
+    if not cur.motion.is_timed:
+        return _frame_slice(cur, a, b)
+    # limits verified by authoring; collisions by Session.edit's check (once, with the curve)
+    out = authoring.trim(cur.motion, a, min(b, cur.motion.duration_s))
+    return Working(f"trim {a:.2f}-{b:.2f} s", out)
+
+
+def _segment(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    cuts = p.get("cuts")
+    if not isinstance(cuts, list) or not cuts:
+        raise InputError("segment needs 'cuts': a list of times in seconds")
+    times = sorted(_number({"cut": c}, "cut") for c in cuts)
+    T = cur.motion.duration_s
+    edges = [0.0] + [c for c in times if 0 < c < T] + [T]
+    if cur.motion.is_timed:
+        pieces = authoring.segment(cur.motion, times)
+        first = pieces[0]
+        return Working(f"cut into {len(pieces)} pieces", first, None, tuple(pieces))
+    parts = [_frame_slice(cur, a, b) for a, b in zip(edges[:-1], edges[1:]) if b - a > 1e-6]
+    return Working(f"cut into {len(parts)} pieces", parts[0].motion, parts[0].demo,
+                   tuple(w.motion for w in parts), piece_demos=tuple(w.demo for w in parts))
+
+
+def _piece(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    k = int(_number(p, "index", 0))
+    if not 0 <= k < len(cur.pieces):
+        raise InputError(f"piece {k} does not exist: the last cut made {len(cur.pieces)} piece(s)")
+    demo = cur.piece_demos[k] if k < len(cur.piece_demos) else None
+    return Working(f"piece {k + 1} of {len(cur.pieces)}", cur.pieces[k], demo, cur.pieces,
+                   piece_demos=cur.piece_demos)
+
+
+def _timed(cur: Working, op: str) -> JointPath:
+    if not cur.motion.is_timed:
+        raise InputError(f"{op} works on a timed motion: time it first (Time panel)")
+    return cur.motion
+
+
+def _loop(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    n = int(_number(p, "repeats", 2))
+    if not 1 <= n <= 20:
+        raise InputError(f"repeats must be in 1..20, got {n}")
+    _, cm = checks.models()  # the transitions back to the start are collision-checked
+    return Working(f"loop x{n}", authoring.loop(_timed(cur, "loop"), n, collision_model=cm, allow_collision=True))
+
+
+def _join(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    first = _timed(cur, "join")
+    if p.get("library"):
+        second, what = library.get(str(p["library"])).motion, f"library {p['library']}"
+    else:
+        k = int(_number(p, "piece", 0))
+        if not 0 <= k < len(cur.pieces):
+            raise InputError("join needs 'library' (a motion name) or 'piece' (a piece of the last cut)")
+        second, what = cur.pieces[k], f"piece {k + 1}"
+    if not second.is_timed:
+        raise InputError(f"{what} is not timed")
+    _, cm = checks.models()
+    return Working(f"join {what}", authoring.join(first, second, collision_model=cm, allow_collision=True),
+                   None, cur.pieces)
+
+
+def _speed(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    f = _number(p, "factor")
+    if not 0.1 <= f <= 10:
+        raise InputError(f"speed factor must be in [0.1, 10], got {f}")
+    return Working(f"speed x{f:g}", authoring.speed_scale(_timed(cur, "speed"), f))
+
+
+def _mirror(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    from retarget import authoring
+
+    m = cur.motion
+    if m.is_timed:
+        return Working("mirror", authoring.mirror(m))
+    names = m.joint_names
+    missing = [n for n in names if n not in authoring.MIRROR]
+    if missing:
+        raise InputError(f"cannot mirror joints {missing}")
+    cols = [names.index(authoring.MIRROR[n][0]) for n in names]
+    signs = np.array([authoring.MIRROR[n][1] for n in names])
+    diag = {**m.diagnostics, "authoring": list(m.diagnostics.get("authoring", [])) + [{"op": "mirror"}]}
+    return Working("mirror", m.replace(positions=m.positions[:, cols] * signs, diagnostics=diag))
+
+
+def _use(session: Session, cur: Working, p: dict, library: Any) -> Working:
+    name = str(p.get("method", ""))
+    if name not in session.mapped:
+        raise UnknownNameError("mapped motion", name, tuple(session.mapped) or ("(map first)",))
+    return Working(f"use {name}", session.mapped[name], session.demo)
+
+
+_EDITS = {"trim": _trim, "segment": _segment, "piece": _piece, "loop": _loop, "join": _join,
+          "speed": _speed, "mirror": _mirror, "use": _use}

@@ -1,0 +1,279 @@
+"""API tests of ``retarget studio`` (Starlette TestClient): every endpoint, refused paths,
+size limits, malformed recordings, per-session state, concurrent saves."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import threading
+import warnings
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("starlette")
+pytest.importorskip("httpx")
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    from starlette.testclient import TestClient
+
+from retarget.exports import FORMATS, read_export  # noqa: E402
+from retarget.library import Library  # noqa: E402
+from retarget.studio.app import create_app  # noqa: E402
+from retarget.studio.client import StudioClient, StudioError  # noqa: E402
+from retarget.studio.server import build_config, sample_dir  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+SAMPLE = "Ges01_wavehand.csv"
+
+
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    base = tmp_path_factory.mktemp("studio")
+    root = base / "root"
+    (root / "sub").mkdir(parents=True)
+    shutil.copy(sample_dir() / SAMPLE, root / SAMPLE)
+    (root / "broken.csv").write_text("time,a,b\n1,2\nnot,a,number\n")
+    (base / "secret.txt").write_text("outside")
+    os.symlink(base / "secret.txt", root / "link_out.txt")
+    os.symlink(base, root / "dir_out")
+    cfg = build_config(roots=[str(root)], library=str(base / "lib"), max_upload_mb=1)
+    cfg.allowed_hosts += ("testserver",)
+    http = TestClient(create_app(cfg), raise_server_exceptions=False)
+    return {"http": http, "cfg": cfg, "root": root, "lib": base / "lib"}
+
+
+@pytest.fixture()
+def client(studio):
+    return StudioClient(studio["http"])
+
+
+@pytest.fixture(scope="module")
+def mapped(studio):
+    """One session through open and map (linear + optimised), shared by the pipeline tests."""
+    c = StudioClient(studio["http"])
+    c.call("POST", "/open", {"root": 0, "path": SAMPLE})
+    state = c.call("POST", "/map", {"linear": {"preset": "calibrated"}, "optimised": {"mode": "trajectory"}})
+    return c, state
+
+
+# ---------------------------------------------------------------------- page, token, host, origin
+def test_page_embeds_token_and_api_refuses_without_it(studio):
+    http, token = studio["http"], studio["cfg"].token
+    page = http.get("/")
+    assert page.status_code == 200 and token in page.text
+    assert "/vendor/meshcat.js" in page.text and "http://" not in page.text.split("<body>")[0]
+    assert http.get("/api/info").status_code == 403
+    assert http.get("/api/info", headers={"X-Studio-Token": "wrong"}).status_code == 403
+    r = http.get("/api/info", headers={"X-Studio-Token": token})
+    assert r.status_code == 200 and r.json()["export_formats"] == list(FORMATS)
+
+
+def test_host_and_origin_checked(studio):
+    http, token = studio["http"], studio["cfg"].token
+    r = http.get("/", headers={"Host": "evil.example:8765"})
+    assert r.status_code == 403 and "host" in r.json()["error"]
+    r = http.post("/api/sessions", headers={"X-Studio-Token": token, "Origin": "http://evil.example"})
+    assert r.status_code == 403 and "cross-origin" in r.json()["error"]
+    r = http.post("/api/sessions", headers={"X-Studio-Token": token, "Origin": "http://testserver"})
+    assert r.status_code == 201
+
+
+def test_static_assets_and_meshcat_bundle_served(studio):
+    http = studio["http"]
+    js = http.get("/vendor/meshcat.js")
+    assert js.status_code == 200 and "MeshCat" in js.text[:200000]
+    for name in ("studio.js", "plots.js", "studio.css"):
+        assert http.get(f"/static/{name}").status_code == 200
+    assert http.get("/static/../app.py").status_code == 404
+
+
+def test_route_list_documents_every_route(client):
+    routes = client.request("GET", "/api")["routes"]
+    assert len(routes) >= 20 and all(r["doc"] for r in routes)
+
+
+# ---------------------------------------------------------------------- paths
+def test_listing_hides_links_leaving_the_root(client):
+    listing = client.request("GET", "/api/files?root=0&path=")
+    names = {f["name"] for f in listing["files"]} | {d["name"] for d in listing["dirs"]}
+    assert SAMPLE in names and "sub" in names
+    assert "link_out.txt" not in names and "dir_out" not in names
+
+
+@pytest.mark.parametrize("path, word", [
+    ("../secret.txt", ".."), ("/etc/passwd", "absolute"), ("link_out.txt", "leaves"),
+    ("dir_out/secret.txt", "leaves"), ("sub\\..\\x", "forbidden"), ("~/x", "absolute"),
+])
+def test_open_refuses_paths_outside_the_roots(client, path, word):
+    with pytest.raises(StudioError) as e:
+        client.call("POST", "/open", {"root": 0, "path": path})
+    assert e.value.status == 400 and word in str(e.value)
+
+
+def test_listing_and_export_refuse_outside_paths(client):
+    for q in ("root=0&path=..", "root=0&path=/etc", "root=7&path=", "root=x"):
+        with pytest.raises(StudioError):
+            client.request("GET", f"/api/files?{q}")
+    with pytest.raises(StudioError, match="read-only"):
+        client.call("POST", "/export", {"format": "json", "root": 1, "path": "x.json"})
+    for bad in ("../x.json", "/tmp/x.json", "link_out.txt", "dir_out/x.json"):
+        with pytest.raises(StudioError):
+            client.call("POST", "/export", {"format": "json", "root": 0, "path": bad})
+
+
+# ---------------------------------------------------------------------- bodies
+def test_oversized_upload_and_request_refused(client, studio):
+    r = client.raw("POST", f"/api/sessions/{client.session}/upload?name=big.csv", content=b"x" * (1024 * 1024 + 1))
+    assert r.status_code == 413 and "too large" in r.json()["error"]
+    r = client.raw("POST", f"/api/sessions/{client.session}/map", content=b"{" + b" " * (1024 * 1024 + 10) + b"}",
+                   headers={"content-type": "application/json"})
+    assert r.status_code == 413
+
+
+def test_malformed_inputs_get_one_clear_line(client):
+    with pytest.raises(StudioError) as e:
+        client.call("POST", "/open", {"root": 0, "path": "broken.csv"})
+    assert "broken.csv" in str(e.value) and "Traceback" not in str(e.value)
+    r = client.raw("POST", f"/api/sessions/{client.session}/upload?name=junk.bvh", content=b"HIERARCHY\nROOT x {\n")
+    job = r.json()["job"]
+    with pytest.raises(StudioError) as e:
+        client.wait(job)
+    assert "junk.bvh" in str(e.value) and "\n" not in str(e.value)
+    r = client.raw("POST", f"/api/sessions/{client.session}/map", content=b"not json",
+                   headers={"content-type": "application/json"})
+    assert r.status_code == 400 and "JSON" in r.json()["error"]
+    with pytest.raises(StudioError, match="invalid upload name"):
+        client.call("POST", "/upload?name=../../x.csv", content=b"abc")
+    with pytest.raises(StudioError, match="edit operation"):
+        client.call("POST", "/edit", {"op": "explode"})
+    with pytest.raises(StudioError, match="nothing to work on"):
+        client.call("POST", "/edit", {"op": "trim", "start_s": 0, "end_s": 1})
+    with pytest.raises(StudioError, match="open a recording"):
+        client.call("POST", "/map", {"linear": {}})
+
+
+def test_upload_opens_a_recording(client):
+    data = (sample_dir() / "Ges02_balancinghands.csv").read_bytes()
+    info = client.call("POST", "/upload?name=Ges02_balancinghands.csv", content=data)
+    assert info["frames"] > 10 and info["format"] == "kinect_v2" and "segments" in info
+    assert client.call("GET", "")["recording"]["name"] == "Ges02_balancinghands.csv"
+
+
+def test_sessions_and_jobs_are_private(studio, mapped, client):
+    c, _ = mapped
+    assert client.call("GET", "")["working"] is None  # another tab sees nothing of c's work
+    r = client.raw("POST", f"/api/sessions/{c.session}/undo")
+    job = c.raw("GET", f"/api/sessions/{c.session}/scene?view=mapping").json()
+    if "job" in job:
+        assert client.raw("GET", f"/api/jobs/{job['job']}?session={client.session}").status_code == 404
+        c.wait(job["job"])
+    assert r.status_code in (200, 400)
+    assert client.raw("GET", "/api/sessions/nope").status_code == 404
+    closed = StudioClient(studio["http"])
+    assert closed.call("DELETE", "")["closed"] == closed.session
+    assert closed.raw("GET", f"/api/sessions/{closed.session}").status_code == 404
+
+
+# ---------------------------------------------------------------------- pipeline
+def test_map_reports_both_methods_and_plots(mapped):
+    c, state = mapped
+    ev = state["evaluations"]
+    assert set(ev) == {"linear", "optimised"}
+    assert ev["linear"]["summary"]["collision_frames"] > 0 and ev["optimised"]["summary"]["collision_frames"] == 0
+    plots = c.call("GET", "/plots?view=mapping")
+    lin = plots["methods"]["linear"]
+    assert len(lin["times"]) == len(lin["clearance_m"]) == len(lin["joints_deg"]["RightElbowRoll"])
+    # the timeline marks are exactly the frames whose clearance is below the margin
+    marked = [t for t, cl in zip(lin["times"], lin["clearance_m"]) if cl < 0]
+    assert marked and all(any(a <= t <= b for a, b in lin["collision_intervals"]) for t in marked)
+    scene = c.call("GET", "/scene?view=mapping")
+    assert scene["performer"] and [r["label"] for r in scene["robots"]] == ["linear", "optimised"]
+    assert any("/robot_0/" in p for p in scene["hit_paths"])  # linear's colliding pair can light up
+    assert not any("/robot_1/" in p for p in scene["hit_paths"])  # optimised never collides
+
+
+def test_author_time_save_export_play(mapped, studio):
+    c, _ = mapped
+    st = c.call("POST", "/edit", {"op": "use", "method": "optimised"})
+    st = c.call("POST", "/edit", {"op": "segment", "cuts": [2.0]})
+    assert len(st["working"]["pieces"]) == 2 and st["working"]["performer_aligned"]
+    st = c.call("POST", "/edit", {"op": "piece", "index": 1})
+    st = c.call("POST", "/edit", {"op": "trim", "start_s": 0.2, "end_s": 0.8})
+    w = st["working"]
+    assert abs(w["duration_s"] - 0.6) < 0.05 and w["check"]["ok"] and not w["timed"]
+    assert c.call("GET", "/scene?view=working")["performer"]
+    with pytest.raises(StudioError, match="time it first"):
+        c.call("POST", "/edit", {"op": "speed", "factor": 2})
+    st = c.call("POST", "/undo")
+    assert st["working"]["label"].startswith("piece") and st["can_redo"]
+    st = c.call("POST", "/redo")
+    st = c.call("POST", "/time", {"policy": "demonstrated", "transitions": False})
+    w = st["working"]
+    assert w["timed"] and w["check"]["limits"]["ok"] and w["check"]["binding"]["joint"]
+    assert w["timing"]["execution"]["tracking_error_deg_mean"] < 5
+    plots = c.call("GET", "/plots?view=working")
+    assert plots["executed"]["reference_deg"] and len(plots["clearance"]["times"]) > 10
+    duration = w["duration_s"]
+    st = c.call("POST", "/edit", {"op": "speed", "factor": 0.5})
+    assert st["working"]["duration_s"] > 1.5 * duration
+    st = c.call("POST", "/edit", {"op": "mirror"})
+    assert st["working"]["check"]["limits"]["ok"]
+    st = c.call("POST", "/undo")
+    st = c.call("POST", "/undo")
+    assert abs(st["working"]["duration_s"] - duration) < 1e-9
+    saved = c.call("POST", "/save", {"name": "wave_part", "notes": "right hand wave"})
+    entry = Library(studio["lib"]).get("wave_part")
+    assert entry.parameters["notes"] == "right hand wave" and entry.motion.is_timed
+    assert saved["saved"]["content_hash"] == entry.content_hash
+    with pytest.raises(StudioError, match="already exists"):
+        c.call("POST", "/save", {"name": "wave_part"})
+    with pytest.raises(StudioError, match="invalid motion name"):
+        c.call("POST", "/save", {"name": "../evil"})
+    for fmt in FORMATS:
+        out = c.call("POST", "/export", {"format": fmt, "root": 0, "path": f"exports/wave.{fmt}"})
+        back = read_export(studio["root"] / out["path"], fmt)
+        assert back.n_frames >= 2 and abs(back.duration_s - entry.motion.duration_s) < 0.05
+    played = c.call("POST", "/play")
+    assert played["mode"] == "dry-run" and played["commands_sent"] > 10
+    st = c.call("POST", "/edit", {"op": "loop", "repeats": 2})
+    assert st["working"]["duration_s"] > 2 * duration
+    st = c.call("POST", "/undo")
+    st = c.call("POST", "/edit", {"op": "join", "library": "wave_part"})
+    assert st["working"]["duration_s"] > 2 * duration and st["working"]["check"]["limits"]["ok"]
+    # the library motion opens in another tab, with the recording it stores
+    other = StudioClient(studio["http"])
+    summary = other.call("POST", "/open", {"library": "wave_part"})
+    assert summary["timed"] and other.call("GET", "")["recording"]["frames"] > 0
+    assert any(m["name"] == "wave_part" for m in other.request("GET", "/api/library")["motions"])
+
+
+def test_concurrent_saves_keep_the_library_whole(studio, mapped):
+    lib = Library(studio["lib"])
+    if "wave_part" not in lib:
+        pytest.skip("needs the pipeline test's library entry")
+    tabs = [StudioClient(studio["http"]) for _ in range(3)]
+    for t in tabs:
+        t.call("POST", "/open", {"library": "wave_part"})
+    results: list = [None] * len(tabs)
+
+    def save(k: int, name: str) -> None:
+        try:
+            results[k] = tabs[k].call("POST", "/save", {"name": name, "notes": f"tab {k}"})
+        except StudioError as exc:
+            results[k] = exc
+
+    threads = [threading.Thread(target=save, args=(k, "same" if k < 2 else f"own{k}")) for k in range(len(tabs))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    same = results[:2]
+    assert sum(isinstance(r, StudioError) for r in same) == 1  # one wins, the other is told it exists
+    assert all(not isinstance(r, StudioError) for r in results[2:])
+    for name in ("same", "own2"):
+        assert lib.get(name).motion.is_timed  # every entry readable, hash intact
+    assert not list(Path(studio["lib"]).glob(".*.tmp"))
+    assert json.loads((Path(studio["lib"]) / "same.json").read_text())["parameters"]["notes"] in ("tab 0", "tab 1")
