@@ -238,10 +238,9 @@ def test_author_time_save_export_play(mapped, studio):
         assert back.n_frames >= 2 and abs(back.duration_s - entry.motion.duration_s) < 0.05
     played = c.call("POST", "/play")
     assert played["mode"] == "dry-run" and played["commands_sent"] > 10
-    st = c.call("POST", "/edit", {"op": "loop", "repeats": 2})
-    assert st["working"]["duration_s"] > 2 * duration
-    st = c.call("POST", "/undo")
-    st = c.call("POST", "/edit", {"op": "join", "library": "wave_part"})
+    with pytest.raises(StudioError, match="repeats must be in 1..20"):
+        c.call("POST", "/edit", {"op": "loop", "repeats": 0})
+    st = c.call("POST", "/edit", {"op": "join", "library": "wave_part"})  # loop is join with itself
     assert st["working"]["duration_s"] > 2 * duration and st["working"]["check"]["limits"]["ok"]
     # the library motion opens in another tab, with the recording it stores
     other = StudioClient(studio["http"])

@@ -66,3 +66,39 @@ def serve(config, *, host: str = "127.0.0.1", port: int = 8765, open_browser: bo
     if open_browser:
         threading.Timer(0.8, lambda: webbrowser.open(url)).start()
     uvicorn.run(app, host=host, port=port, log_level=log_level, access_log=False)
+
+
+class ServerThread:
+    """A uvicorn server on a background thread (tests, benchmarks, scripts).
+
+    ``port=0`` takes a free port; :attr:`url` and :attr:`bound` tell where it listens.
+    """
+
+    def __init__(self, config, *, host: str = "127.0.0.1", port: int = 0) -> None:  # noqa: ANN001
+        import uvicorn
+
+        from retarget.studio.app import create_app
+
+        self.app = create_app(config)
+        self.server = uvicorn.Server(uvicorn.Config(self.app, host=host, port=port, log_level="warning",
+                                                    access_log=False, lifespan="off"))
+        self.thread = threading.Thread(target=self.server.run, name="studio-server", daemon=True)
+
+    def __enter__(self) -> "ServerThread":
+        import time
+
+        self.thread.start()
+        end = time.monotonic() + 30
+        while not self.server.started:
+            if time.monotonic() > end or not self.thread.is_alive():
+                raise RuntimeError("studio server did not start")
+            time.sleep(0.02)
+        sock = self.server.servers[0].sockets[0]
+        self.bound = sock.getsockname()[:2]
+        self.url = f"http://{self.bound[0]}:{self.bound[1]}/"
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.server.should_exit = True
+        self.thread.join(10)
+        self.app.state.studio.jobs.shutdown()
