@@ -276,3 +276,37 @@ def test_concurrent_saves_keep_the_library_whole(studio, mapped):
         assert lib.get(name).motion.is_timed  # every entry readable, hash intact
     assert not list(Path(studio["lib"]).glob(".*.tmp"))
     assert json.loads((Path(studio["lib"]) / "same.json").read_text())["parameters"]["notes"] in ("tab 0", "tab 1")
+
+
+def test_cli_serves_on_loopback_by_default(tmp_path):
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from retarget.cli.main import build_parser
+
+    args = build_parser().parse_args(["studio"])
+    assert args.host == "127.0.0.1" and args.port == 8765 and not args.no_browser
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "retarget.cli.main", "studio", "--no-browser", "--port", str(port),
+                             "--library", str(tmp_path / "lib"), "--root", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert f"http://127.0.0.1:{port}/" in line, line
+        import httpx
+
+        for _ in range(100):
+            try:
+                page = httpx.get(f"http://127.0.0.1:{port}/", timeout=2)
+                break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        assert page.status_code == 200 and "studio-token" in page.text
+    finally:
+        proc.terminate()
+        proc.wait(10)

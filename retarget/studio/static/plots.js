@@ -26,6 +26,7 @@ export function linePlot(canvas, series, opts = {}) {
   if (opts.hline !== undefined) { y0 = Math.min(y0, opts.hline); y1 = Math.max(y1, opts.hline); }
   g.fillStyle = "#333"; g.font = "11px sans-serif";
   g.fillText(opts.title || "", L, 11);
+  let lx = L + g.measureText(opts.title || "").width + 16;
   if (!isFinite(t0) || !isFinite(y0)) { g.fillText("no data", L, H / 2); return; }
   if (t1 <= t0) t1 = t0 + 1;
   if (y1 - y0 < 1e-9) { y0 -= 1; y1 += 1; }
@@ -45,7 +46,6 @@ export function linePlot(canvas, series, opts = {}) {
     g.moveTo(L, Y(opts.hline)); g.lineTo(W - R, Y(opts.hline)); g.stroke(); g.setLineDash([]);
     g.fillStyle = "#e53935"; g.fillText(opts.hlineLabel || "", W - R - 60, Y(opts.hline) - 3);
   }
-  let lx = L + 180;
   for (const s of series) {
     g.strokeStyle = s.colour || "#333"; g.lineWidth = 1.3; g.setLineDash(s.dash ? [4, 3] : []);
     g.beginPath();

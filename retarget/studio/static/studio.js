@@ -48,6 +48,11 @@ async function act(fn) {
 // ------------------------------------------------------------------ scene
 const viewer = new MeshCat.Viewer($("scene"));
 S.viewer = viewer;
+// MeshCat sizes its canvas to the window's height; this page gives it a pane.
+function fitViewer() { const e = $("scene"); viewer.set_3d_pane_size(e.offsetWidth, e.offsetHeight); }
+fitViewer();
+window.addEventListener("load", () => setTimeout(fitViewer, 0));
+window.addEventListener("resize", () => setTimeout(fitViewer, 0));
 
 function b64bytes(s) {
   const raw = atob(s); const out = new Uint8Array(raw.length);
@@ -58,6 +63,7 @@ function loadScene(payload) {
   viewer.handle_command({ type: "delete", path: "/meshcat/qt" });
   for (const c of payload.commands) viewer.handle_command_bytearray(b64bytes(c));
   viewer.animator.pause();
+  fitViewer();
   S.scene = payload; S.duration = payload.duration_s;
   $("scrubber").max = String(payload.duration_s);
   $("legend").textContent = payload.legend.join("  ·  ");
