@@ -27,7 +27,7 @@ export function linePlot(canvas, series, opts = {}) {
   g.fillStyle = "#333"; g.font = "11px sans-serif";
   g.fillText(opts.title || "", L, 11);
   let lx = L + g.measureText(opts.title || "").width + 16;
-  if (!isFinite(t0) || !isFinite(y0)) { g.fillText("no data", L, H / 2); return; }
+  if (!isFinite(t0) || !isFinite(y0)) { g.fillText("no data", L, H / 2); canvas._base = null; return; }
   if (t1 <= t0) t1 = t0 + 1;
   if (y1 - y0 < 1e-9) { y0 -= 1; y1 += 1; }
   const pad = 0.05 * (y1 - y0); y0 -= pad; y1 += pad;
@@ -58,9 +58,17 @@ export function linePlot(canvas, series, opts = {}) {
     g.stroke(); g.setLineDash([]);
     g.fillStyle = s.colour || "#333"; g.fillText(s.label, lx, 11); lx += g.measureText(s.label).width + 14;
   }
-  if (opts.cursor !== undefined && opts.cursor !== null) {
-    g.strokeStyle = "#000"; g.beginPath(); g.moveTo(X(opts.cursor), T); g.lineTo(X(opts.cursor), H - B); g.stroke();
-  }
+  // keep the drawn plot: scrubbing then only restores it and draws the cursor
+  canvas._base = g.getImageData(0, 0, W, H);
+  canvas._cursorAt = (t) => { g.strokeStyle = "#000"; g.beginPath(); g.moveTo(X(t), T); g.lineTo(X(t), H - B); g.stroke(); };
+  plotCursor(canvas, opts.cursor);
+}
+
+// Cursor only: the plot itself is restored from the last linePlot.
+export function plotCursor(canvas, t) {
+  if (!canvas._base) return;
+  canvas.getContext("2d").putImageData(canvas._base, 0, 0);
+  if (t !== undefined && t !== null && canvas._cursorAt) canvas._cursorAt(t);
 }
 
 // Timeline: duration axis, red collision intervals per row, blue selection, cursor.

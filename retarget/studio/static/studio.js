@@ -1,6 +1,6 @@
 // retarget studio page: talks to the JSON API (token in every call), replays MeshCat scenes,
 // drives the scrubber, draws the plots. Plain module, no build step.
-import { linePlot, drawTimeline, COLOURS } from "./plots.js";
+import { linePlot, plotCursor, drawTimeline, COLOURS } from "./plots.js";
 
 const TOKEN = document.querySelector('meta[name="studio-token"]').content;
 const $ = (id) => document.getElementById(id);
@@ -84,7 +84,12 @@ function setTime(t) {
   $("scrubber").value = String(S.t);
   $("time-label").textContent = `${S.t.toFixed(2)} s`;
   $("scene").dataset.time = S.t.toFixed(4);
-  drawAll();
+  drawCursors();
+}
+function drawCursors() {
+  drawTimeline($("timeline"), S.duration, timelineRows(), S.selection, S.t);
+  for (const id of ["plot-joints", "plot-clearance"]) plotCursor($(id), S.t);
+  if (S.plots && S.plots.view === "mapping") plotCursor($("plot-executed"), S.t);
 }
 S.setTime = setTime;
 
@@ -112,7 +117,7 @@ window.addEventListener("mousemove", (ev) => {
 window.addEventListener("mouseup", (ev) => { if (drag && !drag.moved) setTime(tAt(ev)); drag = null; });
 function setSelection(a, b) {
   const lo = Math.max(0, Math.min(a, b)), hi = Math.min(S.duration, Math.max(a, b));
-  S.selection = [lo, hi]; $("sel-start").value = lo.toFixed(2); $("sel-end").value = hi.toFixed(2); drawAll();
+  S.selection = [lo, hi]; $("sel-start").value = lo.toFixed(2); $("sel-end").value = hi.toFixed(2); drawCursors();
 }
 S.setSelection = setSelection;
 $("sel-start").onchange = $("sel-end").onchange = () =>
@@ -163,6 +168,7 @@ async function showView(view) {
   const scene = await sapi("GET", `/scene?view=${view}`);
   S.plots = await sapi("GET", `/plots?view=${view}`);
   loadScene(scene);
+  drawAll();
 }
 for (const b of document.querySelectorAll("#view-switch button")) b.onclick = () => act(() => showView(b.dataset.view));
 
