@@ -10,6 +10,7 @@ import threading
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("starlette")
@@ -310,3 +311,26 @@ def test_cli_serves_on_loopback_by_default(tmp_path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_batched_playback_check_equals_the_library_check():
+    """checks.playback_check gives check_playback's summary (on a clip with contacts and margin
+    violations), from a batched clearance."""
+    from retarget.mapping import get_method
+    from retarget.playback import check_playback
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+    from retarget.studio.checks import models, playback_check
+
+    model, cm = models()
+    linear = get_method("linear")(clean(load(sample_dir() / SAMPLE)), model=model)
+    part = linear.replace(times=linear.times[45:70], positions=linear.positions[45:70])
+    ours, times, clear = playback_check(part, cm)
+    ref = check_playback(part, cm)
+    assert ref.margin_violation_samples > 0 and ref.collision_samples > 0  # the case that matters
+    want = ref.summary()
+    assert set(ours) == set(want)
+    for key, value in want.items():
+        assert ours[key] == (pytest.approx(value) if isinstance(value, float) else value), key
+    np.testing.assert_allclose(clear, ref.clearance_m, atol=1e-12)
+    np.testing.assert_array_equal(times, ref.times)

@@ -58,14 +58,46 @@ def binding(check: Any, joint_names: tuple[str, ...]) -> dict[str, Any]:
             "velocity_ratio": v, "acceleration_ratio": a}
 
 
-def check_motion(motion: JointPath, playback: Any = None) -> dict[str, Any]:
-    """Limits (positions; velocity/acceleration when timed) and the collision-checked playback
-    (every frame and between frames at <= 5 ms), with the clearance curve for the plot.
+def playback_check(motion: JointPath, collision_model: Any) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """The summary :func:`retarget.playback.check_playback` gives (same samples: every frame and
+    between frames at <= 5 ms, same keys and values), with the clearance of all samples computed
+    in one batch (:func:`retarget.metrics.pose.frame_clearance`, exact, ~20x faster than one
+    FCL query per sample); the exact per-pair distances are queried only where a sample is inside
+    a margin (contacts, first contact) and at the worst sample (its pair).
 
-    ``playback``: a :class:`retarget.playback.PlaybackReport` of this very motion, if one was
-    just computed (not computed twice)."""
+    Returns ``(summary, times, clearance_m)``.
+    """
+    from retarget.metrics.pose import frame_clearance
+    from retarget.playback import playback_times
+
+    names = tuple(collision_model.model.joint_names)
+    m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
+    times = playback_times(m)
+    q = np.column_stack([np.interp(times, m.times, m.positions[:, j]) for j in range(len(names))]) \
+        if m.n_frames > 1 else m.positions.copy()
+    clear = frame_clearance(q, collision_model)
+    contacts, first_t, first_pair = 0, None, None
+    for k in np.flatnonzero(clear < 0.0):  # contact needs distance <= 0, inside every margin (>= 0)
+        ds = collision_model.distances(q[k])
+        hit = min(ds, key=lambda pd: pd.distance)
+        if hit.distance <= 0.0:
+            contacts += 1
+            if first_t is None:
+                first_t, first_pair = float(times[k]), [hit.pair.a, hit.pair.b]
+    w = int(np.argmin(clear))
+    worst = min(collision_model.distances(q[w]), key=lambda pd: pd.distance - pd.pair.margin)
+    summary = {"collision_samples": contacts, "margin_violation_samples": int(np.count_nonzero(clear < 0.0)),
+               "first_contact_time_s": first_t, "first_contact_pair": first_pair,
+               "min_clearance_m": float(clear[w]), "min_clearance_time_s": float(times[w]),
+               "min_clearance_pair": [worst.pair.a, worst.pair.b], "samples_checked": int(times.size),
+               "max_step_s": float(np.max(np.diff(times))) if times.size > 1 else 0.0}
+    return summary, times, clear
+
+
+def check_motion(motion: JointPath) -> dict[str, Any]:
+    """Limits (positions; velocity/acceleration when timed) and the collision-checked playback
+    (every frame and between frames at <= 5 ms), with the clearance curve for the plot."""
     from retarget.metrics.pose import limit_violations
-    from retarget.playback import check_playback
     from retarget.timing import verify_motion
 
     model, cm = models()
@@ -79,14 +111,14 @@ def check_motion(motion: JointPath, playback: Any = None) -> dict[str, Any]:
         limits_ok = bool(chk.ok)
     else:
         limits_ok = out["position_violations"] == 0
-    rep = playback if playback is not None else check_playback(motion, cm)
-    out["playback"] = rep.summary()
-    idx = decimate_index(rep.times.size)
-    out["clearance"] = {"times": finite_list(rep.times[idx] - motion.times[0], 4),
-                        "clearance_m": finite_list(rep.clearance_m[idx])}
-    out["collision_intervals"] = intervals(rep.times - motion.times[0], rep.clearance_m < 0.0)
+    summary, times, clear = playback_check(motion, cm)
+    out["playback"] = summary
+    idx = decimate_index(times.size)
+    out["clearance"] = {"times": finite_list(times[idx] - motion.times[0], 4),
+                        "clearance_m": finite_list(clear[idx])}
+    out["collision_intervals"] = intervals(times - motion.times[0], clear < 0.0)
     out["limits_ok"] = limits_ok
-    out["ok"] = limits_ok and rep.margin_violation_samples == 0
+    out["ok"] = limits_ok and summary["margin_violation_samples"] == 0
     return out
 
 
@@ -145,12 +177,12 @@ def map_demonstration(demo: Any, linear: dict | None, optimised: dict | None, re
     return {"motions": motions, "evaluations": evaluations}
 
 
-def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) -> tuple[JointPath, dict[str, Any], Any]:
-    """Time under the servo limits (collision-safe smoothing), optional transitions from/to home,
-    5 ms playback check, PID-tracked execution on the simulated servo."""
+def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) -> tuple[JointPath, dict[str, Any]]:
+    """Time under the servo limits (collision-safe smoothing), optional transitions from/to home
+    (collision-checked), PID-tracked execution on the simulated servo. The 5 ms playback check of
+    the result is :func:`check_motion`'s (the caller's)."""
     from retarget.errors import UnknownNameError
     from retarget.execution.tracking import execute_timed
-    from retarget.playback import with_playback_check
     from retarget.robot import profile_for_motion
     from retarget.timing import motion_limits, time_motion, with_transitions
 
@@ -166,8 +198,6 @@ def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) ->
         report(0.55, "transitions from and to home (collision-checked)")
         timed = with_transitions(timed, limits=limits, collision_model=cm)
     timed = profile.stamp(timed, timed=True)
-    report(0.65, "collision-checked playback (5 ms)")
-    timed, playback = with_playback_check(timed, cm)
     report(0.8, "executing on the simulated servo (PID + feed-forward)")
     res = execute_timed(timed)
     idx = decimate_index(res.times.size)
@@ -180,7 +210,7 @@ def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) ->
                          "joint_names": list(res.joint_names),
                          "reference_deg": finite_list(np.degrees(res.reference[idx]), 3),
                          "measured_deg": finite_list(np.degrees(res.measured[idx]), 3)}}
-    return timed, info, playback
+    return timed, info
 
 
 def play_motion(motion: JointPath, report: Any) -> dict[str, Any]:

@@ -178,7 +178,7 @@ class Session:
 
     def open_motion(self, motion: JointPath, label: str, demo: Any = None) -> dict[str, Any]:
         """A motion file or library motion becomes the working motion (checked now)."""
-        state = Working(f"open {label}", motion, demo=None, check=checks.check_motion(motion))
+        state = _checked(Working(f"open {label}", motion, demo=None))
         with self.lock:
             self._reset()
             if demo is not None:
@@ -195,7 +195,7 @@ class Session:
         report(0.9, "checking the working motion")
         first = "optimised" if "optimised" in out["motions"] else "linear"
         motion = out["motions"][first]
-        state = Working(f"map: {first}", motion, demo=self.demo, check=checks.check_motion(motion))
+        state = _checked(Working(f"map: {first}", motion, demo=self.demo))
         with self.lock:
             self.mapped, self.evaluations, self.mapping_scene = out["motions"], out["evaluations"], None
             self.push(state)
@@ -210,20 +210,24 @@ class Session:
         report(0.1, f"{op}")
         new = _EDITS[op](self, cur, params, library)
         report(0.7, "checking limits and collisions (every frame and between frames)")
-        check = checks.check_motion(new.motion)
-        # the motion carries its own 5 ms playback record, as `retarget time` writes it (exports read it)
-        motion = new.motion.replace(diagnostics={**new.motion.diagnostics, "playback": check["playback"]})
-        new = Working(new.label, motion, new.demo, new.pieces, check, new.timing, new.piece_demos)
-        self.push(new)
+        self.push(_checked(new))
         return self.state()
 
     def time(self, policy: str, transitions: bool, report: Any) -> dict[str, Any]:
         cur = self.working
-        timed, info, playback = checks.time_path(cur.motion, policy, transitions, report)
-        report(0.9, "checking the timed motion")
+        timed, info = checks.time_path(cur.motion, policy, transitions, report)
+        report(0.9, "collision-checked playback of the timed motion (5 ms)")
         label = f"time ({policy}{', transitions' if transitions else ''}): {timed.duration_s:.2f} s"
-        self.push(Working(label, timed, demo=None, check=checks.check_motion(timed, playback), timing=info))
+        self.push(_checked(Working(label, timed, demo=None, timing=info)))
         return self.state()
+
+
+def _checked(w: Working) -> Working:
+    """``w`` with its check; the motion carries its own 5 ms playback record, as ``retarget time``
+    writes it (exports and the library read it)."""
+    check = checks.check_motion(w.motion)
+    motion = w.motion.replace(diagnostics={**w.motion.diagnostics, "playback": check["playback"]})
+    return Working(w.label, motion, w.demo, w.pieces, check, w.timing, w.piece_demos)
 
 
 # ---------------------------------------------------------------------- edit operations
