@@ -6,8 +6,8 @@ Prints the median time from navigation to a usable page (token read, session cre
 file list and library shown) over ``--loads`` reloads after a warm-up load (target < 2 s),
 the server-side scene build for a ``--frames`` motion at 30 Hz, and two scrubbing rates
 on that motion: frames per second when the scrubber moves one frame per animation frame
-(what a user dragging it sees), and the cost of one synchronous step (seek + WebGL render
-+ timeline and plot redraw). Chromium runs headless with software WebGL (SwiftShader),
+(what a user dragging it sees), and the cost of one step waited for to the end of its WebGL
+frame (seek + timeline and plot cursors + render + a one-pixel read-back). Chromium runs headless with software WebGL (SwiftShader),
 so a desktop GPU does better.
 """
 
@@ -97,8 +97,12 @@ def main(argv: list[str] | None = None) -> int:
                 return k / ((performance.now() - t0) / 1000);
             }""", args.seconds)
             step_ms = page.evaluate("""() => {
-                const S = window.studio; const n = 200; const t0 = performance.now();
-                for (let k = 0; k < n; k++) { S.setTime(k / 30); S.viewer.render(); }
+                const S = window.studio; const n = 60; const t0 = performance.now();
+                const gl = S.viewer.renderer.getContext(); const px = new Uint8Array(4);
+                for (let k = 0; k < n; k++) {
+                    S.setTime(k / 30); S.viewer.render();
+                    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // wait for the frame
+                }
                 return (performance.now() - t0) / n;
             }""")
             browser.close()
@@ -108,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{opened:.1f} s")
     print(f"scrubbing, one frame per animation frame: {rate:.1f} frames/s")
     print(f"  (the same page with the scene standing still: {idle:.1f} animation frames/s)")
-    print(f"one synchronous scrub step (seek + render + timeline/plots): {step_ms:.1f} ms "
+    print(f"one scrub step waited for (seek + timeline/plots + WebGL frame finished): {step_ms:.1f} ms "
           f"(= {1000 / step_ms:.0f} frames/s)")
     return 0
 

@@ -326,17 +326,18 @@ async def edit(request: Request) -> Response:
 
 async def undo(request: Request) -> Response:
     """Step back one edit."""
-    _, s = _session(request)
-    with s.lock:
-        s.undo()
-        return JSONResponse(s.state())
+    return _step(request, "undo")
 
 
 async def redo(request: Request) -> Response:
     """Step forward one edit."""
+    return _step(request, "redo")
+
+
+def _step(request: Request, direction: str) -> Response:
     _, s = _session(request)
     with s.lock:
-        s.redo()
+        getattr(s, direction)()
         return JSONResponse(s.state())
 
 

@@ -65,7 +65,13 @@ def serve(config, *, host: str = "127.0.0.1", port: int = 8765, open_browser: bo
     print(f"retarget studio: {url}  (library {config.library_dir}; Ctrl-C to stop)", flush=True)
     if open_browser:
         threading.Timer(0.8, lambda: webbrowser.open(url)).start()
-    uvicorn.run(app, host=host, port=port, log_level=log_level, access_log=False)
+    try:
+        uvicorn.run(app, host=host, port=port, log_level=log_level, access_log=False)
+    finally:
+        studio = app.state.studio
+        studio.jobs.shutdown()
+        for session in list(studio.sessions.values()):
+            session.close()
 
 
 class ServerThread:
@@ -101,4 +107,7 @@ class ServerThread:
     def __exit__(self, *exc: object) -> None:
         self.server.should_exit = True
         self.thread.join(10)
-        self.app.state.studio.jobs.shutdown()
+        studio = self.app.state.studio
+        studio.jobs.shutdown()
+        for session in list(studio.sessions.values()):
+            session.close()

@@ -24,7 +24,7 @@ async function api(method, path, body, raw) {
 const sapi = (method, rest, body, raw) => api(method, `/api/sessions/${S.session}${rest}`, body, raw);
 
 async function pollJob(id) {
-  S.busy++; $("job").hidden = false;
+  S.busy++; $("job").hidden = false; document.body.classList.add("busy");
   try {
     for (;;) {
       const j = await api("GET", `/api/jobs/${id}?session=${S.session}`);
@@ -34,7 +34,7 @@ async function pollJob(id) {
       if (j.state === "error") throw new Error(j.error);
       await new Promise((res) => setTimeout(res, 150));
     }
-  } finally { if (--S.busy === 0) $("job").hidden = true; }
+  } finally { if (--S.busy === 0) { $("job").hidden = true; document.body.classList.remove("busy"); } }
 }
 
 function say(text, ok) {
@@ -115,6 +115,7 @@ window.addEventListener("mousemove", (ev) => {
   if (Math.abs(b - drag.a) > S.duration / 200) { drag.moved = true; setSelection(drag.a, b); }
 });
 window.addEventListener("mouseup", (ev) => { if (drag && !drag.moved) setTime(tAt(ev)); drag = null; });
+function clearSelection() { S.selection = null; $("sel-start").value = ""; $("sel-end").value = ""; }
 function setSelection(a, b) {
   const lo = Math.max(0, Math.min(a, b)), hi = Math.min(S.duration, Math.max(a, b));
   S.selection = [lo, hi]; $("sel-start").value = lo.toFixed(2); $("sel-end").value = hi.toFixed(2); drawCursors();
@@ -254,7 +255,7 @@ async function afterChange(st, view) {
 async function openFile(what) {
   await sapi("POST", "/open", what);
   const st = await sapi("GET", "");
-  S.selection = null; S.plots = null; S.scene = null; S.t = 0;
+  clearSelection(); S.plots = null; S.scene = null; S.t = 0;
   showState(st);
   if (st.working) await afterChange(st, "working");
   else { say(`opened ${st.recording.name}: map it next`, true); document.body.dataset.opened = st.recording.name; }
@@ -264,7 +265,7 @@ $("upload").onchange = () => act(async () => {
   const f = $("upload").files[0]; if (!f) return;
   if (f.size > S.info.max_upload_bytes) throw new Error(`${f.name} is larger than the upload limit (${(S.info.max_upload_bytes / 1048576).toFixed(0)} MiB)`);
   await sapi("POST", `/upload?name=${encodeURIComponent(f.name)}`, undefined, await f.arrayBuffer());
-  const st = await sapi("GET", ""); S.selection = null; showState(st); document.body.dataset.opened = st.recording.name;
+  const st = await sapi("GET", ""); clearSelection(); showState(st); document.body.dataset.opened = st.recording.name;
   say(`opened ${st.recording.name}: map it next`, true);
 });
 
@@ -273,12 +274,12 @@ $("map-btn").onclick = () => act(async () => {
   const body = { linear: $("map-linear").checked ? { preset: $("preset").value, mirror } : null,
     optimised: $("map-optimised").checked ? { mode: $("mode").value, mirror } : null };
   const st = await sapi("POST", "/map", body);
-  S.selection = null;
+  clearSelection();
   await afterChange(st, "mapping");
 });
 
 async function edit(body) {
-  return act(async () => { const st = await sapi("POST", "/edit", body); S.selection = null; await afterChange(st, "working"); });
+  return act(async () => { const st = await sapi("POST", "/edit", body); clearSelection(); await afterChange(st, "working"); });
 }
 for (const b of document.querySelectorAll("[data-use]")) b.onclick = () => edit({ op: "use", method: b.dataset.use });
 $("trim-btn").onclick = () => {
@@ -298,7 +299,7 @@ $("undo-btn").onclick = () => act(async () => afterChange(await sapi("POST", "/u
 $("redo-btn").onclick = () => act(async () => afterChange(await sapi("POST", "/redo")));
 $("time-btn").onclick = () => act(async () => {
   const st = await sapi("POST", "/time", { policy: $("policy").value, transitions: $("transitions").checked });
-  S.t = 0; S.selection = null; await afterChange(st, "working");
+  S.t = 0; clearSelection(); await afterChange(st, "working");
 });
 $("save-btn").onclick = () => act(async () => {
   const r = await sapi("POST", "/save", { name: $("save-name").value.trim(), notes: $("save-notes").value, overwrite: $("overwrite").checked });
@@ -345,6 +346,10 @@ async function start() {
   document.body.dataset.ready = "1";
   if (i.initial_files.length) await act(() => openFile(i.initial_files[0]));
 }
+// A closed tab frees its session (temporary files) on the server.
+window.addEventListener("pagehide", () => {
+  if (S.session) fetch(`/api/sessions/${S.session}`, { method: "DELETE", keepalive: true, headers: { "X-Studio-Token": TOKEN } });
+});
 window.addEventListener("error", (e) => say(`page error: ${e.message}`));
 window.addEventListener("unhandledrejection", (e) => say(`page error: ${e.reason && e.reason.message ? e.reason.message : e.reason}`));
 act(start);
