@@ -66,6 +66,7 @@ def test_page_embeds_token_and_api_refuses_without_it(studio):
     page = http.get("/")
     assert page.status_code == 200 and token in page.text
     assert "/vendor/meshcat.js" in page.text and "http://" not in page.text.split("<body>")[0]
+    assert "script-src 'self';" in page.headers["content-security-policy"]  # no inline or foreign script
     assert http.get("/api/info").status_code == 403
     assert http.get("/api/info", headers={"X-Studio-Token": "wrong"}).status_code == 403
     r = http.get("/api/info", headers={"X-Studio-Token": token})

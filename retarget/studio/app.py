@@ -191,7 +191,7 @@ async def index(request: Request) -> Response:
     page = (STATIC / "index.html").read_text(encoding="utf-8")
     page = page.replace("{{TOKEN}}", html.escape(st.config.token))
     return HTMLResponse(page, headers={"cache-control": "no-store", "x-frame-options": "DENY",
-                                       "content-security-policy": "default-src 'self'; script-src 'self' 'unsafe-eval'; "
+                                       "content-security-policy": "default-src 'self'; script-src 'self'; "
                                        "style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
                                        "connect-src 'self'; frame-ancestors 'none'"})
 
