@@ -249,6 +249,9 @@ def test_author_time_save_export_play(mapped, studio):
     summary = other.call("POST", "/open", {"library": "wave_part"})
     assert summary["timed"] and other.call("GET", "")["recording"]["frames"] > 0
     assert any(m["name"] == "wave_part" for m in other.request("GET", "/api/library")["motions"])
+    # and a motion file in a root opens as the working motion
+    opened = other.call("POST", "/open", {"root": 0, "path": "exports/wave.json"})
+    assert opened["timed"] and opened["check"]["limits"]["ok"] and other.call("GET", "")["recording"] is None
 
 
 def test_concurrent_saves_keep_the_library_whole(studio, mapped):
