@@ -72,7 +72,7 @@ def _revision(pg) -> int:  # noqa: ANN001
 def _click_and_wait_revision(pg, selector: str, timeout_ms: int = 120000) -> None:  # noqa: ANN001
     before = _revision(pg)
     pg.click(selector)
-    pg.wait_for_function(f"parseInt(document.body.dataset.revision || '0') > {before} || "
+    pg.wait_for_function(f"() => parseInt(document.body.dataset.revision || '0') > {before} || "
                          "!document.getElementById('message').hidden && "
                          "document.getElementById('message').className !== 'ok'", timeout=timeout_ms)
     message = pg.evaluate("document.getElementById('message').hidden ? '' : document.getElementById('message').className + ':' + document.getElementById('message').textContent")
@@ -161,7 +161,7 @@ def test_author_a_motion_in_the_browser(page, served):
     # a refused path gets one clear line in the page, not a stack trace
     pg.fill("#export-path", "../outside.json")
     pg.click("#export-btn")
-    pg.wait_for_function("!document.getElementById('message').hidden && "
+    pg.wait_for_function("() => !document.getElementById('message').hidden && "
                          "document.getElementById('message').className !== 'ok'", timeout=30000)
     msg = pg.inner_text("#message")
     assert "'..' is not allowed" in msg and "Traceback" not in msg
