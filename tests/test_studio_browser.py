@@ -156,6 +156,12 @@ def test_author_a_motion_in_the_browser(page, served):
     pg.wait_for_selector("body[data-exported='exports/studio_wave.json']", timeout=60000)
     back = read_export(root / "exports" / "studio_wave.json", "json")
     np.testing.assert_allclose(back.positions, entry.motion.positions)
+    pg.select_option("#export-format", "qtrobot-gesture")  # QTrobot's own gesture file
+    assert pg.input_value("#export-path") == "exports/studio_wave.xml"
+    pg.click("#export-btn")
+    pg.wait_for_selector("body[data-exported='exports/studio_wave.xml']", timeout=60000)
+    gesture = read_export(root / "exports" / "studio_wave.xml", "qtrobot-gesture")
+    assert abs(gesture.duration_s - entry.motion.duration_s) < 0.1
 
     assert pg.errors == [], pg.errors  # type: ignore[attr-defined]
     # a refused path gets one clear line in the page, not a stack trace

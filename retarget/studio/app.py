@@ -39,7 +39,7 @@ TOKEN_HEADER = "x-studio-token"
 MAX_SESSIONS = 32
 #: File name suffix of each export format (formats not listed: ``.<format>``).
 EXPORT_SUFFIX: dict[str, str] = {"json": ".json", "csv": ".csv", "ros": ".ros.json", "stream": ".stream.json",
-                                 "xml": ".xml", "gesture": ".xml"}
+                                 "qtrobot-gesture": ".xml"}
 
 
 @dataclass
@@ -395,7 +395,7 @@ async def save(request: Request) -> Response:
 
 
 async def export(request: Request) -> Response:
-    """Export the working motion ``{"format", "root", "path", "units", "rate_hz", "force"}`` into a root. Job."""
+    """Export the working motion ``{"format", "root", "path", "units", "rate_hz", "force", "gesture_name"}`` into a root. Job."""
     from retarget.exports import FORMATS
     from retarget.exports import export as export_motion
 
@@ -408,6 +408,9 @@ async def export(request: Request) -> Response:
     units = str(body.get("units", "deg"))
     rate = float(body.get("rate_hz", 30.0))
     force = bool(body.get("force", False))
+    extra = {}
+    if fmt == "qtrobot-gesture":  # the gesture's <name>: given, else the file name (exports' default)
+        extra["gesture_name"] = str(body["gesture_name"]) if body.get("gesture_name") else None
 
     def work(report):  # noqa: ANN001, ANN202
         from retarget.studio.checks import models
@@ -420,7 +423,7 @@ async def export(request: Request) -> Response:
         elif not force:
             _, cm = models()
         report(0.2, "writing")
-        out = export_motion(motion, fmt, target, units=units, rate_hz=rate, force=force, collision_model=cm)
+        out = export_motion(motion, fmt, target, units=units, rate_hz=rate, force=force, collision_model=cm, **extra)
         root = st.config.roots.root(body.get("root", 0))
         return {"format": fmt, "root": body.get("root", 0), "path": Path(out).relative_to(root.path).as_posix(),
                 "bytes": Path(out).stat().st_size}

@@ -59,39 +59,16 @@ def binding(check: Any, joint_names: tuple[str, ...]) -> dict[str, Any]:
 
 
 def playback_check(motion: JointPath, collision_model: Any) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    """The summary :func:`retarget.playback.check_playback` gives (same samples: every frame and
-    between frames at <= 5 ms, same keys and values), with the clearance of all samples computed
-    in one batch (:func:`retarget.metrics.pose.frame_clearance`, exact, ~20x faster than one
-    FCL query per sample); the exact per-pair distances are queried only where a sample is inside
-    a margin (contacts, first contact) and at the worst sample (its pair).
+    """:func:`retarget.playback.check_playback`'s summary (every frame and between frames at
+    <= 5 ms), computed in one batch by :func:`retarget.gesture_export.batch_playback` (exact
+    pair distances only where a sample is inside a margin).
 
-    Returns ``(summary, times, clearance_m)``.
+    Returns ``(summary, sample times, clearance_m per sample)``.
     """
-    from retarget.metrics.pose import frame_clearance
-    from retarget.playback import playback_times
+    from retarget.gesture_export import batch_playback
 
-    names = tuple(collision_model.model.joint_names)
-    m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
-    times = playback_times(m)
-    q = np.column_stack([np.interp(times, m.times, m.positions[:, j]) for j in range(len(names))]) \
-        if m.n_frames > 1 else m.positions.copy()
-    clear = frame_clearance(q, collision_model)
-    contacts, first_t, first_pair = 0, None, None
-    for k in np.flatnonzero(clear < 0.0):  # contact needs distance <= 0, inside every margin (>= 0)
-        ds = collision_model.distances(q[k])
-        hit = min(ds, key=lambda pd: pd.distance)
-        if hit.distance <= 0.0:
-            contacts += 1
-            if first_t is None:
-                first_t, first_pair = float(times[k]), [hit.pair.a, hit.pair.b]
-    w = int(np.argmin(clear))
-    worst = min(collision_model.distances(q[w]), key=lambda pd: pd.distance - pd.pair.margin)
-    summary = {"collision_samples": contacts, "margin_violation_samples": int(np.count_nonzero(clear < 0.0)),
-               "first_contact_time_s": first_t, "first_contact_pair": first_pair,
-               "min_clearance_m": float(clear[w]), "min_clearance_time_s": float(times[w]),
-               "min_clearance_pair": [worst.pair.a, worst.pair.b], "samples_checked": int(times.size),
-               "max_step_s": float(np.max(np.diff(times))) if times.size > 1 else 0.0}
-    return summary, times, clear
+    rep = batch_playback(motion, collision_model)
+    return rep.summary(), rep.times, rep.clearance_m
 
 
 def check_motion(motion: JointPath) -> dict[str, Any]:
