@@ -279,7 +279,9 @@ def test_starved_solver_still_returns_a_safe_motion_and_says_why(model, collisio
 
     demo = demonstration_through_body("head", n_frames=20)
     path = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
-                              options={"max_iterations": 1, "sqp_on_segment_violations": True})
+                              options={"max_iterations": 1, "sqp_on_segment_violations": True,
+                                       "initial": "linear"},  # the best-pose seed solves it in one
+                              neutral_head="off")
     _assert_safe(path, model, collision)
     statuses = {f["status"] for f in path.diagnostics["frames"]}
     assert statuses <= {"solved", "max_iterations", "repaired", "fallback", "qp_failed"}
@@ -296,12 +298,14 @@ def test_segment_violations_alone_are_repaired_without_the_sqp(model, collision)
     from retarget.mapping.optimised.synthetic import demonstration_through_body
 
     demo = demonstration_through_body("head", n_frames=20)
-    repaired = retarget_optimised(demo, mode="trajectory", model=model, collision=collision)
+    linear_start = {"initial": "linear"}  # the best-pose seed avoids these crossings altogether
+    repaired = retarget_optimised(demo, mode="trajectory", model=model, collision=collision, options=linear_start,
+                                  neutral_head="off")
     _assert_safe(repaired, model, collision)
     assert repaired.diagnostics["sqp_iterations"] == 0
     assert repaired.diagnostics["status_counts"].get("repaired", 0) > 0
     with_sqp = retarget_optimised(demo, mode="trajectory", model=model, collision=collision,
-                                  options={"sqp_on_segment_violations": True})
+                                  options={"sqp_on_segment_violations": True, **linear_start}, neutral_head="off")
     _assert_safe(with_sqp, model, collision)
     assert with_sqp.diagnostics["sqp_iterations"] > 0
 
@@ -392,11 +396,15 @@ def test_live_retargeter_matches_offline_streaming_and_never_collides(model, col
 
     for demo in (demonstration_from_robot(model, random_joint_path(model, collision, 30, seed=5, speed=0.5)),
                  demonstration_through_body("torso", n_frames=25)):
-        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision)
+        # live has no recording to take a neutral head from
+        offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision, neutral_head="off",
+                                     options={"respect_velocity": True})  # live bounds speed, offline not
         live = live_retargeter(model=model, collision=collision)
         steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
         Q = np.array([s.q for s in steps])
-        np.testing.assert_allclose(Q, offline.positions, atol=1e-6)
+        # 1e-4 rad (0.006 deg, 50x below the SQP's own step tolerance): the per-frame best-pose
+        # seed is scored in float32 in a batch offline and one frame at a time live
+        np.testing.assert_allclose(Q, offline.positions, atol=1e-4)
         qm = Q[:, [QT_JOINT_NAMES.index(n) for n in model.joint_names]]
         assert model.within_limits(qm)
         assert min(collision.min_clearance(q).clearance for q in qm) >= 0.0
@@ -422,6 +430,10 @@ def test_live_retargeter_velocity_bounds_reset_and_bad_input(model, collision):
     vmax = np.asarray(limits.reordered(QT_JOINT_NAMES).velocity)
     assert np.all(np.abs(s1.q - s.q) <= vmax * dt + 1e-9)
     assert abs(s1.q[i] - q_far[i]) > np.deg2rad(10)  # so the bound did bind
+    # and the step says how far behind it is: the rest of the way at the servo's speed
+    # (to this frame's best reachable pose, itself continuous: <= 12 rad/s x 20 ms from the last)
+    assert s.lag_ms == 0.0
+    assert s1.lag_ms >= 1e3 * (abs(s1.q[i] - q_far[i]) - 12.0 * dt - np.deg2rad(3)) / vmax[i] > 50.0
     live.reset(np.asarray(home_pose(), dtype=float), t=2.0)  # with a time reference: bounded at once
     s3 = live.step(demo.positions[1], demo.joint_names, 2.0 + dt)
     assert np.all(np.abs(s3.q - np.asarray(home_pose())) <= vmax * dt + 1e-9)

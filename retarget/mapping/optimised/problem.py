@@ -43,8 +43,10 @@ class SQPOptions:
             closest pairs are used; the next SQP iteration sees any that were left out).
         segment_tolerance_m: the continuous collision check between frames is exact to
             this distance (bisection with a motion bound).
-        initial: start of the SQP: ``"linear"`` (the paper's mapping) or ``"home"``
-            (see :meth:`Problem.initial_guess` for the hook that replaces both).
+        initial: start (and pull target) of the SQP: ``"seed"`` (default: each arm's best
+            reachable pose per frame, chosen continuously: :mod:`retarget.mapping.arm_seed`),
+            ``"linear"`` (the paper's mapping) or ``"home"`` (see :meth:`Problem.initial_guess`
+            for the hook that replaces them).
         merit_buffer: the merit penalises distances below margin + merit_buffer·buffer.
         merit_rtol: also converged when an accepted step lowers the merit by less than this
             fraction (and the exact check passes); 0 = off.
@@ -63,7 +65,7 @@ class SQPOptions:
     buffer_m: float = 0.004
     max_rows_per_frame: int = 4
     segment_tolerance_m: float = 1e-4
-    initial: str = "linear"
+    initial: str = "seed"
     merit_buffer: float = 1.0
     merit_rtol: float = 0.0
     shrink_below: float = 0.25
@@ -82,7 +84,10 @@ class StreamingOptions(SQPOptions):
             dense), every plugin costs about the same ~0.15-0.2 ms, dominated by CasADi's
             call overhead; ``daqp`` (dual active set) is the most robust of the fast ones
             and gains nothing from warm starts.
-        respect_velocity: bound each step by the servo velocity limits × frame interval.
+        respect_velocity: bound each step by the servo velocity limits × frame interval. Off by
+            default: offline, speed is the timing stage's job (it lagged the performer by 8°
+            mean direction error on robot round trips, 38° on a fast MSRC-12 clip); the live
+            retargeter turns it on and reports its lag in ms instead.
         compiled_streaming: linearise each frame by one CasADi function generated from the
             terms (same numbers, ~5× less Python; :mod:`.compiled`) when every term has a
             symbolic form and every pair is a sphere/capsule pair.
@@ -92,7 +97,7 @@ class StreamingOptions(SQPOptions):
     """
 
     streaming_solver: str = "daqp"
-    respect_velocity: bool = True
+    respect_velocity: bool = False
     compiled_streaming: bool = True
     merit_buffer: float = 0.5
 
@@ -172,8 +177,8 @@ class Options:
         for key in values:
             if key not in names:
                 raise UnknownNameError("optimiser option", key, names)
-        if values.get("initial", "linear") not in ("linear", "home"):
-            raise UnknownNameError("initial guess", values["initial"], ("linear", "home"))
+        if values.get("initial", "seed") not in ("seed", "linear", "home"):
+            raise UnknownNameError("initial guess", values["initial"], ("seed", "linear", "home"))
         pick = {mode: {f.name for f in fields(mode)} for mode in (StreamingOptions, TrajectoryOptions)}
         return cls(streaming=StreamingOptions(**{k: v for k, v in values.items() if k in pick[StreamingOptions]}),
                    trajectory=TrajectoryOptions(**{k: v for k, v in values.items()

@@ -166,7 +166,7 @@ class TrajectorySolver:
         rhs = -g
         if held.any():
             free = (~held).astype(float)
-            for u in range(1, self.bandwidth + 1):
+            for u in range(1, min(self.bandwidth, n_var - 1) + 1):  # short paths: fewer diagonals
                 ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
             ab[0, held] = 1.0
             rhs = np.where(held, 0.0, rhs)
@@ -355,7 +355,10 @@ class TrajectorySolver:
         first = int(np.argmax(unsafe))
         # bounded steps keep each re-solved frame near its safe predecessor, so the repaired
         # stretch slides along the obstacle instead of jumping through it
-        repair = StreamingSolver(p, respect_velocity=True)
+        # (with the best-pose seed: its continuity bound, so that the stretch does not lag
+        # behind and jump back when the trajectory's frames are safe again)
+        seeded = p.options.initial == "seed"
+        repair = StreamingSolver(p, respect_velocity=not seeded)
         repair.q_previous = Q[first - 1].copy() if first > 0 else None
         repair.t_previous = float(p.times[first - 1]) if first > 0 else None
         q_prev = repair.q_previous
