@@ -38,6 +38,7 @@ COMMANDS: tuple[str, ...] = (
     "record",
     "gestures",
     "convert",
+    "studio",
 )
 
 
