@@ -11,8 +11,10 @@ Formats (:data:`FORMATS`):
     ``qtrobot-gesture``: QTrobot's gesture XML (:mod:`retarget.gesture_export`, 20 Hz points
         verified as the gesture player interpolates them).
 
-Exporting a motion whose playback check found a collision is refused unless
-``force=True`` (:class:`~retarget.errors.VerificationError`).
+Exporting a motion that leaves the active robot profile's position limits, whose timed samples
+exceed its velocity/acceleration limits (the profile's, not the ones written in the file), or
+whose playback check finds a collision is refused unless ``force=True``
+(:class:`~retarget.errors.VerificationError`).
 """
 
 from __future__ import annotations
@@ -270,14 +272,23 @@ def export(motion: JointPath, fmt: str, path: str | Path, *, units: str = "deg",
     """
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
-    refuse_if_colliding(motion, force=force, collision_model=collision_model)
-    if fmt == "qtrobot-gesture":
+    if fmt in ("ros", "stream") and not motion.is_timed:
+        raise InputError(f"export {fmt!r} needs a timed motion (run retarget time first)", file=motion.source or None)
+    gesture = fmt == "qtrobot-gesture"
+    if not force:
+        # the active profile's limits, never the ones the file claims; speeds of timed motions only
+        # (an untimed motion is frames, not a playable trajectory; ros/stream need a timed one);
+        # a gesture's written points are checked again by export_gesture
+        from retarget.safety import check_motion
+
+        check_motion(motion, speeds=motion.is_timed, collisions=collision_model is not None,
+                     collision_model=collision_model).raise_unless(force, "export", recorded=False)
+        refuse_if_colliding(motion, force=force)
+    if gesture:
         from retarget.gesture_export import export_gesture
 
         return export_gesture(motion, path, name=gesture_name, rate_hz=gesture_rate_hz, force=force,
                               collision_model=collision_model).path
-    if fmt in ("ros", "stream") and not motion.is_timed:
-        raise InputError(f"export {fmt!r} needs a timed motion (run retarget time first)", file=motion.source or None)
     if fmt == "json":
         return motion.save(path)
     if fmt == "csv":

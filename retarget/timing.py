@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.errors import InputError, RetargetError, VerificationError
+from retarget.errors import InputError, VerificationError
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
 from solvers.errors import UnknownNameError as SolverUnknownNameError
@@ -46,8 +46,8 @@ INTERPOLATION_RULE = (
 Limits = JointLimits
 
 
-def robot_limits(variant: str = "v1") -> Limits:
-    """Servo limits of a robot variant: :func:`retarget.robot.load_limits` (QT_JOINT_NAMES order)."""
+def robot_limits(variant: str | None = None) -> Limits:
+    """Servo limits of a robot variant (default: the active robot context's), QT_JOINT_NAMES order."""
     from retarget.robot import load_limits
 
     return load_limits(variant)
@@ -65,19 +65,14 @@ def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
 
 
 def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
-    """``limits`` in the motion's joint order; default: the limits of
-    :func:`retarget.robot.profile_for_motion` (the robot profile the user configured, else the
-    one the motion records: its variant, limits-override and calibration files).
+    """``limits`` in the motion's joint order; default: the active robot context's limits
+    (:func:`retarget.robot.load_limits`), never limits the motion file records.
 
     Raises:
         VerificationError: the limits lack a joint of the motion (the message lists theirs).
     """
     if limits is None:
-        from retarget.robot import profile_for_motion
-
-        profile = profile_for_motion(path)
-        stock = profile.limits is None and profile.calibration is None
-        limits = robot_limits(profile.variant) if stock else profile.load_limits()
+        limits = robot_limits()
     lim = limits
     try:
         return lim.reordered(path.joint_names)
@@ -85,10 +80,23 @@ def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
         raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(lim.names)}") from None
 
 
+def _guard_size(path: JointPath, dt: float, duration_s: float | None = None) -> None:
+    """Refuse before allocating: too many waypoints, or too many dense samples (retarget.bounds)."""
+    from retarget.bounds import MAX_FRAMES, MAX_TIMING_SAMPLES
+
+    MAX_FRAMES.check(path.n_frames, file=path.source or None)
+    if not dt > 0:
+        raise InputError(f"timing step must be > 0 s, got {dt}")
+    duration = path.duration_s if duration_s is None else duration_s
+    MAX_TIMING_SAMPLES.check(duration / dt, file=path.source or None,
+                             hint=f"{duration:.6g} s at a {dt:g} s step")
+
+
 def _timed_path(path: JointPath, timed, dt: float, lim: Limits, smooth_sigma: float, report: tuple[str, ...]
                 ) -> JointPath:
     from retarget.timed import TimingRecord, binding_limit, with_timing
 
+    _guard_size(path, dt, float(timed.duration))
     times, q = timed.dense(dt)
     diag = dict(path.diagnostics)
     diag.pop("playback", None)  # it described the untimed samples
@@ -157,6 +165,7 @@ def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | N
     playback summary is ``diagnostics["playback"]``.
     """
     lim = motion_limits(path, limits)
+    _guard_size(path, dt)
     if collision_model is None:
         return _time_once(path, policy, lim, dt, smooth_sigma), None
     from retarget.playback import check_playback
@@ -319,23 +328,19 @@ def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigm
 
 
 def verify_motion(path: JointPath, limits: Limits | None = None):
-    """Re-verify a timed motion from its samples and stored limits -> :class:`solvers.timing.TimingCheck`.
+    """Re-verify a timed motion from its samples -> :class:`solvers.timing.TimingCheck`.
 
-    Position limits come from ``limits`` (default: the robot variant's, if available).
+    All limits (position, velocity, acceleration) come from ``limits`` (default: the active
+    robot context's), never from the limits the motion file claims (docs/safety.md).
     """
     from solvers.timing import verify_samples
 
     if not path.is_timed:
         raise InputError("motion is not timed (no velocity_limits / acceleration_limits)", file=path.source or None)
-    lower = upper = None
-    try:
-        lim = motion_limits(path, limits)
-        lower, upper = lim.lower, lim.upper
-    except RetargetError:
-        pass
+    lim = motion_limits(path, limits)
     if path.n_frames > 1 and np.any(np.diff(path.times) <= 0):
         raise InputError("timed motion has repeated sample times", file=path.source or None)
-    return verify_samples(path.times, path.positions, path.velocity_limits, path.acceleration_limits, lower, upper)
+    return verify_samples(path.times, path.positions, lim.velocity, lim.acceleration, lim.lower, lim.upper)
 
 
 def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPath:

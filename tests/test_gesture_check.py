@@ -74,7 +74,8 @@ def test_check_reports_the_head_collision_and_passes_the_safe_gesture(gesture_di
 
 
 def test_execute_reports_colliding_samples_and_the_first_contact(gesture_dir: Path, capsys) -> None:
-    assert main(["execute", str(gesture_dir / "through_head.xml"), "--json"]) == 0
+    # exit 1: this sharp fixture is also faster than the profile's limits (execute says so, docs/safety.md)
+    assert main(["execute", str(gesture_dir / "through_head.xml"), "--json"]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["collision_samples"] > 0
     assert "Head" in out["playback"]["first_contact_pair"]
@@ -105,6 +106,7 @@ def test_execute_text_names_the_first_contact(tmp_path: Path, capsys) -> None:
     home_l = np.array([90.0, -55.0, -35.0])
     right = bump(np.array([90.0, -10.0, -10.0]), np.array([90.0, -75.0, -90.0]), 41)  # 2 s, folds into the head
     (tmp_path / "fold.xml").write_text(gesture_xml("fold", right, np.tile(home_l, (41, 1))))
-    assert main(["execute", str(tmp_path / "fold.xml"), "--start", "current"]) == 0
+    # exit 1: the fold is also about 2x faster than the profile allows (execute says so, docs/safety.md)
+    assert main(["execute", str(tmp_path / "fold.xml"), "--start", "current"]) == 1
     text = capsys.readouterr().out
     assert " 0 colliding samples" not in text and "first contact" in text and "Head" in text

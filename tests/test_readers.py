@@ -131,6 +131,10 @@ def test_kinect_v2_random_valid_round_trip(tmp_path, data) -> None:
     ticks = np.cumsum(steps)
     p = tmp_path / "r.csv"
     p.write_text("".join(kinect_v2_line(int(t), xyz[f], state[f]) for f, t in enumerate(ticks)))
+    if n > 1 and not any(steps[1:]):  # a recording with no duration is refused (docs/safety.md)
+        with pytest.raises(InputError, match="timestamps are equal"):
+            load(p)
+        return
     demo = load(p)
     assert demo.format == "kinect_v2"
     np.testing.assert_allclose(demo.times, (ticks - ticks[0]) / 1e7)
@@ -786,7 +790,8 @@ def test_split_rows_counts_cells_and_locates_the_bad_line(tmp_path) -> None:
     assert (err.value.frame, err.value.joint) == (1, "a")
     f.write_text("1,2,3,\n\n4,5,6\n")
     rows, lines = split_rows(f, 3, what="values", split=lambda t: [c for c in t.strip().split(",") if c])
-    assert rows == [["1", "2", "3"], ["4", "5", "6"]] and lines == [1, 3]
+    assert [[float(c) for c in r] for r in rows] == [[1, 2, 3], [4, 5, 6]] and lines == [1, 3]
+    np.testing.assert_array_equal(rows.array(), [[1, 2, 3], [4, 5, 6]])  # parsed while read: 8 bytes a value
 
 
 def test_msrc12_line_with_missing_values_is_located(tmp_path) -> None:

@@ -3,9 +3,10 @@
 Global options choose the robot profile every command works with (one mechanism for all of
 them): ``retarget [--robot-variant v1|v2] [--limits FILE] [--calibration FILE] COMMAND ...``,
 also settable through ``RETARGET_ROBOT_VARIANT``, ``RETARGET_LIMITS``, ``RETARGET_CALIBRATION``
-(an option wins over its variable). They build a :class:`retarget.robot.RobotProfile` that is
-active while the command runs: ``load_limits()`` / ``load_model()`` / ``load_collision_model()``
-use it and motions written record it. A sub-command option with ``dest="alias_robot_<key>"``
+(an option wins over its variable). They build a :class:`retarget.robot.RobotProfile` and from
+it the one :class:`retarget.robot.RobotContext` that is active while the command runs:
+``load_limits()`` / ``load_model()`` / ``load_collision_model()`` / ``home_pose()`` read it and
+motions written record its profile. Nothing in an input file changes it (docs/safety.md). A sub-command option with ``dest="alias_robot_<key>"``
 (e.g. ``retarget run --calibration``) is an alias of the global one.
 """
 
@@ -18,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import retarget
+from retarget.cli._io import OUTPUTS, add_mkdir_options, check_outputs
 
 #: Sub-commands in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -36,6 +38,7 @@ COMMANDS: tuple[str, ...] = (
     "record",
     "gestures",
     "convert",
+    "studio",
 )
 
 
@@ -67,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built yet
             raise
         module.register(sub)
+        if name in sub.choices:
+            add_mkdir_options(sub.choices[name], {d for d, kind in OUTPUTS.get(name, {}).items() if kind == "file"})
     return parser
 
 
@@ -110,11 +115,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     from retarget.errors import RetargetError
-    from retarget.robot import using_profile
+    from retarget.robot import RobotProfile, using_profile
     from solvers.errors import SolverError
 
     try:
-        with using_profile(robot_profile(args)):
+        check_outputs(args)  # before any work: a bad --out must not cost the results
+        # one explicit robot context for the whole command (the stock V1 if nothing is configured)
+        with using_profile(robot_profile(args) or RobotProfile()):
             code = int(args.func(args) or 0)
         sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
         return code
@@ -125,11 +132,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, as other command-line tools report it
     except (RetargetError, SolverError) as exc:
-        print(f"retarget {args.command}: error: {exc}", file=sys.stderr)
+        from retarget.errors import one_line
+
+        print(f"retarget {args.command}: error: {one_line(exc, 1000)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file system refusal: read-only, full disk, wrong type of path
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"retarget {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
+    except (RecursionError, MemoryError) as exc:
+        what = "input nested too deeply" if isinstance(exc, RecursionError) else "out of memory"
+        print(f"retarget {args.command}: error: {what}; see docs/safety.md for the input bounds", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - last resort: one line, not a traceback (RETARGET_DEBUG=1 shows it)
+        import os
+
+        if os.environ.get("RETARGET_DEBUG"):
+            raise
+        print(f"retarget {args.command}: internal error ({type(exc).__name__}: {str(exc)[:200]}); "
+              "set RETARGET_DEBUG=1 for the traceback and please report it", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

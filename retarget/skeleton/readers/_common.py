@@ -9,6 +9,7 @@ the arms are there.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -28,12 +29,11 @@ KINECT_TO_PERFORMER = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0
 
 
 def read_text(path: str | Path) -> str:
-    """The whole file as text; empty or unreadable files raise :class:`InputError`."""
+    """The whole file as text; empty, unreadable, non-regular or too large files raise :class:`InputError`."""
+    from retarget.bounds import read_bytes_bounded
+
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror or exc})", file=str(p)) from None
+    raw = read_bytes_bounded(p, what="recording")  # a regular file within the size bound (no FIFO)
     if not raw.strip():
         raise InputError("file is empty", file=str(p))
     try:
@@ -49,7 +49,9 @@ def parse_float(text: str, *, file: str, line: int, what: str = "value",
     try:
         v = float(text)
     except ValueError:
-        raise InputError(f"{what} {text.strip()!r} is not a number", file=file, line=line,
+        cell = text.strip()  # shortened: a message must not reproduce a file that is not a recording
+        cell = cell if len(cell) <= 24 else cell[:20] + "..."
+        raise InputError(f"{what} {cell!r} is not a number", file=file, line=line,
                          frame=frame, joint=joint) from None
     if not math.isfinite(v):
         raise InputError(f"{what} is {text.strip()}", file=file, line=line, frame=frame,
@@ -57,24 +59,74 @@ def parse_float(text: str, *, file: str, line: int, what: str = "value",
     return v
 
 
+class ParsedRows(Sequence):
+    """Rows of numbers parsed while reading (8 bytes a value, not a Python string a cell).
+
+    What :func:`split_rows` returns: a sequence of rows (each the row's cells as strings, so
+    :func:`rows_to_array` can still name a bad cell) whose numbers are already in one flat
+    ``array('d')``. Only rows with a cell that is not a finite number keep their text.
+    """
+
+    def __init__(self, n_values: int) -> None:
+        self.n_values = n_values
+        self.values = array.array("d")
+        self.bad: dict[int, list[str]] = {}
+        self._count = 0
+
+    def append(self, cells: list[str]) -> None:
+        try:
+            vals = list(map(float, cells))
+            if not all(map(math.isfinite, vals)):
+                raise ValueError
+        except ValueError:
+            self.bad[self._count] = cells
+            vals = [math.nan] * self.n_values
+        self.values.extend(vals)
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, i):  # noqa: ANN001, ANN204 - Sequence protocol
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self._count))]
+        if i < 0:
+            i += self._count
+        if not 0 <= i < self._count:
+            raise IndexError(i)
+        if i in self.bad:
+            return self.bad[i]
+        return [repr(v) for v in self.values[i * self.n_values:(i + 1) * self.n_values]]
+
+    def array(self) -> np.ndarray:
+        return np.frombuffer(self.values, dtype=float).reshape(self._count, self.n_values)
+
+
 def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Sequence[int],
                   describe: Any) -> np.ndarray:
     """Convert rows of equal length to a float array, locating the first bad cell.
 
     Args:
-        rows: string cells, all of one length.
+        rows: string cells, all of one length (or :class:`ParsedRows`).
         first_line: 1-based file line number of each row.
         describe: ``describe(row_index, column) -> (what, joint, frame)`` used to
             name a bad cell in the error.
     """
-    try:
-        arr = np.array(rows, dtype=float)
-    except ValueError:
+    if isinstance(rows, ParsedRows):
+        if not rows.bad:
+            return rows.array()
         arr = None
+        order = sorted(rows.bad)
+    else:
+        try:
+            arr = np.array(rows, dtype=float)
+        except ValueError:
+            arr = None
+        order = range(len(rows))
     if arr is not None and np.isfinite(arr).all():
         return arr
-    for i, row in enumerate(rows):
-        for c, cell in enumerate(row):
+    for i in order:
+        for c, cell in enumerate(rows[i]):
             what, joint, frame = describe(i, c)
             parse_float(cell, file=file, line=first_line[i], what=what, joint=joint, frame=frame)
     raise AssertionError("unreachable: a bad cell must have been found")  # pragma: no cover
@@ -83,7 +135,7 @@ def rows_to_array(rows: Sequence[Sequence[str]], *, file: str, first_line: Seque
 def split_rows(path: str | Path, n_values: int, *, what: str,
                split: Callable[[str], list[str]] = str.split,
                locate: Callable[[int], Mapping[str, Any]] = lambda k: {"frame": k},
-               ) -> tuple[list[list[str]], list[int]]:
+               ) -> tuple[ParsedRows, list[int]]:
     """The cells of every non-blank line of a text file; each line must hold ``n_values``.
 
     Args:
@@ -92,14 +144,14 @@ def split_rows(path: str | Path, n_values: int, *, what: str,
         locate: row index -> ``frame``/``joint`` keywords of that error.
 
     Returns:
-        ``(rows, line_numbers)``: the string cells (for :func:`rows_to_array`) and
-        each row's 1-based line number.
+        ``(rows, line_numbers)``: the rows (:class:`ParsedRows`, for :func:`rows_to_array`)
+        and each row's 1-based line number.
 
     Raises:
         InputError: empty/unreadable file, or a line with another number of cells.
     """
     file = str(path)
-    rows: list[list[str]] = []
+    rows = ParsedRows(n_values)
     line_numbers: list[int] = []
     for k, (lineno, text) in enumerate(split_lines(read_text(path))):
         cells = split(text)
@@ -124,6 +176,19 @@ def check_times(times: np.ndarray, *, file: str, line_of: Any, scale: float = 1.
         raise InputError(f"timestamp goes backwards ({times[f - 1]!r} -> {times[f]!r})",
                          file=file, line=line_of(f), frame=f)
     return (times - times[0]) * scale
+
+
+def check_recording_times(times: np.ndarray, *, file: str) -> None:
+    """Refuse absurd recordings: all timestamps equal, or beyond the bounds of :mod:`retarget.bounds`
+    (duration, frame count, gap between frames: e.g. an 11-day clock jump inside one take)."""
+    from retarget.bounds import check_times as check_bounds
+
+    if times.size > 1 and times[-1] == times[0]:
+        raise InputError(f"all {times.size} timestamps are equal: the recording has no duration "
+                         "(a broken clock or a wrong time column?)", file=file)
+    gap = float(np.max(np.diff(times))) if times.size > 1 else 0.0
+    if times.size:
+        check_bounds(float(times[0]), float(times[-1]), int(times.size), gap, file=file)
 
 
 def build_demonstration(
@@ -193,6 +258,8 @@ def build_demonstration(
         p = p @ np.asarray(to_performer, dtype=float).T
     if scale != 1.0:
         p = p * scale
+    times = np.asarray(times, dtype=float)
+    check_recording_times(times, file=file)
     meta = dict(metadata or {})
     meta.setdefault("source_joints", {n: source_names[canonical_of[n]] for n in names
                                       if n in canonical_of})
@@ -202,7 +269,7 @@ def build_demonstration(
     return Demonstration(
         positions=p,
         joint_names=names,
-        times=np.asarray(times, dtype=float),
+        times=times,
         valid=v,
         confidence=np.clip(c, 0.0, 1.0),
         source=file,
