@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from retarget.cli._ros_common import add_master_option, apply_master
+
+
+#: exit status when the watchdog (or the online check) stopped the motion
+EXIT_STOPPED = 3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Refuse a motion failing the limit/collision checks (unless --force), move from the "
         "measured pose to its first frame (retarget.timing.transition: time-optimal within the joint limits, "
         "collision-checked, through home if the straight move collides), stream whole-part commands at "
-        "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states.",
+        "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states. "
+        "Every command and the move to it is checked (limits, velocity, self-collision at <= 5 ms); a "
+        "watchdog stops on joint states older than 0.3 s, tracking error beyond 20 deg or readings "
+        "outside the limits (exit 3, holding the last checked command).",
     )
     p.add_argument("motion", help="motion JSON (retarget.motion)")
     p.add_argument("--robot", choices=("ros", "sim"), default="ros",
@@ -126,17 +134,21 @@ def _play(args: argparse.Namespace, path) -> int:  # noqa: ANN001 - JointPath
     try:
         report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
                       transition_speed=args.transition_speed,
-                      collision_model=None if args.force else collision_model)
+                      collision_model=None if args.force else collision_model, verify=not args.force)
     except VerificationError as exc:
         raise VerificationError(f"{exc}; move the robot clear of its body first "
                                 "(--force plays the straight move unchecked)") from None
     move = report.transition
     print(f"play: transition {move['duration_s']:.2f} s"
           + (f" via {move['via']}" if move.get("via") else "")
-          + (", collision-checked" if move.get("collision_checked") else ""))
+          + (", collision-checked" if move.get("collision_checked") else "")
+          + (f", leaving a colliding start pose in {move['escape_ticks']} ticks of rising clearance"
+             if move.get("escape_ticks") else ""))
     summary = report.summary()
     if report.interrupted:
         print("play: interrupted, holding the current pose")
+    elif report.stopped is not None:
+        pass  # reported last, in one line
     elif args.home_after:
         robot.home()
     print(f"play: {summary['ticks']} commands in {summary['duration_s']:.2f} s; "
@@ -150,4 +162,8 @@ def _play(args: argparse.Namespace, path) -> int:  # noqa: ANN001 - JointPath
         write_atomic(Path(args.report), json.dumps(summary, indent=1))
     if args.dry_run:
         print(f"play: dry run written to {robot.save(args.dry_run)}")
+    if report.stopped is not None:
+        print(f"play: STOPPED after {summary['ticks']} commands: {report.stopped}; "
+              "holding the last checked command", file=sys.stderr)
+        return EXIT_STOPPED
     return 130 if report.interrupted else 0

@@ -121,6 +121,126 @@ def reference_at(motion: JointPath, t: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return r, v
 
 
+class TrackingLaw:
+    """The time-indexed PID law of :class:`TrackingGains` for ``n`` joints at period ``dt_s``.
+
+    ``u = r + T_ff ṙ + Kp e + Ki clip(∫e dt, ±integral_limit) + Kd ė``, ``e = r - y``
+    (radians, seconds). The clock is the caller's tick: nothing here waits.
+    """
+
+    def __init__(self, gains: TrackingGains, n: int, dt_s: float, feedforward_s: float = 0.0) -> None:
+        self.gains, self.dt_s, self.feedforward_s = gains, float(dt_s), float(feedforward_s)
+        self._integral = np.zeros(n)
+        self._e_prev: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the integral and the previous error (the next call starts afresh)."""
+        self._integral[:] = 0.0
+        self._e_prev = None
+
+    def __call__(self, ref: np.ndarray, vel: np.ndarray | None, y: np.ndarray) -> np.ndarray:
+        g, dt = self.gains, self.dt_s
+        e = ref - y
+        self._integral = np.clip(self._integral + e * dt, -g.integral_limit_rad, g.integral_limit_rad)
+        e_dot = np.zeros_like(e) if self._e_prev is None else (e - self._e_prev) / dt
+        self._e_prev = e
+        ff = 0.0 if vel is None else self.feedforward_s * vel
+        return ref + ff + g.kp * e + g.ki * self._integral + g.kd * e_dot
+
+
+@dataclass(frozen=True)
+class TrackingRun:
+    """What one run of :func:`track` read and sent (radians; ``K`` ticks actually run).
+
+    Attributes:
+        times: ``(K,)`` the robot's ``time_s`` at each command, s from the first tick.
+        reference / measured / commanded: ``(K, n)``.
+        state_age_s: ``(K,)`` age of the joint state read at each tick (0 for a simulation).
+        stopped: why the loop stopped early (a watchdog or a refused command), else None.
+        interrupted: Ctrl-C or the ``stop`` event.
+    """
+
+    times: np.ndarray
+    reference: np.ndarray
+    measured: np.ndarray
+    commanded: np.ndarray
+    state_age_s: np.ndarray
+    stopped: str | None = None
+    interrupted: bool = False
+
+
+class StopMotion(Exception):
+    """Raised by a ``shape`` or ``watchdog`` callback of :func:`track`: stop, for the reason given."""
+
+
+def track(
+    robot: Any,
+    reference: np.ndarray,
+    *,
+    velocity: np.ndarray | None = None,
+    law: TrackingLaw | None = None,
+    pid_active: np.ndarray | None = None,
+    shape: Any = None,
+    watchdog: Any = None,
+    stop: Any = None,
+) -> TrackingRun:
+    """The one time-indexed tracking loop (simulator and ROS player): tick ``k`` sends a command for ``reference[k]``.
+
+    Per tick: ``y = robot.read()``; ``watchdog(k, y, state_age)`` may raise
+    :class:`StopMotion`; the command is ``reference[k]``, or ``law(reference[k],
+    velocity[k], y)`` where ``pid_active[k]`` (default: every tick); ``shape(k, u)``
+    returns what may be sent (or raises :class:`StopMotion`); ``robot.command``;
+    ``robot.tick()``. Nothing is ever sent after a stop. ``state_age`` is
+    ``robot.state_age_s()`` when the robot has it (ROS), else 0.
+
+    Args:
+        robot: a :class:`~retarget.execution.interface.RobotInterface`.
+        reference: ``(K, n)`` rad, one row per control tick.
+        velocity: ``(K, n)`` rad/s for the law's feedforward (None: none).
+        law: None streams the references (no feedback).
+        stop: a ``threading.Event``; when set, the loop ends as on Ctrl-C.
+    """
+    reference = np.asarray(reference, dtype=float)
+    n_ticks, n = reference.shape
+    active = np.ones(n_ticks, dtype=bool) if pid_active is None else np.asarray(pid_active, dtype=bool)
+    age_of = getattr(robot, "state_age_s", None)
+    times, meas, cmds, ages = [], [], [], []
+    stopped: str | None = None
+    interrupted = False
+    t0 = robot.time_s
+    was_active = False
+    try:
+        for k in range(n_ticks):
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
+            y = np.asarray(robot.read(), dtype=float)
+            age = float(age_of()) if age_of is not None else 0.0
+            if watchdog is not None:
+                watchdog(k, y, age)
+            u = reference[k]
+            if law is not None and active[k]:
+                if not was_active:
+                    law.reset()
+                u = law(reference[k], None if velocity is None else velocity[k], y)
+            was_active = law is not None and bool(active[k])
+            if shape is not None:
+                u = shape(k, u)
+            sent = robot.command(u)
+            times.append(robot.time_s - t0)
+            meas.append(y)
+            ages.append(age)
+            cmds.append(np.asarray(u if sent is None else sent, dtype=float))
+            robot.tick()
+    except StopMotion as exc:
+        stopped = str(exc)
+    except KeyboardInterrupt:
+        interrupted = True
+    k = len(times)
+    return TrackingRun(times=np.asarray(times), reference=reference[:k].copy(),
+                       measured=np.asarray(meas).reshape(k, n), commanded=np.asarray(cmds).reshape(k, n),
+                       state_age_s=np.asarray(ages), stopped=stopped, interrupted=interrupted)
+
+
 def _track(motion: JointPath, robot: Any, gains: TrackingGains, ff_s: float, settle_s: float,
            lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     rate = robot.control_rate_hz
@@ -128,23 +248,9 @@ def _track(motion: JointPath, robot: Any, gains: TrackingGains, ff_s: float, set
     n_ticks = int(np.floor((motion.duration_s + settle_s) * rate + 1e-9)) + 1
     times = np.arange(n_ticks) * dt
     ref, vel = reference_at(motion, times)
-    n = ref.shape[1]
-    meas = np.empty((n_ticks, n))
-    cmd = np.empty((n_ticks, n))
-    e_int = np.zeros(n)
-    e_prev = None
-    for k in range(n_ticks):
-        y = robot.read()
-        e = ref[k] - y
-        e_int = np.clip(e_int + e * dt, -gains.integral_limit_rad, gains.integral_limit_rad)
-        e_dot = np.zeros(n) if e_prev is None else (e - e_prev) / dt
-        u = ref[k] + ff_s * vel[k] + gains.kp * e + gains.ki * e_int + gains.kd * e_dot
-        u = np.clip(u, lower, upper)
-        robot.command(u)
-        meas[k], cmd[k] = y, u
-        e_prev = e
-        robot.tick()
-    return times, ref, meas, cmd
+    run = track(robot, ref, velocity=vel, law=TrackingLaw(gains, ref.shape[1], dt, ff_s),
+                shape=lambda _k, u: np.clip(u, lower, upper))
+    return times, ref, run.measured, run.commanded
 
 
 def execute_timed(

@@ -39,6 +39,14 @@ class PidGains:
     kd: float = 0.0
     windup_rad: float = 0.017453292519943295
 
+    def tracking_gains(self):
+        """The same law as :class:`retarget.execution.tracking.TrackingGains` (no feedforward):
+        ``clip(∫ ki e dt, ±W)`` is ``ki * clip(∫ e dt, ±W / ki)``."""
+        from retarget.execution.tracking import TrackingGains
+
+        limit = self.windup_rad / self.ki if self.ki > 0 else float("inf")
+        return TrackingGains(kp=self.kp, ki=self.ki, kd=self.kd, feedforward_s=0.0, integral_limit_rad=limit)
+
 
 # ---------------------------------------------------------------- checking
 @dataclass(frozen=True)
@@ -65,29 +73,42 @@ def default_collision_model(variant: str | None = None) -> Any | None:
     return load_collision_model(load_model(variant=variant))
 
 
-def model_clearance(variant: str | None = None, collision_model: Any | None = None) -> ClearanceFn | None:
+class ModelClearance:
+    """``q -> (clearance m, pair)`` of a collision model, with :meth:`batch` for many at once."""
+
+    def __init__(self, collision_model: Any) -> None:
+        from retarget.ros.limits import command_limits
+        from retarget.ros.safety import SendChecker
+
+        self.checker = SendChecker(command_limits(), collision_model)
+
+    def batch(self, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
+        return self.checker.clearances(Q)
+
+    def __call__(self, q: np.ndarray) -> tuple[float, str]:
+        c, pairs = self.checker.clearances(np.asarray(q, dtype=float)[None])
+        return float(c[0]), pairs[0]
+
+
+def model_clearance(variant: str | None = None, collision_model: Any | None = None) -> ModelClearance | None:
     """``q -> (clearance m, pair)`` from ``collision_model`` (default: the robot's), or None if none is installed."""
     cm = collision_model if collision_model is not None else default_collision_model(variant)
-    if cm is None:
-        return None
+    return None if cm is None else ModelClearance(cm)
 
-    def clearance(q: np.ndarray) -> tuple[float, str]:
-        c = cm.min_clearance(np.asarray(q, dtype=float))
-        value, which = c if isinstance(c, tuple) else (c, None)
-        pair = getattr(which, "pair", which)
-        return float(value), "" if pair is None else f"{getattr(pair, 'a', pair)}-{getattr(pair, 'b', '')}"
 
-    return clearance
+def _batch_clearance(clearance: ClearanceFn, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    batch = getattr(clearance, "batch", None)
+    if batch is not None:
+        return batch(Q)
+    values = [clearance(q) for q in Q]
+    return np.array([v[0] for v in values], dtype=float), [str(v[1]) for v in values]
 
 
 def worst_clearance(positions: np.ndarray, clearance: ClearanceFn) -> tuple[float, str, int]:
     """Smallest clearance over the rows of ``positions``: ``(metres, pair, row)``."""
-    worst, pair, row = float("inf"), "", -1
-    for k, q in enumerate(positions):
-        c, p = clearance(q)
-        if c < worst:
-            worst, pair, row = c, p, k
-    return worst, pair, row
+    c, pairs = _batch_clearance(clearance, np.atleast_2d(positions))
+    row = int(np.argmin(c))
+    return float(c[row]), pairs[row], row
 
 
 _DEFAULT = object()
@@ -137,10 +158,21 @@ def check_motion(
     if clearance is None:
         notes.append("collision model not installed: clearance NOT checked")
     else:
-        worst, pair, row = worst_clearance(q, clearance)  # type: ignore[arg-type]
-        notes.append(f"clearance checked on {len(q)} frames: worst {worst * 1000:.1f} mm ({pair}, frame {row})")
+        from retarget.ros.safety import densify
+
+        # the frames and the straight moves between them, <= 5 ms apart (what the servos are asked to do)
+        dense, row = densify(q, p.times) if not problems else (q, np.arange(len(q)))
+        c, pairs = _batch_clearance(clearance, dense)  # type: ignore[arg-type]
+        k = int(np.argmin(c))
+        worst = float(c[k])
+        on_frame = k == 0 or row[k] != row[k - 1] or k + 1 == len(row) or row[k + 1] != row[k]
+        at = f"frame {row[k]}" if on_frame else f"the straight move from frame {row[k] - 1} to frame {row[k]}"
+        notes.append(f"clearance checked on {len(q)} frames and the moves between them ({len(dense)} samples "
+                     f"<= 5 ms apart): worst {worst * 1000:.1f} mm ({pairs[k]}, {at})")
         if worst < 0:
-            problems.append(f"self-collision: clearance {worst * 1000:.1f} mm at frame {row} ({pair})")
+            frames_clear = bool(np.all(_batch_clearance(clearance, q)[0] >= 0))  # type: ignore[arg-type]
+            why = "; every frame is clear, the move between them passes through the body" if frames_clear else ""
+            problems.append(f"self-collision: clearance {worst * 1000:.1f} mm at {at} ({pairs[k]}){why}")
     return MotionCheck(not problems, tuple(problems), clearance is not None, worst, tuple(notes))
 
 
@@ -188,9 +220,11 @@ def resample(path: JointPath, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
 class PlaybackReport:
     """What was sent and measured. Angles radians, times seconds from the first tick.
 
-    ``phase`` per tick: 0 transition, 1 motion, 2 settle. Tracking error pairs
-    the reference of tick k with the measurement read at tick k+1 (the last
-    measurement before the next command, as the paper's evaluation does).
+    ``phase`` per tick: 0 transition (with any escape from a colliding start), 1 motion,
+    2 settle. Tracking error pairs the reference of tick k with the measurement read at
+    tick k+1 (the last measurement before the next command, as the paper's evaluation does).
+    ``stopped``: the watchdog's (or the online check's) reason when it stopped the motion;
+    ``state_age_s``: age of the joint state read at each tick.
     """
 
     times: np.ndarray
@@ -203,12 +237,34 @@ class PlaybackReport:
     final_measured: np.ndarray
     guard: dict[str, Any] = field(default_factory=dict)
     transition: dict[str, Any] = field(default_factory=dict)
+    stopped: str | None = None
+    state_age_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    safety: dict[str, Any] = field(default_factory=dict)
 
     @property
     def tracking_error(self) -> np.ndarray:
         """``(ticks-1, joints)`` reference minus the next measurement, motion phase only."""
         e = self.reference[:-1] - self.measured[1:]
         return e[self.phase[:-1] == 1]
+
+    def lag_aligned_error(self, max_lag_ticks: int = 15) -> tuple[int, np.ndarray]:
+        """``(lag, error)``: the reference shifted by the delay (in ticks, 0..``max_lag_ticks``)
+        that best explains the measurements, and what is left, motion phase only.
+
+        A robot that follows late (servo lag, transport, a busy computer) leaves little
+        after the shift; an offset (a calibration error) stays whole.
+        """
+        motion = np.flatnonzero(self.phase == 1)
+        best: tuple[float, int, np.ndarray] | None = None
+        for lag in range(max_lag_ticks + 1):
+            k = motion[motion + 1 + lag < len(self.measured)]
+            if k.size == 0:
+                break
+            e = self.reference[k] - self.measured[k + 1 + lag]
+            worst = float(np.max(np.abs(e)))
+            if best is None or worst < best[0]:
+                best = (worst, lag, e)
+        return (0, np.zeros((0, self.reference.shape[1]))) if best is None else (best[1], best[2])
 
     def summary(self) -> dict[str, Any]:
         e = self.tracking_error
@@ -217,14 +273,22 @@ class PlaybackReport:
             "ticks": int(self.times.size),
             "duration_s": float(self.times[-1]) if self.times.size else 0.0,
             "interrupted": self.interrupted,
+            "stopped": self.stopped,
             "final_error_deg": dict(zip(QT_JOINT_NAMES, deg(self.final_target - self.final_measured).round(3).tolist())),
             "guard": self.guard,
             "transition": self.transition,
+            "safety": self.safety,
+            "max_state_age_s": float(self.state_age_s.max()) if self.state_age_s.size else 0.0,
+            "max_tick_interval_s": float(np.diff(self.times).max()) if self.times.size > 1 else 0.0,
         }
         if e.size:
             out["tracking_rms_deg"] = float(deg(np.sqrt(np.mean(e**2))))
             out["tracking_max_deg"] = float(deg(np.max(np.abs(e))))
             out["tracking_rms_deg_per_joint"] = dict(zip(QT_JOINT_NAMES, deg(np.sqrt(np.mean(e**2, axis=0))).round(3).tolist()))
+            lag, rest = self.lag_aligned_error()
+            if rest.size:
+                out["tracking_lag_ticks"] = lag
+                out["tracking_max_deg_lag_aligned"] = float(deg(np.max(np.abs(rest))))
         return out
 
 
@@ -233,7 +297,8 @@ class PlaybackPlan:
     """References per control tick and their phase (0 transition, 1 motion, 2 settle), radians.
 
     ``transition`` describes the move to the first frame: duration (s), route
-    (``via``: None straight, ``"home"`` through home) and whether it was collision-checked.
+    (``via``: None straight, ``"home"`` through home), whether it was collision-checked,
+    and ``escape_ticks``: the leading ticks that leave a colliding start pose.
     """
 
     references: np.ndarray
@@ -243,19 +308,31 @@ class PlaybackPlan:
 
 def plan(
     q_start: np.ndarray, path: JointPath, limits: CommandLimits, *, rate_hz: float, transition_speed: float = 0.5,
-    settle_s: float = 1.0, collision_model: Any | None = None,
+    settle_s: float = 1.0, collision_model: Any | None = None, checker: Any | None = None,
 ) -> PlaybackPlan:
-    """Move (:func:`transition_move`, sampled at ``rate_hz``), the motion resampled at ``rate_hz``, a settle."""
+    """Escape (if ``q_start`` collides, :func:`retarget.ros.safety.plan_escape`), move
+    (:func:`transition_move`, sampled at ``rate_hz``), the motion resampled at ``rate_hz``, a settle."""
+    from retarget.ros.safety import SendChecker, plan_escape
+
     _, motion = resample(path, rate_hz)
-    move_path = transition_move(q_start, motion[0], limits, speed_fraction=transition_speed,
+    escape = None
+    if collision_model is not None:
+        checker = checker if checker is not None else SendChecker(limits, collision_model)
+        escape = plan_escape(q_start, checker, rate_hz=rate_hz)
+    q_from = q_start if escape is None else escape[-1]
+    move_path = transition_move(q_from, motion[0], limits, speed_fraction=transition_speed,
                                 collision_model=collision_model)
     _, move = resample(move_path, rate_hz)
+    if escape is not None:
+        move = np.vstack([escape[:-1], move])
     settle = np.repeat(motion[-1:], max(1, int(round(settle_s * rate_hz))), axis=0)
     refs = np.vstack([move, motion, settle])
     phase = np.concatenate([np.zeros(len(move)), np.ones(len(motion)), np.full(len(settle), 2)]).astype(int)
     route = move_path.diagnostics.get("transition", {})
-    info = {"duration_s": float(move_path.duration_s), "via": route.get("via"),
-            "collision_checked": bool(route.get("collision_checked", False)), "speed_fraction": float(transition_speed)}
+    info = {"duration_s": float(len(move) - 1) / rate_hz if len(move) > 1 else float(move_path.duration_s),
+            "via": route.get("via"),
+            "collision_checked": bool(route.get("collision_checked", False)), "speed_fraction": float(transition_speed),
+            "escape_ticks": 0 if escape is None else int(len(escape) - 1)}
     return PlaybackPlan(refs, phase, info)
 
 
@@ -270,13 +347,27 @@ def play(
     check_transition: Callable[[np.ndarray], None] | None = None,
     stop: threading.Event | None = None,
     collision_model: Any | None | object = _DEFAULT,
+    watchdog: Any | None = None,
+    tube_rad: float = np.radians(5.0),
+    verify: bool = True,
 ) -> PlaybackReport:
     """Move to the first frame, stream ``path`` at the robot's control rate, settle, report.
 
+    Before anything is sent, every planned command (transition, motion, settle) and the
+    straight moves between them (<= 5 ms) are checked against ``limits`` and
+    self-collision (:class:`~retarget.ros.safety.SendChecker`); a start pose already in
+    collision is left by a planned escape whose clearance rises monotonically, or refused.
+    In the loop (:func:`retarget.execution.tracking.track`) every command is kept within
+    ``tube_rad`` of the checked reference and within the limits and velocity limits
+    (:class:`~retarget.ros.safety.CommandTube`), and the move to it is checked again; the
+    :class:`~retarget.ros.safety.Watchdog` stops on stale joint states, tracking error or
+    readings outside the limits: the robot keeps its last checked command and the report
+    says why (``stopped``).
+
     Args:
         robot: a :class:`retarget.execution.interface.RobotInterface` (``read``,
-            ``command``, ``tick``, ``time_s``, ``control_rate_hz``), e.g.
-            :class:`~retarget.ros.backend.RosRobot` or ``SimulatedRobot``.
+            ``command``, ``tick``, ``time_s``, ``control_rate_hz``; optionally
+            ``state_age_s()``), e.g. :class:`~retarget.ros.backend.RosRobot` or ``SimulatedRobot``.
         path: the motion (radians); resampled to the control rate.
         pid: close an outer PID loop on the measured positions (None: stream references).
         transition_speed: speed and acceleration of the transition as a fraction of the limits.
@@ -284,68 +375,88 @@ def play(
         check_transition: called with the transition samples before anything is
             sent; raise (e.g. :class:`~retarget.errors.VerificationError`) to refuse.
         stop: when set, stop as on Ctrl-C.
-        collision_model: checks the transition and routes it through home if the
-            straight move collides (default: the robot's; None: straight, unchecked).
+        collision_model: checks the plan and every command, and routes the transition
+            through home if the straight move collides (default: the robot's; None: unchecked).
+        watchdog: :class:`~retarget.ros.safety.WatchdogConfig` (default bounds).
+        tube_rad: how far the PID may move a command from its checked reference.
+        verify: False (``play --force``) plays a plan that fails its pre-flight check;
+            commands still stay within the limits and the tube, and the watchdog runs.
 
     Raises:
-        VerificationError: the transition has no collision-free route (nothing is sent).
+        VerificationError: a reading outside the limits, stale joint states, or a plan that
+            fails its checks before the start (nothing is sent).
 
     On ``KeyboardInterrupt`` (Ctrl-C) or ``stop``, the robot is commanded to hold
     its measured pose and the report has ``interrupted=True``.
     """
+    from retarget.errors import VerificationError
+    from retarget.execution.tracking import TrackingLaw, track
+    from retarget.ros.safety import CommandTube, SafeCommander, SendChecker, Watchdog, WatchdogConfig
+
     limits = limits or command_limits()
     rate_hz = float(robot.control_rate_hz)
-    dt = 1.0 / rate_hz
     if collision_model is _DEFAULT:
         collision_model = default_collision_model()
+    checker = SendChecker(limits, collision_model)
+    config = watchdog or WatchdogConfig()
     q_start = np.asarray(robot.read(), dtype=float)
-    schedule = plan(q_start, path, limits, rate_hz=rate_hz, transition_speed=transition_speed, settle_s=settle_s,
-                    collision_model=collision_model)
+    age_of = getattr(robot, "state_age_s", None)
+    age = float(age_of()) if age_of is not None else 0.0
+    problem = Watchdog(config, limits, q_start[None]).reading_problem(q_start)
+    if age > config.max_state_age_s:
+        problem = f"joint states {age:.2f} s old (bound {config.max_state_age_s:g} s)"
+    if problem:
+        raise VerificationError(f"refusing to start: {problem}")
+    schedule = plan(limits.clip(q_start), path, limits, rate_hz=rate_hz, transition_speed=transition_speed,
+                    settle_s=settle_s, collision_model=collision_model, checker=checker)
     refs, phase = schedule.references, schedule.phase
     if check_transition is not None:
         check_transition(refs[phase == 0])
+    if not verify:
+        refs = np.clip(refs, limits.lower, limits.upper)
+    pre = checker.check(refs, np.arange(len(refs)) / rate_hz, allow_escape=True)
+    if not pre.ok and verify:
+        raise VerificationError(f"refusing to play: {pre.problem}")
 
-    times, cmds, meas = [], [], []
-    integral = np.zeros(len(QT_JOINT_NAMES))
-    prev_e: np.ndarray | None = None
-    interrupted = False
-    t0 = robot.time_s
-    try:
-        for k, ref in enumerate(refs):
-            if stop is not None and stop.is_set():
-                raise KeyboardInterrupt
-            q = np.asarray(robot.read(), dtype=float)
-            u = ref
-            if pid is not None and phase[k] > 0:
-                e = ref - q
-                integral = np.clip(integral + pid.ki * e * dt, -pid.windup_rad, pid.windup_rad)
-                de = np.zeros_like(e) if prev_e is None else (e - prev_e) / dt
-                u = ref + pid.kp * e + integral + pid.kd * de
-                prev_e = e
-            sent = robot.command(u)
-            times.append(robot.time_s - t0)
-            meas.append(q)
-            cmds.append(np.asarray(u if sent is None else sent, dtype=float))
-            robot.tick()
-    except KeyboardInterrupt:
-        interrupted = True
+    law = TrackingLaw(pid.tracking_gains(), refs.shape[1], 1.0 / rate_hz) if pid is not None else None
+    commander = SafeCommander(checker, CommandTube(limits, refs, rate_hz, tube_rad=tube_rad), rate_hz, refs[0])
+    dog = Watchdog(config, limits, refs)
+    run = track(robot, refs, law=law, pid_active=phase > 0, shape=commander, watchdog=dog, stop=stop)
+    if run.interrupted:
         hold = getattr(robot, "hold", None)
         if hold is not None:
             hold()
         else:
             robot.command(robot.read())
+    elif run.stopped is not None:
+        robot.command(commander.last)  # the last command that passed every check
     final = np.asarray(robot.read(), dtype=float)
-    n = len(times)
+    n = run.times.size
     guard = getattr(getattr(robot, "guard", None), "report", None)
+    safety = {
+        "checked_before_play": {"commands": int(len(refs)), "samples": pre.samples,
+                                "min_clearance_m": pre.min_clearance_m, "escape_ticks": pre.escape_rows},
+        "commands_shaped_by_tube": commander.tube.shaped, "commands_replaced_by_reference": commander.replaced,
+        "online_samples_checked": commander.checked_samples,
+        "min_command_clearance_m": None if not checker.collision_checked or n == 0 else commander.min_clearance_m,
+        "max_command_offset_deg": float(np.degrees(np.abs(run.commanded - refs[:n]).max())) if n else 0.0,
+        "tube_deg": float(np.degrees(tube_rad)),
+        "watchdog": {"max_state_age_s": config.max_state_age_s,
+                     "max_tracking_error_deg": float(np.degrees(config.max_tracking_error_rad)),
+                     "reading_tolerance_deg": float(np.degrees(config.reading_tolerance_rad))},
+    }
     return PlaybackReport(
-        times=np.asarray(times),
+        times=run.times,
         phase=phase[:n],
         reference=refs[:n],
-        commanded=np.asarray(cmds).reshape(n, -1),
-        measured=np.asarray(meas).reshape(n, -1),
-        interrupted=interrupted,
+        commanded=run.commanded,
+        measured=run.measured,
+        interrupted=run.interrupted,
         final_target=refs[n - 1] if n else q_start,
         final_measured=final,
         guard=guard.to_dict() if guard is not None else {},
         transition=schedule.transition,
+        stopped=run.stopped,
+        state_age_s=run.state_age_s,
+        safety=safety,
     )
