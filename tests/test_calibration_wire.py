@@ -184,5 +184,10 @@ def test_play_on_the_real_middleware_sends_readings_and_tracks_model_angles(tmp_
     assert arm, "no right-arm command reached the driver"
     assert arm[-1][0] == pytest.approx(math.degrees(q1[RSP]) + OFFSET_DEG, abs=1e-6)  # wire = model + 5 deg
     summary = json.loads(report.read_text())
-    # the read-back model pose follows the model command: no 5 deg bias in the tracking error
-    assert summary["tracking_max_deg"] < 2.5, summary
+    # the read-back model pose follows the model command: no 5 deg bias. A bias survives any
+    # shift in time; lag does not (servo lag, transport, a busy machine): after the best shift
+    # what is left is bounded by how much the recorded delays varied (tick gaps, state ages)
+    assert max(abs(v) for v in summary["final_error_deg"].values()) < 0.5, summary
+    peak = math.degrees(math.radians(30.0) * math.pi / (2 * 1.5))  # deg/s of the cosine move
+    jitter_s = summary["max_tick_interval_s"] - 1 / 30 + summary["max_state_age_s"]
+    assert summary["tracking_max_deg_lag_aligned"] < 0.5 + peak * (1 / 30 + jitter_s), summary

@@ -392,12 +392,12 @@ class RosRobot:
                 raise RobotConnectionError("no joint state received yet (call wait_for_state)")
             return self._q.copy()
 
-    def read_stamped(self) -> tuple[float, float, np.ndarray]:
-        """``(header stamp s, local receive time s (monotonic), positions rad)``."""
+    def state_age_s(self) -> float:
+        """Seconds since the newest joint state arrived (local monotonic clock, so the robot's
+        clock need not be synchronised with ours); infinite before the first one."""
         with self._lock:
-            if self._q is None:
-                raise RobotConnectionError("no joint state received yet (call wait_for_state)")
-            return self._stamp, self._received, self._q.copy()
+            received = self._received
+        return float("inf") if not np.isfinite(received) else time.monotonic() - received
 
     # ------------------------------------------------------------ command
     def command(self, q: Sequence[float]) -> np.ndarray | None:

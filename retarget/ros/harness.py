@@ -140,9 +140,10 @@ class RosGraph:
 
     @staticmethod
     def stop(proc: subprocess.Popen[bytes], timeout: float = 5.0) -> int | None:
-        """SIGINT the process group, then SIGKILL; returns the exit code."""
+        """SIGINT the process group, then SIGKILL (at once with ``timeout=0``); returns the exit code."""
         if proc.poll() is None:
-            for sig, wait in ((signal.SIGINT, timeout), (signal.SIGKILL, 2.0)):
+            steps = ((signal.SIGINT, timeout), (signal.SIGKILL, 2.0)) if timeout > 0 else ((signal.SIGKILL, 2.0),)
+            for sig, wait in steps:
                 try:
                     os.killpg(proc.pid, sig)
                 except ProcessLookupError:
