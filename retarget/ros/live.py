@@ -56,25 +56,6 @@ def _unit(v: np.ndarray) -> np.ndarray | None:
     return None if not np.isfinite(n) or n < 1e-9 else v / n
 
 
-def torso_rotation(pos: dict[str, np.ndarray]) -> np.ndarray:
-    """Columns = torso axes (x forward, y left, z up) in the performer frame.
-
-    y from the right to the left shoulder; z the spine (pelvis/torso to collar/neck)
-    made orthogonal to y; x = y × z.
-    """
-    y = _unit(pos["left_shoulder"] - pos["right_shoulder"])
-    if y is None:
-        raise InputError("shoulders coincide", joint="left_shoulder")
-    top = next((pos[n] for n in ("collar", "neck") if n in pos), (pos["left_shoulder"] + pos["right_shoulder"]) / 2)
-    bottom = next((pos[n] for n in ("pelvis", "torso") if n in pos), None)
-    spine = np.array([0.0, 0.0, 1.0]) if bottom is None else top - bottom
-    z = _unit(spine - np.dot(spine, y) * y)
-    if z is None:
-        z = _unit(np.array([0.0, 0.0, 1.0]) - y[2] * y)
-    x = np.cross(y, z)
-    return np.column_stack([x, y, z])
-
-
 def arm_angles(upper: np.ndarray, fore: np.ndarray, side: str, previous_pitch: float = 0.0) -> tuple[float, float, float]:
     """(ShoulderPitch, ShoulderRoll, ElbowRoll) in radians from unit arm directions in the torso frame.
 
@@ -104,11 +85,11 @@ class AnalyticArmRetargeter:
         self._prev = np.zeros(len(QT_JOINT_NAMES))
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
-        pos = {n: p for n, p in zip(joint_names, np.asarray(positions, dtype=float)) if np.all(np.isfinite(p))}
-        for name in REQUIRED:
-            if name not in pos:
-                raise InputError("joint missing from the skeleton", joint=name)
-        R = torso_rotation(pos)
+        from retarget.skeleton.body_frame import torso_rotation
+
+        demo = live_frame(positions, joint_names, t)
+        pos = {n: p for n, p, ok in zip(demo.joint_names, demo.positions[0], demo.valid[0]) if ok}
+        R = torso_rotation(demo)[0]
         q = self._prev.copy()
         idx = {n: i for i, n in enumerate(QT_JOINT_NAMES)}
         for side, prefix in (("right", "Right"), ("left", "Left")):
@@ -234,15 +215,16 @@ class CollisionFilter:
         return q
 
 
-def _one_frame_demo(positions: np.ndarray, joint_names: Sequence[str]) -> Demonstration:
-    positions = np.asarray(positions, dtype=float)[None]
-    valid = np.isfinite(positions).all(axis=2)
-    names = list(joint_names)
+def live_frame(positions: np.ndarray, joint_names: Sequence[str], t: float = 0.0) -> Demonstration:
+    """One live frame as a Demonstration (:func:`retarget.mapping.optimised.live.one_frame_demonstration`),
+    refused with one line when a joint of :data:`REQUIRED` is missing."""
+    from retarget.mapping.optimised.live import one_frame_demonstration
+
+    demo = one_frame_demonstration(positions, joint_names, t)
     for name in REQUIRED:
-        if name not in names or not valid[0, names.index(name)]:
+        if name not in demo.joint_names or not demo.valid[0, demo.joint_names.index(name)]:
             raise InputError("joint missing from the skeleton", joint=name)
-    return Demonstration(positions=np.where(valid[..., None], positions, 0.0), joint_names=tuple(joint_names),
-                         times=[0.0], valid=valid, confidence=valid.astype(float), format="live")
+    return demo
 
 
 class LinearFrameRetargeter:
@@ -260,38 +242,7 @@ class LinearFrameRetargeter:
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         from retarget.mapping.linear import retarget_linear
 
-        path = retarget_linear(_one_frame_demo(positions, joint_names), **self.options)
-        return path.reordered(QT_JOINT_NAMES).positions[0]
-
-
-class OptimisedFrameRetargeter:
-    """The optimised (QP) mapping, ``mode="streaming"``, solved on each frame alone (cold start).
-
-    Every output is inside the joint limits and clear of self-collision (the
-    mapping verifies both), but consecutive frames may land in different local
-    optima, so prefer a stateful live API of the QP mapping when there is one.
-
-    Args:
-        model / collision: robot model and collision model (default: the robot's), loaded once.
-        options: solver options of :func:`retarget.mapping.optimised.retarget_optimised`.
-    """
-
-    def __init__(self, model: Any | None = None, collision: Any | None = None, options: dict[str, Any] | None = None) -> None:
-        from retarget.robot import load_collision_model, load_model
-
-        self.model = model if model is not None else load_model()
-        self.collision = collision if collision is not None else load_collision_model(self.model)
-        self.options = options
-
-    def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
-        from retarget.mapping.optimised import retarget_optimised
-        from solvers.errors import SolverError
-
-        try:
-            path = retarget_optimised(_one_frame_demo(positions, joint_names), mode="streaming", model=self.model,
-                                      collision=self.collision, options=self.options)
-        except SolverError as exc:
-            raise InputError(f"optimised mapping failed on this frame ({exc})") from None
+        path = retarget_linear(live_frame(positions, joint_names, t), **self.options)
         return path.reordered(QT_JOINT_NAMES).positions[0]
 
 
@@ -299,7 +250,7 @@ class OptimisedFrameRetargeter:
 LIVE_METHODS: dict[str, str] = {
     "linear": "the paper's linear mapping, frame by frame",
     "optimised": "the optimised QP mapping, live: warm-started, velocity-bounded, collision-constrained "
-                 "(retarget.mapping.optimised.live_retargeter; solved per frame if that is not installed)",
+                 "(retarget.mapping.optimised.live_retargeter)",
     "analytic": "closed-form inverse of QTrobot's arm kinematics (no dependencies)",
 }
 
@@ -315,16 +266,14 @@ def make_retargeter(method: str = "linear", limits: CommandLimits | None = None,
     if method == "linear":
         inner, name = LinearFrameRetargeter(), "linear (per frame)"
     elif method == "optimised":
-        from retarget.mapping import optimised
+        from retarget.mapping.optimised import live_retargeter
         from retarget.robot import load_collision_model, load_model
 
         model = load_model()
         collision_model = load_collision_model(model)
-        make = getattr(optimised, "live_retargeter", None)
-        if make is not None:  # stateful, warm-started; velocity bounds and collision constraints on
-            inner, name = make(model=model, collision=collision_model, velocity_bounds=True), "optimised (live)"
-        else:
-            inner, name = OptimisedFrameRetargeter(model, collision_model), "optimised (per frame)"
+        # stateful, warm-started; velocity bounds and collision constraints on
+        inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True)
+        name = "optimised (live)"
     elif method == "analytic":
         inner, name = AnalyticArmRetargeter(limits), "analytic"
     else:
