@@ -33,6 +33,7 @@ COMMANDS: tuple[str, ...] = (
     "play",
     "live",
     "record",
+    "robot",
 )
 
 

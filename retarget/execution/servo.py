@@ -8,6 +8,7 @@ Per joint, with commanded position ``c`` and true position ``x`` (radians)::
 
     v = (c - x) / time_constant_s            # first-order lag toward the command
     v = clip(v, -max_velocity, +max_velocity)  # rate limit
+    |v| grows by at most max_acceleration * dt  # optional: speeding up is acceleration-limited
     v = 0 where |c - x| <= deadband_rad        # no motion inside the deadband
     x <- x + v * dt                            # integrated in sub-steps <= max_substep_s
 
@@ -33,6 +34,8 @@ class ServoConfig:
         noise_std_rad: standard deviation of the measurement noise.
         lower / upper: joint limits (rad) per joint, or None for unlimited.
         max_substep_s: longest integration step inside :meth:`ServoModel.step`.
+        max_acceleration: rad/s^2 (scalar, or one per joint) bounding how fast a joint speeds
+            up (braking is the lag's); None: no bound (the speed follows the lag at once).
     """
 
     time_constant_s: float = 0.08
@@ -42,6 +45,7 @@ class ServoConfig:
     lower: tuple[float, ...] | None = None
     upper: tuple[float, ...] | None = None
     max_substep_s: float = 0.005
+    max_acceleration: float | tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if not self.time_constant_s > 0:
@@ -52,6 +56,8 @@ class ServoConfig:
             raise ValueError("deadband_rad and noise_std_rad must be >= 0")
         if not self.max_substep_s > 0:
             raise ValueError("max_substep_s must be > 0")
+        if self.max_acceleration is not None and np.any(np.asarray(self.max_acceleration) <= 0):
+            raise ValueError("max_acceleration must be > 0")
 
 
 class ServoModel:
@@ -70,6 +76,9 @@ class ServoModel:
         self._lower = np.full(n, -np.inf) if config.lower is None else np.asarray(config.lower, float)
         self._upper = np.full(n, np.inf) if config.upper is None else np.asarray(config.upper, float)
         self._vmax = np.broadcast_to(np.asarray(config.max_velocity, float), (n,)).copy()
+        self._amax = None if config.max_acceleration is None else \
+            np.broadcast_to(np.asarray(config.max_acceleration, float), (n,)).copy()
+        self._v = np.zeros(n)
         self._x = np.clip(self._x, self._lower, self._upper)
         self._command = self._x.copy()
         self._rng = np.random.default_rng(seed)
@@ -103,8 +112,13 @@ class ServoModel:
             err = self._command - self._x
             v = np.clip(err / tau, -self._vmax, self._vmax)
             v[np.abs(err) <= self.config.deadband_rad] = 0.0
+            if self._amax is not None:  # speeding up is bounded; a reversal brakes at once, then speeds up
+                base = np.where(v * self._v > 0, np.abs(self._v), 0.0)
+                v = np.sign(v) * np.minimum(np.abs(v), base + self._amax * h)
             # never step past the set-point (exact for the lag when h << tau)
-            self._x = self._x + np.where(np.abs(v * h) > np.abs(err), err, v * h)
+            dx = np.where(np.abs(v * h) > np.abs(err), err, v * h)
+            self._x = self._x + dx
+            self._v = dx / h
         self.time_s += dt
         return self._x.copy()
 

@@ -324,6 +324,8 @@ class RosRobot:
         self._received = float("nan")
         self._state_event = threading.Event()
         self.state_count = 0
+        #: when a list, every joint state is appended as ``(header stamp s, model angles rad)``
+        self.state_log: list[tuple[float, np.ndarray]] | None = None
         self._pubs = {
             part: rospy.Publisher(topic, Float64MultiArray, queue_size=1) for part, topic in COMMAND_TOPICS.items()
         }
@@ -347,6 +349,8 @@ class RosRobot:
             self._stamp = msg.header.stamp.to_sec()
             self._received = time.monotonic()
             self.state_count += 1
+            if self.state_log is not None:
+                self.state_log.append((self._stamp, self._q.copy()))
         self._state_event.set()
 
     def _wait_for_subscribers(self) -> None:

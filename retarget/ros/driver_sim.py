@@ -45,9 +45,13 @@ class DriverServos:
     BRAKE holds it where it is.
     """
 
-    def __init__(self, q0: Sequence[float], limits: CommandLimits, time_constant_s: float = 0.08) -> None:
+    def __init__(self, q0: Sequence[float], limits: CommandLimits, time_constant_s: float = 0.08,
+                 accelerate: bool = False) -> None:
+        """``limits``: the servos' stops and top speeds (and, with ``accelerate``, how fast they
+        speed up: ``limits.acceleration``)."""
         self.limits = limits
         self.time_constant_s = time_constant_s
+        self.accelerate = accelerate
         self.velocity_percent = np.full(len(QT_JOINT_NAMES), 100.0)
         self.enabled = np.ones(len(QT_JOINT_NAMES), dtype=bool)
         self._build(np.asarray(q0, dtype=float), None)
@@ -60,6 +64,7 @@ class DriverServos:
             time_constant_s=self.time_constant_s,
             max_velocity=tuple(self.limits.velocity * self.velocity_percent / 100.0),
             lower=tuple(self.limits.lower), upper=tuple(self.limits.upper),
+            max_acceleration=tuple(self.limits.acceleration) if self.accelerate else None,
         )
         self.model = ServoModel(cfg, q, seed=None)
         if command is not None:
@@ -97,8 +102,12 @@ class DriverServos:
 class SimulatedDriver:
     """The node's logic (topics, services, logging) around a :class:`ServoModel`."""
 
-    def __init__(self, q0: np.ndarray, log: IO[str] | None, rate_hz: float = 30.0, calibration: Any = None) -> None:
-        """``q0``: initial pose in model angles (rad); ``calibration``: see ``backend.WireCalibration``."""
+    def __init__(self, q0: np.ndarray, log: IO[str] | None, rate_hz: float = 30.0, calibration: Any = None,
+                 servo_limits: Any = None) -> None:
+        """``q0``: initial pose in model angles (rad); ``calibration``: see ``backend.WireCalibration``;
+        ``servo_limits``: a limits YAML the simulated servos obey (stops, top speed and
+        acceleration: the robot's physics, e.g. to test ``retarget robot measure-limits``);
+        default: the model's stops and speeds, no acceleration bound."""
         from retarget.ros.env import import_rospy
         from retarget.ros.messages import (
             COMMAND_TOPICS, CONTROL_MODE_SERVICE, HOME_SERVICE, JOINT_STATE_TOPIC, VELOCITY_SERVICE,
@@ -114,11 +123,15 @@ class SimulatedDriver:
         # the servos move in the robot's readings: model limits shifted by the zero offsets
         self.wire = WireCalibration(calibration)
         model_limits = _calibrated_limits(None, calibration)
+        if servo_limits is not None:
+            from retarget.robot import load_limits
+
+            model_limits = load_limits(overrides=servo_limits).reordered(QT_JOINT_NAMES)
         self.limits = CommandLimits(model_limits.names, model_limits.lower + self.wire.zero_offset,
                                     model_limits.upper + self.wire.zero_offset, model_limits.velocity,
                                     model_limits.acceleration)
         self.home_reading = self.wire.to_wire(home_pose())
-        self.servo = DriverServos(self.wire.to_wire(q0), self.limits)
+        self.servo = DriverServos(self.wire.to_wire(q0), self.limits, accelerate=servo_limits is not None)
         self.rate_hz = rate_hz
         self.log = log
         self.lock = threading.Lock()
@@ -206,6 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--calibration", metavar="FILE", default=None,
                         help="per-robot calibration YAML: readings = model angle + zero offset, measured "
                              "stops (default: RETARGET_CALIBRATION, else none)")
+    parser.add_argument("--servo-limits", metavar="FILE", default=None,
+                        help="limits YAML the simulated servos obey (stops, velocity, acceleration), "
+                             "e.g. to test `retarget robot measure-limits` (default: the model's, no acceleration bound)")
     args = parser.parse_args(argv)
 
     from retarget.ros.env import import_rospy
@@ -216,7 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     q0 = np.radians(args.initial_deg) if args.initial_deg else home_pose()
     log = open(args.log, "a", encoding="utf-8") if args.log else None  # noqa: SIM115
     try:
-        driver = SimulatedDriver(q0, log, rate_hz=args.rate, calibration=args.calibration)
+        driver = SimulatedDriver(q0, log, rate_hz=args.rate, calibration=args.calibration,
+                                 servo_limits=args.servo_limits)
         print("driver_sim ready", flush=True)
         driver.spin()
     except KeyboardInterrupt:

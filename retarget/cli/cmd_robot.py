@@ -1,0 +1,67 @@
+"""``retarget robot measure-limits``: measure the robot's joint speed, acceleration and stops."""
+
+from __future__ import annotations
+
+import argparse
+
+from retarget.cli._ros_common import add_master_option, apply_master
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("robot", help="the robot itself: measure its limits",
+                       description="Commands that work on the robot rather than on motions.")
+    actions = p.add_subparsers(dest="robot_command", metavar="ACTION", required=True)
+    m = actions.add_parser(
+        "measure-limits", help="step each joint across its collision-free range; write a limits YAML",
+        description="For each joint alone (the others at home): move slowly to one end of its collision-free "
+        "range, step to the other end and back at the servo's own speed, and log the joint states. Writes the "
+        "plateau speed, the rising acceleration and any stop found (the joint settling short of its command) "
+        "as a partial limits YAML for `retarget --limits FILE`. The robot moves at full speed: clear the area.")
+    m.add_argument("--robot", choices=("ros",), default="ros", help="ros: QTrobot over ROS 1 (default)")
+    add_master_option(m)
+    m.add_argument("--joints", nargs="+", metavar="JOINT", help="joints to measure (default: all eight)")
+    m.add_argument("--out", required=True, metavar="FILE", help="limits YAML to write")
+    m.add_argument("--yes", action="store_true", help="confirm that the robot may move at full speed")
+    m.add_argument("--timeout", type=float, default=30.0, help="seconds a move may take to settle (default 30)")
+    m.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from retarget.errors import InputError, UnknownNameError
+    from retarget.motion import write_atomic
+    from retarget.robot import QT_JOINT_NAMES, active_profile
+
+    joints = tuple(args.joints or QT_JOINT_NAMES)
+    for j in joints:
+        if j not in QT_JOINT_NAMES:
+            raise UnknownNameError("joint", j, QT_JOINT_NAMES)
+    out = Path(args.out)
+    if out.is_dir() or not out.parent.is_dir():
+        raise InputError(f"--out {out}: need a file in an existing folder")
+    if not args.yes:
+        raise InputError("measure-limits steps every joint at the servo's full speed; clear the area around "
+                         "the robot and pass --yes")
+    apply_master(args)
+    from retarget.ros.backend import RosRobot
+    from retarget.ros.limits import command_limits
+    from retarget.ros.measure import limits_yaml, measure_limits
+    from retarget.ros.player import default_collision_model
+    from retarget.ros.safety import SendChecker
+
+    limits = command_limits()
+    checker = SendChecker(limits, default_collision_model())
+    robot = RosRobot(node_name="retarget_measure", limits=limits)
+    robot.wait_for_state()
+    print(f"measure-limits: robot {active_profile().label()}; joints {' '.join(joints)}")
+    found = measure_limits(robot, checker, joints, timeout_s=args.timeout,
+                           progress=lambda name: print(f"measure-limits: {name} ...", flush=True))
+    for m in found:
+        print(f"measure-limits: {m.joint}: {m.velocity * 57.29577951308232:.1f} deg/s, "
+              f"{m.acceleration * 57.29577951308232:.1f} deg/s^2"
+              + (f", lower stop {m.lower_stop * 57.29577951308232:.1f} deg" if m.lower_stop is not None else "")
+              + (f", upper stop {m.upper_stop * 57.29577951308232:.1f} deg" if m.upper_stop is not None else ""))
+    write_atomic(out, limits_yaml(found, robot=active_profile().label()))
+    print(f"measure-limits: wrote {out} (use it with: retarget --limits {out} ...)")
+    return 0

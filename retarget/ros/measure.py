@@ -1,0 +1,203 @@
+"""Measure a robot's joint speed, acceleration and stops from step moves (``retarget robot measure-limits``).
+
+No public rated speed exists for QTrobot's servos (QTROBOT_FACTS.md), so the profile's
+velocity and acceleration limits are guesses until measured. For each joint, alone, with
+the others at home:
+
+1. the collision-free interval of the joint within its limits is found (batch clearance on
+   a 0.5 deg grid, the connected clear part around home, 2 deg kept from its ends);
+2. the robot is moved slowly (30 % of the profile's speed, a checked straight move) to one
+   end, then *stepped* to the other end and back: a single command, so the servo runs at its
+   own top speed and acceleration;
+3. every joint state is logged with its header stamp; the speed is the plateau of the
+   finite-difference velocity (median of the samples above 80 % of the peak), the
+   acceleration the slope of a line fitted to the velocity while it rises from 15 % to 85 %
+   of the plateau (finite differences belong to the middle of their interval);
+4. a stop is found where the joint settles more than 1 deg short of the command.
+
+Angles radians, times seconds (the driver's stamps); the YAML is in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from retarget.errors import VerificationError
+from retarget.robot import QT_JOINT_NAMES
+
+#: settled: moved less than this over :data:`STILL_S` (rad)
+STILL_RAD = math.radians(0.05)
+STILL_S = 0.3
+#: a joint that settles this far short of its command has met a stop (rad)
+STOP_SHORT_RAD = math.radians(1.0)
+
+
+@dataclass(frozen=True)
+class JointMeasurement:
+    """One joint's measured figures (rad, rad/s, rad/s^2); ``*_reached`` where it settled."""
+
+    joint: str
+    velocity: float
+    acceleration: float
+    lower_commanded: float
+    upper_commanded: float
+    lower_reached: float
+    upper_reached: float
+    samples: int
+
+    @property
+    def lower_stop(self) -> float | None:
+        return self.lower_reached if self.lower_reached - self.lower_commanded > STOP_SHORT_RAD else None
+
+    @property
+    def upper_stop(self) -> float | None:
+        return self.upper_reached if self.upper_commanded - self.upper_reached > STOP_SHORT_RAD else None
+
+
+def clear_interval(checker: Any, q_base: np.ndarray, joint: int, *, grid_rad: float = math.radians(0.5),
+                   keep_off_rad: float = math.radians(2.0)) -> tuple[float, float]:
+    """The collision-free range of ``joint`` around ``q_base[joint]`` (others fixed), within the limits."""
+    lim = checker.limits
+    values = np.arange(lim.lower[joint], lim.upper[joint] + 1e-12, grid_rad)
+    values = np.unique(np.r_[values, lim.upper[joint], q_base[joint]])
+    Q = np.repeat(q_base[None], values.size, axis=0)
+    Q[:, joint] = values
+    clear = checker.clearances(Q)[0] >= 0.0
+    k = int(np.argmin(np.abs(values - q_base[joint])))
+    if not clear[k]:
+        raise VerificationError(f"{QT_JOINT_NAMES[joint]}: the base pose is not clear of self-collision")
+    lo = k
+    while lo > 0 and clear[lo - 1]:
+        lo -= 1
+    hi = k
+    while hi + 1 < values.size and clear[hi + 1]:
+        hi += 1
+    low = values[lo] + (keep_off_rad if lo > 0 else 0.0)
+    high = values[hi] - (keep_off_rad if hi + 1 < values.size else 0.0)
+    return float(min(low, q_base[joint])), float(max(high, q_base[joint]))
+
+
+def _settle(robot: Any, target: np.ndarray, timeout_s: float) -> None:
+    """Wait until the robot stops moving (or ``timeout_s``)."""
+    t_end = time.monotonic() + timeout_s
+    history: list[tuple[float, np.ndarray]] = []
+    while time.monotonic() < t_end:
+        robot.tick()
+        now = time.monotonic()
+        history.append((now, robot.read()))
+        recent = [q for t, q in history if now - t <= STILL_S]
+        if now - history[0][0] > STILL_S and np.ptp(np.asarray(recent), axis=0).max() < STILL_RAD:
+            return
+    raise VerificationError(f"the robot did not settle within {timeout_s:g} s of commanding "
+                            f"{np.round(np.degrees(target), 1).tolist()} deg")
+
+
+def slow_move(robot: Any, checker: Any, q_to: np.ndarray, *, speed_fraction: float = 0.3,
+              timeout_s: float = 30.0) -> None:
+    """A checked straight move from the measured pose to ``q_to`` at ``speed_fraction`` of the limits."""
+    q_from = checker.limits.clip(robot.read())
+    rate = float(robot.control_rate_hz)
+    per_tick = speed_fraction * checker.limits.velocity / rate
+    n = max(1, int(math.ceil(float(np.max(np.abs(q_to - q_from) / per_tick)))))
+    commands = q_from + (q_to - q_from) * (np.arange(n + 1) / n)[:, None]
+    check = checker.check(commands, np.arange(n + 1) / rate)
+    if not check.ok:
+        raise VerificationError(f"measure-limits: refusing the move to {np.round(np.degrees(q_to), 1).tolist()} "
+                                f"deg: {check.problem}")
+    for q in commands:
+        robot.command(q)
+        robot.tick()
+    _settle(robot, q_to, timeout_s)
+
+
+def step_response(robot: Any, q_to: np.ndarray, *, timeout_s: float = 30.0) -> tuple[np.ndarray, np.ndarray]:
+    """Command ``q_to`` at once; ``(stamps s, positions rad (K, n))`` of every joint state until settled."""
+    robot.state_log = []
+    try:
+        robot.command(q_to)
+        _settle(robot, q_to, timeout_s)
+        log = list(robot.state_log)
+    finally:
+        robot.state_log = None
+    return np.array([s for s, _ in log]), np.array([q for _, q in log])
+
+
+def speed_and_acceleration(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """Plateau speed (rad/s) and rising acceleration (rad/s^2) of one joint's step response."""
+    keep = np.r_[True, np.diff(t) > 1e-6]  # repeated stamps carry no new state
+    t, x = t[keep], x[keep]
+    if t.size < 6:
+        raise VerificationError("too few joint states to measure (is the driver publishing?)")
+    v = np.diff(x) / np.diff(t)
+    tm = 0.5 * (t[1:] + t[:-1])
+    s = v * np.sign(v[np.argmax(np.abs(v))])  # speed in the direction of the step
+    peak = float(s.max())
+    plateau = float(np.median(s[s >= 0.8 * peak]))
+    start = int(np.argmax(s > 0.15 * plateau))
+    end = start + int(np.argmax(s[start:] > 0.85 * plateau))
+    band = np.arange(start, max(end, start + 1))
+    if band.size < 2:
+        band = np.arange(max(start - 1, 0), end + 1)
+    slope = float(np.polyfit(tm[band], s[band], 1)[0]) if band.size >= 2 else math.inf
+    return plateau, slope
+
+
+def measure_joint(robot: Any, checker: Any, joint: str, home: np.ndarray, *, timeout_s: float = 30.0,
+                  ) -> JointMeasurement:
+    """Step ``joint`` across its collision-free range and back (see the module doc)."""
+    j = QT_JOINT_NAMES.index(joint)
+    lo, hi = clear_interval(checker, home, j)
+    low, high = home.copy(), home.copy()
+    low[j], high[j] = lo, hi
+    slow_move(robot, checker, low, timeout_s=timeout_s)
+    figures = []
+    reached = {}
+    samples = 0
+    for target in (high, low):
+        t, q = step_response(robot, target, timeout_s=timeout_s)
+        figures.append(speed_and_acceleration(t, q[:, j]))
+        reached[float(target[j])] = float(q[-1, j])
+        samples += t.size
+    slow_move(robot, checker, home, timeout_s=timeout_s)
+    v, a = np.mean(figures, axis=0)
+    return JointMeasurement(joint, float(v), float(a), lo, hi, reached[lo], reached[hi], samples)
+
+
+def measure_limits(robot: Any, checker: Any, joints: tuple[str, ...] = QT_JOINT_NAMES, *,
+                   home: np.ndarray | None = None, timeout_s: float = 30.0, progress: Any = None,
+                   ) -> list[JointMeasurement]:
+    """Measure ``joints`` one after the other, starting and ending at ``home``."""
+    from retarget.robot import home_pose
+
+    home = np.asarray(home_pose() if home is None else home, dtype=float)
+    slow_move(robot, checker, home, timeout_s=timeout_s)
+    out = []
+    for name in joints:
+        if progress is not None:
+            progress(name)
+        out.append(measure_joint(robot, checker, name, home, timeout_s=timeout_s))
+    return out
+
+
+def limits_yaml(measurements: list[JointMeasurement], *, robot: str = "") -> str:
+    """A partial limits YAML (``retarget --limits FILE``): measured velocity and acceleration,
+    and the stops found (only where the joint settled short of its command)."""
+    d = math.degrees
+    lines = ["# Measured by `retarget robot measure-limits`"
+             + (f" on {robot}" if robot else "") + f", {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+             "# velocity: plateau speed of step moves; acceleration: slope of the speed while it rises;",
+             "# lower/upper only where a joint stopped more than 1 deg short of its command.",
+             "units: degrees", "joints:"]
+    for m in measurements:
+        fields = [f"velocity: {d(m.velocity):.2f}", f"acceleration: {d(m.acceleration):.2f}"]
+        if m.lower_stop is not None:
+            fields.append(f"lower: {d(m.lower_stop):.2f}")
+        if m.upper_stop is not None:
+            fields.append(f"upper: {d(m.upper_stop):.2f}")
+        lines.append(f"  {m.joint}: {{{', '.join(fields)}}}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,67 @@
+"""``retarget robot measure-limits`` against the simulated driver whose servos obey known limits."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retarget.robot import QT_JOINT_NAMES
+
+
+def _ros_available() -> bool:
+    try:
+        from retarget.ros.env import ros_available
+
+        return ros_available()
+    except Exception:  # noqa: BLE001
+        return False
+
+
+def test_speed_and_acceleration_of_a_known_step_response() -> None:
+    """Known answer, no ROS: the servo model with 40 deg/s and 80 deg/s^2, sampled at 30 Hz."""
+    from retarget.execution.servo import ServoConfig, ServoModel
+    from retarget.ros.measure import speed_and_acceleration
+
+    servo = ServoModel(ServoConfig(max_velocity=math.radians(40), max_acceleration=math.radians(80)), np.zeros(1))
+    servo.command(np.radians([60.0]))
+    t = np.arange(91) / 30.0
+    x = np.array([servo.position[0]] + [servo.step(1 / 30)[0] for _ in range(90)])
+    v, a = speed_and_acceleration(t, x)
+    assert math.degrees(v) == pytest.approx(40.0, rel=1e-6)
+    assert math.degrees(a) == pytest.approx(80.0, rel=0.02)
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not _ros_available(), reason="ROS 1 (rospy, roscore) not available")
+def test_measured_limits_are_within_10_percent_of_the_drivers(tmp_path: Path) -> None:
+    from retarget.robot import load_limits
+    from retarget.ros.harness import RosGraph
+
+    truth = {"HeadPitch": (16.0, 40.0), "RightElbowRoll": (40.0, 80.0)}  # deg/s, deg/s^2
+    servo = tmp_path / "servo.yaml"
+    servo.write_text("units: degrees\njoints:\n"
+                     "  HeadPitch: {velocity: 16.0, acceleration: 40.0, upper: 20.0}\n"
+                     "  RightElbowRoll: {velocity: 40.0, acceleration: 80.0}\n")
+    out = tmp_path / "measured.yaml"
+    with RosGraph() as graph:
+        graph.start("retarget.ros.driver_sim", "--servo-limits", str(servo), name="driver",
+                    wait_topic="/qt_robot/joints/state", wait_service="/qt_robot/motors/setVelocity")
+        run = subprocess.run([sys.executable, "-m", "retarget.cli.main", "robot", "measure-limits", "--robot", "ros",
+                              "--master", graph.master_uri, "--joints", *truth, "--out", str(out), "--yes"],
+                             env=graph.env, capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stdout + run.stderr
+    measured = load_limits(overrides=str(out)).reordered(QT_JOINT_NAMES)  # what `retarget --limits` takes
+    stock = load_limits().reordered(QT_JOINT_NAMES)
+    for joint, (v, a) in truth.items():
+        j = QT_JOINT_NAMES.index(joint)
+        assert math.degrees(measured.velocity[j]) == pytest.approx(v, rel=0.10), (joint, run.stdout)
+        assert math.degrees(measured.acceleration[j]) == pytest.approx(a, rel=0.10), (joint, run.stdout)
+    hp, er = QT_JOINT_NAMES.index("HeadPitch"), QT_JOINT_NAMES.index("RightElbowRoll")
+    assert math.degrees(measured.upper[hp]) == pytest.approx(20.0, abs=0.5)  # the stop it found
+    assert measured.lower[hp] == stock.lower[hp]  # no stop there: the profile's limit stays
+    assert (measured.lower[er], measured.upper[er]) == (stock.lower[er], stock.upper[er])
