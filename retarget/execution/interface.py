@@ -34,6 +34,8 @@ class RobotInterface(Protocol):
     position set-point for all joints; ``tick()`` waits for the next control
     cycle (a real robot sleeps, a simulation advances its clock by
     ``1 / control_rate_hz``); ``time_s`` is the time since the interface started.
+    A robot whose measurements can go stale (ROS) also has ``state_age_s()``: seconds since
+    its newest joint state; :func:`retarget.execution.tracking.track` hands it to the watchdog.
     """
 
     joint_names: tuple[str, ...]
