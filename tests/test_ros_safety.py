@@ -7,6 +7,7 @@ on a real roscore are in ``test_ros_graph.py`` and ``test_calibration_wire.py``.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -228,14 +229,20 @@ def test_stale_joint_states_stop_within_the_bound() -> None:
     assert 1.0 + 0.3 - 1 / 30 <= last_command_t <= 1.0 + 0.3  # ... and it stopped at the bound
 
 
+@functools.lru_cache(maxsize=1)
+def _limits():
+    from retarget.ros.limits import command_limits
+
+    return command_limits()
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(-3, 3), min_size=8, max_size=8), st.lists(st.floats(-0.2, 0.2), min_size=8, max_size=8),
        st.lists(st.floats(-0.1, 0.1), min_size=8, max_size=8), st.lists(st.floats(-0.087, 0.087), min_size=8, max_size=8))
 def test_the_tube_keeps_every_command_near_its_reference_and_within_the_limits(cand, ref1, step, prev_off) -> None:
-    from retarget.ros.limits import command_limits
     from retarget.ros.safety import CommandTube
 
-    lim = command_limits()
+    lim = _limits()
     mid = 0.5 * (lim.lower + lim.upper)
     r0 = np.clip(mid + np.asarray(ref1), lim.lower, lim.upper)
     r1 = np.clip(r0 + np.asarray(step) * lim.velocity / 30.0, lim.lower, lim.upper)
