@@ -201,11 +201,12 @@ class SimulatedDriver:
         next_t = last
         while not self.rospy.is_shutdown():
             now = time.monotonic()
+            stamp = self.rospy.Time.from_sec(time.time())  # the instant the servos are stepped to
             with self.lock:
                 self.servo.step(now - last)
                 q, qd = self.servo.q.copy(), self.servo.qd.copy()
             last = now
-            self.state_pub.publish(joint_state_message(q, stamp=self.rospy.Time.now(), velocity=qd))
+            self.state_pub.publish(joint_state_message(q, stamp=stamp, velocity=qd))
             next_t += period
             time.sleep(max(0.0, next_t - time.monotonic()))
 

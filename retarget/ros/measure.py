@@ -82,10 +82,15 @@ def clear_interval(checker: Any, q_base: np.ndarray, joint: int, *, grid_rad: fl
     return float(min(low, q_base[joint])), float(max(high, q_base[joint]))
 
 
-def _settle(robot: Any, target: np.ndarray, timeout_s: float) -> None:
-    """Wait until the robot stops moving (or ``timeout_s``)."""
+def _settle(robot: Any, target: np.ndarray, timeout_s: float, *, moved_from: np.ndarray | None = None) -> None:
+    """Wait until the robot stops moving (or ``timeout_s``); with ``moved_from``, only after it
+    has first moved away from that pose (a late start on a busy machine is not a settle)."""
     t_end = time.monotonic() + timeout_s
     history: list[tuple[float, np.ndarray]] = []
+    if moved_from is not None:
+        away = min(math.radians(1.0), 0.5 * float(np.max(np.abs(target - moved_from))))
+        while time.monotonic() < t_end and np.max(np.abs(robot.read() - moved_from)) < away:
+            robot.tick()
     while time.monotonic() < t_end:
         robot.tick()
         now = time.monotonic()
@@ -119,8 +124,9 @@ def step_response(robot: Any, q_to: np.ndarray, *, timeout_s: float = 30.0) -> t
     """Command ``q_to`` at once; ``(stamps s, positions rad (K, n))`` of every joint state until settled."""
     robot.state_log = []
     try:
+        q_from = robot.read()
         robot.command(q_to)
-        _settle(robot, q_to, timeout_s)
+        _settle(robot, q_to, timeout_s, moved_from=q_from)
         log = list(robot.state_log)
     finally:
         robot.state_log = None
@@ -143,7 +149,12 @@ def speed_and_acceleration(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     band = np.arange(start, max(end, start + 1))
     if band.size < 2:
         band = np.arange(max(start - 1, 0), end + 1)
-    slope = float(np.polyfit(tm[band], s[band], 1)[0]) if band.size >= 2 else math.inf
+    if band.size < 2:
+        raise VerificationError("the speed rose too fast to measure its acceleration at this joint-state rate")
+    # Theil-Sen: the median of the pairwise slopes, so one late joint state cannot tilt the line
+    i, k = np.triu_indices(band.size, 1)
+    ti, si = tm[band], s[band]
+    slope = float(np.median((si[k] - si[i]) / (ti[k] - ti[i])))
     return plateau, slope
 
 
