@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError, VerificationError
-from retarget.motion import JointPath, _jsonable, write_atomic
+from retarget.motion import JointPath, jsonable, write_atomic
 
 ENTRY_FORMAT = "retarget.library-entry"
 ENTRY_VERSION = 1
@@ -103,7 +103,7 @@ class LibraryEntry:
         return {
             "format": ENTRY_FORMAT, "version": ENTRY_VERSION, "name": self.name, "created": self.created,
             "source_demonstration": self.source_demonstration, "source_hash": self.source_hash,
-            "method": self.method, "parameters": _jsonable(self.parameters), "robot": self.robot,
+            "method": self.method, "parameters": jsonable(self.parameters), "robot": self.robot,
             "limits": {"joint_names": list(m.joint_names),
                        "velocity": None if m.velocity_limits is None else m.velocity_limits.tolist(),
                        "acceleration": None if m.acceleration_limits is None else m.acceleration_limits.tolist()},
@@ -145,7 +145,7 @@ class Library:
         """Store ``motion`` under ``name``; it must be timed and pass its limit check."""
         target = self._file(name)
         if target.exists() and not overwrite:
-            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or overwrite")
+            raise RetargetError(f"motion {name!r} already exists in {self.root}; remove it or pass --overwrite")
         if require_timed:
             if not motion.is_timed:
                 raise InputError(f"motion {name!r} is not timed; run retarget time first")
@@ -154,7 +154,13 @@ class Library:
 
             chk = verify_samples(motion.times, motion.positions, vel, acc)
             if not chk.ok:
-                raise VerificationError(f"motion {name!r} exceeds its limits: {chk.as_dict()}")
+                from retarget.timing import verify_motion
+
+                try:  # the message also says how far outside the profile's position limits it goes
+                    chk = verify_motion(motion)
+                except Exception:  # noqa: BLE001 - no profile limits: the stored-limit check alone
+                    pass
+                raise VerificationError(f"motion {name!r} exceeds its limits: {chk.describe(motion.joint_names)}")
         src = source_demonstration if source_demonstration is not None else motion.source
         entry = LibraryEntry(
             demonstration=_read_demonstration(src),
