@@ -206,11 +206,10 @@ def parse(data: bytes | str, *, file: str | None = None) -> Gesture:
 
 
 def read_gesture(path: str | os.PathLike[str]) -> Gesture:
+    from retarget.bounds import read_bytes_bounded
+
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read gesture file ({exc.strerror})", file=str(p)) from None
+    data = read_bytes_bounded(p, what="gesture file")  # a regular file within the size bound (docs/safety.md)
     if not data.strip():
         raise InputError("gesture file is empty", file=str(p))
     return parse(data, file=str(p))

@@ -50,7 +50,7 @@ def live_retargeter(**kwargs: Any) -> Any:
 def _linear_guess(demo: Demonstration, model: Any) -> np.ndarray:
     from retarget.mapping.linear import retarget_linear
 
-    lin = retarget_linear(demo, model=model)  # demo is already torso-frame and mirrored
+    lin = retarget_linear(demo, model=model, neutral_head="off")  # torso-frame, mirrored, neutral head applied
     return lin.reordered(tuple(model.joint_names)).positions
 
 
@@ -65,6 +65,7 @@ def retarget_optimised(
     options: dict[str, Any] | Any = None,
     initial_guess: Any = None,
     extra_terms: Any = (),
+    neutral_head: str | float | None = None,
 ) -> JointPath:
     """Collision-free robot motion whose link directions follow the demonstration.
 
@@ -81,6 +82,8 @@ def retarget_optimised(
             (rad, model joint order) replacing ``options["initial"]``
             (:meth:`~.problem.Problem.initial_guess`).
         extra_terms: further cost terms (:class:`~.costs.FrameTerm` objects) on every frame.
+        neutral_head: ``"auto"`` (default; off for key-pose sets), ``"off"`` or the performer's
+            neutral head lean in degrees (:mod:`retarget.skeleton.neutral_head`).
 
     Returns:
         A :class:`JointPath` (radians, QT_JOINT_NAMES order, ``method="optimised"``), every
@@ -94,6 +97,7 @@ def retarget_optimised(
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
     from retarget.links import prepare
+    from retarget.mapping.arm_seed import optimiser_start, seed_collisions
 
     if mode not in MODES:
         raise UnknownNameError("optimised mode", mode, MODES)
@@ -104,8 +108,19 @@ def retarget_optimised(
     opt = Options.from_mapping(options)
     t0 = time.perf_counter()
     torso = prepare(demo, mirror=mirror)
+    from retarget.skeleton.neutral_head import apply_neutral_head
+
+    if neutral_head is None:
+        neutral_head = "off" if demo.kind == "key_poses" else "auto"
+    hp = list(model.joint_names).index("HeadPitch")
+    torso, head_neutral = apply_neutral_head(torso, neutral_head, head_range_deg=(
+        float(np.degrees(model.lower[hp])), float(np.degrees(model.upper[hp]))))
+    # start and pull target: each arm's global per-frame optimum, chosen continuously
+    q_start, seed = optimiser_start(torso, model)
+    if opt.initial == "linear":  # the paper's mapping as start and pull target (as before the seed)
+        q_start = _linear_guess(torso, model)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
-                      q_linear=_linear_guess(torso, model), q_home=q_home, limits=limits,
+                      q_linear=q_start, q_home=q_home, limits=limits,
                       initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
     if mode == "streaming" or independent:
@@ -141,6 +156,11 @@ def retarget_optimised(
         "time_ms": elapsed_ms,
         "ms_per_frame": elapsed_ms / problem.N,
         "frames": [r.as_dict() for r in reports],
+        # where even the best reachable arm pose violates a collision margin: there the
+        # margins, not the mapping, cost accuracy
+        "neutral_head": head_neutral.as_dict(),
+        "best_pose": seed.diagnostics(),
+        "best_pose_collision_frames": [int(k) for k in seed_collisions(problem.checker, q_start)],
     }
     path = JointPath(joint_names=tuple(model.joint_names), times=torso.times, positions=Q,
                      method="optimised", diagnostics=diagnostics, source=demo.source, labels=demo.labels)

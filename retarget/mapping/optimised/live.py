@@ -11,6 +11,7 @@ set_demonstration`); the kinematics, collision checker and QP are built once.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,6 +37,9 @@ class LiveStep:
         min_clearance_m: exact smallest clearance (distance − margin) of ``q``, metres.
         active_pairs: collision pairs that got distance rows ("a|b").
         solve_ms: wall time of the step, milliseconds.
+        lag_ms: how far the output is behind the performer because of the velocity bound: the
+            time the servos need, at their velocity limits, to cover what is left to this
+            frame's best reachable pose (0 where the bound did not bind), milliseconds.
     """
 
     q: np.ndarray
@@ -44,6 +48,7 @@ class LiveStep:
     min_clearance_m: float
     active_pairs: tuple[str, ...]
     solve_ms: float
+    lag_ms: float = 0.0
 
 
 def one_frame_demonstration(positions: np.ndarray, joint_names: Sequence[str], t: float) -> Demonstration:
@@ -71,13 +76,18 @@ class LiveRetargeter:
     mapping, with no velocity bound and no segment check).
     """
 
-    def __init__(self, problem: Any, *, mirror: bool, velocity_bounds: bool) -> None:
+    def __init__(self, problem: Any, *, mirror: bool, velocity_bounds: bool,
+                 neutral_head: str | float = "off") -> None:
         from retarget.mapping.optimised.streaming import StreamingSolver
 
         self.problem = problem
         self.mirror = bool(mirror)
+        #: "off" or a given neutral head lean (deg): a live stream has no recording median
+        self.neutral_head = neutral_head
         self.solver = StreamingSolver(problem, respect_velocity=velocity_bounds)
         self.solver.prepare()  # the first live frame should not pay for building it
+        #: the previous frame's best reachable pose (model order): the seed continues from it
+        self._seed_previous: np.ndarray | None = None
         self._order = [list(problem.model.joint_names).index(n) for n in QT_JOINT_NAMES]
         self._model_order = [QT_JOINT_NAMES.index(n) for n in problem.model.joint_names]
 
@@ -93,6 +103,7 @@ class LiveRetargeter:
         """
         self.solver.t_previous = None
         self.solver._cache = None
+        self._seed_previous = None
         if q is None:
             self.solver.q_previous = None
             return
@@ -106,6 +117,7 @@ class LiveRetargeter:
         if p.checker.clearance(qm) < 0.0:
             raise InputError("reset pose is in self-collision")
         self.solver.q_previous = np.clip(qm, p.lower, p.upper)
+        self._seed_previous = self.solver.q_previous.copy()
         if t is not None:
             if not np.isfinite(t):
                 raise InputError(f"reset time must be finite, got {t!r}")
@@ -124,19 +136,44 @@ class LiveRetargeter:
         Raises:
             InputError: malformed frame, or joints needed for the torso frame missing.
         """
-        from retarget.mapping.optimised import _linear_guess
         from retarget.links import prepare
+        from retarget.mapping.arm_seed import optimiser_start
 
         t0 = time.perf_counter()
         p = self.problem
+        from retarget.skeleton.neutral_head import apply_neutral_head
+
         torso = prepare(one_frame_demonstration(positions, joint_names, t), mirror=self.mirror)
-        p.set_demonstration(torso, _linear_guess(torso, p.model))
-        q, report = self.solver.step(0)
+        hp = list(p.model.joint_names).index("HeadPitch")
+        torso, _neutral = apply_neutral_head(torso, self.neutral_head, head_range_deg=(
+            float(np.degrees(p.lower[hp])), float(np.degrees(p.upper[hp]))))
+        # the frame's best reachable arm pose, continuous with the previous output (as offline)
+        prev_t = self.solver.t_previous
+        q_start, _seed = optimiser_start(torso, p.model, previous=self._seed_previous,
+                                         previous_dt_s=math.nan if prev_t is None else float(t) - prev_t)
+        self._seed_previous = q_start[0].copy()
+        p.set_demonstration(torso, q_start)
+        q_before = self.solver.q_previous
+        q, report = self.solver.step(0, guess=q_start[0])
+        lag_ms = self._lag_ms(q_before, q, q_start[0], prev_t, float(t))
         if not (np.all(q >= p.lower) and np.all(q <= p.upper)) or not report.min_clearance_m >= 0.0:
             raise VerificationError("live optimised pose left the limits or collides (solver bug)")
         return LiveStep(q=q[self._order].copy(), status=report.status, sqp_iterations=report.iterations,
                         min_clearance_m=float(report.min_clearance_m),
-                        active_pairs=tuple(report.active_pairs), solve_ms=(time.perf_counter() - t0) * 1e3)
+                        active_pairs=tuple(report.active_pairs), solve_ms=(time.perf_counter() - t0) * 1e3,
+                        lag_ms=lag_ms)
+
+    def _lag_ms(self, q_before: np.ndarray | None, q: np.ndarray, target: np.ndarray,
+                t_before: float | None, t: float) -> float:
+        """See :attr:`LiveStep.lag_ms` (model joint order in, milliseconds out)."""
+        if q_before is None or t_before is None or not self.solver.respect_velocity:
+            return 0.0
+        v = self.problem.velocity
+        dt = t - t_before if t > t_before else 1.0 / 30.0
+        bound = np.abs(q - q_before) >= v * dt * (1.0 - 1e-6)
+        if not bound.any():
+            return 0.0
+        return float(np.max(np.abs(target - q) / v)) * 1e3
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         """``retarget.ros`` StreamingRetargeter protocol: the pose only."""
@@ -145,7 +182,7 @@ class LiveRetargeter:
 
 def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[str, float] | Any = None,
                     options: dict[str, Any] | Any = None, velocity_bounds: bool = True,
-                    mirror: bool = False) -> LiveRetargeter:
+                    mirror: bool = False, neutral_head: str | float = "off") -> LiveRetargeter:
     """A :class:`LiveRetargeter` (streaming mode, collision constraints on).
 
     Args:
@@ -154,6 +191,8 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
         velocity_bounds: bound each step by the servo velocity limits × time since the
             previous step.
         mirror: reflect the performer (robot's left arm follows their right).
+        neutral_head: ``"off"`` or the performer's neutral head lean in degrees
+            (:mod:`retarget.skeleton.neutral_head`; ``"auto"`` needs a recording).
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
@@ -168,4 +207,4 @@ def live_retargeter(*, model: Any = None, collision: Any = None, weights: dict[s
     seed = prepare(demonstration_from_robot(model, q_home[None]))
     problem = Problem(seed, model=model, collision=collision, weights=w, options=opt,
                       q_linear=q_home[None], q_home=q_home, limits=limits)
-    return LiveRetargeter(problem, mirror=mirror, velocity_bounds=velocity_bounds)
+    return LiveRetargeter(problem, mirror=mirror, velocity_bounds=velocity_bounds, neutral_head=neutral_head)
