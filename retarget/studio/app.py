@@ -389,7 +389,10 @@ async def save(request: Request) -> Response:
         params = {"notes": notes, "authoring": w.motion.diagnostics.get("authoring", []),
                   "recording": (s.recording or {}).get("name")}
         with st.library_lock:
-            entry = st.library.add(name, w.motion, parameters=params, overwrite=overwrite)
+            # the library copies a recording only when named: the one this session opened
+            source = str(s.recording_path) if s.recording_path is not None else None
+            entry = st.library.add(name, w.motion, parameters=params, overwrite=overwrite,
+                                   source_demonstration=source)
         return {"saved": entry.summary(), "library": str(st.library.root)}
     return st.submit(s, "save", work)
 

@@ -97,6 +97,8 @@ class Session:
         self.lock = threading.RLock()
         self.created = time.time()
         self.recording: dict[str, Any] | None = None
+        #: the opened recording file (a root's file or the upload's copy): stored with a saved motion
+        self.recording_path: Path | None = None
         self.demo: Any = None
         self.mapped: dict[str, JointPath] = {}
         self.evaluations: dict[str, Any] = {}
@@ -151,6 +153,7 @@ class Session:
 
     def _reset(self) -> None:
         self.recording, self.demo, self.mapped, self.evaluations = None, None, {}, {}
+        self.recording_path = None
         self.history, self.position, self.mapping_scene = [], -1, None
 
     # ------------------------------------------------------------------ open
@@ -173,7 +176,7 @@ class Session:
         info = recording_info(demo, label, fmt)
         with self.lock:
             self._reset()
-            self.demo, self.recording = demo, info
+            self.demo, self.recording, self.recording_path = demo, info, path
         return info
 
     def open_motion(self, motion: JointPath, label: str, demo: Any = None) -> dict[str, Any]:
