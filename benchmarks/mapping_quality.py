@@ -60,35 +60,6 @@ def _files(all_files: bool) -> list[Path]:
 
 
 # --------------------------------------------------------------------------- canonical poses
-def brute_force_best(model, targets: np.ndarray, step_deg: float = 2.0) -> np.ndarray:
-    """``(P, 2)`` per pose and arm the minimum summed direction error (deg) over a grid."""
-    from retarget.mapping.arm_seed import ARM_JOINTS
-    from retarget.metrics.pose import ROBOT_ARM_FRAMES
-    from solvers.batch_kinematics import BatchKinematics
-
-    names = list(model.joint_names)
-    out = np.empty((targets.shape[0], 2))
-    for k, side in enumerate(("right", "left")):
-        cols = [names.index(j) for j in ARM_JOINTS[side]]
-        axes = [np.arange(model.lower[c], model.upper[c] + 1e-9, np.radians(step_deg)) for c in cols]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        kin = BatchKinematics(model.pinocchio_model, model.joint_names, ROBOT_ARM_FRAMES[side])
-        best = np.full(targets.shape[0], np.inf)
-        for s in range(0, grid.shape[0], 2048):
-            Q = np.zeros((min(2048, grid.shape[0] - s), len(names)))
-            Q[:, cols] = grid[s:s + 2048]
-            p = kin.compute(Q).positions
-            u = p[:, 1] - p[:, 0]
-            f = p[:, 2] - p[:, 1]
-            u /= np.linalg.norm(u, axis=1, keepdims=True)
-            f /= np.linalg.norm(f, axis=1, keepdims=True)
-            eu = np.degrees(np.arccos(np.clip(targets[:, 2 * k] @ u.T, -1, 1)))
-            ef = np.degrees(np.arccos(np.clip(targets[:, 2 * k + 1] @ f.T, -1, 1)))
-            best = np.minimum(best, (eu + ef).min(axis=1))
-        out[:, k] = best
-    return out
-
-
 def arm_errors(demo, path, model) -> np.ndarray:
     """``(N, 2)`` upper-arm + forearm error (deg) per frame and arm."""
     from retarget.metrics.pose import pose_error_deg
@@ -103,7 +74,9 @@ def canonical_section(model, collision) -> None:
     from retarget.skeleton.canonical_poses import CANONICAL_POSES, arm_directions, canonical_skeleton
 
     names = list(CANONICAL_POSES)
-    best = brute_force_best(model, np.stack([arm_directions(n) for n in names]))
+    from retarget.metrics.faithfulness import best_reachable_arm_error
+
+    best = best_reachable_arm_error(model, np.stack([arm_directions(n) for n in names]), step_deg=2.0)
     print("1. Canonical poses: upper-arm + forearm direction error per arm (deg), R / L")
     print(f"{'pose':32s} {'best':>11s} {'linear':>11s} {'opt. traj':>11s} {'opt. stream':>11s}  best pose collides")
     worst = {"linear": 0.0, "trajectory": 0.0, "streaming": 0.0}

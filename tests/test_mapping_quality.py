@@ -6,38 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from retarget.metrics.faithfulness import best_reachable_arm_error
 from retarget.robot import QT_JOINT_NAMES
 from tests.conftest import DATA, requires_shared
-
-
-def _brute_force_best(model, directions: np.ndarray, step_deg: float = 3.0) -> np.ndarray:
-    """``(P, 2)`` the smallest upper-arm + forearm error (deg) per pose and arm over a joint grid,
-    by the robot's full forward kinematics (independent of retarget.mapping.arm_seed)."""
-    from retarget.metrics.pose import ROBOT_ARM_FRAMES
-    from solvers.batch_kinematics import BatchKinematics
-
-    names = list(model.joint_names)
-    out = np.empty((directions.shape[0], 2))
-    for k, side in enumerate(("right", "left")):
-        prefix = "Right" if side == "right" else "Left"
-        cols = [names.index(prefix + j) for j in ("ShoulderPitch", "ShoulderRoll", "ElbowRoll")]
-        axes = [np.arange(model.lower[c], model.upper[c] + 1e-9, np.radians(step_deg)) for c in cols]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        kin = BatchKinematics(model.pinocchio_model, model.joint_names, ROBOT_ARM_FRAMES[side])
-        best = np.full(directions.shape[0], np.inf)
-        for s in range(0, grid.shape[0], 2048):
-            Q = np.zeros((min(2048, grid.shape[0] - s), len(names)))
-            Q[:, cols] = grid[s:s + 2048]
-            p = kin.compute(Q).positions
-            u = p[:, 1] - p[:, 0]
-            f = p[:, 2] - p[:, 1]
-            u /= np.linalg.norm(u, axis=1, keepdims=True)
-            f /= np.linalg.norm(f, axis=1, keepdims=True)
-            e = (np.degrees(np.arccos(np.clip(directions[:, 2 * k] @ u.T, -1, 1)))
-                 + np.degrees(np.arccos(np.clip(directions[:, 2 * k + 1] @ f.T, -1, 1))))
-            best = np.minimum(best, e.min(axis=1))
-        out[:, k] = best
-    return out
 
 
 def _arm_errors(demo, path, model) -> np.ndarray:
@@ -52,7 +23,7 @@ def canonical(model):
     from retarget.skeleton.canonical_poses import CANONICAL_POSES, arm_directions
 
     names = list(CANONICAL_POSES)
-    return names, _brute_force_best(model, np.stack([arm_directions(n) for n in names]))
+    return names, best_reachable_arm_error(model, np.stack([arm_directions(n) for n in names]))
 
 
 def test_canonical_skeletons_point_where_they_say(model):

@@ -80,3 +80,38 @@ def facing_angle_deg(demo: Demonstration) -> float:
     if not ok.any():
         return float("nan")
     return float(np.median(np.degrees(np.arccos(np.clip(fwd[ok, 0] / horiz[ok], -1.0, 1.0)))))
+
+
+def best_reachable_arm_error(model: Any, directions: np.ndarray, step_deg: float = 3.0) -> np.ndarray:
+    """``(P, 2)`` per pose and arm (right, left), the smallest upper-arm + forearm direction error
+    (deg) the robot can reach, by brute force over a ``step_deg`` grid of the arm's three joints.
+
+    ``directions`` is ``(P, 4, 3)`` unit vectors in base_link: right upper arm, right forearm,
+    left upper arm, left forearm. Uses the robot's full forward kinematics and nothing of the
+    mapping, so it is an independent reference for the mapping's per-frame optimum.
+    """
+    from retarget.links import ROBOT_ARM_FRAMES
+    from solvers.batch_kinematics import BatchKinematics
+
+    names = list(model.joint_names)
+    out = np.empty((directions.shape[0], 2))
+    for k, side in enumerate(("right", "left")):
+        prefix = "Right" if side == "right" else "Left"
+        cols = [names.index(prefix + j) for j in ("ShoulderPitch", "ShoulderRoll", "ElbowRoll")]
+        axes = [np.arange(model.lower[c], model.upper[c] + 1e-9, np.radians(step_deg)) for c in cols]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        kin = BatchKinematics(model.pinocchio_model, model.joint_names, ROBOT_ARM_FRAMES[side])
+        best = np.full(directions.shape[0], np.inf)
+        for s in range(0, grid.shape[0], 2048):  # chunks keep the (P, chunk) error table small
+            q = np.zeros((min(2048, grid.shape[0] - s), len(names)))
+            q[:, cols] = grid[s:s + 2048]
+            p = kin.compute(q).positions
+            u = p[:, 1] - p[:, 0]
+            f = p[:, 2] - p[:, 1]
+            u /= np.linalg.norm(u, axis=1, keepdims=True)
+            f /= np.linalg.norm(f, axis=1, keepdims=True)
+            e = (np.degrees(np.arccos(np.clip(directions[:, 2 * k] @ u.T, -1, 1)))
+                 + np.degrees(np.arccos(np.clip(directions[:, 2 * k + 1] @ f.T, -1, 1))))
+            best = np.minimum(best, e.min(axis=1))
+        out[:, k] = best
+    return out

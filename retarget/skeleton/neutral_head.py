@@ -77,13 +77,7 @@ def _lean_deg(v: np.ndarray) -> np.ndarray:
 
 def _rotate_about(points: np.ndarray, pivot: np.ndarray, angle_deg: float) -> np.ndarray:
     """Rotate ``(N, 3)`` points about ``pivot`` (``(N, 3)``) around the y axis by ``angle`` (+ = forward)."""
-    a = np.radians(angle_deg)
-    c, s = np.cos(a), np.sin(a)
-    d = points - pivot
-    out = d.copy()
-    out[:, 0] = c * d[:, 0] + s * d[:, 2]
-    out[:, 2] = -s * d[:, 0] + c * d[:, 2]
-    return pivot + out
+    return _rotate_about_each(points, pivot, np.full(len(points), float(angle_deg)))
 
 
 def _median_lean(v: np.ndarray, ok: np.ndarray) -> float:
@@ -154,7 +148,7 @@ def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto",
 
 
 def _rotate_about_each(points: np.ndarray, pivot: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
-    """:func:`_rotate_about` with one angle per row."""
+    """Rotate ``(N, 3)`` points about ``pivot`` (``(N, 3)``) around the y axis, one angle (deg, + = forward) per row."""
     a = np.radians(np.asarray(angle_deg, dtype=float))
     c, s = np.cos(a), np.sin(a)
     d = points - pivot
