@@ -39,6 +39,7 @@ COMMANDS: tuple[str, ...] = (
     "gestures",
     "convert",
     "studio",
+    "robot",
 )
 
 
