@@ -28,7 +28,8 @@ Stages (each timed, each output verified):
    :func:`retarget.viz.report.write_report`, which also writes ``report.json``)
    and ``summary.json``.
 
-Files written into ``out_dir``: see :data:`OUTPUT_FILES`.
+Files written into ``out_dir``: see :data:`OUTPUT_FILES`. The stages themselves live in
+:mod:`retarget.demo_stages`; this module times them, checks the result and formats it.
 
 Checks (``DemoResult.checks``): the optimised motion has no collision frame and
 no limit violation, both timed motions pass their limit check, the timed
@@ -201,32 +202,6 @@ def _finite(x: Any) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(float(x))
 
 
-def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any, Any]:
-    """Timed motion (collision-safe smoothing), planned transitions from/to home, 5 ms playback:
-    :func:`retarget.pipeline.time_pipeline`, as ``retarget time --transitions``.
-
-    Returns:
-        (timed motion with ``diagnostics["playback"]``, its :class:`~retarget.playback.PlaybackReport`).
-    """
-    from retarget.pipeline import time_pipeline
-
-    res = time_pipeline(path, policy=policy, collision_model=collision, transitions=True)
-    return res.motion, res.playback
-
-
-def _smoothing_notes(name: str, timed: Any) -> list[str]:
-    """One note per smoothing that :func:`~retarget.timing.time_motion` rejected for a collision."""
-    from retarget.timed import timing_of
-
-    rec = timing_of(timed)
-    if rec is None:
-        return []
-    return [f"{name}: smoothing sigma {r['smooth_sigma']:g} rejected: the timed motion collides although the "
-            f"mapped one does not ({r['collision_samples']} samples at {1e3 * r['step_s']:.0f} ms, first contact "
-            f"{' / '.join(r['first_contact_pair'])} at {r['first_contact_time_s']:.2f} s); "
-            f"timed with sigma {rec.smooth_sigma:g}" for r in rec.rejected_smoothing]
-
-
 def run_demo(
     recording: str | os.PathLike[str] | None = None,
     out_dir: str | os.PathLike[str] = DEFAULT_OUT_DIR,
@@ -254,7 +229,12 @@ def run_demo(
         InputError: unreadable recording, empty demonstration, unusable output folder.
         RetargetError / SolverError: a stage failed (one-line message naming the stage).
     """
+    from retarget.demo_stages import (
+        alg1_stage, demo_checks, execute_stage, figures_stage, load_stage, map_stage, metrics_stage, scene_stage,
+        time_stage,
+    )
     from retarget.errors import InputError
+    from retarget.motion import jsonable, write_atomic
 
     seconds: dict[str, float] = {}
     notes: list[str] = []
@@ -265,177 +245,28 @@ def run_demo(
         raise InputError(f"max_frames must be at least 2, got {max_frames}")
 
     with _stage("load", seconds, progress, f"load and clean {src.name}"):
-        from retarget.skeleton.cleaning import clean
-        from retarget.skeleton.cleaning import summarise as summarise_repairs
-        from retarget.skeleton.readers import load
-
-        demo = load(src)
-        if demo.kind != "motion":
-            raise InputError(f"holds {demo.kind.replace('_', ' ')}, not a motion; the demo times and executes "
-                             "a motion (compare key poses with `retarget compare`)", file=str(src))
-        demo = clean(demo)
-        cleaning = summarise_repairs(demo.repairs)
-        cleaning.pop("frames", None)  # long index lists belong in `retarget inspect`, not here
-        if max_frames is not None and demo.n_frames > max_frames:
-            demo = demo.select_frames(slice(0, max_frames))
-            notes.append(f"first {max_frames} frames only")
-        if demo.n_frames < 2:
-            raise InputError(f"only {demo.n_frames} usable frame(s) after cleaning", file=str(src))
-
+        demo, cleaning = load_stage(src, max_frames, notes)
     with _stage("map", seconds, progress, "map and evaluate: linear (paper) and optimised (collision-aware QP)"):
-        from retarget.compare import compare_file
-        from retarget.mapping import get_method
-        from retarget.robot import active_profile, load_collision_model, load_model
-
-        model = load_model()
-        collision = load_collision_model(model)
-        available = []
-        for name in ("linear", "optimised", "volumetric"):
-            try:
-                get_method(name)
-            except ModuleNotFoundError as exc:
-                if name in TIMED_METHODS or not (exc.name or "").startswith("retarget.mapping"):
-                    raise
-                notes.append(f"{name} mapping not installed: skipped")
-                continue
-            available.append(name)
-        # Mapping and pose metrics in one call, as `retarget compare` computes them.
-        entry, evaluations, paths = compare_file(demo, available, mirror=mirror, mode="trajectory",
-                                                 model=model, collision=collision, return_motions=True)
-        profile = active_profile()  # every motion written records the robot it was made for
-        paths = {name: profile.stamp(path) for name, path in paths.items()}
-        for name in TIMED_METHODS:
-            files[name] = str(paths[name].save(out / OUTPUT_FILES[name]))
-
-    methods: dict[str, dict[str, Any]] = {}
+        mapped = map_stage(demo, mirror, out, files, notes)
     with _stage("metrics", seconds, progress, "pose metrics, clearance per frame and solver status"):
-        clearances = {}
-        for name in paths:
-            methods[name] = dict(entry[name])
-            clearances[name] = evaluations[name].clearance_m
-        diag = paths["optimised"].diagnostics
-        methods["optimised"]["solver_status"] = dict(diag.get("status_counts", {}))
-        methods["optimised"]["fallback_frames"] = len(diag.get("fallbacks", ()))
-
+        methods = metrics_stage(mapped)
     with _stage("alg1", seconds, progress, "execute Alg. 1 (paper PID, simulated 30 Hz servo)"):
-        from retarget.execution.interface import AUTHORS_START_POSE, SimulatedRobot
-        from retarget.execution.pid import PIDConfig, reproduce_motion
-        from retarget.plots import plot_tracking
-
-        # As retarget.paper_eval.run_paper_pipeline: closed loop, authors' start pose.
-        alg1 = {}
-        for name in TIMED_METHODS:
-            alg1[name] = reproduce_motion(paths[name], SimulatedRobot(seed=seed), PIDConfig(dt_s=None),
-                                          start=AUTHORS_START_POSE)
-            rep = alg1[name].report()
-            methods[name].update({
-                "alg1_e_t_deg_mean": rep.mean_deg, "alg1_e_t_deg_std": rep.std_deg,
-                "alg1_e_t_deg_max": rep.max_deg, "alg1_iterations_capped": alg1[name].iterations_capped,
-            })
-        files["tracking_alg1"] = str(plot_tracking(
-            alg1["linear"], out / OUTPUT_FILES["tracking_alg1"],
-            title=f"{src.name}, linear (paper): target vs executed, Alg. 1 closed loop, "
-                  f"E_t {methods['linear']['alg1_e_t_deg_mean']:.2f} ± {methods['linear']['alg1_e_t_deg_std']:.2f} deg"))
-
-    timed: dict[str, Any] = {}
-    reports: dict[str, Any] = {}
+        alg1_stage(mapped, methods, files, out, src, seed)
     with _stage("time", seconds, progress, f"time under the servo limits ({policy}), transitions from/to home"):
-        from retarget.errors import VerificationError
-        from retarget.timing import verify_motion
-
-        for name in TIMED_METHODS:
-            try:
-                timed[name], reports[name] = _time_with_transitions(paths[name], policy, collision)
-                timed[name] = profile.stamp(timed[name], timed=True)
-            except VerificationError as exc:
-                raise VerificationError(f"timing the {name} motion: {exc}") from None
-            from retarget.timed import timing_of
-
-            record = timing_of(timed[name])
-            sigma = record.smooth_sigma
-            notes += _smoothing_notes(name, timed[name])
-            rep = reports[name]
-            methods[name].update({
-                "timed_collision_samples": rep.collision_samples,
-                "timed_margin_violation_samples": rep.margin_violation_samples,
-                "timed_min_clearance_m": rep.min_clearance_m,
-            })
-            check = verify_motion(timed[name])
-            part = record.motion_part()
-            methods[name].update({
-                "timed_duration_s": timed[name].duration_s, "timed_ok": bool(check.ok),
-                # the motion alone, without the transitions from and to home
-                "timed_motion_s": part.duration_s if part is not None else None,
-                "timed_slowdown": (part.duration_s / paths[name].duration_s
-                                   if part is not None and paths[name].duration_s > 0 else None),
-                "timed_binding": None if record.binding is None else f"{record.binding.joint} {record.binding.limit}",
-                "timing_smooth_sigma": sigma,
-                "max_velocity_ratio": float(check.max_velocity_ratio),
-                "max_acceleration_ratio": float(check.max_acceleration_ratio),
-            })
-            files[f"{name}_timed"] = str(timed[name].save(out / OUTPUT_FILES[f"{name}_timed"]))
-
+        timed, reports = time_stage(mapped, policy, methods, files, out, notes)
     with _stage("execute", seconds, progress, "execute timed motions (PID + velocity feedforward, 30 Hz)"):
-        from retarget.execution.tracking import execute_timed
-
-        executions: dict[str, Any] = {}
-        for name in TIMED_METHODS:
-            plot = out / OUTPUT_FILES["tracking_timed"] if name == "optimised" else None
-            res = execute_timed(timed[name], plot=plot, seed=seed)  # clearance: checked in "time"
-            executions[name] = res
-            methods[name].update({
-                "tracking_e_t_deg_mean": res.tracking_error_deg_mean,
-                "tracking_e_t_deg_std": res.tracking_error_deg_std,
-                "tracking_e_t_deg_max": res.tracking_error_deg_max,
-            })
-            if res.plot:
-                files["tracking_timed"] = res.plot
-
+        executions = execute_stage(timed, methods, files, out, seed)
     with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
-        from retarget.viz.figures import clearance_figure, joint_angles_figure, save_figure
-
-        from retarget.viz.figures import executed_on_source_clock
-
-        curves = {n: paths[n] for n in TIMED_METHODS}
-        curves["executed (optimised, timed)"] = executed_on_source_clock(
-            executions["optimised"], timed["optimised"], paths["optimised"])
-        files["joint_angles"] = str(save_figure(
-            joint_angles_figure(curves, title=f"{src.name}: joint angles, linear vs optimised vs executed"),
-            out / OUTPUT_FILES["joint_angles"]))
-        files["clearance"] = str(save_figure(
-            clearance_figure({n: (paths[n].times, clearances[n]) for n in TIMED_METHODS},
-                             title=f"{src.name}: self-collision clearance per frame"),
-            out / OUTPUT_FILES["clearance"]))
-        files["clearance_timed"] = str(save_figure(
-            clearance_figure({n: (reports[n].times, reports[n].clearance_m) for n in TIMED_METHODS},
-                             title=f"{src.name}: clearance of the timed motions (home, motion, home; 5 ms playback)"),
-            out / OUTPUT_FILES["clearance_timed"]))
-
+        figures_stage(mapped, timed, reports, executions, files, out, src)
     with _stage("scene", seconds, progress, "3-D scene (offline MeshCat HTML)" if html else "3-D scene skipped (--no-html)"):
         if html:
-            from retarget.viz.scene import build_scene
+            scene_stage(mapped, files, out, src)
 
-            scene = build_scene(paths["linear"], compare=paths["optimised"], skeleton=demo,
-                                labels=("linear", "optimised"), model=model, collision_model=collision)
-            files["scene"] = str(scene.write_html(out / OUTPUT_FILES["scene"],
-                                                  title=f"retarget demo: {src.name}"))
-
-    checks = {
-        "optimised_collision_free": methods["optimised"]["collision_frames"] == 0,
-        "optimised_within_limits": methods["optimised"]["limit_violations"] == 0,
-        "timed_within_limits": all(methods[n]["timed_ok"] for n in TIMED_METHODS),
-        "optimised_timed_playback_collision_free": methods["optimised"]["timed_collision_samples"] == 0,
-        "e_t_finite": all(_finite(methods[n][k]) for n in TIMED_METHODS
-                          for k in ("alg1_e_t_deg_mean", "alg1_e_t_deg_std",
-                                    "tracking_e_t_deg_mean", "tracking_e_t_deg_std")),
-    }
     result = DemoResult(
         out_dir=str(out), recording=str(src), frames=demo.n_frames, duration_s=demo.duration_s,
-        repairs=len(demo.repairs), mirrored=bool(mirror), methods=methods, checks=checks,
+        repairs=len(demo.repairs), mirrored=bool(mirror), methods=methods, checks=demo_checks(methods),
         files=files, stage_seconds=seconds, notes=tuple(notes), cleaning=cleaning,
     )
-    from retarget.motion import jsonable, write_atomic
-
     with _stage("report", seconds, progress, "report.md and summary.json"):
         files["summary"] = str(out / OUTPUT_FILES["summary"])  # listed in report.md, written last
         files.update(write_demo_report(result, {n: r.summary() for n, r in reports.items()}, out))
