@@ -53,7 +53,6 @@ are re-indexed onto the kept frames.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -68,6 +67,7 @@ from retarget.skeleton.demonstration import (
     Repair,
     Segment,
 )
+from retarget.skeleton.jumps import PARENT, detect_jumps, parent_index
 
 __all__ = [
     "CleaningOptions",
@@ -81,33 +81,6 @@ __all__ = [
 
 #: Joints whose loss makes a frame unusable (arm angles and the torso frame need them).
 ESSENTIAL_JOINTS: tuple[str, ...] = REQUIRED_ARM_JOINTS + ("collar", "neck", "pelvis", "torso")
-
-#: Parent of each canonical joint in the kinematic tree (``None`` for the root).
-PARENT: dict[str, str | None] = {
-    "pelvis": None,
-    "torso": "pelvis",
-    "collar": "torso",
-    "neck": "collar",
-    "head": "neck",
-    "right_collar": "collar",
-    "right_shoulder": "right_collar",
-    "right_elbow": "right_shoulder",
-    "right_wrist": "right_elbow",
-    "right_hand": "right_wrist",
-    "left_collar": "collar",
-    "left_shoulder": "left_collar",
-    "left_elbow": "left_shoulder",
-    "left_wrist": "left_elbow",
-    "left_hand": "left_wrist",
-    "right_hip": "pelvis",
-    "right_knee": "right_hip",
-    "right_ankle": "right_knee",
-    "right_foot": "right_ankle",
-    "left_hip": "pelvis",
-    "left_knee": "left_hip",
-    "left_ankle": "left_knee",
-    "left_foot": "left_ankle",
-}
 
 Units = Literal["auto", "m", "cm", "mm"]
 _UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -185,17 +158,6 @@ class CleaningOptions:
 
 
 # --------------------------------------------------------------------------- helpers
-def _parent_index(names: Sequence[str]) -> list[int]:
-    """Index of each joint's nearest present ancestor (-1 for none)."""
-    out = []
-    for name in names:
-        parent = PARENT.get(name)
-        while parent is not None and parent not in names:
-            parent = PARENT.get(parent)
-        out.append(names.index(parent) if parent is not None else -1)
-    return out
-
-
 def _depth(j: int, parents: Sequence[int]) -> int:
     d = 0
     while parents[j] >= 0:
@@ -208,43 +170,6 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     m = np.concatenate(([False], mask.astype(bool), [False]))
     edges = np.flatnonzero(np.diff(m.astype(np.int8)))
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
-def _nanmedian_last(a: np.ndarray) -> np.ndarray:
-    """Median over the last axis ignoring NaN (NaN where all are NaN); faster than np.nanmedian."""
-    srt = np.sort(a, axis=-1)  # NaN sort last
-    k = np.sum(~np.isnan(a), axis=-1)
-    lo = np.take_along_axis(srt, np.maximum((k - 1) // 2, 0)[..., None], axis=-1)[..., 0]
-    hi = np.take_along_axis(srt, np.maximum(k // 2, 0)[..., None], axis=-1)[..., 0]
-    return np.where(k > 0, 0.5 * (lo + hi), np.nan)
-
-
-def _rolling_nanmedian(x: np.ndarray, half: int) -> np.ndarray:
-    """Centred rolling median along axis 0, ignoring NaN (window ``2 half + 1``)."""
-    pad = np.full((half,) + x.shape[1:], np.nan)
-    xp = np.concatenate((pad, x, pad), axis=0)
-    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)
-    return _nanmedian_last(win)
-
-
-def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
-    """Centred robust local-linear estimate along axis 0, ignoring NaN.
-
-    Per window: velocity = median of the steps, level = median of the samples moved
-    back to the centre along that velocity. Exact for linear motion, even in the
-    one-sided windows at the ends; a few outliers in the window do not move it.
-    """
-    n = x.shape[0]
-    pad = np.full((half,) + x.shape[1:], np.nan)
-    xp = np.concatenate((pad, x, pad), axis=0)
-    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)  # (n, ..., W)
-    steps = np.diff(win, axis=-1)
-    offsets = np.arange(-half, half + 1, dtype=float)
-    v = _nanmedian_last(steps)
-    v = np.where(np.isfinite(v), v, 0.0)
-    ref = _nanmedian_last(win - v[..., None] * offsets)
-    assert ref.shape[0] == n
-    return ref
 
 
 def detect_units(positions: np.ndarray, names: Sequence[str], good: np.ndarray, *,
@@ -264,7 +189,7 @@ def detect_units(positions: np.ndarray, names: Sequence[str], good: np.ndarray, 
             width = float(np.median(np.linalg.norm(positions[ok, r] - positions[ok, l], axis=-1)))
     if not np.isfinite(width):
         lengths = []
-        for j, p in enumerate(_parent_index(names)):
+        for j, p in enumerate(parent_index(names)):
             ok = good[:, j] & good[:, p] if p >= 0 else np.zeros(len(positions), bool)
             if ok.any():
                 lengths.append(np.median(np.linalg.norm(positions[ok, j] - positions[ok, p], axis=-1)))
@@ -276,107 +201,9 @@ def detect_units(positions: np.ndarray, names: Sequence[str], good: np.ndarray, 
     return scale, width
 
 
-def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str], good: np.ndarray,
-                 options: CleaningOptions, *, judge: np.ndarray | None = None) -> np.ndarray:
-    """``(frames, joints)`` True where a good sample is a jump (see :class:`CleaningOptions`).
-
-    Two detectors, both robust (medians, not means):
-
-    * Hampel-style change detection: the deviation of each sample from the robust
-      local linear trend of its own joint's trajectory (:func:`_rolling_trend`), as a
-      z-score with the MAD of that joint's deviations; a jump must also exceed
-      ``jump_min_m``, ``jump_limb_fraction`` × the bone length and an allowance for
-      fast motion of the joint or its parent (``jump_speed_factor``). Whole-body
-      motion is smooth, so it follows the trend and is not flagged.
-    * Bone length: a bone whose length departs from its median blames the end that left
-      its own trajectory more clearly, else the end all of whose bones are off (an inner
-      joint drags both its bones), else the distal end (an occluded hand stuck on the body).
-
-    Args:
-        positions: ``(frames, joints, 3)`` metres; bad samples may hold anything.
-        times: ``(frames,)`` seconds.
-        good: samples to trust as context (the others are ignored and never flagged).
-        judge: samples that may be flagged (default ``good``).
-    """
-    n, nj = good.shape
-    jumps = np.zeros_like(good)
-    if n < 3:
-        return jumps
-    dt = np.diff(times)
-    dt = dt[dt > 0]
-    fps = 1.0 / float(np.median(dt)) if dt.size else 30.0
-    half = max(1, int(round(options.jump_window_s * fps)))
-    parents = _parent_index(names)
-    x = np.where(good[..., None], positions, np.nan)
-
-    # Bone lengths to the parent, median over the recording.
-    bone = np.full((n, nj), np.nan)
-    for j, p in enumerate(parents):
-        if p >= 0:
-            bone[:, j] = np.linalg.norm(x[:, j] - x[:, p], axis=-1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        bone_median = np.nanmedian(bone, axis=0)
-    limb = np.where(np.isfinite(bone_median), bone_median, 0.0)
-
-    # Hampel on positions, around the robust local linear trend (so that real motion,
-    # also at the first and last frames where the window is one-sided, does not lag).
-    ref = _rolling_trend(x, half)
-    dev = np.linalg.norm(x - ref, axis=-1)  # NaN where not good
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        mad = 1.4826 * np.nanmedian(np.abs(dev - np.nanmedian(dev, axis=0)), axis=0)
-    floor = np.maximum(options.jump_min_m, options.jump_limb_fraction * limb)
-    # A median filter lags real fast motion by up to ~half a window of travel, so the
-    # allowance grows with the typical (median) per-frame travel of the joint and its
-    # parent around t: a throw is allowed, a hand leaving a still wrist is not.
-    step = np.full((n, nj), np.nan)
-    step[1:] = np.linalg.norm(np.diff(x, axis=0), axis=-1)
-    local = _rolling_nanmedian(step, half)
-    local = np.where(np.isfinite(local), local, 0.0)
-    moving = np.maximum(local, np.where(np.array(parents) >= 0, local[:, parents], 0.0))
-    allowance = floor + options.jump_speed_factor * half * moving
-    with np.errstate(invalid="ignore", divide="ignore"):
-        jumps |= (dev > allowance) & (dev > options.jump_z * np.maximum(mad, 1e-3))
-
-    # Bone length: each bone that suddenly changes length blames one of its two ends.
-    off = np.abs(bone - bone_median) > np.maximum(options.bone_length_tolerance * limb, options.jump_min_m)
-    off &= np.isfinite(bone)
-    bones_of: list[list[int]] = [[j] if parents[j] >= 0 else [] for j in range(nj)]  # bone j = (j, parent j)
-    for j, p in enumerate(parents):
-        if p >= 0:
-            bones_of[p].append(j)
-    # An inner joint (two or more bones) all of whose bones are off; for a leaf this is no evidence.
-    all_off = np.stack([np.logical_and.reduce([off[:, b] for b in bones_of[j]]) if len(bones_of[j]) >= 2
-                        else np.zeros(n, bool) for j in range(nj)], axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        score = np.where(np.isfinite(dev), dev / allowance, 0.0)
-    hampel = jumps.copy()
-    for j, p in enumerate(parents):
-        if p < 0:
-            continue
-        todo = off[:, j] & ~hampel[:, j] & ~hampel[:, p]
-        sj, sp = score[:, j], score[:, p]
-        # 1. The end that clearly left its own trajectory; 2. the end whose every bone is off
-        # (an inner joint that moved drags both its bones); 3. the distal end.
-        child_clear = (sj > 2 * sp) & (sj > 0.5)
-        parent_clear = (sp > 2 * sj) & (sp > 0.5)
-        parent_blamed = parent_clear | (~child_clear & all_off[:, p] & ~all_off[:, j])
-        jumps[:, p] |= todo & parent_blamed
-        jumps[:, j] |= todo & ~parent_blamed
-    return jumps & good & (good if judge is None else judge)
-
-
 # --------------------------------------------------------------------------- clean
-def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Demonstration:
-    """A cleaned copy of ``demo`` with ``repairs`` listing every change (see module docs).
-
-    Raises:
-        InputError: an arm joint is missing or never tracked, times are not finite,
-            or no usable frame remains; the message names the file and the joint.
-    """
-    opt = options or CleaningOptions()
-    src = demo.source or "<generated>"
+def _check_input(demo: Demonstration, src: str) -> None:
+    """Refuse what cleaning cannot repair: a missing arm joint, no frames, a non-finite time."""
     names = tuple(demo.joint_names)
     for joint in REQUIRED_ARM_JOINTS:
         if joint not in names:
@@ -389,13 +216,11 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
         bad = int(np.flatnonzero(~np.isfinite(demo.times))[0])
         raise InputError("timestamp is not finite", file=src, frame=bad)
 
-    pos = np.array(demo.positions, dtype=float, copy=True)
-    times = np.array(demo.times, dtype=float, copy=True)
-    n, nj = pos.shape[:2]
-    essential = set(opt.essential_joints if opt.essential_joints is not None else ESSENTIAL_JOINTS)
-    repairs: list[Repair] = []
 
-    # 1. Missing samples, inferred samples.
+def _flag_missing(demo: Demonstration, pos: np.ndarray, opt: CleaningOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1: ``(reason, finite)`` per (frame, joint): missing samples, and inferred ones where
+    the joint is reliable enough that its inferred samples are worth replacing."""
+    n, nj = pos.shape[:2]
     reason = np.zeros((n, nj), dtype=np.int8)
     finite = np.all(np.isfinite(pos), axis=-1)
     zero = finite & np.all(pos == 0.0, axis=-1)
@@ -410,9 +235,13 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
     replace_inferred = reliable.mean(axis=0) >= opt.min_reliable_fraction
     reason[lowconf & replace_inferred] = _LOWCONF
     reason[invalid & replace_inferred] = _INVALID
+    return reason, finite
 
-    # 2. Joints never present.
-    keep_joint = np.ones(nj, dtype=bool)
+
+def _absent_joints(names: Sequence[str], missing: np.ndarray, finite: np.ndarray, reason: np.ndarray,
+                   src: str, repairs: list[Repair]) -> np.ndarray:
+    """Step 2: mask of joints to keep; a joint missing in every frame is removed (an arm joint is an error)."""
+    keep_joint = np.ones(len(names), dtype=bool)
     for j, name in enumerate(names):
         if missing[:, j].all():
             if name in REQUIRED_ARM_JOINTS:
@@ -420,17 +249,12 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
                 raise InputError(f"arm joint is {why} in every frame", file=src, joint=name)
             keep_joint[j] = False
             repairs.append(Repair(-1, name, _REASON[int(reason[0, j])], "removed"))
-    if not keep_joint.all():
-        names = tuple(nm for nm, k in zip(names, keep_joint) if k)
-        pos, reason, missing = pos[:, keep_joint], reason[:, keep_joint], missing[:, keep_joint]
-        confidence = np.array(demo.confidence[:, keep_joint], dtype=float)
-        valid = np.array(demo.valid[:, keep_joint], dtype=bool)
-        nj = len(names)
-    else:
-        confidence = np.array(demo.confidence, dtype=float, copy=True)
-        valid = np.array(demo.valid, dtype=bool, copy=True)
+    return keep_joint
 
-    # 3. Units.
+
+def _fix_units(pos: np.ndarray, names: Sequence[str], missing: np.ndarray, opt: CleaningOptions,
+               repairs: list[Repair]) -> None:
+    """Step 3: scale ``pos`` (in place) to metres when it is in cm or mm."""
     if opt.units == "auto":
         scale, _ = detect_units(pos, names, ~missing, max_shoulder_width_m=opt.max_shoulder_width_m)
     else:
@@ -439,35 +263,38 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
         pos[~missing] *= scale
         repairs.append(Repair(-1, None, "units", f"scaled x{scale:g}"))
 
+
+def _jumps_and_repair(pos: np.ndarray, times: np.ndarray, names: Sequence[str], reason: np.ndarray, kind: str,
+                      essential: set[str], opt: CleaningOptions
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 4-5: flag jumps (``reason`` updated in place), repair; ``(positions m, action, drop, reason)``."""
     # 4. Jumps (time series only: key poses are independent of each other).
-    if demo.kind == "motion":
+    if kind == "motion":
         for _ in range(max(1, opt.jump_passes)):
             judged = reason == 0
             jumps = detect_jumps(pos, times, names, judged, opt)
             if not jumps.any():
                 break
             reason[jumps] = _JUMP
-    bad = reason > 0
 
     # 5. Repair; then look for jumps again on the repaired data (a glitch next to a gap
     # is only judged once the gap is filled) until nothing new turns up.
     pos0 = pos
-    pos, action, drop, reason_r = _repair(pos0, times, names, reason, demo.kind, essential, opt)
-    for _ in range(opt.jump_passes if demo.kind == "motion" else 0):
+    pos, action, drop, reason_r = _repair(pos0, times, names, reason, kind, essential, opt)
+    for _ in range(opt.jump_passes if kind == "motion" else 0):
         context = np.broadcast_to(~drop[:, None], reason.shape)
         new = detect_jumps(pos, times, names, context, opt, judge=context & (reason_r == 0))
         if not new.any():
             break
         reason[new] = _JUMP
-        pos, action, drop, reason_r = _repair(pos0, times, names, reason, demo.kind, essential, opt)
-    reason = reason_r
-    # Samples in dropped frames are reported as dropped, whatever else happened to them.
-    bad = reason > 0
-    action[drop[:, None] & bad] = "dropped"
-    touched = bad & ~drop[:, None]
-    valid[touched] = True
-    confidence[touched] = np.maximum(confidence[touched], opt.min_confidence)
+        pos, action, drop, reason_r = _repair(pos0, times, names, reason, kind, essential, opt)
+    return pos, action, drop, reason_r
 
+
+def _report(bad: np.ndarray, reason: np.ndarray, action: np.ndarray, names: Sequence[str],
+            repairs: list[Repair]) -> None:
+    """One Repair per bad sample; a frame whose joints all share one reason and action gets one line."""
+    nj = bad.shape[1]
     for f in np.flatnonzero(bad.any(axis=1)):
         js = np.flatnonzero(bad[f])
         reasons = {int(reason[f, j]) for j in js}
@@ -476,6 +303,46 @@ def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Dem
             repairs.append(Repair(int(f), None, _REASON[reasons.pop()], actions.pop()))
         else:
             repairs.extend(Repair(int(f), names[j], _REASON[int(reason[f, j])], action[f, j]) for j in js)
+
+
+def clean(demo: Demonstration, *, options: CleaningOptions | None = None) -> Demonstration:
+    """A cleaned copy of ``demo`` with ``repairs`` listing every change (see module docs).
+
+    Raises:
+        InputError: an arm joint is missing or never tracked, times are not finite,
+            or no usable frame remains; the message names the file and the joint.
+    """
+    opt = options or CleaningOptions()
+    src = demo.source or "<generated>"
+    _check_input(demo, src)
+    names = tuple(demo.joint_names)
+    pos = np.array(demo.positions, dtype=float, copy=True)
+    times = np.array(demo.times, dtype=float, copy=True)
+    n = pos.shape[0]
+    essential = set(opt.essential_joints if opt.essential_joints is not None else ESSENTIAL_JOINTS)
+    repairs: list[Repair] = []
+
+    reason, finite = _flag_missing(demo, pos, opt)
+    missing = reason > 0
+    keep_joint = _absent_joints(names, missing, finite, reason, src, repairs)
+    if not keep_joint.all():
+        names = tuple(nm for nm, k in zip(names, keep_joint) if k)
+        pos, reason, missing = pos[:, keep_joint], reason[:, keep_joint], missing[:, keep_joint]
+        confidence = np.array(demo.confidence[:, keep_joint], dtype=float)
+        valid = np.array(demo.valid[:, keep_joint], dtype=bool)
+    else:
+        confidence = np.array(demo.confidence, dtype=float, copy=True)
+        valid = np.array(demo.valid, dtype=bool, copy=True)
+    _fix_units(pos, names, missing, opt, repairs)
+
+    pos, action, drop, reason = _jumps_and_repair(pos, times, names, reason, demo.kind, essential, opt)
+    # Samples in dropped frames are reported as dropped, whatever else happened to them.
+    bad = reason > 0
+    action[drop[:, None] & bad] = "dropped"
+    touched = bad & ~drop[:, None]
+    valid[touched] = True
+    confidence[touched] = np.maximum(confidence[touched], opt.min_confidence)
+    _report(bad, reason, action, names, repairs)
 
     kept = np.flatnonzero(~drop)
     if kept.size == 0:
@@ -520,7 +387,7 @@ def _repair(pos0: np.ndarray, times: np.ndarray, names: Sequence[str], reason: n
     action[:] = ""
     drop = np.zeros(n, dtype=bool)
     usable = ~bad
-    parents = _parent_index(names)
+    parents = parent_index(names)
     for j in sorted(range(nj), key=lambda k: _depth(k, parents)):
         name, par = names[j], parents[j]
         good_idx = np.flatnonzero(~bad[:, j])
