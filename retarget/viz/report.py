@@ -151,6 +151,97 @@ def _means(stats: Mapping[str, Mapping[str, Mapping[str, Any]]], key: str) -> di
     return {m: {k: s.get(key) for k, s in per.items()} for m, per in stats.items()}
 
 
+def _metric_order(summary: Mapping[str, Any], methods: Sequence[str]) -> tuple[list[str], list[str], list[str]]:
+    """``(numeric metric names, table order: headline first, metrics drawn as bars)``."""
+    metric_names: list[str] = []
+    for m in methods:
+        metric_names += [k for k, v in (summary.get(m) or {}).items() if k not in metric_names and _numeric(v)]
+    ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
+    bar_metrics = [k for k in ("pose_error_deg_mean", "collision_frames") if k in metric_names]
+    return metric_names, ordered, bar_metrics
+
+
+def _bar_figures(result: Mapping[str, Any], methods: Sequence[str], bar_metrics: Sequence[str],
+                 fig_dir: Path) -> list[tuple[str, Path]]:
+    """The bar charts (all files; per dataset when there are several) as ``(caption, png)``."""
+    from retarget.viz.figures import dataset_bars_figure, save_figure
+
+    summary, stats, datasets = result["summary"], result["file_stats"], result["datasets"]
+    overall = {"all files": {m: dict(summary.get(m) or {}) for m in methods}}
+    # error bars (std over files) belong on per-frame means; a pooled total (collision frames of
+    # all files) is one count, not a mean of the files, so it gets none
+    spread = ({"all files": {m: {k: v for k, v in per.items() if k not in POOLED_TOTALS}
+                             for m, per in _means(stats, "std").items()}} if len(result["files"]) > 1 else None)
+    images = [("Pose error and collision frames, all files (pooled; error bars on means: std over files)",
+               save_figure(dataset_bars_figure(overall, metrics=bar_metrics, spread=spread,
+                                               title=" vs ".join(methods) + ", all files"),
+                           fig_dir / "bars_overall.png"))]
+    if len(datasets) > 1:
+        per_ds = {ds: _means(st, "mean") for ds, st in datasets.items()}
+        per_ds_std = {ds: _means(st, "std") for ds, st in datasets.items()}
+        images.append(("Pose error and collision frames per dataset (mean ± std over files)",
+                       save_figure(dataset_bars_figure(per_ds, metrics=bar_metrics, spread=per_ds_std),
+                                   fig_dir / "bars_per_dataset.png")))
+    return images
+
+
+def _linked_figures(extra_figures: Mapping[str, str | os.PathLike[str]], out: Path,
+                    fig_dir: Path) -> list[tuple[str, Path]]:
+    """Existing images as ``(caption, path)``, copied into ``figures/`` unless already inside ``out``."""
+    import shutil
+
+    images = []
+    for caption, src in extra_figures.items():
+        src = Path(src)
+        if not src.is_file():
+            continue
+        dst = src if out.resolve() in src.resolve().parents else fig_dir / src.name
+        if dst != src:
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+        images.append((caption, dst))
+    return images
+
+
+def _table_sections(result: Mapping[str, Any], methods: Sequence[str], ordered: Sequence[str],
+                    bar_metrics: Sequence[str]) -> list[str]:
+    """Markdown: pooled summary, mean ± std across files, per-dataset means."""
+    summary, stats, datasets = result["summary"], result["file_stats"], result["datasets"]
+    md = ["## Summary (all frames of all files pooled, as `retarget compare`)", ""]
+    md += _table(["metric", *methods], [[k, *[(summary.get(m) or {}).get(k) for m in methods]] for k in ordered])
+    md += [""]
+    if len(result["files"]) - len(result["failed"]) > 1:
+        md += ["## Across files (mean ± std of the per-file values)", ""]
+        rows = []
+        for k in ordered:
+            row = [k]
+            for m in methods:
+                st = stats.get(m, {}).get(k)
+                row.append("–" if not st or st["mean"] is None else
+                           f"{_fmt(st['mean'])} ± {_fmt(st['std'])} (n={st['n']})")
+            rows.append(row)
+        md += _table(["metric", *methods], rows) + [""]
+    if len(datasets) > 1:
+        md += ["## Per dataset (mean of the per-file values)", ""]
+        rows = []
+        for ds, st in datasets.items():
+            n = max((s.get("n", 0) for per in st.values() for s in per.values()), default=0)
+            rows.append([ds, n, *[(st.get(m, {}).get(k) or {}).get("mean") for k in bar_metrics for m in methods]])
+        md += _table(["dataset", "files", *[f"{k} {m}" for k in bar_metrics for m in methods]], rows) + [""]
+    return md
+
+
+def _files_section(result: Mapping[str, Any], methods: Sequence[str], metric_names: Sequence[str]) -> list[str]:
+    """Markdown: one row per recording (pose error deg, collision frames, clearance m, error)."""
+    head = [k for k in ("pose_error_deg_mean", "collision_frames", "min_clearance_m") if k in metric_names]
+    rows = []
+    for rec in result["files"]:
+        cells = [method_metrics(rec, m).get(k) for k in head for m in methods]
+        rows.append([Path(rec["file"]).name, rec.get("dataset", ""), *cells, rec.get("error") or ""])
+    return ["## Files", ""] + _table(["file", "dataset", *[f"{k} {m}" for k in head for m in methods], "error"],
+                                     rows) + [""]
+
+
 def write_report(
     result: Mapping[str, Any],
     out_dir: str | os.PathLike[str],
@@ -171,8 +262,6 @@ def write_report(
             unless already inside ``out_dir``), e.g. joint angle plots or a scene screenshot.
         notes: free lines written under the title (e.g. headline numbers).
     """
-    import shutil
-
     from retarget.motion import jsonable, write_atomic
 
     out = Path(out_dir)
@@ -182,80 +271,24 @@ def write_report(
     if "file_stats" not in result or "datasets" not in result:
         result = summarise(list(result.get("files", [])), methods, summary=result.get("summary"),
                            settings=result.get("settings"))
-    summary, stats, datasets = result["summary"], result["file_stats"], result["datasets"]
     write_atomic(out / "report.json", json.dumps(jsonable(dict(result)), indent=1))
     n_files, n_failed = len(result["files"]), len(result["failed"])
-
-    metric_names: list[str] = []
-    for m in methods:
-        metric_names += [k for k, v in (summary.get(m) or {}).items() if k not in metric_names and _numeric(v)]
-    ordered = [k for k in HEADLINE_METRICS if k in metric_names] + [k for k in metric_names if k not in HEADLINE_METRICS]
-    bar_metrics = [k for k in ("pose_error_deg_mean", "collision_frames") if k in metric_names]
+    metric_names, ordered, bar_metrics = _metric_order(result["summary"], methods)
 
     images: list[tuple[str, Path]] = []
     if figures and bar_metrics and n_files > n_failed:
-        from retarget.viz.figures import dataset_bars_figure, save_figure
-
-        overall = {"all files": {m: dict(summary.get(m) or {}) for m in methods}}
-        # error bars (std over files) belong on per-frame means; a pooled total (collision frames of
-        # all files) is one count, not a mean of the files, so it gets none
-        spread = ({"all files": {m: {k: v for k, v in per.items() if k not in POOLED_TOTALS}
-                                 for m, per in _means(stats, "std").items()}} if n_files > 1 else None)
-        images.append(("Pose error and collision frames, all files (pooled; error bars on means: std over files)",
-                       save_figure(dataset_bars_figure(overall, metrics=bar_metrics, spread=spread,
-                                                       title=" vs ".join(methods) + ", all files"),
-                                   fig_dir / "bars_overall.png")))
-        if len(datasets) > 1:
-            per_ds = {ds: _means(st, "mean") for ds, st in datasets.items()}
-            per_ds_std = {ds: _means(st, "std") for ds, st in datasets.items()}
-            images.append(("Pose error and collision frames per dataset (mean ± std over files)",
-                           save_figure(dataset_bars_figure(per_ds, metrics=bar_metrics, spread=per_ds_std),
-                                       fig_dir / "bars_per_dataset.png")))
-    for caption, src in (extra_figures or {}).items():
-        src = Path(src)
-        if not src.is_file():
-            continue
-        dst = src if out.resolve() in src.resolve().parents else fig_dir / src.name
-        if dst != src:
-            fig_dir.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
-        images.append((caption, dst))
+        images += _bar_figures(result, methods, bar_metrics, fig_dir)
+    images += _linked_figures(extra_figures or {}, out, fig_dir)
 
     md = [f"# {title}", ""]
     md += [f"{n_files} recording(s), {n_failed} failed; methods: {', '.join(methods)}.", ""]
     md += list(notes) + ([""] if notes else [])
-    md += ["## Summary (all frames of all files pooled, as `retarget compare`)", ""]
-    md += _table(["metric", *methods], [[k, *[(summary.get(m) or {}).get(k) for m in methods]] for k in ordered])
-    md += [""]
-    if n_files - n_failed > 1:
-        md += ["## Across files (mean ± std of the per-file values)", ""]
-        rows = []
-        for k in ordered:
-            row = [k]
-            for m in methods:
-                st = stats.get(m, {}).get(k)
-                row.append("–" if not st or st["mean"] is None else
-                           f"{_fmt(st['mean'])} ± {_fmt(st['std'])} (n={st['n']})")
-            rows.append(row)
-        md += _table(["metric", *methods], rows) + [""]
-    if len(datasets) > 1:
-        md += ["## Per dataset (mean of the per-file values)", ""]
-        rows = []
-        for ds, st in datasets.items():
-            n = max((s.get("n", 0) for per in st.values() for s in per.values()), default=0)
-            rows.append([ds, n, *[(st.get(m, {}).get(k) or {}).get("mean") for k in bar_metrics for m in methods]])
-        md += _table(["dataset", "files", *[f"{k} {m}" for k in bar_metrics for m in methods]], rows) + [""]
+    md += _table_sections(result, methods, ordered, bar_metrics)
     if images:
         md += ["## Figures", ""]
         for caption, p in images:
             md += [f"**{caption}**", "", f"![{caption}]({p.resolve().relative_to(out.resolve()).as_posix()})", ""]
-    md += ["## Files", ""]
-    head = [k for k in ("pose_error_deg_mean", "collision_frames", "min_clearance_m") if k in metric_names]
-    rows = []
-    for rec in result["files"]:
-        cells = [method_metrics(rec, m).get(k) for k in head for m in methods]
-        rows.append([Path(rec["file"]).name, rec.get("dataset", ""), *cells, rec.get("error") or ""])
-    md += _table(["file", "dataset", *[f"{k} {m}" for k in head for m in methods], "error"], rows) + [""]
+    md += _files_section(result, methods, metric_names)
     path = out / "report.md"
     write_atomic(path, "\n".join(md))
     return path

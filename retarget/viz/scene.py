@@ -343,6 +343,69 @@ def _skeleton_commands(
 
 
 # --------------------------------------------------------------------------- scene
+def _labelled_runs(motion: JointPath, compare: JointPath | None,
+                   labels: tuple[str, str] | None) -> list[tuple[str, JointPath]]:
+    """``[(label, motion)]`` for the robot(s); two equal labels are told apart by " (2)"."""
+    runs = [(labels[0] if labels else (motion.method or "motion"), motion)]
+    if compare is not None:
+        runs.append((labels[1] if labels else (compare.method or "compare"), compare))
+    if len(runs) == 2 and runs[0][0] == runs[1][0]:
+        runs[1] = (runs[1][0] + " (2)", runs[1][1])
+    return runs
+
+
+def _robot_run_commands(
+    r: int, path: JointPath, model: Any, collision_model: Any, shapes: tuple[Shape, ...],
+    links: Sequence[str], times: np.ndarray, tracks: AnimationTracks, layout: str, spacing_m: float,
+    show_collision: bool,
+) -> tuple[list[dict[str, Any]], int | None]:
+    """Commands of robot ``r`` (0: centre, 1: beside or ghost) playing ``path`` at ``times`` (s);
+    also its number of samples with a colliding shape (None without a collision model)."""
+    collision_shapes = [s for s in shapes if s.role == "collision"]
+    names = model.joint_names
+    q = path.reordered(names).positions if tuple(path.joint_names) != tuple(names) else path.positions
+    q = resample_rows(path.times - path.times[0], q, np.minimum(times, path.duration_s))
+    poses = link_poses(model, q, links)
+    hits, n_colliding = None, None
+    if collision_model is not None and collision_shapes:
+        hits, _ = colliding_shapes(collision_model, q, collision_shapes)
+        n_colliding = int(hits.any(axis=1).sum())
+    prefix = f"{ROOT}/robot_{r}"
+    offset = [0.0, spacing_m if (r == 1 and layout == "side") else 0.0, 0.0]
+    cmds = [set_transform_cmd(prefix, _translation(offset))]
+    cmds += _robot_commands(
+        prefix, shapes, poses, links, times, tracks,
+        tint=COMPARE_TINT if r == 1 else None,
+        opacity=0.35 if (r == 1 and layout == "ghost") else 1.0,
+        hits=hits, show_collision=show_collision,
+    )
+    return cmds, n_colliding
+
+
+def _performer_commands(skeleton: Demonstration, motion: JointPath, model: Any, times: np.ndarray,
+                        tracks: AnimationTracks, spacing_m: float) -> tuple[list[dict[str, Any]], str, float]:
+    """Commands of the performer beside the robot, its legend line and its scale (robot / human arm length)."""
+    from retarget.skeleton.body_frame import to_torso_frame
+
+    demo = skeleton if skeleton.frame == "torso" else to_torso_frame(skeleton)
+    mirrored = bool(motion.diagnostics.get("mirrored", False))
+    if mirrored:  # the robot mirrored the performer: show the mirror image it followed
+        from retarget.skeleton.body_frame import mirror
+
+        demo = mirror(demo)
+    arm = human_arm_length(demo)
+    scale = ROBOT_ARM_LENGTH_M / arm if np.isfinite(arm) and arm > 0 else 1.0
+    # The performer's collar goes level with the robot's shoulders (at the zero pose), so arms compare.
+    shoulders = [f for f in ("RightShoulderPitch_link", "LeftShoulderPitch_link") if f in model.frame_names]
+    q0 = np.zeros(model.nq)
+    collar = np.mean([model.frame_pose(q0, f)[1] for f in shoulders], axis=0) if shoulders else np.array([0, 0, 0.4])
+    prefix = f"{ROOT}/performer"
+    cmds = [set_transform_cmd(prefix, _translation(collar + [0.0, -spacing_m, 0.0]))]
+    cmds += _skeleton_commands(prefix, demo, times, tracks, scale)
+    legend = f"left: performer (orange, scaled x{scale:.2f}{', mirrored' if mirrored else ''})"
+    return cmds, legend, scale
+
+
 def build_scene(
     motion: JointPath,
     *,
@@ -382,8 +445,6 @@ def build_scene(
     """
     if layout not in LAYOUTS:
         raise UnknownNameError("layout", layout, LAYOUTS)
-    from retarget.skeleton.body_frame import to_torso_frame
-
     if model is None:
         from retarget.robot import profile_for_motion
 
@@ -392,13 +453,8 @@ def build_scene(
         collision_model = default_collision_model(model)
     shapes = tuple(default_shapes() if shapes is None else shapes)
     links = sorted({s.link for s in shapes}, key=[s.link for s in shapes].index)
-    collision_shapes = [s for s in shapes if s.role == "collision"]
 
-    runs = [(labels[0] if labels else (motion.method or "motion"), motion)]
-    if compare is not None:
-        runs.append((labels[1] if labels else (compare.method or "compare"), compare))
-    if len(runs) == 2 and runs[0][0] == runs[1][0]:
-        runs[1] = (runs[1][0] + " (2)", runs[1][1])
+    runs = _labelled_runs(motion, compare, labels)
     duration = max(m.duration_s for _, m in runs)
     if skeleton is not None:
         duration = max(duration, skeleton.duration_s)
@@ -415,43 +471,19 @@ def build_scene(
     colliding: dict[str, int] = {}
     placements = ["centre", "right" if layout == "side" else "ghost"]
     for r, (label, path) in enumerate(runs):
-        names = model.joint_names
-        q = path.reordered(names).positions if tuple(path.joint_names) != tuple(names) else path.positions
-        q = resample_rows(path.times - path.times[0], q, np.minimum(times, path.duration_s))
-        poses = link_poses(model, q, links)
-        hits = None
-        if collision_model is not None and collision_shapes:
-            hits, _ = colliding_shapes(collision_model, q, collision_shapes)
-            colliding[label] = int(hits.any(axis=1).sum())
-        prefix = f"{ROOT}/robot_{r}"
-        offset = [0.0, spacing_m if (r == 1 and layout == "side") else 0.0, 0.0]
-        cmds.append(set_transform_cmd(prefix, _translation(offset)))
+        run_cmds, n_colliding = _robot_run_commands(r, path, model, collision_model, shapes, links, times,
+                                                    tracks, layout, spacing_m, show_collision)
+        cmds += run_cmds
+        if n_colliding is not None:
+            colliding[label] = n_colliding
         ghost = r == 1 and layout == "ghost"
-        cmds += _robot_commands(
-            prefix, shapes, poses, links, times, tracks,
-            tint=COMPARE_TINT if r == 1 else None,
-            opacity=0.35 if ghost else 1.0,
-            hits=hits, show_collision=show_collision,
-        )
         colour = "white" if r == 0 else ("translucent blue" if ghost else "blue")
         legend.append(f"{placements[r]}: {label} ({colour})")
     scale = None
     if skeleton is not None:
-        demo = skeleton if skeleton.frame == "torso" else to_torso_frame(skeleton)
-        mirrored = bool(motion.diagnostics.get("mirrored", False))
-        if mirrored:  # the robot mirrored the performer: show the mirror image it followed
-            from retarget.skeleton.body_frame import mirror
-
-            demo = mirror(demo)
-        arm = human_arm_length(demo)
-        scale = ROBOT_ARM_LENGTH_M / arm if np.isfinite(arm) and arm > 0 else 1.0
-        shoulders = [f for f in ("RightShoulderPitch_link", "LeftShoulderPitch_link") if f in model.frame_names]
-        q0 = np.zeros(model.nq)
-        collar = np.mean([model.frame_pose(q0, f)[1] for f in shoulders], axis=0) if shoulders else np.array([0, 0, 0.4])
-        prefix = f"{ROOT}/performer"
-        cmds.append(set_transform_cmd(prefix, _translation(collar + [0.0, -spacing_m, 0.0])))
-        cmds += _skeleton_commands(prefix, demo, times, tracks, scale)
-        legend.append(f"left: performer (orange, scaled x{scale:.2f}{', mirrored' if mirrored else ''})")
+        perf_cmds, line, scale = _performer_commands(skeleton, motion, model, times, tracks, spacing_m)
+        cmds += perf_cmds
+        legend.append(line)
     if collision_model is not None:
         legend.append("red: collision pair closer than its margin")
     cmds.append(tracks.lower())
