@@ -23,7 +23,9 @@ overshoots the limits, toppra#150). Between gridpoints the path's derivatives
 change, so the dense samples can still exceed the limits slightly: there, and
 only there, ds/dt is bounded at the neighbouring gridpoints and the law solved
 again (:func:`_repair_locally`); a last uniform stretch (rarely needed, a few
-0.1 %) closes what remains. Limits are planned slightly lowered.
+0.1 %) closes what remains. Limits are planned slightly lowered. The time laws and
+their grids live in :mod:`solvers.timing_laws`, the paths in :mod:`solvers.timing_paths`,
+the dense check in :mod:`solvers.timing_check` (all re-exported here).
 
 The contract of every timed path is its dense samples: :meth:`TimedPath.dense`
 samples at a uniform step ``dt <= control period`` and :func:`verify_samples`
@@ -63,6 +65,14 @@ from solvers.timing_check import (  # noqa: F401 - re-exported: the timing API i
     dense_times,
     finite_differences,
     verify_samples,
+)
+from solvers.timing_laws import (  # noqa: F401 - re-exported: the timing API in one place
+    TimeLaw,
+    _const_accel_law,
+    _gridpoints,
+    _spline_gridpoints,
+    _toppra_law,
+    _uniform_law,
 )
 from solvers.timing_paths import (  # noqa: F401
     MixedPath,
@@ -114,52 +124,6 @@ class TimingOptions:
     limit_margin: float = 2e-3
     max_rescales: int = 8
     local_repairs: int = 6
-
-
-@dataclass(frozen=True)
-class TimeLaw:
-    """Piecewise-quadratic ``s(t)``: on ``[t[i], t[i+1]]`` the path acceleration is ``sdd[i]``."""
-
-    t: np.ndarray  # (K,) knot times, s
-    s: np.ndarray  # (K,) path parameter at the knots
-    sd: np.ndarray  # (K,) ds/dt at the knots
-    sdd: np.ndarray  # (K-1,) d2s/dt2 on each interval
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1])
-
-    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        if self.t.size == 1:
-            z = np.zeros_like(t)
-            return z + self.s[0], z, z
-        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
-        tau = t - self.t[i]
-        a = self.sdd[i]
-        sd = self.sd[i] + a * tau
-        s = self.s[i] + self.sd[i] * tau + 0.5 * a * tau**2
-        return np.minimum(s, self.s[-1]), sd, a
-
-    def stretched(self, factor: float) -> "TimeLaw":
-        """The same law run ``factor`` times slower."""
-        return TimeLaw(self.t * factor, self.s, self.sd / factor, self.sdd / factor**2)
-
-    def time_at(self, s_query: np.ndarray) -> np.ndarray:
-        """Earliest time at which the path parameter reaches each ``s_query``."""
-        s_query = np.asarray(s_query, dtype=float)
-        if self.t.size == 1:
-            return np.zeros_like(s_query)
-        i = np.clip(np.searchsorted(self.s, s_query, side="right") - 1, 0, self.t.size - 2)
-        ds = s_query - self.s[i]
-        a, v0 = self.sdd[i], self.sd[i]
-        # solve s_i + v0 tau + a tau^2 / 2 = s_query for the smallest tau >= 0
-        disc = np.maximum(v0**2 + 2 * a * ds, 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = np.where(np.abs(a) > 1e-12, (-v0 + np.sqrt(disc)) / np.where(a == 0, 1, a),
-                           ds / np.where(v0 > 0, v0, np.inf))
-        tau = np.nan_to_num(tau, nan=0.0, posinf=0.0)
-        return np.clip(self.t[i] + np.maximum(tau, 0.0), 0.0, self.duration)
 
 
 @dataclass(frozen=True)
@@ -271,84 +235,6 @@ def smooth_path(q: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
-def _spline_gridpoints(s: np.ndarray, cap: int) -> np.ndarray:
-    """Knots and segment midpoints (C2 spline; measured in benchmarks/timing_speed.py:
-    knots alone need a 1.3-1.8x stretch at the end, knots + midpoints <= 1.2x)."""
-    grid = np.sort(np.concatenate([s, 0.5 * (s[1:] + s[:-1])]))
-    return np.linspace(s[0], s[-1], cap) if grid.size > cap else grid
-
-
-def _gridpoints(s: np.ndarray, edge_fraction: float, cap: int) -> np.ndarray:
-    """PCHIP: three gridpoints per segment, just inside each end and the middle.
-
-    PCHIP is C1: its second derivative jumps at the knots, and TOPPRA evaluates
-    one value per gridpoint, so gridpoints a small fraction inside each segment
-    see both one-sided values; the midpoint bounds the interior. Measured
-    (benchmarks/timing_speed.py): gridpoints at the knots only overshoot the
-    acceleration limit 3-5x before the final stretch; this grid 1-1.6x.
-    """
-    d = np.diff(s)
-    inner = np.column_stack([s[:-1] + edge_fraction * d, s[:-1] + 0.5 * d, s[1:] - edge_fraction * d]).ravel()
-    grid = np.concatenate([[s[0]], inner, [s[-1]]])
-    if grid.size > cap:
-        grid = np.linspace(s[0], s[-1], cap)
-    return grid
-
-
-def _toppra_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
-                grid: np.ndarray, sd_max: np.ndarray | None) -> TimeLaw | None:
-    """The time-optimal law on ``grid`` (TOPPRA's problem, solved by :func:`solvers.topp.reachability_sd`:
-    the same speeds as toppra's seidel solver, tests/test_topp.py, in closed-form steps);
-    ``sd_max`` (per gridpoint, or None) bounds ds/dt."""
-    from solvers.topp import reachability_sd
-
-    bound = None if sd_max is None else np.broadcast_to(np.asarray(sd_max, float), grid.shape)
-    sd_vec = reachability_sd(grid, path(grid, 1), path(grid, 2), vmax, amax, bound)
-    if np.any(~np.isfinite(sd_vec)):
-        return None
-    return _const_accel_law(grid, sd_vec)
-
-
-def _const_accel_law(grid: np.ndarray, sd: np.ndarray) -> TimeLaw | None:
-    ds = np.diff(grid)
-    denom = sd[:-1] + sd[1:]
-    if np.any(denom <= 1e-12):
-        return None
-    dt = 2.0 * ds / denom
-    sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
-    t = np.concatenate([[0.0], np.cumsum(dt)])
-    return TimeLaw(t=t, s=grid.copy(), sd=sd.copy(), sdd=sdd)
-
-
-def _uniform_law(path: ShapePreservingPath, vmax: np.ndarray, amax: np.ndarray,
-                 sd_max: float | None) -> TimeLaw:
-    """A slow, always-feasible law: trapezoidal-in-s speed sized from the path's
-    largest derivatives (accelerate, cruise, decelerate)."""
-    ss = np.linspace(path.s[0], path.s[-1], max(200, 4 * path.s.size))
-    d1 = np.max(np.abs(path(ss, 1)) / vmax)
-    d2 = np.max(np.abs(path(ss, 2)) / amax)
-    d1a = np.max(np.abs(path(ss, 1)) / amax)
-    L = float(path.s[-1] - path.s[0])
-    # cruise speed c: |q'| c <= v, |q''| c^2 + |q'| b <= a with b the path acceleration
-    c = 1.0 / max(d1, math.sqrt(2.0 * d2), 1e-9)
-    if sd_max is not None:
-        c = min(c, sd_max)
-    b = 0.5 / max(d1a, 1e-9)  # half the budget for path acceleration, half for curvature
-    ta_ = c / b
-    if b * ta_**2 > L:  # triangle profile
-        ta_ = math.sqrt(L / b)
-        c = b * ta_
-    sa = 0.5 * b * ta_**2
-    tc = (L - 2 * sa) / c
-    t = np.array([0.0, ta_, ta_ + tc, 2 * ta_ + tc])
-    s = path.s[0] + np.array([0.0, sa, L - sa, L])
-    sd = np.array([0.0, c, c, 0.0])
-    sdd = np.array([b, 0.0, -b])
-    if tc <= 1e-12:
-        t, s, sd, sdd = t[[0, 1, 3]], s[[0, 1, 3]], sd[[0, 1, 3]], sdd[[0, 2]]
-    return TimeLaw(t, s, sd, sdd)
-
-
 def _check_law(path: ShapePreservingPath, law: TimeLaw, vmax, amax, dt: float, *,
                per_sample: bool = False) -> _Scan:
     timed = _assemble(path, law, np.zeros(1), vmax, amax, "", "", (), dt)
@@ -390,6 +276,88 @@ def _assemble(path, law, wp_times, vmax, amax, policy, method, report, dt, check
     )
 
 
+def _checked_inputs(waypoints: np.ndarray, velocity_limits: Sequence[float] | np.ndarray,
+                    acceleration_limits: Sequence[float] | np.ndarray, policy: str, lower: np.ndarray | None,
+                    upper: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(waypoints (N, n) rad, vmax (n,) rad/s, amax (n,) rad/s^2)`` as float arrays; TimingError on bad input."""
+    q = np.asarray(waypoints, dtype=float)
+    if q.ndim != 2 or q.shape[0] == 0:
+        raise TimingError(f"waypoints must be (N>=1, joints), got shape {q.shape}")
+    n = q.shape[1]
+    vmax = np.asarray(velocity_limits, dtype=float).reshape(-1)
+    amax = np.asarray(acceleration_limits, dtype=float).reshape(-1)
+    if vmax.size != n or amax.size != n:
+        raise TimingError(f"need {n} velocity and acceleration limits, got {vmax.size} and {amax.size}")
+    if not (np.all(np.isfinite(vmax)) and np.all(vmax > 0) and np.all(np.isfinite(amax)) and np.all(amax > 0)):
+        raise TimingError("velocity and acceleration limits must be finite and > 0")
+    bad = np.argwhere(~np.isfinite(q))
+    if bad.size:
+        raise TimingError(f"non-finite waypoint at index {bad[0][0]}, joint column {bad[0][1]}")
+    if policy not in POLICIES:
+        raise TimingError(f"unknown timing policy {policy!r}; valid: {', '.join(POLICIES)}")
+    if lower is not None and upper is not None:
+        out = np.maximum(np.asarray(lower) - q, q - np.asarray(upper)).max()
+        if out > POSITION_TOLERANCE:
+            i, j = np.unravel_index(np.argmax(np.maximum(np.asarray(lower) - q, q - np.asarray(upper))), q.shape)
+            raise TimingError(f"waypoint {i} is {out:.3g} rad outside the position limits (joint column {j})")
+    return q, vmax, amax
+
+
+def _kept_waypoints(q: np.ndarray, policy: str, demo_times: np.ndarray | None, opt: TimingOptions,
+                    report: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """``(keep, owner, s, sd_max)``: kept waypoint indices, each input's kept representative, and for
+    the demonstrated policy the path parameter (the demonstration's time, s) with ds/dt <= 1;
+    for the optimal one ``s`` is None (arc length, computed after smoothing) and no bound."""
+    N = q.shape[0]
+    if policy == "demonstrated":
+        if demo_times is None:
+            raise TimingError("policy 'demonstrated' needs demo_times")
+        td = np.asarray(demo_times, dtype=float).reshape(-1)
+        if td.size != N or np.any(~np.isfinite(td)) or np.any(np.diff(td) < 0):
+            raise TimingError("demo_times must be finite, non-decreasing, one per waypoint")
+        td = td - td[0]
+        keep = np.concatenate([[0], np.flatnonzero(np.diff(td) > 1e-9) + 1])
+        owner = np.cumsum(np.isin(np.arange(N), keep)) - 1
+        if keep.size < N:
+            report.append(f"dropped {N - keep.size} waypoints with repeated timestamps")
+        return keep, owner, td[keep], np.ones(keep.size)  # the performer's speed: ds/dt <= 1
+    keep, owner = _dedupe(q, opt.dedupe_tolerance)
+    if keep.size < N:
+        report.append(f"merged {N - keep.size} repeated or near-zero-motion waypoints")
+    return keep, owner, None, None
+
+
+def _stationary(qk: np.ndarray, s: np.ndarray | None, N: int, demo_times: np.ndarray | None, vmax: np.ndarray,
+                amax: np.ndarray, policy: str, report: list[str], opt: TimingOptions) -> TimedPath:
+    """The timed path of a motion that does not move: held for the demonstrated time, else instant."""
+    dur = float(s[-1]) if s is not None and s.size > 1 else 0.0
+    if dur > 0:  # demonstrated stillness: hold the pose for the demonstrated time
+        law = TimeLaw(np.array([0.0, dur]), np.array([0.0, dur]), np.array([1.0, 1.0]), np.array([0.0]))
+        path = ShapePreservingPath(np.array([0.0, dur]), np.vstack([qk[0], qk[0]]))
+        wp = np.asarray(demo_times, dtype=float) - float(np.asarray(demo_times)[0])
+    else:
+        law = TimeLaw(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(0))
+        path = None
+        wp = np.zeros(N)
+    report.append("no motion: stationary trajectory")
+    return TimedPath(np.zeros(1) if path is None else path.s, qk[:1] if path is None else path.q, law, wp,
+                     vmax, amax, policy, "stationary", tuple(report), TimingCheck(0, 0, 0, 0, 0, 1), opt.dt, path)
+
+
+def _spline_or_pchip(s: np.ndarray, qk: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None,
+                     opt: TimingOptions, report: list[str]) -> np.ndarray:
+    """``(n,)`` True for the joint columns interpolated with PCHIP instead of the C2 spline."""
+    if opt.path not in ("auto", "spline", "pchip"):
+        raise TimingError(f"unknown path kind {opt.path!r}; valid: auto, spline, pchip")
+    pchip = np.full(qk.shape[1], opt.path == "pchip")
+    if opt.path == "auto":
+        pchip = _columns_leaving_limits(SplinePath(s, qk), lower, upper)
+        if pchip.any():
+            report.append(f"cubic spline leaves the position limits in joint columns {np.flatnonzero(pchip).tolist()}: "
+                          "shape-preserving (PCHIP) interpolation there")
+    return pchip
+
+
 def time_parameterise(
     waypoints: np.ndarray,
     velocity_limits: Sequence[float] | np.ndarray,
@@ -421,64 +389,13 @@ def time_parameterise(
             (e.g. waypoints outside the position limits).
     """
     opt = options or TimingOptions()
-    q = np.asarray(waypoints, dtype=float)
-    if q.ndim != 2 or q.shape[0] == 0:
-        raise TimingError(f"waypoints must be (N>=1, joints), got shape {q.shape}")
-    n = q.shape[1]
-    vmax = np.asarray(velocity_limits, dtype=float).reshape(-1)
-    amax = np.asarray(acceleration_limits, dtype=float).reshape(-1)
-    if vmax.size != n or amax.size != n:
-        raise TimingError(f"need {n} velocity and acceleration limits, got {vmax.size} and {amax.size}")
-    if not (np.all(np.isfinite(vmax)) and np.all(vmax > 0) and np.all(np.isfinite(amax)) and np.all(amax > 0)):
-        raise TimingError("velocity and acceleration limits must be finite and > 0")
-    bad = np.argwhere(~np.isfinite(q))
-    if bad.size:
-        raise TimingError(f"non-finite waypoint at index {bad[0][0]}, joint column {bad[0][1]}")
-    if policy not in POLICIES:
-        raise TimingError(f"unknown timing policy {policy!r}; valid: {', '.join(POLICIES)}")
-    if lower is not None and upper is not None:
-        out = np.maximum(np.asarray(lower) - q, q - np.asarray(upper)).max()
-        if out > POSITION_TOLERANCE:
-            i, j = np.unravel_index(np.argmax(np.maximum(np.asarray(lower) - q, q - np.asarray(upper))), q.shape)
-            raise TimingError(f"waypoint {i} is {out:.3g} rad outside the position limits (joint column {j})")
+    q, vmax, amax = _checked_inputs(waypoints, velocity_limits, acceleration_limits, policy, lower, upper)
     report: list[str] = []
-    N = q.shape[0]
-
-    if policy == "demonstrated":
-        if demo_times is None:
-            raise TimingError("policy 'demonstrated' needs demo_times")
-        td = np.asarray(demo_times, dtype=float).reshape(-1)
-        if td.size != N or np.any(~np.isfinite(td)) or np.any(np.diff(td) < 0):
-            raise TimingError("demo_times must be finite, non-decreasing, one per waypoint")
-        td = td - td[0]
-        keep = np.concatenate([[0], np.flatnonzero(np.diff(td) > 1e-9) + 1])
-        owner = np.cumsum(np.isin(np.arange(N), keep)) - 1
-        if keep.size < N:
-            report.append(f"dropped {N - keep.size} waypoints with repeated timestamps")
-        s = td[keep]
-        sd_max: np.ndarray | None = np.ones(s.size)  # the performer's speed: ds/dt <= 1
-    else:
-        keep, owner = _dedupe(q, opt.dedupe_tolerance)
-        if keep.size < N:
-            report.append(f"merged {N - keep.size} repeated or near-zero-motion waypoints")
-        sd_max = None
-        s = None
+    keep, owner, s, sd_max = _kept_waypoints(q, policy, demo_times, opt, report)
 
     qk = q[keep]
     if qk.shape[0] == 1 or np.ptp(qk, axis=0).max() <= opt.dedupe_tolerance:
-        dur = float(s[-1]) if s is not None and s.size > 1 else 0.0
-        if dur > 0:  # demonstrated stillness: hold the pose for the demonstrated time
-            law = TimeLaw(np.array([0.0, dur]), np.array([0.0, dur]), np.array([1.0, 1.0]), np.array([0.0]))
-            path = ShapePreservingPath(np.array([0.0, dur]), np.vstack([qk[0], qk[0]]))
-            wp = np.asarray(demo_times, dtype=float) - float(np.asarray(demo_times)[0])
-        else:
-            law = TimeLaw(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(0))
-            path = None
-            wp = np.zeros(N)
-        report.append("no motion: stationary trajectory")
-        tp = TimedPath(np.zeros(1) if path is None else path.s, qk[:1] if path is None else path.q, law, wp,
-                       vmax, amax, policy, "stationary", tuple(report), TimingCheck(0, 0, 0, 0, 0, 1), opt.dt, path)
-        return _finalise(tp, lower, upper)
+        return _finalise(_stationary(qk, s, q.shape[0], demo_times, vmax, amax, policy, report, opt), lower, upper)
 
     if opt.smooth_sigma > 0 and qk.shape[0] > 4:
         sm = qk + np.clip(smooth_path(qk, opt.smooth_sigma) - qk, -opt.smooth_max_change, opt.smooth_max_change)
@@ -490,14 +407,7 @@ def time_parameterise(
         # arc length in velocity-scaled joint space (~ time at the velocity limit)
         seg = np.linalg.norm(np.diff(qk, axis=0) / vmax, axis=1)
         s = np.concatenate([[0.0], np.cumsum(np.maximum(seg, 1e-9))])
-    if opt.path not in ("auto", "spline", "pchip"):
-        raise TimingError(f"unknown path kind {opt.path!r}; valid: auto, spline, pchip")
-    pchip = np.full(n, opt.path == "pchip")
-    if opt.path == "auto":
-        pchip = _columns_leaving_limits(SplinePath(s, qk), lower, upper)
-        if pchip.any():
-            report.append(f"cubic spline leaves the position limits in joint columns {np.flatnonzero(pchip).tolist()}: "
-                          "shape-preserving (PCHIP) interpolation there")
+    pchip = _spline_or_pchip(s, qk, lower, upper, opt, report)
     # PCHIP keeps each segment between its two waypoints, which are inside the limits, so
     # switching a column to PCHIP repairs any excursion by construction; at most one repair
     # is needed per column (in practice none: the spline test above is exact).
