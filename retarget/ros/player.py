@@ -336,6 +336,73 @@ def plan(
     return PlaybackPlan(refs, phase, info)
 
 
+def _start_pose(robot: Any, config: Any, limits: CommandLimits) -> np.ndarray:
+    """The measured start pose (rad); VerificationError if it is outside the limits or stale."""
+    from retarget.errors import VerificationError
+    from retarget.ros.safety import Watchdog
+
+    q_start = np.asarray(robot.read(), dtype=float)
+    age_of = getattr(robot, "state_age_s", None)
+    age = float(age_of()) if age_of is not None else 0.0
+    problem = Watchdog(config, limits, q_start[None]).reading_problem(q_start)
+    if age > config.max_state_age_s:
+        problem = f"joint states {age:.2f} s old (bound {config.max_state_age_s:g} s)"
+    if problem:
+        raise VerificationError(f"refusing to start: {problem}")
+    return q_start
+
+
+def _checked_plan(q_start: np.ndarray, path: JointPath, limits: CommandLimits, checker: Any, rate_hz: float, *,
+                  transition_speed: float, settle_s: float, collision_model: Any | None,
+                  check_transition: Callable[[np.ndarray], None] | None, verify: bool
+                  ) -> tuple[PlaybackPlan, np.ndarray, Any]:
+    """``(plan, references (ticks, joints) rad, pre-flight check)``: every command checked before
+    anything is sent; VerificationError if the check fails and ``verify`` (else clipped to the limits)."""
+    from retarget.errors import VerificationError
+
+    schedule = plan(limits.clip(q_start), path, limits, rate_hz=rate_hz, transition_speed=transition_speed,
+                    settle_s=settle_s, collision_model=collision_model, checker=checker)
+    refs, phase = schedule.references, schedule.phase
+    if check_transition is not None:
+        check_transition(refs[phase == 0])
+    if not verify:
+        refs = np.clip(refs, limits.lower, limits.upper)
+    pre = checker.check(refs, np.arange(len(refs)) / rate_hz, allow_escape=True)
+    if not pre.ok and verify:
+        raise VerificationError(f"refusing to play: {pre.problem}")
+    return schedule, refs, pre
+
+
+def _hold_after(robot: Any, run: Any, commander: Any) -> None:
+    """After an interrupted or stopped run, leave the robot on a pose that is safe to hold."""
+    if run.interrupted:
+        hold = getattr(robot, "hold", None)
+        if hold is not None:
+            hold()
+        else:
+            robot.command(robot.read())
+    elif run.stopped is not None:
+        robot.command(commander.last)  # the last command that passed every check
+
+
+def _safety_summary(refs: np.ndarray, pre: Any, commander: Any, checker: Any, run: Any, config: Any,
+                    tube_rad: float) -> dict[str, Any]:
+    """What the checks saw: before play (clearance m), online (tube shaping, offsets deg), watchdog bounds."""
+    n = run.times.size
+    return {
+        "checked_before_play": {"commands": int(len(refs)), "samples": pre.samples,
+                                "min_clearance_m": pre.min_clearance_m, "escape_ticks": pre.escape_rows},
+        "commands_shaped_by_tube": commander.tube.shaped, "commands_replaced_by_reference": commander.replaced,
+        "online_samples_checked": commander.checked_samples,
+        "min_command_clearance_m": None if not checker.collision_checked or n == 0 else commander.min_clearance_m,
+        "max_command_offset_deg": float(np.degrees(np.abs(run.commanded - refs[:n]).max())) if n else 0.0,
+        "tube_deg": float(np.degrees(tube_rad)),
+        "watchdog": {"max_state_age_s": config.max_state_age_s,
+                     "max_tracking_error_deg": float(np.degrees(config.max_tracking_error_rad)),
+                     "reading_tolerance_deg": float(np.degrees(config.reading_tolerance_rad))},
+    }
+
+
 def play(
     robot: Any,
     path: JointPath,
@@ -389,7 +456,6 @@ def play(
     On ``KeyboardInterrupt`` (Ctrl-C) or ``stop``, the robot is commanded to hold
     its measured pose and the report has ``interrupted=True``.
     """
-    from retarget.errors import VerificationError
     from retarget.execution.tracking import TrackingLaw, track
     from retarget.ros.safety import CommandTube, SafeCommander, SendChecker, Watchdog, WatchdogConfig
 
@@ -399,52 +465,21 @@ def play(
         collision_model = default_collision_model()
     checker = SendChecker(limits, collision_model)
     config = watchdog or WatchdogConfig()
-    q_start = np.asarray(robot.read(), dtype=float)
-    age_of = getattr(robot, "state_age_s", None)
-    age = float(age_of()) if age_of is not None else 0.0
-    problem = Watchdog(config, limits, q_start[None]).reading_problem(q_start)
-    if age > config.max_state_age_s:
-        problem = f"joint states {age:.2f} s old (bound {config.max_state_age_s:g} s)"
-    if problem:
-        raise VerificationError(f"refusing to start: {problem}")
-    schedule = plan(limits.clip(q_start), path, limits, rate_hz=rate_hz, transition_speed=transition_speed,
-                    settle_s=settle_s, collision_model=collision_model, checker=checker)
-    refs, phase = schedule.references, schedule.phase
-    if check_transition is not None:
-        check_transition(refs[phase == 0])
-    if not verify:
-        refs = np.clip(refs, limits.lower, limits.upper)
-    pre = checker.check(refs, np.arange(len(refs)) / rate_hz, allow_escape=True)
-    if not pre.ok and verify:
-        raise VerificationError(f"refusing to play: {pre.problem}")
+    q_start = _start_pose(robot, config, limits)
+    schedule, refs, pre = _checked_plan(q_start, path, limits, checker, rate_hz, transition_speed=transition_speed,
+                                        settle_s=settle_s, collision_model=collision_model,
+                                        check_transition=check_transition, verify=verify)
+    phase = schedule.phase
 
     law = TrackingLaw(pid.tracking_gains(), refs.shape[1], 1.0 / rate_hz) if pid is not None else None
     commander = SafeCommander(checker, CommandTube(limits, refs, rate_hz, tube_rad=tube_rad), rate_hz, refs[0])
     dog = Watchdog(config, limits, refs)
     run = track(robot, refs, law=law, pid_active=phase > 0, shape=commander, watchdog=dog, stop=stop)
-    if run.interrupted:
-        hold = getattr(robot, "hold", None)
-        if hold is not None:
-            hold()
-        else:
-            robot.command(robot.read())
-    elif run.stopped is not None:
-        robot.command(commander.last)  # the last command that passed every check
+    _hold_after(robot, run, commander)
     final = np.asarray(robot.read(), dtype=float)
     n = run.times.size
     guard = getattr(getattr(robot, "guard", None), "report", None)
-    safety = {
-        "checked_before_play": {"commands": int(len(refs)), "samples": pre.samples,
-                                "min_clearance_m": pre.min_clearance_m, "escape_ticks": pre.escape_rows},
-        "commands_shaped_by_tube": commander.tube.shaped, "commands_replaced_by_reference": commander.replaced,
-        "online_samples_checked": commander.checked_samples,
-        "min_command_clearance_m": None if not checker.collision_checked or n == 0 else commander.min_clearance_m,
-        "max_command_offset_deg": float(np.degrees(np.abs(run.commanded - refs[:n]).max())) if n else 0.0,
-        "tube_deg": float(np.degrees(tube_rad)),
-        "watchdog": {"max_state_age_s": config.max_state_age_s,
-                     "max_tracking_error_deg": float(np.degrees(config.max_tracking_error_rad)),
-                     "reading_tolerance_deg": float(np.degrees(config.reading_tolerance_rad))},
-    }
+    safety = _safety_summary(refs, pre, commander, checker, run, config, tube_rad)
     return PlaybackReport(
         times=run.times,
         phase=phase[:n],
