@@ -403,6 +403,28 @@ def _safety_summary(refs: np.ndarray, pre: Any, commander: Any, checker: Any, ru
     }
 
 
+def _report_of(robot: Any, run: Any, schedule: PlaybackPlan, refs: np.ndarray, q_start: np.ndarray,
+               final: np.ndarray, safety: dict[str, Any]) -> PlaybackReport:
+    """The :class:`PlaybackReport` of the ticks that ran (all of them unless stopped or interrupted)."""
+    n = run.times.size
+    guard = getattr(getattr(robot, "guard", None), "report", None)
+    return PlaybackReport(
+        times=run.times,
+        phase=schedule.phase[:n],
+        reference=refs[:n],
+        commanded=run.commanded,
+        measured=run.measured,
+        interrupted=run.interrupted,
+        final_target=refs[n - 1] if n else q_start,
+        final_measured=final,
+        guard=guard.to_dict() if guard is not None else {},
+        transition=schedule.transition,
+        stopped=run.stopped,
+        state_age_s=run.state_age_s,
+        safety=safety,
+    )
+
+
 def play(
     robot: Any,
     path: JointPath,
@@ -477,21 +499,5 @@ def play(
     run = track(robot, refs, law=law, pid_active=phase > 0, shape=commander, watchdog=dog, stop=stop)
     _hold_after(robot, run, commander)
     final = np.asarray(robot.read(), dtype=float)
-    n = run.times.size
-    guard = getattr(getattr(robot, "guard", None), "report", None)
     safety = _safety_summary(refs, pre, commander, checker, run, config, tube_rad)
-    return PlaybackReport(
-        times=run.times,
-        phase=phase[:n],
-        reference=refs[:n],
-        commanded=run.commanded,
-        measured=run.measured,
-        interrupted=run.interrupted,
-        final_target=refs[n - 1] if n else q_start,
-        final_measured=final,
-        guard=guard.to_dict() if guard is not None else {},
-        transition=schedule.transition,
-        stopped=run.stopped,
-        state_age_s=run.state_age_s,
-        safety=safety,
-    )
+    return _report_of(robot, run, schedule, refs, q_start, final, safety)

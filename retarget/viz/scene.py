@@ -406,6 +406,20 @@ def _performer_commands(skeleton: Demonstration, motion: JointPath, model: Any, 
     return cmds, legend, scale
 
 
+#: Legend colour of robot ``r`` (0: the motion, 1: the comparison) by (r, ghost layout).
+_ROBOT_COLOURS = {(0, False): "white", (0, True): "white", (1, False): "blue", (1, True): "translucent blue"}
+
+
+def _stage_commands() -> list[dict[str, Any]]:
+    """Scene set-up: everything lowered to the floor, no axes, camera in front of the robot."""
+    return [
+        set_transform_cmd(ROOT, _translation([0, 0, -SCENE_DROP_M])),
+        set_transform_cmd("/Grid", _translation([0, 0, -SCENE_DROP_M])),
+        set_property_cmd("/Axes", "visible", False),
+        set_property_cmd("/Cameras/default/rotated/<object>", "position", [1.6, 0.35, 0.0]),
+    ]
+
+
 def build_scene(
     motion: JointPath,
     *,
@@ -461,12 +475,7 @@ def build_scene(
     times = playback_times(duration, fps)
     tracks = AnimationTracks(fps=fps)
 
-    cmds: list[dict[str, Any]] = [
-        set_transform_cmd(ROOT, _translation([0, 0, -SCENE_DROP_M])),
-        set_transform_cmd("/Grid", _translation([0, 0, -SCENE_DROP_M])),
-        set_property_cmd("/Axes", "visible", False),
-        set_property_cmd("/Cameras/default/rotated/<object>", "position", [1.6, 0.35, 0.0]),
-    ]
+    cmds = _stage_commands()
     legend: list[str] = []
     colliding: dict[str, int] = {}
     placements = ["centre", "right" if layout == "side" else "ghost"]
@@ -476,9 +485,7 @@ def build_scene(
         cmds += run_cmds
         if n_colliding is not None:
             colliding[label] = n_colliding
-        ghost = r == 1 and layout == "ghost"
-        colour = "white" if r == 0 else ("translucent blue" if ghost else "blue")
-        legend.append(f"{placements[r]}: {label} ({colour})")
+        legend.append(f"{placements[r]}: {label} ({_ROBOT_COLOURS[r, layout == 'ghost']})")
     scale = None
     if skeleton is not None:
         perf_cmds, line, scale = _performer_commands(skeleton, motion, model, times, tracks, spacing_m)
