@@ -94,6 +94,33 @@ def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
     return ref
 
 
+def _bone_jumps(off: np.ndarray, score: np.ndarray, parents: Sequence[int], hampel: np.ndarray) -> np.ndarray:
+    """``(frames, joints)`` jumps blamed on one end of each bone whose length is ``off`` (frames, bone j =
+    joint j to its parent), where neither end is already a Hampel jump; ``score`` = deviation / allowance."""
+    n, nj = off.shape
+    jumps = np.zeros_like(hampel)
+    bones_of: list[list[int]] = [[j] if parents[j] >= 0 else [] for j in range(nj)]  # bone j = (j, parent j)
+    for j, p in enumerate(parents):
+        if p >= 0:
+            bones_of[p].append(j)
+    # An inner joint (two or more bones) all of whose bones are off; for a leaf this is no evidence.
+    all_off = np.stack([np.logical_and.reduce([off[:, b] for b in bones_of[j]]) if len(bones_of[j]) >= 2
+                        else np.zeros(n, bool) for j in range(nj)], axis=1)
+    for j, p in enumerate(parents):
+        if p < 0:
+            continue
+        todo = off[:, j] & ~hampel[:, j] & ~hampel[:, p]
+        sj, sp = score[:, j], score[:, p]
+        # 1. The end that clearly left its own trajectory; 2. the end whose every bone is off
+        # (an inner joint that moved drags both its bones); 3. the distal end.
+        child_clear = (sj > 2 * sp) & (sj > 0.5)
+        parent_clear = (sp > 2 * sj) & (sp > 0.5)
+        parent_blamed = parent_clear | (~child_clear & all_off[:, p] & ~all_off[:, j])
+        jumps[:, p] |= todo & parent_blamed
+        jumps[:, j] |= todo & ~parent_blamed
+    return jumps
+
+
 def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str], good: np.ndarray,
                  options: "CleaningOptions", *, judge: np.ndarray | None = None) -> np.ndarray:
     """``(frames, joints)`` True where a good sample is a jump (see :class:`~retarget.skeleton.cleaning.CleaningOptions`).
@@ -160,26 +187,7 @@ def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str],
     # Bone length: each bone that suddenly changes length blames one of its two ends.
     off = np.abs(bone - bone_median) > np.maximum(options.bone_length_tolerance * limb, options.jump_min_m)
     off &= np.isfinite(bone)
-    bones_of: list[list[int]] = [[j] if parents[j] >= 0 else [] for j in range(nj)]  # bone j = (j, parent j)
-    for j, p in enumerate(parents):
-        if p >= 0:
-            bones_of[p].append(j)
-    # An inner joint (two or more bones) all of whose bones are off; for a leaf this is no evidence.
-    all_off = np.stack([np.logical_and.reduce([off[:, b] for b in bones_of[j]]) if len(bones_of[j]) >= 2
-                        else np.zeros(n, bool) for j in range(nj)], axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         score = np.where(np.isfinite(dev), dev / allowance, 0.0)
-    hampel = jumps.copy()
-    for j, p in enumerate(parents):
-        if p < 0:
-            continue
-        todo = off[:, j] & ~hampel[:, j] & ~hampel[:, p]
-        sj, sp = score[:, j], score[:, p]
-        # 1. The end that clearly left its own trajectory; 2. the end whose every bone is off
-        # (an inner joint that moved drags both its bones); 3. the distal end.
-        child_clear = (sj > 2 * sp) & (sj > 0.5)
-        parent_clear = (sp > 2 * sj) & (sp > 0.5)
-        parent_blamed = parent_clear | (~child_clear & all_off[:, p] & ~all_off[:, j])
-        jumps[:, p] |= todo & parent_blamed
-        jumps[:, j] |= todo & ~parent_blamed
+    jumps |= _bone_jumps(off, score, parents, jumps)
     return jumps & good & (good if judge is None else judge)
