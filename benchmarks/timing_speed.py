@@ -21,12 +21,12 @@ import numpy as np
 
 
 def paths(n: int = 300, seed: int = 0) -> dict[str, np.ndarray]:
-    from solvers.timing import _smooth
+    from solvers.timing import smooth_path
 
     rng = np.random.default_rng(seed)
     s = np.linspace(0, 1, n)[:, None]
     smooth = 0.6 * np.sin(2 * np.pi * (s * rng.uniform(1, 3, 8) + rng.uniform(0, 1, 8)))
-    noisy = _smooth(np.cumsum(rng.normal(0, 0.02, (n, 8)), axis=0), 1.0)
+    noisy = smooth_path(np.cumsum(rng.normal(0, 0.02, (n, 8)), axis=0), 1.0)
     return {"smooth": smooth, "noisy": noisy}
 
 
@@ -99,7 +99,7 @@ def main() -> None:
             if law is None:
                 print(f"{kind:8s} {label:34s} {ms:7.1f}  not controllable")
                 continue
-            chk = T._check_law(path, law, v, a, 0.005)
+            chk = T._check_law(path, law, v, a, 0.005).check
             print(f"{kind:8s} {label:34s} {ms:7.1f} {law.duration:7.2f} "
                   f"{chk.max_velocity_ratio:8.4f} {chk.max_acceleration_ratio:8.4f}  ({len(g)} gridpoints, before stretch)")
 
