@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from retarget.gesture_check import check_folder
-from retarget.gesture_export import batch_playback, export_gesture
+from retarget.gesture_export import export_gesture
 from retarget.motion import JointPath
 from retarget.playback import check_playback
 from retarget.robot import QT_JOINT_NAMES, home_pose, load_collision_model
@@ -34,11 +34,13 @@ def main() -> None:
     q[:, 6] += 0.3 * (1 - np.cos(0.5 * t))  # left arm out sideways
     timed = time_motion(JointPath(QT_JOINT_NAMES, t, q, method="linear"), policy="demonstrated")
     print(f"timed motion: {timed.duration_s:.2f} s, {timed.n_frames} samples")
-    batch_playback(timed, cm)  # build the batch once
-    tb, rb = seconds(lambda: batch_playback(timed, cm))
-    tp, rp = seconds(lambda: check_playback(timed, cm))
+    check_playback(timed, cm)  # build the batch once
+    tb, rb = seconds(lambda: check_playback(timed, cm))
+    # the reference: the same 5 ms samples one at a time through CollisionModel
+    pose_at = np.column_stack([np.interp(rb.times, timed.times, timed.positions[:, j]) for j in range(len(QT_JOINT_NAMES))])
+    tp, per_sample = seconds(lambda: min(cm.min_clearance(q).clearance for q in pose_at))
     print(f"  5 ms playback: batch {1000 * tb:7.1f} ms, per-sample {1000 * tp:7.1f} ms ({tp / tb:.0f}x); "
-          f"same min clearance: {abs(rb.min_clearance_m - rp.min_clearance_m) < 1e-9}")
+          f"same min clearance: {abs(rb.min_clearance_m - per_sample) < 1e-9}")
     with tempfile.TemporaryDirectory() as d:
         te, res = seconds(lambda: export_gesture(timed, Path(d) / "swing.xml", collision_model=cm))
         print(f"  export: {1000 * te:7.1f} ms, {res.check.points} points at {res.check.rate_hz:g} Hz, "

@@ -69,7 +69,7 @@ def _peak(values: np.ndarray, limit: np.ndarray, times: np.ndarray, joints: Sequ
 def check_gesture(path: str | Path, *, collision_model: Any, profile: Any, play_name: str | None = None,
                   keep_report: dict[str, Any] | None = None) -> GestureCheck:
     """Check one gesture file; ``keep_report`` (a dict) receives the PlaybackReport under ``"playback"``."""
-    from retarget.gesture_export import batch_playback
+    from retarget.playback import check_playback
     from retarget.qtrobot_gesture import read_gesture, to_joint_path
     from solvers.timing import finite_differences
 
@@ -103,7 +103,7 @@ def check_gesture(path: str | Path, *, collision_model: Any, profile: Any, play_
             unit = "deg/s" if what == "velocity" else "deg/s^2"
             reasons.append(f"{what} {peak['peak']:.0f} {unit} on {peak['joint']} at {peak['time_s']:.2f} s is "
                            f"{peak['max_ratio']:.2f} x the servo limit ({peak['limit']:.0f} {unit})")
-    rep = batch_playback(motion, collision_model)
+    rep = check_playback(motion, collision_model)
     if keep_report is not None:
         keep_report["playback"] = rep
     if rep.collides:

@@ -8,7 +8,7 @@ interpolation between them is
 * within ``tolerance_deg`` of the timed trajectory at every one of its samples,
 * within the position limits and the velocity/acceleration limits of the robot profile
   (divided differences of the points, :func:`solvers.timing.verify_samples`),
-* collision-free at <= 5 ms steps (:func:`batch_playback`).
+* collision-free at <= 5 ms steps (:func:`retarget.playback.check_playback`).
 
 If a check fails at ``rate_hz``, the rate is doubled (up to :data:`MAX_RATE_HZ`); the chosen
 rate is reported. A motion whose own trajectory collides is refused unless ``force``.
@@ -25,7 +25,7 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.motion import JointPath
-from retarget.playback import PlaybackReport
+from retarget.playback import check_playback
 
 #: Highest rate tried when the default one's interpolation fails a check, Hz.
 MAX_RATE_HZ = 200.0
@@ -34,14 +34,6 @@ DEFAULT_TOLERANCE_DEG = 0.25
 #: Slack on the limit ratios, dimensionless: the written values are rounded to decimals chosen
 #: (:func:`decimals_for`) so that rounding moves an acceleration by at most this fraction of its limit.
 RATIO_SLACK = 1e-3
-
-def batch_playback(motion: JointPath, collision_model: Any, *, max_step_s: float = 0.005) -> PlaybackReport:
-    """:func:`retarget.playback.check_playback` (whole chunks of samples through
-    :class:`solvers.clearance.BatchClearance`: exact pair distances, contacts and first contact pair)."""
-    from retarget.playback import check_playback
-
-    return check_playback(motion, collision_model, max_step_s=max_step_s)
-
 
 def decimals_for(rate_hz: float, smallest_acceleration_deg: float) -> int:
     """Decimals whose rounding changes no point acceleration by more than ``RATIO_SLACK`` of the
@@ -110,7 +102,7 @@ def check_points(motion: JointPath, points: JointPath, limits: Any, collision_mo
         failures.append(f"acceleration {chk.max_acceleration_ratio:.3f} x the limit")
     pb: dict[str, Any] = {}
     if collision_model is not None:
-        rep = batch_playback(points, collision_model)
+        rep = check_playback(points, collision_model)
         pb = rep.summary()
         if rep.collides:
             failures.append(f"interpolated points collide at {rep.collision_samples} samples (first "
@@ -184,7 +176,7 @@ def export_gesture(motion: JointPath, path: str | Path, *, name: str | None = No
         retry = list(chk.failures)
         if chk.playback.get("collision_samples"):
             if source_collides is None:
-                source_collides = batch_playback(motion, cm).collides
+                source_collides = check_playback(motion, cm).collides
             if source_collides:  # denser points cannot help a trajectory that collides itself
                 retry = [f for f in retry if not f.startswith("interpolated points collide")]
         if not retry or rate >= MAX_RATE_HZ:

@@ -60,14 +60,14 @@ def binding(check: Any, joint_names: tuple[str, ...]) -> dict[str, Any]:
 
 def playback_check(motion: JointPath, collision_model: Any) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """:func:`retarget.playback.check_playback`'s summary (every frame and between frames at
-    <= 5 ms), computed in one batch by :func:`retarget.gesture_export.batch_playback` (exact
+    <= 5 ms), computed in one batch by :func:`retarget.playback.check_playback` (exact
     pair distances only where a sample is inside a margin).
 
     Returns ``(summary, sample times, clearance_m per sample)``.
     """
-    from retarget.gesture_export import batch_playback
+    from retarget.playback import check_playback
 
-    rep = batch_playback(motion, collision_model)
+    rep = check_playback(motion, collision_model)
     return rep.summary(), rep.times, rep.clearance_m
 
 
