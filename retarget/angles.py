@@ -279,6 +279,32 @@ def _signed_sagittal(a: np.ndarray, b: np.ndarray, demo: Demonstration, joint: s
     return np.degrees(np.arctan2(az * bx - ax * bz, ax * bx + az * bz))
 
 
+def _head_pitch(demo: Demonstration, collar: np.ndarray, head: np.ndarray) -> tuple[np.ndarray, str]:
+    """Table I's HP (deg) of a torso-frame demonstration, and which links it came from."""
+    if demo.has("neck"):
+        neck = demo.joint("neck")
+        _unit_links(neck - collar, demo, "neck")
+        _unit_links(head - neck, demo, "head")
+        return _signed_sagittal(neck - collar, head - neck, demo, "neck"), "collar-neck-head"
+    up = np.tile([0.0, 0.0, 1.0], (demo.n_frames, 1))
+    _unit_links(head - collar, demo, "head")
+    return _signed_sagittal(up, head - collar, demo, "head"), "torso-up-collar-head"
+
+
+def head_pitch_angle(demo: Demonstration) -> tuple[np.ndarray, str]:
+    """Table I's head pitch HP alone (deg per frame) and its source (see :class:`HumanAngles`).
+
+    The same numbers as ``human_angles(demo).column("HP")`` without the arm angles (the
+    optimiser's start takes its arms from the best reachable pose and only its head from here).
+    """
+    from retarget.links import prepare
+
+    demo = prepare(demo)
+    if demo.n_frames == 0:
+        raise InputError("demonstration has zero frames", file=demo.source or None)
+    return _head_pitch(demo, _point(demo, "collar"), _point(demo, "head"))
+
+
 def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAngles:
     """The seven Table I angles of every frame (degrees; see the module docstring).
 
@@ -328,18 +354,7 @@ def human_angles(demo: Demonstration, *, pitch_rule: str = "table1") -> HumanAng
         held[name] = tuple(int(i) for i in np.flatnonzero(~defined))
         pitches[name] = _hold(raw, defined)
 
-    if demo.has("neck"):
-        p5 = demo.joint("neck")
-        _unit_links(p5 - p4, demo, "neck")
-        _unit_links(head - p5, demo, "head")
-        hp = _signed_sagittal(p5 - p4, head - p5, demo, "neck")
-        source = "collar-neck-head"
-    else:
-        up = np.tile([0.0, 0.0, 1.0], (demo.n_frames, 1))
-        _unit_links(head - p4, demo, "head")
-        hp = _signed_sagittal(up, head - p4, demo, "head")
-        source = "torso-up-collar-head"
-
+    hp, source = _head_pitch(demo, p4, head)
     values = np.stack([re, rsr, pitches["RSP"], hp, lsr, pitches["LSP"], le], axis=1)
     return HumanAngles(values=values, names=HUMAN_ANGLE_NAMES, times=demo.times.copy(),
                        pitch_held=held, head_pitch_source=source)

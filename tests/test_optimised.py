@@ -398,7 +398,8 @@ def test_live_retargeter_matches_offline_streaming_and_never_collides(model, col
                  demonstration_through_body("torso", n_frames=25)):
         # live has no recording to take a neutral head from
         offline = retarget_optimised(demo, mode="streaming", model=model, collision=collision, neutral_head="off",
-                                     options={"respect_velocity": True})  # live bounds speed, offline not
+                                     # live bounds speed and checks each frame as it goes; offline not
+                                     options={"respect_velocity": True, "batch_checks": False})
         live = live_retargeter(model=model, collision=collision)
         steps = [live.step(demo.positions[k], demo.joint_names, float(demo.times[k])) for k in range(demo.n_frames)]
         Q = np.array([s.q for s in steps])
@@ -741,3 +742,24 @@ def test_qp_layout_places_the_tightest_rows_of_each_frame_in_its_slots():
     np.testing.assert_allclose(A[2, :layout.n], [0, 0, 1.5, 0, 0.5, 0])  # segment row: 0.75·G | 0.25·G
     np.testing.assert_allclose(A[4, :layout.n], [0, 0, 0, 0, 0, 3])
     assert not A[3, :layout.n].any() and not A[5, :layout.n].any()
+
+
+def test_offline_streaming_batch_checks_keep_the_frame_by_frame_result_until_a_repair(model, collision):
+    """The offline pass checks all frames in one batch afterwards; it must give the frame-by-frame
+    solver's motion up to the first frame that fails the check, and a safe motion after it."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("torso", n_frames=25)  # arms swept through the body: repairs
+    batch = retarget_optimised(demo, mode="streaming", model=model, collision=collision)
+    each = retarget_optimised(demo, mode="streaming", model=model, collision=collision,
+                              options={"batch_checks": False})
+    _assert_safe(batch, model, collision)
+    _assert_safe(each, model, collision)
+    first = next(k for k in range(demo.n_frames)
+                 if not np.allclose(batch.positions[k], each.positions[k], atol=1e-9))
+    assert 0 < first < demo.n_frames  # this clip needs a repair, and not at its first frame
+    np.testing.assert_allclose(batch.positions[:first], each.positions[:first], atol=1e-9)
+    # every frame's clearance is the exact one, filled in by the batch check
+    c = np.array([f["min_clearance_m"] for f in batch.diagnostics["frames"]])
+    assert np.all(np.isfinite(c)) and np.all(c >= 0.0)

@@ -523,8 +523,12 @@ def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous:
     The head (and HeadYaw) comes from the linear ``calibrated`` mapping of ``demo`` (torso
     frame, mirrored already, neutral head already applied: not applied again), the arms from :func:`seed_path`.
     """
-    from retarget.mapping.linear import retarget_linear
+    from retarget.mapping.linear import linear_head
 
-    lin = retarget_linear(demo, model=model, neutral_head="off").reordered(tuple(model.joint_names)).positions
-    seed = seed_path(demo, model, lin, continuous=continuous, previous=previous, previous_dt_s=previous_dt_s)
+    names = list(model.joint_names)
+    base = np.zeros((demo.n_frames, len(names)))
+    head = linear_head(demo, model=model)
+    base[:, names.index("HeadYaw")] = head[:, 0]
+    base[:, names.index("HeadPitch")] = head[:, 1]
+    seed = seed_path(demo, model, base, continuous=continuous, previous=previous, previous_dt_s=previous_dt_s)
     return seed.q, seed

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget.angles import HUMAN_ANGLE_NAMES, PITCH_RULES, HumanAngles, human_angles
+from retarget.angles import HUMAN_ANGLE_NAMES, PITCH_RULES, HumanAngles, head_pitch_angle, human_angles
 from retarget.errors import InputError, UnknownNameError
 from retarget.execution.limits import joint_limits
 from retarget.links import prepare
@@ -177,6 +177,22 @@ def map_angles(angles: HumanAngles, preset: MappingPreset, *, head_yaw: float = 
     clipped_mask = (q < lower) | (q > upper)
     clipped = {n: int(c) for n, c in zip(QT_JOINT_NAMES, clipped_mask.sum(axis=0))}
     return np.clip(q, lower, upper), clipped
+
+
+def linear_head(demo: Demonstration, *, preset: str | None = None, model: Any = None) -> np.ndarray:
+    """``(N, 2)`` HeadYaw (0) and HeadPitch (rad) of :func:`retarget_linear` alone.
+
+    ``demo`` is used as given (torso frame or performer frame; no mirroring and no neutral
+    head applied here: the caller has done both). Clipped to the limits like the full mapping.
+    """
+    chosen = get_preset(preset)
+    lower, upper = joint_limits(model)
+    r = chosen.joints["HeadPitch"]
+    hp, _source = head_pitch_angle(demo)
+    k = QT_JOINT_NAMES.index("HeadPitch")
+    out = np.zeros((hp.shape[0], 2))
+    out[:, 1] = np.clip(np.radians(r.map(hp, clamp_human=chosen.clamp_human)), lower[k], upper[k])
+    return out
 
 
 def retarget_linear(demo: Demonstration, *, preset: str | None = None, mirror: bool = False,

@@ -94,12 +94,20 @@ class StreamingOptions(SQPOptions):
         merit_buffer: 0.5: a step that the linearisation lets end slightly inside the buffer
             (sliding along an obstacle) is not rejected for it (the exact check still asks
             for the margin).
+        batch_checks: offline (``run --mode streaming``), check every frame and the segment
+            into it in one batch after the pass instead of inside each frame's SQP (the
+            single-frame check was ~30 % of a step); frames that fail, and successors that
+            then step too far or collide, are re-solved in time order with the check. The
+            frames after a re-solved one may then differ (by up to the SQP's step tolerance)
+            from what the live retargeter, which checks every frame as it goes, would give;
+            ``False`` gives exactly the live result.
     """
 
     streaming_solver: str = "daqp"
     respect_velocity: bool = False
     compiled_streaming: bool = True
     merit_buffer: float = 0.5
+    batch_checks: bool = True
 
 
 @dataclass(frozen=True)

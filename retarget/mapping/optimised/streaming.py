@@ -109,6 +109,9 @@ class StreamingSolver:
         self._velocity: VelocityBound | None = None
         self._verified: tuple[bool, float, str] | None = None
         self._active: set[int] = set()
+        #: offline pass (:meth:`run`): each frame's exact check is left to one batch check of
+        #: the whole path afterwards (:meth:`repair_path`), the costliest part of a step
+        self._deferring = False
 
     def terms(self) -> list[Any]:
         """The frame terms of a step: the problem's, then the previous-frame term."""
@@ -215,6 +218,9 @@ class StreamingSolver:
 
     def exact_check(self, Q: np.ndarray) -> Linearisation | None:
         q, q_prev = Q[0], self.q_previous
+        if self._deferring:  # the batch check after the pass decides (see run)
+            self._verified = (True, math.nan, "")
+            return None
         self._verified = frame_is_safe(self.p.checker, q, q_prev)
         if self._verified[0]:
             return None
@@ -272,6 +278,7 @@ class StreamingSolver:
         report.active_pairs = sorted(p.checker.pair_name(i) for i in self._active)
         solved = result.status == "solved" and self._verified is not None
         safe, c, why = self._verified if solved else frame_is_safe(p.checker, q, q_prev)
+        # (deferred: c is NaN until run's batch check fills it)
         if not safe:
             base = q_prev if q_prev is not None else p.q_home
             q, tfrac = safe_along_segment(p.checker, base, q)
@@ -291,15 +298,86 @@ class StreamingSolver:
         frame (no smoothing, no velocity bound, no segment check), started from the
         initial guess, falling back toward the home pose.
         """
-        Q = np.empty((self.p.N, self.p.nq))
+        p = self.p
+        Q = np.empty((p.N, p.nq))
         reports = []
-        for k in range(self.p.N):
-            if independent:
-                self.q_previous = self.t_previous = None
-                Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
-            elif self.p.options.initial == "seed":  # the frame's best reachable pose (continuous)
-                Q[k], rep = self.step(k, guess=self.p.initial_guess_frame(k))
-            else:
-                Q[k], rep = self.step(k)
-            reports.append(rep)
+        self._deferring = not independent and self.options.batch_checks
+        try:
+            for k in range(p.N):
+                if independent:
+                    self.q_previous = self.t_previous = None
+                Q[k], rep = self.step(k, guess=self._guess(k, independent))
+                reports.append(rep)
+        finally:
+            self._deferring = False
+        if independent or not self.options.batch_checks:
+            return Q, reports
+        # the deferred exact checks, all frames and segments in one batch; from the first
+        # failure on, frames are kept or re-solved (with the check) in time order
+        c, _pair = p.checker.clearances(Q, exact=True)
+        seg, _where = p.checker.segments_clearance(Q)
+        for k in range(p.N):
+            reports[k].min_clearance_m = float(c[k])
+        unsafe = (np.asarray(c) < 0.0) | np.concatenate([[False], np.asarray(seg) < 0.0])
+        if unsafe.any():
+            # a re-solved frame moves its successor's start: bound its step again from there
+            for k, rep, _why in self.repair_path(Q, unsafe,
+                                                 lambda k, q_prev: self._step_bound(q_prev, self._dt(k)),
+                                                 lambda k, _continuity: self._guess(k, False)):
+                if rep is not None:
+                    reports[k] = rep
         return Q, reports
+
+    def _guess(self, k: int, independent: bool) -> np.ndarray | None:
+        """Where frame ``k``'s solve starts: the seed's pose (clipped to one bounded step from
+        the previous output), or None (the previous output)."""
+        if independent or self.p.options.initial == "seed":  # the best reachable pose (continuous)
+            return self.p.initial_guess_frame(k)
+        return None
+
+    def repair_path(self, Q: np.ndarray, unsafe: np.ndarray, bound: Any, guess: Any
+                    ) -> list[tuple[int, FrameReport | None, str]]:
+        """Keep or re-solve the frames of ``Q`` in time order, in place.
+
+        ``unsafe (N,)``: the frames that failed the batch check of the path as it is (the
+        frame, the segment into it or the step into it). A frame is kept when it and the segment
+        from its (kept or re-solved) predecessor are clear (exact check) and its step from that
+        predecessor is within ``bound(k, q_previous)`` (``(nq,)`` rad, or None: unbounded);
+        otherwise it is re-solved by :meth:`step` (with the exact check) from
+        ``guess(k, continuity)``, where ``continuity`` says that only the step bound failed.
+        Frames whose predecessor was kept are not checked again: the batch check holds for them.
+
+        Returns ``(k, report, why)`` for every frame from the first unsafe one on: ``report``
+        None for a kept frame, else the re-solve's; ``why`` the failed check ("" when kept).
+        """
+        p = self.p
+        out: list[tuple[int, FrameReport | None, str]] = []
+        first = int(np.argmax(unsafe))
+        self.q_previous = Q[first - 1].copy() if first > 0 else None
+        self.t_previous = float(p.times[first - 1]) if first > 0 else None
+        moved = False  # was the predecessor re-solved?
+        for k in range(first, p.N):
+            q_prev = self.q_previous
+            if not moved and not unsafe[k]:
+                self.q_previous, self.t_previous = Q[k].copy(), float(p.times[k])
+                out.append((k, None, ""))
+                continue
+            safe, _c, why = frame_is_safe(p.checker, Q[k], q_prev)
+            limit = bound(k, q_prev) if safe and q_prev is not None else None
+            continuity = False
+            if limit is not None:
+                step = np.abs(Q[k] - q_prev)
+                if np.any(step > limit + 1e-9):
+                    j = int(np.argmax(step - limit))
+                    safe, continuity = False, True
+                    why = (f"{p.model.joint_names[j]} steps {np.degrees(step[j]):.0f} deg from the previous "
+                           f"frame (bound {np.degrees(limit[j]):.0f} deg)")
+            if safe:
+                self.q_previous, self.t_previous = Q[k].copy(), float(p.times[k])
+                out.append((k, None, ""))
+                moved = False
+                continue
+            Q[k], rep = self.step(k, guess=guess(k, continuity))
+            out.append((k, rep, why))
+            moved = True
+        return out

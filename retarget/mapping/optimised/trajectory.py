@@ -333,12 +333,31 @@ class TrajectorySolver:
             rows = Rows.distance(bad[n], i, d, grad, p.checker.margins[i] + opt.buffer_m)
         return rows.concat(self._segment_rows(Q))
 
+    def _continuity_bounds(self) -> np.ndarray | None:
+        """``(N, nq)`` largest joint change into each frame from its predecessor (rad; entry 0
+        unused), or None (no bound: the linear start, whose repair bounds by servo velocity).
+
+        With the best-pose seed, the seed's per-frame cap
+        (:data:`retarget.mapping.arm_seed.MAX_PITCH_STEP_RAD`, whatever the frame rate: fast
+        dance moves at 30 Hz legitimately turn 30-40° per frame): the path's smoothing terms
+        are soft, so near a limit or the shoulder-line singularity the optimum can still
+        swing a joint much farther in one frame than the performer's links turn (a branch
+        flip); such frames are re-solved with the bound, like collisions, and the output
+        catches up over a few frames instead.
+        """
+        if self.p.options.initial != "seed":
+            return None
+        from retarget.mapping.arm_seed import MAX_PITCH_STEP_RAD
+
+        return np.full((self.p.N, self.p.nq), MAX_PITCH_STEP_RAD)
+
     def _verify_and_repair(self, Q: np.ndarray, status: str, iterations: int, reason: str,
                            active_pairs: list[set[str]]) -> tuple[np.ndarray, list[FrameReport]]:
-        """Exact check of every frame and segment; failures re-solved in time order.
+        """Exact check of every frame and segment (and of the continuity bound between
+        frames, :meth:`_continuity_bounds`); failures re-solved in time order.
 
-        From the first unsafe frame on, every frame whose configuration or segment from its
-        (already safe) predecessor fails is re-solved by the streaming solver (one-frame SQP
+        From the first failing frame on, every frame whose configuration, segment from its
+        (already safe) predecessor or step from it fails is re-solved by the streaming solver (one-frame SQP
         with the segment as a constraint, warm-started at the trajectory's value); that
         solver's own last resort is the nearest safe configuration on the segment.
         """
@@ -349,31 +368,32 @@ class TrajectorySolver:
         seg, _ = self._segments(Q)
         reports = [FrameReport(status=status, iterations=iterations, active_pairs=sorted(active_pairs[k]),
                                reason=reason, min_clearance_m=float(c[k])) for k in range(p.N)]
+        bound = self._continuity_bounds()
         unsafe = (c < 0.0) | np.concatenate([[False], seg < 0.0])
+        if bound is not None:
+            unsafe[1:] |= np.any(np.abs(np.diff(Q, axis=0)) > bound[1:], axis=1)
         if not unsafe.any():
             return Q, reports
-        first = int(np.argmax(unsafe))
         # bounded steps keep each re-solved frame near its safe predecessor, so the repaired
         # stretch slides along the obstacle instead of jumping through it
         # (with the best-pose seed: its continuity bound, so that the stretch does not lag
         # behind and jump back when the trajectory's frames are safe again)
         seeded = p.options.initial == "seed"
         repair = StreamingSolver(p, respect_velocity=not seeded)
-        repair.q_previous = Q[first - 1].copy() if first > 0 else None
-        repair.t_previous = float(p.times[first - 1]) if first > 0 else None
-        q_prev = repair.q_previous
-        for k in range(first, p.N):
-            safe, ck, why = frame_is_safe(p.checker, Q[k], q_prev)
-            if safe:
-                reports[k].min_clearance_m = float(ck)
-                repair.q_previous, repair.t_previous = Q[k].copy(), float(p.times[k])
-            else:
-                Q[k], rep = repair.step(k)  # warm start: the safe predecessor
-                rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
-                    f": {rep.reason}" if rep.reason else "")
-                if rep.status != "fallback":
-                    rep.status = "repaired"
-                rep.active_pairs = sorted(set(rep.active_pairs) | set(reports[k].active_pairs))
-                reports[k] = rep
-            q_prev = Q[k]
+
+        def guess(k: int, continuity: bool) -> np.ndarray | None:
+            # too far only: start one bounded step toward the path, to rejoin it; a collision:
+            # start at the safe predecessor and slide along the obstacle
+            return Q[k].copy() if continuity else None
+
+        for k, rep, why in repair.repair_path(Q, unsafe, lambda k, _q: None if bound is None else bound[k], guess):
+            if rep is None:
+                reports[k].min_clearance_m = float(c[k])
+                continue
+            rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
+                f": {rep.reason}" if rep.reason else "")
+            if rep.status != "fallback":
+                rep.status = "repaired"
+            rep.active_pairs = sorted(set(rep.active_pairs) | set(reports[k].active_pairs))
+            reports[k] = rep
         return Q, reports
