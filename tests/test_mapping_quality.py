@@ -176,6 +176,29 @@ def test_branch_flip_metric_counts_a_long_way_round(model):
     assert [f["frame"] for f in flips] == [1, 2]
 
 
+def test_branch_flip_metric_measures_low_confidence_links_as_recorded(model):
+    """A forearm that swings 90 deg while flagged low-confidence (a tracker's guess) turns as
+    recorded: a 90 deg elbow step there is no flip; a missing (NaN) position still counts 0."""
+    from retarget.metrics.faithfulness import branch_flips
+    from retarget.motion import JointPath
+    from retarget.skeleton.canonical_poses import canonical_skeleton
+
+    a, b = canonical_skeleton("arms_sideways"), canonical_skeleton("upper_sideways_forearm_forward")
+    pos = np.concatenate([a.positions, b.positions])
+    valid = np.concatenate([a.valid, b.valid])
+    wrist = a.joint_names.index("right_wrist")
+    valid[0, wrist] = False  # the first frame's right wrist is only a guess
+    demo = a.replace(positions=pos, times=np.arange(2) / 30.0, valid=valid,
+                     confidence=np.concatenate([a.confidence, b.confidence]))
+    q = np.zeros((2, 8))
+    q[1, QT_JOINT_NAMES.index("RightElbowRoll")] = np.radians(-90.0)
+    path = JointPath(QT_JOINT_NAMES, demo.times, q, method="test")
+    assert branch_flips(demo, path) == []
+    missing = pos.copy()
+    missing[0, wrist] = np.nan
+    assert [f["joint"] for f in branch_flips(demo.replace(positions=missing), path)] == ["RightElbowRoll"]
+
+
 def test_neutral_head_maps_looking_ahead_to_zero(model, collision):
     """A skeleton whose head link leans 20 deg forward throughout (as sensors place it) and
     nods +-8 deg: HeadPitch follows the nod around 0, not pinned at the +25 deg limit."""
@@ -224,6 +247,15 @@ def test_offline_streaming_follows_fast_round_trips(model, collision):
 
 
 # ----------------------------------------------------------------------------- shared recordings
+def _recording(name: str, max_frames: int):
+    """A shared recording, cleaned, its first ``max_frames`` frames."""
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = clean(load(DATA / name))
+    return demo.select_frames(slice(0, min(max_frames, demo.n_frames)))
+
+
 _RECORDINGS = ("bandai_namco_bvh/dataset-2_wave-both-hands_active_001.bvh", "msrc12/P1_1_1_p19.csv",
                "laban_kinect_v2/Ges01_wavehand.csv", "msr_action3d/a01_s01_e01_skeleton3D.txt")
 
@@ -236,11 +268,8 @@ def test_no_branch_flips_and_a_natural_head_on_recordings(name, model, collision
     from retarget.mapping.optimised import retarget_optimised
     from retarget.metrics.faithfulness import FACING_DEG, branch_flips, facing_angle_deg, head_limit_fraction
     from retarget.metrics.pose import frame_clearance
-    from retarget.skeleton.cleaning import clean
-    from retarget.skeleton.readers import load
 
-    demo = clean(load(DATA / name))
-    demo = demo.select_frames(slice(0, min(300, demo.n_frames)))
+    demo = _recording(name, 300)
     faces = facing_angle_deg(demo) < FACING_DEG and not name.endswith(".bvh")
     hp = list(model.joint_names).index("HeadPitch")
     for method, path in (("linear", retarget_linear(demo, model=model)),
@@ -252,6 +281,58 @@ def test_no_branch_flips_and_a_natural_head_on_recordings(name, model, collision
         if method != "linear":
             q = path.reordered(tuple(model.joint_names)).positions
             assert np.all(frame_clearance(q, collision) >= 0.0)
+
+
+def test_trajectory_repair_bounds_every_step_and_rejoins_the_path(model, collision):
+    """A path that jumps 60 deg in one frame (clear of collisions) leaves the trajectory's
+    verification with every joint step within the seed's per-frame cap, and rejoins the
+    given path once it can."""
+    from retarget.links import prepare
+    from retarget.mapping.arm_seed import MAX_PITCH_STEP_RAD, optimiser_start
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from retarget.mapping.optimised.trajectory import TrajectorySolver
+
+    model, collision, q_home, limits = robot_defaults(model, collision)
+    Q0 = random_joint_path(model, collision, 40, seed=3, speed=0.3)
+    names = list(model.joint_names)
+    j = names.index("RightShoulderPitch")
+    Q0[20:, j] = np.clip(Q0[20:, j] + np.radians(60.0), model.lower[j], model.upper[j])
+    assert np.degrees(abs(Q0[20, j] - Q0[19, j])) > 45.0
+    torso = prepare(demonstration_from_robot(model, Q0))
+    q_start, _seed = optimiser_start(torso, model)
+    problem = Problem(torso, model=model, collision=collision, weights=Weights(), options=Options(),
+                      q_linear=q_start, q_home=q_home, limits=limits)
+    solver = TrajectorySolver(problem)
+    if np.any(solver._clearances(Q0, exact=True) < 0) or np.any(solver._segments(Q0)[0] < 0):
+        pytest.skip("the drawn path is not clear")  # the test is about continuity only
+    Q, reports = solver._verify_and_repair(Q0.copy(), "solved", 0, "", [set() for _ in range(40)])
+    steps = np.abs(np.diff(Q, axis=0))
+    assert np.all(steps <= MAX_PITCH_STEP_RAD + 1e-9)
+    assert reports[20].status == "repaired" and "steps" in reports[20].reason
+    np.testing.assert_allclose(Q[:20], Q0[:20])  # nothing before the jump moves
+    np.testing.assert_allclose(Q[-1], Q0[-1])  # and the path is rejoined before its end
+    assert all(np.isfinite(r.min_clearance_m) and r.min_clearance_m >= 0 for r in reports)
+
+
+#: recordings where the trajectory mode swung a joint 80 deg in one frame before its
+#: continuity bound (an MSR Action3D punch at 15 Hz; a BVH dance after a collision repair)
+_FLIPPED = ("msr_action3d/a05_s03_e02_skeleton3D.txt", "bandai_namco_bvh/dataset-1_dance-short_normal_001.bvh")
+
+
+@requires_shared
+@pytest.mark.shared
+@pytest.mark.parametrize("name", _FLIPPED)
+def test_trajectory_mode_no_longer_flips_where_it_did(name, model, collision):
+    from retarget.mapping.arm_seed import MAX_PITCH_STEP_RAD
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.metrics.faithfulness import branch_flips
+
+    demo = _recording(name, 600)
+    path = retarget_optimised(demo, mode="trajectory", model=model, collision=collision)
+    assert branch_flips(demo, path) == []
+    assert np.max(np.abs(np.diff(path.positions, axis=0))) <= MAX_PITCH_STEP_RAD + 1e-9
 
 
 def test_seed_viterbi_is_the_brute_force_best_bounded_path():

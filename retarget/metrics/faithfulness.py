@@ -41,11 +41,16 @@ def branch_flips(demo: Demonstration, path: JointPath, *, mirror: bool = False) 
     """Every branch flip: ``{"frame", "joint", "joint_step_deg", "link_turn_deg"}``.
 
     ``frame`` is the later of the two frames; the link turn is the larger of the upper arm's
-    and the forearm's turn of the arm that drives the joint (after mirroring, if asked).
+    and the forearm's turn of the arm that drives the joint (after mirroring, if asked). It is
+    measured on the positions as recorded, low-confidence joints included: a tracker's guess
+    for an occluded arm is still where the performer's arm was drawn, and what a mapping that
+    follows positions follows; masking it (turn 0) would count every re-acquisition of a
+    moving arm as a flip. Where a position is missing (NaN) the turn counts as 0.
     """
     from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
 
-    dirs, _valid = human_directions(prepare(demo, mirror=mirror), ARM_LINKS)
+    torso = prepare(demo, mirror=mirror)
+    dirs, _valid = human_directions(torso.replace(valid=np.ones_like(torso.valid, dtype=bool)), ARM_LINKS)
     q = np.degrees(path.reordered(tuple(path.joint_names)).positions)
     names = list(path.joint_names)
     out: list[dict[str, Any]] = []

@@ -54,6 +54,43 @@ def _linear_guess(demo: Demonstration, model: Any) -> np.ndarray:
     return lin.reordered(tuple(model.joint_names)).positions
 
 
+def _solve(problem: Any, mode: str, independent: bool) -> tuple[np.ndarray, list[Any], dict[str, Any]]:
+    """The mode's solver on ``problem``: configurations, per-frame reports, solver summary."""
+    if mode == "streaming" or independent:
+        from retarget.mapping.optimised.streaming import StreamingSolver
+
+        Q, reports = StreamingSolver(problem).run(independent=independent)
+        return Q, reports, {"qp_solver": problem.options.streaming.streaming_solver,
+                            "independent_poses": independent}
+    from retarget.mapping.optimised.trajectory import TrajectorySolver
+
+    return TrajectorySolver(problem).run()
+
+
+def _verified_diagnostics(problem: Any, Q: np.ndarray, reports: list[Any], head: dict[str, Any],
+                          elapsed_ms: float) -> dict[str, Any]:
+    """The final net (limits, per-frame clearance: nothing leaves unchecked) and the
+    diagnostics built from the reports, after the entries of ``head``."""
+    if not problem.model.within_limits(Q):
+        raise VerificationError("optimised motion left the joint limits (solver bug)")
+    clearances = np.array([r.min_clearance_m for r in reports])
+    if np.any(clearances < 0) or not np.all(np.isfinite(clearances)):
+        bad = np.flatnonzero(~(clearances >= 0))
+        raise VerificationError(f"optimised motion collides (or is unchecked) at frames {bad[:10]}")
+    statuses: dict[str, int] = {}
+    for r in reports:
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+    return {
+        **head,
+        "status_counts": statuses,
+        "fallbacks": [{"frame": k, "reason": r.reason} for k, r in enumerate(reports) if r.status == "fallback"],
+        "min_clearance_m": float(np.min(clearances)),
+        "time_ms": elapsed_ms,
+        "ms_per_frame": elapsed_ms / problem.N,
+        "frames": [r.as_dict() for r in reports],
+    }
+
+
 def retarget_optimised(
     demo: Demonstration,
     *,
@@ -123,45 +160,20 @@ def retarget_optimised(
                       q_linear=q_start, q_home=q_home, limits=limits,
                       initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
-    if mode == "streaming" or independent:
-        from retarget.mapping.optimised.streaming import StreamingSolver
-
-        Q, reports = StreamingSolver(problem).run(independent=independent)
-        summary: dict[str, Any] = {"qp_solver": opt.streaming.streaming_solver, "independent_poses": independent}
-    else:
-        from retarget.mapping.optimised.trajectory import TrajectorySolver
-
-        Q, reports, summary = TrajectorySolver(problem).run()
+    Q, reports, summary = _solve(problem, mode, independent)
     elapsed_ms = (time.perf_counter() - t0) * 1e3
-
-    # Final net: nothing leaves unchecked.
-    if not model.within_limits(Q):
-        raise VerificationError("optimised motion left the joint limits (solver bug)")
-    clearances = np.array([r.min_clearance_m for r in reports])
-    if np.any(clearances < 0):
-        raise VerificationError(f"optimised motion collides at frames {np.flatnonzero(clearances < 0)[:10]}")
-    fallbacks = [{"frame": k, "reason": r.reason} for k, r in enumerate(reports) if r.status == "fallback"]
-    statuses: dict[str, int] = {}
-    for r in reports:
-        statuses[r.status] = statuses.get(r.status, 0) + 1
-    diagnostics = {
+    diagnostics = _verified_diagnostics(problem, Q, reports, {
         "mode": mode,
         "mirrored": bool(mirror),
         "weights": {k: getattr(w, k) for k in w.__dataclass_fields__},
         "options": opt.as_dict(),
         **summary,
-        "status_counts": statuses,
-        "fallbacks": fallbacks,
-        "min_clearance_m": float(np.min(clearances)),
-        "time_ms": elapsed_ms,
-        "ms_per_frame": elapsed_ms / problem.N,
-        "frames": [r.as_dict() for r in reports],
-        # where even the best reachable arm pose violates a collision margin: there the
-        # margins, not the mapping, cost accuracy
-        "neutral_head": head_neutral.as_dict(),
-        "best_pose": seed.diagnostics(),
-        "best_pose_collision_frames": [int(k) for k in seed_collisions(problem.checker, q_start)],
-    }
+    }, elapsed_ms)
+    diagnostics["neutral_head"] = head_neutral.as_dict()
+    # where even the best reachable arm pose violates a collision margin: there the
+    # margins, not the mapping, cost accuracy
+    diagnostics["best_pose"] = seed.diagnostics()
+    diagnostics["best_pose_collision_frames"] = [int(k) for k in seed_collisions(problem.checker, q_start)]
     path = JointPath(joint_names=tuple(model.joint_names), times=torso.times, positions=Q,
                      method="optimised", diagnostics=diagnostics, source=demo.source, labels=demo.labels)
     return path.reordered(QT_JOINT_NAMES)
