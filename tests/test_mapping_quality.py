@@ -233,6 +233,28 @@ def test_neutral_head_maps_looking_ahead_to_zero(model, collision):
     assert np.ptp(np.degrees(opt.positions[:, hp])) > 8.0  # the nod is kept
 
 
+def test_a_few_frames_keep_the_soft_head_range_without_a_median(model):
+    """Fewer frames than a median needs: no neutral lean is taken from them, but a head bowed
+    40 deg still maps inside the HeadPitch range instead of onto its limit."""
+    from retarget.mapping.linear import retarget_linear
+    from retarget.skeleton.canonical_poses import arm_directions, skeleton_from_directions
+    from retarget.skeleton.neutral_head import MIN_FRAMES, soft_limit_deg
+
+    n = MIN_FRAMES - 1
+    frames = [skeleton_from_directions(arm_directions("arms_down"), head_pitch_deg=40.0) for _ in range(n)]
+    demo = frames[0].replace(positions=np.concatenate([f.positions for f in frames]), times=np.arange(n) / 15.0,
+                             valid=np.concatenate([f.valid for f in frames]),
+                             confidence=np.concatenate([f.confidence for f in frames]))
+    j = list(model.joint_names).index("HeadPitch")
+    lo, hi = np.degrees(model.lower[j]), np.degrees(model.upper[j])
+    lin = retarget_linear(demo, model=model)
+    assert lin.diagnostics["neutral_head"]["source"] == "too few frames"
+    assert lin.diagnostics["neutral_head"]["head_lean_deg"] == 0.0
+    hp = np.degrees(lin.positions[:, QT_JOINT_NAMES.index("HeadPitch")])
+    np.testing.assert_allclose(hp, soft_limit_deg(np.full(n, 40.0), lo, hi), atol=0.05)
+    assert np.all(hp < hi - 1.0)
+
+
 def test_offline_streaming_follows_fast_round_trips(model, collision):
     """Offline streaming does not bound per-frame speed (timing does): round trip < 3 deg."""
     from retarget.mapping.optimised import retarget_optimised

@@ -31,8 +31,9 @@ pinned at a limit for long stretches instead of showing the motion.
 Neutral (``neutral_head`` option of the mappings):
 
 * ``"auto"``: the median lean over the tracked frames (robust to looking around; a performer
-  who mostly looks ahead gives their own neutral). Fewer than :data:`MIN_FRAMES` frames
-  (key-pose sets, live single frames) are left as they are: a median of one pose is that pose.
+  who mostly looks ahead gives their own neutral). Fewer than :data:`MIN_FRAMES` frames: no
+  median (a median of one pose is that pose), lean 0, but still the soft range (a 9-frame MSR
+  Action3D clip sat at the HeadPitch limit in 2 of its frames without it).
 * ``"off"``: the skeleton as recorded.
 * a number: the ``neck -> head`` lean (degrees, + forward) the performer has when looking
   ahead, e.g. measured once for a sensor set-up; ``collar -> neck`` is left as recorded.
@@ -115,8 +116,9 @@ def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto",
         raise InputError("apply_neutral_head needs a torso-frame demonstration", file=demo.source or None)
     if neutral == "off" or not demo.has("head"):
         return demo, HeadNeutral(0.0, 0.0, "off")
-    if neutral == "auto" and demo.n_frames < MIN_FRAMES:
-        return demo, HeadNeutral(0.0, 0.0, "too few frames")
+    few = neutral == "auto" and demo.n_frames < MIN_FRAMES
+    if few:  # no median of a few poses; their lean still goes through the soft range below
+        neutral = 0.0
     P = demo.positions.copy()
     ih = demo.index("head")
     collar = P[:, demo.index("collar")] if demo.has("collar") else np.zeros((demo.n_frames, 3))
@@ -136,7 +138,7 @@ def apply_neutral_head(demo: Demonstration, neutral: str | float = "auto",
     if neutral == "auto":
         head_lean, source = _median_lean(P[:, ih] - base, base_ok & head_ok), "median"
     else:
-        head_lean, source = float(neutral), "given"
+        head_lean, source = float(neutral), "too few frames" if few else "given"
     P[:, ih] = _rotate_about(P[:, ih], base, -head_lean)
     if head_range_deg is not None:
         lo, hi = float(head_range_deg[0]), float(head_range_deg[1])
