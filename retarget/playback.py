@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from retarget.motion import JointPath
+from retarget.robot import batch_clearance
 
 
 #: Samples evaluated at once by the batch clearance (bounds memory: ~P x 8 floats per sample
@@ -94,26 +95,6 @@ def playback_times(motion: JointPath, max_step_s: float = 0.005) -> np.ndarray:
     return np.concatenate([t[seg] + frac * gaps[seg], t[-1:]])
 
 
-def _batch_for(collision_model: Any, names: tuple[str, ...]):
-    """The model's :class:`solvers.clearance.BatchClearance` (cached on the model), or None for
-    models that only answer ``distances(q)`` (stand-ins in tests)."""
-    robot = getattr(collision_model, "model", None)
-    if not (hasattr(collision_model, "geometries") and hasattr(robot, "pinocchio_model")):
-        return None
-    cache = getattr(collision_model, "_playback_batches", None)
-    if cache is None:
-        cache = {}
-        try:
-            collision_model._playback_batches = cache
-        except AttributeError:
-            pass
-    if names not in cache:
-        from solvers.clearance import BatchClearance
-
-        cache[names] = BatchClearance(collision_model, names, robot.pinocchio_model)
-    return cache[names]
-
-
 def _sample_distances(collision_model: Any, Q: np.ndarray):
     """``(K, P)`` distances and ``(P,)`` margins, one ``distances(q)`` call per sample (stand-ins)."""
     rows, pairs = [], None
@@ -156,7 +137,7 @@ def check_playback(motion: JointPath, collision_model: Any, *, max_step_s: float
                   motion.joint_names)
     m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
     times = playback_times(m, max_step_s)
-    batch = _batch_for(collision_model, names)
+    batch = batch_clearance(collision_model, names)
     clear = np.empty(times.size)
     dist = np.empty(times.size)
     worst = np.empty(times.size, dtype=np.int64)

@@ -7,6 +7,8 @@ import contextvars
 import dataclasses
 import functools
 import os
+import threading
+import weakref
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -182,7 +184,18 @@ class RobotContext:
 
     @functools.cached_property
     def collision_model(self):  # noqa: ANN201 - solvers.collision.CollisionModel
-        return load_collision_model(self.model)
+        collision = load_collision_model(self.model)
+        collision._robot_context = weakref.ref(self)  # so batch_clearance(collision) finds its owner
+        return collision
+
+    def batch_clearance(self, joint_names: tuple[str, ...] = QT_JOINT_NAMES):  # noqa: ANN201
+        """The one :class:`solvers.clearance.BatchClearance` of :attr:`collision_model` for
+        configurations in ``joint_names`` order, built on first use and then shared by playback,
+        transitions, pose metrics and the ROS send checks."""
+        collision_model = self.collision_model
+        with _BATCH_LOCK:  # vars(): the frozen dataclass's own dict, like cached_property's
+            cache = vars(self).setdefault("_batch_clearances", {})
+        return _cached_batch(cache, collision_model, tuple(joint_names))
 
     @functools.cached_property
     def calibration(self):  # noqa: ANN201 - solvers.robot_model.Calibration | None
@@ -402,6 +415,42 @@ def load_collision_model(model=None):
     if model is None:
         return active_context().collision_model
     return CollisionModel(model, urdf_path(), description_dir() / COLLISION_FILE)
+
+
+_BATCH_LOCK = threading.Lock()
+
+
+def _cached_batch(cache: dict, collision_model: Any, names: tuple[str, ...]):  # noqa: ANN202
+    with _BATCH_LOCK:  # studio jobs run in threads: build each one once
+        batch = cache.get(names)
+        if batch is None:
+            from solvers.clearance import BatchClearance
+
+            batch = cache[names] = BatchClearance(collision_model, names, collision_model.model.pinocchio_model)
+        return batch
+
+
+def batch_clearance(collision_model: Any, joint_names: tuple[str, ...] | None = None):  # noqa: ANN201
+    """The shared :class:`solvers.clearance.BatchClearance` of ``collision_model`` (joints in
+    ``joint_names`` order; default: the collision model's own order), or None for stand-ins
+    that are not a ``solvers.collision.CollisionModel`` (no ``geometries`` / Pinocchio model).
+
+    A context's collision model gets :meth:`RobotContext.batch_clearance`; any other one a
+    cache that lives as long as the collision model does.
+    """
+    robot = getattr(collision_model, "model", None)
+    if not (hasattr(collision_model, "geometries") and hasattr(robot, "pinocchio_model")):
+        return None
+    names = tuple(joint_names or robot.joint_names)
+    owner = getattr(collision_model, "_robot_context", None)
+    context = owner() if owner is not None else None
+    if context is not None:
+        return context.batch_clearance(names)
+    # kept on the model itself (a WeakKeyDictionary would never drop it: the batch refers to
+    # its model), so it goes with the model and a reused id() cannot find a stale one
+    with _BATCH_LOCK:
+        cache = vars(collision_model).setdefault("_batch_clearances", {})
+    return _cached_batch(cache, collision_model, names)
 
 
 def named_pose(name: str):

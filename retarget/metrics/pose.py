@@ -53,6 +53,7 @@ from retarget.links import (  # noqa: F401  (re-exported: the metrics' link defi
     robot_frames,
 )
 from retarget.motion import JointPath
+from retarget.robot import batch_clearance
 from retarget.skeleton.demonstration import Demonstration
 
 
@@ -107,9 +108,6 @@ def hand_error_norm(demo: Demonstration, path: JointPath, *, model: Any, mirror:
     return out
 
 
-_CLEARANCES: dict[int, Any] = {}
-
-
 def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
     """``(N,)`` smallest (distance − margin) over every collision pair per configuration, m.
 
@@ -118,14 +116,8 @@ def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
     current minimum (see ``solvers.clearance.BatchClearance.clearances``).
     """
     Q = np.atleast_2d(np.asarray(q, dtype=float))
-    robot = getattr(collision, "model", None)
-    if hasattr(collision, "geometries") and robot is not None and hasattr(robot, "pinocchio_model"):
-        from solvers.clearance import BatchClearance
-
-        batch = _CLEARANCES.get(id(collision))
-        if batch is None or batch.collision is not collision:
-            batch = BatchClearance(collision, tuple(robot.joint_names), robot.pinocchio_model)
-            _CLEARANCES[id(collision)] = batch
+    batch = batch_clearance(collision)
+    if batch is not None:
         return batch.clearances(Q)[0]
     out = np.empty(Q.shape[0])
     for k, qk in enumerate(Q):

@@ -138,9 +138,9 @@ class CollisionFilter:
     def __init__(self, inner: StreamingRetargeter, collision: Any | None = None, *, step_rad: float = 0.02,
                  refinements: int = 4, max_speed: np.ndarray | None = None, min_dt: float = 1.0 / 30.0) -> None:
         if collision is None:
-            from retarget.robot import load_collision_model, load_model
+            from retarget.robot import load_collision_model
 
-            collision = load_collision_model(load_model())
+            collision = load_collision_model()  # the context's: its batch clearance is shared
         self.inner = inner
         self.collision = collision
         self.step_rad = step_rad
@@ -270,7 +270,7 @@ def make_retargeter(method: str = "linear", limits: CommandLimits | None = None,
         from retarget.robot import load_collision_model, load_model
 
         model = load_model()
-        collision_model = load_collision_model(model)
+        collision_model = load_collision_model()  # the context's (on ``model``), shared with the send checks
         # stateful, warm-started; velocity bounds and collision constraints on
         inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True)
         name = "optimised (live)"

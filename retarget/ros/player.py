@@ -70,6 +70,8 @@ def default_collision_model(variant: str | None = None) -> Any | None:
         from retarget.robot import load_collision_model, load_model  # type: ignore[attr-defined]
     except ImportError:
         return None
+    if variant is None:  # the context's: playback and the send checks share its batch clearance
+        return load_collision_model()
     return load_collision_model(load_model(variant=variant))
 
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from retarget.execution.tracking import StopMotion
-from retarget.robot import QT_JOINT_NAMES
+from retarget.robot import QT_JOINT_NAMES, batch_clearance
 from retarget.ros.limits import CommandLimits
 
 #: Longest time between two checked samples of the interpolated commands, s.
@@ -119,12 +119,7 @@ class SendChecker:
         self.collision_model = collision_model
         self.max_step_s = float(max_step_s)
         self.velocity_tolerance = float(velocity_tolerance)
-        self._batch = None
-        robot = getattr(collision_model, "model", None)
-        if hasattr(collision_model, "geometries") and hasattr(robot, "pinocchio_model"):
-            from solvers.clearance import BatchClearance
-
-            self._batch = BatchClearance(collision_model, QT_JOINT_NAMES, robot.pinocchio_model)
+        self._batch = batch_clearance(collision_model, QT_JOINT_NAMES)  # shared with playback
 
     @property
     def collision_checked(self) -> bool:
