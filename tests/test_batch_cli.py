@@ -143,6 +143,53 @@ def test_out_that_is_a_file_is_refused_before_any_work(tmp_path, capsys):
     assert out.read_text() == "keep me\n"
 
 
+def _refused(argv: list[str], capsys) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    return err
+
+
+@pytest.mark.parametrize("verb", ["run", "time"])
+def test_batch_refuses_an_out_it_could_not_write_before_any_work(tmp_path, capsys, monkeypatch, verb):
+    """The batch command's --out goes through retarget.cli._io.check_output_dir (OUTPUTS["batch"])."""
+    import retarget.batch.runner as runner
+
+    def no_work(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("the batch ran despite a bad --out")
+
+    monkeypatch.setattr(runner, "run_batch", no_work)
+    sample = str(SAMPLES / "Ges01_wavehand.csv")
+    a_file = tmp_path / "report.txt"
+    a_file.write_text("keep me\n")
+    err = _refused(["batch", verb, sample, "--out", str(a_file)], capsys)
+    assert err.endswith(f"--out {a_file} is an existing file, not a folder; name a folder (it is created if missing)")
+    under = a_file / "sub"
+    err = _refused(["batch", verb, sample, "--out", str(under)], capsys)
+    assert err.endswith(f"--out {under}: cannot create the folder ({a_file} is not a folder)")
+    assert a_file.read_text() == "keep me\n"
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real_access = os.access
+    # the tests may run as root, for whom every folder is writable: the check asks os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: Path(p) != locked and real_access(p, mode, **kw))
+    err = _refused(["batch", verb, sample, "--out", str(locked)], capsys)
+    assert err.endswith(f"--out {locked}: the folder is not writable")
+    err = _refused(["batch", verb, sample, "--out", str(locked / "new" / "run")], capsys)
+    assert err.endswith(f"--out {locked / 'new' / 'run'}: cannot create the folder ({locked} is not writable)")
+    assert not (locked / "new").exists()
+
+
+def test_run_batch_names_the_folder_it_cannot_create(tmp_path):
+    from retarget.compare import compare_files
+
+    a_file = tmp_path / "report.txt"
+    a_file.write_text("keep me\n")
+    with pytest.raises(InputError, match=r"report.txt/sub: cannot create the output folder \(Not a directory\)"):
+        compare_files([SAMPLES / "Ges01_wavehand.csv"], ("linear",), out_dir=a_file / "sub")
+
+
 def test_engine_option_errors(tmp_path, capsys, monkeypatch):
     sample = str(SAMPLES / "Ges01_wavehand.csv")
     cases = [(["--engine", "local", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --engine dask"),

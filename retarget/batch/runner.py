@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
-from retarget.batch.store import JOB_FIELDS, Recording, ResultStore, check_out_dir, public_entry, recording_keys
+from retarget.batch.store import JOB_FIELDS, Recording, ResultStore, public_entry, recording_keys
 from retarget.errors import InputError
 
 
@@ -91,7 +91,7 @@ def run_batch(
     """Run ``kind`` (:data:`retarget.batch.tasks.KINDS`) on every recording of ``inputs``.
 
     Args:
-        out_dir: the output folder (checked and created before any work).
+        out_dir: the output folder (created here; ``retarget compare/batch`` check it before any work).
         settings: JSON-ready options of the job, recorded in the manifest and given to each task.
         engine: an unstarted :class:`retarget.batch.engines.Engine` (entered here).
         resume: keep the results of finished files of the same job; redo failed and missing ones.
@@ -104,7 +104,7 @@ def run_batch(
     from retarget.batch.tasks import Outcome, Task, error_line, run_task
     from retarget.robot import active_profile
 
-    store = ResultStore(check_out_dir(out_dir))
+    store = ResultStore(out_dir).create()
     recordings = recordings_of(inputs)
     profile = active_profile()  # resolved here: a worker's environment must not choose the robot
     job = {"kind": kind, "methods": list(methods), "settings": dict(settings), "robot_profile": profile.describe()}

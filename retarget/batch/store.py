@@ -61,24 +61,6 @@ def without_measured(obj: Any) -> Any:
     return obj
 
 
-def check_out_dir(path: str | os.PathLike[str], option: str = "--out") -> Path:
-    """``path`` as an output folder, created if needed, checked before any work.
-
-    Raises:
-        InputError: it is an existing file, or cannot be created or written.
-    """
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{option} {out} is an existing file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{option} {out}: cannot create the folder ({exc.strerror})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise InputError(f"{option} {out}: the folder is not writable")
-    return out
-
-
 _UNSAFE = re.compile(r"[^A-Za-z0-9._\-]+")
 
 
@@ -156,6 +138,14 @@ class ResultStore:
         self.journal_path = self.root / "journal.jsonl"
         self.results_dir = self.root / "results"
         self.motions_dir = self.root / "motions"
+
+    def create(self) -> "ResultStore":
+        """Make the folder (the CLI checked it before any work: ``retarget.cli._io.check_output_dir``)."""
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{self.root}: cannot create the output folder ({exc.strerror})") from None
+        return self
 
     # ------------------------------------------------------------- manifest
     def read_manifest(self) -> dict[str, Any] | None:

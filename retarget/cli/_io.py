@@ -6,8 +6,9 @@ A command's file outputs are named in :data:`OUTPUTS` (argparse ``dest`` -> ``"f
 - a file output that is a directory, or that names one of the command's inputs (an existing
   file given in any other argument): ``run in.csv --out in.csv`` must not destroy the recording;
 - a file output in a folder that does not exist, unless ``--mkdir`` was given;
-- a folder output (``compare --out``, ``demo --out``: documented to create the folder) that is an
-  existing file, so the command does not fail after all its work.
+- a folder output (``compare --out``, ``demo --out``, ``batch --out``: documented to create the
+  folder) that is an existing file or that could not be created or written, so the command does
+  not fail after all its work.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "play": {"dry_run": "file", "report": "file"},
     "library": {"out": "file"},
     "compare": {"out": "dir"},
+    "batch": {"out": "dir"},
     "demo": {"out": "dir"},
     "convert": {"out": "file"},
     "gestures": {"out": "file", "report": "dir"},
@@ -76,10 +78,20 @@ def check_output_file(path: str | os.PathLike[str], *, inputs: list[Path] = (), 
 
 
 def check_output_dir(path: str | os.PathLike[str], *, option: str = "--out") -> Path:
-    """Refuse an output folder that is an existing non-folder (the command creates the folder)."""
+    """Refuse an output folder the command could not create or write (it creates a missing one
+    itself): an existing non-folder, a read-only folder, a missing one under a file or a
+    read-only folder. Messages name the option, the path and the reason."""
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{option} {p} is an existing file, not a folder; name a folder (it is created if missing)")
+    base = p
+    while not base.exists() and base != base.parent:  # where the missing folders would be created
+        base = base.parent
+    if not base.is_dir():
+        raise InputError(f"{option} {p}: cannot create the folder ({base} is not a folder)")
+    if not os.access(base, os.W_OK | os.X_OK):
+        reason = "the folder is not writable" if base == p else f"cannot create the folder ({base} is not writable)"
+        raise InputError(f"{option} {p}: {reason}")
     return p
 
 
