@@ -164,6 +164,22 @@ def test_upload_opens_a_recording(client):
     assert client.call("GET", "")["recording"]["name"] == "Ges02_balancinghands.csv"
 
 
+def test_an_upload_records_the_users_file_name_not_the_temporary_copy(studio):
+    name = "Ges02_balancinghands.csv"
+    c = StudioClient(studio["http"])
+    c.call("POST", f"/upload?name={name}", content=(sample_dir() / name).read_bytes())
+    tmp = str(studio["http"].app.state.studio.sessions[c.session].tmp)
+    c.call("POST", "/map", {"linear": {"preset": "calibrated"}, "optimised": None})
+    c.call("POST", "/edit", {"op": "trim", "start_s": 0.0, "end_s": 0.6})
+    c.call("POST", "/time", {"policy": "demonstrated", "transitions": False})
+    c.call("POST", "/save", {"name": "uploaded_wave"})
+    entry = Library(studio["lib"]).get("uploaded_wave")
+    assert entry.source_demonstration == name and entry.source_hash  # the recording is still copied
+    assert entry.source().source == name and entry.motion.source == name
+    stored = (studio["lib"] / "uploaded_wave.json").read_text()
+    assert tmp not in stored and "retarget-studio-" not in stored and "uploads" not in stored
+
+
 def test_sessions_and_jobs_are_private(studio, mapped, client):
     c, _ = mapped
     assert client.call("GET", "")["working"] is None  # another tab sees nothing of c's work

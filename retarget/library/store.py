@@ -165,8 +165,8 @@ class Library:
 
     def add(self, name: str, motion: JointPath, *, method: str | None = None,
             parameters: dict[str, Any] | None = None, source_demonstration: str | None = None,
-            overwrite: bool = False, require_timed: bool = True, force: bool = False,
-            context: Any = None) -> LibraryEntry:
+            source_label: str | None = None, overwrite: bool = False, require_timed: bool = True,
+            force: bool = False, context: Any = None) -> LibraryEntry:
         """Store ``motion`` under ``name`` once it passes the checks of the active robot profile.
 
         Checks (:func:`retarget.safety.check_motion`): every QTrobot joint and no other, position
@@ -175,6 +175,9 @@ class Library:
         under limits the motion claims. ``force`` stores a failing motion and records the
         failures in the entry's ``verification`` (``forced: true``). A recording is copied into the entry only when
         named by ``source_demonstration``; the motion's own ``source`` is kept as text.
+        ``source_label``: what the entry (and its copy of the recording) records as the
+        recording instead of the path it was read from (the studio's uploads: the user's file
+        name, not the server's temporary copy).
 
         Concurrent adds of one new name store exactly one; the others raise RetargetError.
         """
@@ -187,8 +190,11 @@ class Library:
         if require_timed and not motion.is_timed:
             raise InputError(f"motion {name!r} is not timed; run retarget time first")
         digest = demo = None
+        recorded = source_demonstration or motion.source or ""
         if source_demonstration:  # first: a bad source fails fast, before the 5 ms check
             digest, demo = _read_source(source_demonstration)
+            if source_label is not None:
+                demo["source"] = recorded = source_label
         report = check_motion(motion, context=context)
         report.raise_unless(force, f"motion {name!r}")
         verification = {"profile": report.profile, "forced": bool(report.problems), "problems": list(report.problems),
@@ -199,7 +205,7 @@ class Library:
         made_by = timing.get("source_method") if isinstance(timing, dict) else None
         entry = LibraryEntry(
             demonstration=demo,
-            name=name, motion=motion, source_demonstration=source_demonstration or motion.source or "",
+            name=name, motion=motion, source_demonstration=recorded,
             source_hash=digest,
             method=method if method is not None else str(made_by or motion.method),
             parameters=dict(parameters or {}), robot=motion.robot, verification=verification,

@@ -300,7 +300,8 @@ async def upload(request: Request) -> Response:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / name
     path.write_bytes(data)
-    return st.submit(s, "open", lambda report: s.open_recording(path, name, report))
+    # the user's file name, not the temporary copy, is what motions and the library record
+    return st.submit(s, "open", lambda report: s.open_recording(path, name, report, source=name))
 
 
 async def map_motion(request: Request) -> Response:
@@ -392,7 +393,7 @@ async def save(request: Request) -> Response:
             # the library copies a recording only when named: the one this session opened
             source = str(s.recording_path) if s.recording_path is not None else None
             entry = st.library.add(name, w.motion, parameters=params, overwrite=overwrite,
-                                   source_demonstration=source)
+                                   source_demonstration=source, source_label=s.recording_source)
         return {"saved": entry.summary(), "library": str(st.library.root)}
     return st.submit(s, "save", work)
 

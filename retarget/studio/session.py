@@ -99,6 +99,9 @@ class Session:
         self.recording: dict[str, Any] | None = None
         #: the opened recording file (a root's file or the upload's copy): stored with a saved motion
         self.recording_path: Path | None = None
+        #: what motions and library entries record as that recording: a root file's path, an
+        #: upload's own file name (never the server's temporary copy)
+        self.recording_source: str | None = None
         self.demo: Any = None
         self.mapped: dict[str, JointPath] = {}
         self.evaluations: dict[str, Any] = {}
@@ -153,19 +156,26 @@ class Session:
 
     def _reset(self) -> None:
         self.recording, self.demo, self.mapped, self.evaluations = None, None, {}, {}
-        self.recording_path = None
+        self.recording_path = self.recording_source = None
         self.history, self.position, self.mapping_scene = [], -1, None
 
     # ------------------------------------------------------------------ open
-    def open_recording(self, path: Path, label: str, report: Any) -> dict[str, Any]:
-        """Read (format detected from the content) and clean a recording; mapping comes next."""
+    def open_recording(self, path: Path, label: str, report: Any, *, source: str | None = None) -> dict[str, Any]:
+        """Read (format detected from the content) and clean a recording; mapping comes next.
+
+        ``source``: what the demonstration, its motions and a saved entry record as the
+        recording (default: ``path``); an upload gives the user's file name.
+        """
+        import dataclasses
+
         from retarget.skeleton.cleaning import clean
         from retarget.skeleton.readers import detect_format, load
 
+        source = str(path) if source is None else source
         report(0.1, f"reading {label}")
         try:
             fmt = detect_format(path)
-            demo = load(path, format=fmt)
+            demo = dataclasses.replace(load(path, format=fmt), source=source)
             if demo.kind == "motion":
                 report(0.5, "cleaning")
                 demo = clean(demo)
@@ -177,6 +187,7 @@ class Session:
         with self.lock:
             self._reset()
             self.demo, self.recording, self.recording_path = demo, info, path
+            self.recording_source = source
         return info
 
     def open_motion(self, motion: JointPath, label: str, demo: Any = None) -> dict[str, Any]:
