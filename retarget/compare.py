@@ -76,7 +76,7 @@ def load_recording(path: str, max_frames: int | None = None) -> Any:
 
 def compare_file(source: str | os.PathLike[str] | Any, methods: Sequence[str] = METHODS, *, mirror: bool = False,
                  mode: str = "trajectory", max_frames: int | None = None, model: Any = None, collision: Any = None,
-                 return_motions: bool = False) -> tuple[dict[str, Any], ...]:
+                 return_motions: bool = False, neutral_head: str | float | None = None) -> tuple[dict[str, Any], ...]:
     """All methods on one recording: its entry of the ``files`` list, and the raw
     :class:`~retarget.metrics.pose.PoseEvaluation` per method (for pooling).
 
@@ -84,6 +84,7 @@ def compare_file(source: str | os.PathLike[str] | Any, methods: Sequence[str] = 
         source: a recording path (read and cleaned here), or a
             :class:`~retarget.skeleton.demonstration.Demonstration` used as it is.
         return_motions: also return the mapped :class:`~retarget.motion.JointPath` per method.
+        neutral_head: every method's ``neutral_head`` (``"auto"``, ``"off"``, degrees); None: their defaults.
 
     Returns:
         ``(entry, evaluations)``, or ``(entry, evaluations, motions)`` with ``return_motions``.
@@ -110,6 +111,8 @@ def compare_file(source: str | os.PathLike[str] | Any, methods: Sequence[str] = 
     motions: dict[str, Any] = {}
     for method in methods:
         options: dict[str, Any] = {"mirror": use_mirror, "model": model}
+        if neutral_head is not None:
+            options["neutral_head"] = neutral_head
         if method == "optimised":
             options.update(mode=mode, collision=collision)
         run = get_method(method)  # imports outside the timed call
@@ -210,6 +213,7 @@ def compare_files(
     mirror: bool = False,
     mode: str = "trajectory",
     max_frames: int | None = None,
+    neutral_head: str | float | None = None,
     model: Any = None,
     collision: Any = None,
     per_file: PerFile | None = None,
@@ -234,6 +238,8 @@ def compare_files(
         mirror: the robot mirrors the performer (key poses: always, see above).
         mode: the optimised method's mode.
         max_frames: use only the first frames of each file (quick runs).
+        neutral_head: every method's ``neutral_head`` (None: their defaults; recorded in the
+            settings only when given, so earlier runs still resume).
         per_file: replaces :func:`compare_one` (a picklable top-level function
             ``(path, methods, options) -> (entry, evaluations)`` or ``-> entry``).
         engine: ``"local"`` (process pool), ``"dask"`` (a LocalCluster, or ``scheduler``'s
@@ -264,7 +270,8 @@ def compare_files(
         if m not in REGISTERED:
             raise UnknownNameError("method", m, REGISTERED)
     methods = tuple(methods)
-    settings = {"mirror": mirror, "mode": mode, "max_frames": max_frames}
+    settings = {"mirror": mirror, "mode": mode, "max_frames": max_frames,
+                **({} if neutral_head is None else {"neutral_head": neutral_head})}
     context = None
     if isinstance(engine, str):
         from retarget.robot import active_profile

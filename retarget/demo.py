@@ -207,6 +207,7 @@ def run_demo(
     out_dir: str | os.PathLike[str] = DEFAULT_OUT_DIR,
     *,
     mirror: bool = False,
+    neutral_head: str | float | None = None,
     html: bool = True,
     max_frames: int | None = None,
     policy: str = "optimal",
@@ -219,6 +220,8 @@ def run_demo(
         recording: a skeleton recording in any supported format (default: the bundled sample).
         out_dir: report folder (created; files in it are overwritten).
         mirror: the robot mirrors the performer (its left arm follows their right).
+        neutral_head: the mappings' ``neutral_head`` (``"auto"``, ``"off"`` or a lean in degrees,
+            :mod:`retarget.skeleton.neutral_head`); None: each method's default.
         html: write ``scene.html`` (the MeshCat scene, offline).
         max_frames: use only the first ``max_frames`` cleaned frames (quick runs, tests).
         policy: timing policy, ``"optimal"`` or ``"demonstrated"``.
@@ -247,7 +250,7 @@ def run_demo(
     with _stage("load", seconds, progress, f"load and clean {src.name}"):
         demo, cleaning = load_stage(src, max_frames, notes)
     with _stage("map", seconds, progress, "map and evaluate: linear (paper) and optimised (collision-aware QP)"):
-        mapped = map_stage(demo, mirror, out, files, notes)
+        mapped = map_stage(demo, mirror, out, files, notes, neutral_head=neutral_head)
     with _stage("metrics", seconds, progress, "pose metrics, clearance per frame and solver status"):
         methods = metrics_stage(mapped)
     with _stage("alg1", seconds, progress, "execute Alg. 1 (paper PID, simulated 30 Hz servo)"):

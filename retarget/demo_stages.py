@@ -101,8 +101,10 @@ def _available_methods(notes: list[str]) -> list[str]:
     return available
 
 
-def map_stage(demo: Any, mirror: bool, out: Path, files: dict[str, str], notes: list[str]) -> Mapped:
-    """Map ``demo`` with every available method and save the timed methods' motions into ``out``."""
+def map_stage(demo: Any, mirror: bool, out: Path, files: dict[str, str], notes: list[str], *,
+              neutral_head: str | float | None = None) -> Mapped:
+    """Map ``demo`` with every available method and save the timed methods' motions into ``out``
+    (``neutral_head``: every method's, None: their defaults)."""
     from retarget.compare import compare_file
     from retarget.robot import active_profile, load_collision_model, load_model
 
@@ -110,8 +112,8 @@ def map_stage(demo: Any, mirror: bool, out: Path, files: dict[str, str], notes: 
     collision = load_collision_model(model)
     available = _available_methods(notes)
     # Mapping and pose metrics in one call, as `retarget compare` computes them.
-    entry, evaluations, paths = compare_file(demo, available, mirror=mirror, mode="trajectory",
-                                             model=model, collision=collision, return_motions=True)
+    entry, evaluations, paths = compare_file(demo, available, mirror=mirror, mode="trajectory", model=model,
+                                             collision=collision, return_motions=True, neutral_head=neutral_head)
     profile = active_profile()  # every motion written records the robot it was made for
     paths = {name: profile.stamp(path) for name, path in paths.items()}
     for name in TIMED_METHODS:

@@ -179,6 +179,8 @@ def _map(task: Task, ctx: WorkerContext) -> tuple[Any, Any]:
     demo = load_recording(task.file, opts.get("max_frames"))
     method = task.methods[0]
     options: dict[str, Any] = {"mirror": bool(opts.get("mirror")), "model": ctx.model}
+    if opts.get("neutral_head") is not None:
+        options["neutral_head"] = opts["neutral_head"]
     if method == "optimised":
         options.update(mode=opts.get("mode") or "trajectory", collision=ctx.collision)
     return demo, ctx.profile.stamp(get_method(method)(demo, **options))

@@ -7,6 +7,7 @@ import json
 import sys
 
 from retarget.cli._batch_args import add_engine_arguments, check_engine_arguments, engine_note
+from retarget.cli._mapping_args import add_neutral_head_argument, neutral_head_options
 
 METHOD_CHOICES = ("linear", "volumetric", "optimised")
 
@@ -18,6 +19,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=("trajectory", "streaming"), default="trajectory",
                    help="optimised method only (default: trajectory)")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    add_neutral_head_argument(p)
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="use only the first N frames of each file")
     p.add_argument("--json", action="store_true", help="print the run's summary as JSON")
     add_engine_arguments(p, out_required=True)
@@ -53,7 +55,7 @@ def _settings(args: argparse.Namespace) -> dict:
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError("--max-frames must be at least 1")
     settings = {"mirror": bool(args.mirror), "mode": args.mode if args.method == "optimised" else None,
-                "max_frames": args.max_frames}
+                "max_frames": args.max_frames, **neutral_head_options(args)}
     if args.batch_command == "time":
         if not (0 < args.dt <= 0.05):
             raise InputError(f"--dt must be in (0, 0.05] s, got {args.dt}")

@@ -6,6 +6,7 @@ import argparse
 import json
 
 from retarget.cli._batch_args import add_engine_arguments, check_engine_arguments, engine_note
+from retarget.cli._mapping_args import add_neutral_head_argument
 
 DEFAULT_METHODS = "linear,volumetric,optimised"
 
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("trajectory", "streaming"), default="trajectory",
                    help="mode of the optimised method (default: trajectory)")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    add_neutral_head_argument(p)
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
                    help="use only the first N frames of each file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--max-frames must be at least 1")
     engine = check_engine_arguments(args)
     raw = compare_files(args.files, methods, workers=args.workers, progress=not args.json, mirror=args.mirror,
-                        mode=args.mode, max_frames=args.max_frames, engine=engine, scheduler=args.scheduler,
+                        mode=args.mode, max_frames=args.max_frames, neutral_head=args.neutral_head, engine=engine, scheduler=args.scheduler,
                         out_dir=args.out, resume=args.resume, overwrite=args.overwrite)
     ran = raw["engine"]
     result = {**with_statistics(raw), "engine": ran}  # which engine, how many workers: in report.json too

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from retarget.cli._mapping_args import add_neutral_head_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -21,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON (progress goes to stderr)")
     p.add_argument("--no-html", action="store_true", help="do not write the 3-D scene scene.html")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    add_neutral_head_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
 
@@ -43,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
         started.append(line)
 
     try:
-        result = run_demo(args.file, args.out, mirror=bool(args.mirror), html=not args.no_html,
+        result = run_demo(args.file, args.out, mirror=bool(args.mirror), neutral_head=args.neutral_head,
+                          html=not args.no_html,
                           progress=None if args.quiet else progress)
     finally:
         bar.close()

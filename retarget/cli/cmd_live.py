@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from retarget.cli._mapping_args import add_neutral_head_argument
 from retarget.cli._ros_common import add_master_option, apply_master
 
 
@@ -19,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--method", choices=("linear", "optimised", "analytic"), default="linear",
                    help="frame-by-frame retargeting: linear (the paper's, default), optimised (QP), analytic")
+    add_neutral_head_argument(p, live=True)
     p.add_argument("--person", type=int, help="Nuitrack person id to follow (default: lowest id)")
     p.add_argument("--velocity-scale", type=float, default=1.0,
                    help="per-command step bound as a fraction of the joint velocity limits (default 1)")
@@ -36,6 +38,10 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    if args.neutral_head is not None and args.method == "analytic":  # before connecting to anything
+        from retarget.errors import InputError
+
+        raise InputError("--neutral-head applies to --method linear or optimised, not analytic")
     apply_master(args)
     from retarget.ros.backend import RosRobot
     from retarget.ros.live import LiveSession, save_demonstration
@@ -47,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     robot = RosRobot(node_name="retarget_live", max_velocity_scale=args.velocity_scale)
     robot.wait_for_state()
     robot.guard.reset(robot.read(), robot.now())  # the first step is bounded from the measured pose
-    session = LiveSession(robot, method=args.method, person=args.person, smoothing=smoothing)
+    session = LiveSession(robot, method=args.method, person=args.person, smoothing=smoothing,
+                          neutral_head=args.neutral_head)
     smooth = ("raw positions" if smoothing is None else
               f"One Euro {smoothing.min_cutoff_hz:g} Hz + {smoothing.beta_per_m:g} Hz/(m/s)")
     print(f"live: following /qt_nuitrack_app/skeletons with the {session.method} retargeter ({smooth}); "

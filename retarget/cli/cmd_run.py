@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from retarget.cli._mapping_args import add_neutral_head_argument, neutral_head_options
+
 METHOD_CHOICES = ("linear", "volumetric", "optimised")
 
 
@@ -22,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("streaming", "trajectory"), default=None,
                    help="optimised method only: per-frame streaming or whole-trajectory solve")
     p.add_argument("--mirror", action="store_true", help="the robot mirrors the performer")
+    add_neutral_head_argument(p)
     p.add_argument("--calibration", dest="alias_robot_calibration", default=None, metavar="FILE",
                    help="per-robot calibration YAML (see robots/qtrobot_urdf/calibration.example.yaml): "
                         "its measured stops replace the joint limits the motion is kept within "
@@ -32,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _options(args: argparse.Namespace) -> dict:
-    opts: dict = {"mirror": bool(args.mirror)}
+    opts: dict = {"mirror": bool(args.mirror), **neutral_head_options(args)}
     if args.method in ("linear", "volumetric"):
         if args.preset is not None:
             opts["preset"] = args.preset

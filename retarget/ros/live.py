@@ -234,10 +234,13 @@ class LinearFrameRetargeter:
     the joint limits. Collisions are the job of the :class:`CollisionFilter` around it.
     """
 
-    def __init__(self, preset: str | None = None, mirror: bool = False) -> None:
+    def __init__(self, preset: str | None = None, mirror: bool = False,
+                 neutral_head: str | float | None = None) -> None:
         self.options: dict[str, Any] = {"mirror": mirror}
         if preset is not None:
             self.options["preset"] = preset
+        if neutral_head is not None:  # "off" or a lean in degrees (retarget.skeleton.neutral_head)
+            self.options["neutral_head"] = neutral_head
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         from retarget.mapping.linear import retarget_linear
@@ -256,15 +259,21 @@ LIVE_METHODS: dict[str, str] = {
 
 
 def make_retargeter(method: str = "linear", limits: CommandLimits | None = None, *,
-                    collision: bool = True) -> tuple[StreamingRetargeter, str]:
+                    collision: bool = True, neutral_head: str | float | None = None) -> tuple[StreamingRetargeter, str]:
     """A streaming retargeter by name (see :data:`LIVE_METHODS`), wrapped in a :class:`CollisionFilter`
-    whose steps are bounded by the velocity limits of ``limits`` (default: the robot's)."""
-    from retarget.errors import UnknownNameError
+    whose steps are bounded by the velocity limits of ``limits`` (default: the robot's).
 
+    ``neutral_head`` (linear and optimised): ``"off"`` or the performer's neck->head lean when
+    looking ahead, degrees (:mod:`retarget.skeleton.neutral_head`); None: the method's default.
+    """
+    from retarget.errors import InputError, UnknownNameError
+
+    if neutral_head is not None and method == "analytic":
+        raise InputError("--neutral-head applies to the linear and optimised live methods, not analytic")
     inner: StreamingRetargeter
     collision_model = None
     if method == "linear":
-        inner, name = LinearFrameRetargeter(), "linear (per frame)"
+        inner, name = LinearFrameRetargeter(neutral_head=neutral_head), "linear (per frame)"
     elif method == "optimised":
         from retarget.mapping.optimised import live_retargeter
         from retarget.robot import load_collision_model, load_model
@@ -272,7 +281,8 @@ def make_retargeter(method: str = "linear", limits: CommandLimits | None = None,
         model = load_model()
         collision_model = load_collision_model()  # the context's (on ``model``), shared with the send checks
         # stateful, warm-started; velocity bounds and collision constraints on
-        inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True)
+        inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True,
+                                **({} if neutral_head is None else {"neutral_head": neutral_head}))
         name = "optimised (live)"
     elif method == "analytic":
         inner, name = AnalyticArmRetargeter(limits), "analytic"
@@ -330,6 +340,7 @@ class LiveSession:
         smoothing: parameters of the One Euro filter applied to the skeleton positions
             before retargeting, on the receive times (default :class:`OneEuroParams`);
             None retargets the raw positions. Recording always keeps the raw positions.
+        neutral_head: see :func:`make_retargeter` (used when ``retargeter`` is None).
     """
 
     def __init__(
@@ -342,6 +353,7 @@ class LiveSession:
         on_command: Callable[[float, np.ndarray], None] | None = None,
         limits: CommandLimits | None = None,
         smoothing: OneEuroParams | None = OneEuroParams(),
+        neutral_head: str | float | None = None,
     ) -> None:
         from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
@@ -351,7 +363,8 @@ class LiveSession:
         self.robot = robot
         self.limits = limits or command_limits()
         if retargeter is None:
-            retargeter, self.method = make_retargeter(method, self.limits) if robot is not None else (None, "none")
+            retargeter, self.method = (make_retargeter(method, self.limits, neutral_head=neutral_head)
+                                       if robot is not None else (None, "none"))
         else:
             self.method = type(retargeter).__name__
         self.retargeter = retargeter
