@@ -631,3 +631,96 @@ def test_driver_killed_mid_motion_stops_play_within_the_bound(graph, robot, tmp_
     planned = (path.duration_s + 1.0) * RATE
     assert summary["ticks"] < 0.8 * planned, summary  # it did not play the motion out
     assert wait_for(lambda: robot.state_age_s() < 0.2, timeout=15)  # the new driver is heard again
+
+
+class WatchedStub:
+    """A robot whose joint state (pose, age) the test sets; keeps what it was sent."""
+
+    def __init__(self, q: np.ndarray) -> None:
+        self.q, self.age, self.sent = np.array(q, dtype=float), 0.0, []
+
+    def read(self) -> np.ndarray:
+        return self.q.copy()
+
+    def state_age_s(self) -> float:
+        return self.age
+
+    def command(self, q):
+        self.sent.append(np.array(q, dtype=float))
+        return self.sent[-1]
+
+
+@pytest.mark.parametrize("fault, reason", [
+    ("stale", "joint states 0.50 s old (bound 0.3 s)"),
+    ("tracking", "tracking error RightShoulderPitch"),
+    ("nan", "joint state HeadYaw is not a number"),
+])
+def test_live_watchdog_stops_the_commands_as_play_does(graph, robot, fault, reason) -> None:
+    """The live path checks play's watchdog before every command: after the fault no further
+    command is sent, the reason is kept, and later frames are skipped (counted, not sent).
+    Frames are handed to the subscriber's callback directly: nothing depends on scheduling."""
+    from test_ros_units import skeleton_from_angles
+
+    from retarget.robot import home_pose
+    from retarget.ros.live import AnalyticArmRetargeter, LiveSession
+    from retarget.ros.messages import skeleton_message
+
+    home = np.asarray(home_pose())
+    stub = WatchedStub(home)
+    live = LiveSession(stub, retargeter=AnalyticArmRetargeter(), smoothing=None)
+    frame = skeleton_message(*skeleton_from_angles(home))
+    try:
+        for _ in range(3):
+            live._on_skeletons(frame)
+            stub.q = stub.sent[-1].copy()  # the robot follows
+        assert len(stub.sent) == 3 and live.stats.stopped is None
+        if fault == "stale":
+            stub.age = 0.5
+        elif fault == "tracking":
+            stub.q[idx("RightShoulderPitch")] += math.radians(30)
+        else:
+            stub.q[idx("HeadYaw")] = math.nan
+        for _ in range(3):
+            live._on_skeletons(frame)
+    finally:
+        live.close()
+    assert len(stub.sent) == 3 and live.stats.commanded == 3
+    assert reason in live.stats.stopped, live.stats.stopped
+    assert live.stats.skipped == {"stopped": 2}
+
+    unwatched = LiveSession(stub, retargeter=AnalyticArmRetargeter(), smoothing=None, watchdog=None)
+    try:
+        unwatched._on_skeletons(frame)
+    finally:
+        unwatched.close()
+    assert len(stub.sent) == 4 and unwatched.stats.stopped is None
+
+
+def test_driver_killed_stops_live_within_the_bound(graph, robot) -> None:
+    """Kill the driver while ``retarget live`` imitates a looping replay: live stops on stale
+    joint states (exit 3, one STOPPED line) long before its --duration, and sends nothing more."""
+    from retarget.data import __file__ as data_init
+
+    go_home(robot)
+    recording = Path(data_init).parent / "samples" / "Ges02_balancinghands.csv"
+    before = len(read_log(graph.command_log))  # the driver's log holds the earlier tests' commands too
+    base = [sys.executable, "-m", "retarget.cli.main"]
+    live = subprocess.Popen(base + ["live", "--robot", "ros", "--master", graph.master_uri, "--duration", "60"],
+                            env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    replay = graph.start("retarget.ros.skeleton_replay", str(recording), "--wait-subscribers", "1",
+                         "--start-delay", "0.2", "--loop", name="replay_watchdog")
+    try:
+        assert wait_for(lambda: len(read_log(graph.command_log)) > before + 30, timeout=40), graph.log("replay_watchdog")
+        graph.stop(graph.driver, timeout=0.0)  # SIGKILL: no goodbye
+        killed = time.monotonic()
+        out, _ = live.communicate(timeout=40)
+        took = time.monotonic() - killed
+    finally:
+        graph.stop(live)
+        graph.stop(replay)
+        graph.driver = graph.start_driver()
+    text = out.decode()
+    assert live.returncode == 3, text
+    assert "live: STOPPED after" in text and "joint states" in text and "Traceback" not in text, text
+    assert took < 30, took  # not the 60 s of --duration
+    assert wait_for(lambda: robot.state_age_s() < 0.2, timeout=15)  # the new driver is heard again

@@ -271,3 +271,28 @@ def test_one_tracking_law_for_the_player_and_the_simulator() -> None:
         de = np.zeros(8) if prev is None else (e - prev) * 30
         prev = e
         np.testing.assert_allclose(law(ref, None, y), ref + g.kp * e + integral + g.kd * de, atol=1e-12)
+
+
+def test_watchdog_tracks_against_the_range_of_recent_commands():
+    """``Watchdog.check`` (live): the tracking error is the distance to the per-joint range of the
+    newest command and the recent ones; play's form (no ``recent``) is |reference - y|."""
+    from retarget.execution.tracking import StopMotion
+    from retarget.ros.limits import command_limits
+    from retarget.ros.safety import Watchdog, WatchdogConfig
+
+    dog = Watchdog(WatchdogConfig(), command_limits(), ())
+    home = np.asarray(home_pose())
+    ahead = home.copy()
+    ahead[RSP] += math.radians(30)
+    halfway = home.copy()
+    halfway[RSP] += math.radians(15)
+    dog.check(halfway, 0.0, ahead, np.asarray([home]))  # on its way from home: no error
+    assert dog.max_error_seen == 0.0
+    with pytest.raises(StopMotion, match="tracking error RightShoulderPitch 30.0 deg"):
+        dog.check(home, 0.0, ahead)  # play's form: 30 deg from the reference
+    behind = home.copy()
+    behind[RSP] -= math.radians(25)
+    with pytest.raises(StopMotion, match="tracking error RightShoulderPitch 25.0 deg"):
+        dog.check(behind, 0.0, ahead, np.asarray([home, halfway]))  # 25 deg outside the range
+    with pytest.raises(StopMotion, match="joint states 0.40 s old"):
+        dog.check(home, 0.4, None)

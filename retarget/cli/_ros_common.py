@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import os
 
+#: exit status when the watchdog (or the online check) stopped the motion (``play``, ``live``)
+EXIT_STOPPED = 3
+
 
 def add_master_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from retarget.cli._mapping_args import add_neutral_head_argument
-from retarget.cli._ros_common import add_master_option, apply_master
+from retarget.cli._ros_common import EXIT_STOPPED, add_master_option, apply_master
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,7 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "live",
         help="imitate /qt_nuitrack_app/skeletons on the robot (streaming retargeting)",
         description="Subscribe to /qt_nuitrack_app/skeletons, retarget every frame in streaming mode and "
-        "command the robot with the joint limits and velocity bounds enforced. Ctrl-C holds the pose.",
+        "command the robot with the joint limits and velocity bounds enforced. Ctrl-C holds the pose. "
+        "As in play, a watchdog checked before every command stops on joint states older than 0.3 s, "
+        "tracking error beyond 20 deg or readings outside the limits (exit 3, keeping the last command).",
     )
     p.add_argument("--robot", choices=("ros",), default="ros", help="robot backend (default ros)")
     add_master_option(p)
@@ -62,17 +65,23 @@ def run(args: argparse.Namespace) -> int:
     interrupted = False
     try:
         end = None if args.duration is None else time.monotonic() + args.duration
-        while end is None or time.monotonic() < end:
+        while (end is None or time.monotonic() < end) and session.stats.stopped is None:
             time.sleep(0.05)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         session.close()
-        robot.hold()
+        if session.stats.stopped is None:  # stopped: keep the last command (a stale reading is no pose to hold)
+            robot.hold()
     s = session.stats
     lat = np.asarray(s.latency_s) * 1000
     print(f"live: {s.messages} messages, {s.commanded} commands, skipped {s.skipped or 0}; "
-          + (f"latency median {np.median(lat):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms" if lat.size else ""))
+          + (f"latency median {np.median(lat):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms" if lat.size else "")
+          + (f"; watchdog: state age max {dog.max_age_seen:.2f} s, tracking error max "
+             f"{np.degrees(dog.max_error_seen):.1f} deg" if (dog := session.watchdog) is not None else ""))
     if args.record:
         print(f"live: demonstration saved to {save_demonstration(session.demonstration(), args.record)}")
+    if s.stopped is not None:
+        print(f"live: STOPPED after {s.commanded} commands: {s.stopped}; keeping the last command", file=sys.stderr)
+        return EXIT_STOPPED
     return 130 if interrupted else 0

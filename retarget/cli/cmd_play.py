@@ -6,11 +6,7 @@ import argparse
 import json
 import sys
 
-from retarget.cli._ros_common import add_master_option, apply_master
-
-
-#: exit status when the watchdog (or the online check) stopped the motion
-EXIT_STOPPED = 3
+from retarget.cli._ros_common import EXIT_STOPPED, add_master_option, apply_master
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -18,6 +18,7 @@ jitter; the recorded demonstration keeps the raw positions.
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -29,7 +30,9 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.robot import QT_JOINT_NAMES
+from retarget.execution.tracking import StopMotion
 from retarget.ros.limits import CommandLimits, command_limits
+from retarget.ros.safety import Watchdog, WatchdogConfig
 from retarget.skeleton.demonstration import Demonstration
 from retarget.skeleton.filters import OneEuroFilter, OneEuroParams
 
@@ -317,12 +320,14 @@ def load_demonstration(path: str | Path) -> Demonstration:
 # ------------------------------------------------------------------ session
 @dataclass
 class LiveStats:
-    """Counters and latencies (seconds, message receive -> command published)."""
+    """Counters and latencies (seconds, message receive -> command published); ``stopped``:
+    why the watchdog stopped the commands (None: it did not)."""
 
     messages: int = 0
     commanded: int = 0
     skipped: dict[str, int] = field(default_factory=dict)
     latency_s: list[float] = field(default_factory=list)
+    stopped: str | None = None
 
     def skip(self, reason: str) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + 1
@@ -341,6 +346,10 @@ class LiveSession:
             before retargeting, on the receive times (default :class:`OneEuroParams`);
             None retargets the raw positions. Recording always keeps the raw positions.
         neutral_head: see :func:`make_retargeter` (used when ``retargeter`` is None).
+        watchdog: bounds of the :class:`~retarget.ros.safety.Watchdog` checked before every
+            command, as ``retarget play`` does (stale joint states, a reading outside the limits,
+            tracking error against the previous command); on a stop no further command is sent
+            (the robot keeps the last one) and ``stats.stopped`` says why. None: unwatched.
     """
 
     def __init__(
@@ -354,6 +363,7 @@ class LiveSession:
         limits: CommandLimits | None = None,
         smoothing: OneEuroParams | None = OneEuroParams(),
         neutral_head: str | float | None = None,
+        watchdog: WatchdogConfig | None = WatchdogConfig(),
     ) -> None:
         from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
@@ -374,6 +384,10 @@ class LiveSession:
         self.smoother = None if smoothing is None else OneEuroFilter(smoothing)
         self.on_command = on_command
         self.stats = LiveStats()
+        can_watch = robot is not None and hasattr(robot, "read")
+        self.watchdog = Watchdog(watchdog, self.limits, ()) if watchdog is not None and can_watch else None
+        #: ``(t, command)`` sent within the watchdog's state age, and the last one before (see _watched)
+        self._recent: collections.deque[tuple[float, np.ndarray]] = collections.deque()
         self._lock = threading.Lock()
         self._t0: float | None = None
         self.times: list[float] = []
@@ -411,12 +425,17 @@ class LiveSession:
             self.confidences.append(frame.confidence)
             if self.robot is None:
                 return
+            if self.stats.stopped is not None:
+                self.stats.skip("stopped")
+                return
             if self.smoother is not None:
                 positions = self.smoother(positions, t)
             try:
                 q = self.retargeter(positions, LIVE_JOINTS, t)
             except InputError:
                 self.stats.skip("missing_joints")
+                return
+            if not self._watched(t):
                 return
             sent = self.robot.command(q)
             if sent is None:
@@ -427,9 +446,31 @@ class LiveSession:
                 self.retargeter.commanded(sent)
             self.stats.commanded += 1
             self.commands.append(np.asarray(sent, dtype=float))
+            self._recent.append((t, self.commands[-1]))
             self.command_frames.append(len(self.frames) - 1)
             if self.on_command is not None:
                 self.on_command(t, np.asarray(sent))
+
+    def _watched(self, t: float) -> bool:
+        """The watchdog's checks on the newest joint state before a command at ``t`` (s); False: stopped.
+
+        The robot is tracked against the commands of the last ``max_state_age_s`` (and the one
+        it was heading for when they began): a state that old is accepted, so it may show the
+        robot still at any of them."""
+        if self.watchdog is None:
+            return True
+        window_start = t - self.watchdog.config.max_state_age_s
+        while len(self._recent) > 1 and self._recent[1][0] <= window_start:
+            self._recent.popleft()
+        age_of = getattr(self.robot, "state_age_s", None)
+        commands = [q for _, q in self._recent]
+        try:
+            self.watchdog.check(np.asarray(self.robot.read(), dtype=float), float(age_of()) if age_of else 0.0,
+                                commands[-1] if commands else None, np.asarray(commands[:-1]))
+        except StopMotion as exc:
+            self.stats.stopped = str(exc)
+            return False
+        return True
 
     def demonstration(self) -> Demonstration:
         """Every frame seen so far as a performer-frame :class:`Demonstration`.

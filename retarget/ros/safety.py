@@ -361,6 +361,19 @@ class Watchdog:
         return None
 
     def __call__(self, k: int, y: np.ndarray, age_s: float) -> None:
+        self.check(y, age_s, self.references[k - 1] if k > 0 else None)
+
+    def check(self, y: np.ndarray, age_s: float, reference: np.ndarray | None,
+              recent: np.ndarray | None = None) -> None:
+        """One tick's checks of the reading ``y`` (rad) of age ``age_s`` (s) against the newest
+        command sent before it, ``reference`` (None: nothing sent yet); raises :class:`StopMotion`.
+
+        ``recent``: ``(M, 8)`` earlier commands the robot may still be on its way from. ``retarget
+        live`` passes those of the last ``max_state_age_s``: its commands follow the performer
+        at up to the velocity limits, not a timed reference, and a reading that old (accepted
+        above) may show the robot still at any of them; the tracking error is then the distance
+        from ``y`` to the per-joint range of ``reference`` and ``recent`` (so a robot that stops
+        following still stops the commands once the performer has moved on by the bound)."""
         cfg = self.config
         self.max_age_seen = max(self.max_age_seen, age_s)
         if age_s > cfg.max_state_age_s:
@@ -369,8 +382,11 @@ class Watchdog:
         problem = self.reading_problem(y)
         if problem:
             raise StopMotion(problem)
-        if k > 0:
-            err = np.abs(self.references[k - 1] - y)
+        if reference is not None:
+            span = np.asarray(reference, dtype=float)[None]
+            if recent is not None and len(recent):
+                span = np.vstack([span, np.asarray(recent, dtype=float)])
+            err = np.maximum(np.maximum(span.min(axis=0) - y, y - span.max(axis=0)), 0.0)
             self.max_error_seen = max(self.max_error_seen, float(err.max()))
             if err.max() > cfg.max_tracking_error_rad:
                 j = int(np.argmax(err))
