@@ -18,6 +18,7 @@ jitter; the recorded demonstration keeps the raw positions.
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -29,7 +30,9 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.robot import QT_JOINT_NAMES
+from retarget.execution.tracking import StopMotion
 from retarget.ros.limits import CommandLimits, command_limits
+from retarget.ros.safety import Watchdog, WatchdogConfig
 from retarget.skeleton.demonstration import Demonstration
 from retarget.skeleton.filters import OneEuroFilter, OneEuroParams
 
@@ -138,9 +141,9 @@ class CollisionFilter:
     def __init__(self, inner: StreamingRetargeter, collision: Any | None = None, *, step_rad: float = 0.02,
                  refinements: int = 4, max_speed: np.ndarray | None = None, min_dt: float = 1.0 / 30.0) -> None:
         if collision is None:
-            from retarget.robot import load_collision_model, load_model
+            from retarget.robot import load_collision_model
 
-            collision = load_collision_model(load_model())
+            collision = load_collision_model()  # the context's: its batch clearance is shared
         self.inner = inner
         self.collision = collision
         self.step_rad = step_rad
@@ -234,10 +237,13 @@ class LinearFrameRetargeter:
     the joint limits. Collisions are the job of the :class:`CollisionFilter` around it.
     """
 
-    def __init__(self, preset: str | None = None, mirror: bool = False) -> None:
+    def __init__(self, preset: str | None = None, mirror: bool = False,
+                 neutral_head: str | float | None = None) -> None:
         self.options: dict[str, Any] = {"mirror": mirror}
         if preset is not None:
             self.options["preset"] = preset
+        if neutral_head is not None:  # "off" or a lean in degrees (retarget.skeleton.neutral_head)
+            self.options["neutral_head"] = neutral_head
 
     def __call__(self, positions: np.ndarray, joint_names: Sequence[str], t: float) -> np.ndarray:
         from retarget.mapping.linear import retarget_linear
@@ -256,23 +262,30 @@ LIVE_METHODS: dict[str, str] = {
 
 
 def make_retargeter(method: str = "linear", limits: CommandLimits | None = None, *,
-                    collision: bool = True) -> tuple[StreamingRetargeter, str]:
+                    collision: bool = True, neutral_head: str | float | None = None) -> tuple[StreamingRetargeter, str]:
     """A streaming retargeter by name (see :data:`LIVE_METHODS`), wrapped in a :class:`CollisionFilter`
-    whose steps are bounded by the velocity limits of ``limits`` (default: the robot's)."""
-    from retarget.errors import UnknownNameError
+    whose steps are bounded by the velocity limits of ``limits`` (default: the robot's).
 
+    ``neutral_head`` (linear and optimised): ``"off"`` or the performer's neck->head lean when
+    looking ahead, degrees (:mod:`retarget.skeleton.neutral_head`); None: the method's default.
+    """
+    from retarget.errors import InputError, UnknownNameError
+
+    if neutral_head is not None and method == "analytic":
+        raise InputError("--neutral-head applies to the linear and optimised live methods, not analytic")
     inner: StreamingRetargeter
     collision_model = None
     if method == "linear":
-        inner, name = LinearFrameRetargeter(), "linear (per frame)"
+        inner, name = LinearFrameRetargeter(neutral_head=neutral_head), "linear (per frame)"
     elif method == "optimised":
         from retarget.mapping.optimised import live_retargeter
         from retarget.robot import load_collision_model, load_model
 
         model = load_model()
-        collision_model = load_collision_model(model)
+        collision_model = load_collision_model()  # the context's (on ``model``), shared with the send checks
         # stateful, warm-started; velocity bounds and collision constraints on
-        inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True)
+        inner = live_retargeter(model=model, collision=collision_model, velocity_bounds=True,
+                                **({} if neutral_head is None else {"neutral_head": neutral_head}))
         name = "optimised (live)"
     elif method == "analytic":
         inner, name = AnalyticArmRetargeter(limits), "analytic"
@@ -307,12 +320,14 @@ def load_demonstration(path: str | Path) -> Demonstration:
 # ------------------------------------------------------------------ session
 @dataclass
 class LiveStats:
-    """Counters and latencies (seconds, message receive -> command published)."""
+    """Counters and latencies (seconds, message receive -> command published); ``stopped``:
+    why the watchdog stopped the commands (None: it did not)."""
 
     messages: int = 0
     commanded: int = 0
     skipped: dict[str, int] = field(default_factory=dict)
     latency_s: list[float] = field(default_factory=list)
+    stopped: str | None = None
 
     def skip(self, reason: str) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + 1
@@ -330,6 +345,11 @@ class LiveSession:
         smoothing: parameters of the One Euro filter applied to the skeleton positions
             before retargeting, on the receive times (default :class:`OneEuroParams`);
             None retargets the raw positions. Recording always keeps the raw positions.
+        neutral_head: see :func:`make_retargeter` (used when ``retargeter`` is None).
+        watchdog: bounds of the :class:`~retarget.ros.safety.Watchdog` checked before every
+            command, as ``retarget play`` does (stale joint states, a reading outside the limits,
+            tracking error against the previous command); on a stop no further command is sent
+            (the robot keeps the last one) and ``stats.stopped`` says why. None: unwatched.
     """
 
     def __init__(
@@ -342,6 +362,8 @@ class LiveSession:
         on_command: Callable[[float, np.ndarray], None] | None = None,
         limits: CommandLimits | None = None,
         smoothing: OneEuroParams | None = OneEuroParams(),
+        neutral_head: str | float | None = None,
+        watchdog: WatchdogConfig | None = WatchdogConfig(),
     ) -> None:
         from retarget.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
@@ -351,7 +373,8 @@ class LiveSession:
         self.robot = robot
         self.limits = limits or command_limits()
         if retargeter is None:
-            retargeter, self.method = make_retargeter(method, self.limits) if robot is not None else (None, "none")
+            retargeter, self.method = (make_retargeter(method, self.limits, neutral_head=neutral_head)
+                                       if robot is not None else (None, "none"))
         else:
             self.method = type(retargeter).__name__
         self.retargeter = retargeter
@@ -361,6 +384,10 @@ class LiveSession:
         self.smoother = None if smoothing is None else OneEuroFilter(smoothing)
         self.on_command = on_command
         self.stats = LiveStats()
+        can_watch = robot is not None and hasattr(robot, "read")
+        self.watchdog = Watchdog(watchdog, self.limits, ()) if watchdog is not None and can_watch else None
+        #: ``(t, command)`` sent within the watchdog's state age, and the last one before (see _watched)
+        self._recent: collections.deque[tuple[float, np.ndarray]] = collections.deque()
         self._lock = threading.Lock()
         self._t0: float | None = None
         self.times: list[float] = []
@@ -398,12 +425,17 @@ class LiveSession:
             self.confidences.append(frame.confidence)
             if self.robot is None:
                 return
+            if self.stats.stopped is not None:
+                self.stats.skip("stopped")
+                return
             if self.smoother is not None:
                 positions = self.smoother(positions, t)
             try:
                 q = self.retargeter(positions, LIVE_JOINTS, t)
             except InputError:
                 self.stats.skip("missing_joints")
+                return
+            if not self._watched(t):
                 return
             sent = self.robot.command(q)
             if sent is None:
@@ -414,9 +446,31 @@ class LiveSession:
                 self.retargeter.commanded(sent)
             self.stats.commanded += 1
             self.commands.append(np.asarray(sent, dtype=float))
+            self._recent.append((t, self.commands[-1]))
             self.command_frames.append(len(self.frames) - 1)
             if self.on_command is not None:
                 self.on_command(t, np.asarray(sent))
+
+    def _watched(self, t: float) -> bool:
+        """The watchdog's checks on the newest joint state before a command at ``t`` (s); False: stopped.
+
+        The robot is tracked against the commands of the last ``max_state_age_s`` (and the one
+        it was heading for when they began): a state that old is accepted, so it may show the
+        robot still at any of them."""
+        if self.watchdog is None:
+            return True
+        window_start = t - self.watchdog.config.max_state_age_s
+        while len(self._recent) > 1 and self._recent[1][0] <= window_start:
+            self._recent.popleft()
+        age_of = getattr(self.robot, "state_age_s", None)
+        commands = [q for _, q in self._recent]
+        try:
+            self.watchdog.check(np.asarray(self.robot.read(), dtype=float), float(age_of()) if age_of else 0.0,
+                                commands[-1] if commands else None, np.asarray(commands[:-1]))
+        except StopMotion as exc:
+            self.stats.stopped = str(exc)
+            return False
+        return True
 
     def demonstration(self) -> Demonstration:
         """Every frame seen so far as a performer-frame :class:`Demonstration`.
