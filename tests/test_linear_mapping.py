@@ -102,9 +102,12 @@ def test_output_within_model_limits_and_clip_counts(model, name: str) -> None:
     assert np.all(path.positions >= model.lower - 1e-12) and np.all(path.positions <= model.upper + 1e-12)
     assert path.diagnostics["preset"] == name
     assert path.diagnostics["clipped_total"] == sum(path.diagnostics["clipped"].values())
-    if name == "calibrated":  # behind -> -156.5 deg < -140; head bowed 73 deg > 25 deg
+    if name == "calibrated":  # behind -> -156.5 deg < -140, clipped
         assert path.diagnostics["clipped"]["RightShoulderPitch"] == 1
-        assert path.diagnostics["clipped"]["HeadPitch"] == 1
+        # the head bowed 73 deg goes through the soft head range (one frame: no median), not the clip
+        assert path.diagnostics["clipped"]["HeadPitch"] == 0
+        assert 15.0 < np.degrees(path.column("HeadPitch")[0]) < np.degrees(model.upper[1]) - 1.0
+
 
 
 def test_head_yaw_is_constant_and_checked(model) -> None:
