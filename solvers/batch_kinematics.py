@@ -213,16 +213,19 @@ class BatchKinematics:
         self._jac_index = (np.array(fi, dtype=int), np.array(ji, dtype=int), np.array(ci, dtype=int))
 
     def _compute_numpy(self, Q: np.ndarray) -> KinematicState:
+        """Whole-batch FK and Jacobians. Internally slot-major (``(slot or frame, N, ...)``):
+        the Jacobian's gathers over (frame, joint) pairs then move contiguous ``(N, 3)``
+        blocks (600 rows, 7 frames: 3.3 ms configuration-major, 1.7 ms so)."""
         if not hasattr(self, "_jac_index"):
             self._numpy_tables()
         N = Q.shape[0]
         n_slots = len(self._slot)
-        Rj = np.empty((N, n_slots, 3, 3))  # joint frames (slot 0: the root)
-        oj = np.empty((N, n_slots, 3))
-        aj = np.empty((N, n_slots, 3))  # joint axes in the root frame
-        Rj[:, 0] = np.eye(3)
-        oj[:, 0] = 0.0
-        aj[:, 0] = 0.0
+        Rj = np.empty((n_slots, N, 3, 3))  # joint frames (slot 0: the root)
+        oj = np.empty((n_slots, N, 3))
+        aj = np.empty((n_slots, N, 3))  # joint axes in the root frame
+        Rj[0] = np.eye(3)
+        oj[0] = 0.0
+        aj[0] = 0.0
         slot = self._slot
 
         def times(M: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -236,34 +239,36 @@ class BatchKinematics:
             # joint frame in its parent's: Rp · (I + sin K + (1 − cos) K²) (Rodrigues)
             local = Rp + np.sin(angle)[:, None, None] * RpK + (1.0 - np.cos(angle))[:, None, None] * RpK2
             if ps == 0:  # child of the root (identity): no products
-                Rj[:, s] = local
-                oj[:, s] = tp
-                aj[:, s] = Rp_axis
+                Rj[s] = local
+                oj[s] = tp
+                aj[s] = Rp_axis
                 continue
-            Rpar = Rj[:, ps]
-            Rj[:, s] = Rpar @ local
-            oj[:, s] = oj[:, ps] + times(Rpar, tp)
-            aj[:, s] = times(Rpar, Rp_axis)
+            Rpar = Rj[ps]
+            np.matmul(Rpar, local, out=Rj[s])
+            oj[s] = oj[ps] + times(Rpar, tp)
+            aj[s] = times(Rpar, Rp_axis)
         F = len(self._frames)
-        rot = np.empty((N, F, 3, 3))
-        pos = np.empty((N, F, 3))
+        rot = np.empty((F, N, 3, 3))
+        pos = np.empty((F, N, 3))
         for k, ps in enumerate(self._frame_parent):
-            rot[:, k] = times(Rj[:, ps], self._frame_R[k])
-            pos[:, k] = oj[:, ps] + times(Rj[:, ps], self._frame_t[k])
+            rot[k] = times(Rj[ps], self._frame_R[k])
+            pos[k] = oj[ps] + times(Rj[ps], self._frame_t[k])
         jl = np.zeros((N, F, 3, self.nq))
         ja = np.zeros((N, F, 3, self.nq))
         fi, ji, ci = self._jac_index
         if fi.size:
-            a = aj[:, ji]  # (N, M, 3)
-            r = pos[:, fi] - oj[:, ji]
+            a = aj[ji]  # (M, N, 3)
+            r = pos[fi] - oj[ji]
             lin = np.empty_like(a)
             lin[..., 0] = a[..., 1] * r[..., 2] - a[..., 2] * r[..., 1]
             lin[..., 1] = a[..., 2] * r[..., 0] - a[..., 0] * r[..., 2]
             lin[..., 2] = a[..., 0] * r[..., 1] - a[..., 1] * r[..., 0]
-            # mixed advanced indices around a slice: the indexed axes come first, (M, N, 3)
-            jl[:, fi, :, ci] = lin.transpose(1, 0, 2)
-            ja[:, fi, :, ci] = a.transpose(1, 0, 2)
-        return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
+            # scattered straight into the public layout (N, F, 3, nq) through a (F, nq, N, 3)
+            # view: a slot-major array and one transposing copy measured twice as slow
+            jl.transpose(1, 3, 0, 2)[fi, ci] = lin
+            ja.transpose(1, 3, 0, 2)[fi, ci] = a
+        return KinematicState(Q, self.frame_names, np.ascontiguousarray(pos.transpose(1, 0, 2)),
+                              np.ascontiguousarray(rot.transpose(1, 0, 2, 3)), jl, ja)
 
     def _compute_pinocchio(self, Q: np.ndarray) -> KinematicState:
         """Pinocchio FK per configuration; every frame's Jacobian from the one world-frame
