@@ -64,12 +64,13 @@ class Weights:
             weights were not better there (another local solution), so 0.3 - with the linear
             start. With the best-pose seed (issue 12) 1.0: at 0.3 collision avoidance tilted the
             head to a limit in 10 % of a Kinect v2 wave clip's frames (0 % at 1.0; mean direction
-            error 10.33° → 10.41°). Then 10: on all 388 MSR Action3D recordings (subjects and
+            error 10.33° → 10.41°). Then 30: on all 388 MSR Action3D recordings (subjects and
             actions the weights were not chosen on), two-hand waves with the hands over the head
             still tilted the head to its limit in up to 33 % of the frames at 1.0 (11 of 18
-            overhead clips above 10 %), at 10 in none but one (10.7 %; its tracked head
-            itself jumps by 30° between frames), mean arm error +0.26°; on the 15 clips of the
-            other formats +0.04° (16.22° → 16.26°).
+            overhead clips above 10 %); at 10 in none but one high arm wave whose tracked head
+            swings ±30° (10.7 % trajectory, 14.3 % streaming), at 30 0 % / 3.6 % there. Mean arm
+            error on the 18 overhead clips +0.26° at 10; at 30 +0.5° on that wave, +0.06° on the
+            Kinect v2 wave, 0 on an MSRC-12 clip: the arms give way, the face does not.
         previous_frame: streaming only: distance to the previous output frame (rad).
         velocity: trajectory only: joint velocity in rad per reference frame (1/30 s).
         acceleration: trajectory only: joint acceleration in rad per reference frame².
@@ -82,7 +83,7 @@ class Weights:
     keypoints: float = 0.0
     linear_pull: float = 0.002
     head_yaw_hold: float = 1.0
-    head_pitch_hold: float = 10.0
+    head_pitch_hold: float = 30.0
     previous_frame: float = 0.1
     velocity: float = 0.03
     acceleration: float = 1.0
