@@ -763,3 +763,25 @@ def test_offline_streaming_batch_checks_keep_the_frame_by_frame_result_until_a_r
     # every frame's clearance is the exact one, filled in by the batch check
     c = np.array([f["min_clearance_m"] for f in batch.diagnostics["frames"]])
     assert np.all(np.isfinite(c)) and np.all(c >= 0.0)
+
+
+def test_best_pose_collisions_from_the_warm_start_equal_the_exact_check(model, collision):
+    """The trajectory mode reads the seed's margin violations off its warm start's first contact
+    query (closed form for every pair); they must be the exact check's, frame for frame."""
+    from retarget.links import prepare
+    from retarget.mapping.arm_seed import optimiser_start, seed_collisions
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.problem import Options, Problem, robot_defaults
+    from retarget.mapping.optimised.synthetic import demonstration_through_body
+
+    demo = demonstration_through_body("torso", n_frames=25)
+    path = retarget_optimised(demo, model=model, collision=collision, neutral_head="off")
+    model_, collision_, q_home, limits = robot_defaults(model, collision)
+    torso = prepare(demo)
+    q_start, _seed = optimiser_start(torso, model_)
+    checker = Problem(torso, model=model_, collision=collision_, weights=Weights(), options=Options(),
+                      q_linear=q_start, q_home=q_home, limits=limits).checker
+    expected = [int(k) for k in seed_collisions(checker, q_start)]
+    assert expected  # the hand sweeps into the body: the best pose breaks a margin somewhere
+    assert path.diagnostics["best_pose_collision_frames"] == expected

@@ -161,6 +161,9 @@ def retarget_optimised(
                       initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
     Q, reports, summary = _solve(problem, mode, independent)
+    start_collisions = summary.pop("start_collision_frames", None)
+    if start_collisions is None or initial_guess is not None or opt.initial == "home":
+        start_collisions = seed_collisions(problem.checker, q_start)  # the start was not q_start
     elapsed_ms = (time.perf_counter() - t0) * 1e3
     diagnostics = _verified_diagnostics(problem, Q, reports, {
         "mode": mode,
@@ -173,7 +176,7 @@ def retarget_optimised(
     # where even the best reachable arm pose violates a collision margin: there the
     # margins, not the mapping, cost accuracy
     diagnostics["best_pose"] = seed.diagnostics()
-    diagnostics["best_pose_collision_frames"] = [int(k) for k in seed_collisions(problem.checker, q_start)]
+    diagnostics["best_pose_collision_frames"] = [int(k) for k in start_collisions]
     path = JointPath(joint_names=tuple(model.joint_names), times=torso.times, positions=Q,
                      method="optimised", diagnostics=diagnostics, source=demo.source, labels=demo.labels)
     return path.reordered(QT_JOINT_NAMES)

@@ -99,6 +99,9 @@ class TrajectorySolver:
         self.extra_rows = Rows.empty(nq)
         self._with_segments = False
         self.active_pairs: list[set[str]] = [set() for _ in range(N)]
+        #: frames whose start (the path the warm start begins at) violates a margin, when the
+        #: warm start's first contact query is exact (every pair closed-form); else None
+        self.start_collision_frames: np.ndarray | None = None
 
     def _build_layout(self) -> None:
         p = self.p
@@ -230,6 +233,9 @@ class TrajectorySolver:
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
         terms = frame_terms(Q)
         H, g, merit, near = evaluate(Q, terms)
+        if p.checker.all_exact:  # closed-form distances of every pair that can collide: exact
+            n0, i0, _c0, d0 = near[:4]
+            self.start_collision_frames = np.unique(n0[d0 < p.checker.margins[i0]])
         lam = 1e-3
         steps = 0
         for round_ in range(outer + 1):
@@ -297,7 +303,8 @@ class TrajectorySolver:
         elapsed = (time.perf_counter() - t0) * 1e3
         for rep in reports:
             rep.time_ms = elapsed / p.N
-        return Q, reports, {"sqp_iterations": iterations, "sqp_status": status, "qp_solver": opt.trajectory_solver,
+        return Q, reports, {"start_collision_frames": self.start_collision_frames,
+                            "sqp_iterations": iterations, "sqp_status": status, "qp_solver": opt.trajectory_solver,
                             "warm_start_steps": warm_steps, "warm_start_violation_m": worst,
                             "rejected_steps": rejected, "total_time_ms": elapsed}
 
