@@ -23,9 +23,10 @@ same clip with the machine loaded (load average 7-10, so absolute times 2-5x the
 of the new code: streaming 3.7-5.7x, trajectory 24-51x (min/min); the old code in the same window
 2.3-3.7x and 15-29x; pose error and collision frames identical to the old code's.
 
-With the best-pose seed (issue 12), same clip, three runs of three on the quiet machine, min/min:
-trajectory 0.18-0.20 ms/frame against the peer's 3.30-3.45: 16.6-18.3x; streaming 0.90-0.93,
-3.7x. (Before this stop's changes: 13.5-16.2x and 2.5-3.0x: the seed's linear mapping, now only
+With the best-pose seed (issue 12), same clip, seven runs of three on the otherwise idle machine,
+min/min: trajectory 0.18-0.20 ms/frame against the peer's 3.30-3.47: 16.6-18.3x; streaming
+0.90-0.93, 3.6-3.7x; one run in a moment of host contention (nothing else running here; our
+NumPy-heavy code slowed by a quarter, the peer not) 13.6x and 3.3x. (Before this stop's changes: 13.5-16.2x and 2.5-3.0x: the seed's linear mapping, now only
 its head; each offline streaming frame's own exact check, now one batch after the pass; and
 the batch kinematics, now slot-major, 2x faster per call.)
 
