@@ -24,7 +24,8 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.motion import JointPath
-from retarget.timing import Limits, concatenate, motion_limits, time_motion, transition, verify_motion
+from retarget.timing import Limits, concatenate, motion_limits, time_motion, verify_motion
+from retarget.transitions import transition
 
 #: Re-timing uses the samples at most this often as waypoints (s).
 WAYPOINT_STEP_S = 0.02

@@ -40,7 +40,6 @@ finite. The linear motion is allowed to collide: that is what the demo shows.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -51,25 +50,7 @@ from typing import Any
 
 from retarget.errors import RetargetError
 
-#: The report folder's files, key -> file name.
-OUTPUT_FILES: dict[str, str] = {
-    "linear": "linear.json",
-    "optimised": "optimised.json",
-    "linear_timed": "linear_timed.json",
-    "optimised_timed": "optimised_timed.json",
-    "scene": "scene.html",
-    "tracking_alg1": "tracking_alg1.png",
-    "tracking_timed": "tracking_timed.png",
-    "joint_angles": "joint_angles.png",
-    "clearance": "clearance.png",
-    "clearance_timed": "clearance_timed.png",
-    "report": "report.md",
-    "report_json": "report.json",
-    "summary": "summary.json",
-}
-
-#: Methods that are mapped, timed and executed.
-TIMED_METHODS: tuple[str, ...] = ("linear", "optimised")
+from retarget.demo_stages import OUTPUT_FILES, TIMED_METHODS, finite as _finite
 
 DEFAULT_OUT_DIR = "retarget-demo"
 
@@ -196,10 +177,6 @@ def _prepare_out_dir(out_dir: str | os.PathLike[str]) -> Path:
     if not os.access(out, os.W_OK):
         raise InputError("output folder is not writable", file=str(out))
     return out
-
-
-def _finite(x: Any) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(float(x))
 
 
 def run_demo(

@@ -3,16 +3,41 @@
 Each stage function does one stage's work and returns what the later stages need; the map
 stage's output travels as the frozen :class:`Mapped`. Stages add their headline numbers to
 the ``methods`` dict and the files they write to ``files`` (key of
-:data:`retarget.demo.OUTPUT_FILES` -> absolute path), as :class:`~retarget.demo.DemoResult` holds them.
+:data:`OUTPUT_FILES` -> absolute path), as :class:`~retarget.demo.DemoResult` holds them.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from retarget.demo import OUTPUT_FILES, TIMED_METHODS, _finite
+#: The report folder's files, key -> file name.
+OUTPUT_FILES: dict[str, str] = {
+    "linear": "linear.json",
+    "optimised": "optimised.json",
+    "linear_timed": "linear_timed.json",
+    "optimised_timed": "optimised_timed.json",
+    "scene": "scene.html",
+    "tracking_alg1": "tracking_alg1.png",
+    "tracking_timed": "tracking_timed.png",
+    "joint_angles": "joint_angles.png",
+    "clearance": "clearance.png",
+    "clearance_timed": "clearance_timed.png",
+    "report": "report.md",
+    "report_json": "report.json",
+    "summary": "summary.json",
+}
+
+#: Methods that are mapped, timed and executed.
+TIMED_METHODS: tuple[str, ...] = ("linear", "optimised")
+
+
+def finite(x: Any) -> bool:
+    """A real, finite number (not NaN, not None)."""
+    return isinstance(x, (int, float)) and math.isfinite(float(x))
+
 
 def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any, Any]:
     """Timed motion (collision-safe smoothing), planned transitions from/to home, 5 ms playback:
@@ -255,7 +280,7 @@ def demo_checks(methods: dict[str, dict[str, Any]]) -> dict[str, bool]:
         "optimised_within_limits": methods["optimised"]["limit_violations"] == 0,
         "timed_within_limits": all(methods[n]["timed_ok"] for n in TIMED_METHODS),
         "optimised_timed_playback_collision_free": methods["optimised"]["timed_collision_samples"] == 0,
-        "e_t_finite": all(_finite(methods[n][k]) for n in TIMED_METHODS
+        "e_t_finite": all(finite(methods[n][k]) for n in TIMED_METHODS
                           for k in ("alg1_e_t_deg_mean", "alg1_e_t_deg_std",
                                     "tracking_e_t_deg_mean", "tracking_e_t_deg_std")),
     }

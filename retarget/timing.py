@@ -15,8 +15,7 @@ stored as ``diagnostics["timing"]`` and read with :func:`retarget.timed.timing_o
 Collisions: with a collision model, :func:`time_checked` plays the timed samples
 back once (whole batches) and reduces the smoothing where smoothing alone brought a
 contact. Transitions (planned, collision-free moves from rest to rest) are in
-:mod:`retarget.transitions` (``transition`` and ``with_transitions`` are still
-importable from here); :mod:`retarget.pipeline` composes time -> transitions ->
+:mod:`retarget.transitions` (which builds on this module); :mod:`retarget.pipeline` composes time -> transitions ->
 playback check for every command. Limits and the home pose come from
 :mod:`retarget.robot` (one source).
 """
@@ -384,12 +383,3 @@ def concatenate(parts: Sequence[JointPath], *, method: str = "timed") -> JointPa
     source = next((p.source for p in parts if p.source), "")
     return JointPath(first.joint_names, np.concatenate(times), np.vstack(qs), method=method, diagnostics=diag,
                      source=source, robot=first.robot, velocity_limits=vel, acceleration_limits=acc)
-
-
-def __getattr__(name: str) -> Any:
-    # transitions live in retarget.transitions (they need time_motion); the old names stay here
-    if name in ("transition", "with_transitions", "plan_transition", "bracket"):
-        from retarget import transitions
-
-        return getattr(transitions, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

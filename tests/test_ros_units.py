@@ -215,7 +215,7 @@ def test_dry_run_records_what_would_be_sent(tmp_path: Path) -> None:
 @settings(max_examples=25, deadline=None)
 @given(st.lists(angle, min_size=7, max_size=7), st.lists(angle, min_size=7, max_size=7), st.floats(0.1, 1.0))
 def test_transition_respects_speed_and_ends_exactly(a: list[float], b: list[float], scale: float) -> None:
-    """The streamed move is retarget.timing.transition at the control rate: ends exact, within scale x limits."""
+    """The streamed move is retarget.transitions.transition at the control rate: ends exact, within scale x limits."""
     from retarget.motion import JointPath
     from retarget.ros.limits import command_limits
     from retarget.ros.player import plan
@@ -258,7 +258,7 @@ class JointBox:
 
 
 def test_play_routes_a_colliding_transition_through_home() -> None:
-    """One transition mechanism: play's move to the first frame is retarget.timing.transition —
+    """One transition mechanism: play's move to the first frame is retarget.transitions.transition —
     collision-checked, through home when the straight move collides, refused when no route is clear."""
     import retarget.ros.player as player
     from retarget.errors import VerificationError

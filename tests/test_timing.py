@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 from retarget.errors import RetargetError, VerificationError
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES
-from retarget.timing import Limits, home, time_motion, transition, verify_motion, with_transitions
+from retarget.timing import Limits, home, time_motion, verify_motion
+from retarget.transitions import transition, with_transitions
 from solvers import timing as st_timing
 from solvers.errors import TimingError
 from solvers.timing import TimingOptions, time_parameterise, verify_samples, verify_timed

@@ -6,7 +6,8 @@ import numpy as np
 
 from retarget.motion import JointPath
 from retarget.robot import QT_JOINT_NAMES, home_pose
-from retarget.timing import concatenate, time_motion, transition, with_transitions
+from retarget.timing import concatenate, time_motion
+from retarget.transitions import transition, with_transitions
 
 
 def _timed() -> JointPath:

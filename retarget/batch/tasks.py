@@ -214,7 +214,7 @@ def _retarget_and_time(task: Task, ctx: WorkerContext) -> tuple[dict[str, Any], 
     timed = time_motion(path, policy=opts.get("policy") or "optimal", limits=limits, dt=float(opts.get("dt", 0.005)),
                         smooth_sigma=float(opts.get("smooth", 2.0)), collision_model=cm)
     if opts.get("transitions"):
-        from retarget.timing import with_transitions
+        from retarget.transitions import with_transitions
 
         timed = with_transitions(timed, limits=limits, collision_model=cm)
     timed = ctx.profile.stamp(timed, timed=True)

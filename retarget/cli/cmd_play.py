@@ -14,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "play",
         help="execute a motion on the robot (checked, safe transition, hold on Ctrl-C)",
         description="Refuse a motion failing the limit/collision checks (unless --force), move from the "
-        "measured pose to its first frame (retarget.timing.transition: time-optimal within the joint limits, "
+        "measured pose to its first frame (retarget.transitions.transition: time-optimal within the joint limits, "
         "collision-checked, through home if the straight move collides), stream whole-part commands at "
         "the control rate, hold on Ctrl-C, and report the tracking error from the measured joint states. "
         "Every command and the move to it is checked (limits, velocity, self-collision at <= 5 ms); a "

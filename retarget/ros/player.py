@@ -2,7 +2,7 @@
 
 :func:`check_motion` is the pre-flight check (limits, velocity, clearance),
 :func:`transition_move` the safe move from the measured pose to the first frame
-(:func:`retarget.timing.transition`, the library's one transition),
+(:func:`retarget.transitions.transition`, the library's one transition),
 :func:`play` the control loop: fixed-rate whole-pose commands, optional PID
 on the measured positions, hold on Ctrl-C, tracking error from measurements.
 All angles are radians in ``QT_JOINT_NAMES`` order; times are seconds.
@@ -190,7 +190,7 @@ def transition_move(
     q_start: np.ndarray, q_target: np.ndarray, limits: CommandLimits, *, speed_fraction: float = 0.5,
     collision_model: Any | None = None,
 ) -> JointPath:
-    """The move from ``q_start`` to ``q_target``: :func:`retarget.timing.transition` under ``limits``.
+    """The move from ``q_start`` to ``q_target``: :func:`retarget.transitions.transition` under ``limits``.
 
     Time-optimal (TOPPRA) at ``speed_fraction`` of the velocity and acceleration
     limits, at rest at both ends, 5 ms samples. With ``collision_model`` it is
@@ -198,7 +198,7 @@ def transition_move(
     (``diagnostics["transition"]["via"]``); :class:`~retarget.errors.VerificationError`
     if no route is clear. Stream it with :func:`resample` at the control rate.
     """
-    from retarget.timing import transition
+    from retarget.transitions import transition
 
     return transition(np.asarray(q_start, dtype=float), np.asarray(q_target, dtype=float),
                       joint_names=QT_JOINT_NAMES, limits=timing_limits(limits), speed_fraction=speed_fraction,

@@ -161,7 +161,8 @@ def time_path(motion: JointPath, policy: str, transitions: bool, report: Any) ->
     from retarget.errors import UnknownNameError
     from retarget.execution.tracking import execute_timed
     from retarget.robot import profile_for_motion
-    from retarget.timing import motion_limits, time_motion, with_transitions
+    from retarget.timing import motion_limits, time_motion
+    from retarget.transitions import with_transitions
 
     if policy not in ("optimal", "demonstrated"):
         raise UnknownNameError("timing policy", policy, ("optimal", "demonstrated"))

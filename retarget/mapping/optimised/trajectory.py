@@ -43,7 +43,6 @@ from retarget.mapping.optimised.constraints import (
 )
 from retarget.mapping.optimised.problem import FrameReport, Problem
 from retarget.mapping.optimised.sqp import Linearisation, QPLayout, trust_region_sqp
-from retarget.mapping.optimised.streaming import frame_is_safe
 
 
 def _block_pattern(p: Problem) -> np.ndarray:
