@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from retarget.errors import RetargetError
+from retarget.errors import InputError, RetargetError
 
 from retarget.demo_stages import OUTPUT_FILES, TIMED_METHODS, finite as _finite
 
@@ -165,17 +165,14 @@ def _stage(name: str, seconds: dict[str, float], progress: Progress | None, what
 
 
 def _prepare_out_dir(out_dir: str | os.PathLike[str]) -> Path:
-    from retarget.errors import InputError
+    """The report folder, checked (:func:`retarget.outputs.check_output_dir`) and created."""
+    from retarget.outputs import check_output_dir
 
-    out = Path(out_dir).expanduser().resolve()
-    if out.exists() and not out.is_dir():
-        raise InputError("output path exists and is not a folder", file=str(out))
+    out = check_output_dir(Path(out_dir).expanduser(), option="out_dir").resolve()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(f"cannot create the output folder ({exc.strerror})", file=str(out)) from None
-    if not os.access(out, os.W_OK):
-        raise InputError("output folder is not writable", file=str(out))
+        raise InputError(f"out_dir {out}: cannot create the output folder ({exc.strerror})") from None
     return out
 
 

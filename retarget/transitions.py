@@ -85,6 +85,10 @@ def _straight_move(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: tuple[s
     lim = motion_limits(base, limits)
     slow = Limits(lim.names, lim.lower, lim.upper, lim.velocity * speed_fraction, lim.acceleration * speed_fraction)
     out = time_motion(base, policy="optimal", limits=slow, dt=dt, smooth_sigma=0.0)
+    if out.n_frames and not np.array_equal(out.positions[-1], q_to):
+        # a move below the timing's stationary threshold (sub-microradian) comes back as the
+        # start alone: it still ends exactly at the target, one sample later
+        out = out.replace(times=np.append(out.times, out.times[-1] + dt), positions=np.vstack([out.positions, q_to]))
     return out.replace(method="transition", velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
 
 

@@ -290,3 +290,18 @@ def test_pooled_totals_get_no_error_bars(tmp_path, monkeypatch) -> None:
     report.write_report({"methods": ["linear"], "files": files}, tmp_path)
     spread = seen["spread"]["all files"]["linear"]
     assert "pose_error_deg_mean" in spread and "collision_frames" not in spread
+
+
+def test_run_demo_refuses_an_unusable_report_folder_before_any_work(tmp_path):
+    """The library entry point checks its folder like the CLI does (retarget.outputs): one line
+    naming the argument, the path and why, and nothing is loaded or written."""
+    from retarget.demo import run_demo
+    from retarget.errors import InputError
+
+    a_file = tmp_path / "report.txt"
+    a_file.write_text("x")
+    with pytest.raises(InputError, match=r"out_dir .*report.txt is an existing file, not a folder"):
+        run_demo(out_dir=a_file)
+    with pytest.raises(InputError, match=r"out_dir .*report.txt/sub: cannot create the folder \(.*is not a folder\)"):
+        run_demo(out_dir=a_file / "sub")
+    assert a_file.read_text() == "x"

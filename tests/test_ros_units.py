@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from retarget.errors import InputError
@@ -214,6 +214,7 @@ def test_dry_run_records_what_would_be_sent(tmp_path: Path) -> None:
 # ------------------------------------------------------------------- player
 @settings(max_examples=25, deadline=None)
 @given(st.lists(angle, min_size=7, max_size=7), st.lists(angle, min_size=7, max_size=7), st.floats(0.1, 1.0))
+@example([0.0] * 7, [0.0] * 6 + [1e-6], 1.0)  # found by hypothesis: a sub-microradian move ended at its start
 def test_transition_respects_speed_and_ends_exactly(a: list[float], b: list[float], scale: float) -> None:
     """The streamed move is retarget.transitions.transition at the control rate: ends exact, within scale x limits."""
     from retarget.motion import JointPath
