@@ -50,7 +50,7 @@ from typing import Any
 
 from retarget.errors import InputError, RetargetError
 
-from retarget.demo_stages import OUTPUT_FILES, TIMED_METHODS, finite as _finite
+from retarget.demo_stages import OUTPUT_FILES, TIMED_METHODS, finite
 
 DEFAULT_OUT_DIR = "retarget-demo"
 
@@ -258,7 +258,7 @@ def run_demo(
 def _cell(m: dict[str, Any], key: str, fmt: str) -> str:
     if fmt == "pm":
         mean, std = m.get(f"{key}_mean"), m.get(f"{key}_std")
-        return f"{mean:.2f} ± {std:.2f}" if _finite(mean) and _finite(std) else "-"
+        return f"{mean:.2f} ± {std:.2f}" if finite(mean) and finite(std) else "-"
     v = m.get(key)
     if v is None:
         return "-"

@@ -161,9 +161,9 @@ def retarget_optimised(
                       initial_guess=initial_guess, extra_terms=extra_terms)
     independent = demo.kind == "key_poses"
     Q, reports, summary = _solve(problem, mode, independent)
-    start_collisions = summary.pop("start_collision_frames", None)
-    if start_collisions is None or initial_guess is not None or opt.initial == "home":
-        start_collisions = seed_collisions(problem.checker, q_start)  # the start was not q_start
+    start_collisions = summary.pop("start_collision_frames", None)  # of q_start, if the solver saw them
+    if start_collisions is None:
+        start_collisions = seed_collisions(problem.checker, q_start)
     elapsed_ms = (time.perf_counter() - t0) * 1e3
     diagnostics = _verified_diagnostics(problem, Q, reports, {
         "mode": mode,

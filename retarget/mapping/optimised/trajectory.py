@@ -98,8 +98,9 @@ class TrajectorySolver:
         self.extra_rows = Rows.empty(nq)
         self._with_segments = False
         self.active_pairs: list[set[str]] = [set() for _ in range(N)]
-        #: frames whose start (the path the warm start begins at) violates a margin, when the
-        #: warm start's first contact query is exact (every pair closed-form); else None
+        #: frames where the pull target ``problem.q_linear`` violates a margin, read off the warm
+        #: start's first contact query when it starts there and that query is exact (every pair
+        #: closed-form); else None
         self.start_collision_frames: np.ndarray | None = None
 
     def _build_layout(self) -> None:
@@ -232,7 +233,8 @@ class TrajectorySolver:
         Q = np.clip(np.asarray(Q, dtype=float).copy(), p.lower, p.upper)
         terms = frame_terms(Q)
         H, g, merit, near = evaluate(Q, terms)
-        if p.checker.all_exact:  # closed-form distances of every pair that can collide: exact
+        if p.checker.all_exact and np.array_equal(Q, p.q_linear):
+            # closed-form distances of every pair that can collide (exact) at the pull target
             n0, i0, _c0, d0 = near[:4]
             self.start_collision_frames = np.unique(n0[d0 < p.checker.margins[i0]])
         lam = 1e-3
