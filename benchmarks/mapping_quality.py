@@ -1,6 +1,12 @@
 """How faithful the mappings are on poses and recordings nobody tuned for (issue 12).
 
-    python benchmarks/mapping_quality.py [--all] [--max-frames 600] [--before] [--skip-recordings]
+    python benchmarks/mapping_quality.py [--all] [--match TEXT] [--weight NAME=VALUE ...]
+                                         [--max-frames 600] [--before] [--skip-recordings]
+
+``--match`` keeps the recordings whose file name contains TEXT (e.g. ``--all --match a11_`` for
+MSR Action3D's two-hand waves); ``--weight`` overrides an optimiser cost weight in the
+recordings section (e.g. ``--weight head_pitch_hold=1`` for the weight before this issue's last
+change), to compare weights on the same recordings.
 
 Prints, in order:
 
@@ -114,7 +120,8 @@ def _load(path: Path, max_frames: int):
     return demo.select_frames(slice(0, min(max_frames, demo.n_frames)))
 
 
-def recordings_section(model, collision, files: list[Path], max_frames: int, before: bool) -> None:
+def recordings_section(model, collision, files: list[Path], max_frames: int, before: bool,
+                       weights: dict[str, float] | None = None) -> None:
     from retarget.mapping.linear import retarget_linear
     from retarget.mapping.optimised import retarget_optimised
     from retarget.metrics.faithfulness import FACING_DEG, branch_flips, facing_angle_deg, head_limit_fraction
@@ -125,8 +132,10 @@ def recordings_section(model, collision, files: list[Path], max_frames: int, bef
     lo, hi = float(model.lower[hp]), float(model.upper[hp])
     methods = {
         "linear": lambda d: retarget_linear(d, model=model),
-        "trajectory": lambda d: retarget_optimised(d, mode="trajectory", model=model, collision=collision),
-        "streaming": lambda d: retarget_optimised(d, mode="streaming", model=model, collision=collision),
+        "trajectory": lambda d: retarget_optimised(d, mode="trajectory", model=model, collision=collision,
+                                                   weights=weights),
+        "streaming": lambda d: retarget_optimised(d, mode="streaming", model=model, collision=collision,
+                                                  weights=weights),
     }
     if before:
         old = {"initial": "linear", "respect_velocity": True}
@@ -229,18 +238,28 @@ def main() -> int:
     ap.add_argument("--max-frames", type=int, default=600)
     ap.add_argument("--before", action="store_true", help="also the optimiser and linear preset as before issue 12")
     ap.add_argument("--skip-recordings", action="store_true")
+    ap.add_argument("--match", default="", metavar="TEXT", help="only recordings whose file name contains TEXT")
+    ap.add_argument("--weight", action="append", default=[], metavar="NAME=VALUE",
+                    help="an optimiser cost weight for the recordings section (repeatable)")
     args = ap.parse_args()
+    weights = {}
+    for item in args.weight:
+        name, _sep, value = item.partition("=")
+        try:
+            weights[name] = float(value)
+        except ValueError:
+            ap.error(f"--weight {item!r}: expected NAME=NUMBER")
     from retarget.robot import load_collision_model, load_model
 
     model = load_model()
     collision = load_collision_model(model)
     canonical_section(model, collision)
     if not args.skip_recordings:
-        files = _files(args.all)
+        files = [f for f in _files(args.all) if args.match in f.name]
         if not files:
             print(f"no recordings under {DATA}", file=sys.stderr)
         else:
-            recordings_section(model, collision, files, args.max_frames, args.before)
+            recordings_section(model, collision, files, args.max_frames, args.before, weights or None)
     round_trip_section(model, collision)
     authors_section()
     return 0

@@ -233,6 +233,22 @@ def test_neutral_head_maps_looking_ahead_to_zero(model, collision):
     assert np.ptp(np.degrees(opt.positions[:, hp])) > 8.0  # the nod is kept
 
 
+def test_linear_head_is_the_linear_mappings_head(model):
+    """The optimiser's start maps the head alone; it must be the full linear mapping's head."""
+    from retarget.links import prepare
+    from retarget.mapping.linear import linear_head, retarget_linear
+    from retarget.skeleton.canonical_poses import arm_directions, skeleton_from_directions
+
+    frames = [skeleton_from_directions(arm_directions("arms_up"), head_pitch_deg=x) for x in (-60, -10, 0, 30, 80)]
+    demo = prepare(frames[0].replace(positions=np.concatenate([f.positions for f in frames]),
+                                     times=np.arange(5) / 30.0, valid=np.concatenate([f.valid for f in frames]),
+                                     confidence=np.concatenate([f.confidence for f in frames])))
+    full = retarget_linear(demo, model=model, neutral_head="off")
+    cols = [QT_JOINT_NAMES.index("HeadYaw"), QT_JOINT_NAMES.index("HeadPitch")]
+    np.testing.assert_array_equal(linear_head(demo, model=model), full.positions[:, cols])
+    assert np.ptp(full.positions[:, cols[1]]) > 0.3  # the head really moves (and clips at both ends)
+
+
 def test_a_few_frames_keep_the_soft_head_range_without_a_median(model):
     """Fewer frames than a median needs: no neutral lean is taken from them, but a head bowed
     40 deg still maps inside the HeadPitch range instead of onto its limit."""
@@ -279,7 +295,10 @@ def _recording(name: str, max_frames: int):
 
 
 _RECORDINGS = ("bandai_namco_bvh/dataset-2_wave-both-hands_active_001.bvh", "msrc12/P1_1_1_p19.csv",
-               "laban_kinect_v2/Ges01_wavehand.csv", "msr_action3d/a01_s01_e01_skeleton3D.txt")
+               "laban_kinect_v2/Ges01_wavehand.csv", "msr_action3d/a01_s01_e01_skeleton3D.txt",
+               # hands over the head: collision avoidance tilted the head to its limit in 33-40 %
+               # (a11, two-hand wave) and 11-14 % (a01, high arm wave) at head_pitch_hold 1-10
+               "msr_action3d/a11_s05_e02_skeleton3D.txt", "msr_action3d/a01_s02_e03_skeleton3D.txt")
 
 
 @requires_shared
