@@ -36,6 +36,10 @@ SEARCH_STEP_RAD = np.radians(1.0)
 RANDOM_VIAS = 160
 #: Single-via candidates kept as first/last legs of two-via routes.
 TWO_VIA_BEAM = 12
+#: Every how many samples a leg is looked at first (its contacts reject it without the rest).
+COARSE_STRIDE = 4
+#: Candidates judged in the route search's first batch (then twice as many each time).
+LAZY_FIRST_CHUNK = 8
 
 
 def transition(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: Sequence[str] = QT_JOINT_NAMES,
@@ -165,31 +169,103 @@ def _candidates(q_from: np.ndarray, q_to: np.ndarray, names: tuple[str, ...], li
     return np.clip(np.array(out), lim.lower, lim.upper)
 
 
-def _legs_clear(batch: Any, A: np.ndarray, B: np.ndarray, exempt_start: bool, exempt_end: bool) -> np.ndarray:
-    """``(C,)`` whether each straight leg ``A[c] -> B[c]`` keeps every pair outside its margin
-    (clearance >= 0), sampled every :data:`SEARCH_STEP_RAD`; a violation running into an exempt end is allowed."""
-    n = int(np.clip(np.ceil(np.max(np.abs(B - A)) / SEARCH_STEP_RAD), 2, 400)) + 1
-    w = np.linspace(0.0, 1.0, n)
-    Q = A[:, None, :] + w[None, :, None] * (B - A)[:, None, :]
-    c = (batch.pair_distances(Q.reshape(-1, A.shape[1])) - batch.margins).min(axis=1).reshape(A.shape[0], n)
-    hit = c < 0.0
+def _leg_samples(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``(C,)`` samples of each straight leg ``A[c] -> B[c]``: at most :data:`SEARCH_STEP_RAD`
+    apart in every joint (2 to 400 steps), both ends included."""
+    steps = np.ceil(np.max(np.abs(B - A), axis=1) / SEARCH_STEP_RAD)
+    return (np.clip(steps, 2, 400) + 1).astype(int)
+
+
+def _judge_legs(batch: Any, A: np.ndarray, B: np.ndarray, n: np.ndarray, stride: int,
+                exempt_start: bool, exempt_end: bool) -> np.ndarray:
+    """``(C,)`` whether leg ``c`` keeps every margin at its samples ``0, stride, 2 stride, ..., n[c] - 1``
+    (the last always included), one batch for all legs; a violation running into an exempt end
+    is allowed (:func:`_own_run`)."""
+    idx = [np.unique(np.r_[np.arange(0, k, stride), k - 1]) for k in n]
+    sizes = np.array([i.size for i in idx])
+    leg = np.repeat(np.arange(A.shape[0]), sizes)
+    w = (np.concatenate(idx) / (n[leg] - 1))[:, None]
+    Q = A[leg] + w * (B - A)[leg]
+    hit = (batch.pair_distances(Q) - batch.margins).min(axis=1) < 0.0
     ok = np.empty(A.shape[0], dtype=bool)
-    for c in range(A.shape[0]):
-        h = hit[c]
-        if exempt_start or exempt_end:
-            own = _own_run(h)
-            if not exempt_start and h[0]:
-                own[0] = True
-            if not exempt_end and h[-1]:
-                own[-1] = True
-            ok[c] = not own.any()
-        else:
-            ok[c] = not h.any()
+    for c, h in enumerate(np.split(hit, np.cumsum(sizes)[:-1])):
+        if not h.any():
+            ok[c] = True
+            continue
+        own = _own_run(h) if (exempt_start or exempt_end) else h.copy()
+        if not exempt_start and h[0]:
+            own[0] = True
+        if not exempt_end and h[-1]:
+            own[-1] = True
+        ok[c] = not own.any()
     return ok
 
 
+def _legs_clear(batch: Any, A: np.ndarray, B: np.ndarray, exempt_start: bool, exempt_end: bool) -> np.ndarray:
+    """``(C,)`` whether each straight leg ``A[c] -> B[c]`` keeps every pair outside its margin
+    (clearance >= 0), sampled every :data:`SEARCH_STEP_RAD`; a violation running into an exempt end is allowed.
+
+    Every :data:`COARSE_STRIDE`-th sample (and both ends) is looked at first, for all legs in
+    one batch: a leg that loses a margin there is rejected without its other samples (exact:
+    a contact the coarse samples see not joined to an exempt end is not joined at the full
+    resolution either, since every coarse sample is one of the full samples); the remaining
+    legs are then judged on all their samples.
+    """
+    if A.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    n = _leg_samples(A, B)
+    ok = _judge_legs(batch, A, B, n, COARSE_STRIDE, exempt_start, exempt_end)
+    live = np.flatnonzero(ok)
+    if live.size:
+        ok[live] = _judge_legs(batch, A[live], B[live], n[live], 1, exempt_start, exempt_end)
+    return ok
+
+
+class _LegCache:
+    """Whether legs between fixed ends and the candidate via poses are clear, judged lazily in
+    growing batches (:func:`_legs_clear`) and remembered: the route search asks in cost order
+    and usually stops after the first few candidates."""
+
+    def __init__(self, batch: Any, C: np.ndarray, q_from: np.ndarray, q_to: np.ndarray) -> None:
+        self.batch, self.C, self.q_from, self.q_to = batch, C, q_from, q_to
+        self.flags = {"start": np.full(C.shape[0], -1, dtype=np.int8), "end": np.full(C.shape[0], -1, dtype=np.int8)}
+
+    def clear(self, kind: str, idx: np.ndarray) -> np.ndarray:
+        """``(len(idx),)`` whether the leg ``q_from -> C[i]`` (``kind="start"``) or ``C[i] -> q_to``
+        (``"end"``) keeps every margin, a contact of ``q_from`` / ``q_to`` running on into it allowed."""
+        flags = self.flags[kind]
+        todo = idx[flags[idx] < 0]
+        if todo.size:
+            V = self.C[todo]
+            if kind == "start":
+                ok = _legs_clear(self.batch, np.broadcast_to(self.q_from, V.shape).copy(), V, True, False)
+            else:
+                ok = _legs_clear(self.batch, V, np.broadcast_to(self.q_to, V.shape).copy(), False, True)
+            flags[todo] = ok
+        return flags[idx] > 0
+
+
+def _lazily(order: np.ndarray, judge: Any, wanted: int):
+    """Indices of ``order`` (in that order) for which ``judge(chunk) -> (len(chunk),) bool`` holds,
+    at most ``wanted``, judging chunks of 8, 16, 32, ... so that an early answer costs little."""
+    found, lo, size = 0, 0, LAZY_FIRST_CHUNK
+    while lo < order.size and found < wanted:
+        chunk = order[lo:lo + size]
+        for i in chunk[judge(chunk)]:
+            yield int(i)
+            found += 1
+            if found == wanted:
+                return
+        lo, size = lo + size, 2 * size
+
+
 def _routes(q_from: np.ndarray, q_to: np.ndarray, names: tuple[str, ...], lim: Limits, collision_model: Any):
-    """Via-pose lists of collision-free routes (geometric check), shortest first; one via, then two."""
+    """Via-pose lists of collision-free routes (geometric check), shortest first; one via, then two.
+
+    The candidates are ranked by their time (:func:`leg_time`, closed form) before any of them
+    is checked, and checked in that order only as far as the caller asks: the first route the
+    caller's 5 ms playback accepts ends the search.
+    """
     from retarget.robot import new_batch_clearance
 
     batch = new_batch_clearance(collision_model, names)
@@ -205,25 +281,27 @@ def _routes(q_from: np.ndarray, q_to: np.ndarray, names: tuple[str, ...], lim: L
     def cost(*pts: np.ndarray) -> np.ndarray:  # total time of the legs, each time-optimal and from rest to rest
         return sum(leg_time(a, b, lim.velocity, lim.acceleration) for a, b in zip(pts[:-1], pts[1:]))
 
-    start_ok = _legs_clear(batch, np.broadcast_to(q_from, C.shape).copy(), C, True, False)
-    end_ok = _legs_clear(batch, C, np.broadcast_to(q_to, C.shape).copy(), False, True)
-    both = np.flatnonzero(start_ok & end_ok)
-    for i in both[np.argsort(cost(q_from, C[both], q_to))][:6]:
+    legs = _LegCache(batch, C, q_from, q_to)
+
+    def both_clear(chunk: np.ndarray) -> np.ndarray:
+        ok = legs.clear("start", chunk)
+        ok[ok] = legs.clear("end", chunk[ok])
+        return ok
+
+    for i in _lazily(np.argsort(cost(q_from, C, q_to), kind="stable"), both_clear, 6):
         yield [C[i]]
-    first = np.flatnonzero(start_ok)
-    last = np.flatnonzero(end_ok)
-    first = first[np.argsort(cost(q_from, C[first]))][:TWO_VIA_BEAM]
-    last = last[np.argsort(cost(C[last], q_to))][:TWO_VIA_BEAM]
+    first = np.fromiter(_lazily(np.argsort(cost(q_from, C), kind="stable"),
+                                lambda chunk: legs.clear("start", chunk), TWO_VIA_BEAM), dtype=int)
+    last = np.fromiter(_lazily(np.argsort(cost(C, q_to), kind="stable"),
+                               lambda chunk: legs.clear("end", chunk), TWO_VIA_BEAM), dtype=int)
     if first.size == 0 or last.size == 0:
         return
     ii, jj = np.meshgrid(first, last, indexing="ij")
     ii, jj = ii.ravel(), jj.ravel()
     keep = ii != jj
     ii, jj = ii[keep], jj[keep]
-    mid_ok = _legs_clear(batch, C[ii], C[jj], False, False)
-    ii, jj = ii[mid_ok], jj[mid_ok]
-    order = np.argsort(cost(q_from, C[ii], C[jj], q_to))
-    for k in order[:6]:
+    order = np.argsort(cost(q_from, C[ii], C[jj], q_to), kind="stable")
+    for k in _lazily(order, lambda chunk: _legs_clear(batch, C[ii[chunk]], C[jj[chunk]], False, False), 6):
         yield [C[ii[k]], C[jj[k]]]
 
 
