@@ -28,7 +28,8 @@ import numpy as np
 
 #: |q'| below this (per unit of path parameter) leaves ``u`` unconstrained by that joint.
 TINY_DERIVATIVE = 1e-12
-#: gridpoints per block of the vectorised pair minimum (bounds memory: block x n^2 floats).
+#: gridpoints per block of rows (bounds memory: the pair minimum holds block x (2n)^2 floats, the
+#: scalar passes block x 2n Python floats).
 BLOCK = 8192
 
 
@@ -44,24 +45,104 @@ def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.n
         interpolate: also bound the acceleration at each interval's far end with the
             interval's ``u`` (toppra's default for joint accelerations; fewer overshoots
             between gridpoints); else collocation only.
+
+    Memory: the rows of :data:`BLOCK` gridpoints at a time (built twice, once per pass), so
+    beyond the inputs only a few ``(N+1,)`` arrays grow with the path; every number is the
+    one the whole-path computation gives (each row depends on its gridpoint and the next only).
     """
     grid = np.asarray(grid, dtype=float)
     d1 = np.asarray(d1, dtype=float)
     d2 = np.asarray(d2, dtype=float)
+    vmax = np.asarray(vmax, dtype=float)
+    amax = np.asarray(amax, dtype=float)
+    bound = None if sd_max is None else np.asarray(sd_max, dtype=float)
     M = grid.size
+    if M < 2:
+        return np.zeros(M)
     delta2 = 2.0 * np.diff(grid)  # (N,) 2 Δ_i
+    blocks = [(lo, min(lo + BLOCK, M)) for lo in range(0, M, BLOCK)]
+
+    # backward: K_i = min(xloc_i, min_k (K_{i+1} + 2Δ a_k/|c_k|) / (1 + 2Δ β_k) over 1 + 2Δ β_k > 0);
+    # each term grows with K_{i+1} >= 0, so a row whose value at K = 0 is >= xloc_i never binds
+    K = np.zeros(M)  # K_N = 0: the law ends at rest
+    for lo, hi in reversed(blocks):
+        alpha, beta, moving, xloc = _rows(grid, d1, d2, delta2, vmax, amax, bound, interpolate, lo, hi)
+        m = min(hi, M - 1) - lo  # intervals i = lo .. lo + m - 1
+        if m <= 0:
+            continue
+        P = delta2[lo:lo + m, None] * alpha[:m]
+        Q = 1.0 + delta2[lo:lo + m, None] * beta[:m]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            binds = moving[:m] & (Q > 0) & (P / np.where(Q > 0, Q, 1.0) < xloc[:m, None])
+        start, P_flat, Q_flat = _ragged(binds, P, Q)
+        xl = xloc[:m].tolist()
+        out = [0.0] * m
+        k_next = float(K[lo + m])
+        for r in range(m - 1, -1, -1):
+            best = xl[r]
+            for j in range(start[r], start[r + 1]):
+                v = (k_next + P_flat[j]) / Q_flat[j]
+                if v < best:
+                    best = v
+            k_next = best if best > 0.0 else 0.0
+            out[r] = k_next
+        K[lo:lo + m] = out
+
+    # forward: the largest u keeping x_{i+1} in [0, K_{i+1}] and the acceleration rows; a row
+    # u <= α + β x binds only if it is below (K_{i+1} - x) / (2Δ) somewhere on x in [0, K_i]
+    x = np.zeros(M)
+    xi = 0.0
+    for lo, hi in blocks:
+        m = min(hi, M - 1) - lo
+        if m <= 0:
+            continue
+        alpha, beta, moving, _xloc = _rows(grid, d1, d2, delta2, vmax, amax, bound, interpolate, lo, hi)
+        up = np.where(moving, alpha, np.inf)[:m]
+        bet = beta[:m]
+        k0, k1s, d2b = K[lo:lo + m], K[lo + 1:lo + m + 1], delta2[lo:lo + m]
+        with np.errstate(invalid="ignore"):
+            h0 = up - (k1s / d2b)[:, None]  # row minus the K line at x = 0
+            h1 = up + bet * k0[:, None] - ((k1s - k0) / d2b)[:, None]  # at x = K_i
+        binds = moving[:m] & ((h0 < 0) | (h1 < 0))
+        start, A_flat, B_flat = _ragged(binds, up, bet)
+        d2l, k1l = d2b.tolist(), k1s.tolist()
+        out = [0.0] * m
+        for r in range(m):
+            k1 = k1l[r]
+            u = (k1 - xi) / d2l[r]
+            for j in range(start[r], start[r + 1]):
+                v = A_flat[j] + B_flat[j] * xi
+                if v < u:
+                    u = v
+            nxt = xi + d2l[r] * u
+            xi = 0.0 if nxt < 0.0 else (k1 if nxt > k1 else nxt)
+            out[r] = xi
+        x[lo + 1:lo + m + 1] = out
+    x[-1] = 0.0
+    return np.sqrt(x)
+
+
+def _rows(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, delta2: np.ndarray, vmax: np.ndarray,
+          amax: np.ndarray, sd_max: np.ndarray | None, interpolate: bool, lo: int, hi: int):
+    """The acceleration rows of gridpoints ``lo .. hi-1``: ``(alpha, beta, moving)`` ``(hi-lo, rows)``
+    and ``xloc (hi-lo,)``, the largest ``x`` each gridpoint admits on its own."""
+    M = grid.size
+    a1, a2 = d1[lo:hi], d2[lo:hi]
     with np.errstate(divide="ignore", over="ignore"):
-        xmax = np.min((vmax / np.maximum(np.abs(d1), 1e-300)) ** 2, axis=1)
+        xmax = np.min((vmax / np.maximum(np.abs(a1), 1e-300)) ** 2, axis=1)
     if sd_max is not None:
-        xmax = np.minimum(xmax, np.square(np.asarray(sd_max, dtype=float)))
+        xmax = np.minimum(xmax, np.square(sd_max[lo:hi]))
     # acceleration rows c u + e x in [-a, a]: at gridpoint i (collocation) and, with the
     # same u_i, at gridpoint i+1 where x_{i+1} = x_i + 2Δ_i u_i (toppra's "interpolation"
     # scheme: the bound then also holds at the interval's far end)
-    c, e, lim = d1, d2, np.asarray(amax, dtype=float)
-    if interpolate and M > 1:
-        c_next = np.vstack([d1[1:] + delta2[:, None] * d2[1:], d1[-1:]])
-        e_next = np.vstack([d2[1:], d2[-1:]])
-        c, e, lim = np.hstack([d1, c_next]), np.hstack([d2, e_next]), np.concatenate([lim, lim])
+    c, e, lim = a1, a2, amax
+    if interpolate:
+        top = min(hi + 1, M)
+        c_next = d1[lo + 1:top] + delta2[lo:top - 1, None] * d2[lo + 1:top]
+        e_next = d2[lo + 1:top]
+        if hi == M:  # the last gridpoint has no next one: its own derivatives
+            c_next, e_next = np.vstack([c_next, d1[-1:]]), np.vstack([e_next, d2[-1:]])
+        c, e, lim = np.hstack([a1, c_next]), np.hstack([a2, e_next]), np.concatenate([amax, amax])
     absd = np.abs(c)
     moving = absd > TINY_DERIVATIVE
     safe = np.where(moving, absd, 1.0)
@@ -73,54 +154,12 @@ def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.n
         xmax = np.minimum(xmax, np.min(np.where(still, lim / np.where(still, np.abs(e), 1.0), np.inf), axis=1))
     xloc = np.minimum(xmax, _pair_bound(alpha, beta, moving))
     # x_{i+1} >= 0: the lower line -x / (2Δ) against each upper line
-    w = beta[:-1] + 1.0 / delta2[:, None]
+    m = min(hi, M - 1) - lo
+    w = beta[:m] + 1.0 / delta2[lo:lo + m, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        cap = np.where(moving[:-1] & (w < 0), alpha[:-1] / -w, np.inf)
-    xloc[:-1] = np.minimum(xloc[:-1], cap.min(axis=1, initial=np.inf))
-    xloc = np.maximum(xloc, 0.0)
-
-    # backward: K_i = min(xloc_i, min_k (K_{i+1} + 2Δ a_k/|c_k|) / (1 + 2Δ β_k) over 1 + 2Δ β_k > 0);
-    # each term grows with K_{i+1} >= 0, so a row whose value at K = 0 is >= xloc_i never binds
-    P = delta2[:, None] * alpha[:-1]
-    Q = 1.0 + delta2[:, None] * beta[:-1]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        binds = moving[:-1] & (Q > 0) & (P / np.where(Q > 0, Q, 1.0) < xloc[:-1, None])
-    start, P_flat, Q_flat = _ragged(binds, P, Q)
-    xl = xloc.tolist()
-    K = [0.0] * M
-    for i in range(M - 2, -1, -1):
-        k_next = K[i + 1]
-        best = xl[i]
-        for j in range(start[i], start[i + 1]):
-            v = (k_next + P_flat[j]) / Q_flat[j]
-            if v < best:
-                best = v
-        K[i] = best if best > 0.0 else 0.0
-
-    # forward: the largest u keeping x_{i+1} in [0, K_{i+1}] and the acceleration rows; a row
-    # u <= α + β x binds only if it is below (K_{i+1} - x) / (2Δ) somewhere on x in [0, K_i]
-    Ka = np.asarray(K)
-    up = np.where(moving, alpha, np.inf)[:-1]
-    bet = beta[:-1]
-    with np.errstate(invalid="ignore"):
-        h0 = up - (Ka[1:] / delta2)[:, None]  # row minus the K line at x = 0
-        h1 = up + bet * Ka[:-1, None] - ((Ka[1:] - Ka[:-1]) / delta2)[:, None]  # at x = K_i
-    binds = moving[:-1] & ((h0 < 0) | (h1 < 0))
-    start, A_flat, B_flat = _ragged(binds, up, bet)
-    d2l = delta2.tolist()
-    x = [0.0] * M
-    for i in range(M - 1):
-        xi = x[i]
-        k1 = K[i + 1]
-        u = (k1 - xi) / d2l[i]
-        for j in range(start[i], start[i + 1]):
-            v = A_flat[j] + B_flat[j] * xi
-            if v < u:
-                u = v
-        nxt = xi + d2l[i] * u
-        x[i + 1] = 0.0 if nxt < 0.0 else (k1 if nxt > k1 else nxt)
-    x[-1] = 0.0
-    return np.sqrt(np.asarray(x))
+        cap = np.where(moving[:m] & (w < 0), alpha[:m] / -w, np.inf)
+    xloc[:m] = np.minimum(xloc[:m], cap.min(axis=1, initial=np.inf))
+    return alpha, beta, moving, np.maximum(xloc, 0.0)
 
 
 def _ragged(mask: np.ndarray, *values: np.ndarray) -> tuple[list[int], ...]:

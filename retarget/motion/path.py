@@ -21,6 +21,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -111,13 +112,14 @@ class JointPath:
         )
 
     # ------------------------------------------------------------------ JSON
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, *, array_keys: tuple[str, ...] = ("times", "positions")) -> dict[str, Any]:
+        """The file's fields (``array_keys``: the sample arrays to include, as lists)."""
         d: dict[str, Any] = {
             "format": MOTION_FORMAT,
             "version": MOTION_VERSION,
             "joint_names": list(self.joint_names),
-            "times": self.times.tolist(),
-            "positions": self.positions.tolist(),
+            **({"times": self.times.tolist()} if "times" in array_keys else {}),
+            **({"positions": self.positions.tolist()} if "positions" in array_keys else {}),
             "method": self.method,
             "source": self.source,
             "robot": self.robot,
@@ -149,9 +151,14 @@ class JointPath:
         )
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write atomically (temporary file, then rename) and return the path."""
+        """Write atomically (temporary file, then rename) and return the path.
+
+        The text is ``json.dumps(self.to_dict(), indent=1)``, written in pieces
+        (:func:`_json_pieces`): a 10^5-frame motion timed at 5 ms is ~1.5 M samples, whose
+        text and Python lists at once took ~2.7 GB.
+        """
         path = Path(path)
-        write_atomic(path, json.dumps(self.to_dict(), indent=1))
+        write_atomic(path, _json_pieces(self))
         return path
 
     @classmethod
@@ -218,8 +225,40 @@ def load_robot_motion(file: str | os.PathLike[str], joint_names: tuple[str, ...]
     return path
 
 
-def write_atomic(path: Path, text: str, *, exclusive: bool = False) -> None:
-    """Write ``text`` to ``path`` so that a crash leaves either the old or the new file.
+#: Samples per piece of a motion file's ``times`` / ``positions`` text (:func:`_json_pieces`).
+JSON_CHUNK_ROWS = 8192
+
+
+def _json_pieces(m: "JointPath") -> Iterator[str]:
+    """The text of ``json.dumps(m.to_dict(), indent=1)``, in pieces: the samples
+    :data:`JSON_CHUNK_ROWS` rows at a time (each piece the same text the whole list gives:
+    one value per line, one level deeper than a top-level value)."""
+    big = {"times": m.times, "positions": m.positions}
+    d: dict[str, Any] = {}
+    for k, v in m.to_dict(array_keys=()).items():  # the arrays marked where to_dict puts them
+        d[k] = v
+        if k == "joint_names":
+            d.update({name: f"\x00{name}\x00" for name in big})
+    marks = {json.dumps(f"\x00{name}\x00"): name for name in big}
+    for piece in json.JSONEncoder(indent=1).iterencode(d):
+        mark = next((e for e in marks if piece.endswith(e)), None)
+        if mark is None:
+            yield piece
+            continue
+        yield piece[:-len(mark)]
+        key = marks[mark]
+        arr = big[key]
+        if arr.shape[0] == 0:
+            yield "[]"
+            continue
+        for lo in range(0, arr.shape[0], JSON_CHUNK_ROWS):
+            text = json.dumps(arr[lo:lo + JSON_CHUNK_ROWS].tolist(), indent=1).replace("\n", "\n ")
+            yield ("[" if lo == 0 else ",") + text[1:-3]  # without "[" and "\n ]"
+        yield "\n ]"
+
+
+def write_atomic(path: Path, text: str | Iterable[str], *, exclusive: bool = False) -> None:
+    """Write ``text`` (or its pieces, in order) to ``path`` so that a crash leaves either the old or the new file.
 
     With ``exclusive`` the new file is hard-linked to ``path``, which fails with
     :class:`FileExistsError` if ``path`` exists (also when another process took it meanwhile).
@@ -232,7 +271,8 @@ def write_atomic(path: Path, text: str, *, exclusive: bool = False) -> None:
         os.umask(umask)
         os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+            for piece in ((text,) if isinstance(text, str) else text):
+                fh.write(piece)
             fh.flush()
             os.fsync(fh.fileno())
         if exclusive:
