@@ -33,7 +33,7 @@ def main() -> None:
     q = np.tile(h, (t.size, 1))
     q[:, 2] += 1.2 * np.sin(t)  # right shoulder pitch swings
     q[:, 6] += 0.3 * (1 - np.cos(0.5 * t))  # left arm out sideways
-    timed = time_motion(JointPath(QT_JOINT_NAMES, t, q, method="linear"), policy="demonstrated")
+    timed = time_motion(JointPath(QT_JOINT_NAMES, t, q, method="linear"), policy="demonstrated", limits=robot.limits)
     print(f"timed motion: {timed.duration_s:.2f} s, {timed.n_frames} samples")
     check_playback(timed, cm)  # build the batch once
     tb, rb = seconds(lambda: check_playback(timed, cm))

@@ -52,10 +52,11 @@ def run(m, policy: str):
     import resource
 
     from retarget.motion.timing import time_motion
+    from retarget.robot import stock_robot
 
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()
-    out = time_motion(m, policy=policy)
+    out = time_motion(m, policy=policy, limits=stock_robot("v1").limits)
     wall = time.perf_counter() - t0
     grew = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # kB on Linux
     return out, wall, grew / 1024

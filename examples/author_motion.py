@@ -54,7 +54,7 @@ def main() -> int:
 
     def cut(timed):
         end = args.end if args.end is not None else timed.duration_s
-        return trim(timed, args.start or 0.0, end, collision_model=collision, allow_collision=True)
+        return trim(timed, args.start or 0.0, end, limits=robot.limits, collision_model=collision, allow_collision=True)
 
     res = time_pipeline(motion, policy="demonstrated", limits=robot.limits, smooth_sigma=2.0, collision_model=collision,
                         transitions=True, edit=cut if trimming else None)

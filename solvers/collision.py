@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -266,6 +267,22 @@ class CollisionModel:
         self._link_index = [self._links.index(g.link) for g in self.geometries]
         self._posed_q: np.ndarray | None = None
         self._world: dict[str, np.ndarray] = {}
+        self._engines: dict[tuple[str, ...], Any] = {}
+        self._engines_lock = threading.Lock()
+
+    def batch_clearance(self, joint_names: Sequence[str] | None = None):  # noqa: ANN201
+        """This model's one :class:`solvers.clearance.BatchClearance` for configurations in
+        ``joint_names`` order (default: ``model.joint_names``), built on first use and then shared:
+        its set-up (posed capsules, FCL objects) costs far more than one batch of queries, and
+        every check of the robot (playback, transitions, send checks) asks the same model."""
+        from solvers.clearance import BatchClearance
+
+        names = tuple(joint_names or self.model.joint_names)
+        with self._engines_lock:  # callers run in threads (the studio's jobs)
+            engine = self._engines.get(names)
+            if engine is None:
+                engine = self._engines[names] = BatchClearance(self, names, self.model.pinocchio_model)
+            return engine
 
     # ---- configuration
     def _pair_entries(self, entries: Any, where: str, key: str, need_margin: bool = False) -> list[dict[str, Any]]:

@@ -27,12 +27,12 @@ def timed(tmp_path_factory) -> Path:
     m = JointPath.load(raw)
     keep = m.times <= m.times[0] + 1.5
     m = m.replace(times=m.times[keep] - m.times[0], positions=m.positions[keep])
-    return time_motion(m).save(d / "timed.json")
+    return time_motion(m, limits=stock_robot("v1").limits).save(d / "timed.json")
 
 
 def _checked(path: Path) -> JointPath:
     m = JointPath.load(path)
-    assert m.is_timed and verify_motion(m).ok
+    assert m.is_timed and verify_motion(m, stock_robot("v1").limits).ok
     return m
 
 
@@ -106,7 +106,7 @@ def test_colliding_result_is_refused_unless_allowed(tmp_path: Path, capsys) -> N
     bad = np.radians([65.4, 6.7, -56.1, -40.3, -87.6, -105.2, -20.0, -36.3])
     assert stock_robot("v1").collision_model.min_clearance(bad).clearance < 0  # known answer: Body / RightHand overlap
     path = JointPath(QT_JOINT_NAMES, np.linspace(0, 3, 3), np.vstack([h, bad, h]), method="test")
-    f = time_motion(path).save(tmp_path / "m.json")
+    f = time_motion(path, limits=stock_robot("v1").limits).save(tmp_path / "m.json")
     out = tmp_path / "mirror.json"
     assert main(["author", "mirror", str(f), "--out", str(out)]) == 2
     assert "inside a margin" in capsys.readouterr().err and not out.exists()

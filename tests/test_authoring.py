@@ -85,4 +85,4 @@ def test_mirror_known_answer_and_involution(m: JointPath) -> None:
 
 def test_untimed_is_refused() -> None:
     with pytest.raises(InputError, match="timed"):
-        mirror(JointPath(QT_JOINT_NAMES, [0, 1], np.zeros((2, 8))))
+        mirror(JointPath(QT_JOINT_NAMES, [0, 1], np.zeros((2, 8))), limits=LIMITS)

@@ -1,8 +1,9 @@
-"""One clearance engine per (robot, joint order): the Robot value owns its collision model's.
+"""One clearance engine per (collision model, joint order), owned by the collision model.
 
-``Robot.batch_clearance`` is built once and shared by whoever is handed the robot (the ROS
-send checks, playback); nothing is cached on the solvers objects themselves, and the Robot
-stays an immutable value (its cache is no part of its equality, and it pickles as its profile).
+``Robot.batch_clearance`` is its collision model's, built once and shared by whoever is handed
+the robot or its collision model (the ROS send checks, playback, transitions); there is no
+registry that finds a robot from a model, and the Robot stays an immutable value (it pickles as
+its profile).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import pickle
 import numpy as np
 import pytest
 
-from retarget.robot import QT_JOINT_NAMES, Robot, RobotProfile, collision_model_for, new_batch_clearance, stock_robot
+from retarget.robot import QT_JOINT_NAMES, Robot, RobotProfile, clearance_engine, collision_model_for, stock_robot
 
 #: right arm raised in front, head turned a little (tests/test_ros_safety.py): sweeping
 #: RightShoulderPitch to 130.6 deg passes the forearm through the head
@@ -57,9 +58,9 @@ def test_the_robot_returns_the_same_batch_twice(robot) -> None:
     other_order = tuple(reversed(QT_JOINT_NAMES))
     assert robot.batch_clearance(other_order) is not one
     assert robot.batch_clearance(other_order).kin is not one.kin
-    assert robot.clearance_engine() is one and robot.clearance_engine(robot.collision_model) is one
-    assert not hasattr(robot.collision_model, "_batch_clearances")  # nothing written onto solvers objects
-    assert not hasattr(robot.collision_model, "_robot_context")
+    assert clearance_engine(robot.collision_model) is one  # whoever holds the model shares it
+    assert robot.collision_model.batch_clearance() is one
+    assert not hasattr(robot.collision_model, "_robot_context")  # no way back from a model to a robot
 
 
 def test_the_robot_is_a_value(robot) -> None:
@@ -81,10 +82,11 @@ def test_whoever_is_handed_the_robot_shares_its_batch(robot, constructions) -> N
     assert constructions == []
 
 
-def test_another_collision_model_gets_a_fresh_engine(robot) -> None:
+def test_another_collision_model_gets_its_own_engine(robot) -> None:
     other = collision_model_for(robot.model)
-    mine = robot.clearance_engine(other)
+    mine = clearance_engine(other)
     assert mine is not robot.batch_clearance() and mine.collision is other
+    assert clearance_engine(other) is mine
 
 
 def test_shared_results_equal_a_fresh_batch_and_fcl(robot, configurations) -> None:
@@ -119,4 +121,4 @@ def test_stand_in_models_get_no_batch() -> None:
         def min_clearance(self, q):  # noqa: ANN001, ANN201
             return 1.0, "a|b"
 
-    assert new_batch_clearance(StandIn()) is None
+    assert clearance_engine(StandIn()) is None

@@ -252,5 +252,5 @@ def test_batch_time_times_verifies_and_checks_playback(tmp_path, capsys):
     assert entry["ok"] is True and entry["playback"]["samples_checked"] == entry["samples"]
     timed = JointPath.load(out / "motions" / "wave.json")
     assert timed.is_timed and timed.n_frames == entry["samples"]
-    assert verify_motion(timed).ok  # the stored motion, re-verified from its own samples
+    assert verify_motion(timed, stock_robot("v1").limits).ok  # the stored motion, re-verified from its own samples
     assert timed.diagnostics["playback"]["collision_samples"] == entry["playback"]["collision_samples"]

@@ -65,7 +65,7 @@ def test_guard_checks_model_limits_and_the_wire_stays_within_measured_stops(tmp_
     for target, model, reading in ((78.0, 75.0, 80.0), (-104.0, -104.0, -99.0), (-120.0, -105.0, -100.0)):
         start = q.copy()
         start[RSP] = math.radians(model)  # the gate allows no jump: each robot starts at the clipped pose
-        robot = DryRunRobot(start, calibration=_calibration(tmp_path, stops=True), collision_model=None)
+        robot = DryRunRobot(start, calibration=_calibration(tmp_path, stops=True), collision_model=None, robot=stock_robot("v1"))
         q[RSP] = math.radians(target)
         sent = robot.command(q)
         assert math.degrees(sent[RSP]) == pytest.approx(model)

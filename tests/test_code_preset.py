@@ -78,7 +78,7 @@ def test_code_preset_equals_the_authors_code_on_their_key_poses() -> None:
     q, _ = map_angles(sbdl_angles(demo), preset, lower=np.full(8, -np.inf), upper=np.full(8, np.inf))
     np.testing.assert_allclose(np.degrees(q), expected, atol=0.01)
     # what the robot is sent: the same, within its limits
-    path = retarget_linear(demo, preset="code")
+    path = retarget_linear(stock_robot("v1"), demo, preset="code")
     assert path.diagnostics["angles"] == "sbdl" and path.diagnostics["frame"].startswith("camera")
     np.testing.assert_allclose(np.degrees(path.positions),
                                np.clip(expected, np.degrees(lim.lower), np.degrees(lim.upper)), atol=0.01)
@@ -110,7 +110,7 @@ def test_code_angles_known_answers() -> None:
     assert a.column("RSP")[0] == pytest.approx(90.0 + math.degrees(math.atan2(-0.6, -0.8)), abs=1e-9)
     assert a.column("RE")[0] == pytest.approx(180.0, abs=1e-4)  # acos near -1
     assert a.column("HP")[0] == pytest.approx(180.0, abs=1e-9)
-    q = retarget_linear(_pose(r_elbow=(1.82, 0.2, -0.04), r_hand=(1.64, 0.2, -0.28)), preset="code")
+    q = retarget_linear(stock_robot("v1"), _pose(r_elbow=(1.82, 0.2, -0.04), r_hand=(1.64, 0.2, -0.28)), preset="code")
     deg = dict(zip(QT_JOINT_NAMES, np.degrees(q.positions[0])))
     assert deg["RightShoulderPitch"] == pytest.approx((-53.130102 + 140) * 240 / 280 - 120, abs=1e-4)
     assert deg["RightElbowRoll"] == pytest.approx(-8.0, abs=1e-9)  # 180 clamped to 175.7 -> -8

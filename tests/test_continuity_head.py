@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from retarget.robot import stock_robot
 from tests.conftest import DATA, requires_shared
 
 
@@ -77,7 +78,7 @@ def test_no_needless_step_where_the_arm_is_held_along_the_shoulder_line(model, c
     seed = JointPath(joint_names=tuple(model.joint_names), times=demo.times, positions=q, method="seed")
     assert needless_steps(demo, seed, model=model) == []
     for mode in ("trajectory", "streaming"):
-        path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+        path = retarget_optimised(stock_robot("v1"), demo, mode=mode, model=model, collision=collision)
         assert needless_steps(demo, path, model=model) == [], mode
 
 
@@ -154,8 +155,8 @@ def test_paper_presets_keep_head_yaw_at_zero_and_calibrated_follows(model):
 
     demo, yaw = _turning_head()
     for preset in ("paper", "code"):
-        assert np.all(retarget_linear(demo, preset=preset, model=model).positions[:, 0] == 0.0)
-    cal = retarget_linear(demo, preset="calibrated", model=model)
+        assert np.all(retarget_linear(stock_robot("v1"), demo, preset=preset, model=model).positions[:, 0] == 0.0)
+    cal = retarget_linear(stock_robot("v1"), demo, preset="calibrated", model=model)
     assert cal.diagnostics["head_yaw_source"] == "orientation"
     np.testing.assert_allclose(cal.positions[:, 0], yaw, atol=1e-6)
 
@@ -165,7 +166,7 @@ def test_optimiser_head_follows_the_performers_yaw(model, collision):
 
     demo, yaw = _turning_head()
     for mode in ("trajectory", "streaming"):
-        q = retarget_optimised(demo, mode=mode, model=model, collision=collision).positions[:, 0]
+        q = retarget_optimised(stock_robot("v1"), demo, mode=mode, model=model, collision=collision).positions[:, 0]
         assert np.max(np.abs(q - yaw)) < np.radians(2.0), mode
 
 
@@ -188,7 +189,7 @@ def test_head_yaw_follows_a_bvh_performer(model):
     for k in range(1, expected.size):  # the servo's speed
         step = v * (demo.times[k] - demo.times[k - 1])
         expected[k] = np.clip(expected[k], expected[k - 1] - step, expected[k - 1] + step)
-    got = retarget_linear(demo, model=model).positions[:, 0]
+    got = retarget_linear(stock_robot("v1"), demo, model=model).positions[:, 0]
     assert np.degrees(np.ptp(got)) > 10.0  # it does turn
     assert np.percentile(np.abs(np.degrees(got - expected)), 95) < 2.0
     up = np.einsum("tji,tj->ti", torso_rotation(demo), demo.head_rotation[:, :, 2])
@@ -209,5 +210,5 @@ def test_no_needless_steps_on_recordings_that_had_them(name, model, collision):
 
     demo = _recording(name)
     for mode in ("trajectory", "streaming"):
-        path = retarget_optimised(demo, mode=mode, model=model, collision=collision)
+        path = retarget_optimised(stock_robot("v1"), demo, mode=mode, model=model, collision=collision)
         assert needless_steps(demo, path, model=model) == [], mode

@@ -128,7 +128,7 @@ def test_timed_motions_start_and_end_at_home_within_limits(cli_run, limits) -> N
         timed = JointPath.load(out / f"{name}_timed.json")
         np.testing.assert_allclose(timed.positions[0], q_home, atol=1e-9)
         np.testing.assert_allclose(timed.positions[-1], q_home, atol=1e-9)
-        check = verify_motion(timed)  # re-verified from the file, not trusted from the summary
+        check = verify_motion(timed, stock_robot("v1").limits)  # re-verified from the file, not trusted from the summary
         assert check.ok, check.as_dict()
         assert np.all(timed.positions >= np.asarray(limits.lower) - 1e-9)
         assert np.all(timed.positions <= np.asarray(limits.upper) + 1e-9)

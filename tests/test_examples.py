@@ -72,7 +72,7 @@ def test_author_motion_stores_a_checked_collision_free_motion(work, authored: st
     assert not (work["root"] / "motion-library").exists()
     motion = entry.motion
     assert entry.method == "optimised" and motion.is_timed
-    assert verify_motion(motion).ok
+    assert verify_motion(motion, stock_robot("v1").limits).ok
     assert not check_playback(motion, stock_robot("v1").collision_model).collides
     home = np.asarray(stock_robot("v1").home.copy())
     q = motion.reordered(tuple(motion.joint_names)).positions

@@ -29,14 +29,14 @@ def timed() -> JointPath:
     lim = stock_robot("v1").limits
     walk = np.cumsum(rng.normal(0, 0.03, (40, 8)), axis=0) * [1, 1, 1, 0, 0, 1, 0, 0]
     q = np.clip(stock_robot("v1").home.copy() + walk, lim.lower + 0.05, lim.upper - 0.05)
-    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"))
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(40) / 30, q, source="x"), limits=stock_robot("v1").limits)
 
 
 # qtrobot-gesture is verified against the robot's own limits: its round trip is in tests/test_gesture.py
 @pytest.mark.parametrize("fmt", [f for f in FORMATS if f != "qtrobot-gesture"])
 def test_round_trip(fmt: str, timed: JointPath, tmp_path: Path) -> None:
     out = export(ROBOT, timed, fmt, tmp_path / f"m.{fmt}").path
-    back = read_export(out, fmt).reordered(QT_JOINT_NAMES)
+    back = read_export(stock_robot("v1"), out, fmt).reordered(QT_JOINT_NAMES)
     if fmt == "stream":  # resampled at 30 Hz: compare with the motion at the ticks
         ref = np.column_stack([np.interp(back.times, timed.times, timed.positions[:, j]) for j in range(8)])
         np.testing.assert_allclose(back.positions, ref, atol=1e-12)
@@ -50,7 +50,7 @@ def test_csv_radians_and_header(timed: JointPath, tmp_path: Path) -> None:
     out = export(ROBOT, timed, "csv", tmp_path / "m.csv", units="rad").path
     header = out.read_text().splitlines()[0].split(",")
     assert header == ["time_s"] + [f"{n}_rad" for n in QT_JOINT_NAMES]
-    np.testing.assert_allclose(read_export(out, "csv").positions, timed.positions)
+    np.testing.assert_allclose(read_export(stock_robot("v1"), out, "csv").positions, timed.positions)
     with pytest.raises(UnknownNameError, match="valid: deg, rad"):
         export(ROBOT, timed, "csv", tmp_path / "x.csv", units="grad")
 
@@ -105,7 +105,7 @@ def _forearm_in_head() -> np.ndarray:
     from retarget.skeleton.readers import load
 
     sample = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
-    linear = retarget_linear(clean(load(sample)), model=ROBOT.model).reordered(QT_JOINT_NAMES)
+    linear = retarget_linear(ROBOT, clean(load(sample)), model=ROBOT.model).reordered(QT_JOINT_NAMES)
     rep = check_playback(linear, ROBOT.collision_model)
     assert rep.min_clearance_m < -0.01
     return linear.positions[int(np.argmin(np.abs(linear.times - rep.min_clearance_time_s)))]
@@ -132,10 +132,10 @@ def test_bad_csv_is_a_clear_error(tmp_path: Path) -> None:
     p = tmp_path / "bad.csv"
     p.write_text("time_s,HeadYaw_deg\n0.0,1.0\n0.1,abc\n")
     with pytest.raises(InputError, match="line 3"):
-        read_export(p, "csv")
+        read_export(stock_robot("v1"), p, "csv")
     p.write_text(json.dumps({"format": "other"}))
     with pytest.raises(InputError, match="not a retarget.ros-joint-trajectories"):
-        read_export(p, "ros")
+        read_export(stock_robot("v1"), p, "ros")
 
 
 @settings(max_examples=25, deadline=None)
@@ -147,6 +147,6 @@ def test_round_trip_property(q: np.ndarray, fmt: str, units: str, tmp_path_facto
     m = JointPath(QT_JOINT_NAMES, t, q, velocity_limits=np.ones(8), acceleration_limits=np.ones(8))
     # the format, not the safety check, is under test here (arbitrary joint values): force
     out = export(ROBOT, m, fmt, tmp_path_factory.mktemp("rt") / f"m.{fmt}", units=units, force=True).path
-    back = read_export(out, fmt).reordered(QT_JOINT_NAMES)
+    back = read_export(stock_robot("v1"), out, fmt).reordered(QT_JOINT_NAMES)
     np.testing.assert_allclose(back.positions, q, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(back.times, t, atol=1e-9)

@@ -35,7 +35,7 @@ def right_arm_motion() -> JointPath:
 
 @pytest.fixture(scope="module")
 def timed() -> JointPath:
-    return time_motion(right_arm_motion(), policy="demonstrated")
+    return time_motion(right_arm_motion(), policy="demonstrated", limits=stock_robot("v1").limits)
 
 
 def play_back(gesture: JointPath, times: np.ndarray) -> np.ndarray:
@@ -47,7 +47,7 @@ def play_back(gesture: JointPath, times: np.ndarray) -> np.ndarray:
 def test_round_trip_within_half_a_degree_and_one_sample(timed: JointPath, tmp_path: Path) -> None:
     res = export_gesture(stock_robot("v1"), timed, tmp_path / "reach.xml", start_ns=1549893042577720547)
     assert res.check.ok and res.check.rate_hz == 20.0
-    back = JointPath.load(res.path)
+    back = JointPath.load(res.path, stock_robot("v1"))
     err = np.degrees(np.abs(play_back(back, timed.times - timed.times[0]) - timed.reordered(QT_JOINT_NAMES).positions))
     assert err.max() <= 0.5
     assert abs(back.duration_s - timed.duration_s) <= 1 / 20
@@ -118,12 +118,12 @@ def test_library_export_and_gestures_export_cli(timed: JointPath, tmp_path: Path
     assert main(["time", str(tmp_path / "g.xml"), "--out", str(tmp_path / "re.json"), "--no-collision-check"]) == 0
     assert main(["author", "trim", str(tmp_path / "g.xml"), "--start", "1", "--end", "3",
                  "--out", str(tmp_path / "part.json")]) == 0
-    assert read_export(tmp_path / "g.xml", "qtrobot-gesture").n_frames == len(g.times_ns)
+    assert read_export(stock_robot("v1"), tmp_path / "g.xml", "qtrobot-gesture").n_frames == len(g.times_ns)
 
 
 def test_a_motion_timed_at_its_acceleration_limit_exports_at_20_hz(tmp_path: Path) -> None:
     """Optimal timing runs at the acceleration limit: the written (rounded) points must not exceed it."""
-    timed = time_motion(right_arm_motion(), policy="optimal")
+    timed = time_motion(right_arm_motion(), policy="optimal", limits=stock_robot("v1").limits)
     assert timed.diagnostics["timing"]["check"]["max_acceleration_ratio"] > 0.99
     res = export_gesture(stock_robot("v1"), timed, tmp_path / "fast.xml")
     assert res.tried_rates_hz == (20.0,) and res.check.ok and res.decimals == 2
@@ -131,7 +131,7 @@ def test_a_motion_timed_at_its_acceleration_limit_exports_at_20_hz(tmp_path: Pat
     # the check is of what was written: the file's rounded points, read back, give the same peaks
     from retarget.formats.gesture_export import player_rates
 
-    back = JointPath.load(res.path)
+    back = JointPath.load(res.path, stock_robot("v1"))
     again = player_rates(back.times, back.positions, back.joint_names, stock_robot("v1").limits, math.radians(0.01))
     assert again.max_acceleration_ratio == pytest.approx(res.check.max_acceleration_ratio, rel=1e-6)
     assert again.acceleration["raw_max_ratio"] > 1.001  # rounding to 0.01 deg alone, which the check allows for
@@ -139,7 +139,7 @@ def test_a_motion_timed_at_its_acceleration_limit_exports_at_20_hz(tmp_path: Pat
 
 def test_coarse_points_that_deviate_raise_the_rate(tmp_path: Path) -> None:
     """Points at 0.5 Hz cut the trajectory's corners; the export doubles the rate until they follow it."""
-    timed = time_motion(right_arm_motion(), policy="demonstrated")
+    timed = time_motion(right_arm_motion(), policy="demonstrated", limits=stock_robot("v1").limits)
     res = export_gesture(stock_robot("v1"), timed, tmp_path / "slow.xml", rate_hz=0.5, tolerance_deg=0.25)
     assert res.check.ok and res.tried_rates_hz[0] == 0.5 and res.check.rate_hz > 0.5
     assert res.check.max_deviation_deg <= 0.25
@@ -148,7 +148,7 @@ def test_coarse_points_that_deviate_raise_the_rate(tmp_path: Path) -> None:
 def colliding_timed() -> JointPath:
     q = np.tile(HOME, (2, 1))
     q[1, 2:5] = np.radians([90.0, -75.0, -90.0])  # right hand inside the head
-    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(2.0), q, method="linear"), policy="optimal")
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(2.0), q, method="linear"), policy="optimal", limits=stock_robot("v1").limits)
 
 
 def test_colliding_motion_is_refused_unless_forced(tmp_path: Path) -> None:
@@ -169,7 +169,7 @@ def test_untimed_motion_and_missing_joints_are_input_errors(tmp_path: Path) -> N
     with pytest.raises(InputError, match="timed"):
         export_gesture(stock_robot("v1"), right_arm_motion(), tmp_path / "u.xml")
     with pytest.raises(InputError, match="rate"):
-        export_gesture(stock_robot("v1"), time_motion(right_arm_motion()), tmp_path / "u.xml", rate_hz=0)
+        export_gesture(stock_robot("v1"), time_motion(right_arm_motion(), limits=stock_robot("v1").limits), tmp_path / "u.xml", rate_hz=0)
 
 
 def test_gesture_import_holds_home_for_unlisted_parts(tmp_path: Path) -> None:
@@ -178,7 +178,7 @@ def test_gesture_import_holds_home_for_unlisted_parts(tmp_path: Path) -> None:
                  "<waypoints count=\"3\">"
                  + "".join(f"<point time=\"{1000 + k * 50_000_000}\"><HeadYaw>0</HeadYaw><HeadPitch>{k}</HeadPitch>"
                            "</point>" for k in range(3)) + "</waypoints></gesture>")
-    m = load_robot_motion(p)
+    m = load_robot_motion(p, robot=stock_robot("v1"))
     assert m.joint_names == QT_JOINT_NAMES
     np.testing.assert_allclose(m.times, [0.0, 0.05, 0.1])
     np.testing.assert_allclose(m.positions[:, 2:], np.tile(HOME[2:], (3, 1)))

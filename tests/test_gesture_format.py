@@ -13,7 +13,7 @@ from retarget.cli.main import main
 from retarget.errors import InputError, RetargetError, UnknownNameError
 from retarget.motion.path import JointPath
 from retarget.formats.qtrobot_gesture import Gesture, parse, to_xml
-from retarget.robot import QT_PARTS
+from retarget.robot import QT_PARTS, stock_robot
 
 HYP = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -76,7 +76,7 @@ def test_malformed_files_give_one_line_naming_file_and_point(tmp_path: Path, cap
     p = tmp_path / "happy.xml"
     p.write_text(edit(GOOD))
     with pytest.raises(RetargetError, match=match) as err:
-        JointPath.load(p)
+        JointPath.load(p, stock_robot("v1"))
     assert str(p) in str(err.value) or "happy.xml" in str(err.value)
     # the CLI: one line, exit 2, no traceback
     assert main(["time", str(p), "--out", str(tmp_path / "o.json")]) == 2

@@ -138,7 +138,7 @@ def test_export_writes_a_folder_name_two_decimals_and_begins_at_home(tmp_path: P
     away = home.copy()
     away[QT_JOINT_NAMES.index("RightShoulderPitch")] += 0.8
     q = np.vstack([away, away + np.r_[0, 0, 0.3, 0, 0, 0, 0, 0], away])
-    timed = time_motion(JointPath(QT_JOINT_NAMES, np.arange(3.0), q), policy="demonstrated")
+    timed = time_motion(JointPath(QT_JOINT_NAMES, np.arange(3.0), q), policy="demonstrated", limits=stock_robot("v1").limits)
     res = export_gesture(ROBOT, timed, tmp_path / "wave.xml", name="demo/wave", start_ns=1)
     assert res.check.ok and res.lead_in_s > 0.5 and res.name == "demo/wave"
     text = (tmp_path / "wave.xml").read_text()
@@ -171,7 +171,7 @@ def test_a_motion_at_its_acceleration_limit_exports_through_the_one_verdict(tmp_
     home = np.asarray(ROBOT.home, dtype=float)
     q = np.tile(home, (3, 1))
     q[1, QT_JOINT_NAMES.index("RightShoulderPitch")] -= 1.0
-    timed = time_motion(JointPath(QT_JOINT_NAMES, np.arange(3.0), q), policy="optimal")
+    timed = time_motion(JointPath(QT_JOINT_NAMES, np.arange(3.0), q), policy="optimal", limits=stock_robot("v1").limits)
     done = export(ROBOT, timed, "qtrobot-gesture", tmp_path / "reach.xml")
     assert done.verdict.ok and done.verdict.max_acceleration_ratio <= 1.0 + 1e-3
     g = read_gesture(done.path)

@@ -23,7 +23,7 @@ def make_timed(seed: int = 0) -> JointPath:
     lim = stock_robot("v1").limits
     walk = np.cumsum(rng.normal(0, 0.01, (30, 8)), axis=0) * [1, 1, 1, 0, 0, 1, 0, 0]  # head and arm pitch:
     q = np.clip(stock_robot("v1").home.copy() + walk, lim.lower + 0.05, lim.upper - 0.05)               # clear of the body
-    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(30) / 30, q, method="linear"))
+    return time_motion(JointPath(QT_JOINT_NAMES, np.arange(30) / 30, q, method="linear"), limits=stock_robot("v1").limits)
 
 
 def test_add_list_show_remove(tmp_path: Path) -> None:
@@ -140,7 +140,7 @@ def test_entry_carries_its_source_demonstration_and_survives_the_file_moving(tmp
     sample = tmp_path / "wave.csv"
     shutil.copy(str(resources.files("retarget.data") / "samples" / "Ges01_wavehand.csv"), sample)
     demo = load(sample)
-    motion = time_motion(get_method("linear")(stock_robot("v1"), demo.select_frames(slice(0, 30))).replace(source=str(sample)))
+    motion = time_motion(get_method("linear")(stock_robot("v1"), demo.select_frames(slice(0, 30))).replace(source=str(sample)), limits=stock_robot("v1").limits)
     lib = Library(tmp_path / "lib")
     assert lib.add(stock_robot(), "copy-not-asked", motion).demonstration is None  # the motion's own source is only text
     lib.add(stock_robot(), "wave", motion, source_demonstration=str(sample))
@@ -161,7 +161,7 @@ def test_entry_without_a_readable_recording_has_no_demonstration(tmp_path):
     import numpy as np
 
     q = np.vstack([stock_robot("v1").home.copy(), stock_robot("v1").home.copy() + 0.1])
-    motion = time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], q, source=str(tmp_path / "missing.csv")))
+    motion = time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], q, source=str(tmp_path / "missing.csv")), limits=stock_robot("v1").limits)
     entry = Library(tmp_path / "lib").add(stock_robot(), "m", motion)
     assert entry.demonstration is None and Library(tmp_path / "lib").get("m").source() is None
     assert entry.source_demonstration.endswith("missing.csv") and entry.source_hash is None

@@ -22,7 +22,7 @@ INSIDE = np.radians([65.4, 6.7, -56.1, -40.3, -87.6, -105.2, -20.0, -36.3])
 def test_unchecked_colliding_entry_is_not_exported(tmp_path: Path, capsys) -> None:
     assert stock_robot("v1").collision_model.min_clearance(INSIDE).clearance < 0
     h = np.asarray(stock_robot("v1").home.copy(), float)
-    timed = time_motion(JointPath(QT_JOINT_NAMES, np.linspace(0, 3, 3), np.vstack([h, INSIDE, h]), method="test"))
+    timed = time_motion(JointPath(QT_JOINT_NAMES, np.linspace(0, 3, 3), np.vstack([h, INSIDE, h]), method="test"), limits=stock_robot("v1").limits)
     assert "playback" not in timed.diagnostics  # timed without the collision check
     lib = tmp_path / "lib"
     with pytest.raises(VerificationError, match="inside its .* margin"):  # add checks at 5 ms itself
@@ -41,7 +41,7 @@ def test_clear_entry_is_exported(tmp_path: Path) -> None:
     q = h.copy()
     q[2] += 0.5
     lib = tmp_path / "lib"
-    Library(lib).add(stock_robot(), "ok", time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0]), np.vstack([h, q]))))
+    Library(lib).add(stock_robot(), "ok", time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0]), np.vstack([h, q])), limits=stock_robot("v1").limits))
     out = tmp_path / "ok.json"
     assert main(["library", "--library", str(lib), "export", "ok", "--out", str(out)]) == 0
     assert JointPath.load(out).n_frames > 2

@@ -41,7 +41,7 @@ def test_dry_run_streams_the_slowed_motion(tmp_path: Path, capsys) -> None:
     h = np.asarray(stock_robot("v1").home.copy(), float)
     q = h.copy()
     q[2] += 0.6
-    timed = time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0, 2.0]), np.vstack([h, q, h]), method="test"))
+    timed = time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0, 2.0]), np.vstack([h, q, h]), method="test"), limits=stock_robot("v1").limits)
     f = timed.save(tmp_path / "m.json")
 
     def commands(*extra: str) -> int:

@@ -15,8 +15,8 @@ import pytest
 
 from retarget.cli.main import main
 from retarget.errors import UnknownNameError
-from retarget.robot import (ENV_CALIBRATION, ENV_LIMITS, ENV_VARIANT, RobotProfile, profile_change_note, robot_for,
-                            stock_robot)
+from retarget.robot import (ENV_CALIBRATION, ENV_LIMITS, ENV_VARIANT, QT_JOINT_NAMES, RobotProfile, profile_change_note,
+                            robot_for, stock_robot)
 
 SAMPLE = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges06_chickenwing.csv"  # reaches beyond the V2 elbow and shoulder-roll ranges under V1
 
@@ -173,40 +173,47 @@ def test_a_profile_with_files_gives_its_robot_those_limits(tmp_path) -> None:
 
 
 def test_retarget_robot_has_no_ambient_state() -> None:
-    """No ContextVar and no argument-less accessor left in new code: what still exists is the one
-    DEPRECATED section, and no module outside the callers listed here reaches for it."""
+    """The robot is a value passed in: no ContextVar anywhere in the project, none of the old
+    argument-less accessors (or the shim that filled a missing robot argument) in
+    ``retarget.robot``, and no module importing one."""
     import ast
-    import contextvars
 
     import retarget.robot as robot_module
 
-    pending = set(PENDING_AMBIENT_CALLERS)
-    ambient = {"active_context", "using_context", "load_model", "load_limits", "load_collision_model",
-               "home_pose", "batch_clearance"}
-    gone = {"active_profile", "using_profile", "configured_profile", "profile_for_motion", "context_for",
-            "RobotContext"}
-    assert not gone & set(vars(robot_module)), "removed ambient accessors are back"
-    root = Path(robot_module.__file__).resolve().parents[1]
-    found = set()
-    for f in sorted(root.rglob("*.py")):
-        rel = f.relative_to(root.parent).as_posix()
-        if rel == "retarget/robot/__init__.py":
-            continue
-        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ImportFrom) and node.module == "retarget.robot":
-                if any(a.name in ambient for a in node.names):
-                    found.add(rel)
-    assert found <= pending, f"new callers of the ambient robot: {sorted(found - pending)}"
-    contextvars_left = [v for v in vars(robot_module).values() if isinstance(v, contextvars.ContextVar)]
-    assert len(contextvars_left) <= (1 if pending else 0)
+    gone = {"active_context", "using_context", "load_model", "load_limits", "load_collision_model",
+            "home_pose", "batch_clearance", "takes_robot", "active_profile", "using_profile",
+            "configured_profile", "profile_for_motion", "context_for", "RobotContext"}
+    assert not gone & set(vars(robot_module)), f"ambient accessors are back: {sorted(gone & set(vars(robot_module)))}"
+    root = Path(robot_module.__file__).resolve().parents[2]
+    importers, contextvars_users = set(), set()
+    for package in ("retarget", "solvers"):
+        for f in sorted((root / package).rglob("*.py")):
+            rel = f.relative_to(root).as_posix()
+            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and node.module == "retarget.robot":
+                    if any(a.name in gone for a in node.names):
+                        importers.add(rel)
+                if isinstance(node, (ast.Import, ast.ImportFrom)):
+                    names = [a.name for a in node.names] + [getattr(node, "module", None) or ""]
+                    if "contextvars" in names:
+                        contextvars_users.add(rel)
+    assert not importers, f"modules importing a removed ambient accessor: {sorted(importers)}"
+    assert not contextvars_users, f"ambient state (contextvars) in: {sorted(contextvars_users)}"
 
 
-#: Modules that still import the DEPRECATED ambient robot API (shrinks to nothing, then the API goes):
-#: the edges that still open the ambient block for callees not converted yet, the ROS adapters'
-#: fallbacks for callers that pass no robot, and the modules that still read it themselves.
-PENDING_AMBIENT_CALLERS: tuple[str, ...] = (
-    "retarget/cli/main.py", "retarget/batch/tasks.py", "retarget/demo/run.py",  # using_context at the edge
-    "retarget/backends/ros/backend.py", "retarget/backends/ros/driver_sim.py",  # robot=None fallbacks
-    "retarget/backends/ros/limits.py",
-    "retarget/backends/ros/player.py", "retarget/checks/playback.py", "retarget/motion/timing.py",  # readers
-)
+def test_functions_that_need_the_robot_require_it() -> None:
+    """Nothing falls back to a default robot: a missing robot or limits is a caller's error, now."""
+    from retarget.backends.ros.limits import command_limits
+    from retarget.mapping.linear import retarget_linear
+    from retarget.motion.path import JointPath
+    from retarget.motion.timing import motion_limits, time_motion
+
+    path = JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0]), np.zeros((2, 8)))
+    with pytest.raises(TypeError):
+        time_motion(path)  # no limits keyword
+    with pytest.raises(TypeError):
+        motion_limits(path, None)
+    with pytest.raises(TypeError):
+        command_limits()
+    with pytest.raises(TypeError):
+        retarget_linear(object())  # a demonstration where the robot belongs

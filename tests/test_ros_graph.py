@@ -262,7 +262,7 @@ def test_live_path_reproduces_the_recorded_demonstration(graph, robot, tmp_path:
     target[[idx("LeftShoulderPitch"), idx("LeftShoulderRoll"), idx("LeftElbowRoll")]] = np.radians([60, -30, -20])
     target[idx("HeadPitch")] = math.radians(10)
     truth = there_and_back(home, target, half_s=1.5)  # 3 s at 30 Hz, peak 52 deg/s < 60 deg/s
-    assert worst_clearance(truth.positions, model_clearance())[0] > 0  # the demonstration is collision-free
+    assert worst_clearance(truth.positions, model_clearance(stock_robot("v1").collision_model))[0] > 0  # the demonstration is collision-free
     frames = [skeleton_from_angles(q, yaw=0.3)[0] for q in truth.positions]
     names = skeleton_from_angles(home)[1]
     demo = Demonstration(positions=np.asarray(frames), joint_names=names, times=truth.times,

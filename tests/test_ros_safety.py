@@ -134,7 +134,7 @@ def test_pid_on_a_robot_that_does_not_move_never_leaves_the_tube_nor_collides() 
     assert checker.check(path.positions, path.times).ok  # the checked path itself is clear
     robot = StuckRobot(start)
     # watchdog bound opened so the PID runs the whole motion against the head
-    rep = play(robot, path, pid=PidGains(), watchdog=WatchdogConfig(max_tracking_error_rad=math.pi), settle_s=2.0)
+    rep = play(robot, path, pid=PidGains(), watchdog=WatchdogConfig(max_tracking_error_rad=math.pi), settle_s=2.0, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     sent = np.asarray(robot.sent)
     assert rep.stopped is None and len(sent) == len(rep.reference)
     offset = np.abs(sent - rep.reference)
@@ -147,7 +147,7 @@ def test_pid_on_a_robot_that_does_not_move_never_leaves_the_tube_nor_collides() 
     assert rep.safety["commands_replaced_by_reference"] > 0  # the tube's edge collides; the reference does not
     # with the default watchdog the same robot is stopped by its tracking error
     robot = StuckRobot(start)
-    rep = play(robot, path, pid=PidGains())
+    rep = play(robot, path, pid=PidGains(), limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert rep.stopped is not None and "tracking error RightShoulderPitch" in rep.stopped
     assert len(robot.sent) == rep.times.size + 1  # the loop's commands, then the hold of the last one
     np.testing.assert_array_equal(robot.sent[-1], robot.sent[-2])
@@ -166,7 +166,7 @@ def test_start_pose_in_collision_is_left_with_rising_clearance() -> None:
     first = home.copy()
     first[0] = math.radians(20)
     robot = FollowingRobot(start)
-    rep = play(robot, JointPath(QT_JOINT_NAMES, [0.0, 1.0], [first, first]), settle_s=0.2)
+    rep = play(robot, JointPath(QT_JOINT_NAMES, [0.0, 1.0], [first, first]), settle_s=0.2, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert rep.stopped is None and rep.transition["escape_ticks"] > 0
     dense, _ = checker.densify(np.asarray(robot.sent), np.arange(len(robot.sent)) / 30.0)
     c = checker.clearances(dense)[0]
@@ -185,7 +185,7 @@ def test_a_start_pose_with_no_rising_escape_is_refused_before_anything_is_sent()
     home = np.asarray(stock_robot("v1").home.copy())
     robot = StuckRobot(home)
     with pytest.raises(VerificationError, match="start pose is in self-collision"):
-        play(robot, JointPath(QT_JOINT_NAMES, [0.0], [home]), collision_model=Everywhere())
+        play(robot, JointPath(QT_JOINT_NAMES, [0.0], [home]), collision_model=Everywhere(), limits=stock_robot("v1").limits)
     assert robot.sent == []
 
 
@@ -202,12 +202,12 @@ def test_readings_outside_the_limits_refuse_the_start_and_stop_the_motion() -> N
     bad[1] = math.radians(40.0)  # HeadPitch, limit 25 deg
     robot = StuckRobot(bad)
     with pytest.raises(VerificationError, match="HeadPitch 40.0 deg outside"):
-        play(robot, path)
+        play(robot, path, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert robot.sent == []
     jump = np.zeros(8)
     jump[1] = math.radians(40.0)
     robot = FollowingRobot(home, jump_at=1.0, jump=jump)
-    rep = play(robot, path)
+    rep = play(robot, path, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert rep.stopped is not None and "HeadPitch" in rep.stopped
     assert rep.times[-1] < 1.0  # nothing sent once the reading was read
     assert np.all(np.asarray(robot.sent)[:, 1] <= math.radians(25.0) + 1e-12)
@@ -222,7 +222,7 @@ def test_stale_joint_states_stop_within_the_bound() -> None:
     target[RSP] = math.radians(-20)
     path = JointPath(QT_JOINT_NAMES, [0.0, 3.0], [home, target])
     robot = FollowingRobot(home, stale_after=1.0)  # the driver dies 1 s in
-    rep = play(robot, path)
+    rep = play(robot, path, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert rep.stopped is not None and "joint states" in rep.stopped
     assert rep.state_age_s.max() <= 0.3  # no command was sent on a state older than the bound
     last_command_t = 1.0 + rep.state_age_s[-1]

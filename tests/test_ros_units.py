@@ -278,19 +278,19 @@ def test_play_routes_a_colliding_transition_through_home() -> None:
     mid = 0.5 * (start + first)[[0, 2]]
     box = JointBox(mid - 0.05, mid + 0.05)  # on the straight line start -> first frame, not on the route via home
     path = JointPath(QT_JOINT_NAMES, [0.0, 1.0], [first, first])
-    rep = player.play(IdealRobot(start), path, collision_model=box, settle_s=0.1)
+    rep = player.play(IdealRobot(start), path, collision_model=box, settle_s=0.1, limits=stock_robot("v1").limits)
     assert rep.transition["via"] == "home" and rep.transition["collision_checked"]
     move = rep.reference[rep.phase == 0]
     assert min(box.distances(q)[0].distance for q in move) > 0
     assert np.min(np.abs(move - q_home).max(axis=1)) < 1e-4  # it rests at home on the way (between two ticks)
     assert np.all(np.abs(np.diff(move, axis=0)) * IdealRobot.control_rate_hz <= 0.5 * lim.velocity * (1 + 1e-6))
-    straight = player.play(IdealRobot(start), path, collision_model=None, settle_s=0.1)
+    straight = player.play(IdealRobot(start), path, collision_model=None, settle_s=0.1, limits=stock_robot("v1").limits)
     assert straight.transition["via"] is None and not straight.transition["collision_checked"]
     assert min(box.distances(q)[0].distance for q in straight.reference[straight.phase == 0]) < 0
     wall = JointBox([start[0] - 0.4, -3.0], [start[0] - 0.3, 3.0])  # a HeadYaw slab every route crosses
     robot = IdealRobot(start)
     with pytest.raises(VerificationError, match="Head / RightForearm"):
-        player.play(robot, path, collision_model=wall)
+        player.play(robot, path, collision_model=wall, limits=stock_robot("v1").limits)
     np.testing.assert_array_equal(robot.pending, start)  # nothing was sent
 
 
@@ -340,7 +340,7 @@ def test_play_loop_with_a_one_tick_delay_tracks_exactly() -> None:
     q0 = np.array([0, 0, -1.5, -0.9, -0.6, 1.5, -0.9, -0.6])
     q1 = q0 + np.array([0.2, 0.1, 0.5, 0.2, -0.3, -0.5, 0.2, -0.3])
     path = JointPath(QT_JOINT_NAMES, [0, 1], [q0, q1])
-    rep = play(IdealRobot(q0 - 0.1), path)
+    rep = play(IdealRobot(q0 - 0.1), path, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
     assert np.max(np.abs(rep.tracking_error)) < 1e-12
     np.testing.assert_allclose(rep.final_measured, q1, atol=1e-12)
     assert set(np.unique(rep.phase)) == {0, 1, 2}
@@ -393,7 +393,7 @@ def test_play_is_shared_with_the_simulated_robot() -> None:
     q1 = q0 + np.radians([20, 10, 30, 10, -20, -30, 10, -20])
     path = JointPath(QT_JOINT_NAMES, [0, 2], [q0, q1])
     for pid in (None, PidGains()):
-        rep = play(SimulatedRobot(start=q0), path, pid=pid, settle_s=1.0)
+        rep = play(SimulatedRobot(start=q0), path, pid=pid, settle_s=1.0, limits=stock_robot("v1").limits, collision_model=stock_robot("v1").collision_model)
         assert not rep.interrupted
         assert np.max(np.abs(np.degrees(rep.final_target - rep.final_measured))) < 0.5
 

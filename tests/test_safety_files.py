@@ -32,7 +32,7 @@ def _clear_timed(shift: float = 0.3) -> JointPath:
     under the active profile."""
     q1 = stock_robot("v1").home.copy()
     q1[[1, 2, 5]] += [0.2, shift, shift]
-    return time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], np.vstack([stock_robot("v1").home.copy(), q1]), method="test"))
+    return time_motion(JointPath(QT_JOINT_NAMES, [0.0, 1.0], np.vstack([stock_robot("v1").home.copy(), q1]), method="test"), limits=stock_robot("v1").limits)
 
 
 @pytest.fixture(scope="module")
@@ -378,6 +378,6 @@ def test_authoring_retimes_under_the_active_limits_not_the_files(clear: Path) ->
 
     good = JointPath.load(clear)
     claims = good.replace(times=good.times / 4, velocity_limits=np.full(8, 1e9), acceleration_limits=np.full(8, 1e9))
-    out = authoring.speed_scale(claims, 1.0)
-    assert verify_motion(out).ok  # slowed to what the profile allows, not timed at the claimed 1e9
+    out = authoring.speed_scale(claims, 1.0, limits=stock_robot("v1").limits)
+    assert verify_motion(out, stock_robot("v1").limits).ok  # slowed to what the profile allows, not timed at the claimed 1e9
     np.testing.assert_allclose(out.velocity_limits, stock_robot("v1").limits.velocity)

@@ -60,7 +60,7 @@ def _streaming(demo, robot, fast: bool, monkeypatch):
         if not fast:
             m.setenv("RETARGET_CODEGEN", "0")
             m.setattr(sqp, "_daqp_module", lambda: None)
-        path = retarget_optimised(demo, mode="streaming", model=robot.model, collision=robot.collision_model)
+        path = retarget_optimised(robot, demo, mode="streaming", model=robot.model, collision=robot.collision_model)
     return path
 
 

@@ -269,7 +269,7 @@ def test_author_time_save_export_play(mapped, studio):
     for fmt in FORMATS:
         out = c.call("POST", "/export", {"format": fmt, "path": f"wave.{fmt}"})
         assert out["root"] == studio["cfg"].exports_root
-        back = read_export(studio["exports"] / out["path"], fmt)
+        back = read_export(stock_robot("v1"), studio["exports"] / out["path"], fmt)
         expected = entry.motion.duration_s + (lead_in["duration_s"] if fmt == "qtrobot-gesture" and lead_in else 0.0)
         assert back.n_frames >= 2 and abs(back.duration_s - expected) < 0.05 + 1e-9, fmt
     played = c.call("POST", "/play")

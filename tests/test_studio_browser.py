@@ -169,13 +169,13 @@ def test_author_a_motion_in_the_browser(page, served):
     pg.click("#export-btn")
     pg.wait_for_selector("body[data-exported='studio_wave.json']", timeout=60000)
     out = srv.exports
-    back = read_export(out / "studio_wave.json", "json")
+    back = read_export(stock_robot("v1"), out / "studio_wave.json", "json")
     np.testing.assert_allclose(back.positions, entry.motion.positions)
     pg.select_option("#export-format", "qtrobot-gesture")  # QTrobot's own gesture file
     assert pg.input_value("#export-path") == "studio_wave.xml"
     pg.click("#export-btn")
     pg.wait_for_selector("body[data-exported='studio_wave.xml']", timeout=60000)
-    gesture = read_export(out / "studio_wave.xml", "qtrobot-gesture")
+    gesture = read_export(stock_robot("v1"), out / "studio_wave.xml", "qtrobot-gesture")
     assert abs(gesture.duration_s - entry.motion.duration_s) < 0.1
 
     # exporting onto an existing file asks first: declined, the file stays as it was

@@ -92,7 +92,7 @@ def test_library_exports_a_folder_of_gesture_files(studio):
     r = c.call("POST", "/library/export", {"names": ["big_nod", "nod"], "folder": "gestures"})
     assert r["written"] == 2 and r["root"] == 2
     for name in ("big_nod", "nod"):
-        g = read_export(base / "out" / "gestures" / f"{name}.xml", "qtrobot-gesture")
+        g = read_export(stock_robot("v1"), base / "out" / "gestures" / f"{name}.xml", "qtrobot-gesture")
         assert abs(g.duration_s - lib.get(name).motion.duration_s) < 0.1
     kept = (base / "out" / "gestures" / "nod.xml").read_bytes()
     again = c.call("POST", "/library/export", {"names": ["nod"], "folder": "gestures"})

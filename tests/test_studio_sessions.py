@@ -121,7 +121,7 @@ def test_exports_go_to_the_export_folder_and_never_overwrite_unasked(setup):
     c.call("POST", "/time", {"policy": "optimal", "transitions": True})
     out = c.call("POST", "/export", {"format": "json", "path": "wave.json"})
     assert out["root"] == 2 and (base / "out" / "wave.json").is_file()
-    assert read_export(root / "wave.json", "json").n_frames == 60  # the recording folder is untouched
+    assert read_export(stock_robot("v1"), root / "wave.json", "json").n_frames == 60  # the recording folder is untouched
     with pytest.raises(StudioError, match="read-only"):
         c.call("POST", "/export", {"format": "json", "root": 0, "path": "wave.json"})
     first = (base / "out" / "wave.json").read_bytes()

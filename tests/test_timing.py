@@ -204,10 +204,8 @@ def test_transition_is_within_reduced_limits() -> None:
 
 
 def test_cli_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    import retarget.motion.timing as rt
     from retarget.cli.main import main
 
-    monkeypatch.setattr(rt, "robot_limits", lambda variant="v1": LIMITS)
     rng = np.random.default_rng(7)
     src = motion(random_path(rng, 50)).save(tmp_path / "m.json")
     out = tmp_path / "timed.json"
@@ -264,8 +262,8 @@ def test_limits_hold_on_shared_recordings() -> None:
             raise
         durations = {}
         for policy in ("optimal", "demonstrated"):
-            timed = time_motion(path, policy=policy)
-            chk = verify_motion(timed)
+            timed = time_motion(path, policy=policy, limits=stock_robot("v1").limits)
+            chk = verify_motion(timed, stock_robot("v1").limits)
             assert chk.ok, (f, policy, chk)
             durations[policy] = timed.duration_s
         # the tempo contract (docs/timing.md): T_human <= T_dem <= T_human + T_opt, optimal the shortest
@@ -444,17 +442,13 @@ def test_colliding_transition_is_routed_through_home_or_refused() -> None:
         with_transitions(timed, start=start, end=False, limits=LIMITS, collision_model=Both(box.lo, box.hi))
 
 
-def test_home_and_limits_come_from_retarget_robot() -> None:
+def test_home_comes_from_the_robot_description() -> None:
     from retarget.robot import stock_robot
-    from retarget.motion.timing import robot_limits
 
     np.testing.assert_array_equal(home(), stock_robot("v1").home.copy())
     names = ("LeftElbowRoll", "HeadYaw")
     np.testing.assert_array_equal(home(names), np.asarray(stock_robot("v1").home.copy())[[7, 0]])
-    lim, ref = robot_limits("v1"), stock_robot("v1").limits
-    assert lim.names == tuple(ref.names)
-    for key in ("lower", "upper", "velocity", "acceleration"):
-        np.testing.assert_array_equal(getattr(lim, key), getattr(ref, key))
+    np.testing.assert_array_equal(stock_robot("v2").home, stock_robot("v1").home)  # one home for every profile
 
 
 def test_cli_time_refuses_a_failing_motion_unless_forced(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -110,7 +110,7 @@ def test_bracketed_report_is_joined_not_rechecked_and_equals_a_full_check() -> N
     h = np.asarray(stock_robot("v1").home.copy(), float)
     q = np.vstack([h + 0.1, h + np.array([0, 0, 0.5, 0.2, 0, 0, 0, 0]), h + 0.1])
     res = time_pipeline(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0, 2.0]), q), collision_model=cm,
-                        transitions=True)
+                        transitions=True, limits=stock_robot("v1").limits)
     full = check_playback(res.motion, cm)
     assert res.playback.times.size == full.times.size
     np.testing.assert_allclose(res.playback.times, full.times, atol=1e-9)
@@ -133,14 +133,14 @@ def test_transition_plans_round_a_blocked_straight_move() -> None:
 
     cm = stock_robot("v1").collision_model
     straight = time_motion(JointPath(QT_JOINT_NAMES, np.array([0.0, 1.0]), np.vstack([BLOCKED_FROM, BLOCKED_TO])),
-                           smooth_sigma=0.0)
+                           smooth_sigma=0.0, limits=stock_robot("v1").limits)
     assert check_playback(straight, cm).collides
-    move, rep = plan_transition(BLOCKED_FROM, BLOCKED_TO, collision_model=cm)
+    move, rep = plan_transition(BLOCKED_FROM, BLOCKED_TO, collision_model=cm, limits=stock_robot("v1").limits)
     assert move.diagnostics["transition"]["via"] not in (None, "home")
     np.testing.assert_allclose(move.positions[0], BLOCKED_FROM, atol=1e-9)
     np.testing.assert_allclose(move.positions[-1], BLOCKED_TO, atol=1e-9)
     assert rep.collision_samples == 0 and check_playback(move, cm).collision_samples == 0
-    assert verify_motion(move).ok
+    assert verify_motion(move, stock_robot("v1").limits).ok
     assert execute_timed(move, collision_model=cm, limits=stock_robot("v1").limits).collision_samples == 0
 
 
@@ -151,7 +151,7 @@ def test_no_route_names_the_blocking_pair(monkeypatch: pytest.MonkeyPatch) -> No
 
     monkeypatch.setattr(transitions, "_routes", lambda *a, **k: iter(()))
     with pytest.raises(VerificationError, match=r"no collision-free transition .* \(\w+ / \w+ at t="):
-        transitions.plan_transition(BLOCKED_FROM, BLOCKED_TO, collision_model=stock_robot("v1").collision_model)
+        transitions.plan_transition(BLOCKED_FROM, BLOCKED_TO, collision_model=stock_robot("v1").collision_model, limits=stock_robot("v1").limits)
 
 
 def test_key_poses_are_timed_as_poses_with_holds() -> None:
@@ -162,9 +162,9 @@ def test_key_poses_are_timed_as_poses_with_holds() -> None:
     poses = np.vstack([h + np.r_[0, 0, 0.6, 0, 0, 0, 0, 0], h + np.r_[0, 0, 0, 0, 0, -0.6, 0, 0],
                        h + np.r_[0.3, 0, 0.3, 0, 0, -0.3, 0, 0]])
     kp = JointPath(QT_JOINT_NAMES, np.arange(3.0), poses, method="linear")
-    timed, _ = time_key_poses(kp, hold_s=0.5)
+    timed, _ = time_key_poses(kp, hold_s=0.5, limits=stock_robot("v1").limits)
     rec = timing_of(timed)
-    assert rec.policy == "key-poses" and verify_motion(timed).ok
+    assert rec.policy == "key-poses" and verify_motion(timed, stock_robot("v1").limits).ok
     assert [p.kind for p in rec.parts] == ["transition", "hold"] * 3 + ["transition"]
     for k, t in enumerate(rec.waypoint_times):  # each pose reached, then held still for 0.5 s
         held = (timed.times >= t - 1e-9) & (timed.times <= t + 0.5 + 1e-9)

@@ -152,6 +152,11 @@ class SendGate:
         return self._checker.collision_checked
 
     @property
+    def collision_model(self) -> Any:
+        """The collision model every command is checked against (None: unchecked)."""
+        return self._checker.collision_model
+
+    @property
     def stopped(self) -> str | None:
         """Why the gate stopped the motion (None: it did not)."""
         return self._stopped

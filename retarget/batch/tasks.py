@@ -29,7 +29,7 @@ from retarget.errors import RetargetError
 from retarget.mapping import METHODS, get_method
 from retarget.motion.timing import time_motion, verify_motion
 from retarget.motion.transitions import with_transitions
-from retarget.robot import Robot, RobotProfile, using_context
+from retarget.robot import Robot, RobotProfile
 from solvers.errors import SolverError
 
 #: What a batch task does with its recording.
@@ -148,8 +148,7 @@ def run_task(task: Task, robot: Any = None) -> Outcome:
     try:
         robot = robot if robot is not None else worker_robot(task.profile)
         work = {"compare": _compare, "run": _retarget, "time": _retarget_and_time}[task.kind]
-        with using_context(robot):  # DEPRECATED: only for callees not yet given the robot
-            entry, arrays, motions = work(task, robot)
+        entry, arrays, motions = work(task, robot)
     except Exception as exc:  # noqa: BLE001 - a file's own failure is its result, not the run's
         entry = {"error": error_line(exc)}
     entry = {**entry, "file": task.file, "dataset": task.dataset}

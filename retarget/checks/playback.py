@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from retarget.motion.path import JointPath
-from retarget.robot import batch_clearance
+from retarget.robot import clearance_engine
 
 
 #: Samples evaluated at once by the batch clearance (bounds memory: ~P x 8 floats per sample
@@ -137,7 +137,7 @@ def check_playback(motion: JointPath, collision_model: Any, *, max_step_s: float
                   motion.joint_names)
     m = motion.reordered(names) if tuple(motion.joint_names) != names else motion
     times = playback_times(m, max_step_s)
-    batch = batch_clearance(collision_model, names)
+    batch = clearance_engine(collision_model, names)
     clear = np.empty(times.size)
     dist = np.empty(times.size)
     worst = np.empty(times.size, dtype=np.int64)

@@ -310,7 +310,7 @@ def _provenance_note(motion: JointPath, robot: Robot) -> str | None:
     from retarget.robot import motion_profile, profile_change_note
 
     try:
-        note = profile_change_note(motion, robot.profile, robot.limits)
+        note = profile_change_note(motion, robot, robot.limits)
     except Exception:  # noqa: BLE001 - a malformed record is only missing provenance
         note = None
     if note is None:

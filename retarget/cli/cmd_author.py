@@ -55,8 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     parsers["speed"].add_argument("--factor", type=num.number(0.01, 100.0), required=True, help="> 1 faster, < 1 slower")
 
 
-def _load(ref: str, library_dir: str | None):
-    """A motion file, else a library motion of that name."""
+def _load(ref: str, library_dir: str | None, robot):  # noqa: ANN001 - retarget.robot.Robot
+    """A motion file (a gesture XML read for ``robot``), else a library motion of that name."""
     from pathlib import Path
 
     from retarget.errors import InputError
@@ -64,7 +64,7 @@ def _load(ref: str, library_dir: str | None):
     from retarget.motion.path import JointPath
 
     if Path(ref).is_file():
-        return JointPath.load(ref)
+        return JointPath.load(ref, robot)
     lib = Library(library_dir)
     if Path(ref).suffix == ".json" and ref not in lib:
         raise InputError(f"no such motion file (and no library motion of that name in {lib.root})", file=ref)
@@ -93,10 +93,10 @@ def run(args: argparse.Namespace) -> int:
     from retarget.robot import profile_change_note
 
     robot = args.chosen_robot
-    first = _load(args.motion, args.library)
-    second = _load(args.second, args.library) if args.operation == "join" else None
+    first = _load(args.motion, args.library, args.chosen_robot)
+    second = _load(args.second, args.library, args.chosen_robot) if args.operation == "join" else None
     for name, motion in ((args.motion, first), (getattr(args, "second", None), second)):
-        note = None if motion is None else profile_change_note(motion, robot.profile, robot.limits)
+        note = None if motion is None else profile_change_note(motion, robot, robot.limits)
         if note:
             print(f"retarget author: warning: {name}: {note}", file=sys.stderr)
     try:

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.checks.verdict import check
     from retarget.motion.path import load_robot_motion
 
-    motion = load_robot_motion(args.motion)
+    motion = load_robot_motion(args.motion, robot=args.chosen_robot)
     # a gesture file's values are rounded readings: speeds judged robustly to the robot's 0.1 deg
     verdict = check(args.chosen_robot, motion, start=start_pose(args.start))
     if args.json:

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(f"--param must be KEY=VALUE, got {kv!r}")
             k, v = kv.split("=", 1)
             params[k] = v
-        entry = lib.add(args.chosen_robot, args.name, JointPath.load(args.motion), method=args.method,
+        entry = lib.add(args.chosen_robot, args.name, JointPath.load(args.motion, args.chosen_robot), method=args.method,
                         parameters=params, source_demonstration=args.source, overwrite=args.overwrite,
                         force=args.force)
         out = entry.summary()

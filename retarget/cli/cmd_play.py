@@ -77,7 +77,7 @@ def slowed_for_velocity(path, percent: float, velocity_limits):
 def run(args: argparse.Namespace) -> int:
     from retarget.motion.path import load_robot_motion
 
-    return _play(args, load_robot_motion(args.motion), args.chosen_robot)
+    return _play(args, load_robot_motion(args.motion, robot=args.chosen_robot), args.chosen_robot)
 
 
 def _play(args: argparse.Namespace, path, qt) -> int:  # noqa: ANN001 - JointPath, retarget.robot.Robot
@@ -120,7 +120,7 @@ def _play_on(args: argparse.Namespace, path, qt, limits, collision_model, v3) ->
     from retarget.robot import profile_change_note
 
     print(f"check: robot {qt.profile.label()}")
-    note = profile_change_note(path, qt.profile, qt.limits)
+    note = profile_change_note(path, qt, qt.limits)
     if note:
         print(f"check: WARNING {args.motion} {note}")
     # the one verdict, on the motion and the move from home (the move from the measured pose

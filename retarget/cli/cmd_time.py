@@ -77,13 +77,13 @@ def run(args: argparse.Namespace) -> int:
     from retarget.robot import motion_profile, profile_change_note
 
     robot = args.chosen_robot
-    path = JointPath.load(args.motion)
+    path = JointPath.load(args.motion, robot)
     profile = robot.profile  # the chosen robot's; what the motion records is provenance only
     limits = motion_limits(path, robot.limits)  # the robot's limits in the motion's joint order
     notes = []
     made = motion_profile(path)
     if path.is_timed:
-        note = profile_change_note(path, profile, limits)
+        note = profile_change_note(path, robot, limits)
         if note:
             notes.append(f"{args.motion}: {note}; re-timed now")
     elif made is not None and made != profile:  # None: a malformed record (provenance only)

@@ -119,15 +119,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     from retarget.errors import RetargetError
-    from retarget.robot import robot_for, using_context
+    from retarget.robot import robot_for
     from solvers.errors import SolverError
 
     try:
         check_outputs(args)  # before any work: a bad --out must not cost the results
         # the one robot value of the command, handed to it as ``args.chosen_robot`` (the stock V1 if nothing is configured)
         args.chosen_robot = robot_for(robot_profile(args))
-        with using_context(args.chosen_robot):  # DEPRECATED: only for callees not yet given the robot
-            code = int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
         sys.stdout.flush()  # inside the try: a reader that left (``| head``) surfaces here
         return code
     except BrokenPipeError:

@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from retarget.errors import InputError, RetargetError
-from retarget.robot import Robot, takes_robot, using_context
+from retarget.robot import Robot
 
 from retarget.demo.stages import (OUTPUT_FILES, TIMED_METHODS, alg1_stage, demo_checks, execute_stage, figures_stage,
                                   finite, load_stage, map_stage, metrics_stage, scene_stage, time_stage)
@@ -181,7 +181,6 @@ def _prepare_out_dir(out_dir: str | os.PathLike[str]) -> Path:
     return out
 
 
-@takes_robot
 def run_demo(
     robot: Robot,
     recording: str | os.PathLike[str] | None = None,
@@ -222,24 +221,23 @@ def run_demo(
     if max_frames is not None and max_frames < 2:
         raise InputError(f"max_frames must be at least 2, got {max_frames}")
 
-    with using_context(robot):  # DEPRECATED: only for stages whose callees do not take the robot yet
-        with _stage("load", seconds, progress, f"load and clean {src.name}"):
-            demo, cleaning = load_stage(src, max_frames, notes)
-        with _stage("map", seconds, progress, "map and evaluate: linear (calibrated preset) and optimised (collision-aware QP)"):
-            mapped = map_stage(robot, demo, mirror, out, files, notes, neutral_head=neutral_head)
-        with _stage("metrics", seconds, progress, "pose metrics, clearance per frame and solver status"):
-            methods = metrics_stage(mapped)
-        with _stage("alg1", seconds, progress, "execute Alg. 1 (paper PID, simulated 30 Hz servo)"):
-            alg1_stage(mapped, methods, files, out, src, seed)
-        with _stage("time", seconds, progress, f"time under the servo limits ({policy}), transitions from/to home"):
-            timed, reports = time_stage(mapped, policy, methods, files, out, notes)
-        with _stage("execute", seconds, progress, "execute timed motions (PID + velocity feedforward, 30 Hz)"):
-            executions = execute_stage(robot, timed, methods, files, out, seed)
-        with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
-            figures_stage(mapped, timed, reports, executions, files, out, src)
-        with _stage("scene", seconds, progress, "3-D scene (offline MeshCat HTML)" if html else "3-D scene skipped (--no-html)"):
-            if html:
-                scene_stage(mapped, files, out, src)
+    with _stage("load", seconds, progress, f"load and clean {src.name}"):
+        demo, cleaning = load_stage(src, max_frames, notes)
+    with _stage("map", seconds, progress, "map and evaluate: linear (calibrated preset) and optimised (collision-aware QP)"):
+        mapped = map_stage(robot, demo, mirror, out, files, notes, neutral_head=neutral_head)
+    with _stage("metrics", seconds, progress, "pose metrics, clearance per frame and solver status"):
+        methods = metrics_stage(mapped)
+    with _stage("alg1", seconds, progress, "execute Alg. 1 (paper PID, simulated 30 Hz servo)"):
+        alg1_stage(mapped, methods, files, out, src, seed)
+    with _stage("time", seconds, progress, f"time under the servo limits ({policy}), transitions from/to home"):
+        timed, reports = time_stage(mapped, policy, methods, files, out, notes)
+    with _stage("execute", seconds, progress, "execute timed motions (PID + velocity feedforward, 30 Hz)"):
+        executions = execute_stage(robot, timed, methods, files, out, seed)
+    with _stage("figures", seconds, progress, "figures: joint angles and clearance, linear vs optimised"):
+        figures_stage(mapped, timed, reports, executions, files, out, src)
+    with _stage("scene", seconds, progress, "3-D scene (offline MeshCat HTML)" if html else "3-D scene skipped (--no-html)"):
+        if html:
+            scene_stage(mapped, files, out, src)
 
     result = DemoResult(
         out_dir=str(out), recording=str(src), frames=demo.n_frames, duration_s=demo.duration_s,

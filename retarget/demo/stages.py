@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from retarget.robot import Robot, takes_robot
+from retarget.robot import Robot
 from retarget.errors import InputError, VerificationError
 from retarget.evaluation.compare import compare_file
 from retarget.execution.interface import AUTHORS_START_POSE, SimulatedRobot
@@ -52,14 +52,15 @@ def finite(x: Any) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(float(x))
 
 
-def _time_with_transitions(path: Any, policy: str, collision: Any) -> tuple[Any, Any]:
+def _time_with_transitions(path: Any, policy: str, robot: Robot) -> tuple[Any, Any]:
     """Timed motion (collision-safe smoothing), planned transitions from/to home, 5 ms playback:
     :func:`retarget.motion.pipeline.time_pipeline`, as ``retarget time --transitions``.
 
     Returns:
         (timed motion with ``diagnostics["playback"]``, its :class:`~retarget.checks.playback.PlaybackReport`).
     """
-    res = time_pipeline(path, policy=policy, collision_model=collision, transitions=True)
+    res = time_pipeline(path, policy=policy, limits=robot.limits, collision_model=robot.collision_model,
+                        transitions=True)
     return res.motion, res.playback
 
 
@@ -128,7 +129,6 @@ def _available_methods(notes: list[str]) -> list[str]:
     return available
 
 
-@takes_robot
 def map_stage(robot: Robot, demo: Any, mirror: bool, out: Path, files: dict[str, str], notes: list[str], *,
               neutral_head: str | float | None = None) -> Mapped:
     """Map ``demo`` onto ``robot`` with every available method and save the timed methods' motions
@@ -177,10 +177,11 @@ def alg1_stage(mapped: Mapped, methods: dict[str, dict[str, Any]], files: dict[s
               f"mean |error| {lin['alg1_abs_error_deg_mean']:.2f} ± {lin['alg1_abs_error_deg_std']:.2f} deg"))
 
 
-def _timed_metrics(timed: Any, mapped_path: Any, rep: Any) -> dict[str, Any]:
-    """Headline metrics of one timed motion (durations s, clearance m, limit ratios) and its playback ``rep``."""
+def _timed_metrics(timed: Any, mapped_path: Any, rep: Any, robot: Robot) -> dict[str, Any]:
+    """Headline metrics of one timed motion (durations s, clearance m, limit ratios under ``robot``'s
+    limits) and its playback ``rep``."""
     record = timing_of(timed)
-    check = verify_motion(timed)
+    check = verify_motion(timed, robot.limits)
     part = record.motion_part()
     return {
         "timed_collision_samples": rep.collision_samples,
@@ -205,12 +206,12 @@ def time_stage(mapped: Mapped, policy: str, methods: dict[str, dict[str, Any]], 
     reports: dict[str, Any] = {}
     for name in TIMED_METHODS:
         try:
-            timed[name], reports[name] = _time_with_transitions(mapped.paths[name], policy, mapped.robot.collision_model)
+            timed[name], reports[name] = _time_with_transitions(mapped.paths[name], policy, mapped.robot)
             timed[name] = mapped.robot.stamp(timed[name], timed=True)
         except VerificationError as exc:
             raise VerificationError(f"timing the {name} motion: {exc}") from None
         notes += _smoothing_notes(name, timed[name])
-        methods[name].update(_timed_metrics(timed[name], mapped.paths[name], reports[name]))
+        methods[name].update(_timed_metrics(timed[name], mapped.paths[name], reports[name], mapped.robot))
         files[f"{name}_timed"] = str(timed[name].save(out / OUTPUT_FILES[f"{name}_timed"]))
     return timed, reports
 

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from retarget.errors import InputError, RetargetError, UnknownNameError
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.batch.store import decode_evaluations
 from retarget.evaluation.paper import TARGETS_FILE, load_author_targets
 from retarget.mapping import METHODS as REGISTERED, get_method
@@ -116,7 +116,6 @@ def load_recording(path: str, max_frames: int | None = None, column_map: str | N
     return demo
 
 
-@takes_robot
 def compare_file(robot: Robot, source: str | os.PathLike[str] | Any, methods: Sequence[str] = METHODS, *,
                  mirror: bool = False, mode: str = "trajectory", max_frames: int | None = None,
                  return_motions: bool = False, neutral_head: str | float | None = None,
@@ -243,7 +242,6 @@ def split_result(result: Any, path: str) -> PerFileResult:
     return {"file": path, "error": f"per-file comparison returned {type(result).__name__}"}, {}
 
 
-@takes_robot
 def compare_files(
     robot: Robot,
     paths: Iterable[str | os.PathLike[str]],

@@ -269,7 +269,7 @@ def execute_timed(
     start: np.ndarray | None = None,
     settle_s: float = 0.5,
     collision_model: Any | None = None,
-    limits: Any | None = None,
+    limits: Any,
     plot: str | Path | None = None,
     seed: int | None = 0,
 ) -> TimedExecutionResult:
@@ -286,8 +286,8 @@ def execute_timed(
             A start far from it shows the large initial error of a missing transition.
         settle_s: ticks after the end of the motion (the robot catches up).
         collision_model: if given, the motion is playback-checked (≤ 5 ms samples).
-        limits: :class:`retarget.motion.timing.Limits` for position clipping and the check
-            (default: the robot variant's).
+        limits: :class:`retarget.motion.timing.Limits` of the chosen robot (``robot.limits``)
+            for position clipping and the check.
         plot: PNG path for E_t over time (and the clearance curve if checked).
     """
     from retarget.execution.interface import QT_ADVANCED_CONTROL_RATE_HZ, SimulatedRobot

@@ -299,7 +299,7 @@ def export(robot: Robot, motion: JointPath, fmt: str, path: str | Path, *, units
             write_stream(motion, tmp, rate_hz=rate_hz)
         # a gesture file's speeds are judged robustly to the robot's reading resolution (0.1 deg), as
         # every gesture file is (`retarget check`, `gestures check`): its values are rounded
-        back = read_export(tmp, fmt)
+        back = read_export(robot, tmp, fmt)
 
         written = check(robot, back)
         if not written.ok and not force:
@@ -317,10 +317,11 @@ def export(robot: Robot, motion: JointPath, fmt: str, path: str | Path, *, units
     return Exported(path, written, gesture)
 
 
-def read_export(path: str | Path, fmt: str) -> JointPath:
-    """Read any export back into a JointPath (radians)."""
+def read_export(robot: Robot, path: str | Path, fmt: str) -> JointPath:
+    """Read any export back into a JointPath (radians); a gesture file's readings become model
+    angles under ``robot``'s calibration (and its home fills the parts it does not list)."""
     readers = {"json": JointPath.load, "csv": read_csv, "ros": read_ros, "stream": read_stream,
-               "qtrobot-gesture": JointPath.load}
+               "qtrobot-gesture": lambda p: JointPath.load(p, robot)}
     if fmt not in readers:
         raise UnknownNameError("export format", fmt, FORMATS)
     return readers[fmt](path)

@@ -41,7 +41,7 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.motion.path import JointPath
-from retarget.robot import Robot, takes_robot
+from retarget.robot import Robot
 from retarget.checks.playback import check_playback
 
 #: Highest rate tried when the default one's interpolation fails a check, Hz.
@@ -250,7 +250,6 @@ def _from_home(motion: JointPath, robot: Any, collision_model: Any) -> tuple[Joi
     return out, float(out.duration_s - motion.duration_s)
 
 
-@takes_robot
 def export_gesture(robot: Robot, motion: JointPath, path: str | Path, *, name: str | None = None,
                    rate_hz: float = 20.0, tolerance_deg: float = DEFAULT_TOLERANCE_DEG, force: bool = False,
                    collision_model: Any | None = None, start_ns: int | None = None) -> GestureExport:

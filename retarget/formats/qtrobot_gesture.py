@@ -40,7 +40,7 @@ import numpy as np
 
 from retarget.errors import InputError, UnknownNameError
 from retarget.motion.path import JointPath, write_atomic
-from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot
 
 FORMAT = "qtrobot-gesture"
 #: Rate of QTrobot's gesture recorder (97 points over 4.80 s in the published example).
@@ -248,7 +248,6 @@ def read_gesture(path: str | os.PathLike[str]) -> Gesture:
 
 
 # --------------------------------------------------------------------------- to / from JointPath
-@takes_robot
 def to_joint_path(robot: Robot, g: Gesture, *, source: str = "") -> JointPath:
     """The gesture as a motion of all eight joints of ``robot`` (model radians, seconds from 0).
 
@@ -277,7 +276,6 @@ def to_joint_path(robot: Robot, g: Gesture, *, source: str = "") -> JointPath:
                      robot=profile.name, velocity_limits=lim.velocity, acceleration_limits=lim.acceleration)
 
 
-@takes_robot
 def load_gesture_motion(robot: Robot, path: str | os.PathLike[str]) -> JointPath:
     """:func:`read_gesture` + :func:`to_joint_path` (what :meth:`JointPath.load` calls for XML)."""
     return to_joint_path(robot, read_gesture(path), source=str(path))

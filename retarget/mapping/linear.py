@@ -37,7 +37,7 @@ from retarget.errors import InputError, UnknownNameError
 from retarget.execution.limits import joint_limits
 from retarget.mapping.links import prepare
 from retarget.motion.path import JointPath
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.skeleton.demonstration import Demonstration
 
 DEFAULT_PRESET = "calibrated"
@@ -205,7 +205,6 @@ def linear_head(demo: Demonstration, *, model: Any, preset: str | None = None) -
     return out
 
 
-@takes_robot
 def retarget_linear(robot: Robot, demo: Demonstration, *, preset: str | None = None, mirror: bool = False,
                     head_yaw: float = 0.0, ranges_file: str | os.PathLike[str] | None = None,
                     model: Any = None, neutral_head: str | float | None = None) -> JointPath:

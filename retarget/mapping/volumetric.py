@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from retarget.motion.path import JointPath
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.skeleton.demonstration import Demonstration
 
 PUSH_FACTOR = 1.15
@@ -97,7 +97,6 @@ def _solve_hand(kin: Any, q: np.ndarray, frame_index: int, cols: list[int], targ
     return q
 
 
-@takes_robot
 def retarget_linear_volumetric(robot: Robot, demo: Demonstration, *, mirror: bool = False, model: Any = None,
                                volumes: tuple[Volume, ...] = AUTHOR_VOLUMES, **linear_options: Any) -> JointPath:
     """The paper's linear mapping followed by its volumetric hand-collision fix.

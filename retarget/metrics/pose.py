@@ -53,7 +53,7 @@ from retarget.mapping.links import (  # noqa: F401  (re-exported: the metrics' l
     robot_frames,
 )
 from retarget.motion.path import JointPath
-from retarget.robot import new_batch_clearance
+from retarget.robot import clearance_engine
 from retarget.skeleton.demonstration import Demonstration
 from solvers.batch_kinematics import BatchKinematics
 
@@ -115,7 +115,7 @@ def frame_clearance(q: np.ndarray, collision: Any) -> np.ndarray:
     current minimum (see ``solvers.clearance.BatchClearance.clearances``).
     """
     Q = np.atleast_2d(np.asarray(q, dtype=float))
-    batch = new_batch_clearance(collision)
+    batch = clearance_engine(collision)
     if batch is not None:
         return batch.clearances(Q)[0]
     out = np.empty(Q.shape[0])

@@ -53,7 +53,7 @@ def _history(m: JointPath, op: dict[str, Any]) -> list[dict[str, Any]]:
     return list(m.diagnostics.get("authoring", [])) + [op]
 
 
-def _finish(out: JointPath, op: dict[str, Any], parent: JointPath, limits: Limits | None,
+def _finish(out: JointPath, op: dict[str, Any], parent: JointPath, limits: Limits,
             collision_model: Any | None, allow_collision: bool) -> JointPath:
     check = verify_motion(out, limits)
     if not check.ok:
@@ -73,14 +73,14 @@ def _finish(out: JointPath, op: dict[str, Any], parent: JointPath, limits: Limit
     return out
 
 
-def _retime(times: np.ndarray, q: np.ndarray, parent: JointPath, limits: Limits | None) -> JointPath:
+def _retime(times: np.ndarray, q: np.ndarray, parent: JointPath, limits: Limits) -> JointPath:
     """Time samples anew with the demonstrated policy (start and end at rest)."""
     step = max(1, int(round(WAYPOINT_STEP_S / max(np.median(np.diff(times)), 1e-9)))) if times.size > 1 else 1
     idx = np.unique(np.append(np.arange(0, times.size, step), times.size - 1))
     src = JointPath(parent.joint_names, times[idx] - times[0], q[idx], method=parent.method,
                     source=parent.source, robot=parent.robot)
-    # the active robot profile's limits, never the ones the file claims (docs/safety.md)
-    lim = limits if limits is not None else motion_limits(parent)
+    # the chosen robot's limits, never the ones the file claims (docs/safety.md)
+    lim = motion_limits(parent, limits)
     out = time_motion(src, policy="demonstrated", limits=lim, smooth_sigma=0.0, dt=_dt(parent))
     diag = {k: v for k, v in parent.diagnostics.items() if k not in ("timing", "playback")}
     diag["timing"] = out.diagnostics["timing"]
@@ -98,7 +98,7 @@ def _sample(m: JointPath, t: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t, m.times, m.positions[:, j]) for j in range(m.positions.shape[1])])
 
 
-def trim(motion: JointPath, start_s: float, end_s: float, *, limits: Limits | None = None,
+def trim(motion: JointPath, start_s: float, end_s: float, *, limits: Limits,
          collision_model: Any | None = None, allow_collision: bool = False) -> JointPath:
     """The part of ``motion`` between ``start_s`` and ``end_s`` (s from its start), re-timed."""
     _require_timed(motion)
@@ -120,13 +120,13 @@ def segment(motion: JointPath, cut_times_s: Sequence[float], **kwargs: Any) -> l
     return [trim(motion, a, b, **kwargs) for a, b in zip(edges[:-1], edges[1:]) if b - a > 1e-6]
 
 
-def join(first: JointPath, second: JointPath, *, limits: Limits | None = None, collision_model: Any | None = None,
+def join(first: JointPath, second: JointPath, *, limits: Limits, collision_model: Any | None = None,
          allow_collision: bool = False, speed_fraction: float = 0.5) -> JointPath:
     """``first``, a safe transition from its last frame to ``second``'s first, then ``second``."""
     _require_timed(first)
     _require_timed(second)
     second = second.reordered(first.joint_names)
-    lim = limits if limits is not None else motion_limits(first)  # the active profile's (docs/safety.md)
+    lim = motion_limits(first, limits)  # the chosen robot's (docs/safety.md)
     # planned: a route through safe intermediate poses where the straight move collides
     tr = transition(first.positions[-1], second.positions[0], joint_names=first.joint_names, limits=lim,
                     robot=first.robot, collision_model=collision_model, speed_fraction=speed_fraction)
@@ -147,7 +147,7 @@ def loop(motion: JointPath, repeats: int = 2, **kwargs: Any) -> JointPath:
     return out.replace(diagnostics=diag)
 
 
-def speed_scale(motion: JointPath, factor: float, *, limits: Limits | None = None,
+def speed_scale(motion: JointPath, factor: float, *, limits: Limits,
                 collision_model: Any | None = None, allow_collision: bool = False) -> JointPath:
     """Play ``factor`` times as fast (``factor < 1``: slower), slowed where the servos cannot follow."""
     _require_timed(motion)
@@ -173,7 +173,7 @@ def _speed_reason(out: JointPath, factor: float, achieved: float) -> str:
             "(the motion already runs at the limits there)")
 
 
-def mirror(motion: JointPath, *, limits: Limits | None = None, collision_model: Any | None = None,
+def mirror(motion: JointPath, *, limits: Limits, collision_model: Any | None = None,
            allow_collision: bool = False) -> JointPath:
     """Left and right arms swapped (shoulder pitch sign flipped: QTrobot's pitch signs are mirrored),
     head yaw negated. Re-timed only if the mirrored limits differ."""

@@ -45,8 +45,8 @@ class JointPath:
         diagnostics: per-method facts (clipped values, solve status per frame...),
             JSON-serialisable.
         source: recording the motion came from ("" if none).
-        robot: robot the motion was made for, e.g. ``"qtrobot-v2"`` (default: the active
-            :class:`retarget.robot.RobotProfile`'s name; files without the key are V1).
+        robot: name of the robot the motion was made for, e.g. ``"qtrobot-v2"`` (a record:
+            what a Robot writes is stamped with its name; files without the key are V1).
         velocity_limits / acceleration_limits: per joint (rad/s, rad/s^2) the
             motion was timed under, or None if it has not been timed.
         labels: per-frame labels (e.g. key poses), or None.
@@ -173,7 +173,10 @@ class JointPath:
         if raw.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"<"):  # QTrobot gesture XML (retarget.formats.qtrobot_gesture)
             from retarget.formats.qtrobot_gesture import load_gesture_motion
 
-            return load_gesture_motion(path) if robot is None else load_gesture_motion(robot, path)
+            if robot is None:  # its readings mean model angles only under one robot's calibration
+                raise InputError("a QTrobot gesture XML is read for a chosen robot (its calibration and home): "
+                                 "pass robot=", file=str(path))
+            return load_gesture_motion(robot, path)
         d = parse_json(raw, file=str(path))
         return cls.from_dict(d, file=str(path))
 

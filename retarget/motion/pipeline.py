@@ -42,7 +42,7 @@ class PipelineResult:
         return timing_of(self.motion)
 
 
-def time_pipeline(path: JointPath, *, policy: str = "optimal", limits: Any | None = None, dt: float = 0.005,
+def time_pipeline(path: JointPath, *, policy: str = "optimal", limits: Any, dt: float = 0.005,
                   smooth_sigma: float = 2.0, collision_model: Any | None = None, transitions: bool = False,
                   start: np.ndarray | None = None, end: np.ndarray | None | bool = None,
                   speed_fraction: float = 1.0, edit: Any | None = None,

@@ -40,43 +40,36 @@ INTERPOLATION_RULE = (
 )
 
 #: Per-joint limits in ``names`` order (positions rad, velocity rad/s, acceleration
-#: rad/s^2): the robot model's type, so limits from :func:`retarget.robot.load_limits`
+#: rad/s^2): the robot model's type, so a robot's limits (``Robot.limits``)
 #: pass through unchanged. Construction validates (finite, lower < upper, speeds > 0).
 Limits = JointLimits
 
 
-def robot_limits(variant: str | None = None) -> Limits:
-    """Servo limits of a robot variant (default: the active robot context's), QT_JOINT_NAMES order."""
-    from retarget.robot import load_limits
-
-    return load_limits(variant)
-
-
 def home(joint_names: Sequence[str] = QT_JOINT_NAMES) -> np.ndarray:
-    """:func:`retarget.robot.home_pose` (arms down, radians) in ``joint_names`` order."""
-    from retarget.robot import home_pose
+    """QTrobot's home pose (arms down, radians; ``poses.yaml``, the same for every profile) in
+    ``joint_names`` order."""
+    from retarget.robot import named_pose
 
-    q = dict(zip(QT_JOINT_NAMES, np.asarray(home_pose(), dtype=float)))
+    q = dict(zip(QT_JOINT_NAMES, named_pose("home")))
     try:
         return np.array([q[n] for n in joint_names])
     except KeyError as exc:
         raise VerificationError(f"no home angle for joint {exc}; valid: {', '.join(QT_JOINT_NAMES)}") from None
 
 
-def motion_limits(path: JointPath, limits: Limits | None = None) -> Limits:
-    """``limits`` in the motion's joint order; default: the active robot context's limits
-    (:func:`retarget.robot.load_limits`), never limits the motion file records.
+def motion_limits(path: JointPath, limits: Limits) -> Limits:
+    """``limits`` (the chosen robot's, e.g. ``robot.limits``) in the motion's joint order; never
+    limits the motion file records (docs/safety.md).
 
     Raises:
         VerificationError: the limits lack a joint of the motion (the message lists theirs).
     """
-    if limits is None:
-        limits = robot_limits()
-    lim = limits
+    if limits is None:  # a caller bug, not an input: there is no default robot
+        raise TypeError("motion_limits needs the robot's limits (robot.limits), got None")
     try:
-        return lim.reordered(path.joint_names)
+        return limits.reordered(path.joint_names)
     except SolverUnknownNameError as exc:
-        raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(lim.names)}") from None
+        raise VerificationError(f"limits lack a joint ({exc.name!r}); have: {', '.join(limits.names)}") from None
 
 
 def _guard_size(path: JointPath, dt: float, duration_s: float | None = None) -> None:
@@ -124,7 +117,7 @@ def time_motion(
     path: JointPath,
     *,
     policy: str = "optimal",
-    limits: Limits | None = None,
+    limits: Limits,
     dt: float = 0.005,
     smooth_sigma: float = 2.0,
     collision_model: Any | None = None,
@@ -136,7 +129,7 @@ def time_motion(
             ``times`` are the human's timing.
         policy: ``"optimal"`` (shortest time) or ``"demonstrated"`` (the performer's speed
             wherever the servos can follow it, slowed only where they cannot).
-        limits: per-joint limits; default: the robot profile's (:func:`motion_limits`).
+        limits: per-joint limits of the chosen robot (``robot.limits``; any joint order).
         dt: sampling step (s) of the stored samples, <= the control period.
         smooth_sigma: Gaussian smoothing (frames) before timing; recordings are noisy and
             every wiggle costs a slow-down (on ../shared data, sigma 2 makes optimal
@@ -150,7 +143,7 @@ def time_motion(
                         collision_model=collision_model)[0]
 
 
-def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits | None = None, dt: float = 0.005,
+def time_checked(path: JointPath, *, policy: str = "optimal", limits: Limits, dt: float = 0.005,
                  smooth_sigma: float = 2.0, collision_model: Any | None = None):
     """:func:`time_motion`, also returning the 5 ms playback report (None without a model).
 
@@ -411,11 +404,11 @@ def _time_once(path: JointPath, policy: str, lim: Limits, dt: float, smooth_sigm
     return _timed_path(path, timed, dt, lim, smooth_sigma, notes)
 
 
-def verify_motion(path: JointPath, limits: Limits | None = None):
+def verify_motion(path: JointPath, limits: Limits):
     """Re-verify a timed motion from its samples -> :class:`solvers.timing.TimingCheck`.
 
-    All limits (position, velocity, acceleration) come from ``limits`` (default: the active
-    robot context's), never from the limits the motion file claims (docs/safety.md).
+    All limits (position, velocity, acceleration) come from ``limits`` (the chosen robot's),
+    never from the limits the motion file claims (docs/safety.md).
     """
     from solvers.timing import verify_samples
 

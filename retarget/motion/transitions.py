@@ -39,7 +39,7 @@ TWO_VIA_BEAM = 12
 
 
 def transition(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: Sequence[str] = QT_JOINT_NAMES,
-               limits: Limits | None = None, dt: float = 0.005, speed_fraction: float = 1.0,
+               limits: Limits, dt: float = 0.005, speed_fraction: float = 1.0,
                robot: str = "qtrobot-v1", collision_model: Any | None = None) -> JointPath:
     """A timed move from rest to rest, at ``speed_fraction`` of the limits (see :func:`plan_transition`)."""
     return plan_transition(q_from, q_to, joint_names=joint_names, limits=limits, dt=dt,
@@ -47,7 +47,7 @@ def transition(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: Sequence[st
 
 
 def plan_transition(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: Sequence[str] = QT_JOINT_NAMES,
-                    limits: Limits | None = None, dt: float = 0.005, speed_fraction: float = 1.0,
+                    limits: Limits, dt: float = 0.005, speed_fraction: float = 1.0,
                     robot: str = "qtrobot-v1", collision_model: Any | None = None):
     """``(move, playback report or None)``: the straight move, or a planned collision-free route.
 
@@ -84,7 +84,7 @@ def plan_transition(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: Sequen
         f"t={t:.3f} s) and no route through home or up to two intermediate poses is free")
 
 
-def _straight_move(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: tuple[str, ...], limits: Limits | None,
+def _straight_move(q_from: np.ndarray, q_to: np.ndarray, *, joint_names: tuple[str, ...], limits: Limits,
                    dt: float, speed_fraction: float, robot: str) -> JointPath:
     base = JointPath(joint_names, np.array([0.0, 1.0]), np.vstack([q_from, q_to]), method="transition", robot=robot)
     lim = motion_limits(base, limits)
@@ -190,9 +190,9 @@ def _legs_clear(batch: Any, A: np.ndarray, B: np.ndarray, exempt_start: bool, ex
 
 def _routes(q_from: np.ndarray, q_to: np.ndarray, names: tuple[str, ...], lim: Limits, collision_model: Any):
     """Via-pose lists of collision-free routes (geometric check), shortest first; one via, then two."""
-    from retarget.robot import new_batch_clearance
+    from retarget.robot import clearance_engine
 
-    batch = new_batch_clearance(collision_model, names)
+    batch = clearance_engine(collision_model, names)
     if batch is None:  # a stand-in model: only the route through home
         if not (np.allclose(q_from, home(names)) or np.allclose(q_to, home(names))):
             yield [home(names)]
@@ -229,7 +229,7 @@ def _routes(q_from: np.ndarray, q_to: np.ndarray, names: tuple[str, ...], lim: L
 
 # --------------------------------------------------------------------------- bracketing
 def bracket(motion: JointPath, *, start: np.ndarray | None = None, end: np.ndarray | None | bool = None,
-            limits: Limits | None = None, collision_model: Any | None = None, speed_fraction: float = 1.0,
+            limits: Limits, collision_model: Any | None = None, speed_fraction: float = 1.0,
             motion_report: Any | None = None):
     """``motion`` (timed) bracketed by moves from ``start`` (default home) and back to ``end``
     (default home; ``False``: none). Returns ``(motion, joined playback report or None)``.
@@ -305,7 +305,7 @@ def _why(part: JointPath, motion: JointPath, rec: Any) -> str:
 
 
 def with_transitions(motion: JointPath, *, start: np.ndarray | None = None, end: np.ndarray | None | bool = None,
-                     limits: Limits | None = None, collision_model: Any | None = None,
+                     limits: Limits, collision_model: Any | None = None,
                      speed_fraction: float = 1.0) -> JointPath:
     """:func:`bracket` without the report: ``motion`` from ``start`` (default home) and back
     to ``end`` (default home; ``False`` for none), verified; only the added moves are
@@ -314,7 +314,7 @@ def with_transitions(motion: JointPath, *, start: np.ndarray | None = None, end:
                    speed_fraction=speed_fraction)[0]
 
 
-def time_key_poses(poses: JointPath, *, hold_s: float = 1.0, limits: Limits | None = None, dt: float = 0.005,
+def time_key_poses(poses: JointPath, *, hold_s: float = 1.0, limits: Limits, dt: float = 0.005,
                    collision_model: Any | None = None, speed_fraction: float = 1.0, progress: Any | None = None):
     """Independent key poses (e.g. one per person) timed as a sequence: from home to each pose
     in turn (a planned transition, :func:`plan_transition`), holding each ``hold_s`` seconds,

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -167,11 +166,7 @@ class Robot:
     """
 
     profile: RobotProfile = dataclasses.field(default_factory=lambda: RobotProfile())
-    #: clearance engines by joint order (:meth:`batch_clearance`); not part of the value
-    _clearances: dict = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
-    _lock: Any = dataclasses.field(default_factory=threading.Lock, init=False, repr=False, compare=False)
-
-    def __reduce__(self):  # noqa: ANN204 - the profile is the value; locks and models are rebuilt
+    def __reduce__(self):  # noqa: ANN204 - the profile is the value; models are rebuilt
         return (type(self), (self.profile,))
 
     @functools.cached_property
@@ -189,22 +184,8 @@ class Robot:
     def batch_clearance(self, joint_names: tuple[str, ...] = QT_JOINT_NAMES):  # noqa: ANN201
         """The one :class:`solvers.clearance.BatchClearance` of :attr:`collision_model` for
         configurations in ``joint_names`` order, built on first use and then shared by playback,
-        transitions, pose metrics and the ROS send checks."""
-        collision_model = self.collision_model
-        names = tuple(joint_names)
-        with self._lock:  # studio jobs run in threads: build each one once
-            batch = self._clearances.get(names)
-            if batch is None:
-                batch = self._clearances[names] = new_batch_clearance(collision_model, names)
-            return batch
-
-    def clearance_engine(self, collision_model: Any = None, joint_names: tuple[str, ...] = QT_JOINT_NAMES):  # noqa: ANN201
-        """:meth:`batch_clearance` for this robot's collision model (``collision_model`` None or
-        :attr:`collision_model`); for any other (a test's stand-in) a fresh engine, or None if it
-        is not a ``solvers.collision.CollisionModel``."""
-        if collision_model is None or collision_model is self.__dict__.get("collision_model"):
-            return self.batch_clearance(joint_names)
-        return new_batch_clearance(collision_model, joint_names)
+        transitions, pose metrics and the ROS send checks (the collision model owns it)."""
+        return self.collision_model.batch_clearance(tuple(joint_names))
 
     def limits_under(self, calibration: Any):  # noqa: ANN201 - solvers.robot_model.JointLimits
         """This robot's variant and limits file under another ``calibration`` (a YAML path or
@@ -278,17 +259,14 @@ def motion_profile(path: Any) -> RobotProfile | None:
         return None
 
 
-def profile_change_note(path: Any, robot: "Robot | RobotProfile", limits=None) -> str | None:  # noqa: ANN001
+def profile_change_note(path: Any, robot: Robot, limits=None) -> str | None:  # noqa: ANN001
     """A sentence if the timed motion ``path`` is re-verified under other limits than it was timed under.
 
     Compares the recorded profile and the stored velocity/acceleration limits with ``robot``'s
     (its limits, or ``limits`` if given). None when they agree or the motion is not timed.
-    (A bare RobotProfile is still accepted while callers move to passing the Robot.)
     """
     import numpy as np
 
-    if isinstance(robot, RobotProfile):
-        robot = _legacy_robot(robot)
     profile = robot.profile
     if getattr(path, "velocity_limits", None) is None or getattr(path, "acceleration_limits", None) is None:
         return None
@@ -351,18 +329,16 @@ def collision_model_for(model):  # noqa: ANN001, ANN201 - solvers.collision.Coll
     return CollisionModel(model, urdf_path(), description_dir() / COLLISION_FILE)
 
 
-def new_batch_clearance(collision_model: Any, joint_names: tuple[str, ...] | None = None):  # noqa: ANN201
-    """A new :class:`solvers.clearance.BatchClearance` of ``collision_model`` (joints in
-    ``joint_names`` order; default: the collision model's own order), or None for stand-ins
-    that are not a ``solvers.collision.CollisionModel`` (no ``geometries`` / Pinocchio model).
-    A robot's own is :meth:`Robot.batch_clearance` (built once); this is for other models."""
-    from solvers.clearance import BatchClearance
-
+def clearance_engine(collision_model: Any, joint_names: tuple[str, ...] | None = None):  # noqa: ANN201
+    """``collision_model``'s own shared :class:`solvers.clearance.BatchClearance` for joints in
+    ``joint_names`` order (default: the collision model's order; see
+    ``solvers.collision.CollisionModel.batch_clearance``), or None for stand-ins that are not a
+    ``solvers.collision.CollisionModel`` (they are queried one configuration at a time)."""
     kinematics = getattr(collision_model, "model", None)
-    if not (hasattr(collision_model, "geometries") and hasattr(kinematics, "pinocchio_model")):
+    engine = getattr(collision_model, "batch_clearance", None)
+    if engine is None or not (hasattr(collision_model, "geometries") and hasattr(kinematics, "pinocchio_model")):
         return None
-    names = tuple(joint_names or kinematics.joint_names)
-    return BatchClearance(collision_model, names, kinematics.pinocchio_model)
+    return engine(tuple(joint_names or kinematics.joint_names))
 
 
 def named_pose(name: str):
@@ -413,101 +389,3 @@ def _read_poses() -> dict[str, tuple[float, ...]]:
                 raise DescriptionError(f"{path}: poses.{name}.{joint} must be a finite number")
         poses[str(name)] = tuple(float(joints.get(j, 0.0)) * factor for j in QT_JOINT_NAMES)
     return poses
-
-
-# --------------------------------------------------------------------------- DEPRECATED ambient robot
-# DEPRECATED (issue 20): the ambient robot below (a ContextVar and argument-less accessors) stays
-# only while some callers do not yet take a Robot argument; new code never calls any of it.
-import contextlib  # noqa: E402
-import contextvars  # noqa: E402
-from collections.abc import Iterator  # noqa: E402
-
-_ACTIVE: contextvars.ContextVar["Robot | None"] = contextvars.ContextVar("retarget_robot", default=None)
-_LEGACY: dict = {}
-
-
-def _legacy_robot(profile: RobotProfile) -> Robot:
-    """One Robot per profile and file state, for the deprecated accessors only."""
-    current = _ACTIVE.get()
-    if current is not None and current.profile == profile:
-        return current
-    if profile.limits is None and profile.calibration is None:
-        return stock_robot(profile.variant)
-    key = (profile, _file_key(profile.limits), _file_key(profile.calibration))
-    robot = _LEGACY.get(key)
-    if robot is None:
-        robot = _LEGACY[key] = Robot(profile)
-    return robot
-
-
-def _file_key(path) -> Any:  # noqa: ANN001
-    if path is None:
-        return None
-    p = Path(path).resolve()
-    try:
-        return (str(p), p.stat().st_mtime_ns)  # an edited file is read again
-    except OSError:
-        return (str(p), None)
-
-
-@contextlib.contextmanager
-def using_context(context: Robot) -> Iterator[Robot]:
-    token = _ACTIVE.set(context)
-    try:
-        yield context
-    finally:
-        _ACTIVE.reset(token)
-
-
-def takes_robot(func):  # noqa: ANN001, ANN201
-    """Let ``func(robot, ...)`` still be called the old way, without the Robot first (then
-    ``robot=`` or the old ``profile=`` keyword, else the ambient one), while its last callers move over."""
-    @functools.wraps(func)
-    def shim(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
-        if args and isinstance(args[0], Robot):
-            return func(*args, **kwargs)
-        robot, profile = kwargs.pop("robot", None), kwargs.pop("profile", None)
-        if robot is None:
-            robot = _legacy_robot(profile) if profile is not None else active_context()
-        return func(robot, *args, **kwargs)
-
-    return shim
-
-
-def active_context() -> Robot:
-    ctx = _ACTIVE.get()
-    return ctx if ctx is not None else _legacy_robot(RobotProfile.from_env() or RobotProfile())
-
-
-def load_limits(variant: str | None = None):  # noqa: ANN201
-    return active_context().limits if variant is None else stock_robot(variant).limits
-
-
-def load_model(variant: str | None = None):  # noqa: ANN201
-    return active_context().model if variant is None else stock_robot(variant).model
-
-
-def load_collision_model(model=None):  # noqa: ANN001, ANN201
-    if model is None:
-        return active_context().collision_model
-    for robot in _known_robots():
-        if robot.__dict__.get("model") is model:
-            return robot.collision_model
-    return collision_model_for(model)
-
-
-def _known_robots() -> list[Robot]:
-    robots = [r for r in (_ACTIVE.get(),) if r is not None]
-    robots += list(_STOCK.values())
-    return robots + list(_LEGACY.values())
-
-
-def batch_clearance(collision_model: Any, joint_names: tuple[str, ...] | None = None):  # noqa: ANN201
-    for robot in _known_robots():
-        if robot.__dict__.get("collision_model") is collision_model:
-            return robot.batch_clearance(tuple(joint_names or QT_JOINT_NAMES))
-    return new_batch_clearance(collision_model, joint_names)
-
-
-def home_pose():  # noqa: ANN201
-    return active_context().home.copy()

@@ -96,7 +96,6 @@ def map_demonstration(robot: Any, demo: Any, linear: dict | None, optimised: dic
     if not linear and not optimised:
         raise InputError("choose at least one mapping: linear and/or optimised")
     model, cm = robot.model, robot.collision_model
-    profile = robot.profile
     motions: dict[str, JointPath] = {}
     evaluations: dict[str, Any] = {}
     runs = []
@@ -111,7 +110,7 @@ def map_demonstration(robot: Any, demo: Any, linear: dict | None, optimised: dic
         runs.append(("optimised", opts))
     for k, (name, opts) in enumerate(runs):
         report(0.05 + 0.8 * k / len(runs), f"mapping: {name}")
-        path = profile.stamp(get_method(name)(demo, **opts))
+        path = robot.stamp(get_method(name)(robot, demo, **opts))
         report(0.05 + 0.8 * (k + 0.7) / len(runs), f"evaluating: {name}")
         ev = evaluate(demo, path, model=model, collision=cm, mirror=opts["mirror"])
         motions[name] = path

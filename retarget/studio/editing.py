@@ -254,7 +254,7 @@ def _resolve(session: Any, cur: Any, a: float, b: float, report: Any) -> Any:
     mirror = any(bool((e.get("options") or {}).get("mirror")) for e in session.evaluations.values())
     report(0.2, f"re-solving {a:.2f}-{b:.2f} s against the margins (optimised, streaming)")
     robot = session.robot
-    solved = get_method("optimised")(demo.select_frames(sl), mode="streaming", model=robot.model,
+    solved = get_method("optimised")(robot, demo.select_frames(sl), mode="streaming", model=robot.model,
                                      collision=robot.collision_model, mirror=mirror)
     new = solved.reordered(m.joint_names).positions
     n = new.shape[0]
@@ -286,7 +286,7 @@ def _resolve_timed(session: Any, cur: Any, a: float, b: float, report: Any) -> A
         raise InputError(f"the performer has fewer than 3 frames in [{a:.2f}, {b:.2f}] s: widen the stretch")
     mirror = any(bool((e.get("options") or {}).get("mirror")) for e in session.evaluations.values())
     report(0.2, f"re-solving {a:.2f}-{b:.2f} s against the margins (optimised, streaming)")
-    solved = get_method("optimised")(demo.select_frames(idx), mode="streaming", model=robot.model,
+    solved = get_method("optimised")(robot, demo.select_frames(idx), mode="streaming", model=robot.model,
                                      collision=robot.collision_model, mirror=mirror)
     new = solved.reordered(m.joint_names).positions
     at = td[idx]

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from retarget.robot import Robot, takes_robot
+from retarget.robot import Robot
 from retarget.evaluation.compare import compare_files
 from retarget.motion.path import jsonable, write_atomic
 
@@ -43,7 +43,6 @@ def method_metrics(entry: Mapping[str, Any], method: str) -> dict[str, Any]:
     return dict(m) if isinstance(m, Mapping) and not entry.get("error") else {}
 
 
-@takes_robot
 def compare_many(
     robot: Robot,
     paths: Iterable[str | os.PathLike[str]],

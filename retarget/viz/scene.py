@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from retarget.errors import UnknownNameError
-from retarget.robot import Robot, collision_model_for, description_dir, takes_robot
+from retarget.robot import Robot, collision_model_for, description_dir
 from retarget.viz.animation import AnimationTracks, playback_times, resample_rows, rotation_y_to
 from retarget.viz.shapes import Shape, load_shapes
 from retarget.motion.path import write_atomic
@@ -403,7 +403,6 @@ def _stage_commands() -> list[dict[str, Any]]:
     ]
 
 
-@takes_robot
 def build_scene(
     robot: Robot,
     motion: JointPath,

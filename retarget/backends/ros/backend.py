@@ -38,7 +38,7 @@ import numpy as np
 
 from retarget.errors import RetargetError, UnknownNameError, VerificationError
 from retarget.motion.path import write_atomic
-from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, active_context, load_calibration
+from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, load_calibration
 from retarget.backends.ros.limits import CommandLimits, command_limits
 from retarget.backends.ros.messages import part_commands_deg
 
@@ -174,14 +174,6 @@ class WireCalibration:
                 "clipped_at_measured_stops": self.clipped_at_stops}
 
 
-def _chosen(robot: Robot | None) -> Robot:
-    """``robot``; None: the deprecated ambient robot, only while the last callers move to passing one."""
-    if robot is not None:
-        return robot
-
-    return active_context()
-
-
 def _calibration(robot: Robot, calibration: Any) -> Any:
     """``calibration`` if given (a test's), else the robot's (None: identity)."""
     return robot.calibration if calibration is None else calibration
@@ -200,15 +192,9 @@ def _calibrated_limits(robot: Robot, limits: CommandLimits | None, calibration: 
 _DEFAULT_COLLISION: Any = "robot"
 
 
-def _collision_of(robot: Any, collision_model: Any) -> Any:
-    """The gate's collision model: the one given, else ``robot``'s, else the robot profile's."""
-    if collision_model is not _DEFAULT_COLLISION:
-        return collision_model
-    if robot is not None:
-        return robot.collision_model
-    from retarget.backends.ros.player import default_collision_model
-
-    return default_collision_model()
+def _collision_of(robot: Robot, collision_model: Any) -> Any:
+    """The gate's collision model: the one given (None: unchecked), else ``robot``'s."""
+    return robot.collision_model if collision_model is _DEFAULT_COLLISION else collision_model
 
 
 # ------------------------------------------------------------------ dry run
@@ -229,11 +215,10 @@ class DryRunRobot:
 
     def __init__(
         self, initial: Sequence[float], *, limits: CommandLimits | None = None, control_rate_hz: float = 30.0,
-        calibration: Any = None, robot: Any = None, collision_model: Any = _DEFAULT_COLLISION,
+        calibration: Any = None, robot: Robot, collision_model: Any = _DEFAULT_COLLISION,
     ) -> None:
         from retarget.backends.gate import SendGate
 
-        robot = _chosen(robot)
         calibration = _calibration(robot, calibration)
         self.wire = WireCalibration(calibration)
         self.limits = _calibrated_limits(robot, limits, calibration)
@@ -331,8 +316,8 @@ class RosRobot:
         connect_timeout: seconds to wait for the first joint state and for
             the command topics' subscribers.
         control_rate_hz: rate :meth:`tick` paces the caller to (commands per second).
-        robot: the chosen :class:`retarget.robot.Robot` (the gate's collision model; default the
-            profile's).
+        robot: the chosen :class:`retarget.robot.Robot` (limits, calibration, home, the gate's
+            collision model).
         claim: take the one claim on the ROS master (:func:`~retarget.backends.gate.claim_robot`);
             False only for an observer that shares a robot with a player (tests).
         allow_servo_steps: the gate accepts servo-speed steps (``robot measure-limits`` only).
@@ -360,7 +345,7 @@ class RosRobot:
         connect_timeout: float = 5.0,
         wait_for_subscribers: bool = True,
         calibration: Any = None,
-        robot: Any = None,
+        robot: Robot,
         collision_model: Any = _DEFAULT_COLLISION,
         claim: bool = True,
         allow_servo_steps: bool = False,
@@ -385,7 +370,6 @@ class RosRobot:
         self.rospy = rospy = import_rospy()
         Float64MultiArray, JointState = std_msgs()
         self._Float64MultiArray = Float64MultiArray
-        robot = _chosen(robot)
         calibration = _calibration(robot, calibration)
         self.wire = WireCalibration(calibration)
         self.limits = _calibrated_limits(robot, limits, calibration)
@@ -430,10 +414,8 @@ class RosRobot:
         if wait_for_subscribers:
             self._wait_for_subscribers(wire_out)
         self._wire_out = wire_out.last  # what went on the wire last (readings, rad), for last_wire
-        from retarget.robot import named_pose
-
         #: the pose the home service moves to (model angles)
-        self.home_pose = np.asarray(robot.home if robot is not None else named_pose("home"), dtype=float)
+        self.home_pose = np.asarray(robot.home, dtype=float)
         self.gate = SendGate(robot, wire_out, limits=self.limits, collision_model=_collision_of(robot, collision_model),
                              rate_hz=control_rate_hz, clock=time.monotonic,
                              reader=lambda: (self.read(), self.state_age_s()),

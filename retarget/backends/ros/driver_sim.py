@@ -27,18 +27,13 @@ from typing import IO, Any
 
 import numpy as np
 
-from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, RobotProfile, active_context, robot_for
+from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, RobotProfile, robot_for
 from retarget.backends.ros.limits import CommandLimits, command_limits
 from retarget.backends.ros.backend import WireCalibration, _calibrated_limits
 from retarget.execution.servo import ServoConfig, ServoModel
 
-def home_pose(robot: Robot | None = None) -> np.ndarray:
-    """``robot``'s home pose (radians, QT_JOINT_NAMES order), a fresh copy.
-
-    (None: the deprecated ambient robot, only while the last callers move to passing one.)
-    """
-    if robot is None:
-        robot = active_context()
+def home_pose(robot: Robot) -> np.ndarray:
+    """``robot``'s home pose (radians, QT_JOINT_NAMES order), a fresh copy."""
     return robot.home.copy()
 
 

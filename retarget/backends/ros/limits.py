@@ -17,13 +17,6 @@ if TYPE_CHECKING:
 __all__ = ["CommandLimits", "command_limits"]
 
 
-def command_limits(robot: Robot | None = None) -> CommandLimits:
-    """``robot``'s limits in ``QT_JOINT_NAMES`` order.
-
-    (None: the deprecated ambient robot, only while the last callers move to passing one.)
-    """
-    if robot is None:
-        from retarget.robot import active_context
-
-        robot = active_context()
+def command_limits(robot: Robot) -> CommandLimits:
+    """``robot``'s limits in ``QT_JOINT_NAMES`` order."""
     return robot.limits.reordered(QT_JOINT_NAMES)

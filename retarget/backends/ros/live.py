@@ -29,7 +29,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from retarget.errors import InputError, UnknownNameError
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.execution.tracking import StopMotion
 from retarget.backends.ros.limits import CommandLimits
 from retarget.backends.ros.safety import Watchdog, WatchdogConfig
@@ -257,7 +257,6 @@ LIVE_METHODS: dict[str, str] = {
 }
 
 
-@takes_robot
 def make_retargeter(robot: Robot, method: str = "linear", limits: CommandLimits | None = None, *,
                     collision: bool = True, neutral_head: str | float | None = None) -> tuple[StreamingRetargeter, str]:
     """A streaming retargeter by name (see :data:`LIVE_METHODS`) for ``robot``, wrapped in a

@@ -54,26 +54,14 @@ class PidGains:
 ClearanceFn = Callable[[np.ndarray], "tuple[float, str]"]
 
 
-def default_collision_model(variant: str | None = None) -> Any | None:
-    """The robot's ``solvers.collision.CollisionModel`` (default variant: the active robot
-    profile's), or None if it is not installed."""
-    try:
-        from retarget.robot import load_collision_model, load_model  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    if variant is None:  # the context's: playback and the send checks share its batch clearance
-        return load_collision_model()
-    return load_collision_model(load_model(variant=variant))
-
-
 class ModelClearance:
     """``q -> (clearance m, pair)`` of a collision model, with :meth:`batch` for many at once."""
 
     def __init__(self, collision_model: Any) -> None:
-        from retarget.backends.ros.limits import command_limits
         from retarget.backends.ros.safety import SendChecker
 
-        self.checker = SendChecker(command_limits(), collision_model)
+        # only clearances are asked of it: the limits are the collision model's own kinematics'
+        self.checker = SendChecker(collision_model.model.limits.reordered(QT_JOINT_NAMES), collision_model)
 
     def batch(self, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
         return self.checker.clearances(Q)
@@ -83,10 +71,9 @@ class ModelClearance:
         return float(c[0]), pairs[0]
 
 
-def model_clearance(variant: str | None = None, collision_model: Any | None = None) -> ModelClearance | None:
-    """``q -> (clearance m, pair)`` from ``collision_model`` (default: the robot's), or None if none is installed."""
-    cm = collision_model if collision_model is not None else default_collision_model(variant)
-    return None if cm is None else ModelClearance(cm)
+def model_clearance(collision_model: Any) -> ModelClearance:
+    """``q -> (clearance m, pair)`` of ``collision_model`` (e.g. ``robot.collision_model``)."""
+    return ModelClearance(collision_model)
 
 
 def _batch_clearance(clearance: ClearanceFn, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
@@ -420,10 +407,17 @@ def play(
 
     from retarget.backends.gate import GatedRobot
 
-    limits = limits or command_limits()
+    gate = getattr(robot, "gate", None)  # a gated device was built for the chosen robot: its limits and model
+    if limits is None:
+        if gate is None:
+            raise TypeError("play needs the robot's limits (limits=robot.limits) for a device without a send gate")
+        limits = gate.limits
     rate_hz = float(robot.control_rate_hz)
     if collision_model is _DEFAULT:
-        collision_model = default_collision_model()
+        if gate is None:
+            raise TypeError("play needs collision_model= (robot.collision_model, or None for unchecked) "
+                            "for a device without a send gate")
+        collision_model = gate.collision_model
     if getattr(robot, "gate", None) is None:  # every command passes one gate, whatever the robot
         robot = GatedRobot(robot, limits=limits, collision_model=collision_model)
     checker = SendChecker(limits, collision_model)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from retarget.execution.tracking import StopMotion
-from retarget.robot import QT_JOINT_NAMES, Robot, new_batch_clearance
+from retarget.robot import QT_JOINT_NAMES, Robot, clearance_engine
 from retarget.backends.ros.limits import CommandLimits
 from retarget.errors import VerificationError
 
@@ -113,7 +113,7 @@ class SendChecker:
         velocity_tolerance: commands may ask this multiple of the velocity limits (timed
             motions are verified to 1.05).
         clearance: the batch clearance engine of ``collision_model`` (``robot.batch_clearance()``,
-            shared with playback); None: a new one (None too for stand-in models).
+            shared with playback); None: the collision model's own (None for stand-in models).
 
     :meth:`for_robot` builds one from the chosen robot.
     """
@@ -125,7 +125,7 @@ class SendChecker:
         self.max_step_s = float(max_step_s)
         self.velocity_tolerance = float(velocity_tolerance)
         self._batch = clearance if clearance is not None else (
-            None if collision_model is None else new_batch_clearance(collision_model, QT_JOINT_NAMES))
+            None if collision_model is None else clearance_engine(collision_model, QT_JOINT_NAMES))
 
     @classmethod
     def for_robot(cls, robot: Robot, limits: CommandLimits | None = None, **options: Any) -> "SendChecker":

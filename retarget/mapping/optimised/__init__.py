@@ -34,7 +34,7 @@ import numpy as np
 
 from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.motion.path import JointPath
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.skeleton.demonstration import Demonstration
 
 MODES: tuple[str, ...] = ("trajectory", "streaming")
@@ -91,7 +91,6 @@ def _verified_diagnostics(problem: Any, Q: np.ndarray, reports: list[Any], head:
     }
 
 
-@takes_robot
 def retarget_optimised(
     robot: Robot,
     demo: Demonstration,

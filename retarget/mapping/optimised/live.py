@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from retarget.errors import InputError, VerificationError
-from retarget.robot import QT_JOINT_NAMES, Robot, takes_robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.skeleton.demonstration import Demonstration
 
 
@@ -188,7 +188,6 @@ class LiveRetargeter:
         return self.step(positions, tuple(joint_names), t).q
 
 
-@takes_robot
 def live_retargeter(robot: Robot, *, model: Any = None, collision: Any = None, weights: dict[str, float] | Any = None,
                     options: dict[str, Any] | Any = None, velocity_bounds: bool = True,
                     mirror: bool = False, neutral_head: str | float = "off") -> LiveRetargeter:
