@@ -171,7 +171,7 @@ def test_demonstrated_and_optimal_on_one_recording_of_each_shared_format(shared_
     files = _one_of_each_format(shared_dir / "data")
     assert len(files) == 4
     for f in files:
-        path = get_method("linear")(clean(load(f)))
+        path = get_method("linear")(robot, clean(load(f)))
         opt = time_motion(path, policy="optimal", limits=robot.limits)
         dem = time_motion(path, policy="demonstrated", limits=robot.limits)
         t_h = path.duration_s
@@ -198,7 +198,7 @@ def test_tempo_contract_on_every_shared_recording(shared_dir: Path, folder: str,
     failures, checked = [], 0
     for f in sorted((shared_dir / "data" / folder).glob(pattern)):
         try:
-            path = get_method("linear")(clean(load(f)))
+            path = get_method("linear")(robot, clean(load(f)))
         except RetargetError:  # unreadable or empty recordings are the readers' tests' business
             continue
         opt = time_motion(path, policy="optimal", limits=robot.limits)

@@ -18,7 +18,7 @@ gate only. A :class:`RosRobot` also takes the one claim on its ROS master
 
 Calibration: this side works in MODEL angles; the wire carries the robot's own
 readings. With a per-robot calibration (``solvers.robot_model.Calibration``; by
-default the active robot profile's, ``retarget --calibration FILE``) every command
+default the chosen robot's, ``retarget --calibration FILE``) every command
 is checked by the guard in model space, then converted with ``to_robot`` (reading =
 model + zero offset) and kept within the measured stops; every joint state is
 converted back with ``to_model``. A dry run records the wire values.

@@ -1,7 +1,7 @@
 """What is sent is what was checked: commands, the moves between them, and a watchdog.
 
 * :class:`SendChecker` checks a sequence of commands at their send times against the
-  active robot profile's position and velocity limits and, densified to at most 5 ms
+  chosen robot's position and velocity limits and, densified to at most 5 ms
   between samples (the straight move the servos make between two commands), against
   self-collision, in one batch (:class:`solvers.clearance.BatchClearance`).
 * :func:`plan_escape` leaves a start pose that is already in collision along a path
@@ -106,7 +106,7 @@ class SendChecker:
     """Limits, velocity and self-collision of commands as they will be sent.
 
     Args:
-        limits: the active profile's limits (``QT_JOINT_NAMES`` order).
+        limits: the chosen robot's limits (``QT_JOINT_NAMES`` order).
         collision_model: a ``solvers.collision.CollisionModel`` (batch clearance) or any
             object with ``min_clearance(q) -> (m, pair)``; None: collision not checked.
         max_step_s: densification step of the moves between commands.
