@@ -4,7 +4,7 @@
 geometries and checked pairs with margins). Geometry poses come from
 :class:`~solvers.batch_kinematics.BatchKinematics` for all configurations at once;
 every pair's enclosing capsules then give, in closed form and vectorised
-(:func:`solvers.collision.capsule_contacts`), the exact distance of sphere/capsule
+(:func:`solvers.segments.capsule_contacts`), the exact distance of sphere/capsule
 pairs and a lower bound of the distance of any other pair, which FCL refines.
 
 Clearance = distance − margin (metres, the model's root frame); a configuration is
@@ -162,11 +162,11 @@ class BatchClearance:
     def _pair_contacts(self, R: np.ndarray, p: np.ndarray):
         """Closed-form contacts of every pair's enclosing capsules, ``(N, P)`` arrays.
 
-        :func:`solvers.collision.capsule_contacts` on each geometry's enclosing capsule
+        :func:`solvers.segments.capsule_contacts` on each geometry's enclosing capsule
         (:func:`enclosing_capsules`): exact distances, witness points and normals for
         sphere/capsule pairs, lower bounds of the distance for the others.
         """
-        from solvers.collision import capsule_contacts
+        from solvers.segments import capsule_contacts
 
         h = np.einsum("ngij,gj->ngi", R, self._half_link)
         return capsule_contacts(p[:, self.pa] - h[:, self.pa], p[:, self.pa] + h[:, self.pa],
@@ -176,7 +176,7 @@ class BatchClearance:
 
     def _candidate_contacts(self, R: np.ndarray, p: np.ndarray, n: np.ndarray, i: np.ndarray):
         """:meth:`_pair_contacts` of the (configuration, pair) entries ``(n, i)`` only."""
-        from solvers.collision import capsule_contacts
+        from solvers.segments import capsule_contacts
 
         a, b = self.pa[i], self.pb[i]
         ha = np.einsum("mij,mj->mi", R[n, a], self._half_link[a])
@@ -217,7 +217,7 @@ class BatchClearance:
         d = fcl.distance(oa, ob, self._request, result)
         if sign_only:
             return float(d), _NO_POINT, _NO_POINT, _NO_POINT
-        from solvers.collision import fcl_witness
+        from solvers.fcl_distance import fcl_witness
 
         return fcl_witness(fcl, oa, ob, d, result, self._signed, p[n, b] - p[n, a])
 
@@ -264,13 +264,13 @@ class BatchClearance:
 
         ``fk``: the :class:`~solvers.batch_kinematics.SymbolicKinematics` of :attr:`kin`'s
         frames (``self.kin.symbolic(q)``). Returns ``(distances (P,), crossing (P,))``: the
-        same closed form as the numeric bounds (:func:`solvers.collision.segment_parameters`),
+        same closed form as the numeric bounds (:func:`solvers.segments.segment_parameters`),
         and 1 where two core segments are closer than ``crossing_m`` (the distance has no
         gradient there). Exact only for sphere/capsule pairs (:attr:`all_exact`).
         """
         import casadi as ca
 
-        from solvers.collision import CasadiOps, segment_parameters
+        from solvers.segments import CasadiOps, segment_parameters
 
         ops = CasadiOps()
         dists, crossing = [], []

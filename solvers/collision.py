@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from solvers.errors import DescriptionError, UnknownNameError
+from solvers.fcl_distance import fcl_witness
 from solvers.segments import (  # noqa: F401  (re-exported: the closed forms this model uses)
     DEGENERATE_M2,
     CapsuleContacts,
@@ -446,28 +447,3 @@ class CollisionModel:
 
     def __repr__(self) -> str:
         return f"CollisionModel({len(self.geometries)} geometries, {len(self.pairs)} pairs)"
-
-
-def fcl_witness(fcl: Any, oa: Any, ob: Any, d: float, result: Any, signed_request: Any,
-                centre: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Complete an unsigned FCL distance query ``(d, result)`` of objects ``oa``, ``ob``.
-
-    python-fcl's unsigned query returns -1 and zero witness points when the objects
-    penetrate, so a penetrating pair is asked again with ``signed_request``. Returns
-    (signed distance m, point on a, point on b, unit normal from a to b), world frame;
-    when the witness points coincide (touching) the normal falls back to ``centre``
-    (the vector from a's origin to b's).
-    """
-    if d <= 0.0:
-        result = fcl.DistanceResult()
-        d = fcl.distance(oa, ob, signed_request, result)
-    pa = np.array(result.nearest_points[0], dtype=float)
-    pb = np.array(result.nearest_points[1], dtype=float)
-    delta = pb - pa if d > 0 else pa - pb
-    norm = float(np.linalg.norm(delta))
-    if norm > 1e-9:
-        normal = delta / norm
-    else:
-        c = float(np.linalg.norm(centre))
-        normal = centre / c if c > 1e-12 else np.zeros(3)
-    return float(d), pa, pb, normal
