@@ -80,6 +80,10 @@ class DegenerateSkeletonError(InputError):
     """A link has zero length or non-finite coordinates, so an angle is undefined."""
 
 
+class RobotConnectionError(RetargetError):
+    """The robot (its topics, services or hub) did not answer in time."""
+
+
 class VerificationError(RetargetError):
     """An output failed its checks (joint limits, clearance, velocity, acceleration)."""
 

@@ -36,7 +36,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from retarget.errors import RetargetError, UnknownNameError, VerificationError
+from retarget.errors import RetargetError, RobotConnectionError, UnknownNameError, VerificationError  # noqa: F401 (RobotConnectionError: re-exported)
 from retarget.motion.path import write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, load_calibration
 from retarget.backends.ros.limits import CommandLimits, command_limits
@@ -46,10 +46,6 @@ ALL_PARTS: tuple[str, ...] = tuple(QT_PARTS)
 #: How far (m) into a margin the straight move to home may go before the home service is refused
 #: (the robot's controller makes that move on its own path: the check catches a move through the body).
 HOME_SLACK_M = 0.005
-
-
-class RobotConnectionError(RetargetError):
-    """The robot (its topics or services) did not answer in time."""
 
 
 @dataclass

@@ -35,6 +35,7 @@ Angles radians in ``QT_JOINT_NAMES`` order inside; times seconds.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -373,7 +374,7 @@ def connect_mode(robot: Any, flag: str | None, *, min_s: float = MEASURE_MIN_S, 
     import sys
     import time
 
-    from retarget.backends.ros.backend import RobotConnectionError
+    from retarget.errors import RobotConnectionError
 
     robot._raw_log = log = []
     first_deadline = time.monotonic() + float(getattr(robot, "connect_timeout", 5.0))
@@ -403,8 +404,6 @@ def prepend_reentry(schedule: Any, back: Reentry | None) -> Any:
     at its head (transition phase); unchanged when ``back`` is None."""
     if back is None:
         return schedule
-    from retarget.backends.ros.player import PlaybackPlan
-
     j = int(np.argmax(np.abs(back.reading - back.inside)))
     info = dict(schedule.transition)
     info["reentry"] = {"joint": QT_JOINT_NAMES[j], "reading_deg": float(np.degrees(back.reading[j])),
@@ -412,7 +411,7 @@ def prepend_reentry(schedule: Any, back: Reentry | None) -> Any:
                        "ticks": int(len(back.commands))}
     refs = np.vstack([back.commands, schedule.references])
     phase = np.concatenate([np.zeros(len(back.commands), dtype=int), schedule.phase])
-    return PlaybackPlan(refs, phase, info)
+    return dataclasses.replace(schedule, references=refs, phase=phase, transition=info)
 
 
 def run_bounds(config: Any, mode: MotorMode | None, schedule: Any, rate_hz: float) -> tuple[Any, int]:
