@@ -40,9 +40,9 @@ class BatchRun:
 
 
 def recordings_of(inputs: Iterable[str | os.PathLike[str]], column_map: str | None = None) -> list[Recording]:
-    """The recordings under ``inputs`` (see :func:`retarget.evaluation.compare.collect_recordings`) with keys;
+    """The recordings under ``inputs`` (see :func:`retarget.evaluation.per_file.collect_recordings`) with keys;
     ``column_map``: files no reader recognises are read through it."""
-    from retarget.evaluation.compare import collect_items
+    from retarget.evaluation.per_file import collect_items
 
     items = collect_items(inputs, column_map)
     keys = recording_keys([rel for _, _, rel in items])

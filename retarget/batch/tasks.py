@@ -50,7 +50,7 @@ class Task:
         methods: mapping method names (``run``/``time``: the first one only).
         options: the job's settings (JSON-ready: mirror, mode, max_frames, timing options).
         profile: the :class:`retarget.robot.RobotProfile` to work under.
-        per_file: ``compare`` only: replaces :func:`retarget.evaluation.compare.compare_one`.
+        per_file: ``compare`` only: replaces :func:`retarget.evaluation.per_file.compare_one`.
     """
 
     kind: str
@@ -157,7 +157,7 @@ def run_task(task: Task, robot: Any = None) -> Outcome:
 
 # ----------------------------------------------------------------------------- kinds
 def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
-    from retarget.evaluation.compare import compare_one, split_result
+    from retarget.evaluation.per_file import compare_one, split_result
 
     options = dict(task.options)
     if task.per_file is None:
@@ -170,7 +170,7 @@ def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], di
 
 def _map(task: Task, robot: Any) -> tuple[Any, Any]:
     """The recording (cleaned, cut to ``max_frames``) and its mapped motion, stamped with the profile."""
-    from retarget.evaluation.compare import load_recording
+    from retarget.evaluation.per_file import load_recording
 
     opts = task.options
     demo = load_recording(task.file, opts.get("max_frames"))
