@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from retarget.motion import transitions as tr
-from retarget.robot import QT_JOINT_NAMES, new_batch_clearance, stock_robot
+from retarget.robot import QT_JOINT_NAMES, stock_robot
 
 ROBOT = stock_robot("v1")
 #: moves whose straight line loses a margin (tests/test_timing_pipeline.py, tests/test_batch_clearance_cache.py)
@@ -23,7 +23,7 @@ BEHIND_HEAD[QT_JOINT_NAMES.index("RightShoulderPitch")] = math.radians(130.6)
 
 @pytest.fixture(scope="module")
 def batch():
-    return new_batch_clearance(ROBOT.collision_model, QT_JOINT_NAMES)
+    return ROBOT.batch_clearance(QT_JOINT_NAMES)
 
 
 def _exhaustive_routes(q_from, q_to, lim, batch):
