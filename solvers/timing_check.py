@@ -122,21 +122,36 @@ def verify_samples(
     amax = np.asarray(acceleration_limits, dtype=float)
     if t.size and np.any(np.diff(t) <= 0):
         raise TimingError("sample times must be strictly increasing")
-    v, a = finite_differences(t, q)
-    vr = np.abs(v) / vmax if v.size else np.zeros((1, q.shape[1]))
-    ar = np.abs(a) / amax if a.size else np.zeros((1, q.shape[1]))
+    # chunks overlapping by two samples (every divided difference formed once, from the same
+    # numbers as on the whole array), so the check of a long motion holds a chunk at a time
+    best = [0.0, 0.0]
+    worst = [0, 0]
     viol = 0.0
-    if lower is not None:
-        viol = max(viol, float(np.max(np.asarray(lower) - q, initial=0.0)))
-    if upper is not None:
-        viol = max(viol, float(np.max(q - np.asarray(upper), initial=0.0)))
+    K = t.size
+    for lo in range(0, max(K, 1), CHECK_CHUNK):
+        a0 = max(0, lo - 2)
+        tc, qc = t[a0:lo + CHECK_CHUNK], q[a0:lo + CHECK_CHUNK]
+        v, a = finite_differences(tc, qc)
+        fresh = (v[1:] if lo else v, a)  # the chunk's first velocity was the previous chunk's last
+        for k, (d, lim) in enumerate(zip(fresh, (vmax, amax))):
+            if not d.size:
+                continue
+            r = np.abs(d) / lim
+            m = float(r.max())
+            if m > best[k] or (math.isnan(m) and not math.isnan(best[k])):
+                best[k], worst[k] = m, int(np.unravel_index(np.argmax(r), r.shape)[1])
+        own = qc[lo - a0:]
+        if lower is not None:
+            viol = max(viol, float(np.max(np.asarray(lower) - own, initial=0.0)))
+        if upper is not None:
+            viol = max(viol, float(np.max(own - np.asarray(upper), initial=0.0)))
     return TimingCheck(
-        max_velocity_ratio=float(vr.max()),
-        max_acceleration_ratio=float(ar.max()),
+        max_velocity_ratio=best[0],
+        max_acceleration_ratio=best[1],
         position_violation=viol,
-        worst_velocity_joint=int(np.unravel_index(np.argmax(vr), vr.shape)[1]),
-        worst_acceleration_joint=int(np.unravel_index(np.argmax(ar), ar.shape)[1]),
-        n_samples=int(t.size),
+        worst_velocity_joint=worst[0],
+        worst_acceleration_joint=worst[1],
+        n_samples=int(K),
     )
 
 

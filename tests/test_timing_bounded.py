@@ -78,3 +78,18 @@ def test_motion_file_written_in_pieces_is_the_whole_text(monkeypatch, tmp_path) 
 
 def _pieces_text(m: JointPath) -> str:
     return "".join(motion_path._json_pieces(m))
+
+
+def test_sample_check_in_chunks_equals_the_check_whole(monkeypatch) -> None:
+    from solvers.timing_check import verify_samples
+
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.uniform(0.002, 0.006, 3000))  # uneven steps: each difference has its own h
+    q = np.cumsum(rng.normal(scale=2e-3, size=(3000, 8)), axis=0)
+    lim = ROBOT.limits
+    args = (t, q, lim.velocity, lim.acceleration, np.full(8, -0.05), np.full(8, 0.05))
+    whole = verify_samples(*args)
+    assert not whole.ok and whole.position_violation > 0  # something to find in some chunk
+    for chunk in (2, 3, 64, 1000):
+        monkeypatch.setattr(timing_check, "CHECK_CHUNK", chunk)
+        assert verify_samples(*args) == whole
