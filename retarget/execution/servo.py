@@ -105,20 +105,38 @@ class ServoModel:
         """Advance the simulation by ``dt`` seconds and return the true positions."""
         if dt < 0:
             raise ValueError(f"dt must be >= 0, got {dt}")
+        if dt == 0:  # no time passes: nothing moves (and no velocity from 0 / 0)
+            return self._x.copy()
         n_sub = max(1, int(np.ceil(dt / self.config.max_substep_s)))
         h = dt / n_sub
         tau = self.config.time_constant_s
+        deadband = self.config.deadband_rad
+        # per joint in Python floats: the same IEEE operations as the array form (clip, the
+        # deadband, the acceleration bound, no step past the set-point) at a third of the cost
+        # for QTrobot's 8 joints, where NumPy's per-call overhead is all the work (Alg. 1 steps
+        # the servos once per PID iteration)
+        x, v_prev, target = self._x.tolist(), self._v.tolist(), self._command.tolist()
+        vmax = self._vmax.tolist()
+        amax = None if self._amax is None else self._amax.tolist()
         for _ in range(n_sub):
-            err = self._command - self._x
-            v = np.clip(err / tau, -self._vmax, self._vmax)
-            v[np.abs(err) <= self.config.deadband_rad] = 0.0
-            if self._amax is not None:  # speeding up is bounded; a reversal brakes at once, then speeds up
-                base = np.where(v * self._v > 0, np.abs(self._v), 0.0)
-                v = np.sign(v) * np.minimum(np.abs(v), base + self._amax * h)
-            # never step past the set-point (exact for the lag when h << tau)
-            dx = np.where(np.abs(v * h) > np.abs(err), err, v * h)
-            self._x = self._x + dx
-            self._v = dx / h
+            for j in range(len(x)):
+                err = target[j] - x[j]
+                v = err / tau
+                if v < -vmax[j]:
+                    v = -vmax[j]
+                if v > vmax[j]:
+                    v = vmax[j]
+                if abs(err) <= deadband:
+                    v = 0.0
+                if amax is not None:  # speeding up is bounded; a reversal brakes at once, then speeds up
+                    base = abs(v_prev[j]) if v * v_prev[j] > 0 else 0.0
+                    v = ((v > 0) - (v < 0)) * min(abs(v), base + amax[j] * h)
+                # never step past the set-point (exact for the lag when h << tau)
+                dx = err if abs(v * h) > abs(err) else v * h
+                x[j] = x[j] + dx
+                v_prev[j] = dx / h
+        self._x = np.array(x)
+        self._v = np.array(v_prev)
         self.time_s += dt
         return self._x.copy()
 

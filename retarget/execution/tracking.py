@@ -379,7 +379,9 @@ def _plot(times: np.ndarray, e_t: np.ndarray, report: Any, path: Path, controlle
         ax.axhline(0.0, color="r", lw=0.5)
         ax.set_ylabel("clearance (cm)")
         ax.set_xlabel("time (s)")
-    fig.tight_layout()
+    from retarget.viz.plots import fixed_layout
+
+    fixed_layout(fig, left=0.85, right=0.22, top=0.4, bottom=0.62, hgap=0.62)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)

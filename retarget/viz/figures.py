@@ -36,6 +36,13 @@ METHOD_COLOURS: dict[str, str] = {
 }
 
 
+def fixed_layout(fig: Figure, **margins: float) -> None:
+    """:func:`retarget.viz.plots.fixed_layout` (margins and gaps in inches)."""
+    from retarget.viz.plots import fixed_layout as place
+
+    place(fig, **margins)
+
+
 def _plt():  # noqa: ANN202 - the pyplot module
     import matplotlib
 
@@ -103,7 +110,7 @@ def joint_angles_figure(
         ax.set_xlabel("time (s)", fontsize=8)
     axes.flat[0].legend(fontsize=7, loc="best")
     fig.suptitle(title or "joint angles", fontsize=10)
-    fig.tight_layout()
+    fixed_layout(fig, left=0.72, right=0.15, top=0.7, bottom=0.58, hgap=0.45, wgap=0.72)
     return fig
 
 
@@ -225,7 +232,7 @@ def clearance_figure(
     ax.set_ylabel("clearance (mm)")
     ax.legend(fontsize=7)
     ax.set_title(title or "self-collision clearance", fontsize=10)
-    fig.tight_layout()
+    fixed_layout(fig, left=0.95, right=0.15, top=0.4, bottom=0.62)
     return fig
 
 
