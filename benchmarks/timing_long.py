@@ -5,7 +5,8 @@ Run: python benchmarks/timing_long.py [MOTION.json] [--frames 10000 100000] [--p
 One pass = the motion followed by its reverse (a closed path, so repeats join without a
 jump). Prints, for the pass, the pass looped 4x, and the pass tiled to each ``--frames``
 length: frames, timed duration, duration / (repeats x one pass), wall time, and the peak
-resident-memory growth while timing (ru_maxrss, one process per case). Target (issue 13): 4x loop <= 1.15 x 4.
+resident-memory growth while timing and the process's peak resident memory (ru_maxrss, one
+process per case). Target (issue 13): 4x loop <= 1.15 x 4.
 Default motion: the bundled demo clip retargeted by the linear method.
 """
 
@@ -68,9 +69,11 @@ def case(motion: str | None, repeats: float, policy: str) -> str:
     import sys
 
     code = ("import sys; sys.path.insert(0, %r); import timing_long as t; b = t.one_pass(%r); "
-            "from retarget.motion.timing import time_motion; time_motion(t.tiled(b, 1.0), policy=%r); "
+            "from retarget.motion.timing import time_motion; from retarget.robot import stock_robot; "
+            "time_motion(t.tiled(b, 1.0), policy=%r, limits=stock_robot('v1').limits); "
             "r, w, p = t.run(b, %r); m = t.tiled(b, %r); o, w2, p2 = t.run(m, %r); "
-            "print(m.n_frames, o.duration_s, o.duration_s / (%r * r.duration_s), w2, p2)"
+            "import resource; print(m.n_frames, o.duration_s, o.duration_s / (%r * r.duration_s), w2, p2, "
+            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
             % (str(Path(__file__).parent), motion, policy, policy, repeats, policy, repeats))
     return subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
 
@@ -89,12 +92,13 @@ def main() -> None:
     ref, wall, peak = run(base, args.policy)
     print(f"policy {args.policy}; one pass: {base.n_frames} frames, {base.duration_s:.1f} s performed, "
           f"timed {ref.duration_s:.1f} s")
-    print(f"{'case':>14} {'frames':>8} {'timed s':>10} {'/ (k x pass)':>12} {'wall s':>8} {'peak MB':>8}")
+    print(f"{'case':>14} {'frames':>8} {'timed s':>10} {'/ (k x pass)':>12} {'wall s':>8} {'peak MB':>8} "
+          f"{'RSS MB':>8}")
     cases = [("4x loop", 4.0)] + [(f"{f} frames", (f - 1) / (base.n_frames - 1)) for f in args.frames]
     for name, k in cases:
-        frames, dur, ratio, wall, peak = case(motion, k, args.policy)
+        frames, dur, ratio, wall, peak, rss = case(motion, k, args.policy)
         print(f"{name:>14} {frames:>8} {float(dur):>10.1f} {float(ratio):>12.3f} {float(wall):>8.1f} "
-              f"{float(peak):>8.0f}", flush=True)
+              f"{float(peak):>8.0f} {float(rss):>8.0f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.n
             interval's ``u`` (toppra's default for joint accelerations; fewer overshoots
             between gridpoints); else collocation only.
 
-    Memory: the rows of :data:`BLOCK` gridpoints at a time (built twice, once per pass), so
+    Memory: the rows of :data:`BLOCK` gridpoints at a time (built in each pass), so
     beyond the inputs only a few ``(N+1,)`` arrays grow with the path; every number is the
     one the whole-path computation gives (each row depends on its gridpoint and the next only).
     """
@@ -96,7 +96,7 @@ def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.n
         m = min(hi, M - 1) - lo
         if m <= 0:
             continue
-        alpha, beta, moving, _xloc = _rows(grid, d1, d2, delta2, vmax, amax, bound, interpolate, lo, hi)
+        alpha, beta, moving, _ = _rows(grid, d1, d2, delta2, vmax, amax, bound, interpolate, lo, hi, xloc=False)
         up = np.where(moving, alpha, np.inf)[:m]
         bet = beta[:m]
         k0, k1s, d2b = K[lo:lo + m], K[lo + 1:lo + m + 1], delta2[lo:lo + m]
@@ -123,15 +123,11 @@ def reachability_sd(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, vmax: np.n
 
 
 def _rows(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, delta2: np.ndarray, vmax: np.ndarray,
-          amax: np.ndarray, sd_max: np.ndarray | None, interpolate: bool, lo: int, hi: int):
+          amax: np.ndarray, sd_max: np.ndarray | None, interpolate: bool, lo: int, hi: int, *, xloc: bool = True):
     """The acceleration rows of gridpoints ``lo .. hi-1``: ``(alpha, beta, moving)`` ``(hi-lo, rows)``
-    and ``xloc (hi-lo,)``, the largest ``x`` each gridpoint admits on its own."""
+    and (if ``xloc``, else None) ``(hi-lo,)`` the largest ``x`` each gridpoint admits on its own."""
     M = grid.size
     a1, a2 = d1[lo:hi], d2[lo:hi]
-    with np.errstate(divide="ignore", over="ignore"):
-        xmax = np.min((vmax / np.maximum(np.abs(a1), 1e-300)) ** 2, axis=1)
-    if sd_max is not None:
-        xmax = np.minimum(xmax, np.square(sd_max[lo:hi]))
     # acceleration rows c u + e x in [-a, a]: at gridpoint i (collocation) and, with the
     # same u_i, at gridpoint i+1 where x_{i+1} = x_i + 2Δ_i u_i (toppra's "interpolation"
     # scheme: the bound then also holds at the interval's far end)
@@ -148,18 +144,24 @@ def _rows(grid: np.ndarray, d1: np.ndarray, d2: np.ndarray, delta2: np.ndarray, 
     safe = np.where(moving, absd, 1.0)
     alpha = np.where(moving, lim / safe, np.inf)  # half-width of the u band at x = 0
     beta = np.where(moving, -e / np.where(moving, c, 1.0), 0.0)
+    if not xloc:
+        return alpha, beta, moving, None
+    with np.errstate(divide="ignore", over="ignore"):
+        xmax = np.min((vmax / np.maximum(np.abs(a1), 1e-300)) ** 2, axis=1)
+    if sd_max is not None:
+        xmax = np.minimum(xmax, np.square(sd_max[lo:hi]))
     with np.errstate(divide="ignore"):
         # a row that does not involve u bounds x alone: |e| x <= a
         still = ~moving & (np.abs(e) > 0)
         xmax = np.minimum(xmax, np.min(np.where(still, lim / np.where(still, np.abs(e), 1.0), np.inf), axis=1))
-    xloc = np.minimum(xmax, _pair_bound(alpha, beta, moving))
+    x_own = np.minimum(xmax, _pair_bound(alpha, beta, moving))
     # x_{i+1} >= 0: the lower line -x / (2Δ) against each upper line
     m = min(hi, M - 1) - lo
     w = beta[:m] + 1.0 / delta2[lo:lo + m, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         cap = np.where(moving[:m] & (w < 0), alpha[:m] / -w, np.inf)
-    xloc[:m] = np.minimum(xloc[:m], cap.min(axis=1, initial=np.inf))
-    return alpha, beta, moving, np.maximum(xloc, 0.0)
+    x_own[:m] = np.minimum(x_own[:m], cap.min(axis=1, initial=np.inf))
+    return alpha, beta, moving, np.maximum(x_own, 0.0)
 
 
 def _ragged(mask: np.ndarray, *values: np.ndarray) -> tuple[list[int], ...]:
