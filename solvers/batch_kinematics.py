@@ -117,12 +117,7 @@ def _compiled_kinematics(kin: "BatchKinematics") -> Any:
 
     if not codegen.enabled():
         return None
-    parts = [repr((kin.joint_names, kin.frame_names, sorted(kin._col_of_joint.items())))]
-    for jid, parent, Rp, tp, axis in kin._joints:
-        parts.append(repr((jid, parent)) + np.concatenate([Rp.ravel(), tp, axis]).tobytes().hex())
-    for fid, parent, Rf, tf, ancestors in kin._frames:
-        parts.append(repr((fid, parent, ancestors)) + np.concatenate([Rf.ravel(), tf]).tobytes().hex())
-    return codegen.Lazy(name="batch_kinematics", key="\n".join(parts), build=lambda: _kinematics_function(kin))
+    return codegen.Lazy(name="batch_kinematics", key=kin.fingerprint(), build=lambda: _kinematics_function(kin))
 
 
 def _kinematics_function(kin: "BatchKinematics") -> Any:
@@ -209,6 +204,16 @@ class BatchKinematics:
                                  ancestors))
 
     # ------------------------------------------------------------------ public
+    def fingerprint(self) -> str:
+        """A text that determines this kinematics exactly (joint placements and axes, frame
+        placements, names): the cache key of functions generated from :meth:`symbolic`."""
+        parts = [repr((self.joint_names, self.frame_names, sorted(self._col_of_joint.items())))]
+        for jid, parent, Rp, tp, axis in self._joints:
+            parts.append(repr((jid, parent)) + np.concatenate([Rp.ravel(), tp, axis]).tobytes().hex())
+        for fid, parent, Rf, tf, ancestors in self._frames:
+            parts.append(repr((fid, parent, ancestors)) + np.concatenate([Rf.ravel(), tf]).tobytes().hex())
+        return "\n".join(parts)
+
     def compute(self, q: np.ndarray) -> KinematicState:
         """Kinematics of ``q`` (``(nq,)`` or ``(N, nq)``, radians, in ``joint_names`` order)."""
         Q = np.atleast_2d(np.asarray(q, dtype=float))

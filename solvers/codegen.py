@@ -160,8 +160,10 @@ class CompiledFunction:
 class _Build:
     """A compiler running in the background for one library (see :func:`compiled`)."""
 
-    def __init__(self, process: subprocess.Popen, library: Path, name: str) -> None:
+    def __init__(self, process: subprocess.Popen, library: Path, name: str,
+                 loader: Callable[[Path, str], Any] | None = None) -> None:
         self.process, self.library, self.name = process, library, name
+        self.loader = loader or _load
         self._next_poll = 0.0
 
     def result(self, wait: bool) -> "CompiledFunction | None | _Build":
@@ -176,7 +178,7 @@ class _Build:
         if self.process.wait() != 0 or not self.library.exists():
             _warn_once(f"compiling {self.name} failed")
             return None
-        return _load(self.library, self.name)
+        return self.loader(self.library, self.name)
 
 
 def _sparsity(lib: Any, symbol: str) -> tuple[int, np.ndarray]:
@@ -268,6 +270,8 @@ def wait_all() -> None:
     for memo, known in list(_MEMO.items()):
         if isinstance(known[3], _Build):
             _resolve(memo, known[3].name, known, True)
+    for lib in list(_SOURCES):
+        lib.get(wait=True)
 
 
 def _load(library: Path, name: str) -> CompiledFunction:
@@ -285,8 +289,7 @@ def _start(name: str, digest: str, build: Callable[[], Any]) -> "CompiledFunctio
             return _load(library, name)
         except (OSError, AttributeError, ValueError):
             library.unlink(missing_ok=True)  # a damaged or foreign file: build it again
-    cc = _compiler()
-    if cc is None:
+    if _compiler() is None:
         _warn_once("no C compiler found")
         return None
     import casadi as ca
@@ -296,20 +299,81 @@ def _start(name: str, digest: str, build: Callable[[], Any]) -> "CompiledFunctio
         raise ValueError("compiled() takes functions of one column vector to one column vector")
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
     generator.add(function)
-    source = generator.dump() + _BATCH_LOOP.replace("NAME", name)
+    return _compile(name, library, generator.dump() + _BATCH_LOOP.replace("NAME", name), CFLAGS, _load)
+
+
+def _compile(name: str, library: Path, source: str, flags: tuple[str, ...],
+             loader: Callable[[Path, str], Any]) -> "_Build | None":
+    """Start the compiler on ``source`` in the background, into ``library``."""
+    cc = _compiler()
+    if cc is None:
+        _warn_once("no C compiler found")
+        return None
     folder = library.parent
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        stem = f"{name}_{digest}.{os.getpid()}"
+        stem = f"{library.stem}.{os.getpid()}"
         src, tmp = folder / f"{stem}.c", folder / f"{stem}.so.tmp"
         src.write_text(source)
         # compile, then move into place atomically (concurrent builders agree on the result);
         # the shell finishes the move even if this process exits first
         script = '"$0" "$@" && mv -f "$RT_TMP" "$RT_LIB"; status=$?; rm -f "$RT_SRC" "$RT_TMP"; exit $status'
         env = {**os.environ, "RT_TMP": str(tmp), "RT_LIB": str(library), "RT_SRC": str(src)}
-        process = subprocess.Popen(["sh", "-c", script, cc, *CFLAGS, "-o", str(tmp), str(src), "-lm"], env=env,
+        process = subprocess.Popen(["sh", "-c", script, cc, *flags, "-o", str(tmp), str(src), "-lm"], env=env,
                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError as exc:
         _warn_once(f"compiling {name} failed ({str(exc).splitlines()[0][:80]})")
         return None
-    return _Build(process, library, name)
+    return _Build(process, library, name, loader)
+
+
+#: flags of hand-written sources (:class:`SourceLibrary`): small loops, where -O2 pays and
+#: compiles in well under a second; no -ffast-math (results must equal the NumPy path's)
+SOURCE_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
+
+
+def _load_cdll(library: Path, name: str) -> ctypes.CDLL:
+    key = str(library)
+    if key not in _LOADED:
+        _LOADED[key] = ctypes.CDLL(key)  # type: ignore[assignment]
+    return _LOADED[key]  # type: ignore[return-value]
+
+
+class SourceLibrary:
+    """A hand-written C source as a shared library (``ctypes.CDLL``), built like
+    :func:`compiled`'s: once per machine, cached under a hash of the source and the flags,
+    in the background; :meth:`get` is None until it is loaded, and None for good where
+    there is no compiler, compiling failed or code generation is off (callers keep their
+    NumPy path, which gives the same numbers)."""
+
+    def __init__(self, name: str, source: str) -> None:
+        self.name, self.source = name, source
+        self._state: Any = None  # None: not started; _Build; CDLL; False: unavailable
+        self._final = not enabled()
+
+    def get(self, wait: bool = False) -> ctypes.CDLL | None:
+        if self._final:
+            return self._state or None
+        if self._state is None:
+            digest = hashlib.sha256(f"{_VERSION}\0{' '.join(SOURCE_CFLAGS)}\0{self.source}".encode()).hexdigest()[:24]
+            library = cache_dir() / f"{self.name}_{digest}.so"
+            state: Any = None
+            if library.exists():
+                try:
+                    state = _load_cdll(library, self.name)
+                except OSError:
+                    library.unlink(missing_ok=True)
+            if state is None:
+                state = _compile(self.name, library, self.source, SOURCE_CFLAGS, _load_cdll)
+            self._state = state if state is not None else False
+            _SOURCES.append(self)
+        if isinstance(self._state, _Build):
+            result = self._state.result(wait)
+            if isinstance(result, _Build):
+                return None
+            self._state = result if result is not None else False
+        self._final = True
+        return self._state or None
+
+
+_SOURCES: list[SourceLibrary] = []

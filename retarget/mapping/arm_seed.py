@@ -252,6 +252,20 @@ class _ArmGrid:
         U = np.broadcast_to(u[:, None], f.shape).reshape(-1, 3).copy()
         return U, f.reshape(-1, 3)
 
+    def refine_kernel(self) -> Any:
+        """:func:`_refine` as generated C (:func:`_refine_function`), or None (no compiler, code
+        generation off, or still compiling: the NumPy path, same numbers to ~1e-12)."""
+        lazy = getattr(self, "_refine_lazy", None)
+        if lazy is None:
+            from solvers import codegen
+
+            key = "\n".join([self.kin.fingerprint(), repr(self.cols.tolist()), self.lower.tobytes().hex(),
+                             self.upper.tobytes().hex(),
+                             repr((self.step_deg, REFINE_ITERATIONS, REFINE_PRIOR, self.frames, "v1"))])
+            lazy = self._refine_lazy = codegen.Lazy(name="arm_refine", key=key,
+                                                    build=lambda: _refine_function(self, REFINE_ITERATIONS))
+        return lazy.get()
+
     def full(self, arm_q: np.ndarray) -> np.ndarray:
         Q = np.zeros((arm_q.shape[0], self.nq))
         Q[:, self.cols] = arm_q
@@ -308,25 +322,12 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     levels = np.unique(absd)
     keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
     which = which.reshape(S, N)
-    masked = [np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf) for k in keys]
-    back = np.zeros((N, S, P), dtype=np.intp)
-    sides = np.arange(S)[:, None]
-    cand = np.empty((S, P, P))  # (S, to, from)
-    flat, offset = cand.reshape(-1), (np.arange(S * P) * P).reshape(S, P)
-    shared = bool(np.all(which == which[:1]))
-    for k in range(1, N):
-        if shared:
-            np.add(masked[which[0, k]], total[:, None, :], out=cand)
-        else:
-            for i in range(S):
-                np.add(masked[which[i, k]], total[i, None, :], out=cand[i])
-        b = cand.argmin(axis=2, out=back[k])
-        np.add(flat[offset + b], cost[:, k], out=total)
-    path = np.empty((S, N), dtype=np.intp)
-    path[:, -1] = np.argmin(total, axis=1)
-    for k in range(N - 1, 0, -1):
-        path[:, k - 1] = back[k, sides[:, 0], path[:, k]]
-    return path
+    masked = np.stack([np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf)
+                       for k in keys])
+    # the pass over the frames is sequential: one compiled C loop (NumPy until it is built)
+    from solvers.chain_kernels import bounded_viterbi
+
+    return bounded_viterbi(cost, total, masked, which)
 
 
 #: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
@@ -549,13 +550,9 @@ def _clamp_steps(q: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None)
     """``q (N, 3)`` with every step into frame k within ``bounds[k]`` (rad), in time order from
     ``previous`` (the refinement may add up to 1.5 grid steps to the passes' bounded steps);
     and which frames moved."""
-    out = q.copy()
-    prev = None if previous is None else np.asarray(previous, dtype=float)
-    for k in range(out.shape[0]):
-        if prev is not None:
-            out[k] = np.clip(out[k], prev - bounds[k], prev + bounds[k])
-        prev = out[k]
-    return out, np.any(out != q, axis=1)
+    from solvers.chain_kernels import clamp_steps
+
+    return clamp_steps(q, bounds, previous)
 
 
 def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -576,6 +573,18 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
     if q.shape[0] == 0:
         return q, np.zeros((0, 3)), np.zeros((0, 3))
     iterations = REFINE_ITERATIONS if iterations is None else iterations
+    fn = g.refine_kernel() if iterations == REFINE_ITERATIONS else None
+    if fn is not None:  # generated C of the same steps (below), all frames in one C loop
+        X = np.concatenate([q, tu, tf, wu[:, None], wf[:, None]], axis=1)
+        out = fn(X[0])[None] if X.shape[0] == 1 else fn.many(X)
+        return out[:, :3].copy(), out[:, 3:6].copy(), out[:, 6:9].copy()
+    return _refine_numpy(g, q, tu, tf, wu, wf, iterations)
+
+
+def _refine_numpy(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
+                  iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_refine` in NumPy (the reference of :func:`_refine_function`'s generated C)."""
+    q = np.array(q, dtype=float, copy=True)
     lam = 1e-3
     cols = g.cols
     q_grid = q.copy()
@@ -614,6 +623,47 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
         u[better], f[better] = u_new[better], f_new[better]
         # no early stop: a fixed count makes a frame's result the same in a batch and alone (live)
     return q, u, f
+
+
+def _refine_function(g: _ArmGrid, iterations: int) -> Any:
+    """:func:`_refine_numpy` of one frame as a CasADi function ``[q_grid (3), tu (3), tf (3), wu,
+    wf] -> [q (3), u (3), f (3)]``: the same residuals (the FK of :meth:`BatchKinematics.symbolic
+    <solvers.batch_kinematics.BatchKinematics.symbolic>`, Jacobians by differentiation instead of
+    the kinematic Jacobian), steps, clips and accept-if-better, unrolled."""
+    import casadi as ca
+
+    lam, mu, reach = 1e-3, math.sqrt(REFINE_PRIOR), 1.5 * math.radians(g.step_deg)
+    x = ca.SX.sym("x", 11)
+    qg, tu, tf, wu, wf = x[0:3], x[3:6], x[6:9], x[9], x[10]
+    qs = ca.SX.sym("q", 3)
+    full = ca.SX.zeros(g.nq)
+    for j, c in enumerate(g.cols):
+        full[int(c)] = qs[j]
+    fk = g.kin.symbolic(full)
+    p0, p1, p2 = (fk.position(name) for name in g.frames)
+    vu, vf = p1 - p0, p2 - p1
+    u, f = vu / ca.norm_2(vu), vf / ca.norm_2(vf)
+    r = ca.vertcat((u - tu) * wu, (f - tf) * wf, mu * (qs - qg))
+    residual = ca.Function("arm_residual", [qs, x], [r, ca.jacobian(r, qs), u, f])
+    lo, hi = ca.DM(g.lower), ca.DM(g.upper)
+
+    def clip(v: Any, a: Any, b: Any) -> Any:
+        return ca.fmin(ca.fmax(v, a), b)
+
+    q = qg
+    r, J, u, f = residual(q, x)
+    cost = ca.dot(r, r)
+    for _ in range(iterations):
+        H = J.T @ J + lam * ca.SX.eye(3)
+        step = clip(-ca.solve(H, J.T @ r), -0.2, 0.2)
+        q_new = clip(clip(q + step, qg - reach, qg + reach), lo, hi)
+        r_new, J_new, u_new, f_new = residual(q_new, x)
+        cost_new = ca.dot(r_new, r_new)
+        better = cost_new < cost
+        q, r, J, u, f = (ca.if_else(better, a, b) for a, b in ((q_new, q), (r_new, r), (J_new, J), (u_new, u),
+                                                               (f_new, f)))
+        cost = ca.if_else(better, cost_new, cost)
+    return ca.Function("arm_refine", [x], [ca.vertcat(q, u, f)])
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,215 @@
+"""Sequential passes over a chain of stages as compiled C loops (with NumPy references).
+
+Two recursions that run in time order and so cannot be one NumPy expression over the
+stages, where a Python loop pays ~10-20 µs of interpreter per stage:
+
+* :func:`bounded_viterbi`: the min-plus dynamic programme over ``S`` independent chains of
+  ``N`` stages with ``P`` states each, transition costs chosen per stage from a few
+  ``(P, P)`` tables (forbidden transitions ``inf``), and the backtrack of the best path;
+* :func:`clamp_steps`: ``out[k] = clip(x[k], out[k-1] − b[k], out[k-1] + b[k])``.
+
+The C source is compiled once per machine (:class:`solvers.codegen.SourceLibrary`, in the
+background); until then, or without a compiler, the NumPy references below run instead.
+Both give the same numbers bit for bit: the C code does the same IEEE operations in the
+same order (the tests compare them on random input, ties and ``inf`` included).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import numpy as np
+
+_SOURCE = r"""
+#include <math.h>
+#include <stdint.h>
+
+/* Min-plus Viterbi (see chain_kernels.bounded_viterbi). cost (S, N, P) float32; total
+   (S, P) float32 in: stage 0's totals, out: the last stage's; tables (K, P, P) double laid
+   out (to, from); which (S, N) int64: the table of each stage (entry 0 unused); back (N, S, P)
+   int64 work; path (S, N) int64 out. Candidates are double (table + total), the argmin the
+   first minimum (a NaN wins, as NumPy's), the new total float32 of (best + cost). */
+int bounded_viterbi(const float* cost, float* total, const double* tables, const int64_t* which,
+                    int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch) {
+  for (int64_t k = 1; k < N; ++k) {
+    for (int64_t s = 0; s < S; ++s) {
+      const double* T = tables + which[s * N + k] * P * P;
+      const float* tot = total + s * P;
+      const float* c = cost + (s * N + k) * P;
+      int64_t* b = back + (k * S + s) * P;
+      float* out = scratch + s * P;
+      for (int64_t to = 0; to < P; ++to) {
+        const double* row = T + to * P;
+        double best = row[0] + (double)tot[0];
+        int64_t arg = 0;
+        if (!isnan(best)) {
+          for (int64_t from = 1; from < P; ++from) {
+            double v = row[from] + (double)tot[from];
+            if (v < best) { best = v; arg = from; }
+            else if (isnan(v)) { best = v; arg = from; break; }
+          }
+        }
+        b[to] = arg;
+        out[to] = (float)(best + (double)c[to]);
+      }
+    }
+    for (int64_t i = 0; i < S * P; ++i) total[i] = scratch[i];
+  }
+  for (int64_t s = 0; s < S; ++s) {
+    const float* tot = total + s * P;
+    int64_t arg = 0;
+    float best = tot[0];
+    if (!isnan(best)) {
+      for (int64_t j = 1; j < P; ++j) {
+        if (tot[j] < best) { best = tot[j]; arg = j; }
+        else if (isnan(tot[j])) { arg = j; break; }
+      }
+    }
+    path[s * N + N - 1] = arg;
+    for (int64_t k = N - 1; k > 0; --k) path[s * N + k - 1] = back[(k * S + s) * P + path[s * N + k]];
+  }
+  return 0;
+}
+
+/* out[k] = clip(x[k], out[k-1] - b[k], out[k-1] + b[k]) per column (x, out (N, M) double,
+   b (N,) double); with has_prev, out[-1] = prev (M,), else out[0] = x[0]. As np.clip:
+   max(lo) first, then min(hi). moved (N,) int8: any column changed. */
+int clamp_steps(const double* x, const double* b, const double* prev, int64_t has_prev, double* out,
+                int8_t* moved, int64_t N, int64_t M) {
+  for (int64_t k = 0; k < N; ++k) {
+    int8_t m = 0;
+    for (int64_t j = 0; j < M; ++j) {
+      double v = x[k * M + j];
+      if (k > 0 || has_prev) {
+        double p = k > 0 ? out[(k - 1) * M + j] : prev[j];
+        double lo = p - b[k], hi = p + b[k];
+        double r = v;
+        if (!(r >= lo)) r = isnan(r) ? r : lo;
+        if (!(r <= hi)) r = isnan(r) ? r : hi;
+        if (isnan(lo) || isnan(hi)) r = NAN;
+        v = r;
+      }
+      out[k * M + j] = v;
+      m |= (v != x[k * M + j]);
+    }
+    moved[k] = m;
+  }
+  return 0;
+}
+"""
+
+_LIBRARY: Any = None
+
+
+def _library() -> Any:
+    """The loaded C library, or None (not built yet, no compiler, code generation off)."""
+    global _LIBRARY
+    if _LIBRARY is None:
+        from solvers.codegen import SourceLibrary
+
+        _LIBRARY = SourceLibrary("chain_kernels", _SOURCE)
+    lib = _LIBRARY.get()
+    if lib is not None and not getattr(lib, "_typed", False):
+        p, i = ctypes.c_void_p, ctypes.c_int64
+        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p]
+        lib.bounded_viterbi.restype = ctypes.c_int
+        lib.clamp_steps.argtypes = [p, p, p, i, p, p, i, i]
+        lib.clamp_steps.restype = ctypes.c_int
+        lib._typed = True
+    return lib
+
+
+def wait_built() -> bool:
+    """Block until the C library is built (tests, benchmarks); whether it is there."""
+    _library()
+    return _LIBRARY.get(wait=True) is not None
+
+
+def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, which: np.ndarray, *,
+                    compiled: bool | None = None) -> np.ndarray:
+    """Best state path of each of ``S`` chains: ``(S, N)`` state indices minimising
+    ``Σ_k cost[s, k, x_k] + tables[which[s, k], x_k, x_{k−1}]``.
+
+    Args:
+        cost: ``(S, N, P)`` float32 stage costs.
+        total0: ``(S, P)`` float32: stage 0's totals (its cost plus any entry cost).
+        tables: ``(K, P, P)`` float64 transition costs laid out ``(to, from)``; ``inf`` forbids.
+        which: ``(S, N)`` integer: the table into each stage (entry 0 unused).
+        compiled: force the C (True) or NumPy (False) path; None: C when built.
+
+    Totals are kept in float32 between stages (as the stage costs), candidates in float64;
+    ties go to the lowest index.
+    """
+    cost = np.ascontiguousarray(cost, dtype=np.float32)
+    S, N, P = cost.shape
+    lib = _library() if compiled is not False else None
+    if compiled and lib is None:
+        raise RuntimeError("chain_kernels C library not available")
+    if lib is None:
+        return _bounded_viterbi_numpy(cost, total0, tables, which)
+    total = np.array(total0, dtype=np.float32, order="C", copy=True)
+    tables = np.ascontiguousarray(tables, dtype=np.float64)
+    which = np.ascontiguousarray(which, dtype=np.int64)
+    back = np.empty((N, S, P), dtype=np.int64)
+    path = np.empty((S, N), dtype=np.int64)
+    scratch = np.empty((S, P), dtype=np.float32)
+    if N:
+        lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
+                            back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data)
+    return path.astype(np.intp, copy=False)
+
+
+def _bounded_viterbi_numpy(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray,
+                           which: np.ndarray) -> np.ndarray:
+    """:func:`bounded_viterbi` in NumPy (one vectorised stage per Python iteration)."""
+    S, N, P = cost.shape
+    total = np.array(total0, dtype=np.float32, copy=True)
+    back = np.zeros((N, S, P), dtype=np.intp)
+    sides = np.arange(S)
+    cand = np.empty((S, P, P))  # (S, to, from)
+    flat, offset = cand.reshape(-1), (np.arange(S * P) * P).reshape(S, P)
+    which = np.asarray(which)
+    shared = bool(np.all(which == which[:1]))
+    for k in range(1, N):
+        if shared:
+            np.add(tables[which[0, k]], total[:, None, :], out=cand)
+        else:
+            for i in range(S):
+                np.add(tables[which[i, k]], total[i, None, :], out=cand[i])
+        b = cand.argmin(axis=2, out=back[k])
+        np.add(flat[offset + b], cost[:, k], out=total)
+    path = np.empty((S, N), dtype=np.intp)
+    if N == 0:
+        return path
+    path[:, -1] = np.argmin(total, axis=1)
+    for k in range(N - 1, 0, -1):
+        path[:, k - 1] = back[k, sides, path[:, k]]
+    return path
+
+
+def clamp_steps(x: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None, *,
+                compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``x (N, M)`` with every step into row k within ``bounds[k]`` (per column), in order from
+    ``previous (M,)`` (None: row 0 as it is); and ``(N,)`` which rows changed."""
+    x = np.ascontiguousarray(x, dtype=float)
+    N, M = x.shape
+    b = np.ascontiguousarray(bounds, dtype=float).reshape(N)
+    lib = _library() if compiled is not False else None
+    if compiled and lib is None:
+        raise RuntimeError("chain_kernels C library not available")
+    if lib is None:
+        out = x.copy()
+        prev = None if previous is None else np.asarray(previous, dtype=float)
+        for k in range(N):
+            if prev is not None:
+                out[k] = np.clip(out[k], prev - b[k], prev + b[k])
+            prev = out[k]
+        return out, np.any(out != x, axis=1)
+    out = np.empty_like(x)
+    moved = np.empty(N, dtype=np.int8)
+    prev = np.zeros(M) if previous is None else np.ascontiguousarray(previous, dtype=float).reshape(M)
+    if N:
+        lib.clamp_steps(x.ctypes.data, b.ctypes.data, prev.ctypes.data, int(previous is not None),
+                        out.ctypes.data, moved.ctypes.data, N, M)
+    return out, moved.astype(bool)
