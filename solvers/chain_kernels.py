@@ -10,8 +10,9 @@ stages, where a Python loop pays ~10-20 µs of interpreter per stage:
 
 The C source is compiled once per machine (:class:`solvers.codegen.SourceLibrary`, in the
 background); until then, or without a compiler, the NumPy references below run instead.
-Both give the same numbers bit for bit: the C code does the same IEEE operations in the
-same order (the tests compare them on random input, ties and ``inf`` included).
+Both give the same numbers bit for bit for NaN-free input: the C code does the same IEEE
+operations in the same order (the Viterbi skips only candidates that are ``+inf`` either
+way; the tests compare them on random input, ties and ``inf`` included).
 """
 
 from __future__ import annotations
@@ -31,24 +32,38 @@ _SOURCE = r"""
    int64 work; path (S, N) int64 out. Candidates are double (table + total), the argmin the
    first minimum (a NaN wins, as NumPy's), the new total float32 of (best + cost). */
 int bounded_viterbi(const float* cost, float* total, const double* tables, const int64_t* which,
-                    int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch) {
+                    int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch,
+                    const int64_t* band, int64_t K) {
+  /* band (K, P, 2): per table row the first and last finite entry (first > last: none). Only
+     those are scanned: an entry outside is +inf, a candidate inf + total (total > -inf, not
+     NaN) = inf, which never beats a finite one and, when every candidate is inf, the full
+     scan's first minimum is index 0: the same result as scanning the whole row. */
+  (void)K;
   for (int64_t k = 1; k < N; ++k) {
     for (int64_t s = 0; s < S; ++s) {
-      const double* T = tables + which[s * N + k] * P * P;
+      const int64_t t = which[s * N + k];
+      const double* T = tables + t * P * P;
+      const int64_t* bd = band + t * P * 2;
       const float* tot = total + s * P;
       const float* c = cost + (s * N + k) * P;
       int64_t* b = back + (k * S + s) * P;
       float* out = scratch + s * P;
       for (int64_t to = 0; to < P; ++to) {
         const double* row = T + to * P;
-        double best = row[0] + (double)tot[0];
+        const int64_t lo = bd[2 * to], hi = bd[2 * to + 1];
+        double best = INFINITY;
         int64_t arg = 0;
-        if (!isnan(best)) {
-          for (int64_t from = 1; from < P; ++from) {
-            double v = row[from] + (double)tot[from];
-            if (v < best) { best = v; arg = from; }
-            else if (isnan(v)) { best = v; arg = from; break; }
+        if (lo <= hi) {
+          best = row[lo] + (double)tot[lo];
+          arg = lo;
+          if (!isnan(best)) {
+            for (int64_t from = lo + 1; from <= hi; ++from) {
+              double v = row[from] + (double)tot[from];
+              if (v < best) { best = v; arg = from; }
+              else if (isnan(v)) { best = v; arg = from; break; }
+            }
           }
+          if (best == INFINITY) arg = 0;
         }
         b[to] = arg;
         out[to] = (float)(best + (double)c[to]);
@@ -112,7 +127,7 @@ def _library() -> Any:
     lib = _LIBRARY.get()
     if lib is not None and not getattr(lib, "_typed", False):
         p, i = ctypes.c_void_p, ctypes.c_int64
-        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p]
+        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p, p, i]
         lib.bounded_viterbi.restype = ctypes.c_int
         lib.clamp_steps.argtypes = [p, p, p, i, p, p, i, i]
         lib.clamp_steps.restype = ctypes.c_int
@@ -154,9 +169,14 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
     back = np.empty((N, S, P), dtype=np.int64)
     path = np.empty((S, N), dtype=np.int64)
     scratch = np.empty((S, P), dtype=np.float32)
+    finite = np.isfinite(tables)  # (K, to, from): the rows' finite bands
+    has = finite.any(axis=2)
+    band = np.stack([np.where(has, finite.argmax(axis=2), 1), np.where(has, P - 1 - finite[..., ::-1].argmax(axis=2), 0)],
+                    axis=-1).astype(np.int64)
     if N:
         lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
-                            back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data)
+                            back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data, band.ctypes.data,
+                            band.shape[0])
     return path.astype(np.intp, copy=False)
 
 

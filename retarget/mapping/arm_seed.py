@@ -84,13 +84,21 @@ def link_turn_rad(upper: np.ndarray, fore: np.ndarray, previous: tuple[np.ndarra
     from ``previous`` (the directions before frame 0) or 0."""
     out = np.zeros(upper.shape[0])
     for k, cur in enumerate((np.asarray(upper, dtype=float), np.asarray(fore, dtype=float))):
-        before = np.full_like(cur, np.nan)
+        before = np.empty_like(cur)
         before[1:] = cur[:-1]
-        if previous is not None and before.shape[0]:
-            before[0] = np.asarray(previous[k], dtype=float).reshape(3)
+        if before.shape[0]:
+            before[0] = np.nan if previous is None else np.asarray(previous[k], dtype=float).reshape(3)
         with np.errstate(invalid="ignore"):
             turn = np.arccos(np.clip(np.einsum("ij,ij->i", before, cur), -1.0, 1.0))
-        out = np.maximum(out, np.nan_to_num(turn))
+        out = np.maximum(out, _zero_nan(turn))
+    return out
+
+
+def _zero_nan(x: Any) -> np.ndarray:
+    """A float copy of ``x`` with NaN as 0 (``np.nan_to_num`` for arrays without infinities,
+    a fifth of its overhead on one frame)."""
+    out = np.array(x, dtype=float)
+    out[np.isnan(out)] = 0.0
     return out
 
 
@@ -110,10 +118,12 @@ def continuity_bounds(demo: Any, model: Any) -> np.ndarray:
     mirrored already if asked."""
     from retarget.mapping.links import ARM_LINKS, human_directions
 
-    dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
-    dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
     names = list(model.joint_names)
     out = np.full((demo.n_frames, len(names)), MAX_PITCH_STEP_RAD)
+    if demo.n_frames < 2:  # only entry 0, unused (a live frame)
+        return out
+    dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
+    dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
     for k, side in enumerate(("right", "left")):
         b = arm_step_bounds(link_turn_rad(dirs[:, 2 * k], dirs[:, 2 * k + 1]), dt)
         for j in ARM_JOINTS[side]:
@@ -317,6 +327,8 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     for i, start in enumerate(starts):
         if start is not None:
             total[i] += trans[:, start] + np.where(absd[:, start] > max_step[i, 0], np.inf, 0.0)
+    if N == 1:  # one frame (live): its best state, no pass
+        return np.argmin(total, axis=1)[:, None]
     # per step bound, the bounded transition costs laid out (to, from), keyed by how many
     # distinct differences the bound allows (the bounds take few distinct grid widths)
     levels = np.unique(absd)
@@ -438,8 +450,8 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
     for target_upper, target_fore, valid_upper, valid_fore in targets:
         wu = np.asarray(valid_upper, dtype=float)
         wf = np.asarray(valid_fore, dtype=float)
-        tu = np.nan_to_num(np.asarray(target_upper, dtype=float)) * wu[:, None]
-        tf = np.nan_to_num(np.asarray(target_fore, dtype=float)) * wf[:, None]
+        tu = _zero_nan(target_upper) * wu[:, None]
+        tf = _zero_nan(target_fore) * wf[:, None]
         weighted.append((tu, tf, wu, wf))
     costs = [_score_cells(g, tu, tf, wu + wf) for g, (tu, tf, wu, wf) in zip(grids, weighted)]
     N = costs[0].shape[0]
@@ -483,12 +495,16 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
     larger one would hardly turn the robot arm's links (:func:`robot_needless`): in time order,
     causal, so live and offline agree."""
     N, nR = cell.size, g.shape[1]
-    elbow, _ = _cell_elbow(g, cell, tu, tf)
+    elbow, cosines, (A, B) = _cell_elbow(g, cell, tu, tf)
     if continuous and N > 0:
-        elbow = _hold_unobserved_elbow(g, cell, tf, elbow, previous)
+        elbow = _hold_unobserved_elbow(g, elbow, previous, A, B)
     q = np.stack([g.pitch[cell // nR], g.roll[cell % nR], elbow], axis=1)
     q, u, f = _refine(g, q, tu, tf, wu, wf)  # and the refined pose's link directions
-    if continuous and bounds is not None and N > 0:
+    if continuous and bounds is not None and N == 1:  # one frame (live): no step inside to judge
+        q, moved = _clamp_steps(q, np.asarray(bounds, dtype=float), previous)
+        if moved.any():
+            u, f = g.directions(q)
+    elif continuous and bounds is not None and N > 0:
         q_free, u_free, f_free = q, u, f
         bounds = np.asarray(bounds, dtype=float).copy()
         for _round in range(8):  # each round lowers the bounds of the needless steps it finds
@@ -505,7 +521,7 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
             bounds[bad] = np.minimum(bounds[bad], MIN_ARM_STEP_RAD)
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
     # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
-    _, (cu, cf) = _cell_elbow(g, global_cell, tu, tf)
+    cu, cf = cosines if np.array_equal(cell, global_cell) else _cell_elbow(g, global_cell, tu, tf)[1]
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
@@ -520,20 +536,21 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
 
 
 def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray):
-    """Best elbow (rad) of each frame's (pitch, roll) cell, and the cosines of its upper-arm
-    and forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`)."""
+    """Best elbow (rad) of each frame's (pitch, roll) cell, the cosines of its upper-arm and
+    forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`), and the
+    forearm cost's elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
     v, a, av, dot_av = g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell]
     C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
     value, elbow = _best_on_interval(A, B, *g.elbow_range, True)
-    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value)
+    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value), (A, B)
 
 
-def _hold_unobserved_elbow(g: _ArmGrid, cell: np.ndarray, tf: np.ndarray, elbow: np.ndarray,
-                           previous: np.ndarray | None) -> np.ndarray:
-    """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked)
-    keep the last observed frame's elbow (``previous`` before the first, else the first
-    observed one): continuous where the choice is free."""
-    _, A, B = _elbow_terms(tf, g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell])
+def _hold_unobserved_elbow(g: _ArmGrid, elbow: np.ndarray, previous: np.ndarray | None,
+                           A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked:
+    amplitude ``hypot(A, B)`` of the chosen cells' :func:`_elbow_terms` below
+    :data:`ELBOW_FLAT`) keep the last observed frame's elbow (``previous`` before the first,
+    else the first observed one): continuous where the choice is free."""
     observed = np.hypot(A, B) >= ELBOW_FLAT
     if observed.all():
         return elbow
@@ -677,6 +694,9 @@ class Seed:
 
     q: np.ndarray
     arms: dict[str, ArmOptimum]
+    #: ``(N, 4, 3)`` the performer's arm link directions the arms were fitted to
+    #: (:func:`~retarget.mapping.links.human_directions` of ``ARM_LINKS``; NaN untracked)
+    directions: np.ndarray | None = None
 
     def diagnostics(self) -> dict[str, Any]:
         """JSON-able summary: per arm the mean/max best reachable error and held frames."""
@@ -716,7 +736,7 @@ def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = T
     for side, g, opt in zip(sides, grids, opts):
         Q[:, g.cols] = opt.q
         arms[side] = opt
-    return Seed(q=Q, arms=arms)
+    return Seed(q=Q, arms=arms, directions=targets)
 
 
 def seed_collisions(checker: Any, Q: np.ndarray) -> np.ndarray:

@@ -152,14 +152,11 @@ class LiveRetargeter:
             float(np.degrees(p.lower[hp])), float(np.degrees(p.upper[hp]))))
         # the frame's best reachable arm pose, continuous with the previous output (as offline)
         prev_t = self.solver.t_previous
-        from retarget.mapping.links import ARM_LINKS, human_directions
-
-        directions = human_directions(torso, ARM_LINKS)[0][0]
-        q_start, _seed = optimiser_start(torso, p.model, previous=self._seed_previous,
+        q_start, seed = optimiser_start(torso, p.model, previous=self._seed_previous,
                                          previous_dt_s=math.nan if prev_t is None else float(t) - prev_t,
                                          previous_directions=self._directions_previous)
         self._seed_previous = q_start[0].copy()
-        self._directions_previous = directions  # the seed's step bound follows the links' turn
+        self._directions_previous = seed.directions[0]  # the seed's step bound follows the links' turn
         p.set_demonstration(torso, q_start)
         q_before = self.solver.q_previous
         q, report = self.solver.step(0, guess=q_start[0])
