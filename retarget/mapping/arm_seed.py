@@ -146,6 +146,10 @@ def robot_needless(step: np.ndarray, robot_turn: np.ndarray) -> np.ndarray:
     return (step > NEEDLESS_GUARD_RAD) & (robot_turn * ROBOT_TURN_RATIO < step)
 
 
+#: per robot model: its kinematics of both arms' frames (the model kept, so its id stays its own)
+_ARM_KINEMATICS: dict[tuple[int, tuple[str, ...]], tuple[Any, Any]] = {}
+
+
 def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``bounds (N, nq)`` with the arm joints of every frame of ``Q (N, nq)`` (model order, rad)
     that takes a robot-side needless step (:func:`robot_needless`, by ``model``'s forward
@@ -156,7 +160,12 @@ def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray) -> tuple[np.
     Q = np.asarray(Q, dtype=float)
     names = list(model.joint_names)
     frames = ROBOT_ARM_FRAMES["right"] + ROBOT_ARM_FRAMES["left"]
-    kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames).compute(Q)
+    key = (id(model.pinocchio_model), tuple(names))
+    if _ARM_KINEMATICS.get(key, (None,))[0] is not model.pinocchio_model:
+        if len(_ARM_KINEMATICS) > 16:
+            _ARM_KINEMATICS.clear()
+        _ARM_KINEMATICS[key] = (model.pinocchio_model, BatchKinematics(model.pinocchio_model, names, frames))
+    kin = _ARM_KINEMATICS[key][1].compute(Q)
     out = np.array(bounds, dtype=float, copy=True)
     flagged = np.zeros(Q.shape[0], dtype=bool)
     if Q.shape[0] < 2:
@@ -320,9 +329,7 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     Returns ``(S, N)``."""
     S, N, P = cost.shape
     max_step = np.broadcast_to(np.asarray(max_step, dtype=float), (S, N))
-    d = axis[:, None] - axis[None, :]
-    trans = weight * d * d
-    absd = np.abs(d)
+    trans, absd, levels = _transition_tables(axis, weight)
     total = cost[:, 0].copy()
     for i, start in enumerate(starts):
         if start is not None:
@@ -331,7 +338,6 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
         return np.argmin(total, axis=1)[:, None]
     # per step bound, the bounded transition costs laid out (to, from), keyed by how many
     # distinct differences the bound allows (the bounds take few distinct grid widths)
-    levels = np.unique(absd)
     keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
     which = which.reshape(S, N)
     masked = np.stack([np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf)
@@ -340,6 +346,22 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     from solvers.chain_kernels import bounded_viterbi
 
     return bounded_viterbi(cost, total, masked, which)
+
+
+_TRANSITIONS: dict[tuple[bytes, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _transition_tables(axis: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``weight·Δ²`` and ``|Δ|`` between the values of ``axis`` (``(to, from)``) and the distinct
+    ``|Δ|``, per grid axis once (a live frame would otherwise rebuild them twice per arm)."""
+    key = (np.asarray(axis, dtype=float).tobytes(), float(weight))
+    if key not in _TRANSITIONS:
+        if len(_TRANSITIONS) > 64:
+            _TRANSITIONS.clear()
+        d = axis[:, None] - axis[None, :]
+        absd = np.abs(d)
+        _TRANSITIONS[key] = (weight * d * d, absd, np.unique(absd))
+    return _TRANSITIONS[key]
 
 
 #: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
@@ -710,7 +732,8 @@ class Seed:
 
 def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = True,
               previous: np.ndarray | None = None, previous_dt_s: float = math.nan,
-              previous_directions: np.ndarray | None = None) -> Seed:
+              previous_directions: np.ndarray | None = None,
+              directions: tuple[np.ndarray, np.ndarray] | None = None) -> Seed:
     """Both arms' best reachable poses laid into ``q_base`` (``(N, nq)``, model order).
 
     Args:
@@ -720,10 +743,15 @@ def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = T
         previous_directions: ``(4, 3)`` the performer's arm link directions before frame 0
             (:data:`~retarget.mapping.links.ARM_LINKS` order; live), or None: the step
             bound into frame 0 follows their turn.
+        directions: ``human_directions(demo, links)`` already computed for links that start
+            with ``ARM_LINKS`` (live: ``ALL_LINKS``, shared with the frame costs), or None.
     """
     from retarget.metrics.pose import ARM_LINKS, human_directions
 
-    targets, valid = human_directions(demo, ARM_LINKS)
+    if directions is None:
+        targets, valid = human_directions(demo, ARM_LINKS)
+    else:
+        targets, valid = directions[0][:, :len(ARM_LINKS)], directions[1][:, :len(ARM_LINKS)]
     Q = np.array(q_base, dtype=float, copy=True)
     sides = ("right", "left")
     grids = [arm_grid(model, side) for side in sides]
@@ -746,8 +774,8 @@ def seed_collisions(checker: Any, Q: np.ndarray) -> np.ndarray:
 
 
 def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous: np.ndarray | None = None,
-                    previous_dt_s: float = math.nan, previous_directions: np.ndarray | None = None
-                    ) -> tuple[np.ndarray, Seed]:
+                    previous_dt_s: float = math.nan, previous_directions: np.ndarray | None = None,
+                    directions: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, Seed]:
     """The optimiser's start and pull target: ``(N, nq)`` (model order) and its :class:`Seed`.
 
     HeadPitch comes from the linear ``calibrated`` mapping of ``demo`` (torso frame, mirrored
@@ -763,5 +791,5 @@ def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous:
     base[:, names.index("HeadYaw")] = model_head_yaw(demo, model).yaw_rad
     base[:, names.index("HeadPitch")] = head[:, 1]
     seed = seed_path(demo, model, base, continuous=continuous, previous=previous, previous_dt_s=previous_dt_s,
-                     previous_directions=previous_directions)
+                     previous_directions=previous_directions, directions=directions)
     return seed.q, seed

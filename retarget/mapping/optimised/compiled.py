@@ -126,6 +126,12 @@ def build(problem: Any, terms: Sequence[Any]) -> CompiledFrame | None:
             _FUNCTIONS.clear()
         built = _functions(problem, terms)
         # (the model and collision model are kept so that their ids stay theirs)
-        _FUNCTIONS[key] = (problem.model, problem.checker.collision, built)
-    built = _FUNCTIONS[key][2]
-    return None if built is None else CompiledFrame(problem, *built)
+        _FUNCTIONS[key] = (problem.model, problem.checker.collision, built, {})
+    built, frames = _FUNCTIONS[key][2], _FUNCTIONS[key][3]
+    if built is None:
+        return None
+    # one CompiledFrame per margins too (live builds a step's terms anew every frame)
+    mkey = problem.checker.margins.tobytes()
+    if mkey not in frames:
+        frames[mkey] = CompiledFrame(problem, *built)
+    return frames[mkey]

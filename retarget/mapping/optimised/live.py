@@ -152,12 +152,15 @@ class LiveRetargeter:
             float(np.degrees(p.lower[hp])), float(np.degrees(p.upper[hp]))))
         # the frame's best reachable arm pose, continuous with the previous output (as offline)
         prev_t = self.solver.t_previous
+        from retarget.mapping.links import ALL_LINKS, human_directions
+
+        directions = human_directions(torso, ALL_LINKS)  # the seed's arms and the frame costs
         q_start, seed = optimiser_start(torso, p.model, previous=self._seed_previous,
                                          previous_dt_s=math.nan if prev_t is None else float(t) - prev_t,
-                                         previous_directions=self._directions_previous)
+                                         previous_directions=self._directions_previous, directions=directions)
         self._seed_previous = q_start[0].copy()
         self._directions_previous = seed.directions[0]  # the seed's step bound follows the links' turn
-        p.set_demonstration(torso, q_start)
+        p.set_demonstration(torso, q_start, directions)
         q_before = self.solver.q_previous
         q, report = self.solver.step(0, guess=q_start[0])
         lag_ms = self._lag_ms(q_before, q, q_start[0], prev_t, float(t))

@@ -275,11 +275,13 @@ class Problem:
         if weights.acceleration > 0:
             self.path_costs.append(AccelerationCost(weights.acceleration))
 
-    def set_demonstration(self, demo: Demonstration, q_linear: np.ndarray) -> None:
+    def set_demonstration(self, demo: Demonstration, q_linear: np.ndarray,
+                          directions: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Replace the frames to solve (and their frame costs), keeping the robot side.
 
         The kinematics, collision checker, limits and path terms stay: live use calls this
-        once per incoming skeleton frame with a one-frame demonstration.
+        once per incoming skeleton frame with a one-frame demonstration. ``directions``:
+        ``human_directions(demo, ALL_LINKS)`` if the caller has it already.
         """
         if demo.n_frames == 0:
             raise InputError("demonstration has zero frames", file=demo.source or None)
@@ -293,7 +295,7 @@ class Problem:
         #: ``(N, nq)`` rad: the largest step of each joint into each frame the seeded modes allow
         #: (:func:`retarget.mapping.arm_seed.continuity_bounds`; entry 0 unused)
         self.step_bounds = continuity_bounds(demo, model)
-        targets, valid = human_directions(demo, ALL_LINKS)
+        targets, valid = human_directions(demo, ALL_LINKS) if directions is None else directions
         self.frame_costs: list[Any] = [
             DirectionCost(targets, valid, link_weights(weights), ALL_LINKS, weight=1.0)]
         if weights.keypoints > 0:

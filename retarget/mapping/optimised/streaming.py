@@ -59,11 +59,18 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
     return q_safe + lo * d, lo
 
 
-def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) -> tuple[bool, float, str]:
-    """Exact check of one output frame and of the segment from the previous one."""
-    c, pair = checker.clearance_with_pair(q)
-    if c < 0.0:
-        return False, c, f"clearance {c * 1000:.1f} mm at {pair}"
+def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None,
+                  known_clearance: float | None = None) -> tuple[bool, float, str]:
+    """Exact check of one output frame and of the segment from the previous one.
+
+    ``known_clearance``: the frame's exact clearance (m) if a batch check found it already
+    (then only the segment is checked)."""
+    if known_clearance is not None and known_clearance >= 0.0:
+        c = float(known_clearance)
+    else:
+        c, pair = checker.clearance_with_pair(q)
+        if c < 0.0:
+            return False, c, f"clearance {c * 1000:.1f} mm at {pair}"
     if q_previous is not None:
         cs, t = checker.segment_clearance(q_previous, q)
         if cs < 0.0:
@@ -347,7 +354,8 @@ class StreamingSolver:
             try:
                 for k, rep, _why in self.repair_path(Q, unsafe,
                                                      lambda k, q_prev: self._step_bound(k, q_prev, self._dt(k)),
-                                                     lambda k, _continuity: self._guess(k, False)):
+                                                     lambda k, _continuity: self._guess(k, False),
+                                                     np.asarray(c, dtype=float).copy()):
                     if rep is not None:
                         reports[k] = rep
             finally:
@@ -363,8 +371,8 @@ class StreamingSolver:
             return self.p.initial_guess_frame(k)
         return None
 
-    def repair_path(self, Q: np.ndarray, unsafe: np.ndarray, bound: Any, guess: Any
-                    ) -> list[tuple[int, FrameReport | None, str]]:
+    def repair_path(self, Q: np.ndarray, unsafe: np.ndarray, bound: Any, guess: Any,
+                    clearance: np.ndarray | None = None) -> list[tuple[int, FrameReport | None, str]]:
         """Keep or re-solve the frames of ``Q`` in time order, in place.
 
         ``unsafe (N,)``: the frames that failed the batch check of the path as it is (the
@@ -373,7 +381,9 @@ class StreamingSolver:
         predecessor is within ``bound(k, q_previous)`` (``(nq,)`` rad, or None: unbounded);
         otherwise it is re-solved by :meth:`step` (with the exact check) from
         ``guess(k, continuity)``, where ``continuity`` says that only the step bound failed.
-        Frames whose predecessor was kept are not checked again: the batch check holds for them.
+        Frames whose predecessor was kept are not checked again: the batch check holds for them;
+        with ``clearance`` (``(N,)`` the batch check's exact clearance of each frame of ``Q`` as
+        given) a frame's own clearance is not computed again either, only its segment.
 
         Returns ``(k, report, why)`` for every frame from the first unsafe one on: ``report``
         None for a kept frame, else the re-solve's; ``why`` the failed check ("" when kept).
@@ -390,7 +400,8 @@ class StreamingSolver:
                 self.q_previous, self.t_previous = Q[k].copy(), float(p.times[k])
                 out.append((k, None, ""))
                 continue
-            safe, _c, why = frame_is_safe(p.checker, Q[k], q_prev)
+            safe, _c, why = frame_is_safe(p.checker, Q[k], q_prev,
+                                          None if clearance is None else float(clearance[k]))
             limit = bound(k, q_prev) if safe and q_prev is not None else None
             continuity = False
             if limit is not None:

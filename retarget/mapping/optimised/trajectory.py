@@ -419,7 +419,7 @@ class TrajectorySolver:
                 break
             repair.step_bounds = bound
             for k, rep, why in repair.repair_path(Q, unsafe, lambda k, _q: None if bound is None else bound[k],
-                                                  guess):
+                                                  guess, np.asarray(c, dtype=float).copy()):
                 if rep is None:
                     if round_ == 0:
                         reports[k].min_clearance_m = float(c[k])
