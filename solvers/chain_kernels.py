@@ -87,6 +87,45 @@ int bounded_viterbi(const float* cost, float* total, const double* tables, const
   return 0;
 }
 
+/* Direction cost of every (frame, cell) of the arm seed's grid (chain_kernels.sinusoid_scores):
+   float32 throughout, each operation rounded as NumPy's element-wise float32 ufuncs round it. */
+int sinusoid_scores(const float* tu, const float* tf, const float* w, const float* U, const float* F,
+                    float cl, float sl, float ch, float sh, float* out, int64_t n, int64_t C) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float u0 = tu[3 * i], u1 = tu[3 * i + 1], u2 = tu[3 * i + 2];
+    const float f0 = tf[3 * i], f1 = tf[3 * i + 1], f2 = tf[3 * i + 2];
+    const float wi = w[i];
+    float* o = out + i * C;
+    for (int64_t c = 0; c < C; ++c) {
+      float a = f0 * F[c];
+      a += f1 * F[3 * C + c];
+      a += f2 * F[6 * C + c];
+      float b = f0 * F[C + c];
+      b += f1 * F[4 * C + c];
+      b += f2 * F[7 * C + c];
+      float c0 = f0 * F[2 * C + c];
+      c0 += f1 * F[5 * C + c];
+      c0 += f2 * F[8 * C + c];
+      float lo_end = a * cl; lo_end += b * sl;
+      float hi_end = a * ch; hi_end += b * sh;
+      float end = lo_end >= hi_end ? lo_end : hi_end;
+      const int inside = (cl * b >= sl * a) & (sh * a >= ch * b);
+      float aa = a * a;
+      float bb = b * b;
+      aa += bb;
+      const float peak = sqrtf(aa);
+      end = inside ? peak : end;
+      float cost = u0 * U[c];
+      cost += u1 * U[C + c];
+      cost += u2 * U[2 * C + c];
+      cost += c0;
+      cost += end;
+      o[c] = wi - cost;
+    }
+  }
+  return 0;
+}
+
 /* out[k] = clip(x[k], out[k-1] - b[k], out[k-1] + b[k]) per column (x, out (N, M) double,
    b (N,) double); with has_prev, out[-1] = prev (M,), else out[0] = x[0]. As np.clip:
    max(lo) first, then min(hi). moved (N,) int8: any column changed. */
@@ -130,6 +169,9 @@ def _library() -> Any:
         lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p, p, i]
         lib.bounded_viterbi.restype = ctypes.c_int
         lib.clamp_steps.argtypes = [p, p, p, i, p, p, i, i]
+        f = ctypes.c_float
+        lib.sinusoid_scores.argtypes = [p, p, p, p, p, f, f, f, f, p, i, i]
+        lib.sinusoid_scores.restype = ctypes.c_int
         lib.clamp_steps.restype = ctypes.c_int
         lib._typed = True
     return lib
@@ -233,3 +275,32 @@ def clamp_steps(x: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None, 
         lib.clamp_steps(x.ctypes.data, b.ctypes.data, prev.ctypes.data, int(previous is not None),
                         out.ctypes.data, moved.ctypes.data, N, M)
     return out, moved.astype(bool)
+
+
+def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray, F: np.ndarray,
+                    interval: tuple[float, float]) -> np.ndarray | None:
+    """``(n, C)`` float32 ``w − tu·U_c − C0_c − max_{e ∈ interval} (A_c cos e + B_c sin e)`` with
+    ``(A | B | C0) = tf · F`` (the arm seed's cell scores, :func:`retarget.mapping.arm_seed.
+    _score_chunk`, whose NumPy operations this repeats in float32, one rounding each); or None
+    while the C library is not there (the caller's NumPy path then).
+
+    ``tu``/``tf`` ``(n, 3)``, ``w`` ``(n,)``, ``U`` ``(3, C)``, ``F`` ``(3, 3C)``; ``interval``
+    (rad, shorter than π): ``max`` is the peak ``hypot(A, B)`` where it lies inside, else the
+    better end."""
+    lib = _library()
+    if lib is None:
+        return None
+    tu = np.ascontiguousarray(tu, dtype=np.float32)
+    tf = np.ascontiguousarray(tf, dtype=np.float32)
+    w = np.ascontiguousarray(w, dtype=np.float32)
+    U = np.ascontiguousarray(U, dtype=np.float32)
+    F = np.ascontiguousarray(F, dtype=np.float32)
+    n, C = tu.shape[0], U.shape[1]
+    lo, hi = interval
+    f32 = np.float32
+    out = np.empty((n, C), dtype=np.float32)
+    if n:
+        lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
+                            float(f32(np.cos(lo))), float(f32(np.sin(lo))), float(f32(np.cos(hi))),
+                            float(f32(np.sin(hi))), out.ctypes.data, n, C)
+    return out

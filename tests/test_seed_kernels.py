@@ -1,7 +1,8 @@
 """The best-pose seed's compiled kernels give the NumPy references' numbers.
 
-The seed's continuity pass (:func:`solvers.chain_kernels.bounded_viterbi`), its causal step
-clamp (:func:`solvers.chain_kernels.clamp_steps`) and its Gauss-Newton refinement
+The seed's grid scores (:func:`solvers.chain_kernels.sinusoid_scores`), its continuity pass
+(:func:`solvers.chain_kernels.bounded_viterbi`), its causal step clamp
+(:func:`solvers.chain_kernels.clamp_steps`) and its Gauss-Newton refinement
 (:func:`retarget.mapping.arm_seed._refine`, generated C) run as C where a compiler is present;
 the NumPy paths are the references: identical (the chain kernels, bit for bit) or to 1e-12
 (the refinement: the same steps, Jacobians by differentiation), on random input and on
@@ -105,6 +106,7 @@ def _seed(demo, robot, monkeypatch, compiled: bool):
         if not compiled:
             m.setattr(chain_kernels, "_library", lambda: None)
             m.setattr(arm_seed._ArmGrid, "refine_kernel", lambda self: None)
+            m.setattr(chain_kernels, "sinusoid_scores", lambda *a: None)
         return arm_seed.optimiser_start(prepare(demo), robot.model)
 
 
@@ -125,3 +127,20 @@ def test_seed_with_kernels_equals_numpy_seed(kernels, robot, monkeypatch, clip):
     for side in ("right", "left"):
         np.testing.assert_allclose(seed_fast.arms[side].error_deg, seed_slow.arms[side].error_deg, atol=1e-7)
         np.testing.assert_array_equal(seed_fast.arms[side].held, seed_slow.arms[side].held)
+
+
+def test_cell_scores_c_equal_numpy_bit_for_bit(kernels, robot):
+    """The seed's grid scores in C repeat _score_chunk's float32 operations exactly (a
+    different rounding could change which cell wins a near-tie)."""
+    from retarget.mapping import arm_seed
+
+    rng = np.random.default_rng(11)
+    for side in ("right", "left"):
+        g = arm_seed.arm_grid(robot.model, side)
+        n = 300
+        tu, tf = (v / np.linalg.norm(v, axis=1, keepdims=True) for v in rng.normal(size=(2, n, 3)))
+        wu, wf = ((rng.random(n) > 0.1).astype(float) for _ in range(2))
+        tu, tf = tu * wu[:, None], tf * wf[:, None]
+        want = arm_seed._score_chunk(g, tu, tf, wu + wf)
+        got = kernels.sinusoid_scores(tu, tf, wu + wf, g.cell_u, g.cell_f, g.elbow_range)
+        np.testing.assert_array_equal(got, want)

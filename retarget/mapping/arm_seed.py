@@ -402,6 +402,12 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     forearm is a sinusoid in it (:func:`_best_on_interval`). ~1 k cells instead of the
     ~17 k poses of the 3-D grid, and the elbow is exact instead of on the grid."""
     nP, nR, _ = g.shape
+    from solvers.chain_kernels import sinusoid_scores
+
+    # the same float32 operations as _score_chunk in one C loop (bit-identical; tests), if built
+    scores = sinusoid_scores(tu, tf, w, g.cell_u, g.cell_f, g.elbow_range)
+    if scores is not None:
+        return scores.reshape(-1, nP, nR)
     out = np.empty((tu.shape[0], nP, nR), dtype=np.float32)
     # in chunks of frames whose (chunk, C) temporaries stay in cache: measured 3x faster than
     # the whole batch at once (600 frames)
