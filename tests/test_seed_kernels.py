@@ -144,3 +144,71 @@ def test_cell_scores_c_equal_numpy_bit_for_bit(kernels, robot):
         want = arm_seed._score_chunk(g, tu, tf, wu + wf)
         got = kernels.sinusoid_scores(tu, tf, wu + wf, g.cell_u, g.cell_f, g.elbow_range)
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("clip", ["bundled", pytest.param("msrc12", marks=requires_shared)])
+def test_one_frame_seed_equals_batch_path(robot, monkeypatch, clip):
+    """The live step's scalar one-frame seed (arm_seed_frame) against the batch code on the
+    same single frames, each continuing from the previous frame's seed (untracked arms,
+    unobserved elbows and clamped steps occur in these clips)."""
+    from retarget.mapping import arm_seed
+    from retarget.mapping.links import ARM_LINKS, human_directions, prepare
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = prepare(clean(load(SAMPLE if clip == "bundled" else DATA / "msrc12" / "P1_1_1_p19.csv")))
+    demo = demo.select_frames(slice(0, min(demo.n_frames, 200)))
+    dirs = human_directions(demo, ARM_LINKS)[0]
+    previous, prev_dirs, prev_t = None, None, None
+    clamped = 0
+    for k in range(demo.n_frames):
+        frame = demo.select_frames(slice(k, k + 1))
+        dt = float("nan") if prev_t is None else float(demo.times[k]) - prev_t
+        out = {}
+        for fast in (True, False):
+            monkeypatch.setattr(arm_seed, "ONE_FRAME_PATH", fast)
+            out[fast] = arm_seed.optimiser_start(frame, robot.model, previous=previous, previous_dt_s=dt,
+                                                 previous_directions=prev_dirs)
+        (qa, sa), (qb, sb) = out[True], out[False]
+        np.testing.assert_allclose(qa, qb, atol=1e-9, err_msg=f"frame {k}")
+        for side in ("right", "left"):
+            np.testing.assert_allclose(sa.arms[side].error_deg, sb.arms[side].error_deg, atol=1e-6)
+            np.testing.assert_allclose(sa.arms[side].global_error_deg, sb.arms[side].global_error_deg, atol=1e-6)
+            np.testing.assert_array_equal(sa.arms[side].held, sb.arms[side].held)
+        if previous is not None:
+            clamped += int(np.any(np.abs(qa[0] - previous) >= np.radians(10.0) - 1e-9))
+        # the next frame continues from a perturbed pose now and then, so that the step clamp binds
+        previous = qa[0] + (np.radians(25.0) if k % 7 == 3 else 0.0)
+        prev_dirs, prev_t = dirs[k], float(demo.times[k])
+    assert clamped > 0
+
+
+def test_one_frame_seed_equals_batch_path_on_random_frames(robot, monkeypatch):
+    """Random link directions (some untracked), previous poses and previous directions."""
+    from retarget.mapping import arm_seed
+
+    rng = np.random.default_rng(5)
+    grids = [arm_seed.arm_grid(robot.model, side) for side in ("right", "left")]
+    for trial in range(150):
+        targets, previous, prev_t = [], [], []
+        for g in grids:
+            t = rng.normal(size=(2, 1, 3))
+            t /= np.linalg.norm(t, axis=2, keepdims=True)
+            valid = rng.random(2) > 0.15
+            t[~valid] = np.nan
+            targets.append((t[0], t[1], valid[:1], valid[1:]))
+            previous.append(None if trial % 10 == 0 else rng.uniform(g.lower, g.upper))
+            pt = rng.normal(size=(2, 3))
+            pt /= np.linalg.norm(pt, axis=1, keepdims=True)
+            pt[rng.random(2) < 0.1] = np.nan
+            prev_t.append(None if trial % 5 == 0 else (pt[0], pt[1]))
+        dt = float(rng.choice([np.nan, 1 / 30, 0.2]))
+        out = {}
+        for fast in (True, False):
+            monkeypatch.setattr(arm_seed, "ONE_FRAME_PATH", fast)
+            out[fast] = arm_seed._best_arms(grids, targets, np.zeros(1), True, previous, dt, prev_t)
+        for a, b in zip(out[True], out[False]):
+            np.testing.assert_allclose(a.q, b.q, atol=1e-9, err_msg=f"trial {trial}")
+            np.testing.assert_allclose(a.error_deg, b.error_deg, atol=1e-6)
+            np.testing.assert_allclose(a.global_error_deg, b.global_error_deg, atol=1e-6)
+            np.testing.assert_array_equal(a.held, b.held)

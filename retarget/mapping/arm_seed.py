@@ -467,6 +467,11 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
                       [previous], previous_dt_s)[0]
 
 
+#: One continuous frame (live) takes :func:`retarget.mapping.arm_seed_frame.one_frame_arms`
+#: (the same seed in scalar arithmetic; False: the batch path, as the tests compare them).
+ONE_FRAME_PATH = True
+
+
 def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, continuous: bool,
                previous: list[np.ndarray | None], previous_dt_s: float,
                previous_targets: list[tuple[np.ndarray, np.ndarray] | None] | None = None) -> list[ArmOptimum]:
@@ -474,6 +479,10 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
     valid fore), their continuity passes in one loop over the frames where the grids agree.
     Every joint's step into a frame is bounded by :func:`arm_step_bounds` of the arm's link
     turn (from ``previous_targets``, the arm's directions before frame 0, for the first)."""
+    if continuous and ONE_FRAME_PATH and targets and np.shape(targets[0][0])[0] == 1:  # a live step
+        from retarget.mapping.arm_seed_frame import one_frame_arms
+
+        return one_frame_arms(grids, targets, previous, previous_dt_s, previous_targets)
     weighted = []
     for target_upper, target_fore, valid_upper, valid_fore in targets:
         wu = np.asarray(valid_upper, dtype=float)
