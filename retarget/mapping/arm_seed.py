@@ -150,28 +150,33 @@ def robot_needless(step: np.ndarray, robot_turn: np.ndarray) -> np.ndarray:
 _ARM_KINEMATICS: dict[tuple[int, tuple[str, ...]], tuple[Any, Any]] = {}
 
 
-def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray, kin: Any = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """``bounds (N, nq)`` with the arm joints of every frame of ``Q (N, nq)`` (model order, rad)
     that takes a robot-side needless step (:func:`robot_needless`, by ``model``'s forward
-    kinematics) lowered to :data:`MIN_ARM_STEP_RAD`; and those frames ``(N,)``."""
+    kinematics) lowered to :data:`MIN_ARM_STEP_RAD`; and those frames ``(N,)``. ``kin``: a
+    KinematicState of ``Q`` with the arm frames, if the caller has one."""
     from retarget.mapping.links import ROBOT_ARM_FRAMES
     from solvers.batch_kinematics import BatchKinematics
 
     Q = np.asarray(Q, dtype=float)
     names = list(model.joint_names)
     frames = ROBOT_ARM_FRAMES["right"] + ROBOT_ARM_FRAMES["left"]
-    key = (id(model.pinocchio_model), tuple(names))
-    if _ARM_KINEMATICS.get(key, (None,))[0] is not model.pinocchio_model:
-        if len(_ARM_KINEMATICS) > 16:
-            _ARM_KINEMATICS.clear()
-        _ARM_KINEMATICS[key] = (model.pinocchio_model, BatchKinematics(model.pinocchio_model, names, frames))
-    kin = _ARM_KINEMATICS[key][1].compute(Q)
     out = np.array(bounds, dtype=float, copy=True)
     flagged = np.zeros(Q.shape[0], dtype=bool)
     if Q.shape[0] < 2:
         return out, flagged
+    if kin is not None and all(f in kin.frame_names for f in frames):
+        positions = kin.positions[:, [kin.frame_names.index(f) for f in frames]]
+    else:
+        key = (id(model.pinocchio_model), tuple(names))
+        if _ARM_KINEMATICS.get(key, (None,))[0] is not model.pinocchio_model:
+            if len(_ARM_KINEMATICS) > 16:
+                _ARM_KINEMATICS.clear()
+            _ARM_KINEMATICS[key] = (model.pinocchio_model, BatchKinematics(model.pinocchio_model, names, frames))
+        positions = _ARM_KINEMATICS[key][1].compute(Q).positions
     for k, side in enumerate(("right", "left")):
-        P = kin.positions[:, 3 * k: 3 * k + 3]
+        P = positions[:, 3 * k: 3 * k + 3]
         u, f = P[:, 1] - P[:, 0], P[:, 2] - P[:, 1]
         u /= np.linalg.norm(u, axis=1, keepdims=True)
         f /= np.linalg.norm(f, axis=1, keepdims=True)

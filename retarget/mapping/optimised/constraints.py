@@ -236,6 +236,16 @@ class CollisionChecker(BatchClearance):
         form (the compiled linearisation), so the exact check of ``Q`` reuses them."""
         self._remember(Q, clearances)
 
+    def remember_path(self, Q: np.ndarray, kin: Any) -> None:
+        """Compute and keep the per-pair clearances of the path ``Q`` from its kinematics
+        ``kin`` (covering :attr:`links`), so that :meth:`clearances` of ``Q`` does not compute
+        the kinematics again (only where the closed form is exact and ``Q`` has > 2 rows)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if not self.all_exact or Q.shape[0] <= 2 or self._cached_bounds(Q) is not None:
+            return
+        _kin, R, p = self._poses(Q, kin)
+        self._remember(Q, self._lower_bounds(R, p))
+
     def _gradients(self, kin: Any, n: np.ndarray, i: np.ndarray, wa: np.ndarray, wb: np.ndarray,
                    normal: np.ndarray) -> np.ndarray:
         """``(M, nq)`` distance gradients ``n · (J_b(w_b) − J_a(w_a))`` for M queries at once."""

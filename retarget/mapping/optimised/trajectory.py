@@ -273,6 +273,8 @@ class TrajectorySolver:
             multipliers[n, i] = updated
             # same path: only the augmented term changed
             H, g, merit, near = evaluate(Q, terms, known=(n, i, d, grad, reach))
+        #: the kinematics of the returned path: its exact check and needless-step test reuse them
+        self._kin_of = (Q.tobytes(), terms[0])
         return Q, steps, worst
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
@@ -327,8 +329,16 @@ class TrajectorySolver:
         """Per-frame clearance of ``Q`` (sign exact; value exact with ``exact``), remembered."""
         key = (Q.tobytes(), exact or self.p.checker.all_exact)
         if self._memo.get("clearances", (None,))[0] != key:
+            kin = self._known_kinematics(Q)
+            if kin is not None:
+                self.p.checker.remember_path(Q, kin)
             self._memo["clearances"] = (key, self.p.checker.clearances(Q, exact=exact)[0])
         return self._memo["clearances"][1]
+
+    def _known_kinematics(self, Q: np.ndarray) -> Any:
+        """The KinematicState of ``Q`` if the warm start left it (the same path), else None."""
+        known = getattr(self, "_kin_of", None)
+        return known[1] if known is not None and known[0] == Q.tobytes() else None
 
     def _segment_rows(self, Q: np.ndarray) -> Rows:
         """Rows at the worst interior point of every segment that is not certified clear."""
@@ -412,7 +422,7 @@ class TrajectorySolver:
             if bound is not None:
                 # a step that spins the arm about itself (its links hardly turn) is needless:
                 # its frame's bound drops (arm_seed.tighten_needless), and the catch-up follows
-                bound, found = tighten_needless(p.model, Q, bound)
+                bound, found = tighten_needless(p.model, Q, bound, self._known_kinematics(Q))
                 needless |= found
                 unsafe[1:] |= np.any(np.abs(np.diff(Q, axis=0)) > bound[1:] + 1e-9, axis=1)
             if not unsafe.any():
