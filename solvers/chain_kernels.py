@@ -89,8 +89,9 @@ int bounded_viterbi(const float* cost, float* total, const double* tables, const
 
 /* Direction cost of every (frame, cell) of the arm seed's grid (chain_kernels.sinusoid_scores):
    float32 throughout, each operation rounded as NumPy's element-wise float32 ufuncs round it. */
-int sinusoid_scores(const float* tu, const float* tf, const float* w, const float* U, const float* F,
-                    float cl, float sl, float ch, float sh, float* out, int64_t n, int64_t C) {
+int sinusoid_scores(const float* restrict tu, const float* restrict tf, const float* restrict w,
+                    const float* restrict U, const float* restrict F, float cl, float sl, float ch, float sh,
+                    float* restrict out, int64_t n, int64_t C) {
   for (int64_t i = 0; i < n; ++i) {
     const float u0 = tu[3 * i], u1 = tu[3 * i + 1], u2 = tu[3 * i + 2];
     const float f0 = tf[3 * i], f1 = tf[3 * i + 1], f2 = tf[3 * i + 2];
@@ -109,12 +110,12 @@ int sinusoid_scores(const float* tu, const float* tf, const float* w, const floa
       float lo_end = a * cl; lo_end += b * sl;
       float hi_end = a * ch; hi_end += b * sh;
       float end = lo_end >= hi_end ? lo_end : hi_end;
-      const int inside = (cl * b >= sl * a) & (sh * a >= ch * b);
+      const float in_lo = cl * b, in_lo2 = sl * a, in_hi = sh * a, in_hi2 = ch * b;
       float aa = a * a;
       float bb = b * b;
       aa += bb;
       const float peak = sqrtf(aa);
-      end = inside ? peak : end;
+      end = (in_lo >= in_lo2 && in_hi >= in_hi2) ? peak : end;  /* the peak inside the limits */
       float cost = u0 * U[c];
       cost += u1 * U[C + c];
       cost += u2 * U[2 * C + c];

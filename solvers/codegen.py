@@ -327,9 +327,11 @@ def _compile(name: str, library: Path, source: str, flags: tuple[str, ...],
     return _Build(process, library, name, loader)
 
 
-#: flags of hand-written sources (:class:`SourceLibrary`): small loops, where -O2 pays and
-#: compiles in well under a second; no -ffast-math (results must equal the NumPy path's)
-SOURCE_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
+#: flags of hand-written sources (:class:`SourceLibrary`): small loops, compiled in well under a
+#: second; -O3 -fno-trapping-math lets gcc vectorise the branchy ones (4x); nothing that changes
+#: a rounding (no -ffast-math, no FMA contraction: results must equal the NumPy path's bit for bit)
+SOURCE_CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-trapping-math",
+                                  "-ffp-contract=off")
 
 
 def _load_cdll(library: Path, name: str) -> ctypes.CDLL:
