@@ -18,6 +18,7 @@ way; the tests compare them on random input, ties and ``inf`` included).
 from __future__ import annotations
 
 import ctypes
+import math
 from typing import Any
 
 import numpy as np
@@ -298,10 +299,8 @@ def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray
     F = np.ascontiguousarray(F, dtype=np.float32)
     n, C = tu.shape[0], U.shape[1]
     lo, hi = interval
-    f32 = np.float32
     out = np.empty((n, C), dtype=np.float32)
-    if n:
+    if n:  # (the float32 roundings of the interval's cosines and sines, as np.float32() rounds them)
         lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
-                            float(f32(np.cos(lo))), float(f32(np.sin(lo))), float(f32(np.cos(hi))),
-                            float(f32(np.sin(hi))), out.ctypes.data, n, C)
+                            math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), out.ctypes.data, n, C)
     return out
