@@ -81,8 +81,12 @@ class CompiledFrame:
 
     def clearances(self, Q: np.ndarray) -> np.ndarray:
         """``(K, P)`` clearances (distance − margin) of configurations ``Q (K, nq)``."""
-        f = self._distances_c.get() or (lambda q: np.asarray(self._distances(q)).ravel())
-        return np.stack([f(q) for q in np.atleast_2d(Q)]) - self.margins
+        Q = np.atleast_2d(Q)
+        c = self._distances_c.get()
+        if c is not None and Q.shape[0] > 1:  # one C loop over the rows
+            return c.many(Q) - self.margins
+        f = c or (lambda q: np.asarray(self._distances(q)).ravel())
+        return np.stack([f(q) for q in Q]) - self.margins
 
 
 def _functions(problem: Any, terms: Sequence[Any]) -> tuple[tuple[Any, ...], int] | None:

@@ -190,6 +190,10 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.linalg.norm(c1 - c2, axis=-1)
 
 
+#: Configurations up to which :meth:`CollisionChecker._pair_bounds` takes the compiled closed form
+COMPILED_BOUNDS_ROWS = 32
+
+
 class CollisionChecker(BatchClearance):
     """Distances, gradients and exact clearance of many configurations, for the optimiser.
 
@@ -338,7 +342,9 @@ class CollisionChecker(BatchClearance):
         lb = self._cached_bounds(Q)
         if lb is not None:
             return lb
-        if self.bounds_function is not None and self.all_exact and Q.shape[0] <= 4:
+        # the compiled closed form (one C call per row, ~10 µs) below the NumPy batch's fixed
+        # cost (~0.5 ms): the bisection of a segment asks for 1, 2, 4, 8, ... midpoints
+        if self.bounds_function is not None and self.all_exact and Q.shape[0] <= COMPILED_BOUNDS_ROWS:
             lb = self.bounds_function(Q)
             self._remember(Q, lb)
             return lb
