@@ -30,6 +30,13 @@ NumPy-heavy code slowed by a quarter, the peer not) 13.6x and 3.3x. (Before this
 its head; each offline streaming frame's own exact check, now one batch after the pass; and
 the batch kinematics, now slot-major, 2x faster per call.)
 
+Issue 26 (the seed's grid scores, continuity pass, step clamp and refinement as compiled C; a
+live frame's seed in scalar arithmetic; each number once per frame; same outputs to 1e-13 on
+the shared clips), ``benchmarks/speed_table.py --repeats 3``, min/min against the peer in the
+same run, load average 2.5-3.8 on 2 cores: trajectory 20.4x -> 27-29x in-process, 5.1x -> 11-14x
+through ``retarget run``; live step 0.8x -> 2.1-2.3x; wave-hand trajectory 4.6x -> 6.5-6.6x;
+streaming 8.3x -> 7.9-8.3x (its end-to-end row 5.4x -> 5.4-6.6x).
+
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
 one frame at a time from the previous result, inside the joint limits; it has no

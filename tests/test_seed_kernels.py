@@ -212,3 +212,21 @@ def test_one_frame_seed_equals_batch_path_on_random_frames(robot, monkeypatch):
             np.testing.assert_allclose(a.error_deg, b.error_deg, atol=1e-6)
             np.testing.assert_allclose(a.global_error_deg, b.global_error_deg, atol=1e-6)
             np.testing.assert_array_equal(a.held, b.held)
+
+
+def test_source_library_builds_once_and_falls_back_without_compiler(tmp_path, monkeypatch, capsys):
+    from solvers import codegen
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    source = "int seed_kernels_twice(int x) { return 2 * x; }\n"
+    lib = codegen.SourceLibrary("seed_kernels_test", source).get(wait=True)
+    if lib is None:
+        pytest.skip("no C compiler on this machine")
+    assert lib.seed_kernels_twice(21) == 42
+    assert len(list((tmp_path / "qt-retarget" / "codegen").glob("seed_kernels_test_*.so"))) == 1
+    monkeypatch.setattr(codegen, "_compiler", lambda: None)  # a cached library needs no compiler
+    assert codegen.SourceLibrary("seed_kernels_test", source).get() is not None
+    monkeypatch.setattr(codegen, "_WARNED", set())
+    assert codegen.SourceLibrary("seed_kernels_other", source + "\n").get() is None
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no C compiler" in err[0]
