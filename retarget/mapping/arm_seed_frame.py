@@ -48,8 +48,8 @@ def _link_turn(cur: list[np.ndarray], before: tuple[np.ndarray, np.ndarray] | No
 
 def _best_index(total: np.ndarray, trans: np.ndarray, absd: np.ndarray, start: int | None, bound: float) -> int:
     """The continuity pass of one frame: argmin of ``total`` plus the entry cost from ``start``."""
-    if start is not None:
-        total = total + (trans[:, start] + np.where(absd[:, start] > bound, np.inf, 0.0))
+    if start is not None:  # (the tables are symmetric: row ``start`` is column ``start``, contiguous)
+        total = total + (trans[start] + np.where(absd[start] > bound, np.inf, 0.0))
         total = total.astype(np.float32)
     return int(np.argmin(total))
 
@@ -109,7 +109,7 @@ def one_frame_arms(grids: list[Any], targets: list[tuple], previous: list[np.nda
         q, u, f = S._refine(g, q0, tu_a, tf_a, np.array([wu]), np.array([wf]))
         if prev is not None:
             prev_a = np.asarray(prev, dtype=float)
-            clamped = np.clip(q, prev_a - bound, prev_a + bound)
+            clamped = np.minimum(np.maximum(q, prev_a - bound), prev_a + bound)  # np.clip's order
             if np.any(clamped != q):
                 q = clamped
                 u, f = g.directions(q)
