@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from solvers.errors import DescriptionError, UnknownNameError
+from solvers.fcl_distance import fcl_witness
 from solvers.segments import (  # noqa: F401  (re-exported: the closed forms this model uses)
     DEGENERATE_M2,
     CapsuleContacts,
@@ -266,6 +268,22 @@ class CollisionModel:
         self._link_index = [self._links.index(g.link) for g in self.geometries]
         self._posed_q: np.ndarray | None = None
         self._world: dict[str, np.ndarray] = {}
+        self._engines: dict[tuple[str, ...], Any] = {}
+        self._engines_lock = threading.Lock()
+
+    def batch_clearance(self, joint_names: Sequence[str] | None = None):  # noqa: ANN201
+        """This model's one :class:`solvers.clearance.BatchClearance` for configurations in
+        ``joint_names`` order (default: ``model.joint_names``), built on first use and then shared:
+        its set-up (posed capsules, FCL objects) costs far more than one batch of queries, and
+        every check of the robot (playback, transitions, send checks) asks the same model."""
+        from solvers.clearance import BatchClearance
+
+        names = tuple(joint_names or self.model.joint_names)
+        with self._engines_lock:  # callers run in threads (the studio's jobs)
+            engine = self._engines.get(names)
+            if engine is None:
+                engine = self._engines[names] = BatchClearance(self, names, self.model.pinocchio_model)
+            return engine
 
     # ---- configuration
     def _pair_entries(self, entries: Any, where: str, key: str, need_margin: bool = False) -> list[dict[str, Any]]:
@@ -429,28 +447,3 @@ class CollisionModel:
 
     def __repr__(self) -> str:
         return f"CollisionModel({len(self.geometries)} geometries, {len(self.pairs)} pairs)"
-
-
-def fcl_witness(fcl: Any, oa: Any, ob: Any, d: float, result: Any, signed_request: Any,
-                centre: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Complete an unsigned FCL distance query ``(d, result)`` of objects ``oa``, ``ob``.
-
-    python-fcl's unsigned query returns -1 and zero witness points when the objects
-    penetrate, so a penetrating pair is asked again with ``signed_request``. Returns
-    (signed distance m, point on a, point on b, unit normal from a to b), world frame;
-    when the witness points coincide (touching) the normal falls back to ``centre``
-    (the vector from a's origin to b's).
-    """
-    if d <= 0.0:
-        result = fcl.DistanceResult()
-        d = fcl.distance(oa, ob, signed_request, result)
-    pa = np.array(result.nearest_points[0], dtype=float)
-    pb = np.array(result.nearest_points[1], dtype=float)
-    delta = pb - pa if d > 0 else pa - pb
-    norm = float(np.linalg.norm(delta))
-    if norm > 1e-9:
-        normal = delta / norm
-    else:
-        c = float(np.linalg.norm(centre))
-        normal = centre / c if c > 1e-12 else np.zeros(3)
-    return float(d), pa, pb, normal

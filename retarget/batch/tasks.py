@@ -29,7 +29,7 @@ from retarget.errors import RetargetError
 from retarget.mapping import METHODS, get_method
 from retarget.motion.timing import time_motion, verify_motion
 from retarget.motion.transitions import with_transitions
-from retarget.robot import Robot, RobotProfile, using_context
+from retarget.robot import Robot, RobotProfile
 from solvers.errors import SolverError
 
 #: What a batch task does with its recording.
@@ -50,7 +50,7 @@ class Task:
         methods: mapping method names (``run``/``time``: the first one only).
         options: the job's settings (JSON-ready: mirror, mode, max_frames, timing options).
         profile: the :class:`retarget.robot.RobotProfile` to work under.
-        per_file: ``compare`` only: replaces :func:`retarget.evaluation.compare.compare_one`.
+        per_file: ``compare`` only: replaces :func:`retarget.evaluation.per_file.compare_one`.
     """
 
     kind: str
@@ -148,8 +148,7 @@ def run_task(task: Task, robot: Any = None) -> Outcome:
     try:
         robot = robot if robot is not None else worker_robot(task.profile)
         work = {"compare": _compare, "run": _retarget, "time": _retarget_and_time}[task.kind]
-        with using_context(robot):  # DEPRECATED: only for callees not yet given the robot
-            entry, arrays, motions = work(task, robot)
+        entry, arrays, motions = work(task, robot)
     except Exception as exc:  # noqa: BLE001 - a file's own failure is its result, not the run's
         entry = {"error": error_line(exc)}
     entry = {**entry, "file": task.file, "dataset": task.dataset}
@@ -158,7 +157,7 @@ def run_task(task: Task, robot: Any = None) -> Outcome:
 
 # ----------------------------------------------------------------------------- kinds
 def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
-    from retarget.evaluation.compare import compare_one, split_result
+    from retarget.evaluation.per_file import compare_one, split_result
 
     options = dict(task.options)
     if task.per_file is None:
@@ -171,7 +170,7 @@ def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], di
 
 def _map(task: Task, robot: Any) -> tuple[Any, Any]:
     """The recording (cleaned, cut to ``max_frames``) and its mapped motion, stamped with the profile."""
-    from retarget.evaluation.compare import load_recording
+    from retarget.evaluation.per_file import load_recording
 
     opts = task.options
     demo = load_recording(task.file, opts.get("max_frames"))
