@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 from typing import Any
 
 import numpy as np
@@ -128,6 +129,67 @@ int sinusoid_scores(const float* restrict tu, const float* restrict tf, const fl
   return 0;
 }
 
+/* One frame of the arm seed's cell choice (chain_kernels.sinusoid_frame_cells): the scores of
+   sinusoid_scores, the global best cell, and the continuity passes of one frame: the best pitch
+   row of the per-row minima plus the entry cost from the previous pitch, then the best column
+   of that row plus the entry cost from the previous roll (tables (P, P) / (R, R), symmetric). */
+static int64_t argmin_f(const float* x, int64_t n) {
+  int64_t arg = 0;
+  float best = x[0];
+  if (isnan(best)) return 0;
+  for (int64_t j = 1; j < n; ++j) {
+    if (x[j] < best) { best = x[j]; arg = j; }
+    else if (isnan(x[j])) return j;
+  }
+  return arg;
+}
+
+static int64_t nearest(const double* axis, int64_t n, double x) {
+  int64_t arg = 0;
+  double best = fabs(axis[0] - x);
+  for (int64_t j = 1; j < n; ++j) {
+    double d = fabs(axis[j] - x);
+    if (d < best) { best = d; arg = j; }
+  }
+  return arg;
+}
+
+static int64_t entry_argmin(float* total, int64_t n, const double* trans, const double* absd, int64_t start,
+                            double bound) {
+  if (start >= 0) {
+    for (int64_t j = 0; j < n; ++j) {
+      double add = trans[start * n + j] + (absd[start * n + j] > bound ? INFINITY : 0.0);
+      total[j] = (float)((double)total[j] + add);
+    }
+  }
+  return argmin_f(total, n);
+}
+
+int sinusoid_frame_cells(const float* tu, const float* tf, const float* w, const float* U, const float* F,
+                         float cl, float sl, float ch, float sh, int64_t P, int64_t R,
+                         const double* pitch, const double* roll, const double* prev, int64_t has_prev, double bound,
+                         const double* trans_p, const double* absd_p, const double* trans_r, const double* absd_r,
+                         float* scores, float* work, int64_t* cells) {
+  const int64_t C = P * R;
+  sinusoid_scores(tu, tf, w, U, F, cl, sl, ch, sh, scores, 1, C);
+  cells[0] = argmin_f(scores, C);
+  for (int64_t p = 0; p < P; ++p) {  /* per pitch row its best roll's score (NumPy's min) */
+    float m = scores[p * R];
+    for (int64_t r = 1; r < R; ++r) {
+      float v = scores[p * R + r];
+      if (v < m || isnan(v)) m = v;
+      if (isnan(m)) break;
+    }
+    work[p] = m;
+  }
+  const int64_t p = entry_argmin(work, P, trans_p, absd_p, has_prev ? nearest(pitch, P, prev[0]) : -1, bound);
+  for (int64_t r = 0; r < R; ++r) work[r] = scores[p * R + r];
+  const int64_t r = entry_argmin(work, R, trans_r, absd_r, has_prev ? nearest(roll, R, prev[1]) : -1, bound);
+  cells[1] = p;
+  cells[2] = r;
+  return 0;
+}
+
 /* out[k] = clip(x[k], out[k-1] - b[k], out[k-1] + b[k]) per column (x, out (N, M) double,
    b (N,) double); with has_prev, out[-1] = prev (M,), else out[0] = x[0]. As np.clip:
    max(lo) first, then min(hi). moved (N,) int8: any column changed. */
@@ -174,6 +236,9 @@ def _library() -> Any:
         f = ctypes.c_float
         lib.sinusoid_scores.argtypes = [p, p, p, p, p, f, f, f, f, p, i, i]
         lib.sinusoid_scores.restype = ctypes.c_int
+        lib.sinusoid_frame_cells.argtypes = [p, p, p, p, p, f, f, f, f, i, i, p, p, p, i, ctypes.c_double,
+                                             p, p, p, p, p, p, p]
+        lib.sinusoid_frame_cells.restype = ctypes.c_int
         lib.clamp_steps.restype = ctypes.c_int
         lib._typed = True
     return lib
@@ -304,3 +369,52 @@ def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray
         lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
                             math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), out.ctypes.data, n, C)
     return out
+
+
+class FrameCells:
+    """:func:`sinusoid_scores` of one frame and the choice among its cells in one C call:
+    the global best cell and the cell of the seed's continuity passes (see the C source),
+    for one grid (``U``, ``F``, ``interval``, the ``pitch``/``roll`` axes of its ``(P, R)``
+    cells and their ``(to, from)`` transition tables ``trans``, ``absd``: symmetric).
+    :meth:`__call__` is None while the C library is not there."""
+
+    def __init__(self, U: np.ndarray, F: np.ndarray, interval: tuple[float, float], pitch: np.ndarray,
+                 roll: np.ndarray, tables_pitch: tuple[np.ndarray, np.ndarray],
+                 tables_roll: tuple[np.ndarray, np.ndarray]) -> None:
+        c = np.ascontiguousarray
+        self.U, self.F = c(U, dtype=np.float32), c(F, dtype=np.float32)
+        lo, hi = interval
+        self.trig = (math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi))
+        self.pitch, self.roll = c(pitch, dtype=float), c(roll, dtype=float)
+        self.P, self.R = self.pitch.size, self.roll.size
+        self.tables = tuple(c(t, dtype=float) for t in (*tables_pitch, *tables_roll))
+        self.scores = np.empty(self.P * self.R, dtype=np.float32)
+        self._work = np.empty(max(self.P, self.R), dtype=np.float32)
+        self._cells = np.zeros(3, dtype=np.int64)
+        self._prev = np.zeros(3)
+        self._in = np.zeros(7, dtype=np.float32)  # tu | tf | w
+        self._lock = threading.Lock()  # (the buffers are shared: the studio's threads)
+
+    def __call__(self, tu: Any, tf: Any, w: float, previous: np.ndarray | None, bound: float
+                 ) -> tuple[int, int, int] | None:
+        """``(global cell, pitch index, roll index)`` of one frame (weighted targets ``tu``,
+        ``tf``, weight ``w``; ``previous`` the arm pose before it or None; ``bound`` rad)."""
+        lib = _library()
+        if lib is None:
+            return None
+        with self._lock:
+            return self._call(lib, tu, tf, w, previous, bound)
+
+    def _call(self, lib: Any, tu: Any, tf: Any, w: float, previous: np.ndarray | None, bound: float
+              ) -> tuple[int, int, int]:
+        x = self._in
+        x[:3], x[3:6], x[6] = tu, tf, w
+        if previous is not None:
+            self._prev[:] = previous
+        lib.sinusoid_frame_cells(x.ctypes.data, x[3:].ctypes.data, x[6:].ctypes.data, self.U.ctypes.data,
+                                 self.F.ctypes.data, *self.trig, self.P, self.R, self.pitch.ctypes.data,
+                                 self.roll.ctypes.data, self._prev.ctypes.data, int(previous is not None),
+                                 float(bound), *(t.ctypes.data for t in self.tables), self.scores.ctypes.data,
+                                 self._work.ctypes.data, self._cells.ctypes.data)
+        g, p, r = self._cells.tolist()
+        return g, p, r

@@ -183,10 +183,15 @@ def test_one_frame_seed_equals_batch_path(robot, monkeypatch, clip):
     assert clamped > 0
 
 
-def test_one_frame_seed_equals_batch_path_on_random_frames(robot, monkeypatch):
-    """Random link directions (some untracked), previous poses and previous directions."""
+@pytest.mark.parametrize("frame_cells_in_c", [True, False])
+def test_one_frame_seed_equals_batch_path_on_random_frames(robot, monkeypatch, frame_cells_in_c):
+    """Random link directions (some untracked), previous poses and previous directions; the
+    one-frame cell choice in C (chain_kernels.FrameCells) and its NumPy fallback."""
     from retarget.mapping import arm_seed
+    from solvers import chain_kernels
 
+    if not frame_cells_in_c:
+        monkeypatch.setattr(chain_kernels.FrameCells, "__call__", lambda self, *a: None)
     rng = np.random.default_rng(5)
     grids = [arm_seed.arm_grid(robot.model, side) for side in ("right", "left")]
     for trial in range(150):

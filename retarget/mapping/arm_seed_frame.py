@@ -73,6 +73,19 @@ def _elbow(g: Any, cell: int, tu: list[float], tf: list[float]) -> tuple[float, 
     return elbow, _dot(tu, g.cell_uu[cell].tolist()), C0 + value, amplitude
 
 
+def _frame_cells(g: Any) -> Any:
+    """The grid's :class:`solvers.chain_kernels.FrameCells` (built once per grid)."""
+    fc = getattr(g, "_frame_cells", None)
+    if fc is None:
+        from solvers.chain_kernels import FrameCells
+
+        fc = g._frame_cells = FrameCells(
+            g.cell_u, g.cell_f, g.elbow_range, g.pitch, g.roll,
+            S._transition_tables(g.pitch, S.PITCH_CHANGE_WEIGHT)[:2],
+            S._transition_tables(g.roll, S.PITCH_CHANGE_WEIGHT)[:2])
+    return fc
+
+
 def one_frame_arms(grids: list[Any], targets: list[tuple], previous: list[np.ndarray | None],
                    previous_dt_s: float, previous_targets: list[tuple[np.ndarray, np.ndarray] | None] | None
                    ) -> list[S.ArmOptimum]:
@@ -87,19 +100,23 @@ def one_frame_arms(grids: list[Any], targets: list[tuple], previous: list[np.nda
         tu = [0.0 if x != x else x * wu for x in raw_u.tolist()]
         tf = [0.0 if x != x else x * wf for x in raw_f.tolist()]
         tu_a, tf_a = np.array([tu]), np.array([tf])
-        cost = S._score_cells(g, tu_a, tf_a, np.array([wu + wf]))[0]  # (nP, nR) float32
-        global_cell = int(np.argmin(cost))
         nR = g.shape[1]
         prev = previous[i]
         prev_t = None if previous_targets is None else previous_targets[i]
         turn = _link_turn([raw_u.tolist(), raw_f.tolist()], prev_t)
         bound = min(max(S.LINK_TURN_STEP_FACTOR * turn, S.MIN_ARM_STEP_RAD), S.max_pitch_step_rad(previous_dt_s))
-        trans, absd, _levels = S._transition_tables(g.pitch, S.PITCH_CHANGE_WEIGHT)
-        start = None if prev is None else int(np.argmin(np.abs(g.pitch - prev[0])))
-        p = _best_index(cost.min(axis=1), trans, absd, start, bound)
-        trans, absd, _levels = S._transition_tables(g.roll, S.PITCH_CHANGE_WEIGHT)
-        start = None if prev is None else int(np.argmin(np.abs(g.roll - prev[1])))
-        r = _best_index(cost[p].copy(), trans, absd, start, bound)
+        chosen = _frame_cells(g)(tu, tf, wu + wf, prev, bound)  # all of the below in one C call
+        if chosen is not None:
+            global_cell, p, r = chosen
+        else:
+            cost = S._score_cells(g, tu_a, tf_a, np.array([wu + wf]))[0]  # (nP, nR) float32
+            global_cell = int(np.argmin(cost))
+            trans, absd, _levels = S._transition_tables(g.pitch, S.PITCH_CHANGE_WEIGHT)
+            start = None if prev is None else int(np.argmin(np.abs(g.pitch - prev[0])))
+            p = _best_index(cost.min(axis=1), trans, absd, start, bound)
+            trans, absd, _levels = S._transition_tables(g.roll, S.PITCH_CHANGE_WEIGHT)
+            start = None if prev is None else int(np.argmin(np.abs(g.roll - prev[1])))
+            r = _best_index(cost[p].copy(), trans, absd, start, bound)
         cell = p * nR + r
         elbow, cu, cf, amplitude = _elbow(g, cell, tu, tf)
         if amplitude < S.ELBOW_FLAT:  # unobserved: hold the previous elbow
