@@ -27,6 +27,12 @@ minimum is found globally instead:
    direction residuals' Jacobians from the same kinematics) polish the grid pose to the
    local - now global - optimum (within 1.5 grid steps of the grid pose).
 
+Speed: the scores, the continuity passes and the step clamp are compiled C loops where a
+compiler is present (:mod:`solvers.chain_kernels`: the same IEEE operations as the NumPy code
+here, which remains the fallback), the refinement generated C of the same steps
+(:func:`_refine_function`); a single continuous frame (a live step) goes through
+:mod:`retarget.mapping.arm_seed_frame`, the same seed in scalar arithmetic.
+
 Collision margins are not considered here: the optimiser starts from this pose and keeps the
 margins; :func:`seed_collisions` lists the frames where the best pose itself violates one
 (there the robot cannot be as faithful as :attr:`ArmOptimum.error_deg` says).
