@@ -78,6 +78,26 @@ def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None,
     return True, c, ""
 
 
+def recheck_changed(checker: Any, Q: np.ndarray, clearance: np.ndarray, segments: np.ndarray,
+                    changed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact per-frame clearances ``(N,)`` and segment certificates ``(N-1,)`` of ``Q`` (as
+    ``checker.clearances(Q, exact=True)`` and ``checker.segments_clearance(Q)`` give them), from
+    those of the path before the frames ``changed (N,)`` were replaced: only the changed frames
+    and the segments that touch them (per run of consecutive changed frames) are checked again."""
+    c = np.array(clearance, dtype=float, copy=True)
+    seg = np.array(segments, dtype=float, copy=True)
+    idx = np.flatnonzero(changed)
+    if idx.size == 0:
+        return c, seg
+    c[idx] = checker.clearances(Q[idx], exact=True)[0]
+    N = Q.shape[0]
+    for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+        a, b = max(int(run[0]) - 1, 0), min(int(run[-1]) + 1, N - 1)
+        if b > a:
+            seg[a:b] = checker.segments_clearance(Q[a:b + 1])[0]
+    return c, seg
+
+
 class StreamingSolver:
     """Frame-by-frame retargeting with one pre-built QP (the :class:`~.sqp.SQPModel` of one frame).
 
@@ -336,10 +356,11 @@ class StreamingSolver:
             reports[k].min_clearance_m = float(c[k])
         seeded = self.p.options.initial == "seed" and not self.respect_velocity
         bounds = self.p.step_bounds if seeded else None
+        changed = np.zeros(p.N, dtype=bool)
         for round_ in range(8):  # a round's repairs can leave a needless step behind them
-            if round_:
-                c, _pair = p.checker.clearances(Q, exact=True)
-                seg, _where = p.checker.segments_clearance(Q)
+            if round_:  # only the re-solved frames and their segments can have changed
+                c, seg = recheck_changed(p.checker, Q, c, seg, changed)
+                changed[:] = False
             unsafe = (np.asarray(c) < 0.0) | np.concatenate([[False], np.asarray(seg) < 0.0])
             if bounds is not None:
                 # a step that spins the arm about itself is needless: its bound drops
@@ -358,6 +379,7 @@ class StreamingSolver:
                                                      np.asarray(c, dtype=float).copy()):
                     if rep is not None:
                         reports[k] = rep
+                        changed[k] = True
             finally:
                 self.step_bounds = None
             if bounds is None:

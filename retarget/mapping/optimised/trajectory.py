@@ -384,7 +384,7 @@ class TrajectorySolver:
         with the segment as a constraint, warm-started at the trajectory's value); that
         solver's own last resort is the nearest safe configuration on the segment.
         """
-        from retarget.mapping.optimised.streaming import StreamingSolver
+        from retarget.mapping.optimised.streaming import StreamingSolver, recheck_changed
 
         p = self.p
         c = self._clearances(Q, exact=True)
@@ -414,10 +414,11 @@ class TrajectorySolver:
         from retarget.mapping.arm_seed import ARM_JOINTS
 
         arm_cols = [list(p.model.joint_names).index(j) for side in ARM_JOINTS.values() for j in side]
+        changed = np.zeros(p.N, dtype=bool)
         for round_ in range(_REPAIR_ROUNDS):
-            if round_:
-                c = p.checker.clearances(Q, exact=True)[0]
-                seg, _ = p.checker.segments_clearance(Q)
+            if round_:  # only the re-solved frames and their segments can have changed
+                c, seg = recheck_changed(p.checker, Q, c, seg, changed)
+                changed[:] = False
             unsafe = (c < 0.0) | np.concatenate([[False], seg < 0.0])
             if bound is not None:
                 # a step that spins the arm about itself (its links hardly turn) is needless:
@@ -434,6 +435,7 @@ class TrajectorySolver:
                     if round_ == 0:
                         reports[k].min_clearance_m = float(c[k])
                     continue
+                changed[k] = True
                 rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
                     f": {rep.reason}" if rep.reason else "")
                 if rep.status != "fallback":
