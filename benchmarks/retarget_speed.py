@@ -31,11 +31,14 @@ its head; each offline streaming frame's own exact check, now one batch after th
 the batch kinematics, now slot-major, 2x faster per call.)
 
 Issue 26 (the seed's grid scores, continuity pass, step clamp and refinement as compiled C; a
-live frame's seed in scalar arithmetic; each number once per frame; same outputs to 1e-13 on
-the shared clips), ``benchmarks/speed_table.py --repeats 3``, min/min against the peer in the
-same run, load average 2.5-3.8 on 2 cores: trajectory 20.4x -> 27-29x in-process, 5.1x -> 11-14x
-through ``retarget run``; live step 0.8x -> 2.1-2.3x; wave-hand trajectory 4.6x -> 6.5-6.6x;
-streaming 8.3x -> 7.9-8.3x (its end-to-end row 5.4x -> 5.4-6.6x).
+live frame's seed in scalar arithmetic and one C call; each number once per frame; repair rounds
+re-check only what they changed; outputs equal to 1e-13 on the shared clips):
+``benchmarks/speed_table.py --repeats 3`` for the code before and after, alternating, twice, load
+average 2.6-3.2 on 2 cores (the peer itself took 3.6-5.7 ms/frame from run to run), ms/frame min:
+trajectory 0.32/0.26 -> 0.23/0.16 (11-14x -> 22-25x the peer), ``retarget run`` trajectory
+0.66/0.50 -> 0.33/0.27 (5.5-7.5x -> 14-17x), live step 5.2/6.0 -> 2.8/1.8 (0.6-0.7x -> 2.1x),
+wave-hand trajectory 0.91/0.86 -> 0.64/0.53 (4.8-6.6x -> 6.3-6.9x), streaming 0.55/0.70 ->
+0.62/0.47 (5.4-6.7x -> 7.9-9.1x).
 
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
