@@ -27,6 +27,12 @@ minimum is found globally instead:
    direction residuals' Jacobians from the same kinematics) polish the grid pose to the
    local - now global - optimum (within 1.5 grid steps of the grid pose).
 
+Speed: the scores, the continuity passes and the step clamp are compiled C loops where a
+compiler is present (:mod:`solvers.chain_kernels`: the same IEEE operations as the NumPy code
+here, which remains the fallback), the refinement generated C of the same steps
+(:func:`_refine_function`); a single continuous frame (a live step) goes through
+:mod:`retarget.mapping.arm_seed_frame`, the same seed in scalar arithmetic.
+
 Collision margins are not considered here: the optimiser starts from this pose and keeps the
 margins; :func:`seed_collisions` lists the frames where the best pose itself violates one
 (there the robot cannot be as faithful as :attr:`ArmOptimum.error_deg` says).
@@ -84,13 +90,21 @@ def link_turn_rad(upper: np.ndarray, fore: np.ndarray, previous: tuple[np.ndarra
     from ``previous`` (the directions before frame 0) or 0."""
     out = np.zeros(upper.shape[0])
     for k, cur in enumerate((np.asarray(upper, dtype=float), np.asarray(fore, dtype=float))):
-        before = np.full_like(cur, np.nan)
+        before = np.empty_like(cur)
         before[1:] = cur[:-1]
-        if previous is not None and before.shape[0]:
-            before[0] = np.asarray(previous[k], dtype=float).reshape(3)
+        if before.shape[0]:
+            before[0] = np.nan if previous is None else np.asarray(previous[k], dtype=float).reshape(3)
         with np.errstate(invalid="ignore"):
             turn = np.arccos(np.clip(np.einsum("ij,ij->i", before, cur), -1.0, 1.0))
-        out = np.maximum(out, np.nan_to_num(turn))
+        out = np.maximum(out, _zero_nan(turn))
+    return out
+
+
+def _zero_nan(x: Any) -> np.ndarray:
+    """A float copy of ``x`` with NaN as 0 (``np.nan_to_num`` for arrays without infinities,
+    a fifth of its overhead on one frame)."""
+    out = np.array(x, dtype=float)
+    out[np.isnan(out)] = 0.0
     return out
 
 
@@ -110,10 +124,12 @@ def continuity_bounds(demo: Any, model: Any) -> np.ndarray:
     mirrored already if asked."""
     from retarget.mapping.links import ARM_LINKS, human_directions
 
-    dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
-    dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
     names = list(model.joint_names)
     out = np.full((demo.n_frames, len(names)), MAX_PITCH_STEP_RAD)
+    if demo.n_frames < 2:  # only entry 0, unused (a live frame)
+        return out
+    dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
+    dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
     for k, side in enumerate(("right", "left")):
         b = arm_step_bounds(link_turn_rad(dirs[:, 2 * k], dirs[:, 2 * k + 1]), dt)
         for j in ARM_JOINTS[side]:
@@ -136,23 +152,37 @@ def robot_needless(step: np.ndarray, robot_turn: np.ndarray) -> np.ndarray:
     return (step > NEEDLESS_GUARD_RAD) & (robot_turn * ROBOT_TURN_RATIO < step)
 
 
-def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: per robot model: its kinematics of both arms' frames (the model kept, so its id stays its own)
+_ARM_KINEMATICS: dict[tuple[int, tuple[str, ...]], tuple[Any, Any]] = {}
+
+
+def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray, kin: Any = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """``bounds (N, nq)`` with the arm joints of every frame of ``Q (N, nq)`` (model order, rad)
     that takes a robot-side needless step (:func:`robot_needless`, by ``model``'s forward
-    kinematics) lowered to :data:`MIN_ARM_STEP_RAD`; and those frames ``(N,)``."""
+    kinematics) lowered to :data:`MIN_ARM_STEP_RAD`; and those frames ``(N,)``. ``kin``: a
+    KinematicState of ``Q`` with the arm frames, if the caller has one."""
     from retarget.mapping.links import ROBOT_ARM_FRAMES
     from solvers.batch_kinematics import BatchKinematics
 
     Q = np.asarray(Q, dtype=float)
     names = list(model.joint_names)
     frames = ROBOT_ARM_FRAMES["right"] + ROBOT_ARM_FRAMES["left"]
-    kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames).compute(Q)
     out = np.array(bounds, dtype=float, copy=True)
     flagged = np.zeros(Q.shape[0], dtype=bool)
     if Q.shape[0] < 2:
         return out, flagged
+    if kin is not None and all(f in kin.frame_names for f in frames):
+        positions = kin.positions[:, [kin.frame_names.index(f) for f in frames]]
+    else:
+        key = (id(model.pinocchio_model), tuple(names))
+        if _ARM_KINEMATICS.get(key, (None,))[0] is not model.pinocchio_model:
+            if len(_ARM_KINEMATICS) > 16:
+                _ARM_KINEMATICS.clear()
+            _ARM_KINEMATICS[key] = (model.pinocchio_model, BatchKinematics(model.pinocchio_model, names, frames))
+        positions = _ARM_KINEMATICS[key][1].compute(Q).positions
     for k, side in enumerate(("right", "left")):
-        P = kin.positions[:, 3 * k: 3 * k + 3]
+        P = positions[:, 3 * k: 3 * k + 3]
         u, f = P[:, 1] - P[:, 0], P[:, 2] - P[:, 1]
         u /= np.linalg.norm(u, axis=1, keepdims=True)
         f /= np.linalg.norm(f, axis=1, keepdims=True)
@@ -252,6 +282,20 @@ class _ArmGrid:
         U = np.broadcast_to(u[:, None], f.shape).reshape(-1, 3).copy()
         return U, f.reshape(-1, 3)
 
+    def refine_kernel(self) -> Any:
+        """:func:`_refine` as generated C (:func:`_refine_function`), or None (no compiler, code
+        generation off, or still compiling: the NumPy path, same numbers to ~1e-12)."""
+        lazy = getattr(self, "_refine_lazy", None)
+        if lazy is None:
+            from solvers import codegen
+
+            key = "\n".join([self.kin.fingerprint(), repr(self.cols.tolist()), self.lower.tobytes().hex(),
+                             self.upper.tobytes().hex(),
+                             repr((self.step_deg, REFINE_ITERATIONS, REFINE_PRIOR, self.frames, "v1"))])
+            lazy = self._refine_lazy = codegen.Lazy(name="arm_refine", key=key,
+                                                    build=lambda: _refine_function(self, REFINE_ITERATIONS))
+        return lazy.get()
+
     def full(self, arm_q: np.ndarray) -> np.ndarray:
         Q = np.zeros((arm_q.shape[0], self.nq))
         Q[:, self.cols] = arm_q
@@ -296,37 +340,39 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     Returns ``(S, N)``."""
     S, N, P = cost.shape
     max_step = np.broadcast_to(np.asarray(max_step, dtype=float), (S, N))
-    d = axis[:, None] - axis[None, :]
-    trans = weight * d * d
-    absd = np.abs(d)
+    trans, absd, levels = _transition_tables(axis, weight)
     total = cost[:, 0].copy()
     for i, start in enumerate(starts):
         if start is not None:
             total[i] += trans[:, start] + np.where(absd[:, start] > max_step[i, 0], np.inf, 0.0)
+    if N == 1:  # one frame (live): its best state, no pass
+        return np.argmin(total, axis=1)[:, None]
     # per step bound, the bounded transition costs laid out (to, from), keyed by how many
     # distinct differences the bound allows (the bounds take few distinct grid widths)
-    levels = np.unique(absd)
     keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
     which = which.reshape(S, N)
-    masked = [np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf) for k in keys]
-    back = np.zeros((N, S, P), dtype=np.intp)
-    sides = np.arange(S)[:, None]
-    cand = np.empty((S, P, P))  # (S, to, from)
-    flat, offset = cand.reshape(-1), (np.arange(S * P) * P).reshape(S, P)
-    shared = bool(np.all(which == which[:1]))
-    for k in range(1, N):
-        if shared:
-            np.add(masked[which[0, k]], total[:, None, :], out=cand)
-        else:
-            for i in range(S):
-                np.add(masked[which[i, k]], total[i, None, :], out=cand[i])
-        b = cand.argmin(axis=2, out=back[k])
-        np.add(flat[offset + b], cost[:, k], out=total)
-    path = np.empty((S, N), dtype=np.intp)
-    path[:, -1] = np.argmin(total, axis=1)
-    for k in range(N - 1, 0, -1):
-        path[:, k - 1] = back[k, sides[:, 0], path[:, k]]
-    return path
+    masked = np.stack([np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf)
+                       for k in keys])
+    # the pass over the frames is sequential: one compiled C loop (NumPy until it is built)
+    from solvers.chain_kernels import bounded_viterbi
+
+    return bounded_viterbi(cost, total, masked, which)
+
+
+_TRANSITIONS: dict[tuple[bytes, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _transition_tables(axis: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``weight·Δ²`` and ``|Δ|`` between the values of ``axis`` (``(to, from)``) and the distinct
+    ``|Δ|``, per grid axis once (a live frame would otherwise rebuild them twice per arm)."""
+    key = (np.asarray(axis, dtype=float).tobytes(), float(weight))
+    if key not in _TRANSITIONS:
+        if len(_TRANSITIONS) > 64:
+            _TRANSITIONS.clear()
+        d = axis[:, None] - axis[None, :]
+        absd = np.abs(d)
+        _TRANSITIONS[key] = (weight * d * d, absd, np.unique(absd))
+    return _TRANSITIONS[key]
 
 
 #: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
@@ -367,6 +413,12 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     forearm is a sinusoid in it (:func:`_best_on_interval`). ~1 k cells instead of the
     ~17 k poses of the 3-D grid, and the elbow is exact instead of on the grid."""
     nP, nR, _ = g.shape
+    from solvers.chain_kernels import sinusoid_scores
+
+    # the same float32 operations as _score_chunk in one C loop (bit-identical; tests), if built
+    scores = sinusoid_scores(tu, tf, w, g.cell_u, g.cell_f, g.elbow_range)
+    if scores is not None:
+        return scores.reshape(-1, nP, nR)
     out = np.empty((tu.shape[0], nP, nR), dtype=np.float32)
     # in chunks of frames whose (chunk, C) temporaries stay in cache: measured 3x faster than
     # the whole batch at once (600 frames)
@@ -426,6 +478,11 @@ def best_arm_poses(model: Any, side: str, target_upper: np.ndarray, target_fore:
                       [previous], previous_dt_s)[0]
 
 
+#: One continuous frame (live) takes :func:`retarget.mapping.arm_seed_frame.one_frame_arms`
+#: (the same seed in scalar arithmetic; False: the batch path, as the tests compare them).
+ONE_FRAME_PATH = True
+
+
 def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, continuous: bool,
                previous: list[np.ndarray | None], previous_dt_s: float,
                previous_targets: list[tuple[np.ndarray, np.ndarray] | None] | None = None) -> list[ArmOptimum]:
@@ -433,12 +490,16 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
     valid fore), their continuity passes in one loop over the frames where the grids agree.
     Every joint's step into a frame is bounded by :func:`arm_step_bounds` of the arm's link
     turn (from ``previous_targets``, the arm's directions before frame 0, for the first)."""
+    if continuous and ONE_FRAME_PATH and targets and np.shape(targets[0][0])[0] == 1:  # a live step
+        from retarget.mapping.arm_seed_frame import one_frame_arms
+
+        return one_frame_arms(grids, targets, previous, previous_dt_s, previous_targets)
     weighted = []
     for target_upper, target_fore, valid_upper, valid_fore in targets:
         wu = np.asarray(valid_upper, dtype=float)
         wf = np.asarray(valid_fore, dtype=float)
-        tu = np.nan_to_num(np.asarray(target_upper, dtype=float)) * wu[:, None]
-        tf = np.nan_to_num(np.asarray(target_fore, dtype=float)) * wf[:, None]
+        tu = _zero_nan(target_upper) * wu[:, None]
+        tf = _zero_nan(target_fore) * wf[:, None]
         weighted.append((tu, tf, wu, wf))
     costs = [_score_cells(g, tu, tf, wu + wf) for g, (tu, tf, wu, wf) in zip(grids, weighted)]
     N = costs[0].shape[0]
@@ -482,12 +543,16 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
     larger one would hardly turn the robot arm's links (:func:`robot_needless`): in time order,
     causal, so live and offline agree."""
     N, nR = cell.size, g.shape[1]
-    elbow, _ = _cell_elbow(g, cell, tu, tf)
+    elbow, cosines, (A, B) = _cell_elbow(g, cell, tu, tf)
     if continuous and N > 0:
-        elbow = _hold_unobserved_elbow(g, cell, tf, elbow, previous)
+        elbow = _hold_unobserved_elbow(g, elbow, previous, A, B)
     q = np.stack([g.pitch[cell // nR], g.roll[cell % nR], elbow], axis=1)
     q, u, f = _refine(g, q, tu, tf, wu, wf)  # and the refined pose's link directions
-    if continuous and bounds is not None and N > 0:
+    if continuous and bounds is not None and N == 1:  # one frame (live): no step inside to judge
+        q, moved = _clamp_steps(q, np.asarray(bounds, dtype=float), previous)
+        if moved.any():
+            u, f = g.directions(q)
+    elif continuous and bounds is not None and N > 0:
         q_free, u_free, f_free = q, u, f
         bounds = np.asarray(bounds, dtype=float).copy()
         for _round in range(8):  # each round lowers the bounds of the needless steps it finds
@@ -504,7 +569,7 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
             bounds[bad] = np.minimum(bounds[bad], MIN_ARM_STEP_RAD)
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
     # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
-    _, (cu, cf) = _cell_elbow(g, global_cell, tu, tf)
+    cu, cf = cosines if np.array_equal(cell, global_cell) else _cell_elbow(g, global_cell, tu, tf)[1]
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
@@ -519,20 +584,21 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
 
 
 def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray):
-    """Best elbow (rad) of each frame's (pitch, roll) cell, and the cosines of its upper-arm
-    and forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`)."""
+    """Best elbow (rad) of each frame's (pitch, roll) cell, the cosines of its upper-arm and
+    forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`), and the
+    forearm cost's elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
     v, a, av, dot_av = g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell]
     C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
     value, elbow = _best_on_interval(A, B, *g.elbow_range, True)
-    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value)
+    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value), (A, B)
 
 
-def _hold_unobserved_elbow(g: _ArmGrid, cell: np.ndarray, tf: np.ndarray, elbow: np.ndarray,
-                           previous: np.ndarray | None) -> np.ndarray:
-    """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked)
-    keep the last observed frame's elbow (``previous`` before the first, else the first
-    observed one): continuous where the choice is free."""
-    _, A, B = _elbow_terms(tf, g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell])
+def _hold_unobserved_elbow(g: _ArmGrid, elbow: np.ndarray, previous: np.ndarray | None,
+                           A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked:
+    amplitude ``hypot(A, B)`` of the chosen cells' :func:`_elbow_terms` below
+    :data:`ELBOW_FLAT`) keep the last observed frame's elbow (``previous`` before the first,
+    else the first observed one): continuous where the choice is free."""
     observed = np.hypot(A, B) >= ELBOW_FLAT
     if observed.all():
         return elbow
@@ -549,13 +615,9 @@ def _clamp_steps(q: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None)
     """``q (N, 3)`` with every step into frame k within ``bounds[k]`` (rad), in time order from
     ``previous`` (the refinement may add up to 1.5 grid steps to the passes' bounded steps);
     and which frames moved."""
-    out = q.copy()
-    prev = None if previous is None else np.asarray(previous, dtype=float)
-    for k in range(out.shape[0]):
-        if prev is not None:
-            out[k] = np.clip(out[k], prev - bounds[k], prev + bounds[k])
-        prev = out[k]
-    return out, np.any(out != q, axis=1)
+    from solvers.chain_kernels import clamp_steps
+
+    return clamp_steps(q, bounds, previous)
 
 
 def _unit_jacobian(v: np.ndarray, Jv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -576,6 +638,18 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
     if q.shape[0] == 0:
         return q, np.zeros((0, 3)), np.zeros((0, 3))
     iterations = REFINE_ITERATIONS if iterations is None else iterations
+    fn = g.refine_kernel() if iterations == REFINE_ITERATIONS else None
+    if fn is not None:  # generated C of the same steps (below), all frames in one C loop
+        X = np.concatenate([q, tu, tf, wu[:, None], wf[:, None]], axis=1)
+        out = fn(X[0])[None] if X.shape[0] == 1 else fn.many(X)
+        return out[:, :3].copy(), out[:, 3:6].copy(), out[:, 6:9].copy()
+    return _refine_numpy(g, q, tu, tf, wu, wf, iterations)
+
+
+def _refine_numpy(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.ndarray, wf: np.ndarray,
+                  iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_refine` in NumPy (the reference of :func:`_refine_function`'s generated C)."""
+    q = np.array(q, dtype=float, copy=True)
     lam = 1e-3
     cols = g.cols
     q_grid = q.copy()
@@ -616,6 +690,47 @@ def _refine(g: _ArmGrid, q: np.ndarray, tu: np.ndarray, tf: np.ndarray, wu: np.n
     return q, u, f
 
 
+def _refine_function(g: _ArmGrid, iterations: int) -> Any:
+    """:func:`_refine_numpy` of one frame as a CasADi function ``[q_grid (3), tu (3), tf (3), wu,
+    wf] -> [q (3), u (3), f (3)]``: the same residuals (the FK of :meth:`BatchKinematics.symbolic
+    <solvers.batch_kinematics.BatchKinematics.symbolic>`, Jacobians by differentiation instead of
+    the kinematic Jacobian), steps, clips and accept-if-better, unrolled."""
+    import casadi as ca
+
+    lam, mu, reach = 1e-3, math.sqrt(REFINE_PRIOR), 1.5 * math.radians(g.step_deg)
+    x = ca.SX.sym("x", 11)
+    qg, tu, tf, wu, wf = x[0:3], x[3:6], x[6:9], x[9], x[10]
+    qs = ca.SX.sym("q", 3)
+    full = ca.SX.zeros(g.nq)
+    for j, c in enumerate(g.cols):
+        full[int(c)] = qs[j]
+    fk = g.kin.symbolic(full)
+    p0, p1, p2 = (fk.position(name) for name in g.frames)
+    vu, vf = p1 - p0, p2 - p1
+    u, f = vu / ca.norm_2(vu), vf / ca.norm_2(vf)
+    r = ca.vertcat((u - tu) * wu, (f - tf) * wf, mu * (qs - qg))
+    residual = ca.Function("arm_residual", [qs, x], [r, ca.jacobian(r, qs), u, f])
+    lo, hi = ca.DM(g.lower), ca.DM(g.upper)
+
+    def clip(v: Any, a: Any, b: Any) -> Any:
+        return ca.fmin(ca.fmax(v, a), b)
+
+    q = qg
+    r, J, u, f = residual(q, x)
+    cost = ca.dot(r, r)
+    for _ in range(iterations):
+        H = J.T @ J + lam * ca.SX.eye(3)
+        step = clip(-ca.solve(H, J.T @ r), -0.2, 0.2)
+        q_new = clip(clip(q + step, qg - reach, qg + reach), lo, hi)
+        r_new, J_new, u_new, f_new = residual(q_new, x)
+        cost_new = ca.dot(r_new, r_new)
+        better = cost_new < cost
+        q, r, J, u, f = (ca.if_else(better, a, b) for a, b in ((q_new, q), (r_new, r), (J_new, J), (u_new, u),
+                                                               (f_new, f)))
+        cost = ca.if_else(better, cost_new, cost)
+    return ca.Function("arm_refine", [x], [ca.vertcat(q, u, f)])
+
+
 @dataclass(frozen=True)
 class Seed:
     """Start of the optimiser: the linear mapping's head, each arm's best reachable pose.
@@ -627,6 +742,9 @@ class Seed:
 
     q: np.ndarray
     arms: dict[str, ArmOptimum]
+    #: ``(N, 4, 3)`` the performer's arm link directions the arms were fitted to
+    #: (:func:`~retarget.mapping.links.human_directions` of ``ARM_LINKS``; NaN untracked)
+    directions: np.ndarray | None = None
 
     def diagnostics(self) -> dict[str, Any]:
         """JSON-able summary: per arm the mean/max best reachable error and held frames."""
@@ -640,7 +758,8 @@ class Seed:
 
 def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = True,
               previous: np.ndarray | None = None, previous_dt_s: float = math.nan,
-              previous_directions: np.ndarray | None = None) -> Seed:
+              previous_directions: np.ndarray | None = None,
+              directions: tuple[np.ndarray, np.ndarray] | None = None) -> Seed:
     """Both arms' best reachable poses laid into ``q_base`` (``(N, nq)``, model order).
 
     Args:
@@ -650,10 +769,15 @@ def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = T
         previous_directions: ``(4, 3)`` the performer's arm link directions before frame 0
             (:data:`~retarget.mapping.links.ARM_LINKS` order; live), or None: the step
             bound into frame 0 follows their turn.
+        directions: ``human_directions(demo, links)`` already computed for links that start
+            with ``ARM_LINKS`` (live: ``ALL_LINKS``, shared with the frame costs), or None.
     """
     from retarget.metrics.pose import ARM_LINKS, human_directions
 
-    targets, valid = human_directions(demo, ARM_LINKS)
+    if directions is None:
+        targets, valid = human_directions(demo, ARM_LINKS)
+    else:
+        targets, valid = directions[0][:, :len(ARM_LINKS)], directions[1][:, :len(ARM_LINKS)]
     Q = np.array(q_base, dtype=float, copy=True)
     sides = ("right", "left")
     grids = [arm_grid(model, side) for side in sides]
@@ -666,7 +790,7 @@ def seed_path(demo: Any, model: Any, q_base: np.ndarray, *, continuous: bool = T
     for side, g, opt in zip(sides, grids, opts):
         Q[:, g.cols] = opt.q
         arms[side] = opt
-    return Seed(q=Q, arms=arms)
+    return Seed(q=Q, arms=arms, directions=targets)
 
 
 def seed_collisions(checker: Any, Q: np.ndarray) -> np.ndarray:
@@ -676,8 +800,8 @@ def seed_collisions(checker: Any, Q: np.ndarray) -> np.ndarray:
 
 
 def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous: np.ndarray | None = None,
-                    previous_dt_s: float = math.nan, previous_directions: np.ndarray | None = None
-                    ) -> tuple[np.ndarray, Seed]:
+                    previous_dt_s: float = math.nan, previous_directions: np.ndarray | None = None,
+                    directions: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, Seed]:
     """The optimiser's start and pull target: ``(N, nq)`` (model order) and its :class:`Seed`.
 
     HeadPitch comes from the linear ``calibrated`` mapping of ``demo`` (torso frame, mirrored
@@ -693,5 +817,5 @@ def optimiser_start(demo: Any, model: Any, *, continuous: bool = True, previous:
     base[:, names.index("HeadYaw")] = model_head_yaw(demo, model).yaw_rad
     base[:, names.index("HeadPitch")] = head[:, 1]
     seed = seed_path(demo, model, base, continuous=continuous, previous=previous, previous_dt_s=previous_dt_s,
-                     previous_directions=previous_directions)
+                     previous_directions=previous_directions, directions=directions)
     return seed.q, seed

@@ -81,8 +81,12 @@ class CompiledFrame:
 
     def clearances(self, Q: np.ndarray) -> np.ndarray:
         """``(K, P)`` clearances (distance − margin) of configurations ``Q (K, nq)``."""
-        f = self._distances_c.get() or (lambda q: np.asarray(self._distances(q)).ravel())
-        return np.stack([f(q) for q in np.atleast_2d(Q)]) - self.margins
+        Q = np.atleast_2d(Q)
+        c = self._distances_c.get()
+        if c is not None and Q.shape[0] > 1:  # one C loop over the rows
+            return c.many(Q) - self.margins
+        f = c or (lambda q: np.asarray(self._distances(q)).ravel())
+        return np.stack([f(q) for q in Q]) - self.margins
 
 
 def _functions(problem: Any, terms: Sequence[Any]) -> tuple[tuple[Any, ...], int] | None:
@@ -126,6 +130,12 @@ def build(problem: Any, terms: Sequence[Any]) -> CompiledFrame | None:
             _FUNCTIONS.clear()
         built = _functions(problem, terms)
         # (the model and collision model are kept so that their ids stay theirs)
-        _FUNCTIONS[key] = (problem.model, problem.checker.collision, built)
-    built = _FUNCTIONS[key][2]
-    return None if built is None else CompiledFrame(problem, *built)
+        _FUNCTIONS[key] = (problem.model, problem.checker.collision, built, {})
+    built, frames = _FUNCTIONS[key][2], _FUNCTIONS[key][3]
+    if built is None:
+        return None
+    # one CompiledFrame per margins too (live builds a step's terms anew every frame)
+    mkey = problem.checker.margins.tobytes()
+    if mkey not in frames:
+        frames[mkey] = CompiledFrame(problem, *built)
+    return frames[mkey]

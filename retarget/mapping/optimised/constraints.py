@@ -190,6 +190,10 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.linalg.norm(c1 - c2, axis=-1)
 
 
+#: Configurations up to which :meth:`CollisionChecker._pair_bounds` takes the compiled closed form
+COMPILED_BOUNDS_ROWS = 32
+
+
 class CollisionChecker(BatchClearance):
     """Distances, gradients and exact clearance of many configurations, for the optimiser.
 
@@ -235,6 +239,16 @@ class CollisionChecker(BatchClearance):
         """Keep per-pair clearances ``(K, P)`` of ``Q`` computed elsewhere by the same closed
         form (the compiled linearisation), so the exact check of ``Q`` reuses them."""
         self._remember(Q, clearances)
+
+    def remember_path(self, Q: np.ndarray, kin: Any) -> None:
+        """Compute and keep the per-pair clearances of the path ``Q`` from its kinematics
+        ``kin`` (covering :attr:`links`), so that :meth:`clearances` of ``Q`` does not compute
+        the kinematics again (only where the closed form is exact and ``Q`` has > 2 rows)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if not self.all_exact or Q.shape[0] <= 2 or self._cached_bounds(Q) is not None:
+            return
+        _kin, R, p = self._poses(Q, kin)
+        self._remember(Q, self._lower_bounds(R, p))
 
     def _gradients(self, kin: Any, n: np.ndarray, i: np.ndarray, wa: np.ndarray, wb: np.ndarray,
                    normal: np.ndarray) -> np.ndarray:
@@ -328,7 +342,9 @@ class CollisionChecker(BatchClearance):
         lb = self._cached_bounds(Q)
         if lb is not None:
             return lb
-        if self.bounds_function is not None and self.all_exact and Q.shape[0] <= 4:
+        # the compiled closed form (one C call per row, ~10 µs) below the NumPy batch's fixed
+        # cost (~0.5 ms): the bisection of a segment asks for 1, 2, 4, 8, ... midpoints
+        if self.bounds_function is not None and self.all_exact and Q.shape[0] <= COMPILED_BOUNDS_ROWS:
             lb = self.bounds_function(Q)
             self._remember(Q, lb)
             return lb

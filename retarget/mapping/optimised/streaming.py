@@ -59,16 +59,43 @@ def safe_along_segment(checker: Any, q_safe: np.ndarray, q_target: np.ndarray,
     return q_safe + lo * d, lo
 
 
-def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None) -> tuple[bool, float, str]:
-    """Exact check of one output frame and of the segment from the previous one."""
-    c, pair = checker.clearance_with_pair(q)
-    if c < 0.0:
-        return False, c, f"clearance {c * 1000:.1f} mm at {pair}"
+def frame_is_safe(checker: Any, q: np.ndarray, q_previous: np.ndarray | None,
+                  known_clearance: float | None = None) -> tuple[bool, float, str]:
+    """Exact check of one output frame and of the segment from the previous one.
+
+    ``known_clearance``: the frame's exact clearance (m) if a batch check found it already
+    (then only the segment is checked)."""
+    if known_clearance is not None and known_clearance >= 0.0:
+        c = float(known_clearance)
+    else:
+        c, pair = checker.clearance_with_pair(q)
+        if c < 0.0:
+            return False, c, f"clearance {c * 1000:.1f} mm at {pair}"
     if q_previous is not None:
         cs, t = checker.segment_clearance(q_previous, q)
         if cs < 0.0:
             return False, c, f"clearance {cs * 1000:.1f} mm between frames (t={t:.2f})"
     return True, c, ""
+
+
+def recheck_changed(checker: Any, Q: np.ndarray, clearance: np.ndarray, segments: np.ndarray,
+                    changed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact per-frame clearances ``(N,)`` and segment certificates ``(N-1,)`` of ``Q`` (as
+    ``checker.clearances(Q, exact=True)`` and ``checker.segments_clearance(Q)`` give them), from
+    those of the path before the frames ``changed (N,)`` were replaced: only the changed frames
+    and the segments that touch them (per run of consecutive changed frames) are checked again."""
+    c = np.array(clearance, dtype=float, copy=True)
+    seg = np.array(segments, dtype=float, copy=True)
+    idx = np.flatnonzero(changed)
+    if idx.size == 0:
+        return c, seg
+    c[idx] = checker.clearances(Q[idx], exact=True)[0]
+    N = Q.shape[0]
+    for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+        a, b = max(int(run[0]) - 1, 0), min(int(run[-1]) + 1, N - 1)
+        if b > a:
+            seg[a:b] = checker.segments_clearance(Q[a:b + 1])[0]
+    return c, seg
 
 
 class StreamingSolver:
@@ -329,10 +356,11 @@ class StreamingSolver:
             reports[k].min_clearance_m = float(c[k])
         seeded = self.p.options.initial == "seed" and not self.respect_velocity
         bounds = self.p.step_bounds if seeded else None
+        changed = np.zeros(p.N, dtype=bool)
         for round_ in range(8):  # a round's repairs can leave a needless step behind them
-            if round_:
-                c, _pair = p.checker.clearances(Q, exact=True)
-                seg, _where = p.checker.segments_clearance(Q)
+            if round_:  # only the re-solved frames and their segments can have changed
+                c, seg = recheck_changed(p.checker, Q, c, seg, changed)
+                changed[:] = False
             unsafe = (np.asarray(c) < 0.0) | np.concatenate([[False], np.asarray(seg) < 0.0])
             if bounds is not None:
                 # a step that spins the arm about itself is needless: its bound drops
@@ -347,9 +375,11 @@ class StreamingSolver:
             try:
                 for k, rep, _why in self.repair_path(Q, unsafe,
                                                      lambda k, q_prev: self._step_bound(k, q_prev, self._dt(k)),
-                                                     lambda k, _continuity: self._guess(k, False)):
+                                                     lambda k, _continuity: self._guess(k, False),
+                                                     np.asarray(c, dtype=float).copy()):
                     if rep is not None:
                         reports[k] = rep
+                        changed[k] = True
             finally:
                 self.step_bounds = None
             if bounds is None:
@@ -363,8 +393,8 @@ class StreamingSolver:
             return self.p.initial_guess_frame(k)
         return None
 
-    def repair_path(self, Q: np.ndarray, unsafe: np.ndarray, bound: Any, guess: Any
-                    ) -> list[tuple[int, FrameReport | None, str]]:
+    def repair_path(self, Q: np.ndarray, unsafe: np.ndarray, bound: Any, guess: Any,
+                    clearance: np.ndarray | None = None) -> list[tuple[int, FrameReport | None, str]]:
         """Keep or re-solve the frames of ``Q`` in time order, in place.
 
         ``unsafe (N,)``: the frames that failed the batch check of the path as it is (the
@@ -373,7 +403,9 @@ class StreamingSolver:
         predecessor is within ``bound(k, q_previous)`` (``(nq,)`` rad, or None: unbounded);
         otherwise it is re-solved by :meth:`step` (with the exact check) from
         ``guess(k, continuity)``, where ``continuity`` says that only the step bound failed.
-        Frames whose predecessor was kept are not checked again: the batch check holds for them.
+        Frames whose predecessor was kept are not checked again: the batch check holds for them;
+        with ``clearance`` (``(N,)`` the batch check's exact clearance of each frame of ``Q`` as
+        given) a frame's own clearance is not computed again either, only its segment.
 
         Returns ``(k, report, why)`` for every frame from the first unsafe one on: ``report``
         None for a kept frame, else the re-solve's; ``why`` the failed check ("" when kept).
@@ -390,7 +422,8 @@ class StreamingSolver:
                 self.q_previous, self.t_previous = Q[k].copy(), float(p.times[k])
                 out.append((k, None, ""))
                 continue
-            safe, _c, why = frame_is_safe(p.checker, Q[k], q_prev)
+            safe, _c, why = frame_is_safe(p.checker, Q[k], q_prev,
+                                          None if clearance is None else float(clearance[k]))
             limit = bound(k, q_prev) if safe and q_prev is not None else None
             continuity = False
             if limit is not None:

@@ -273,6 +273,8 @@ class TrajectorySolver:
             multipliers[n, i] = updated
             # same path: only the augmented term changed
             H, g, merit, near = evaluate(Q, terms, known=(n, i, d, grad, reach))
+        #: the kinematics of the returned path: its exact check and needless-step test reuse them
+        self._kin_of = (Q.tobytes(), terms[0])
         return Q, steps, worst
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
@@ -327,8 +329,16 @@ class TrajectorySolver:
         """Per-frame clearance of ``Q`` (sign exact; value exact with ``exact``), remembered."""
         key = (Q.tobytes(), exact or self.p.checker.all_exact)
         if self._memo.get("clearances", (None,))[0] != key:
+            kin = self._known_kinematics(Q)
+            if kin is not None:
+                self.p.checker.remember_path(Q, kin)
             self._memo["clearances"] = (key, self.p.checker.clearances(Q, exact=exact)[0])
         return self._memo["clearances"][1]
+
+    def _known_kinematics(self, Q: np.ndarray) -> Any:
+        """The KinematicState of ``Q`` if the warm start left it (the same path), else None."""
+        known = getattr(self, "_kin_of", None)
+        return known[1] if known is not None and known[0] == Q.tobytes() else None
 
     def _segment_rows(self, Q: np.ndarray) -> Rows:
         """Rows at the worst interior point of every segment that is not certified clear."""
@@ -374,7 +384,7 @@ class TrajectorySolver:
         with the segment as a constraint, warm-started at the trajectory's value); that
         solver's own last resort is the nearest safe configuration on the segment.
         """
-        from retarget.mapping.optimised.streaming import StreamingSolver
+        from retarget.mapping.optimised.streaming import StreamingSolver, recheck_changed
 
         p = self.p
         c = self._clearances(Q, exact=True)
@@ -404,26 +414,28 @@ class TrajectorySolver:
         from retarget.mapping.arm_seed import ARM_JOINTS
 
         arm_cols = [list(p.model.joint_names).index(j) for side in ARM_JOINTS.values() for j in side]
+        changed = np.zeros(p.N, dtype=bool)
         for round_ in range(_REPAIR_ROUNDS):
-            if round_:
-                c = p.checker.clearances(Q, exact=True)[0]
-                seg, _ = p.checker.segments_clearance(Q)
+            if round_:  # only the re-solved frames and their segments can have changed
+                c, seg = recheck_changed(p.checker, Q, c, seg, changed)
+                changed[:] = False
             unsafe = (c < 0.0) | np.concatenate([[False], seg < 0.0])
             if bound is not None:
                 # a step that spins the arm about itself (its links hardly turn) is needless:
                 # its frame's bound drops (arm_seed.tighten_needless), and the catch-up follows
-                bound, found = tighten_needless(p.model, Q, bound)
+                bound, found = tighten_needless(p.model, Q, bound, self._known_kinematics(Q))
                 needless |= found
                 unsafe[1:] |= np.any(np.abs(np.diff(Q, axis=0)) > bound[1:] + 1e-9, axis=1)
             if not unsafe.any():
                 break
             repair.step_bounds = bound
             for k, rep, why in repair.repair_path(Q, unsafe, lambda k, _q: None if bound is None else bound[k],
-                                                  guess):
+                                                  guess, np.asarray(c, dtype=float).copy()):
                 if rep is None:
                     if round_ == 0:
                         reports[k].min_clearance_m = float(c[k])
                     continue
+                changed[k] = True
                 rep.reason = f"trajectory solution unsafe ({why}); re-solved alone" + (
                     f": {rep.reason}" if rep.reason else "")
                 if rep.status != "fallback":

@@ -1,0 +1,420 @@
+"""Sequential passes over a chain of stages as compiled C loops (with NumPy references).
+
+Two recursions that run in time order and so cannot be one NumPy expression over the
+stages, where a Python loop pays ~10-20 µs of interpreter per stage:
+
+* :func:`bounded_viterbi`: the min-plus dynamic programme over ``S`` independent chains of
+  ``N`` stages with ``P`` states each, transition costs chosen per stage from a few
+  ``(P, P)`` tables (forbidden transitions ``inf``), and the backtrack of the best path;
+* :func:`clamp_steps`: ``out[k] = clip(x[k], out[k-1] − b[k], out[k-1] + b[k])``.
+
+The C source is compiled once per machine (:class:`solvers.codegen.SourceLibrary`, in the
+background); until then, or without a compiler, the NumPy references below run instead.
+Both give the same numbers bit for bit for NaN-free input: the C code does the same IEEE
+operations in the same order (the Viterbi skips only candidates that are ``+inf`` either
+way; the tests compare them on random input, ties and ``inf`` included).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import threading
+from typing import Any
+
+import numpy as np
+
+_SOURCE = r"""
+#include <math.h>
+#include <stdint.h>
+
+/* Min-plus Viterbi (see chain_kernels.bounded_viterbi). cost (S, N, P) float32; total
+   (S, P) float32 in: stage 0's totals, out: the last stage's; tables (K, P, P) double laid
+   out (to, from); which (S, N) int64: the table of each stage (entry 0 unused); back (N, S, P)
+   int64 work; path (S, N) int64 out. Candidates are double (table + total), the argmin the
+   first minimum (a NaN wins, as NumPy's), the new total float32 of (best + cost). */
+int bounded_viterbi(const float* cost, float* total, const double* tables, const int64_t* which,
+                    int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch,
+                    const int64_t* band, int64_t K) {
+  /* band (K, P, 2): per table row the first and last finite entry (first > last: none). Only
+     those are scanned: an entry outside is +inf, a candidate inf + total (total > -inf, not
+     NaN) = inf, which never beats a finite one and, when every candidate is inf, the full
+     scan's first minimum is index 0: the same result as scanning the whole row. */
+  (void)K;
+  for (int64_t k = 1; k < N; ++k) {
+    for (int64_t s = 0; s < S; ++s) {
+      const int64_t t = which[s * N + k];
+      const double* T = tables + t * P * P;
+      const int64_t* bd = band + t * P * 2;
+      const float* tot = total + s * P;
+      const float* c = cost + (s * N + k) * P;
+      int64_t* b = back + (k * S + s) * P;
+      float* out = scratch + s * P;
+      for (int64_t to = 0; to < P; ++to) {
+        const double* row = T + to * P;
+        const int64_t lo = bd[2 * to], hi = bd[2 * to + 1];
+        double best = INFINITY;
+        int64_t arg = 0;
+        if (lo <= hi) {
+          best = row[lo] + (double)tot[lo];
+          arg = lo;
+          if (!isnan(best)) {
+            for (int64_t from = lo + 1; from <= hi; ++from) {
+              double v = row[from] + (double)tot[from];
+              if (v < best) { best = v; arg = from; }
+              else if (isnan(v)) { best = v; arg = from; break; }
+            }
+          }
+          if (best == INFINITY) arg = 0;
+        }
+        b[to] = arg;
+        out[to] = (float)(best + (double)c[to]);
+      }
+    }
+    for (int64_t i = 0; i < S * P; ++i) total[i] = scratch[i];
+  }
+  for (int64_t s = 0; s < S; ++s) {
+    const float* tot = total + s * P;
+    int64_t arg = 0;
+    float best = tot[0];
+    if (!isnan(best)) {
+      for (int64_t j = 1; j < P; ++j) {
+        if (tot[j] < best) { best = tot[j]; arg = j; }
+        else if (isnan(tot[j])) { arg = j; break; }
+      }
+    }
+    path[s * N + N - 1] = arg;
+    for (int64_t k = N - 1; k > 0; --k) path[s * N + k - 1] = back[(k * S + s) * P + path[s * N + k]];
+  }
+  return 0;
+}
+
+/* Direction cost of every (frame, cell) of the arm seed's grid (chain_kernels.sinusoid_scores):
+   float32 throughout, each operation rounded as NumPy's element-wise float32 ufuncs round it. */
+int sinusoid_scores(const float* restrict tu, const float* restrict tf, const float* restrict w,
+                    const float* restrict U, const float* restrict F, float cl, float sl, float ch, float sh,
+                    float* restrict out, int64_t n, int64_t C) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float u0 = tu[3 * i], u1 = tu[3 * i + 1], u2 = tu[3 * i + 2];
+    const float f0 = tf[3 * i], f1 = tf[3 * i + 1], f2 = tf[3 * i + 2];
+    const float wi = w[i];
+    float* o = out + i * C;
+    for (int64_t c = 0; c < C; ++c) {
+      float a = f0 * F[c];
+      a += f1 * F[3 * C + c];
+      a += f2 * F[6 * C + c];
+      float b = f0 * F[C + c];
+      b += f1 * F[4 * C + c];
+      b += f2 * F[7 * C + c];
+      float c0 = f0 * F[2 * C + c];
+      c0 += f1 * F[5 * C + c];
+      c0 += f2 * F[8 * C + c];
+      float lo_end = a * cl; lo_end += b * sl;
+      float hi_end = a * ch; hi_end += b * sh;
+      float end = lo_end >= hi_end ? lo_end : hi_end;
+      const float in_lo = cl * b, in_lo2 = sl * a, in_hi = sh * a, in_hi2 = ch * b;
+      float aa = a * a;
+      float bb = b * b;
+      aa += bb;
+      const float peak = sqrtf(aa);
+      end = (in_lo >= in_lo2 && in_hi >= in_hi2) ? peak : end;  /* the peak inside the limits */
+      float cost = u0 * U[c];
+      cost += u1 * U[C + c];
+      cost += u2 * U[2 * C + c];
+      cost += c0;
+      cost += end;
+      o[c] = wi - cost;
+    }
+  }
+  return 0;
+}
+
+/* One frame of the arm seed's cell choice (chain_kernels.sinusoid_frame_cells): the scores of
+   sinusoid_scores, the global best cell, and the continuity passes of one frame: the best pitch
+   row of the per-row minima plus the entry cost from the previous pitch, then the best column
+   of that row plus the entry cost from the previous roll (tables (P, P) / (R, R), symmetric). */
+static int64_t argmin_f(const float* x, int64_t n) {
+  int64_t arg = 0;
+  float best = x[0];
+  if (isnan(best)) return 0;
+  for (int64_t j = 1; j < n; ++j) {
+    if (x[j] < best) { best = x[j]; arg = j; }
+    else if (isnan(x[j])) return j;
+  }
+  return arg;
+}
+
+static int64_t nearest(const double* axis, int64_t n, double x) {
+  int64_t arg = 0;
+  double best = fabs(axis[0] - x);
+  for (int64_t j = 1; j < n; ++j) {
+    double d = fabs(axis[j] - x);
+    if (d < best) { best = d; arg = j; }
+  }
+  return arg;
+}
+
+static int64_t entry_argmin(float* total, int64_t n, const double* trans, const double* absd, int64_t start,
+                            double bound) {
+  if (start >= 0) {
+    for (int64_t j = 0; j < n; ++j) {
+      double add = trans[start * n + j] + (absd[start * n + j] > bound ? INFINITY : 0.0);
+      total[j] = (float)((double)total[j] + add);
+    }
+  }
+  return argmin_f(total, n);
+}
+
+int sinusoid_frame_cells(const float* tu, const float* tf, const float* w, const float* U, const float* F,
+                         float cl, float sl, float ch, float sh, int64_t P, int64_t R,
+                         const double* pitch, const double* roll, const double* prev, int64_t has_prev, double bound,
+                         const double* trans_p, const double* absd_p, const double* trans_r, const double* absd_r,
+                         float* scores, float* work, int64_t* cells) {
+  const int64_t C = P * R;
+  sinusoid_scores(tu, tf, w, U, F, cl, sl, ch, sh, scores, 1, C);
+  cells[0] = argmin_f(scores, C);
+  for (int64_t p = 0; p < P; ++p) {  /* per pitch row its best roll's score (NumPy's min) */
+    float m = scores[p * R];
+    for (int64_t r = 1; r < R; ++r) {
+      float v = scores[p * R + r];
+      if (v < m || isnan(v)) m = v;
+      if (isnan(m)) break;
+    }
+    work[p] = m;
+  }
+  const int64_t p = entry_argmin(work, P, trans_p, absd_p, has_prev ? nearest(pitch, P, prev[0]) : -1, bound);
+  for (int64_t r = 0; r < R; ++r) work[r] = scores[p * R + r];
+  const int64_t r = entry_argmin(work, R, trans_r, absd_r, has_prev ? nearest(roll, R, prev[1]) : -1, bound);
+  cells[1] = p;
+  cells[2] = r;
+  return 0;
+}
+
+/* out[k] = clip(x[k], out[k-1] - b[k], out[k-1] + b[k]) per column (x, out (N, M) double,
+   b (N,) double); with has_prev, out[-1] = prev (M,), else out[0] = x[0]. As np.clip:
+   max(lo) first, then min(hi). moved (N,) int8: any column changed. */
+int clamp_steps(const double* x, const double* b, const double* prev, int64_t has_prev, double* out,
+                int8_t* moved, int64_t N, int64_t M) {
+  for (int64_t k = 0; k < N; ++k) {
+    int8_t m = 0;
+    for (int64_t j = 0; j < M; ++j) {
+      double v = x[k * M + j];
+      if (k > 0 || has_prev) {
+        double p = k > 0 ? out[(k - 1) * M + j] : prev[j];
+        double lo = p - b[k], hi = p + b[k];
+        double r = v;
+        if (!(r >= lo)) r = isnan(r) ? r : lo;
+        if (!(r <= hi)) r = isnan(r) ? r : hi;
+        if (isnan(lo) || isnan(hi)) r = NAN;
+        v = r;
+      }
+      out[k * M + j] = v;
+      m |= (v != x[k * M + j]);
+    }
+    moved[k] = m;
+  }
+  return 0;
+}
+"""
+
+_LIBRARY: Any = None
+
+
+def _library() -> Any:
+    """The loaded C library, or None (not built yet, no compiler, code generation off)."""
+    global _LIBRARY
+    if _LIBRARY is None:
+        from solvers.codegen import SourceLibrary
+
+        _LIBRARY = SourceLibrary("chain_kernels", _SOURCE)
+    lib = _LIBRARY.get()
+    if lib is not None and not getattr(lib, "_typed", False):
+        p, i = ctypes.c_void_p, ctypes.c_int64
+        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p, p, i]
+        lib.bounded_viterbi.restype = ctypes.c_int
+        lib.clamp_steps.argtypes = [p, p, p, i, p, p, i, i]
+        f = ctypes.c_float
+        lib.sinusoid_scores.argtypes = [p, p, p, p, p, f, f, f, f, p, i, i]
+        lib.sinusoid_scores.restype = ctypes.c_int
+        lib.sinusoid_frame_cells.argtypes = [p, p, p, p, p, f, f, f, f, i, i, p, p, p, i, ctypes.c_double,
+                                             p, p, p, p, p, p, p]
+        lib.sinusoid_frame_cells.restype = ctypes.c_int
+        lib.clamp_steps.restype = ctypes.c_int
+        lib._typed = True
+    return lib
+
+
+def wait_built() -> bool:
+    """Block until the C library is built (tests, benchmarks); whether it is there."""
+    _library()
+    return _LIBRARY.get(wait=True) is not None
+
+
+def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, which: np.ndarray, *,
+                    compiled: bool | None = None) -> np.ndarray:
+    """Best state path of each of ``S`` chains: ``(S, N)`` state indices minimising
+    ``Σ_k cost[s, k, x_k] + tables[which[s, k], x_k, x_{k−1}]``.
+
+    Args:
+        cost: ``(S, N, P)`` float32 stage costs.
+        total0: ``(S, P)`` float32: stage 0's totals (its cost plus any entry cost).
+        tables: ``(K, P, P)`` float64 transition costs laid out ``(to, from)``; ``inf`` forbids.
+        which: ``(S, N)`` integer: the table into each stage (entry 0 unused).
+        compiled: force the C (True) or NumPy (False) path; None: C when built.
+
+    Totals are kept in float32 between stages (as the stage costs), candidates in float64;
+    ties go to the lowest index.
+    """
+    cost = np.ascontiguousarray(cost, dtype=np.float32)
+    S, N, P = cost.shape
+    lib = _library() if compiled is not False else None
+    if compiled and lib is None:
+        raise RuntimeError("chain_kernels C library not available")
+    if lib is None:
+        return _bounded_viterbi_numpy(cost, total0, tables, which)
+    total = np.array(total0, dtype=np.float32, order="C", copy=True)
+    tables = np.ascontiguousarray(tables, dtype=np.float64)
+    which = np.ascontiguousarray(which, dtype=np.int64)
+    back = np.empty((N, S, P), dtype=np.int64)
+    path = np.empty((S, N), dtype=np.int64)
+    scratch = np.empty((S, P), dtype=np.float32)
+    finite = np.isfinite(tables)  # (K, to, from): the rows' finite bands
+    has = finite.any(axis=2)
+    band = np.stack([np.where(has, finite.argmax(axis=2), 1), np.where(has, P - 1 - finite[..., ::-1].argmax(axis=2), 0)],
+                    axis=-1).astype(np.int64)
+    if N:
+        lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
+                            back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data, band.ctypes.data,
+                            band.shape[0])
+    return path.astype(np.intp, copy=False)
+
+
+def _bounded_viterbi_numpy(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray,
+                           which: np.ndarray) -> np.ndarray:
+    """:func:`bounded_viterbi` in NumPy (one vectorised stage per Python iteration)."""
+    S, N, P = cost.shape
+    total = np.array(total0, dtype=np.float32, copy=True)
+    back = np.zeros((N, S, P), dtype=np.intp)
+    sides = np.arange(S)
+    cand = np.empty((S, P, P))  # (S, to, from)
+    flat, offset = cand.reshape(-1), (np.arange(S * P) * P).reshape(S, P)
+    which = np.asarray(which)
+    shared = bool(np.all(which == which[:1]))
+    for k in range(1, N):
+        if shared:
+            np.add(tables[which[0, k]], total[:, None, :], out=cand)
+        else:
+            for i in range(S):
+                np.add(tables[which[i, k]], total[i, None, :], out=cand[i])
+        b = cand.argmin(axis=2, out=back[k])
+        np.add(flat[offset + b], cost[:, k], out=total)
+    path = np.empty((S, N), dtype=np.intp)
+    if N == 0:
+        return path
+    path[:, -1] = np.argmin(total, axis=1)
+    for k in range(N - 1, 0, -1):
+        path[:, k - 1] = back[k, sides, path[:, k]]
+    return path
+
+
+def clamp_steps(x: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None, *,
+                compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``x (N, M)`` with every step into row k within ``bounds[k]`` (per column), in order from
+    ``previous (M,)`` (None: row 0 as it is); and ``(N,)`` which rows changed."""
+    x = np.ascontiguousarray(x, dtype=float)
+    N, M = x.shape
+    b = np.ascontiguousarray(bounds, dtype=float).reshape(N)
+    lib = _library() if compiled is not False else None
+    if compiled and lib is None:
+        raise RuntimeError("chain_kernels C library not available")
+    if lib is None:
+        out = x.copy()
+        prev = None if previous is None else np.asarray(previous, dtype=float)
+        for k in range(N):
+            if prev is not None:
+                out[k] = np.clip(out[k], prev - b[k], prev + b[k])
+            prev = out[k]
+        return out, np.any(out != x, axis=1)
+    out = np.empty_like(x)
+    moved = np.empty(N, dtype=np.int8)
+    prev = np.zeros(M) if previous is None else np.ascontiguousarray(previous, dtype=float).reshape(M)
+    if N:
+        lib.clamp_steps(x.ctypes.data, b.ctypes.data, prev.ctypes.data, int(previous is not None),
+                        out.ctypes.data, moved.ctypes.data, N, M)
+    return out, moved.astype(bool)
+
+
+def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray, F: np.ndarray,
+                    interval: tuple[float, float]) -> np.ndarray | None:
+    """``(n, C)`` float32 ``w − tu·U_c − C0_c − max_{e ∈ interval} (A_c cos e + B_c sin e)`` with
+    ``(A | B | C0) = tf · F`` (the arm seed's cell scores, :func:`retarget.mapping.arm_seed.
+    _score_chunk`, whose NumPy operations this repeats in float32, one rounding each); or None
+    while the C library is not there (the caller's NumPy path then).
+
+    ``tu``/``tf`` ``(n, 3)``, ``w`` ``(n,)``, ``U`` ``(3, C)``, ``F`` ``(3, 3C)``; ``interval``
+    (rad, shorter than π): ``max`` is the peak ``hypot(A, B)`` where it lies inside, else the
+    better end."""
+    lib = _library()
+    if lib is None:
+        return None
+    tu = np.ascontiguousarray(tu, dtype=np.float32)
+    tf = np.ascontiguousarray(tf, dtype=np.float32)
+    w = np.ascontiguousarray(w, dtype=np.float32)
+    U = np.ascontiguousarray(U, dtype=np.float32)
+    F = np.ascontiguousarray(F, dtype=np.float32)
+    n, C = tu.shape[0], U.shape[1]
+    lo, hi = interval
+    out = np.empty((n, C), dtype=np.float32)
+    if n:  # (the float32 roundings of the interval's cosines and sines, as np.float32() rounds them)
+        lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
+                            math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), out.ctypes.data, n, C)
+    return out
+
+
+class FrameCells:
+    """:func:`sinusoid_scores` of one frame and the choice among its cells in one C call:
+    the global best cell and the cell of the seed's continuity passes (see the C source),
+    for one grid (``U``, ``F``, ``interval``, the ``pitch``/``roll`` axes of its ``(P, R)``
+    cells and their ``(to, from)`` transition tables ``trans``, ``absd``: symmetric).
+    :meth:`__call__` is None while the C library is not there."""
+
+    def __init__(self, U: np.ndarray, F: np.ndarray, interval: tuple[float, float], pitch: np.ndarray,
+                 roll: np.ndarray, tables_pitch: tuple[np.ndarray, np.ndarray],
+                 tables_roll: tuple[np.ndarray, np.ndarray]) -> None:
+        c = np.ascontiguousarray
+        self.U, self.F = c(U, dtype=np.float32), c(F, dtype=np.float32)
+        lo, hi = interval
+        self.trig = (math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi))
+        self.pitch, self.roll = c(pitch, dtype=float), c(roll, dtype=float)
+        self.P, self.R = self.pitch.size, self.roll.size
+        self.tables = tuple(c(t, dtype=float) for t in (*tables_pitch, *tables_roll))
+        self.scores = np.empty(self.P * self.R, dtype=np.float32)
+        self._work = np.empty(max(self.P, self.R), dtype=np.float32)
+        self._cells = np.zeros(3, dtype=np.int64)
+        self._prev = np.zeros(3)
+        self._in = np.zeros(7, dtype=np.float32)  # tu | tf | w
+        self._lock = threading.Lock()  # (the buffers are shared: the studio's threads)
+
+    def __call__(self, tu: Any, tf: Any, w: float, previous: np.ndarray | None, bound: float
+                 ) -> tuple[int, int, int] | None:
+        """``(global cell, pitch index, roll index)`` of one frame (weighted targets ``tu``,
+        ``tf``, weight ``w``; ``previous`` the arm pose before it or None; ``bound`` rad)."""
+        lib = _library()
+        if lib is None:
+            return None
+        with self._lock:
+            return self._call(lib, tu, tf, w, previous, bound)
+
+    def _call(self, lib: Any, tu: Any, tf: Any, w: float, previous: np.ndarray | None, bound: float
+              ) -> tuple[int, int, int]:
+        x = self._in
+        x[:3], x[3:6], x[6] = tu, tf, w
+        if previous is not None:
+            self._prev[:] = previous
+        lib.sinusoid_frame_cells(x.ctypes.data, x[3:].ctypes.data, x[6:].ctypes.data, self.U.ctypes.data,
+                                 self.F.ctypes.data, *self.trig, self.P, self.R, self.pitch.ctypes.data,
+                                 self.roll.ctypes.data, self._prev.ctypes.data, int(previous is not None),
+                                 float(bound), *(t.ctypes.data for t in self.tables), self.scores.ctypes.data,
+                                 self._work.ctypes.data, self._cells.ctypes.data)
+        g, p, r = self._cells.tolist()
+        return g, p, r
