@@ -102,10 +102,6 @@ class SymbolicKinematics:
             raise UnknownNameError("frame", frame, self.frame_names) from None
 
 
-#: (model id, joint names, frame names) -> (model, compiled FK or None)
-_COMPILED: dict[tuple[Any, ...], tuple[Any, Any]] = {}
-
-
 def _compiled_kinematics(kin: "BatchKinematics") -> Any:
     """A :class:`solvers.codegen.Lazy` of ``q (nq,) -> [positions (F·3), rotations (F·9),
     jac_linear (F·3·nq), jac_angular (F·3·nq)]`` (row-major, :class:`KinematicState`'s
@@ -233,14 +229,9 @@ class BatchKinematics:
         fn = getattr(self, "_compiled", False)
         if fn is not False:
             return None if fn is None else fn.get()
-        key = (id(self.model), self.joint_names, self.frame_names)
-        known = _COMPILED.get(key)
-        if known is None or known[0] is not self.model:
-            if len(_COMPILED) > 32:
-                _COMPILED.clear()
-            known = (self.model, _compiled_kinematics(self))
-            _COMPILED[key] = known
-        self._compiled = known[1]
+        # code generation keys the library on the numbers it is generated from, so two
+        # kinematics of one robot share it
+        self._compiled = _compiled_kinematics(self)
         return None if self._compiled is None else self._compiled.get()
 
     def _compute_compiled(self, fn: Any, Q: np.ndarray) -> KinematicState:

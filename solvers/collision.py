@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from solvers.derived import Derived
 from solvers.errors import DescriptionError, UnknownNameError
 from solvers.fcl_distance import fcl_witness
 from solvers.segments import (  # noqa: F401  (re-exported: the closed forms this model uses)
@@ -213,7 +213,7 @@ def _read_collision_file(path: Path) -> dict[str, Any]:
 # --------------------------------------------------------------------------- model
 
 
-class CollisionModel:
+class CollisionModel(Derived):
     """Self-collision model of a robot.
 
     Args:
@@ -268,8 +268,6 @@ class CollisionModel:
         self._link_index = [self._links.index(g.link) for g in self.geometries]
         self._posed_q: np.ndarray | None = None
         self._world: dict[str, np.ndarray] = {}
-        self._engines: dict[tuple[str, ...], Any] = {}
-        self._engines_lock = threading.Lock()
 
     def batch_clearance(self, joint_names: Sequence[str] | None = None):  # noqa: ANN201
         """This model's one :class:`solvers.clearance.BatchClearance` for configurations in
@@ -279,11 +277,7 @@ class CollisionModel:
         from solvers.clearance import BatchClearance
 
         names = tuple(joint_names or self.model.joint_names)
-        with self._engines_lock:  # callers run in threads (the studio's jobs)
-            engine = self._engines.get(names)
-            if engine is None:
-                engine = self._engines[names] = BatchClearance(self, names, self.model.pinocchio_model)
-            return engine
+        return self.derived(("batch_clearance", names), lambda: BatchClearance(self, names, self.model.pinocchio_model))
 
     # ---- configuration
     def _pair_entries(self, entries: Any, where: str, key: str, need_margin: bool = False) -> list[dict[str, Any]]:

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from solvers.derived import Derived
 from solvers.errors import DescriptionError, UnknownNameError
 
 _LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration")
@@ -396,7 +397,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-class RobotModel:
+class RobotModel(Derived):
     """Pinocchio model of a fixed-base robot with revolute joints, addressed by name.
 
     Args:
@@ -496,6 +497,7 @@ class RobotModel:
             raise DescriptionError(f"limits lack joint(s) {', '.join(missing)}")
         clone = object.__new__(RobotModel)
         clone.__dict__.update(self.__dict__)
+        clone.forget_derived()  # grids and compiled functions depend on the limits
         clone._data = self._model.createData()
         clone._cached_q = None
         clone._limits = limits.reordered(self._joint_names)

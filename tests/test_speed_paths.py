@@ -65,12 +65,11 @@ def _streaming(demo, robot, fast: bool, monkeypatch):
 
 
 def _compare(demo, robot, monkeypatch):
-    from retarget.mapping.optimised import compiled
     from solvers import codegen
 
-    compiled._FUNCTIONS.clear()  # the compiled frame is rebuilt under each setting
+    robot.model.forget_derived()  # the compiled frame is rebuilt under each setting
     slow = _streaming(demo, robot, False, monkeypatch)
-    compiled._FUNCTIONS.clear()
+    robot.model.forget_derived()
     _streaming(demo.select_frames(slice(0, 3)), robot, True, monkeypatch)  # starts the builds
     codegen.wait_all()  # (a fresh cache compiles in the background: the fast path must be on)
     fast = _streaming(demo, robot, True, monkeypatch)
@@ -108,10 +107,8 @@ def test_compiled_kinematics_equal_pinocchio(robot):
     model = robot.model
     frames = [f.name for f in model.pinocchio_model.frames][1:]
     kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
-    from solvers.batch_kinematics import _COMPILED
-
     kin._compiled_function()
-    lazy = next(v[1] for k, v in _COMPILED.items() if k[2] == kin.frame_names)
+    lazy = kin._compiled
     if lazy is None or lazy.get(wait=True) is None:
         pytest.skip("no C compiler on this machine")
     rng = np.random.default_rng(11)

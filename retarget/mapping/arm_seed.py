@@ -152,10 +152,6 @@ def robot_needless(step: np.ndarray, robot_turn: np.ndarray) -> np.ndarray:
     return (step > NEEDLESS_GUARD_RAD) & (robot_turn * ROBOT_TURN_RATIO < step)
 
 
-#: per robot model: its kinematics of both arms' frames (the model kept, so its id stays its own)
-_ARM_KINEMATICS: dict[tuple[int, tuple[str, ...]], tuple[Any, Any]] = {}
-
-
 def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray, kin: Any = None
                      ) -> tuple[np.ndarray, np.ndarray]:
     """``bounds (N, nq)`` with the arm joints of every frame of ``Q (N, nq)`` (model order, rad)
@@ -175,12 +171,9 @@ def tighten_needless(model: Any, Q: np.ndarray, bounds: np.ndarray, kin: Any = N
     if kin is not None and all(f in kin.frame_names for f in frames):
         positions = kin.positions[:, [kin.frame_names.index(f) for f in frames]]
     else:
-        key = (id(model.pinocchio_model), tuple(names))
-        if _ARM_KINEMATICS.get(key, (None,))[0] is not model.pinocchio_model:
-            if len(_ARM_KINEMATICS) > 16:
-                _ARM_KINEMATICS.clear()
-            _ARM_KINEMATICS[key] = (model.pinocchio_model, BatchKinematics(model.pinocchio_model, names, frames))
-        positions = _ARM_KINEMATICS[key][1].compute(Q).positions
+        arms = model.derived(("arm_kinematics", tuple(names)),  # kept with the model it computes
+                             lambda: BatchKinematics(model.pinocchio_model, names, frames))
+        positions = arms.compute(Q).positions
     for k, side in enumerate(("right", "left")):
         P = positions[:, 3 * k: 3 * k + 3]
         u, f = P[:, 1] - P[:, 0], P[:, 2] - P[:, 1]
@@ -312,15 +305,10 @@ class _ArmGrid:
         return np.concatenate(out_u), np.concatenate(out_f)
 
 
-_GRIDS: dict[tuple[int, str, float], _ArmGrid] = {}
-
-
 def arm_grid(model: Any, side: str, step_deg: float = GRID_STEP_DEG) -> _ArmGrid:
-    """The (cached) grid of one arm of ``model``."""
-    key = (id(model.pinocchio_model), side, float(step_deg))
-    if key not in _GRIDS:
-        _GRIDS[key] = _ArmGrid(model, side, step_deg)
-    return _GRIDS[key]
+    """The grid of one arm of ``model`` (a ``solvers.robot_model.RobotModel``: it spans the
+    model's limits), built once and kept with the model."""
+    return model.derived(("arm_grid", side, float(step_deg)), lambda: _ArmGrid(model, side, step_deg))
 
 
 def _direction_errors_deg(u: np.ndarray, f: np.ndarray, tu: np.ndarray, tf: np.ndarray,

@@ -26,8 +26,6 @@ import numpy as np
 #: Core segments closer than this (m) count as crossing (no gradient; NumPy path).
 CROSSING_M = 1e-9
 
-#: compiled functions per (robot, collision model, damping, term structures)
-_FUNCTIONS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
 
 
 class CompiledFrame:
@@ -123,15 +121,10 @@ def build(problem: Any, terms: Sequence[Any]) -> CompiledFrame | None:
     if not problem.checker.all_exact:
         return None
     # building costs ~50 ms: one set per robot, collision model, damping and term structure
-    key = (id(problem.model), id(problem.checker.collision), problem.weights.damping,
+    # (kept with the kinematic model; the collision model is part of the key, held by it)
+    key = ("compiled_frame", problem.checker.collision, problem.weights.damping,
            tuple(t.structure() for t in terms), tuple(int(t.parameter_size) for t in terms))
-    if key not in _FUNCTIONS:
-        if len(_FUNCTIONS) > 8:
-            _FUNCTIONS.clear()
-        built = _functions(problem, terms)
-        # (the model and collision model are kept so that their ids stay theirs)
-        _FUNCTIONS[key] = (problem.model, problem.checker.collision, built, {})
-    built, frames = _FUNCTIONS[key][2], _FUNCTIONS[key][3]
+    built, frames = problem.model.derived(key, lambda: (_functions(problem, terms), {}))
     if built is None:
         return None
     # one CompiledFrame per margins too (live builds a step's terms anew every frame)
