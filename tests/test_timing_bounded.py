@@ -74,6 +74,10 @@ def test_motion_file_written_in_pieces_is_the_whole_text(monkeypatch, tmp_path) 
     np.testing.assert_array_equal(back.times, timed.times)
     empty = JointPath(QT_JOINT_NAMES, np.zeros(0), np.zeros((0, 8)))
     assert _pieces_text(empty) == json.dumps(empty.to_dict(), indent=1)
+    odd = timed.positions[:300].copy()
+    odd[150, 3] = np.nan  # the encoder's own spelling for what float repr writes otherwise
+    odd_path = timed.replace(times=timed.times[:300], positions=odd)
+    assert _pieces_text(odd_path) == json.dumps(odd_path.to_dict(), indent=1)
 
 
 def _pieces_text(m: JointPath) -> str:

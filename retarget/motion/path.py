@@ -255,9 +255,20 @@ def _json_pieces(m: "JointPath") -> Iterator[str]:
             yield "[]"
             continue
         for lo in range(0, arr.shape[0], JSON_CHUNK_ROWS):
-            text = json.dumps(arr[lo:lo + JSON_CHUNK_ROWS].tolist(), indent=1).replace("\n", "\n ")
-            yield ("[" if lo == 0 else ",") + text[1:-3]  # without "[" and "\n ]"
+            chunk = arr[lo:lo + JSON_CHUNK_ROWS]
+            yield ("[" if lo == 0 else ",") + _indented_rows(chunk)
         yield "\n ]"
+
+
+def _indented_rows(chunk: np.ndarray) -> str:
+    """``chunk``'s rows as ``json.dumps(whole array, indent=1)`` writes them inside a top-level
+    object, without the brackets: finite floats are written by ``float.__repr__`` as the encoder
+    does, joined here directly (the encoder's generic per-value path was ~0.2 s of each demo motion)."""
+    if not np.all(np.isfinite(chunk)) or chunk.dtype.kind != "f":  # NaN / ints: the encoder's own spelling
+        return json.dumps(chunk.tolist(), indent=1).replace("\n", "\n ")[1:-3]
+    if chunk.ndim == 1:
+        return "\n  " + ",\n  ".join(map(float.__repr__, chunk.tolist()))
+    return ",".join("\n  [\n   " + ",\n   ".join(map(float.__repr__, row)) + "\n  ]" for row in chunk.tolist())
 
 
 def write_atomic(path: Path, text: str | Iterable[str], *, exclusive: bool = False) -> None:
