@@ -28,6 +28,9 @@ def fixed_layout(fig, *, left: float = 0.85, right: float = 0.22, top: float = 0
     rows, cols = (1, 1) if gs is None else gs.get_geometry()
     tall = (height - top - bottom - (rows - 1) * hgap) / rows  # one axes, inches
     wide = (width - left - right - (cols - 1) * wgap) / cols
+    if tall <= 0.2 or wide <= 0.2:  # a figure too small for these margins: let matplotlib fit it
+        fig.tight_layout()
+        return
     fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
                         hspace=hgap / tall if rows > 1 else 0.2, wspace=wgap / wide if cols > 1 else 0.2)
 
