@@ -464,3 +464,17 @@ def test_spikes_injected_into_mocap_are_found():
         hits = {(r.frame, r.joint) for r in clean(demo.replace(positions=pos)).repairs if r.reason == "jump"}
         found, total, extra = found + len(hits & injected), total + len(injected), extra + len(hits - injected)
     assert found / total >= 0.95 and extra <= 2, (found, total, extra)
+
+
+@pytest.mark.parametrize("joint", ["left_elbow", "right_elbow"])
+def test_two_glitches_at_the_first_frames_are_blamed_on_their_joint(joint):
+    """Glitches at frames 0 and 2 of one joint: the trend window at frame 0 keeps its full size
+    (shifted inwards), so its medians are not the glitches' and the glitching joint, not its
+    neighbour, is reported (a window cut to one side blamed the wrist and kept the bad elbow)."""
+    demo = make_demo(n=60, amplitude=0.1, freq=0.2, phase=0.0, seed=0)
+    pos, rng = demo.positions.copy(), np.random.default_rng(0)
+    for f in (0, 2):
+        d = rng.normal(size=3)
+        pos[f, J(joint)] += 0.4 * d / np.linalg.norm(d)
+    out = clean(demo.replace(positions=pos))
+    assert {(r.frame, r.joint) for r in out.repairs if r.reason == "jump"} == {(0, joint), (2, joint)}

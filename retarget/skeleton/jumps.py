@@ -66,30 +66,46 @@ def _nanmedian_last(a: np.ndarray) -> np.ndarray:
     return np.where(k > 0, 0.5 * (lo + hi), np.nan)
 
 
+def _windows(x: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """Windows of ``2 half + 1`` samples along axis 0, ``(n, ..., W)``, and each window's sample
+    offsets from its row ``(n, W)``.
+
+    Centred where the recording allows; within ``half`` frames of either end the window keeps
+    its size and shifts inwards instead of being cut to one side: a cut window of ``half + 1``
+    samples loses its robustness to two or three glitches near the first or last frame (its
+    medians are then the glitches'), a full one keeps it. Recordings shorter than a window get
+    one centred, NaN-padded window per row.
+    """
+    n, W = x.shape[0], 2 * half + 1
+    if n < W:
+        pad = np.full((half,) + x.shape[1:], np.nan)
+        win = np.lib.stride_tricks.sliding_window_view(np.concatenate((pad, x, pad), axis=0), W, axis=0)
+        return win, np.broadcast_to(np.arange(-half, half + 1, dtype=float), (n, W))
+    start = np.clip(np.arange(n) - half, 0, n - W)
+    win = np.lib.stride_tricks.sliding_window_view(x, W, axis=0)[start]
+    offsets = (start[:, None] + np.arange(W)[None, :] - np.arange(n)[:, None]).astype(float)
+    return win, offsets
+
+
 def _rolling_nanmedian(x: np.ndarray, half: int) -> np.ndarray:
-    """Centred rolling median along axis 0, ignoring NaN (window ``2 half + 1``)."""
-    pad = np.full((half,) + x.shape[1:], np.nan)
-    xp = np.concatenate((pad, x, pad), axis=0)
-    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)
-    return _nanmedian_last(win)
+    """Rolling median along axis 0, ignoring NaN (windows of :func:`_windows`)."""
+    return _nanmedian_last(_windows(x, half)[0])
 
 
 def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
-    """Centred robust local-linear estimate along axis 0, ignoring NaN.
+    """Robust local-linear estimate at each sample along axis 0, ignoring NaN.
 
-    Per window: velocity = median of the steps, level = median of the samples moved
-    back to the centre along that velocity. Exact for linear motion, even in the
-    one-sided windows at the ends; a few outliers in the window do not move it.
+    Per window (:func:`_windows`): velocity = median of the steps, level = median of the
+    samples moved back to the row along that velocity. Exact for linear motion, at the ends
+    too; a few outliers in the window do not move it.
     """
     n = x.shape[0]
-    pad = np.full((half,) + x.shape[1:], np.nan)
-    xp = np.concatenate((pad, x, pad), axis=0)
-    win = np.lib.stride_tricks.sliding_window_view(xp, 2 * half + 1, axis=0)  # (n, ..., W)
+    win, offsets = _windows(x, half)
     steps = np.diff(win, axis=-1)
-    offsets = np.arange(-half, half + 1, dtype=float)
     v = _nanmedian_last(steps)
     v = np.where(np.isfinite(v), v, 0.0)
-    ref = _nanmedian_last(win - v[..., None] * offsets)
+    shape = (n,) + (1,) * (win.ndim - 2) + (offsets.shape[1],)
+    ref = _nanmedian_last(win - v[..., None] * offsets.reshape(shape))
     assert ref.shape[0] == n
     return ref
 
