@@ -53,6 +53,7 @@ import numpy as np
 from retarget.errors import RetargetError
 from retarget.execution.tracking import StopMotion
 from retarget.robot import QT_JOINT_NAMES
+from retarget.backends.ros.safety import SendChecker, Watchdog, WatchdogConfig, never_worse
 
 #: Commands may ask this multiple of the velocity limits (timed motions are verified to 1.05).
 VELOCITY_TOLERANCE = 1.05
@@ -127,7 +128,6 @@ class SendGate:
         self.limits = limits.reordered(QT_JOINT_NAMES) if hasattr(limits, "reordered") else limits
         if isinstance(collision_model, str):
             collision_model = None if robot is None else robot.collision_model
-        from retarget.backends.ros.safety import SendChecker
 
         self._checker = SendChecker(self.limits, collision_model)
         self.__transport = transport  # name-mangled: reachable through the gate only
@@ -197,7 +197,6 @@ class SendGate:
     def _measured_start(self) -> np.ndarray:
         if self.reader is None:
             raise GateRefused("refusing to send: no reference pose (no joint state and nothing sent yet)")
-        from retarget.backends.ros.safety import Watchdog, WatchdogConfig
 
         try:
             q, age = self.reader()
@@ -276,7 +275,6 @@ class SendGate:
     def _move_problem(self, v: np.ndarray, servo_step: bool, slack_m: float = 0.0) -> str | None:
         if not self._checker.collision_checked:
             return None
-        from retarget.backends.ros.safety import never_worse
 
         span = 1e9 if servo_step else self.period_s  # a servo step: sampled by angle only
         dense, _ = self._checker.densify(np.vstack([self._last, v]), np.array([0.0, span]))
@@ -408,7 +406,6 @@ class SendGate:
         a problem, returns it); nothing to watch before anything is sent."""
         if self.reader is None:
             return None
-        from retarget.backends.ros.safety import Watchdog, WatchdogConfig
 
         config = self.watchdog_config or WatchdogConfig()
         with self._lock:

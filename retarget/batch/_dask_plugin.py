@@ -7,6 +7,8 @@ from typing import Any
 
 from distributed import WorkerPlugin
 
+from retarget.batch.tasks import warm
+
 log = logging.getLogger(__name__)
 
 
@@ -18,7 +20,6 @@ class WarmUp(WorkerPlugin):
         self.profile = profile
 
     def setup(self, worker: Any) -> None:
-        from retarget.batch.tasks import warm
 
         try:
             warm(self.profile)

@@ -25,6 +25,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
 from retarget.errors import InputError
+from retarget.batch.tasks import warm_or_defer
 
 #: Engine names of ``--engine``.
 ENGINES: tuple[str, ...] = ("local", "dask")
@@ -135,7 +136,6 @@ class LocalEngine:
     def _start(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        from retarget.batch.tasks import warm_or_defer
 
         self._pool = ProcessPoolExecutor(max_workers=self._workers, initializer=warm_or_defer,
                                          initargs=(self.profile,))

@@ -16,6 +16,8 @@ from typing import Any
 from retarget.batch.store import JOB_FIELDS, Recording, ResultStore, public_entry, recording_keys
 from retarget.errors import InputError
 from retarget.batch.tasks import Outcome, Task, error_line, run_task
+from retarget.batch.engines import LocalEngine
+from retarget.evaluation.per_file import collect_items
 
 
 @dataclass(frozen=True)
@@ -42,8 +44,6 @@ class BatchRun:
 def recordings_of(inputs: Iterable[str | os.PathLike[str]], column_map: str | None = None) -> list[Recording]:
     """The recordings under ``inputs`` (see :func:`retarget.evaluation.per_file.collect_recordings`) with keys;
     ``column_map``: files no reader recognises are read through it."""
-    from retarget.evaluation.per_file import collect_items
-
     items = collect_items(inputs, column_map)
     keys = recording_keys([rel for _, _, rel in items])
     return [Recording(str(path), dataset, key) for (path, dataset, _), key in zip(items, keys)]
@@ -116,7 +116,6 @@ def run_batch(
     todo = [r for r in recordings if not (resume and store.finished(r.key))]
     run_id = f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:6]}"
     tasks = (Task(kind, r.file, r.dataset, r.key, tuple(methods), dict(settings), profile, per_file) for r in todo)
-    from retarget.batch.engines import LocalEngine
 
     in_process = isinstance(engine, LocalEngine) and engine.workers == 1
     func = partial(run_task, robot=robot) if in_process_robot and in_process else run_task

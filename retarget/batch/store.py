@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from retarget.errors import InputError
+from retarget.metrics.pose import PoseEvaluation
+from retarget.motion.path import _jsonable, write_atomic
 
 #: Manifest ``format`` tag.
 MANIFEST_FORMAT = "qt-retarget-batch/1"
@@ -47,8 +49,6 @@ class Recording(NamedTuple):
 
 def stable_json(obj: Any) -> str:
     """``obj`` as JSON with sorted keys, NaN/inf as null and Python's shortest round-trip floats."""
-    from retarget.motion.path import _jsonable
-
     return json.dumps(_jsonable(obj), sort_keys=True, indent=1, allow_nan=False) + "\n"
 
 
@@ -98,8 +98,6 @@ def encode_evaluations(evaluations: Mapping[str, Any]) -> dict[str, Any]:
 
 def decode_evaluations(arrays: Mapping[str, Any], methods: Iterable[str]) -> dict[str, Any]:
     """:func:`encode_evaluations` undone: method -> PoseEvaluation (0-d arrays back to Python scalars)."""
-    from retarget.metrics.pose import PoseEvaluation
-
     out: dict[str, Any] = {}
     for method in methods:
         fields = {}
@@ -164,7 +162,6 @@ class ResultStore:
         return manifest
 
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
-        from retarget.motion.path import write_atomic
 
         write_atomic(self.manifest_path, stable_json({**manifest, "format": MANIFEST_FORMAT}))
 

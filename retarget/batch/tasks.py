@@ -31,6 +31,7 @@ from retarget.motion.timing import time_motion, verify_motion
 from retarget.motion.transitions import with_transitions
 from retarget.robot import Robot, RobotProfile
 from solvers.errors import SolverError
+from retarget.evaluation.per_file import compare_one, load_recording, split_result
 
 #: What a batch task does with its recording.
 KINDS: tuple[str, ...] = ("compare", "run", "time")
@@ -157,7 +158,6 @@ def run_task(task: Task, robot: Any = None) -> Outcome:
 
 # ----------------------------------------------------------------------------- kinds
 def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
-    from retarget.evaluation.per_file import compare_one, split_result
 
     options = dict(task.options)
     if task.per_file is None:
@@ -170,8 +170,6 @@ def _compare(task: Task, robot: Any) -> tuple[dict[str, Any], dict[str, Any], di
 
 def _map(task: Task, robot: Any) -> tuple[Any, Any]:
     """The recording (cleaned, cut to ``max_frames``) and its mapped motion, stamped with the profile."""
-    from retarget.evaluation.per_file import load_recording
-
     opts = task.options
     demo = load_recording(task.file, opts.get("max_frames"))
     method = task.methods[0]

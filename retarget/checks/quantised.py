@@ -32,6 +32,9 @@ import math
 
 import numpy as np
 
+from retarget.robot import description_dir
+from solvers.errors import DescriptionError
+
 #: File of the robot description that holds the reading resolution.
 READINGS_FILE = "readings.yaml"
 
@@ -41,8 +44,6 @@ def reading_quantum_rad() -> float:
     """Resolution of QTrobot's joint readings and recorded gesture points, radians (0.1 deg)."""
     import yaml
 
-    from retarget.robot import description_dir
-    from solvers.errors import DescriptionError
 
     path = description_dir() / READINGS_FILE
     try:

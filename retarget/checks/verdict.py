@@ -30,7 +30,11 @@ import numpy as np
 
 from retarget.errors import VerificationError
 from retarget.motion.path import JointPath
-from retarget.robot import QT_JOINT_NAMES, Robot
+from retarget.robot import QT_JOINT_NAMES, Robot, motion_profile, profile_change_note
+from retarget.checks.playback import check_playback
+from retarget.checks.quantised import reading_quantum_rad
+from retarget.motion.timing import Limits
+from retarget.motion.transitions import plan_transition
 
 #: Position tolerance (rad) on the joint limits: rounding in files written and read back.
 POSITION_TOLERANCE_RAD = 1e-6
@@ -186,7 +190,6 @@ def _reading_quantum(m: JointPath) -> float | None:
     """The robot's reading quantum (rad) for a motion read from a gesture file, else None."""
     if m.method != "qtrobot-gesture" or m.n_frames < 3 or float(np.min(np.diff(m.times))) < QUANTISED_MIN_STEP_S:
         return None
-    from retarget.checks.quantised import reading_quantum_rad
 
     return reading_quantum_rad()
 
@@ -241,8 +244,6 @@ def _lead_in(robot: Robot, m: JointPath, start: np.ndarray | str | None) -> tupl
         return None, [f"the start pose is not {len(QT_JOINT_NAMES)} finite joint angles"]
     if np.max(np.abs(q0 - m.positions[0])) <= SAME_POSE_RAD:
         return None, []
-    from retarget.motion.timing import Limits
-    from retarget.motion.transitions import plan_transition
 
     lim = robot.limits.reordered(QT_JOINT_NAMES)
     try:
@@ -257,8 +258,6 @@ def _lead_in(robot: Robot, m: JointPath, start: np.ndarray | str | None) -> tupl
 
 def _clearance(robot: Robot, m: JointPath, lead_in: dict[str, Any] | None) -> dict[str, Any]:
     """Smallest clearance along the lead-in and the motion, one batch playback each."""
-    from retarget.checks.playback import check_playback
-
     parts = [(m, 0.0)]
     if lead_in is not None:
         move = lead_in["move"]
@@ -307,8 +306,6 @@ def _margins(robot: Robot) -> np.ndarray:
 
 def _provenance_note(motion: JointPath, robot: Robot) -> str | None:
     """A sentence when the motion records another profile, or limits other than the robot's."""
-    from retarget.robot import motion_profile, profile_change_note
-
     try:
         note = profile_change_note(motion, robot, robot.limits)
     except Exception:  # noqa: BLE001 - a malformed record is only missing provenance

@@ -51,6 +51,7 @@ from retarget.evaluation.per_file import (  # noqa: F401  (re-exported: the per-
 from retarget.mapping import METHODS as REGISTERED
 from retarget.metrics.pose import summarise_evaluations
 from retarget.robot import Robot
+from retarget.batch.engines import make_engine
 
 
 def compare_files(
@@ -114,7 +115,6 @@ def compare_files(
     import contextlib
     import tempfile
 
-    from retarget.batch.engines import make_engine
     from retarget.batch.runner import run_batch
 
     for m in methods:

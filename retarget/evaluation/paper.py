@@ -37,8 +37,15 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.motion.path import JointPath
-from retarget.robot import QT_JOINT_NAMES
+from retarget.robot import QT_JOINT_NAMES, stock_robot
 from retarget.skeleton.demonstration import Demonstration
+from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
+from retarget.execution.pid import PIDConfig, reproduce_motion
+from retarget.mapping.linear import retarget_linear
+from retarget.skeleton.body_frame import mirror as mirror_demo, to_torso_frame
+from retarget.skeleton.cleaning import clean
+from retarget.skeleton.readers import load
+from retarget.viz.figures import execution_error_figure, paper_fig4_figure, save_figure
 
 KEY_POSES_FILE = "combined_actions_filtered.csv"
 TARGETS_FILE = "robot_angles_qt.csv"
@@ -84,8 +91,6 @@ def load_key_poses(paper_dir: str | os.PathLike[str] | None = None) -> Demonstra
     ``"p<participant>/<action>"``, times the row index in seconds, ``metadata``
     ``participant`` and ``action`` per row.
     """
-    from retarget.skeleton.readers import load
-
     return load(Path(paper_dir or default_paper_dir()) / KEY_POSES_FILE, format="nuitrack_paper")
 
 
@@ -119,9 +124,6 @@ def _aligned(demo: Demonstration, targets: JointPath) -> tuple[Demonstration, Jo
 def our_targets(demo: Demonstration, preset: str = "calibrated", *, mirror: bool = True) -> JointPath:
     """Our linear mapping of the key poses onto the paper's robot, the stock QTrobot V1 (no
     cleaning: the poses are independent)."""
-    from retarget.mapping.linear import retarget_linear
-    from retarget.robot import stock_robot
-
     return retarget_linear(stock_robot("v1"), demo, preset=preset, mirror=mirror)
 
 
@@ -181,9 +183,6 @@ def execute_key_poses(paper_dir: str | os.PathLike[str] | None = None, *, preset
     the simulated servo (seeded by participant), open loop takes the control output
     as the measurement, as in the paper's Fig. 4.
     """
-    from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
-    from retarget.execution.pid import PIDConfig, reproduce_motion
-
     demo = load_key_poses(paper_dir)
     ours = our_targets(demo, preset, mirror=mirror)
     parts = np.asarray(demo.metadata["participant"])
@@ -245,8 +244,6 @@ def paper_figures(out_dir: str | os.PathLike[str], paper_dir: str | os.PathLike[
     the observed joints of the signed errors, as the authors plot it) for the first ``participants`` participants, executing their
     poses back to back, open and closed loop.
     """
-    from retarget.viz.figures import execution_error_figure, paper_fig4_figure, save_figure
-
     out = Path(out_dir)
     open_runs = execute_key_poses(paper_dir, preset=preset, open_loop=True)
     per_action: dict[str, tuple[list[float], list[float]]] = {}
@@ -288,9 +285,6 @@ SEGMENTS: tuple[str, ...] = ("right_upper_arm", "right_forearm", "left_upper_arm
 
 def _human_directions(demo: Demonstration, mirror: bool) -> np.ndarray:
     """``(frames, 4, 3)`` unit human segment directions in the torso frame (mirrored if asked)."""
-    from retarget.skeleton.body_frame import mirror as mirror_demo
-    from retarget.skeleton.body_frame import to_torso_frame
-
     t = to_torso_frame(demo)
     t = mirror_demo(t) if mirror else t
     segs = []
@@ -315,8 +309,6 @@ def segment_direction_errors(paper_dir: str | os.PathLike[str] | None = None,
     the shoulder line (roll near 0), where shoulder pitch barely moves the arm;
     directions do not.
     """
-    from retarget.robot import stock_robot
-
     if against not in ("human", "authors"):
         raise ValueError("against must be 'human' or 'authors'")
     model = stock_robot("v1").model  # the paper's robot
@@ -355,13 +347,6 @@ def run_paper_pipeline(recording: str | os.PathLike[str] | None = None, out_dir:
         A JSON-ready summary: frames, clipped values, E_t (signed) and mean |error| statistics (deg),
         per-joint errors, capped loops and the written paths.
     """
-    from retarget.execution.interface import AUTHORS_START_POSE, OpenLoopRobot, SimulatedRobot
-    from retarget.execution.pid import PIDConfig, reproduce_motion
-    from retarget.mapping.linear import retarget_linear
-    from retarget.robot import stock_robot
-    from retarget.skeleton.cleaning import clean
-    from retarget.skeleton.readers import load
-
     src = Path(recording) if recording is not None else sample_recording()
     demo = clean(load(src))
     path = retarget_linear(stock_robot("v1"), demo, preset=preset, mirror=mirror)  # the paper's robot

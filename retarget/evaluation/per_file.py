@@ -23,6 +23,7 @@ from retarget.mapping import get_method
 from retarget.metrics.pose import evaluate, summarise_evaluations
 from retarget.skeleton.demonstration import Demonstration
 from retarget.skeleton.readers import canonical, detect_format, load
+from retarget.skeleton.cleaning import clean
 
 METHODS: tuple[str, ...] = ("linear", "volumetric", "optimised")
 
@@ -82,8 +83,6 @@ def load_recording(path: str, max_frames: int | None = None, column_map: str | N
     """A recording read and cleaned as every comparison sees it (key poses are not cleaned:
     they are no time series), cut to its first ``max_frames`` frames. ``column_map``: read a
     file no reader recognises through this column map (``--format columns``)."""
-    from retarget.skeleton.cleaning import clean
-
     demo = load(path, **_reader_for(path, column_map))
     if demo.kind == "motion":
         demo = clean(demo)  # independent key poses are not a time series to clean

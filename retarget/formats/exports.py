@@ -34,6 +34,8 @@ import numpy as np
 from retarget.errors import InputError, UnknownNameError, VerificationError
 from retarget.motion.path import JointPath, write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot
+from retarget.checks.verdict import check
+from solvers.timing import finite_differences
 
 FORMATS: tuple[str, ...] = ("json", "csv", "ros", "stream", "qtrobot-gesture")
 UNITS: tuple[str, ...] = ("deg", "rad")
@@ -48,8 +50,6 @@ STREAM_FORMAT = "retarget.command-stream"
 # --------------------------------------------------------------------------- checks
 def _velocities(motion: JointPath) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample velocity and acceleration from the samples' divided differences (0 at the ends)."""
-    from solvers.timing import finite_differences
-
     t, q = motion.times, motion.positions
     n = q.shape[0]
     v_mid, a_in = finite_differences(t, q)
@@ -267,8 +267,6 @@ def export(robot: Robot, motion: JointPath, fmt: str, path: str | Path, *, units
     ``gesture_name``, ``gesture_rate_hz``, ``gesture_tolerance_deg``: the gesture's ``<name>``, first
     point rate and largest deviation of its points from the motion (``qtrobot-gesture``).
     """
-    from retarget.checks.verdict import check
-
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
     if fmt in ("ros", "stream") and not motion.is_timed:

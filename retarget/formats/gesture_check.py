@@ -30,7 +30,12 @@ from typing import Any
 import numpy as np
 
 from retarget.errors import InputError, RetargetError
-from retarget.robot import Robot
+from retarget.robot import QT_JOINT_NAMES, Robot
+from retarget.checks.playback import check_playback, plot_clearance
+from retarget.checks.quantised import reading_quantum_rad
+from retarget.formats.gesture_export import player_rates
+from retarget.formats.qtrobot_gesture import read_gesture, to_joint_path
+from retarget.motion.path import JointPath, write_atomic
 
 VERDICTS = ("safe", "unsafe", "error")
 
@@ -89,9 +94,6 @@ def shortest_straight_move_s(q_from: np.ndarray, q_to: np.ndarray, velocity: np.
 def _first_move(robot: Any, first: np.ndarray) -> tuple[Any, float]:
     """The player's move from home to the first point: straight, at the servo limits' pace (its
     collisions do not depend on the pace; at least 0.5 s long, so the 5 ms playback is dense)."""
-    from retarget.motion.path import JointPath
-    from retarget.robot import QT_JOINT_NAMES
-
     home = np.asarray(robot.home, dtype=float)
     lim = robot.limits.reordered(QT_JOINT_NAMES)
     shortest = shortest_straight_move_s(home, first, lim.velocity, lim.acceleration)
@@ -104,12 +106,6 @@ def check_gesture(robot: Robot, path: str | Path, *, collision_model: Any = None
     """Check one gesture file against ``robot`` (limits, calibration, collision model, or
     ``collision_model`` overriding it); ``keep_report`` (a dict) receives the PlaybackReport
     under ``"playback"``."""
-    from retarget.checks.playback import check_playback
-    from retarget.checks.quantised import reading_quantum_rad
-    from retarget.formats.gesture_export import player_rates
-    from retarget.formats.qtrobot_gesture import read_gesture, to_joint_path
-    from retarget.robot import QT_JOINT_NAMES
-
     collision_model = collision_model if collision_model is not None else robot.collision_model
     path = Path(path)
     play_name = play_name or path.stem
@@ -212,8 +208,6 @@ def write_report(results: Sequence[GestureCheck], folder: str | Path, plots: dic
     """``report.md`` (+ ``report.json`` and a clearance plot per unsafe gesture) in ``folder``."""
     import json
 
-    from retarget.motion.path import write_atomic
-    from retarget.checks.playback import plot_clearance
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

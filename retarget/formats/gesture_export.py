@@ -41,8 +41,19 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.motion.path import JointPath
-from retarget.robot import Robot
+from retarget.robot import QT_JOINT_NAMES, Robot
 from retarget.checks.playback import check_playback
+from retarget.checks.quantised import peak_rates
+from retarget.formats.qtrobot_gesture import (
+    WRITTEN_QUANTUM_DEG,
+    gesture_from_motion,
+    qualified_name,
+    to_joint_path,
+    write_gesture,
+)
+from retarget.motion.timing import Limits
+from retarget.motion.transitions import with_transitions
+from solvers.timing import finite_differences
 
 #: Highest rate tried when the default one's interpolation fails a check, Hz.
 MAX_RATE_HZ = 200.0
@@ -116,9 +127,6 @@ def player_rates(times: np.ndarray, positions: np.ndarray, joints: tuple[str, ..
     for joints whose plain divided differences break a limit, the plain ones elsewhere (never lower,
     so the verdict is the same); ``raw_max_ratio`` is the plain divided differences'. ``time_s``
     is the point time."""
-    from retarget.checks.quantised import peak_rates
-    from solvers.timing import finite_differences
-
     lim = limits.reordered(joints)
     t = np.asarray(times, dtype=float)
     positions = np.asarray(positions, dtype=float)
@@ -176,8 +184,6 @@ def check_points(motion: JointPath, points: JointPath, limits: Any, collision_mo
 
     ``quantum_rad``: resolution of the written values (default: :data:`WRITTEN_QUANTUM_DEG`).
     """
-    from retarget.formats.qtrobot_gesture import WRITTEN_QUANTUM_DEG
-
     quantum = math.radians(WRITTEN_QUANTUM_DEG) if quantum_rad is None else quantum_rad
     names = tuple(points.joint_names)
     lim = limits.reordered(names)
@@ -237,10 +243,6 @@ class GestureExport:
 def _from_home(motion: JointPath, robot: Any, collision_model: Any) -> tuple[JointPath, float]:
     """``motion`` (QT_JOINT_NAMES order) starting at ``robot.home``: as it is, or after a planned,
     checked move from home (its duration is returned)."""
-    from retarget.motion.timing import Limits
-    from retarget.motion.transitions import with_transitions
-    from retarget.robot import QT_JOINT_NAMES
-
     home = np.asarray(robot.home, dtype=float)
     if np.degrees(np.max(np.abs(motion.positions[0] - home))) <= AT_HOME_DEG:
         return motion, 0.0
@@ -268,9 +270,6 @@ def export_gesture(robot: Robot, motion: JointPath, path: str | Path, *, name: s
         InputError: untimed motion, bad rate or name.
         VerificationError: no rate up to :data:`MAX_RATE_HZ` passes every check (not forced).
     """
-    from retarget.formats.qtrobot_gesture import gesture_from_motion, qualified_name, to_joint_path, write_gesture
-    from retarget.robot import QT_JOINT_NAMES
-
     if not motion.is_timed:
         raise InputError("a gesture export needs a timed motion (run retarget time first)", file=motion.source or None)
     if not (0 < rate_hz <= MAX_RATE_HZ):

@@ -41,6 +41,7 @@ import numpy as np
 from retarget.errors import InputError, UnknownNameError
 from retarget.motion.path import JointPath, write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot
+from retarget.bounds import MAX_DURATION_S, MAX_FRAMES, check_times, read_bytes_bounded
 
 FORMAT = "qtrobot-gesture"
 #: Rate of QTrobot's gesture recorder (97 points over 4.80 s in the published example).
@@ -199,7 +200,6 @@ def parse(data: bytes | str, *, file: str | None = None) -> Gesture:
                         "(truncated file?)", file)
     if len(points) < 2:
         raise _fail(f"{len(points)} point(s) in <waypoints>; a gesture needs at least 2", file)
-    from retarget.bounds import MAX_DURATION_S, MAX_FRAMES, check_times
 
     MAX_FRAMES.check(len(points), file=file)  # the work bounds, before the work (docs/safety.md)
     MAX_DURATION_S.check(duration, file=file)
@@ -238,7 +238,6 @@ def parse(data: bytes | str, *, file: str | None = None) -> Gesture:
 
 
 def read_gesture(path: str | os.PathLike[str]) -> Gesture:
-    from retarget.bounds import read_bytes_bounded
 
     p = Path(path)
     data = read_bytes_bounded(p, what="gesture file")  # a regular file within the size bound (docs/safety.md)

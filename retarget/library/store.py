@@ -15,6 +15,10 @@ from typing import Any
 
 from retarget.errors import InputError, RetargetError, UnknownNameError
 from retarget.motion.path import JointPath, jsonable, parse_json, write_atomic
+from retarget.bounds import read_bytes_bounded
+from retarget.checks.verdict import check
+from retarget.formats.exports import export
+from retarget.skeleton.readers import canonical, load
 
 #: Temporary files older than this (seconds) are leftovers of a crashed write and are removed.
 STALE_TEMPORARY_S = 600.0
@@ -76,9 +80,6 @@ def _read_source(path: str) -> tuple[str, dict[str, Any] | None]:
     Only a regular file within the size bound is opened (a FIFO would hang, a device never
     end); a file that is not a readable recording is refused rather than copied.
     """
-    from retarget.bounds import read_bytes_bounded
-    from retarget.skeleton.readers import canonical, load
-
     digest = _file_hash(read_bytes_bounded(path, what="source recording"))
     return digest, canonical.to_dict(load(path))
 
@@ -128,7 +129,6 @@ class LibraryEntry:
         """The stored source demonstration, or None."""
         if self.demonstration is None:
             return None
-        from retarget.skeleton.readers import canonical
 
         return canonical.from_dict(self.demonstration, file=f"library entry {self.name}")
 
@@ -203,8 +203,6 @@ class Library:
 
         Concurrent adds of one new name store exactly one; the others raise RetargetError.
         """
-        from retarget.checks.verdict import check
-
         target = self._file(name)
         self._check_root()
         if target.exists() and not overwrite:
@@ -261,8 +259,6 @@ class Library:
 
     def get(self, name: str) -> LibraryEntry:
         """The entry ``name``, validated (schema, motion, content hash)."""
-        from retarget.bounds import read_bytes_bounded
-
         validate_name(name)
         path = self.root / f"{name}.json"
         if not path.exists():
@@ -360,6 +356,4 @@ class Library:
     def export(self, robot: Any, name: str, fmt: str, path: str | os.PathLike[str], **kwargs: Any) -> Any:
         """Entry ``name`` written by :func:`retarget.formats.exports.export` (judged again for ``robot``):
         its :class:`~retarget.formats.exports.Exported`."""
-        from retarget.formats.exports import export
-
         return export(robot, self.get(name).motion, fmt, path, **kwargs)

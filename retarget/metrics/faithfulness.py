@@ -27,6 +27,10 @@ import numpy as np
 
 from retarget.motion.path import JointPath
 from retarget.skeleton.demonstration import Demonstration
+from retarget.mapping.links import ROBOT_ARM_FRAMES, robot_frames
+from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
+from retarget.skeleton.body_frame import torso_origin_and_rotation
+from solvers.batch_kinematics import BatchKinematics
 
 FLIP_JOINT_DEG = 45.0
 NEEDLESS_JOINT_DEG = 20.0
@@ -54,8 +58,6 @@ def branch_flips(demo: Demonstration, path: JointPath, *, mirror: bool = False) 
     follows positions follows; masking it (turn 0) would count every re-acquisition of a
     moving arm as a flip. Where a position is missing (NaN) the turn counts as 0.
     """
-    from retarget.metrics.pose import ARM_LINKS, human_directions, prepare
-
     torso = prepare(demo, mirror=mirror)
     dirs, _valid = human_directions(torso.replace(valid=np.ones_like(torso.valid, dtype=bool)), ARM_LINKS)
     q = np.degrees(path.reordered(tuple(path.joint_names)).positions)
@@ -84,8 +86,6 @@ def needless_steps(demo: Demonstration, path: JointPath, *, model: Any,
     ``solvers.robot_model.RobotModel`` (``pinocchio_model``, ``joint_names``).
     """
     from retarget.mapping.links import ARM_LINKS, human_directions, prepare, robot_directions
-    from solvers.batch_kinematics import BatchKinematics
-    from retarget.mapping.links import robot_frames
 
     if demo.n_frames != path.n_frames:
         raise ValueError(f"demonstration has {demo.n_frames} frames, motion has {path.n_frames}")
@@ -127,8 +127,6 @@ def head_limit_fraction(path: JointPath, lower_rad: float, upper_rad: float) -> 
 
 def facing_angle_deg(demo: Demonstration) -> float:
     """Median angle (deg) between the torso's forward axis and the performer frame's x axis."""
-    from retarget.skeleton.body_frame import torso_origin_and_rotation
-
     if demo.frame == "torso":
         return 0.0
     _o, R = torso_origin_and_rotation(demo)
@@ -148,9 +146,6 @@ def best_reachable_arm_error(model: Any, directions: np.ndarray, step_deg: float
     left upper arm, left forearm. Uses the robot's full forward kinematics and nothing of the
     mapping, so it is an independent reference for the mapping's per-frame optimum.
     """
-    from retarget.mapping.links import ROBOT_ARM_FRAMES
-    from solvers.batch_kinematics import BatchKinematics
-
     names = list(model.joint_names)
     out = np.empty((directions.shape[0], 2))
     for k, side in enumerate(("right", "left")):

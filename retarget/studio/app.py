@@ -33,6 +33,14 @@ from retarget.studio import payloads
 from retarget.studio.jobs import JobRunner, error_message
 from retarget.studio.paths import Roots, safe_upload_name
 from retarget.studio.session import EDIT_OPS, Session
+from retarget.formats.exports import FORMATS, export as export_motion
+from retarget.formats.qtrobot_gesture import read_gesture, to_joint_path
+from retarget.library import Library, validate_name
+from retarget.mapping.linear import DEFAULT_PRESET, builtin_presets
+from retarget.robot import stock_robot
+from retarget.studio.checks import play_motion
+from retarget.studio.persist import SessionStore
+from solvers.errors import SolverError
 
 STATIC = Path(__file__).parent / "static"
 TOKEN_HEADER = "x-studio-token"
@@ -81,9 +89,7 @@ class Studio:
     """Server state: config, sessions, the job runner, the library lock."""
 
     def __init__(self, config: StudioConfig) -> None:
-        from retarget.library import Library
 
-        from retarget.robot import stock_robot
 
         self.config = config
         #: explicit: the configured robot, else the stock QTrobot V1 (said in /api/info)
@@ -92,7 +98,6 @@ class Studio:
         self.sessions: dict[str, Session] = {}
         self.jobs = JobRunner(log=lambda text: print(text, file=sys.stderr))
         self.library_lock = threading.Lock()  # check-then-write of a name is one step
-        from retarget.studio.persist import SessionStore
 
         self.store = SessionStore(config.state_dir) if config.state_dir is not None else None
 
@@ -304,9 +309,6 @@ async def api_routes(request: Request) -> Response:
 
 async def info(request: Request) -> Response:
     """Roots, library, mapping methods/presets/modes, timing policies, export formats, edit ops, ROS status."""
-    from retarget.formats.exports import FORMATS
-    from retarget.mapping.linear import DEFAULT_PRESET, builtin_presets
-
     st = _studio(request)
     return JSONResponse({
         "roots": st.config.roots.describe(), "library": str(st.library.root),
@@ -337,7 +339,6 @@ async def library_list(request: Request) -> Response:
 
 
 def _library_name(body: dict[str, Any], key: str = "name") -> str:
-    from retarget.library import validate_name
 
     return validate_name(str(body.get(key, "")))
 
@@ -373,7 +374,6 @@ async def library_delete(request: Request) -> Response:
 
 
 def _gesture_motion(robot: Any, path: Path, label: str) -> Any:
-    from retarget.formats.qtrobot_gesture import read_gesture, to_joint_path
 
     return to_joint_path(robot, read_gesture(path), source=label)
 
@@ -389,7 +389,6 @@ async def library_import(request: Request) -> Response:
     force = bool(body.get("force", False))
 
     def work(report):  # noqa: ANN001, ANN202
-        from retarget.library import validate_name
 
         motion = _gesture_motion(s.robot, path, path.name)
         target = name or validate_name("".join(c if c.isalnum() or c in "_.-" else "_" for c in path.stem)[:64])
@@ -409,7 +408,6 @@ async def library_export(request: Request) -> Response:
     names = body.get("names")
     if not isinstance(names, list) or not names or len(names) > 500:
         raise InputError("names must be a list of 1-500 library motion names")
-    from retarget.library import validate_name
 
     names = [validate_name(str(n)) for n in names]
     folder = str(body.get("folder") or "gestures").strip("/")
@@ -589,7 +587,6 @@ async def save(request: Request) -> Response:
     """Save the working motion to the library: ``{"name", "notes", "overwrite"}`` (timed motions only). Job."""
     st, s = _session(request)
     body = await _json(request)
-    from retarget.library import validate_name
 
     name = validate_name(str(body.get("name", "")))
     notes = str(body.get("notes", ""))[:4000]
@@ -614,9 +611,6 @@ async def save(request: Request) -> Response:
 
 async def export(request: Request) -> Response:
     """Export the working motion ``{"format", "root", "path", "units", "rate_hz", "force", "gesture_name"}`` into a root. Job."""
-    from retarget.formats.exports import FORMATS
-    from retarget.formats.exports import export as export_motion
-
     st, s = _session(request)
     body = await _json(request)
     fmt = str(body.get("format", "json"))
@@ -647,8 +641,6 @@ async def export(request: Request) -> Response:
 
 async def play(request: Request) -> Response:
     """Play the working motion: on the robot if a ROS master answers, else a dry run. Job."""
-    from retarget.studio.checks import play_motion
-
     st, s = _session(request)
     s.stop_event = threading.Event()
     return st.submit(s, "play", lambda report: play_motion(s.robot, s.working.motion, report, stop=s.stop_event))
@@ -690,8 +682,6 @@ async def _unexpected(request: Request, exc: Exception) -> Response:
 
 def create_app(config: StudioConfig) -> Starlette:
     """The ASGI application for ``config`` (wrapped in :class:`Guard`; ``app.state.studio`` holds the state)."""
-    from solvers.errors import SolverError
-
     sid = "/api/sessions/{sid}"
     routes = [
         Route("/", index), Route("/vendor/meshcat.js", meshcat_js),

@@ -12,6 +12,18 @@ from typing import Any
 import numpy as np
 
 from retarget.motion.path import JointPath
+from retarget.backends.ros.backend import DryRunRobot
+from retarget.backends.ros.driver_sim import home_pose
+from retarget.backends.ros.limits import command_limits
+from retarget.backends.ros.player import play
+from retarget.checks.playback import check_playback
+from retarget.checks.verdict import check, check_with_playback
+from retarget.errors import InputError, UnknownNameError, VerificationError
+from retarget.execution.tracking import execute_timed
+from retarget.mapping import get_method
+from retarget.metrics.pose import evaluate, limit_violations, summarise_evaluations
+from retarget.motion.timing import motion_limits, time_motion, verify_motion
+from retarget.motion.transitions import with_transitions
 
 #: Curves sent to the page are decimated to at most this many points.
 MAX_PLOT_POINTS = 1500
@@ -47,11 +59,6 @@ def check_motion(robot: Any, motion: JointPath) -> dict[str, Any]:
     """The one verdict (:func:`retarget.checks.verdict.check` for ``robot``: limits, speeds, clearance
     >= margin at <= 5 ms, the move from home) with what the page draws: the clearance curve and
     the intervals inside a margin. ``ok`` is the verdict's; save, export and play honour it."""
-    from retarget.checks.playback import check_playback
-    from retarget.checks.verdict import check_with_playback
-    from retarget.metrics.pose import limit_violations
-    from retarget.motion.timing import verify_motion
-
     model = robot.model
     q = motion.reordered(model.joint_names).positions
     out: dict[str, Any] = {"position_violations": int(limit_violations(q, model.lower, model.upper)),
@@ -89,10 +96,6 @@ def map_demonstration(robot: Any, demo: Any, linear: dict | None, optimised: dic
 
     Returns ``{"motions": {method: JointPath}, "evaluations": {method: {summary, per-frame curves}}}``.
     """
-    from retarget.errors import InputError
-    from retarget.mapping import get_method
-    from retarget.metrics.pose import evaluate, summarise_evaluations
-
     if not linear and not optimised:
         raise InputError("choose at least one mapping: linear and/or optimised")
     model, cm = robot.model, robot.collision_model
@@ -132,11 +135,6 @@ def time_path(robot: Any, motion: JointPath, policy: str, transitions: bool, rep
     """Time under the servo limits (collision-safe smoothing), optional transitions from/to home
     (collision-checked), PID-tracked execution on the simulated servo. The 5 ms playback check of
     the result is :func:`check_motion`'s (the caller's)."""
-    from retarget.errors import UnknownNameError
-    from retarget.execution.tracking import execute_timed
-    from retarget.motion.timing import motion_limits, time_motion
-    from retarget.motion.transitions import with_transitions
-
     if policy not in ("optimal", "demonstrated"):
         raise UnknownNameError("timing policy", policy, ("optimal", "demonstrated"))
     cm = robot.collision_model
@@ -171,12 +169,6 @@ def play_motion(robot: Any, motion: JointPath, report: Any, *, force: bool = Fal
     ``stop`` (a ``threading.Event``): when set, the robot stops and holds its pose (the page's Stop)."""
     import os
 
-    from retarget.errors import VerificationError
-    from retarget.backends.ros.backend import DryRunRobot
-    from retarget.backends.ros.driver_sim import home_pose
-    from retarget.backends.ros.limits import command_limits
-    from retarget.backends.ros.player import play
-    from retarget.checks.verdict import check
 
     limits = command_limits(robot)
     cm = robot.collision_model

@@ -14,6 +14,10 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.motion.path import JointPath
+from retarget.mapping import get_method
+from retarget.motion import authoring
+from retarget.motion.timed import timing_of, with_timing
+from retarget.motion.timing import motion_limits, verify_motion
 
 #: Easing between keys: "smooth" (ease in/out: zero slope at every key, so the edited curve
 #: keeps a continuous velocity) or "linear".
@@ -63,9 +67,6 @@ def _stretch(m: JointPath, p: dict[str, Any]) -> tuple[float, float]:
 
 def _retimed_if_needed(robot: Any, m: JointPath) -> tuple[JointPath, str]:
     """A timed motion that left the servo limits is re-timed (slowed only where it must)."""
-    from retarget.motion import authoring
-    from retarget.motion.timing import motion_limits, verify_motion
-
     if not m.is_timed:
         return m, ""
     limits = motion_limits(m, robot.limits)
@@ -82,8 +83,6 @@ def carry_performer(demo: Any, old: JointPath, new: JointPath, to_source: Any) -
     ``new`` was timed from ``old``'s samples; ``to_source(t)`` gives, for ``old``'s times ``t`` (s from
     its start), the source times ``new``'s timing record maps to its own (``clock_source``). Frames
     outside what ``new`` keeps are dropped."""
-    from retarget.motion.timed import timing_of
-
     rec = timing_of(new) if new.is_timed else None
     if demo is None or rec is None or not rec.clock_source or len(rec.clock_source) != len(rec.waypoint_times):
         return None
@@ -151,8 +150,6 @@ def _with_edited_source(out: JointPath, before: JointPath, knots_t: np.ndarray, 
     """A timed motion keeps the untimed source it was timed from (Time re-times that source, not
     the samples): the same key offsets go into the source, at the robot times its frames are
     reached, so timing the edited motion again keeps the edit."""
-    from retarget.motion.timed import timing_of, with_timing
-
     rec = timing_of(before) if before.is_timed else None
     if rec is None or not rec.source_positions or len(rec.source_positions) != len(rec.waypoint_times):
         return out
@@ -216,8 +213,6 @@ def repair(session: Any, cur: Any, which: str, p: dict[str, Any], report: Any) -
 
 def _slow(robot: Any, cur: Any, a: float, b: float, factor: float = 0.5) -> Any:
     """The stretch ``[a, b]`` played ``factor`` times as fast, the whole re-timed under the limits."""
-    from retarget.motion import authoring
-    from retarget.motion.timing import motion_limits
     from retarget.studio.session import Working
 
     m = cur.motion
@@ -238,7 +233,6 @@ def _slow(robot: Any, cur: Any, a: float, b: float, factor: float = 0.5) -> Any:
 def _resolve(session: Any, cur: Any, a: float, b: float, report: Any) -> Any:
     """Frames of ``[a, b]`` mapped again from the performer by the optimised streaming solver
     (every frame solved against the collision margins), blended into the motion at both ends."""
-    from retarget.mapping import get_method
     from retarget.studio.session import Working
 
     m, demo = cur.motion, cur.demo
@@ -275,7 +269,6 @@ def _resolve_timed(session: Any, cur: Any, a: float, b: float, report: Any) -> A
     """A timed motion's stretch ``[a, b]`` re-solved from the performer's frames placed on its clock:
     the solver's correction at those frames, interpolated over the motion's samples and eased in
     and out at the stretch's ends; re-timed under the limits when the result is too fast."""
-    from retarget.mapping import get_method
     from retarget.studio.session import Working
 
     m, demo, robot = cur.motion, cur.demo, session.robot

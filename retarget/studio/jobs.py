@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from retarget.errors import RetargetError
+from retarget.studio.wording import page_terms
+from solvers.errors import SolverError
 
 #: Finished jobs kept for polling.
 KEEP_FINISHED = 200
@@ -63,9 +65,6 @@ class Job:
 
 def error_message(exc: BaseException) -> str:
     """One line for the page: the library's own message, else the type and text (never a traceback)."""
-    from solvers.errors import SolverError
-
-    from retarget.studio.wording import page_terms
 
     if isinstance(exc, (RetargetError, SolverError)):
         return page_terms(str(exc))

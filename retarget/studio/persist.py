@@ -22,6 +22,8 @@ from typing import Any
 
 from retarget.errors import InputError, RetargetError
 from retarget.motion.path import JointPath, jsonable, write_atomic
+from retarget.bounds import read_bytes_bounded
+from retarget.skeleton.readers import canonical
 
 #: History states written per session (the newest; undo goes at most this far back after a restore).
 MAX_SAVED_HISTORY = 30
@@ -70,8 +72,6 @@ class SessionStore:
 
     def load(self, sid: str, robot: Any) -> Any | None:
         """The session saved as ``sid``, or None when there is none (or it cannot be read)."""
-        from retarget.bounds import read_bytes_bounded
-
         path = self.path(sid)
         if not path.is_file():
             return None
@@ -103,8 +103,6 @@ class SessionStore:
 # ---------------------------------------------------------------------- snapshot <-> session
 def snapshot(session: Any) -> dict[str, Any]:
     """The JSON-ready state of ``session`` (see the module docstring)."""
-    from retarget.skeleton.readers import canonical
-
     with session.lock:
         demos: dict[str, Any] = {}
 
@@ -135,7 +133,6 @@ def snapshot(session: Any) -> dict[str, Any]:
 
 def restore(data: dict[str, Any], robot: Any, sid: str) -> Any:
     """A :class:`~retarget.studio.session.Session` from :func:`snapshot`'s output."""
-    from retarget.skeleton.readers import canonical
     from retarget.studio.session import Session, Working
 
     if data.get("format") != SNAPSHOT_FORMAT or data.get("session") != sid:

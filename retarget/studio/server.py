@@ -9,7 +9,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from retarget.errors import InputError
-from retarget.studio.paths import Roots, make_roots
+from retarget.studio.paths import Root, Roots, make_roots
+from retarget.library import default_library_dir
+from retarget.studio.app import StudioConfig, create_app
+from retarget.studio.persist import default_state_dir
 
 #: Hosts that mean "this machine only".
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
@@ -32,11 +35,6 @@ def build_config(*, roots: Sequence[str] = (), library: str | None = None, files
     The library folder is created if missing. ``sessions``: the autosave folder (default
     :func:`retarget.studio.persist.default_state_dir`; False: sessions are not kept).
     """
-    from retarget.library import default_library_dir
-    from retarget.studio.app import StudioConfig
-    from retarget.studio.paths import Root
-    from retarget.studio.persist import default_state_dir
-
     folders = [str(Path(r)) for r in roots] or [os.getcwd()]
     for f in files:
         p = Path(f)
@@ -78,7 +76,6 @@ def serve(config, *, host: str = "127.0.0.1", port: int = 8765, open_browser: bo
     """Serve until Ctrl-C; prints the URL, opens it unless ``open_browser`` is False."""
     import uvicorn
 
-    from retarget.studio.app import create_app
 
     app = create_app(config)
     url = f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
@@ -105,7 +102,6 @@ class ServerThread:
     def __init__(self, config, *, host: str = "127.0.0.1", port: int = 0) -> None:  # noqa: ANN001
         import uvicorn
 
-        from retarget.studio.app import create_app
 
         self.app = create_app(config)
         self.server = uvicorn.Server(uvicorn.Config(self.app, host=host, port=port, log_level="warning",

@@ -24,6 +24,11 @@ import numpy as np
 from retarget.errors import InputError, RetargetError, UnknownNameError
 from retarget.motion.path import JointPath
 from retarget.studio import checks
+from retarget.motion import authoring
+from retarget.motion.timed import binding_limit, timing_of
+from retarget.skeleton.cleaning import clean, summarise
+from retarget.skeleton.readers import detect_format, load
+from retarget.studio.wording import frames_to_seconds, page_terms
 
 #: Undo depth per session.
 MAX_HISTORY = 50
@@ -68,8 +73,6 @@ class Working:
 
 def recording_info(demo: Any, label: str, fmt: str | None) -> dict[str, Any]:
     """Frames, rate, duration, cleaning repairs and segments of a cleaned demonstration."""
-    from retarget.skeleton.cleaning import summarise
-
     dt = np.diff(demo.times)
     rate = float(1.0 / np.median(dt)) if dt.size and np.median(dt) > 0 else None
     segs = list(demo.segments)
@@ -183,8 +186,6 @@ class Session:
         """
         import dataclasses
 
-        from retarget.skeleton.cleaning import clean
-        from retarget.skeleton.readers import detect_format, load
 
         source = str(path) if source is None else source
         report(0.1, f"reading {label}")
@@ -305,8 +306,6 @@ def _timing_source(motion: JointPath) -> tuple[JointPath, str]:
     """What Time times: an untimed motion itself; a timed one's source (the untimed path its
     timing record keeps), so timing twice does not time the timed result again (its rests,
     transitions and slow-downs would become part of the path). Returns ``(path, label note)``."""
-    from retarget.motion.timed import timing_of
-
     if not motion.is_timed:
         return motion, ""
     rec = timing_of(motion)
@@ -326,8 +325,6 @@ def _checked(robot: Any, w: Working) -> Working:
 
 def _in_page_terms(check: dict[str, Any], motion: JointPath) -> dict[str, Any]:
     """The verdict's sentences as the page words them (seconds, its buttons); its meaning unchanged."""
-    from retarget.studio.wording import frames_to_seconds, page_terms
-
     v = dict(check.get("verdict") or {})
     if not v:
         return check
@@ -373,7 +370,6 @@ def _frame_slice(cur: Working, start_s: float, end_s: float) -> Working:
 
 
 def _trim(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     a, b = _number(p, "start_s", 0.0), _number(p, "end_s")
     if not cur.motion.is_timed:
@@ -384,7 +380,6 @@ def _trim(session: Session, cur: Working, p: dict, library: Any) -> Working:
 
 
 def _segment(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     cuts = p.get("cuts")
     if not isinstance(cuts, list) or not cuts:
@@ -424,7 +419,6 @@ def _timed(cur: Working, op: str) -> JointPath:
 
 
 def _loop(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     n = int(_number(p, "repeats", 2))
     if not 1 <= n <= 20:
@@ -434,7 +428,6 @@ def _loop(session: Session, cur: Working, p: dict, library: Any) -> Working:
 
 
 def _join(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     first = _timed(cur, "join")
     if p.get("library"):
@@ -452,7 +445,6 @@ def _join(session: Session, cur: Working, p: dict, library: Any) -> Working:
 
 
 def _speed(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     f = _number(p, "factor")
     if not 0.1 <= f <= 10:
@@ -467,7 +459,6 @@ def _speed_label(factor: float, out: JointPath) -> str:
     achieved = float(op.get("achieved_factor", factor))
     if achieved >= factor * 0.99:
         return f"speed x{factor:g}"
-    from retarget.motion.timed import binding_limit
 
     b = binding_limit(out)
     what = f"the {b.joint} {b.limit} limit" if b is not None else "the servo limits"
@@ -476,7 +467,6 @@ def _speed_label(factor: float, out: JointPath) -> str:
 
 
 def _mirror(session: Session, cur: Working, p: dict, library: Any) -> Working:
-    from retarget.motion import authoring
 
     m = cur.motion
     if m.is_timed:

@@ -24,10 +24,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from retarget.errors import InputError
+from retarget.motion.path import JointPath
+from retarget.motion.timed import timing_of
+from retarget.viz.animation import resample_rows
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
-
-    from retarget.motion.path import JointPath
 
 #: Fixed colours so every figure shows a method the same way.
 METHOD_COLOURS: dict[str, str] = {
@@ -78,8 +81,6 @@ def joint_angles_figure(
             Labels starting with "executed" are dashed.
         joints: panels (default: the first motion's joints).
     """
-    from retarget.errors import InputError
-
     if not motions:
         raise InputError("joint_angles_figure needs at least one motion")
     first = next(iter(motions.values()))
@@ -281,10 +282,6 @@ def executed_on_source_clock(execution: Any, timed: Any, source: Any) -> Any:
     can be drawn on the source's time axis next to the untimed methods. Falls back to a
     uniform stretch.
     """
-    from retarget.motion.path import JointPath
-    from retarget.motion.timed import timing_of
-    from retarget.viz.animation import resample_rows
-
     t_exec = execution.times - execution.times[0]
     if isinstance(timed, JointPath):
         rec = timing_of(timed)

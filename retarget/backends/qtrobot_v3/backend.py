@@ -37,6 +37,7 @@ from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 from retarget.backends.ros.backend import ALL_PARTS, CommandGuard, RobotConnectionError, WireCalibration
 from retarget.backends.qtrobot_v3.profile import MotorTable, check_calibration, read_table, robot_limits
 from retarget.backends.qtrobot_v3.sdk import import_sdk, rpc
+from retarget.execution.tracking import StopMotion
 
 #: slowest speed sent with a command (deg/s): a zero step still carries a sane speed for the servo
 MIN_COMMAND_SPEED_DEG_S = 1.0
@@ -171,8 +172,6 @@ class V3Robot:
 
     def tick(self) -> None:
         """Sleep until the next control cycle; StopMotion once a motor fault was reported."""
-        from retarget.execution.tracking import StopMotion
-
         period = 1.0 / self.control_rate_hz
         now = time.monotonic()
         self._next_tick = max(self._next_tick + period, now)

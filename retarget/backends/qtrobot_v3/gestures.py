@@ -37,6 +37,11 @@ import numpy as np
 
 from retarget.errors import InputError, VerificationError
 from retarget.robot import QT_JOINT_NAMES
+from retarget.backends.qtrobot_v3.sdk import rpc
+from retarget.backends.ros.player import plan
+from retarget.backends.ros.safety import SendChecker, Watchdog, WatchdogConfig
+from retarget.execution.tracking import StopMotion
+from retarget.motion.path import JointPath
 
 #: keyframe spacing sent to the robot (Hz); also the hub's default resample rate
 GESTURE_RATE_HZ = 100.0
@@ -104,8 +109,6 @@ def path_from_keyframes(keyframes: Any, wire: Any, measured_start: np.ndarray, *
                         method: str = "qtrobot-v3-gesture-record") -> Any:
     """A recorded keyframe dict as a ``JointPath`` (model radians); unlisted joints at ``measured_start``
     (model radians). ``wire``: the :class:`~retarget.backends.ros.backend.WireCalibration` in use."""
-    from retarget.motion.path import JointPath
-
     fill = dict(zip(QT_JOINT_NAMES, np.degrees(wire.to_wire(np.asarray(measured_start, dtype=float)))))
     t, q_deg, listed = parse_keyframes(keyframes, fill_deg=fill, where=where)
     q_model = np.vstack([wire.from_wire(np.radians(row)) for row in q_deg])
@@ -135,9 +138,6 @@ def planned_keyframes(robot: Any, path: Any, *, limits: Any, collision_model: An
                       verify: bool = True) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """``(keyframes, transition, checked)`` for ``path`` from the robot's measured pose, checked twice
     (the plan, then the dict as it will be sent); VerificationError if either check fails."""
-    from retarget.backends.ros.player import plan
-    from retarget.backends.ros.safety import SendChecker, Watchdog, WatchdogConfig
-
     checker = SendChecker(limits, collision_model)
     q_start = np.asarray(robot.read(), dtype=float)
     problem = Watchdog(WatchdogConfig(), limits, q_start[None]).reading_problem(q_start)
@@ -165,9 +165,6 @@ def planned_keyframes(robot: Any, path: Any, *, limits: Any, collision_model: An
 def play_gesture(robot: Any, path: Any, *, limits: Any, collision_model: Any, transition_speed: float = 0.5,
                  watchdog: Any = None, verify: bool = True, poll_s: float = 0.02) -> GestureReport:
     """Play ``path`` through the SDK's gesture playback (see the module doc), watching the streams."""
-    from retarget.backends.ros.safety import Watchdog, WatchdogConfig
-    from retarget.execution.tracking import StopMotion
-
     keyframes, transition, checked = planned_keyframes(robot, path, limits=limits, collision_model=collision_model,
                                                        transition_speed=transition_speed, verify=verify)
     config = watchdog or WatchdogConfig()
@@ -206,7 +203,6 @@ def play_gesture(robot: Any, path: Any, *, limits: Any, collision_model: Any, tr
 
 
 def list_gestures(client: Any) -> list[str]:
-    from retarget.backends.qtrobot_v3.sdk import rpc
 
     names = rpc("gesture.list_files()", client.gesture.list_files)
     return [str(n) for n in (names or [])]
@@ -214,8 +210,6 @@ def list_gestures(client: Any) -> list[str]:
 
 def store_recording(client: Any, name: str) -> bool:
     """Store the robot's last recording as gesture ``name`` (on the robot, ``<name>.xml``)."""
-    from retarget.backends.qtrobot_v3.sdk import rpc
-
     if not name or name.startswith("/") or ".." in name.split("/"):
         raise InputError(f"gesture name {name!r}: a relative name such as my/wave")
     return bool(rpc(f"gesture.store_record({name})", client.gesture.store_record, name))

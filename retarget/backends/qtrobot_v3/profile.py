@@ -24,6 +24,8 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.robot import QT_JOINT_NAMES
+from retarget.backends.qtrobot_v3.sdk import rpc
+from solvers.robot_model import JointLimits
 
 
 @dataclass(frozen=True)
@@ -86,8 +88,6 @@ class MotorTable:
 
 def read_table(client: Any) -> MotorTable:
     """``client.motor.list()``, validated."""
-    from retarget.backends.qtrobot_v3.sdk import rpc
-
     return MotorTable.parse(rpc("motor.list()", client.motor.list), getattr(client, "robot_id", None))
 
 
@@ -96,8 +96,6 @@ def robot_limits(base: Any, table: MotorTable, zero_offset_rad: np.ndarray) -> A
 
     The table is in wire angles; model = wire - ``zero_offset_rad`` (the calibration file's, zero
     without one). InputError if a joint's two ranges do not overlap."""
-    from solvers.robot_model import JointLimits
-
     base = base.reordered(QT_JOINT_NAMES)
     lo = np.radians(table.array("position_min")) - zero_offset_rad
     hi = np.radians(table.array("position_max")) - zero_offset_rad

@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from retarget.backends.qtrobot_v3.backend import V3Robot
+from retarget.backends.qtrobot_v3.sdk import connect, sdk_version
+from retarget.backends.ros.safety import SendChecker
+from retarget.robot import QT_JOINT_NAMES
+
 
 def open_robot(args: argparse.Namespace, limits: Any, *, calibration: Any = None, rate_hz: float = 30.0,
                max_velocity_scale: float | None = None, verbose: bool = True) -> Any:
     """A :class:`~retarget.backends.qtrobot_v3.backend.V3Robot` from ``--endpoint``/``--serial``,
     with its first joint state received; prints what the robot reports (``verbose``)."""
-    from retarget.backends.qtrobot_v3.backend import V3Robot
-    from retarget.backends.qtrobot_v3.sdk import connect, sdk_version
-
     timeout = float(getattr(args, "connect_timeout", None) or 5.0)
     client = connect(getattr(args, "endpoint", None), getattr(args, "serial", None), timeout_s=timeout)
     try:
@@ -37,8 +39,6 @@ def open_robot(args: argparse.Namespace, limits: Any, *, calibration: Any = None
 
 def connect_client(args: argparse.Namespace) -> Any:
     """A connected SDK client from ``--endpoint``/``--serial`` (for list/record/measure)."""
-    from retarget.backends.qtrobot_v3.sdk import connect
-
     return connect(getattr(args, "endpoint", None), getattr(args, "serial", None),
                    timeout_s=float(getattr(args, "connect_timeout", None) or 5.0))
 
@@ -47,8 +47,6 @@ def robot_limits_problem(path: Any, limits: Any) -> str | None:
     """One line if ``path``'s frames leave ``limits`` (the robot's narrowed ones) or move faster, else None."""
     import numpy as np
 
-    from retarget.robot import QT_JOINT_NAMES
-    from retarget.backends.ros.safety import SendChecker
 
     p = path.reordered(QT_JOINT_NAMES)
     check = SendChecker(limits, None).check(p.positions, np.asarray(p.times, dtype=float), what="frame")

@@ -36,11 +36,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from retarget.errors import RetargetError, RobotConnectionError, UnknownNameError, VerificationError  # noqa: F401 (RobotConnectionError: re-exported)
+from retarget.errors import RobotConnectionError, UnknownNameError, VerificationError  # noqa: F401 (RobotConnectionError: re-exported)
 from retarget.motion.path import write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, load_calibration
 from retarget.backends.ros.limits import CommandLimits, command_limits
-from retarget.backends.ros.messages import part_commands_deg
+from retarget.backends.ros.messages import COMMAND_TOPICS, parse_joint_state, part_commands_deg
+from retarget.backends.gate import SendGate, claim_robot
+from retarget.backends.ros.modes import StateSample
+from retarget.backends.ros.safety import WatchdogConfig
 
 ALL_PARTS: tuple[str, ...] = tuple(QT_PARTS)
 #: How far (m) into a margin the straight move to home may go before the home service is refused
@@ -213,7 +216,6 @@ class DryRunRobot:
         self, initial: Sequence[float], *, limits: CommandLimits | None = None, control_rate_hz: float = 30.0,
         calibration: Any = None, robot: Robot, collision_model: Any = _DEFAULT_COLLISION,
     ) -> None:
-        from retarget.backends.gate import SendGate
 
         calibration = _calibration(robot, calibration)
         self.wire = WireCalibration(calibration)
@@ -269,8 +271,6 @@ class DryRunRobot:
 
     def save(self, path: str | Path) -> Path:
         """Write the recorded commands (degrees per topic, seconds) as JSON."""
-        from retarget.backends.ros.messages import COMMAND_TOPICS
-
         doc = {
             "format": "retarget.ros.dry_run",
             "topics": COMMAND_TOPICS,
@@ -350,10 +350,8 @@ class RosRobot:
     ) -> None:
         import os
 
-        from retarget.backends.gate import SendGate, claim_robot
         from retarget.backends.ros.env import import_rospy
         from retarget.backends.ros.messages import COMMAND_TOPICS, JOINT_STATE_TOPIC, std_msgs
-        from retarget.backends.ros.safety import WatchdogConfig
 
         if max_velocity_scale is not None and not (isinstance(max_velocity_scale, (int, float))
                                                    and 0.0 < max_velocity_scale <= 1.0):
@@ -426,7 +424,6 @@ class RosRobot:
         return config if config is None or self.motor_mode is None else self.motor_mode.watchdog(config)
 
     def _on_state(self, msg: Any) -> None:
-        from retarget.backends.ros.modes import StateSample
 
         try:
             sample = StateSample(time.monotonic(), float(msg.header.stamp.to_sec()), tuple(msg.name),
@@ -441,8 +438,6 @@ class RosRobot:
 
     def _apply_state(self, sample: Any) -> None:
         """Take one joint state (robot units on the wire) as the newest reading."""
-        from retarget.backends.ros.messages import parse_joint_state
-
         positions = sample.positions if self.units == "deg" else np.degrees(sample.positions)  # radians: never read as degrees
         try:
             q_robot = parse_joint_state(sample.names, positions, previous=self._q_robot)

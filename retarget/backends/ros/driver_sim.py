@@ -28,9 +28,10 @@ from typing import IO, Any
 import numpy as np
 
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, RobotProfile, robot_for
-from retarget.backends.ros.limits import CommandLimits, command_limits
+from retarget.backends.ros.limits import CommandLimits
 from retarget.backends.ros.backend import WireCalibration, _calibrated_limits
 from retarget.execution.servo import ServoConfig, ServoModel
+from retarget.backends.ros.messages import joint_state_message
 
 def home_pose(robot: Robot) -> np.ndarray:
     """``robot``'s home pose (radians, QT_JOINT_NAMES order), a fresh copy."""
@@ -193,7 +194,6 @@ class SimulatedDriver:
         return self.srvs.set_velocityResponse(status=ok)
 
     def spin(self) -> None:
-        from retarget.backends.ros.messages import joint_state_message
 
         period = 1.0 / self.rate_hz
         last = time.monotonic()

@@ -40,6 +40,7 @@ from retarget.mapping.optimised import live_retargeter
 from retarget.mapping.optimised.live import one_frame_demonstration
 from retarget.skeleton.body_frame import torso_rotation
 from retarget.skeleton.readers import load, save_canonical
+from retarget.backends.ros.messages import SKELETONS_TOPIC, nuitrack_msgs, skeleton_frames
 
 #: Joints the live path needs in every frame.
 LIVE_JOINTS: tuple[str, ...] = (
@@ -355,7 +356,6 @@ class LiveSession:
         neutral_head: str | float | None = None,
         watchdog: WatchdogConfig | None = WatchdogConfig(),
     ) -> None:
-        from retarget.backends.ros.messages import SKELETONS_TOPIC, nuitrack_msgs
 
         from retarget.backends.ros.env import init_node
 
@@ -399,7 +399,6 @@ class LiveSession:
         self._sub = rospy.Subscriber(SKELETONS_TOPIC, nuitrack_msgs().Skeletons, self._on_skeletons, queue_size=queue)
 
     def _on_skeletons(self, msg: Any) -> None:
-        from retarget.backends.ros.messages import skeleton_frames
 
         received = time.monotonic()
         with self._lock:

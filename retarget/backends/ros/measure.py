@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from retarget.errors import VerificationError
-from retarget.robot import QT_JOINT_NAMES
+from retarget.robot import QT_JOINT_NAMES, robot_for, stock_robot
 
 #: settled: moved less than this over :data:`STILL_S` (rad)
 STILL_RAD = math.radians(0.05)
@@ -277,8 +277,6 @@ def speed_note(profile: Any, binding: Any, duration_s: float) -> str:
     with 1/v and 1/sqrt(a)) and the duration this motion would have had under the estimates,
     counting only the share of time spent at that limit (a first-order figure; re-time to know).
     Without one: how to measure."""
-    from retarget.robot import robot_for, stock_robot
-
     if not is_measured_file(getattr(profile, "limits", None)):
         return (f"speed limits: estimates ({ESTIMATE_NOTE}); measure yours with `retarget robot measure-limits "
                 "--robot ros --out my_qt.yaml --yes` and time with `retarget --limits my_qt.yaml time ...`")

@@ -43,8 +43,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from retarget.errors import RetargetError, VerificationError
+from retarget.errors import RetargetError, RobotConnectionError, VerificationError
 from retarget.robot import QT_JOINT_NAMES
+from retarget.backends.ros.safety import WatchdogConfig, never_worse
 
 ModeName = Literal["normal", "advanced"]
 MODES: dict[str, str] = {"normal": "deg", "advanced": "rad"}
@@ -119,8 +120,6 @@ class MotorMode:
     def watchdog(self, base: Any = None) -> Any:
         """``base`` (default :class:`~retarget.backends.ros.safety.WatchdogConfig`) with the
         staleness bound of this rate."""
-        from retarget.backends.ros.safety import WatchdogConfig
-
         base = base if base is not None else WatchdogConfig()
         return replace(base, max_state_age_s=max(base.max_state_age_s, self.max_state_age_s))
 
@@ -257,8 +256,6 @@ def loop_moves_problem(checker: Any, commands: np.ndarray, rate_hz: float, loop_
 
     Returns ``(problem line or None, samples checked)``.
     """
-    from retarget.backends.ros.safety import never_worse
-
     Q = np.atleast_2d(np.asarray(commands, dtype=float))
     if loop_period_s is None or not checker.collision_checked:
         return None, 0
@@ -374,7 +371,6 @@ def connect_mode(robot: Any, flag: str | None, *, min_s: float = MEASURE_MIN_S, 
     import sys
     import time
 
-    from retarget.errors import RobotConnectionError
 
     robot._raw_log = log = []
     first_deadline = time.monotonic() + float(getattr(robot, "connect_timeout", 5.0))

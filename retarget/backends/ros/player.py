@@ -19,7 +19,20 @@ import numpy as np
 
 from retarget.motion.path import JointPath
 from retarget.robot import QT_JOINT_NAMES
-from retarget.backends.ros.limits import CommandLimits, command_limits
+from retarget.backends.ros.limits import CommandLimits
+from retarget.backends.gate import GatedRobot
+from retarget.backends.ros.modes import loop_moves_problem, prepend_reentry, reentry, run_bounds
+from retarget.backends.ros.safety import (
+    CommandTube,
+    SafeCommander,
+    SendChecker,
+    Watchdog,
+    WatchdogConfig,
+    plan_escape,
+)
+from retarget.errors import VerificationError
+from retarget.execution.tracking import TrackingGains, TrackingLaw, track
+from retarget.motion.timing import Limits
 
 
 @dataclass(frozen=True)
@@ -42,8 +55,6 @@ class PidGains:
     def tracking_gains(self):
         """The same law as :class:`retarget.execution.tracking.TrackingGains` (no feedforward):
         ``clip(∫ ki e dt, ±W)`` is ``ki * clip(∫ e dt, ±W / ki)``."""
-        from retarget.execution.tracking import TrackingGains
-
         limit = self.windup_rad / self.ki if self.ki > 0 else float("inf")
         return TrackingGains(kp=self.kp, ki=self.ki, kd=self.kd, feedforward_s=0.0, integral_limit_rad=limit)
 
@@ -58,7 +69,6 @@ class ModelClearance:
     """``q -> (clearance m, pair)`` of a collision model, with :meth:`batch` for many at once."""
 
     def __init__(self, collision_model: Any) -> None:
-        from retarget.backends.ros.safety import SendChecker
 
         # only clearances are asked of it: the limits are the collision model's own kinematics'
         self.checker = SendChecker(collision_model.model.limits.reordered(QT_JOINT_NAMES), collision_model)
@@ -97,8 +107,6 @@ _DEFAULT = object()
 # -------------------------------------------------------------- transition
 def timing_limits(limits: CommandLimits):
     """``limits`` as :class:`retarget.motion.timing.Limits` (same arrays, ``QT_JOINT_NAMES`` order)."""
-    from retarget.motion.timing import Limits
-
     return Limits(tuple(limits.names), limits.lower, limits.upper, limits.velocity, limits.acceleration)
 
 
@@ -230,8 +238,6 @@ def plan(
 ) -> PlaybackPlan:
     """Escape (if ``q_start`` collides, :func:`retarget.backends.ros.safety.plan_escape`), move
     (:func:`transition_move`, sampled at ``rate_hz``), the motion resampled at ``rate_hz``, a settle."""
-    from retarget.backends.ros.safety import SendChecker, plan_escape
-
     _, motion = resample(path, rate_hz)
     escape = None
     if collision_model is not None:
@@ -256,9 +262,6 @@ def plan(
 
 def _start_pose(robot: Any, config: Any, limits: CommandLimits) -> np.ndarray:
     """The measured start pose (rad); VerificationError if it is outside the limits or stale."""
-    from retarget.errors import VerificationError
-    from retarget.backends.ros.safety import Watchdog
-
     from dataclasses import replace
 
     q_start = np.asarray(robot.read(), dtype=float)
@@ -280,9 +283,6 @@ def _checked_plan(q_start: np.ndarray, path: JointPath, limits: CommandLimits, c
                   ) -> tuple[PlaybackPlan, np.ndarray, Any]:
     """``(plan, references (ticks, joints) rad, pre-flight check)``: every command checked before
     anything is sent; VerificationError if the check fails and ``verify`` (else clipped to the limits)."""
-    from retarget.errors import VerificationError
-
-    from retarget.backends.ros.modes import prepend_reentry, reentry
 
     back = reentry(q_start, limits, checker, rate_hz=rate_hz, speed_fraction=transition_speed)
     schedule = plan(limits.clip(q_start), path, limits, rate_hz=rate_hz, transition_speed=transition_speed,
@@ -402,10 +402,6 @@ def play(
     On ``KeyboardInterrupt`` (Ctrl-C) or ``stop``, the robot is commanded to hold
     its measured pose and the report has ``interrupted=True``.
     """
-    from retarget.execution.tracking import TrackingLaw, track
-    from retarget.backends.ros.safety import CommandTube, SafeCommander, SendChecker, Watchdog, WatchdogConfig
-
-    from retarget.backends.gate import GatedRobot
 
     gate = getattr(robot, "gate", None)  # a gated device was built for the chosen robot: its limits and model
     if limits is None:
@@ -437,7 +433,6 @@ def play(
                                         settle_s=settle_s, collision_model=collision_model,
                                         check_transition=check_transition, verify=verify)
     phase = schedule.phase
-    from retarget.backends.ros.modes import loop_moves_problem, run_bounds
 
     loop_problem, loop_samples = loop_moves_problem(checker, refs, rate_hz, None if mode is None else mode.loop_period_s)
     if loop_problem is not None and verify:

@@ -15,6 +15,9 @@ import sys
 import time
 from collections.abc import Sequence
 
+from retarget.backends.ros.live import load_demonstration
+from retarget.backends.ros.messages import SKELETONS_TOPIC, nuitrack_msgs, skeleton_message
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -27,10 +30,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--all-joints", action="store_true",
                         help="send joints the recording marks untracked too (default: leave them out)")
     args = parser.parse_args(argv)
-
-    from retarget.backends.ros.env import import_rospy
-    from retarget.backends.ros.live import load_demonstration
-    from retarget.backends.ros.messages import SKELETONS_TOPIC, nuitrack_msgs, skeleton_message
 
     demo = load_demonstration(args.recording)
     if demo.frame != "performer":

@@ -32,6 +32,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from retarget.errors import InputError, UnknownNameError
+from retarget.bounds import check_regular_file
+from retarget.skeleton.readers.canonical import write
+from retarget.skeleton.readers.columns import find_map
 
 if TYPE_CHECKING:
     from retarget.skeleton.demonstration import Demonstration
@@ -70,8 +73,6 @@ def detect_format(path: str | Path) -> str:
     Raises:
         InputError: empty/unreadable file, or no reader recognises it.
     """
-    from retarget.bounds import check_regular_file
-
     p = Path(path)
     check_regular_file(p, what="recording")  # a FIFO or device would block the read below
     try:
@@ -95,7 +96,6 @@ def detect_format(path: str | Path) -> str:
             return name
     if p.suffix.lower() in EXTENSIONS:
         return EXTENSIONS[p.suffix.lower()]
-    from retarget.skeleton.readers.columns import find_map
 
     if find_map(p) is not None:  # a column map beside the file says how to read it
         return "columns"
@@ -126,8 +126,6 @@ def load(path: str | Path, format: str | None = None, **options) -> "Demonstrati
 
 def save_canonical(demo: "Demonstration", path: str | Path) -> Path:
     """Write ``demo`` losslessly as canonical ``.skel.json`` (atomically); returns the path."""
-    from retarget.skeleton.readers.canonical import write
-
     return write(demo, path)
 
 

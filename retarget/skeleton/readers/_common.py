@@ -19,6 +19,7 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.skeleton.demonstration import CANONICAL_JOINTS, REQUIRED_ARM_JOINTS, Demonstration
+from retarget.bounds import check_times as check_bounds, read_bytes_bounded
 
 #: Depth-sensor camera space shared by Kinect v1, Kinect v2 and MSR Action3D:
 #: +x toward the subject's right, +y up, +z away from the sensor. A subject facing
@@ -30,8 +31,6 @@ KINECT_TO_PERFORMER = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0
 
 def read_text(path: str | Path) -> str:
     """The whole file as text; empty, unreadable, non-regular or too large files raise :class:`InputError`."""
-    from retarget.bounds import read_bytes_bounded
-
     p = Path(path)
     raw = read_bytes_bounded(p, what="recording")  # a regular file within the size bound (no FIFO)
     if not raw.strip():
@@ -181,8 +180,6 @@ def check_times(times: np.ndarray, *, file: str, line_of: Any, scale: float = 1.
 def check_recording_times(times: np.ndarray, *, file: str) -> None:
     """Refuse absurd recordings: all timestamps equal, or beyond the bounds of :mod:`retarget.bounds`
     (duration, frame count, gap between frames: e.g. an 11-day clock jump inside one take)."""
-    from retarget.bounds import check_times as check_bounds
-
     if times.size > 1 and times[-1] == times[0]:
         raise InputError(f"all {times.size} timestamps are equal: the recording has no duration "
                          "(a broken clock or a wrong time column?)", file=file)

@@ -31,6 +31,7 @@ import numpy as np
 from retarget.errors import InputError
 from retarget.skeleton.demonstration import Demonstration
 from retarget.skeleton.readers._common import build_demonstration, read_text, rows_to_array
+from retarget.skeleton.body_frame import torso_rotation
 
 FORMAT = "bvh"
 
@@ -300,8 +301,6 @@ def _head_rotation(joints: list[BvhJoint], motion: np.ndarray, head_world: np.nd
     head-local coordinates are the rest torso axes, and at time t the head's world rotation
     turns them. None when the rest pose has no torso frame.
     """
-    from retarget.skeleton.body_frame import torso_rotation
-
     rest = motion[:1].copy()
     for j in joints:
         for i, ch in enumerate(j.channels):

@@ -37,6 +37,8 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.skeleton.demonstration import Demonstration, Repair, Segment
+from retarget.bounds import MAX_FILE_MB, read_bytes_bounded
+from retarget.motion.path import write_atomic
 
 FORMAT = "canonical"
 FILE_FORMAT = "retarget.skeleton"
@@ -206,8 +208,6 @@ def from_dict(d: Any, *, file: str | None = None) -> Demonstration:
 
 def write(demo: Demonstration, path: str | Path) -> Path:
     """Write ``demo`` to ``path`` (gzip if it ends in ``.gz``) atomically."""
-    from retarget.motion.path import write_atomic
-
     p = Path(path)
     text = json.dumps(to_dict(demo), allow_nan=False, separators=(",", ":"))
     if p.suffix == ".gz":
@@ -230,8 +230,6 @@ def write(demo: Demonstration, path: str | Path) -> Path:
 
 def read(path: str | Path) -> Demonstration:
     """Read a ``.skel.json`` (or ``.skel.json.gz``) file."""
-    from retarget.bounds import MAX_FILE_MB, read_bytes_bounded
-
     p = Path(path)
     raw = read_bytes_bounded(p, what="recording")
     if raw[:2] == b"\x1f\x8b":
