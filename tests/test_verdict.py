@@ -139,3 +139,26 @@ def test_verdict_is_deterministic_and_agrees_with_its_parts(offsets, seconds) ->
     if a.ok:
         assert a.min_clearance_m >= 0 and a.margin_violation_samples == 0
         assert a.max_velocity_ratio <= 1 + 1e-3 and a.max_acceleration_ratio <= 1 + 1e-3
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(3, 40), st.integers(0, 10_000))
+def test_position_and_speed_checks_in_blocks_equal_the_whole(chunk: int, seed: int) -> None:
+    """The position and speed checks judge long motions block by block; every block size gives
+    the whole array's sentences and ratios (the worst value may sit on a seam)."""
+    from retarget.checks import verdict as v
+
+    rng = np.random.default_rng(seed)
+    n = 97
+    t = np.cumsum(rng.uniform(0.01, 0.05, n))
+    q = HOME + np.cumsum(rng.normal(0.0, 0.05, (n, 8)), axis=0)  # wanders, sometimes outside the limits
+    m = JointPath(QT_JOINT_NAMES, t - t[0], q)
+    lim = ROBOT.limits
+    whole = (v._position_problems(m, lim), v._speed_problems(m, lim, None))
+    saved = v.CHECK_CHUNK
+    try:
+        v.CHECK_CHUNK = chunk
+        blocks = (v._position_problems(m, lim), v._speed_problems(m, lim, None))
+    finally:
+        v.CHECK_CHUNK = saved
+    assert blocks == whole

@@ -194,16 +194,60 @@ def _reading_quantum(m: JointPath) -> float | None:
     return reading_quantum_rad()
 
 
+#: Samples judged per block by the position and speed checks: a long motion (10^5 frames timed
+#: at 5 ms is 1.5 M samples) is judged in bounded memory, with the same numbers.
+CHECK_CHUNK = 65536
+
+
 def _position_problems(m: JointPath, lim: Any) -> list[str]:
     """One sentence naming the joint that leaves its limits furthest, by how much, where, and how often."""
-    excess = np.maximum(lim.lower - m.positions, m.positions - lim.upper)  # (n, 8) rad beyond a limit
-    outside = excess > POSITION_TOLERANCE_RAD
-    if not outside.any():
+    worst, at, outside = -np.inf, (0, 0), 0
+    for lo in range(0, m.n_frames, CHECK_CHUNK):
+        q = m.positions[lo:lo + CHECK_CHUNK]
+        excess = np.maximum(lim.lower - q, q - lim.upper)  # (rows, 8) rad beyond a limit
+        outside += int((excess > POSITION_TOLERANCE_RAD).sum())
+        k = int(np.argmax(excess))
+        if excess.flat[k] > worst:
+            worst, at = float(excess.flat[k]), (lo + k // excess.shape[1], k % excess.shape[1])
+    if not outside:
         return []
-    f, j = (int(x) for x in np.unravel_index(np.argmax(excess), excess.shape))
-    return [f"{QT_JOINT_NAMES[j]} up to {np.degrees(excess[f, j]):.3g} deg outside the joint limits "
+    f, j = at
+    return [f"{QT_JOINT_NAMES[j]} up to {np.degrees(worst):.3g} deg outside the joint limits "
             f"[{np.degrees(lim.lower[j]):.4g}, {np.degrees(lim.upper[j]):.4g}] deg (at {np.degrees(m.positions[f, j]):.4g} "
-            f"deg, frame {f}, {m.times[f] - m.times[0]:.3f} s; {int(outside.sum())} values outside)"]
+            f"deg, frame {f}, {m.times[f] - m.times[0]:.3f} s; {outside} values outside)"]
+
+
+def _peak(arr: np.ndarray, cap: np.ndarray, offset: int, best: tuple[float, int, int, float]
+          ) -> tuple[float, int, int, float]:
+    """``best`` = (ratio, row, joint, value) updated with ``arr``'s largest ``|arr| / cap`` (rows from ``offset``)."""
+    if not arr.size:
+        return best
+    r = np.abs(arr) / cap
+    k = int(np.argmax(r))
+    row, j = divmod(k, arr.shape[1])
+    return (float(r.flat[k]), offset + row, j, float(arr[row, j])) if r.flat[k] > best[0] else best
+
+
+def _rates_peaks(m: JointPath, lim: Any, quantum_rad: float | None):  # noqa: ANN202
+    """The largest velocity and acceleration ratios ``(ratio, row, joint, value)`` of the samples.
+
+    Plain divided differences are taken in overlapping blocks (every stencil lies whole in one
+    block), so memory stays bounded; the quantisation-aware rates (gesture points, short) are one
+    piece: their gentlest motion is a property of the whole sequence."""
+    from solvers.timing import finite_differences
+
+    none = (0.0, 0, 0, 0.0)
+    if quantum_rad:
+        from retarget.checks.quantised import peak_rates
+
+        v, a = peak_rates(m.times, m.positions, quantum_rad)
+        return _peak(v, lim.velocity, 0, none), _peak(a, lim.acceleration, 0, none)
+    vbest = abest = none
+    for lo in range(0, m.n_frames - 1, CHECK_CHUNK):
+        sl = slice(lo, lo + CHECK_CHUNK + 2)  # two more samples: the stencils across the seam
+        v, a = finite_differences(m.times[sl], m.positions[sl])
+        vbest, abest = _peak(v, lim.velocity, lo, vbest), _peak(a, lim.acceleration, lo, abest)
+    return vbest, abest
 
 
 def _speed_problems(m: JointPath, lim: Any, quantum_rad: float | None) -> tuple[float | None, float | None, list[str]]:
@@ -212,26 +256,16 @@ def _speed_problems(m: JointPath, lim: Any, quantum_rad: float | None) -> tuple[
     dt = np.diff(m.times)
     if np.any(dt <= 0):
         return None, None, [f"repeated sample time at frame {int(np.flatnonzero(dt <= 0)[0]) + 1}"]
-    if quantum_rad:
-        from retarget.checks.quantised import peak_rates
-
-        v, a = peak_rates(m.times, m.positions, quantum_rad)
-    else:
-        from solvers.timing import finite_differences
-
-        v, a = finite_differences(m.times, m.positions)
-    vr = float((np.abs(v) / lim.velocity).max()) if v.size else 0.0
-    ar = float((np.abs(a) / lim.acceleration).max()) if a.size else 0.0
+    vpeak, apeak = _rates_peaks(m, lim, quantum_rad)
     problems = []
-    for kind, ratio, arr, cap in (("velocity", vr, v, lim.velocity), ("acceleration", ar, a, lim.acceleration)):
+    for kind, (ratio, k, j, value), cap in (("velocity", vpeak, lim.velocity), ("acceleration", apeak, lim.acceleration)):
         if ratio > 1.0 + RATIO_TOLERANCE:
-            k, j = (int(x) for x in np.unravel_index(np.argmax(np.abs(arr) / cap), arr.shape))
             unit = "deg/s^2" if kind == "acceleration" else "deg/s"
             hint = "" if m.is_timed else "; time it first (retarget time)"
-            problems.append(f"{kind} {np.degrees(abs(arr[k, j])):.4g} {unit} on {QT_JOINT_NAMES[j]} near "
+            problems.append(f"{kind} {np.degrees(abs(value)):.4g} {unit} on {QT_JOINT_NAMES[j]} near "
                             f"{m.times[min(k, m.n_frames - 1)] - m.times[0]:.3f} s exceeds its limit "
                             f"({ratio:.3g}x {np.degrees(cap[j]):.4g} {unit}){hint}")
-    return vr, ar, problems
+    return vpeak[0], apeak[0], problems
 
 
 def _lead_in(robot: Robot, m: JointPath, start: np.ndarray | str | None) -> tuple[dict[str, Any] | None, list[str]]:
