@@ -9,6 +9,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import retarget.motion.path as motion_path
 import solvers.timing as timing
@@ -97,3 +99,19 @@ def test_sample_check_in_chunks_equals_the_check_whole(monkeypatch) -> None:
     for chunk in (2, 3, 64, 1000):
         monkeypatch.setattr(timing_check, "CHECK_CHUNK", chunk)
         assert verify_samples(*args) == whole
+
+
+_json_scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
+                          st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6))
+_json_values = st.recursive(_json_scalars, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.tuples(inner, inner),
+    st.dictionaries(st.one_of(st.text(max_size=4), st.integers(-5, 5), st.booleans()), inner, max_size=4)),
+    max_leaves=20)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_json_values)
+def test_indented_pieces_are_the_standard_encoders_text(value) -> None:
+    """The motion writer's own indented encoder (whole containers of scalars in one piece) writes
+    exactly what ``json.dumps(value, indent=1)`` writes, for any JSON-ready value."""
+    assert "".join(motion_path._indent_pieces(value, 0)) == json.dumps(value, indent=1)

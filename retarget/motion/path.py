@@ -243,8 +243,8 @@ def _json_pieces(m: "JointPath") -> Iterator[str]:
         if k == "joint_names":
             d.update({name: f"\x00{name}\x00" for name in big})
     marks = {json.dumps(f"\x00{name}\x00"): name for name in big}
-    for piece in json.JSONEncoder(indent=1).iterencode(d):
-        mark = next((e for e in marks if piece.endswith(e)), None)
+    for piece in _indent_pieces(d, 0):
+        mark = next((e for e in marks if piece.endswith(e)), None) if piece.endswith('000"') else None
         if mark is None:
             yield piece
             continue
@@ -258,6 +258,84 @@ def _json_pieces(m: "JointPath") -> Iterator[str]:
             chunk = arr[lo:lo + JSON_CHUNK_ROWS]
             yield ("[" if lo == 0 else ",") + _indented_rows(chunk)
         yield "\n ]"
+
+
+#: json's own string escaping (ASCII, as ``json.dumps`` writes by default; the C version)
+_encode_str = json.encoder.encode_basestring_ascii
+
+
+def _scalar_json(x: Any) -> str:
+    """One JSON scalar exactly as :mod:`json`'s encoder writes it (``allow_nan``: NaN, Infinity)."""
+    if isinstance(x, str):
+        return _encode_str(x)
+    if x is None:
+        return "null"
+    if isinstance(x, (list, tuple, dict)):  # empty (see _flat)
+        return "{}" if isinstance(x, dict) else "[]"
+    if x is True:
+        return "true"
+    if x is False:
+        return "false"
+    if isinstance(x, int):
+        return int.__repr__(x)
+    if isinstance(x, float):
+        if x != x:
+            return "NaN"
+        if x in (float("inf"), float("-inf")):
+            return "Infinity" if x > 0 else "-Infinity"
+        return float.__repr__(x)
+    raise TypeError(f"Object of type {type(x).__name__} is not JSON serializable")
+
+
+def _flat(x: Any) -> bool:
+    """A scalar or an empty container: written on one line, inside its parent's piece."""
+    return not isinstance(x, (dict, list, tuple)) or not x
+
+
+def _indent_pieces(x: Any, level: int) -> Iterator[str]:
+    """The text of ``json.dumps(x, indent=1)`` at nesting ``level``, as few pieces as the
+    structure allows: a container of scalars is one piece (the standard encoder yields
+    every separator and value apart, and its generators were most of the time to write a
+    motion's per-frame diagnostics). Byte-identical to the standard encoder (tested)."""
+    if isinstance(x, dict):
+        if not x:
+            yield "{}"
+            return
+        pad = "\n" + " " * (level + 1)
+        keys = [k if isinstance(k, str) else _key_json(k) for k in x]
+        if all(_flat(v) for v in x.values()):
+            yield "{" + ",".join(pad + _encode_str(k) + ": " + _scalar_json(v) for k, v in zip(keys, x.values())) \
+                + "\n" + " " * level + "}"
+            return
+        yield "{"
+        for i, (k, v) in enumerate(zip(keys, x.values())):
+            yield ("," if i else "") + pad + _encode_str(k) + ": "
+            yield from _indent_pieces(v, level + 1)
+        yield "\n" + " " * level + "}"
+    elif isinstance(x, (list, tuple)):
+        if not x:
+            yield "[]"
+            return
+        pad = "\n" + " " * (level + 1)
+        if all(_flat(v) for v in x):
+            yield "[" + ",".join(pad + _scalar_json(v) for v in x) + "\n" + " " * level + "]"
+            return
+        yield "["
+        for i, v in enumerate(x):
+            yield "," + pad if i else pad
+            yield from _indent_pieces(v, level + 1)
+        yield "\n" + " " * level + "]"
+    else:
+        yield _scalar_json(x)
+
+
+def _key_json(k: Any) -> str:
+    """A non-string dict key as :mod:`json` turns it into a string (numbers, booleans, None)."""
+    if isinstance(k, bool) or k is None:
+        return {True: "true", False: "false", None: "null"}[k]
+    if isinstance(k, (int, float)):
+        return _scalar_json(k)
+    raise TypeError(f"keys must be str, int, float, bool or None, not {type(k).__name__}")
 
 
 def _indented_rows(chunk: np.ndarray) -> str:

@@ -102,6 +102,15 @@ def _enc(x: Any) -> Any:
     raise TypeError(f"cannot store {type(x).__name__} in a skeleton file (value {x!r:.60})")
 
 
+def _dec_floats(x: Any) -> np.ndarray:
+    """A float array of ``x`` (nested lists of numbers, as :func:`_enc_array_data` writes them):
+    parsed by NumPy at once, walked value by value only when it holds encoded non-finite values."""
+    try:
+        return np.array(x, dtype=float)
+    except (TypeError, ValueError):  # {"__float__": "nan"} entries (or malformed: judged later)
+        return np.array(_dec(x), dtype=float)
+
+
 def _dec(x: Any) -> Any:
     if isinstance(x, list):
         return [_dec(v) for v in x]
@@ -165,13 +174,13 @@ def from_dict(d: Any, *, file: str | None = None) -> Demonstration:
             raise InputError(f"{key} {d.get(key)!r} is not one of {', '.join(allowed)}", file=file)
     try:
         names = tuple(str(n) for n in d["joint_names"])
-        times = np.array(_dec(d["times"]), dtype=float)
-        positions = np.array(_dec(d["positions"]), dtype=float)
+        times = _dec_floats(d["times"])
+        positions = _dec_floats(d["positions"])
         n = times.shape[0] if times.ndim == 1 else -1
         if positions.size == 0 and n == 0:
             positions = positions.reshape(0, len(names), 3)
         valid = np.array(d["valid"], dtype=bool)
-        confidence = np.array(_dec(d["confidence"]), dtype=float)
+        confidence = _dec_floats(d["confidence"])
         if n == 0:
             valid = valid.reshape(0, len(names))
             confidence = confidence.reshape(0, len(names))
