@@ -4,8 +4,18 @@ Per frame, a few differential-IK steps with pink (QP solver daqp) from the previ
 result: the cost tracks the four arm link vectors (:data:`retarget.mapping.links.ARM_LINKS`,
 human directions scaled to the robot's link lengths, the same targets as the
 dex-retargeting peer in :mod:`benchmarks.retarget_speed`), pink's ``SelfCollisionBarrier``
-keeps every checked pair's distance above its margin, and pink's ``ConfigurationLimit``
-keeps the joints in the profile's limits. No head term, no velocity limit (as the dex peer).
+keeps every checked pair's distance above its margin (its own margin: pink has one
+``d_min``), pink's ``ConfigurationLimit`` keeps the joints in the profile's limits, and a
+bound on each step's joint travel (:data:`STEP_BOUND`) keeps the barrier's linearisation
+honest. No head target and no servo velocity limit (as the dex peer); a small posture cost
+holds the head at home (:data:`HEAD_COST`).
+
+Measured on MSRC-12 P1_1_1 (600 frames, 2 shared cores, load ~1): 6.3-7.2 ms/frame, mean
+arm direction error 7.25-7.29 deg (dex: 7.25), 12 frames whose clearance is below a margin
+by at most 0.026 mm (the linearised barrier grazes it; 0 frames in penetration). On the
+Kinect v2 wave, Head-RightForearm (head pitch and shoulder roll at their limits) is
+undercut by up to 4.9 mm in 29 of 154 frames: the barrier swings the head yaw, along which
+that distance is nearly flat, rather than give up the arm target.
 
 The collision body is ours, rebuilt for Pinocchio: :func:`geometry_model` turns the
 robot's :class:`solvers.collision.CollisionModel` (spheres and capsules on links, the
@@ -28,6 +38,10 @@ import numpy as np
 DEFAULT_ITERATIONS = 2  # 1: 7.39 deg mean pose error on P1_1_1, 2 and more: 7.24-7.25 (dex: 7.25)
 #: discrete barrier rate: each step may close at most this share of a pair's clearance
 BARRIER_RATE = 0.5
+#: posture cost (per rad) holding the head at home
+HEAD_COST = 0.05
+#: largest joint move per IK step, rad (a trust region for the barrier's linearisation)
+STEP_BOUND = 0.2
 
 
 class PinkCollisionBody(NamedTuple):
@@ -166,13 +180,17 @@ class PinkRetargeter:
         barrier: False drops the self-collision barrier (for tests: it must matter).
     """
 
-    def __init__(self, robot: Any, iterations: int = DEFAULT_ITERATIONS, barrier: bool = True) -> None:
+    def __init__(self, robot: Any, iterations: int = DEFAULT_ITERATIONS, barrier: bool = True,
+                 head_cost: float = HEAD_COST, step_bound: float = STEP_BOUND) -> None:
         import pinocchio as pin
         from pink import Configuration
-        from pink.limits import ConfigurationLimit
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import PostureTask
         from retarget.mapping.links import ARM_LINKS
 
         self.robot, self.iterations = robot, iterations
+        #: IK steps whose QP had no solution (the frame then keeps the configuration it had)
+        self.failures = 0
         self.body = geometry_model(robot)
         ours = robot.model
         q0 = np.zeros(ours.nq)
@@ -183,6 +201,22 @@ class PinkRetargeter:
         self.dt = 1.0  # one IK step = one displacement; the barrier's rate is then BARRIER_RATE per step
         self.barriers = [_margin_barrier(self.body, gain=BARRIER_RATE / self.dt)] if barrier else []
         self.limits = [ConfigurationLimit(self.body.model)]
+        if step_bound > 0:  # a trust region, in pink's form of a velocity limit (dt = 1 step)
+            self.limits.append(VelocityLimit(self.body.model, velocity_limit=np.full(self.body.model.nv, step_bound)))
+        # The head: no target (as the dex peer); held near home by a posture cost, else the barrier
+        # swings it 0.7 rad in one step to dodge a passing hand and lands in the Head-Forearm pair
+        # (then every QP of the wave clip is infeasible: 99 of 154 frames stuck)
+        home = self.body.to_pinocchio(robot.home)
+        self.tasks = [self.task]
+        if head_cost > 0:
+            posture = PostureTask(cost=head_cost)
+            posture.set_target(home)
+            cost = np.zeros(self.body.model.nv)
+            for name in ours.joint_names:
+                if name.startswith("Head"):
+                    cost[self.body.q_index[ours.joint_names.index(name)]] = head_cost
+            posture.cost = cost
+            self.tasks.append(posture)
         self.configuration = Configuration(
             self.body.model, self.body.model.createData(), self.body.to_pinocchio(robot.home),
             collision_model=self.body.geometry_model, collision_data=pin.GeometryData(self.body.geometry_model))
@@ -191,12 +225,17 @@ class PinkRetargeter:
         """Unit human directions ``(4, 3)`` (base_link axes; ARM_LINKS order) and their validity
         ``(4,)`` -> the robot's q (rad, ``robot.model.joint_names`` order)."""
         from pink import solve_ik
+        from pink.exceptions import NoSolutionFound
 
         self.task.set_target(np.nan_to_num(directions) * self.lengths[:, None], np.asarray(valid, dtype=bool))
         config = self.configuration
         for _ in range(self.iterations):
-            v = solve_ik(config, [self.task], self.dt, solver="daqp", damping=1e-6, limits=self.limits,
-                         barriers=self.barriers, safety_break=False)
+            try:
+                v = solve_ik(config, self.tasks, self.dt, solver="daqp", damping=1e-6, limits=self.limits,
+                             barriers=self.barriers, safety_break=False)
+            except NoSolutionFound:  # the linearised barrier rows contradict each other or the limits:
+                self.failures += 1  # hold the last configuration, as a pink user would
+                break
             config.integrate_inplace(v, self.dt)
         return self.body.from_pinocchio(config.q)
 
@@ -216,7 +255,7 @@ def missing() -> str | None:
     return None
 
 
-def pink_peer(robot: Any, demo: Any, repeats: int = 1, iterations: int = DEFAULT_ITERATIONS):
+def pink_peer(robot: Any, demo: Any, repeats: int = 1, iterations: int = DEFAULT_ITERATIONS, **options: Any):
     """Seconds of each of ``repeats`` runs over ``demo`` and the last result (a JointPath), or
     ``None`` (with a printed line) when pink, Pinocchio's coal backend or daqp is missing."""
     why = missing()
@@ -230,10 +269,11 @@ def pink_peer(robot: Any, demo: Any, repeats: int = 1, iterations: int = DEFAULT
     ours = robot.model
     times, out = [], np.empty((demo.n_frames, ours.nq))
     for _ in range(repeats):
-        solver = PinkRetargeter(robot, iterations)  # from home each run (set-up not timed)
+        solver = PinkRetargeter(robot, iterations, **options)  # from home each run (set-up not timed)
         t0 = time.perf_counter()
         for k in range(demo.n_frames):
             out[k] = solver.step(dirs[k], valid[k])
         times.append(time.perf_counter() - t0)
-    path = JointPath(tuple(ours.joint_names), demo.times, np.clip(out, ours.lower, ours.upper), method="pink")
+    path = JointPath(tuple(ours.joint_names), demo.times, np.clip(out, ours.lower, ours.upper), method="pink",
+                     diagnostics={"qp_failures": solver.failures})
     return times, path

@@ -40,6 +40,9 @@ trajectory 0.32/0.26 -> 0.23/0.16 (11-14x -> 22-25x the peer), ``retarget run`` 
 wave-hand trajectory 0.91/0.86 -> 0.64/0.53 (4.8-6.6x -> 6.3-6.9x), streaming 0.55/0.70 ->
 0.62/0.47 (5.4-6.7x -> 7.9-9.1x).
 
+A second peer, pink's differential IK with a self-collision barrier on our collision body
+(:mod:`benchmarks.pink_peer`, extra ``bench``), is timed and scored the same way.
+
 The peer minimises the Huber distance between robot and human link vectors (here the
 four arm links, human directions scaled to the robot's link lengths) with NLopt SLSQP,
 one frame at a time from the previous result, inside the joint limits; it has no
@@ -149,6 +152,14 @@ def _peer(demo, model, repeats=1):
     return times, JointPath(tuple(model.joint_names), demo.times, out, method="dex-retargeting")
 
 
+def _pink(demo, repeats=1):
+    """pink's differential IK with a self-collision barrier (benchmarks/pink_peer.py), or None."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: benchmarks/ is no package
+    from benchmarks.pink_peer import pink_peer
+
+    return pink_peer(stock_robot("v1"), demo, repeats=repeats)
+
+
 def _solver_sweep(demo, model, collision) -> None:
     print("\nQP solver sweep (same problem, collision constraints on):")
     short = demo.select_frames(slice(0, min(150, demo.n_frames)))
@@ -174,6 +185,7 @@ def _compare_clip(file: Path, frames: int, model, collision, repeats: int) -> No
     n = demo.n_frames
     print(f"\n{file.name}: {n} frames, {demo.fps:.0f} Hz")
     peer = _peer(demo, model, repeats=repeats)
+    pink = _pink(demo, repeats)
     rows = {}
     for mode in ("streaming", "trajectory"):
         times, path = _time_ours(demo, mode, model, collision, repeats=repeats)
@@ -182,11 +194,13 @@ def _compare_clip(file: Path, frames: int, model, collision, repeats: int) -> No
         extra = (f", SQP iterations {d.get('sqp_iterations')} (warm-start steps {d.get('warm_start_steps')})"
                  if mode == "trajectory" else "")
         print(f"  optimised {mode:10s} {_fmt(times, n)}  {_quality(demo, path, model, collision)}{extra}")
-    if peer is not None:
-        times, path = peer
-        print(f"  dex-retargeting  {_fmt(times, n)}  {_quality(demo, path, model, collision)}")
+    for name, result in (("dex-retargeting", peer), ("pink", pink)):
+        if result is None:
+            continue
+        times, path = result
+        print(f"  {name:15s}  {_fmt(times, n)}  {_quality(demo, path, model, collision)}")
         for mode in ("streaming", "trajectory"):
-            print(f"  {mode:10s} speed-up over peer: {min(times) / min(rows[mode]):5.1f}x (min/min), "
+            print(f"  {mode:10s} speed-up over {name}: {min(times) / min(rows[mode]):5.1f}x (min/min), "
                   f"{float(np.median(times) / np.median(rows[mode])):5.1f}x (median/median)")
 
 
@@ -236,6 +250,17 @@ def main(argv: list[str] | None = None) -> int:
             verdict = "meets" if best >= target else "MISSES"
             print(f"  {mode:10s} speed-up over peer: {best:5.1f}x per frame (min/min), {typical:5.1f}x "
                   f"(median/median); {verdict} the {target:.0f}x target")
+    pink = _pink(demo, repeats=args.repeats)
+    if pink is not None:
+        times, path = pink
+        print(f"pink + self-collision barrier {_fmt(times, n)}  {_quality(demo, path, model, collision)}")
+        for mode in ("streaming", "trajectory"):
+            target = 4.0 if mode == "streaming" else None  # issue 26: streaming >= 4x pink
+            best = min(times) / min(rows[mode])
+            verdict = "" if target is None else (
+                ("; meets" if best >= target else "; MISSES") + f" the {target:.0f}x target")
+            print(f"  {mode:10s} speed-up over pink: {best:5.1f}x per frame (min/min), "
+                  f"{float(np.median(times) / np.median(rows[mode])):5.1f}x (median/median){verdict}")
     if not args.no_contact_clips:
         for clip in CONTACT_CLIPS:
             if clip.exists():

@@ -3,8 +3,12 @@
     python benchmarks/speed_table.py [--file REC] [--repeats 3] [--long]
 
 Rows (ms/frame: min and median over ``--repeats`` runs, each method in the same run on the
-same frames; ratios min/min and median/median against dex-retargeting's VectorOptimizer, the
-peer of :mod:`benchmarks.retarget_speed`):
+same frames; ratios min/min and median/median against both peers: dex-retargeting's
+VectorOptimizer (no collision model, :mod:`benchmarks.retarget_speed`) and pink's differential
+IK with a self-collision barrier on our collision body (daqp, :mod:`benchmarks.pink_peer`);
+a peer that is not installed is skipped with one line and its columns print ``-``; the
+peers' and the in-process rows end with their quality: mean arm direction error, frames
+with a clearance < 0 on our CollisionModel, and for pink its worst clearance):
 
 * streaming, trajectory and the ``live`` step in-process on the MSRC-12 clip P1_1_1;
 * ``retarget run`` end to end per frame: (wall of a 600-frame run − wall of a 30-frame run)
@@ -34,23 +38,48 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks.retarget_speed import CONTACT_CLIPS, DEFAULT_FILE, _load, _peer, _time_live, _time_ours  # noqa: E402
+from benchmarks.pink_peer import pink_peer  # noqa: E402
+from benchmarks.retarget_speed import (  # noqa: E402
+    CONTACT_CLIPS,
+    DEFAULT_FILE,
+    _load,
+    _peer,
+    _quality,
+    _time_live,
+    _time_ours,
+)
+
+#: issue 26's targets over pink (ratio min/min); the rows without one print the ratio only
+PINK_TARGETS = {"streaming": 4.0}
 
 
 def _ms(times, n) -> np.ndarray:
     return 1e3 * np.asarray(times, dtype=float) / n
 
 
-def _row(name: str, ours_ms: np.ndarray, peer_ms: np.ndarray | None, target: float | None,
-         best_typical: tuple[float, float] | None = None) -> None:
-    """``ours_ms`` per-run ms/frame, or with ``best_typical`` already (min, median)."""
+def _row(name: str, ours_ms: np.ndarray, peers: list[tuple[np.ndarray | None, float | None]],
+         best_typical: tuple[float, float] | None = None, note: str = "") -> None:
+    """``ours_ms`` per-run ms/frame, or with ``best_typical`` already (min, median); ``peers``:
+    (per-run ms/frame or None when not measured, target ratio min/min or None) per peer column."""
     lo, mid = best_typical if best_typical is not None else (ours_ms.min(), np.median(ours_ms))
     text = f"{name:34s} {lo:8.3f} {mid:8.3f}"
-    if peer_ms is not None:
+    for peer_ms, target in peers:
+        if peer_ms is None:
+            text += f"   {'-':>5s} {'-':>5s}{'':16s}"
+            continue
         best, typical = peer_ms.min() / lo, np.median(peer_ms) / mid
         verdict = "" if target is None else ("  meets" if best >= target else "  MISSES") + f" >= {target:g}x"
-        text += f"   {best:5.1f}x {typical:5.1f}x{verdict}"
-    print(text, flush=True)
+        text += f"   {best:5.1f}x {typical:5.1f}x{verdict:16s}"
+    print(text + (f"  {note}" if note else ""), flush=True)
+
+
+def _worst(path, model, collision) -> str:
+    """The smallest clearance (distance - margin) along ``path``, mm: pink's linearised barrier
+    may graze a margin by micrometres, which the collision-frame count alone would overstate."""
+    from retarget.metrics.pose import frame_clearance
+
+    q = path.reordered(tuple(model.joint_names)).positions
+    return f", worst clearance {1e3 * float(np.min(frame_clearance(q, collision))):+.4f} mm"
 
 
 def _cli_wall(args: list[str], repeats: int) -> list[float]:
@@ -119,15 +148,23 @@ def main(argv: list[str] | None = None) -> int:
     for mode in ("streaming", "trajectory"):
         _time_ours(demo.select_frames(slice(0, 10)), mode, model, collision)
     codegen.wait_all()
-    print(f"{'row':34s} {'min':>8s} {'median':>8s}   vs dex (min/min, median/median)")
+    print(f"{'row':34s} {'min':>8s} {'median':>8s}   vs dex (min/min, median/median)   "
+          f"vs pink (min/min, median/median)")
     peer = _peer(demo, model, repeats=args.repeats)
     peer_ms = None if peer is None else _ms(peer[0], n)
-    if peer_ms is not None:
-        _row("dex-retargeting VectorOptimizer", peer_ms, None, None)
+    pink = pink_peer(robot, demo, repeats=args.repeats)
+    pink_ms = None if pink is None else _ms(pink[0], n)
+    if peer is not None:
+        _row("dex-retargeting VectorOptimizer", peer_ms, [], note=_quality(demo, peer[1], model, collision))
+    if pink is not None:
+        _row("pink + self-collision barrier", pink_ms, [],
+             note=_quality(demo, pink[1], model, collision) + _worst(pink[1], model, collision))
     for mode, target in (("streaming", 5.0), ("trajectory", 30.0)):
-        times, _path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
-        _row(f"{mode}, in-process", _ms(times, n), peer_ms, target)
-    _row("live step", _ms(_time_live(demo, model, collision, repeats=args.repeats), n), peer_ms, 2.0)
+        times, path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
+        _row(f"{mode}, in-process", _ms(times, n), [(peer_ms, target), (pink_ms, PINK_TARGETS.get(mode))],
+             note=_quality(demo, path, model, collision))
+    _row("live step", _ms(_time_live(demo, model, collision, repeats=args.repeats), n),
+         [(peer_ms, 2.0), (pink_ms, None)])
     with tempfile.TemporaryDirectory() as tmp:
         try:
             e2e = _end_to_end(args.file, args.frames, args.repeats, Path(tmp))
@@ -135,15 +172,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"retarget run end to end: skipped ({exc})")
         else:
             for mode, target in (("streaming", 5.0), ("trajectory", 15.0)):
-                _row(f"retarget run {mode}, end to end", e2e[mode], peer_ms, target, tuple(e2e[mode]))
+                _row(f"retarget run {mode}, end to end", e2e[mode], [(peer_ms, target), (pink_ms, None)],
+                     tuple(e2e[mode]))
     wave = CONTACT_CLIPS[0]
     if wave.exists():
         clip = _load(wave, args.frames)
         wpeer = _peer(clip, model, repeats=args.repeats)
         wpeer_ms = None if wpeer is None else _ms(wpeer[0], clip.n_frames)
+        wpink = pink_peer(robot, clip, repeats=args.repeats)
+        wpink_ms = None if wpink is None else _ms(wpink[0], clip.n_frames)
+        if wpink is not None:
+            _row(f"wave ({clip.n_frames} frames) pink", wpink_ms, [],
+                 note=_quality(clip, wpink[1], model, collision) + _worst(wpink[1], model, collision))
         for mode, target in (("streaming", 3.0), ("trajectory", 10.0)):
-            times, _path = _time_ours(clip, mode, model, collision, repeats=args.repeats)
-            _row(f"wave ({clip.n_frames} frames) {mode}", _ms(times, clip.n_frames), wpeer_ms, target)
+            times, path = _time_ours(clip, mode, model, collision, repeats=args.repeats)
+            _row(f"wave ({clip.n_frames} frames) {mode}", _ms(times, clip.n_frames),
+                 [(wpeer_ms, target), (wpink_ms, None)], note=_quality(clip, path, model, collision))
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run([sys.executable, "-m", "retarget.cli.main", "demo", "--out", tmp], cwd=HERE.parent,
                               capture_output=True, text=True)
