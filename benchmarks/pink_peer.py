@@ -157,7 +157,7 @@ def _link_vector_task_class():
     return LinkVectorTask
 
 
-def _margin_barrier(body: PinkCollisionBody, gain: float) -> Any:
+def _margin_barrier(body: PinkCollisionBody, gain: float, n_pairs: int | None = None) -> Any:
     """pink's SelfCollisionBarrier on every pair, each with its own margin (pink has one d_min)."""
     from pink.barriers import SelfCollisionBarrier
 
@@ -168,7 +168,8 @@ def _margin_barrier(body: PinkCollisionBody, gain: float) -> Any:
             pick = np.argpartition(-d, -self.dim)[-self.dim:]
             return d[pick] - body.margins[pick]
 
-    return MarginBarrier(n_collision_pairs=len(body.pairs), gain=gain, safe_displacement_gain=0.0, d_min=0.0)
+    return MarginBarrier(n_collision_pairs=n_pairs or len(body.pairs), gain=gain, safe_displacement_gain=0.0,
+                         d_min=0.0)
 
 
 class PinkRetargeter:
@@ -178,10 +179,16 @@ class PinkRetargeter:
         robot: the robot (its model, profile limits, collision body and home pose).
         iterations: IK steps per frame.
         barrier: False drops the self-collision barrier (for tests: it must matter).
+        head_cost: posture cost holding the head at home (0: none).
+        step_bound: largest joint move per IK step, rad (0: none).
+        barrier_pairs: constrain only this many closest pairs per step (pink's option; default
+            all). Closest 8 of 32: 2.4 ms/frame instead of 6.3-8.9 on P1_1_1 with the same
+            result, but on the Kinect v2 chicken-wing 57 infeasible QPs and 25 mm penetration.
     """
 
     def __init__(self, robot: Any, iterations: int = DEFAULT_ITERATIONS, barrier: bool = True,
-                 head_cost: float = HEAD_COST, step_bound: float = STEP_BOUND) -> None:
+                 head_cost: float = HEAD_COST, step_bound: float = STEP_BOUND,
+                 barrier_pairs: int | None = None) -> None:
         import pinocchio as pin
         from pink import Configuration
         from pink.limits import ConfigurationLimit, VelocityLimit
@@ -199,7 +206,7 @@ class PinkRetargeter:
                                                 - ours.frame_position(q0, lk.robot_from)) for lk in ARM_LINKS])
         self.task = _link_vector_task_class()(self.body.model, [(lk.robot_from, lk.robot_to) for lk in ARM_LINKS])
         self.dt = 1.0  # one IK step = one displacement; the barrier's rate is then BARRIER_RATE per step
-        self.barriers = [_margin_barrier(self.body, gain=BARRIER_RATE / self.dt)] if barrier else []
+        self.barriers = [_margin_barrier(self.body, BARRIER_RATE / self.dt, barrier_pairs)] if barrier else []
         self.limits = [ConfigurationLimit(self.body.model)]
         if step_bound > 0:  # a trust region, in pink's form of a velocity limit (dt = 1 step)
             self.limits.append(VelocityLimit(self.body.model, velocity_limit=np.full(self.body.model.nv, step_bound)))

@@ -74,12 +74,14 @@ def _row(name: str, ours_ms: np.ndarray, peers: list[tuple[np.ndarray | None, fl
 
 
 def _worst(path, model, collision) -> str:
-    """The smallest clearance (distance - margin) along ``path``, mm: pink's linearised barrier
-    may graze a margin by micrometres, which the collision-frame count alone would overstate."""
+    """The smallest clearance (distance - margin) along ``path``, mm (pink's linearised barrier
+    may graze a margin by micrometres, which the collision-frame count alone would overstate),
+    and the IK steps whose QP was infeasible (the frame then held its configuration)."""
     from retarget.metrics.pose import frame_clearance
 
     q = path.reordered(tuple(model.joint_names)).positions
-    return f", worst clearance {1e3 * float(np.min(frame_clearance(q, collision))):+.4f} mm"
+    return (f", worst clearance {1e3 * float(np.min(frame_clearance(q, collision))):+.4f} mm, "
+            f"infeasible QPs {path.diagnostics.get('qp_failures', 0)}")
 
 
 def _cli_wall(args: list[str], repeats: int) -> list[float]:
@@ -131,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--long", action="store_true", help="also the transitions and 10^5-frame timing rows")
+    ap.add_argument("--pink-pairs", type=int, default=None,
+                    help="pink's barrier on only this many closest pairs per step (default: all checked pairs)")
     args = ap.parse_args(argv)
     if not args.file.exists():
         print(f"recording not found: {args.file} (set RETARGET_SHARED or pass --file)")
@@ -152,12 +156,12 @@ def main(argv: list[str] | None = None) -> int:
           f"vs pink (min/min, median/median)")
     peer = _peer(demo, model, repeats=args.repeats)
     peer_ms = None if peer is None else _ms(peer[0], n)
-    pink = pink_peer(robot, demo, repeats=args.repeats)
+    pink = pink_peer(robot, demo, repeats=args.repeats, barrier_pairs=args.pink_pairs)
     pink_ms = None if pink is None else _ms(pink[0], n)
     if peer is not None:
         _row("dex-retargeting VectorOptimizer", peer_ms, [], note=_quality(demo, peer[1], model, collision))
     if pink is not None:
-        _row("pink + self-collision barrier", pink_ms, [],
+        _row(f"pink + barrier ({args.pink_pairs or len(collision.pairs)} pairs)", pink_ms, [],
              note=_quality(demo, pink[1], model, collision) + _worst(pink[1], model, collision))
     for mode, target in (("streaming", 5.0), ("trajectory", 30.0)):
         times, path = _time_ours(demo, mode, model, collision, repeats=args.repeats)
@@ -179,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         clip = _load(wave, args.frames)
         wpeer = _peer(clip, model, repeats=args.repeats)
         wpeer_ms = None if wpeer is None else _ms(wpeer[0], clip.n_frames)
-        wpink = pink_peer(robot, clip, repeats=args.repeats)
+        wpink = pink_peer(robot, clip, repeats=args.repeats, barrier_pairs=args.pink_pairs)
         wpink_ms = None if wpink is None else _ms(wpink[0], clip.n_frames)
         if wpink is not None:
             _row(f"wave ({clip.n_frames} frames) pink", wpink_ms, [],
