@@ -40,7 +40,7 @@ from retarget.errors import RobotConnectionError, UnknownNameError, Verification
 from retarget.motion.path import write_atomic
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS, Robot, load_calibration
 from retarget.backends.ros.limits import CommandLimits, command_limits
-from retarget.backends.ros.messages import COMMAND_TOPICS, parse_joint_state, part_commands_deg
+from retarget.backends.ros.messages import COMMAND_TOPICS, PartPublishers, parse_joint_state, part_commands_deg
 from retarget.backends.gate import SendGate, claim_robot
 from retarget.backends.ros.modes import StateSample
 from retarget.backends.ros.safety import WatchdogConfig
@@ -613,31 +613,17 @@ class RosRobot:
             self.claim.release()
 
 
-class _RosWire:
+class _RosWire(PartPublishers):
     """The three command publishers: :meth:`send_raw` converts model radians to the robot's
     readings in degrees and publishes whole parts. Handed to the gate only."""
 
     def __init__(self, rospy: Any, message_type: type, topics: dict[str, str], calibration: WireCalibration) -> None:
+        super().__init__(rospy, message_type, topics)
         self._type = message_type
         self._calibration = calibration
-        # queue 10, not 1: a busy publisher thread must not drop a set-point (the driver would see
-        # two ticks' step in one message: a speed the gate never sent)
-        self._pubs = {part: rospy.Publisher(topic, message_type, queue_size=10) for part, topic in topics.items()}
-        self.names = [p.name for p in self._pubs.values()]
-        self._last: np.ndarray | None = None
-
-    def missing(self) -> list[str]:
-        return [p.name for p in self._pubs.values() if p.get_num_connections() == 0]
-
-    def last(self) -> np.ndarray | None:
-        return None if self._last is None else self._last.copy()
 
     def send_raw(self, q: np.ndarray) -> None:
         wire = self._calibration.to_wire(q)
         for part, values in part_commands_deg(wire).items():
             self._pubs[part].publish(self._type(data=values))
         self._last = wire
-
-    def unregister(self) -> None:
-        for p in self._pubs.values():
-            p.unregister()

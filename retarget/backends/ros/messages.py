@@ -337,8 +337,32 @@ def require_joints(frame: SkeletonFrame, needed: Iterable[str]) -> None:
             raise InputError("joint missing from the skeleton message", joint=name)
 
 
+class PartPublishers:
+    """One publisher per command part (queue 10), with what every command wire reports: the topics
+    no one subscribes to yet (:meth:`missing`) and the last command put on the wire (:meth:`last`,
+    robot readings). A wire subclasses it and sets ``_last`` in its ``send_raw``."""
+
+    def __init__(self, rospy: Any, message_type: type, topics: Mapping[str, str]) -> None:
+        # queue 10, not 1: a busy publisher thread must not drop a command (the robot would see two
+        # ticks' step in one message: a speed the gate never sent)
+        self._pubs = {part: rospy.Publisher(topic, message_type, queue_size=10) for part, topic in topics.items()}
+        self.names = [p.name for p in self._pubs.values()]
+        self._last: np.ndarray | None = None
+
+    def missing(self) -> list[str]:
+        return [p.name for p in self._pubs.values() if p.get_num_connections() == 0]
+
+    def last(self) -> np.ndarray | None:
+        return None if self._last is None else self._last.copy()
+
+    def unregister(self) -> None:
+        for p in self._pubs.values():
+            p.unregister()
+
+
 __all__ = [
     "COMMAND_TOPICS",
+    "PartPublishers",
     "JOINT_STATE_ORDER",
     "JOINT_STATE_TOPIC",
     "NUITRACK_JOINTS",

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from retarget.backends.ros.messages import PartPublishers
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 
 MSG_ROOT = Path(__file__).resolve().parent / "msg"
@@ -122,7 +123,7 @@ def goal_message(part: str, positions_rad: np.ndarray, *, reach_s: float, goal_i
     return msg
 
 
-class TrajectoryWire:
+class TrajectoryWire(PartPublishers):
     """The advanced-mode wire: :meth:`send_raw` turns one command (model radians, ``QT_JOINT_NAMES``
     order) into one goal per part, in radians (robot readings). Handed to the send gate only.
 
@@ -137,20 +138,9 @@ class TrajectoryWire:
         self._rospy = rospy
         self._calibration = calibration
         self.reach_s = float(reach_s)
-        # queue 10, as the position wire's: a busy publisher thread must not drop a goal (the controller
-        # would see two ticks' step in one goal, a speed the gate never sent)
-        self._pubs = {part: rospy.Publisher(topic, cm.FollowJointTrajectoryActionGoal, queue_size=10)
-                      for part, topic in GOAL_TOPICS.items()}
-        self.names = [p.name for p in self._pubs.values()]
+        super().__init__(rospy, cm.FollowJointTrajectoryActionGoal, GOAL_TOPICS)
         self._ids = itertools.count(1)
         self._prefix = f"retarget-{int(time.time() * 1000)}"
-        self._last: np.ndarray | None = None
-
-    def missing(self) -> list[str]:
-        return [p.name for p in self._pubs.values() if p.get_num_connections() == 0]
-
-    def last(self) -> np.ndarray | None:
-        return None if self._last is None else self._last.copy()
 
     def send_raw(self, q: np.ndarray) -> None:
         wire = self._calibration.to_wire(q)
@@ -161,7 +151,3 @@ class TrajectoryWire:
             pub.publish(goal_message(part, np.array([values[j] for j in QT_PARTS[part]]), reach_s=self.reach_s,
                                      goal_id=f"{self._prefix}-{part}-{n}", stamp=stamp))
         self._last = wire
-
-    def unregister(self) -> None:
-        for p in self._pubs.values():
-            p.unregister()
