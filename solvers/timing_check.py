@@ -10,7 +10,7 @@ path's samples chunk by chunk (bounded memory) and can also return per-sample ra
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +102,22 @@ def finite_differences(times: np.ndarray, positions: np.ndarray) -> tuple[np.nda
     return v, a
 
 
+def difference_blocks(times: np.ndarray, positions: np.ndarray, rows: int | None = None
+                      ) -> Iterator[tuple[int, np.ndarray, int, np.ndarray]]:
+    """:func:`finite_differences` of a long motion in blocks of about ``rows`` samples (default
+    :data:`CHECK_CHUNK`): ``(v_start, v, a_start, a)``, the rows of the whole arrays from those
+    indices on. Blocks overlap by two samples, so every divided difference is formed once, from the
+    same numbers as on the whole array, and only a block is held at a time."""
+    t = np.asarray(times, dtype=float)
+    q = np.asarray(positions, dtype=float)
+    rows = CHECK_CHUNK if rows is None else int(rows)
+    for lo in range(0, max(t.size, 1), rows):
+        a0 = max(0, lo - 2)
+        v, a = finite_differences(t[a0:lo + rows], q[a0:lo + rows])
+        # the block's first velocity was the previous block's last
+        yield (lo - 1, v[1:], a0, a) if lo else (0, v, 0, a)
+
+
 def verify_samples(
     times: np.ndarray,
     positions: np.ndarray,
@@ -122,25 +138,21 @@ def verify_samples(
     amax = np.asarray(acceleration_limits, dtype=float)
     if t.size and np.any(np.diff(t) <= 0):
         raise TimingError("sample times must be strictly increasing")
-    # chunks overlapping by two samples (every divided difference formed once, from the same
-    # numbers as on the whole array), so the check of a long motion holds a chunk at a time
+    # in blocks (difference_blocks), so the check of a long motion holds a block at a time
     best = [0.0, 0.0]
     worst = [0, 0]
-    viol = 0.0
     K = t.size
-    for lo in range(0, max(K, 1), CHECK_CHUNK):
-        a0 = max(0, lo - 2)
-        tc, qc = t[a0:lo + CHECK_CHUNK], q[a0:lo + CHECK_CHUNK]
-        v, a = finite_differences(tc, qc)
-        fresh = (v[1:] if lo else v, a)  # the chunk's first velocity was the previous chunk's last
-        for k, (d, lim) in enumerate(zip(fresh, (vmax, amax))):
+    for _, v, _, a in difference_blocks(t, q, CHECK_CHUNK):
+        for k, (d, lim) in enumerate(zip((v, a), (vmax, amax))):
             if not d.size:
                 continue
             r = np.abs(d) / lim
             m = float(r.max())
             if m > best[k] or (math.isnan(m) and not math.isnan(best[k])):
                 best[k], worst[k] = m, int(np.unravel_index(np.argmax(r), r.shape)[1])
-        own = qc[lo - a0:]
+    viol = 0.0
+    for lo in range(0, K, CHECK_CHUNK):
+        own = q[lo:lo + CHECK_CHUNK]
         if lower is not None:
             viol = max(viol, float(np.max(np.asarray(lower) - own, initial=0.0)))
         if upper is not None:

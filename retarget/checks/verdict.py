@@ -231,10 +231,10 @@ def _peak(arr: np.ndarray, cap: np.ndarray, offset: int, best: tuple[float, int,
 def _rates_peaks(m: JointPath, lim: Any, quantum_rad: float | None):  # noqa: ANN202
     """The largest velocity and acceleration ratios ``(ratio, row, joint, value)`` of the samples.
 
-    Plain divided differences are taken in overlapping blocks (every stencil lies whole in one
-    block), so memory stays bounded; the quantisation-aware rates (gesture points, short) are one
-    piece: their gentlest motion is a property of the whole sequence."""
-    from solvers.timing import finite_differences
+    Plain divided differences are taken in blocks (``solvers.timing_check.difference_blocks``),
+    so memory stays bounded; the quantisation-aware rates (gesture points, short) are one piece:
+    their gentlest motion is a property of the whole sequence."""
+    from solvers.timing_check import difference_blocks
 
     none = (0.0, 0, 0, 0.0)
     if quantum_rad:
@@ -243,10 +243,8 @@ def _rates_peaks(m: JointPath, lim: Any, quantum_rad: float | None):  # noqa: AN
         v, a = peak_rates(m.times, m.positions, quantum_rad)
         return _peak(v, lim.velocity, 0, none), _peak(a, lim.acceleration, 0, none)
     vbest = abest = none
-    for lo in range(0, m.n_frames - 1, CHECK_CHUNK):
-        sl = slice(lo, lo + CHECK_CHUNK + 2)  # two more samples: the stencils across the seam
-        v, a = finite_differences(m.times[sl], m.positions[sl])
-        vbest, abest = _peak(v, lim.velocity, lo, vbest), _peak(a, lim.acceleration, lo, abest)
+    for v0, v, a0, a in difference_blocks(m.times, m.positions, CHECK_CHUNK):
+        vbest, abest = _peak(v, lim.velocity, v0, vbest), _peak(a, lim.acceleration, a0, abest)
     return vbest, abest
 
 
