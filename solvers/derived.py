@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Hashable
-from typing import Any, TypeVar
+from typing import TypeVar
 
 T = TypeVar("T")
 
@@ -39,4 +39,4 @@ class Derived:
         self.__dict__.pop("_derived", None)
 
 
-__all__: list[Any] = ["Derived"]
+__all__ = ["Derived"]

@@ -7,6 +7,8 @@ need it use the ``requires_shared`` marker (skipped when the folder is absent).
 from __future__ import annotations
 
 import os
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,17 @@ PAPER_DATA: Path = SHARED / "reference" / "paper_data"
 SAMPLE: Path = Path(__file__).resolve().parents[1] / "retarget" / "data" / "samples" / "Ges01_wavehand.csv"
 
 requires_shared = pytest.mark.skipif(not DATA.exists(), reason=f"shared data not found at {SHARED}")
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 10.0, step: float = 0.02) -> bool:
+    """Poll ``cond`` every ``step`` s until it holds (True) or ``timeout`` s have passed (False):
+    tests of live processes wait for what they observe, never for a fixed time."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(step)
+    return False
 
 
 @pytest.fixture(scope="session")

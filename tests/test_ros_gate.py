@@ -12,7 +12,6 @@ import json
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ import pytest
 
 from retarget.robot import QT_JOINT_NAMES, QT_PARTS
 from retarget.backends.ros.env import ros_available
+from tests.conftest import wait_for
 
 pytestmark = [
     pytest.mark.ros,
@@ -28,15 +28,6 @@ pytestmark = [
 
 DRIVER = Path(__file__).with_name("ros_plain_driver.py")
 CLI = [sys.executable, "-m", "retarget.cli.main"]
-
-
-def _wait(cond, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture()
@@ -50,7 +41,7 @@ def plain(tmp_path):
 
         def start(*extra: str):
             proc = graph._spawn([sys.executable, str(DRIVER), "--log", str(log), *extra], "plain_driver")
-            assert _wait(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("plain_driver")
+            assert wait_for(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("plain_driver")
             return proc
 
         graph.start_plain = start
@@ -122,7 +113,7 @@ def test_a_second_player_on_one_robot_is_refused_naming_the_holder(plain, tmp_pa
     first = subprocess.Popen(CLI + ["play", str(motion), "--robot", "ros", "--master", graph.master_uri],
                              env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert _wait(lambda: sum(len(v) for v in _received(log).values()) > 30, 60), "the first player never sent"
+        assert wait_for(lambda: sum(len(v) for v in _received(log).values()) > 30, 60), "the first player never sent"
         # the same master spelled another way is the same robot
         master = graph.master_uri.replace("127.0.0.1", "localhost")
         second = subprocess.run(CLI + ["play", str(motion), "--robot", "ros", "--master", master],

@@ -31,6 +31,7 @@ import pytest
 
 from retarget.robot import QT_JOINT_NAMES, stock_robot
 from retarget.backends.ros.env import ros_available
+from tests.conftest import wait_for
 
 pytestmark = [
     pytest.mark.ros,
@@ -64,15 +65,6 @@ def read_log(path: Path) -> list[dict]:
     if not path.exists():
         return []
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
-def wait_for(cond, timeout: float = 10.0, step: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(step)
-    return False
 
 
 def frames_a_busy_subscriber_keeps(live, span_s: float, period_s: float) -> float:

@@ -15,7 +15,6 @@ import math
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ import pytest
 
 from retarget.robot import QT_JOINT_NAMES
 from retarget.backends.ros.env import ros_available
+from tests.conftest import wait_for
 
 pytestmark = [
     pytest.mark.ros,
@@ -37,15 +37,6 @@ REST_DEG = {"HeadYaw": 0.0, "HeadPitch": 0.0, "RightShoulderPitch": -90.0, "Righ
 RSP = QT_JOINT_NAMES.index("RightShoulderPitch")
 #: staleness bounds the play must use: modes.staleness_bound at 3 Hz and 30 Hz
 BOUND = {"normal": 0.65, "advanced": 0.3}
-
-
-def _wait(cond, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def _log(path: Path) -> list[dict]:
@@ -74,7 +65,7 @@ def robot_in(request, tmp_path):
     log = tmp_path / f"{mode}_driver.jsonl"
     with RosGraph() as graph:
         proc = graph._spawn([sys.executable, str(DRIVER), "--mode", mode, "--log", str(log)], "mode_driver")
-        assert _wait(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("mode_driver")
+        assert wait_for(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("mode_driver")
         yield graph, proc, log, mode
 
 
@@ -142,7 +133,7 @@ def test_play_stops_within_one_second_of_the_last_joint_state(robot_in, tmp_path
     proc = _play(graph, motion, report)
     try:
         moving = lambda: any(v > REST_DEG["RightShoulderPitch"] + 8.0 for _, v in _rsp_commands_deg(_log(log)))  # noqa: E731
-        assert _wait(moving, 60), proc.stdout.read1().decode() if proc.poll() is not None else "no motion"
+        assert wait_for(moving, 60), proc.stdout.read1().decode() if proc.poll() is not None else "no motion"
         driver.send_signal(signal.SIGUSR1)  # the joint states stop; the motors keep taking commands
         out, _ = proc.communicate(timeout=30)
     finally:
@@ -170,7 +161,7 @@ def normal_robot_sagging(tmp_path):
     with RosGraph() as graph:
         proc = graph._spawn([sys.executable, str(DRIVER), "--mode", "normal", "--log", str(log),
                              "--start", "RightElbowRoll=-5.0"], "mode_driver")
-        assert _wait(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("mode_driver")
+        assert wait_for(lambda: graph.has_publisher("/qt_robot/joints/state"), 20), graph.log("mode_driver")
         yield graph, log
 
 
