@@ -1,6 +1,6 @@
 """Timing long recordings: duration grows with the path, memory stays bounded.
 
-Run: python benchmarks/timing_long.py [MOTION.json] [--frames 10000 100000] [--policy optimal]
+Run: python benchmarks/timing_long.py [MOTION.json] [--frames 10000 100000] [--policy optimal] [--cli]
 
 One pass = the motion followed by its reverse (a closed path, so repeats join without a
 jump). Prints, for the pass, the pass looped 4x, and the pass tiled to each ``--frames``
@@ -13,6 +13,8 @@ Default motion: the bundled demo clip retargeted by the linear method.
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -78,11 +80,29 @@ def case(motion: str | None, repeats: float, policy: str) -> str:
     return subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
 
 
+def cli_case(base, k: float, work: Path) -> tuple[int, float, float]:
+    """``retarget time`` (the CLI, checked by the verdict and written; ``--force``, as the demo clip's
+    linear motion collides) of ``base`` tiled ``k`` times, in a fresh process: (frames, wall s, peak RSS MB)."""
+    m = tiled(base, k)
+    src, out = work / f"tiled_{m.n_frames}.json", work / f"timed_{m.n_frames}.json"
+    m.save(src)
+    code = ("import resource, sys, time; from retarget.cli.main import main; t = time.perf_counter(); "
+            f"rc = main(['time', {str(src)!r}, '--out', {str(out)!r}, '--force', '--overwrite']); "
+            "print(rc, time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
+    proc = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    rc, wall, rss = proc.stdout.split()[-3:]
+    if rc not in ("0", "1") or not out.exists():  # 1: written with --force, marked failing (it collides)
+        raise RuntimeError(f"retarget time exited {rc}: {proc.stderr.strip()[-300:]}")
+    return m.n_frames, float(wall), float(rss)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("motion", nargs="?", help="untimed motion JSON (default: bundled demo clip, linear)")
     ap.add_argument("--frames", type=int, nargs="*", default=[10_000, 100_000])
     ap.add_argument("--policy", default="optimal", choices=("optimal", "demonstrated"))
+    ap.add_argument("--cli", action="store_true",
+                    help="also time each --frames case through the CLI (retarget time, verdict and file included)")
     args = ap.parse_args()
     motion = args.motion
     if motion is None:  # map once, share the file with the per-case processes
@@ -99,6 +119,12 @@ def main() -> None:
         frames, dur, ratio, wall, peak, rss = case(motion, k, args.policy)
         print(f"{name:>14} {frames:>8} {float(dur):>10.1f} {float(ratio):>12.3f} {float(wall):>8.1f} "
               f"{float(peak):>8.0f} {float(rss):>8.0f}", flush=True)
+    if args.cli:
+        work = Path(__import__("tempfile").mkdtemp())
+        print(f"{'retarget time':>14} {'frames':>8} {'wall s':>8} {'RSS MB':>8}")
+        for f in args.frames:
+            frames, wall, rss = cli_case(base, (f - 1) / (base.n_frames - 1), work)
+            print(f"{'':>14} {frames:>8} {wall:>8.1f} {rss:>8.0f}", flush=True)
 
 
 if __name__ == "__main__":
