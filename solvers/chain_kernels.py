@@ -28,6 +28,15 @@ _SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
 
+/* The grid-scoring loops also in an AVX2 build, chosen at load time where the CPU has it (gcc's
+   function multi-versioning, ELF ifuncs): twice the lanes of the baseline's SSE2, the same IEEE
+   operations (AVX2 brings no FMA, and contraction is off), so the same bits. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define WIDE_SIMD __attribute__((target_clones("avx2", "default")))
+#else
+#define WIDE_SIMD
+#endif
+
 /* Min-plus Viterbi (see chain_kernels.bounded_viterbi). cost (S, N, P) float32; total
    (S, P) float32 in: stage 0's totals, out: the last stage's; tables (K, P, P) double laid
    out (to, from); which (S, N) int64: the table of each stage (entry 0 unused); back (N, S, P)
@@ -89,50 +98,52 @@ int bounded_viterbi(const float* cost, float* total, const double* tables, const
   return 0;
 }
 
-/* Direction cost of every (frame, cell) of the arm seed's grid (chain_kernels.sinusoid_scores):
-   float32 throughout, each operation rounded as NumPy's element-wise float32 ufuncs round it. */
-int sinusoid_scores(const float* restrict tu, const float* restrict tf, const float* restrict w,
+/* Direction cost of cells [c_begin, c_end) of the arm seed's grid against one frame's targets
+   (u0..u2, f0..f2, weight wi) into o[0 .. c_end - c_begin): float32 throughout, each operation
+   rounded as NumPy's element-wise float32 ufuncs round it (chain_kernels.sinusoid_scores). The
+   one definition of a cell's score: every kernel below scores through it. */
+static inline void score_cells(float u0, float u1, float u2, float f0, float f1, float f2, float wi,
+                               const float* restrict U, const float* restrict F, int64_t C, int64_t c_begin,
+                               int64_t c_end, float cl, float sl, float ch, float sh, float* restrict o) {
+  for (int64_t c = c_begin; c < c_end; ++c) {
+    float a = f0 * F[c];
+    a += f1 * F[3 * C + c];
+    a += f2 * F[6 * C + c];
+    float b = f0 * F[C + c];
+    b += f1 * F[4 * C + c];
+    b += f2 * F[7 * C + c];
+    float c0 = f0 * F[2 * C + c];
+    c0 += f1 * F[5 * C + c];
+    c0 += f2 * F[8 * C + c];
+    float lo_end = a * cl; lo_end += b * sl;
+    float hi_end = a * ch; hi_end += b * sh;
+    float end = lo_end >= hi_end ? lo_end : hi_end;
+    const float in_lo = cl * b, in_lo2 = sl * a, in_hi = sh * a, in_hi2 = ch * b;
+    float aa = a * a;
+    float bb = b * b;
+    aa += bb;
+    const float peak = sqrtf(aa);
+    end = (in_lo >= in_lo2 && in_hi >= in_hi2) ? peak : end;  /* the peak inside the limits */
+    float cost = u0 * U[c];
+    cost += u1 * U[C + c];
+    cost += u2 * U[2 * C + c];
+    cost += c0;
+    cost += end;
+    o[c - c_begin] = wi - cost;
+  }
+}
+
+/* Direction cost of every (frame, cell) of the arm seed's grid (chain_kernels.sinusoid_scores). */
+WIDE_SIMD int sinusoid_scores(const float* restrict tu, const float* restrict tf, const float* restrict w,
                     const float* restrict U, const float* restrict F, float cl, float sl, float ch, float sh,
                     float* restrict out, int64_t n, int64_t C) {
-  for (int64_t i = 0; i < n; ++i) {
-    const float u0 = tu[3 * i], u1 = tu[3 * i + 1], u2 = tu[3 * i + 2];
-    const float f0 = tf[3 * i], f1 = tf[3 * i + 1], f2 = tf[3 * i + 2];
-    const float wi = w[i];
-    float* o = out + i * C;
-    for (int64_t c = 0; c < C; ++c) {
-      float a = f0 * F[c];
-      a += f1 * F[3 * C + c];
-      a += f2 * F[6 * C + c];
-      float b = f0 * F[C + c];
-      b += f1 * F[4 * C + c];
-      b += f2 * F[7 * C + c];
-      float c0 = f0 * F[2 * C + c];
-      c0 += f1 * F[5 * C + c];
-      c0 += f2 * F[8 * C + c];
-      float lo_end = a * cl; lo_end += b * sl;
-      float hi_end = a * ch; hi_end += b * sh;
-      float end = lo_end >= hi_end ? lo_end : hi_end;
-      const float in_lo = cl * b, in_lo2 = sl * a, in_hi = sh * a, in_hi2 = ch * b;
-      float aa = a * a;
-      float bb = b * b;
-      aa += bb;
-      const float peak = sqrtf(aa);
-      end = (in_lo >= in_lo2 && in_hi >= in_hi2) ? peak : end;  /* the peak inside the limits */
-      float cost = u0 * U[c];
-      cost += u1 * U[C + c];
-      cost += u2 * U[2 * C + c];
-      cost += c0;
-      cost += end;
-      o[c] = wi - cost;
-    }
-  }
+  for (int64_t i = 0; i < n; ++i)
+    score_cells(tu[3 * i], tu[3 * i + 1], tu[3 * i + 2], tf[3 * i], tf[3 * i + 1], tf[3 * i + 2], w[i], U, F, C,
+                0, C, cl, sl, ch, sh, out + i * C);
   return 0;
 }
 
-/* One frame of the arm seed's cell choice (chain_kernels.sinusoid_frame_cells): the scores of
-   sinusoid_scores, the global best cell, and the continuity passes of one frame: the best pitch
-   row of the per-row minima plus the entry cost from the previous pitch, then the best column
-   of that row plus the entry cost from the previous roll (tables (P, P) / (R, R), symmetric). */
+/* NumPy's argmin of x[0..n) (the first NaN, else the first minimum). */
 static int64_t argmin_f(const float* x, int64_t n) {
   int64_t arg = 0;
   float best = x[0];
@@ -144,6 +155,72 @@ static int64_t argmin_f(const float* x, int64_t n) {
   return arg;
 }
 
+/* NumPy's min of x[0..n) (a NaN wins; otherwise the first of equal minima). */
+static float min_f(const float* x, int64_t n) {
+  float m = x[0];
+  for (int64_t j = 1; j < n; ++j) {
+    const float v = x[j];
+    if (v < m || isnan(v)) m = v;
+    if (isnan(m)) break;
+  }
+  return m;
+}
+
+/* What the seed's passes need of a (P, R) grid's scores per frame, without keeping them
+   (chain_kernels.sinusoid_reduced): rowmin (n, P) each pitch row's best score (NumPy's min over
+   the roll axis) and best (n,) the frame's best cell (NumPy's first argmin over the pitch-major
+   cells: the first minimum of the first best row). Ut, Ft: the grid's U, F with the cells in
+   roll-major order (cell r * P + p), so that the minimum over the roll axis runs along
+   contiguous pitch rows (vectorised; the cells' scores are the same wherever they are stored).
+   scratch (P*R) float32 work. */
+WIDE_SIMD int sinusoid_reduced(const float* restrict tu, const float* restrict tf, const float* restrict w,
+                     const float* restrict Ut, const float* restrict Ft, float cl, float sl, float ch, float sh,
+                     int64_t n, int64_t P, int64_t R, float* restrict scratch, float* restrict rowmin,
+                     int64_t* restrict best) {
+  const int64_t C = P * R;
+  for (int64_t i = 0; i < n; ++i) {
+    score_cells(tu[3 * i], tu[3 * i + 1], tu[3 * i + 2], tf[3 * i], tf[3 * i + 1], tf[3 * i + 2], w[i], Ut, Ft, C,
+                0, C, cl, sl, ch, sh, scratch);
+    float* restrict m = rowmin + i * P;
+    for (int64_t p = 0; p < P; ++p) m[p] = scratch[p];
+    for (int64_t r = 1; r < R; ++r) {  /* min_f along each row: a NaN wins, else the first minimum */
+      const float* restrict x = scratch + r * P;
+      for (int64_t p = 0; p < P; ++p) {
+        const float v = x[p], cur = m[p];
+        m[p] = ((v < cur) | ((v != v) & (cur == cur))) ? v : cur;
+      }
+    }
+    const int64_t p = argmin_f(m, P);
+    int64_t arg = 0;  /* argmin_f of row p (stride P) */
+    float b = scratch[p];
+    if (!isnan(b)) {
+      for (int64_t r = 1; r < R; ++r) {
+        const float v = scratch[r * P + p];
+        if (v < b) { b = v; arg = r; }
+        else if (isnan(v)) { arg = r; break; }
+      }
+    }
+    best[i] = p * R + arg;
+  }
+  return 0;
+}
+
+/* The scores of one pitch row per frame (chain_kernels.sinusoid_row_scores): out (n, R) the
+   cells rows[i] * R .. rows[i] * R + R - 1 of frame i, as sinusoid_scores scores them. */
+WIDE_SIMD int sinusoid_row_scores(const float* restrict tu, const float* restrict tf, const float* restrict w,
+                        const float* restrict U, const float* restrict F, float cl, float sl, float ch, float sh,
+                        int64_t n, int64_t P, int64_t R, const int64_t* restrict rows, float* restrict out) {
+  const int64_t C = P * R;
+  for (int64_t i = 0; i < n; ++i)
+    score_cells(tu[3 * i], tu[3 * i + 1], tu[3 * i + 2], tf[3 * i], tf[3 * i + 1], tf[3 * i + 2], w[i], U, F, C,
+                rows[i] * R, rows[i] * R + R, cl, sl, ch, sh, out + i * R);
+  return 0;
+}
+
+/* One frame of the arm seed's cell choice (chain_kernels.sinusoid_frame_cells): the scores of
+   sinusoid_scores, the global best cell, and the continuity passes of one frame: the best pitch
+   row of the per-row minima plus the entry cost from the previous pitch, then the best column
+   of that row plus the entry cost from the previous roll (tables (P, P) / (R, R), symmetric). */
 static int64_t nearest(const double* axis, int64_t n, double x) {
   int64_t arg = 0;
   double best = fabs(axis[0] - x);
@@ -165,7 +242,7 @@ static int64_t entry_argmin(float* total, int64_t n, const double* trans, const 
   return argmin_f(total, n);
 }
 
-int sinusoid_frame_cells(const float* tu, const float* tf, const float* w, const float* U, const float* F,
+WIDE_SIMD int sinusoid_frame_cells(const float* tu, const float* tf, const float* w, const float* U, const float* F,
                          float cl, float sl, float ch, float sh, int64_t P, int64_t R,
                          const double* pitch, const double* roll, const double* prev, int64_t has_prev, double bound,
                          const double* trans_p, const double* absd_p, const double* trans_r, const double* absd_r,
@@ -173,15 +250,7 @@ int sinusoid_frame_cells(const float* tu, const float* tf, const float* w, const
   const int64_t C = P * R;
   sinusoid_scores(tu, tf, w, U, F, cl, sl, ch, sh, scores, 1, C);
   cells[0] = argmin_f(scores, C);
-  for (int64_t p = 0; p < P; ++p) {  /* per pitch row its best roll's score (NumPy's min) */
-    float m = scores[p * R];
-    for (int64_t r = 1; r < R; ++r) {
-      float v = scores[p * R + r];
-      if (v < m || isnan(v)) m = v;
-      if (isnan(m)) break;
-    }
-    work[p] = m;
-  }
+  for (int64_t p = 0; p < P; ++p) work[p] = min_f(scores + p * R, R);  /* per pitch row its best roll's score */
   const int64_t p = entry_argmin(work, P, trans_p, absd_p, has_prev ? nearest(pitch, P, prev[0]) : -1, bound);
   for (int64_t r = 0; r < R; ++r) work[r] = scores[p * R + r];
   const int64_t r = entry_argmin(work, R, trans_r, absd_r, has_prev ? nearest(roll, R, prev[1]) : -1, bound);
@@ -236,12 +305,21 @@ def _library() -> Any:
         f = ctypes.c_float
         lib.sinusoid_scores.argtypes = [p, p, p, p, p, f, f, f, f, p, i, i]
         lib.sinusoid_scores.restype = ctypes.c_int
+        lib.sinusoid_reduced.argtypes = [p, p, p, p, p, f, f, f, f, i, i, i, p, p, p]
+        lib.sinusoid_reduced.restype = ctypes.c_int
+        lib.sinusoid_row_scores.argtypes = [p, p, p, p, p, f, f, f, f, i, i, i, p, p]
+        lib.sinusoid_row_scores.restype = ctypes.c_int
         lib.sinusoid_frame_cells.argtypes = [p, p, p, p, p, f, f, f, f, i, i, p, p, p, i, ctypes.c_double,
                                              p, p, p, p, p, p, p]
         lib.sinusoid_frame_cells.restype = ctypes.c_int
         lib.clamp_steps.restype = ctypes.c_int
         lib._typed = True
     return lib
+
+
+def available() -> bool:
+    """Whether the C library is loaded now (without waiting for a build under way)."""
+    return _library() is not None
 
 
 def wait_built() -> bool:
@@ -368,6 +446,81 @@ def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray
     if n:  # (the float32 roundings of the interval's cosines and sines, as np.float32() rounds them)
         lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
                             math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), out.ctypes.data, n, C)
+    return out
+
+
+def _score_inputs(tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    c = np.ascontiguousarray
+    return c(tu, dtype=np.float32), c(tf, dtype=np.float32), c(w, dtype=np.float32)
+
+
+def _trig(interval: tuple[float, float]) -> tuple[float, float, float, float]:
+    """The interval's cosines and sines (ctypes rounds them to float32 as np.float32() does)."""
+    lo, hi = interval
+    return math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi)
+
+
+def roll_major(U: np.ndarray, F: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sinusoid_scores`' ``U (3, C)`` and ``F (3, 3C)`` of a grid of ``shape = (P, R)``
+    pitch-major cells with the cells in roll-major order (cell ``r·P + p``), as
+    :func:`sinusoid_reduced` takes them (float32, contiguous)."""
+    P, R = shape
+    order = (np.arange(P)[None, :] * R + np.arange(R)[:, None]).ravel()  # roll-major -> pitch-major cell
+    C = P * R
+    U = np.asarray(U, dtype=np.float32)
+    F = np.asarray(F, dtype=np.float32)
+    return (np.ascontiguousarray(U[:, order]),
+            np.ascontiguousarray(np.concatenate([F[:, k * C:(k + 1) * C][:, order] for k in range(3)], axis=1)))
+
+
+def sinusoid_reduced(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U_roll_major: np.ndarray,
+                     F_roll_major: np.ndarray, interval: tuple[float, float], shape: tuple[int, int]
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """What the seed's passes need of :func:`sinusoid_scores` on a grid of ``shape = (P, R)``
+    cells (pitch-major), without the ``(n, P·R)`` scores themselves: ``(n, P)`` float32 each
+    pitch row's minimum over the roll axis (``scores.reshape(n, P, R).min(axis=2)``) and ``(n,)``
+    each frame's best cell (``scores.argmin(axis=1)``, a pitch-major index), equal to those
+    NumPy reductions of the scores; or None while the C library is not there. Arguments as
+    :func:`sinusoid_scores`, but ``U``, ``F`` in roll-major cell order (:func:`roll_major`)."""
+    lib = _library()
+    if lib is None:
+        return None
+    tu, tf, w = _score_inputs(tu, tf, w)
+    U = np.ascontiguousarray(U_roll_major, dtype=np.float32)
+    F = np.ascontiguousarray(F_roll_major, dtype=np.float32)
+    P, R = shape
+    n = tu.shape[0]
+    if U.shape != (3, P * R) or F.shape != (3, 3 * P * R):
+        raise ValueError(f"grid shape {shape} does not match {U.shape[1]} cells")
+    rowmin = np.empty((n, P), dtype=np.float32)
+    best = np.empty(n, dtype=np.int64)
+    scratch = np.empty(P * R, dtype=np.float32)  # one frame's scores, kept in cache
+    if n:
+        lib.sinusoid_reduced(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
+                             *_trig(interval), n, P, R, scratch.ctypes.data, rowmin.ctypes.data, best.ctypes.data)
+    return rowmin, best.astype(np.intp, copy=False)
+
+
+def sinusoid_row_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray, F: np.ndarray,
+                        interval: tuple[float, float], shape: tuple[int, int], rows: np.ndarray) -> np.ndarray | None:
+    """``(n, R)`` float32 :func:`sinusoid_scores` of one pitch row per frame (``rows (n,)``,
+    indices into the ``P`` rows of ``shape = (P, R)``): ``scores.reshape(n, P, R)[arange(n),
+    rows]``, equal to it; or None while the C library is not there."""
+    lib = _library()
+    if lib is None:
+        return None
+    tu, tf, w = _score_inputs(tu, tf, w)
+    U = np.ascontiguousarray(U, dtype=np.float32)
+    F = np.ascontiguousarray(F, dtype=np.float32)
+    P, R = shape
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    n = tu.shape[0]
+    if U.shape[1] != P * R or rows.shape != (n,) or (n and (rows.min() < 0 or rows.max() >= P)):
+        raise ValueError(f"rows or grid shape {shape} do not match {U.shape[1]} cells of {n} frames")
+    out = np.empty((n, R), dtype=np.float32)
+    if n:
+        lib.sinusoid_row_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
+                                *_trig(interval), n, P, R, rows.ctypes.data, out.ctypes.data)
     return out
 
 

@@ -146,6 +146,105 @@ def test_cell_scores_c_equal_numpy_bit_for_bit(kernels, robot):
         np.testing.assert_array_equal(got, want)
 
 
+def _score_targets(rng, n: int, untracked: float = 0.1):
+    """Unit link targets of ``n`` frames, weighted as the seed weights them (untracked: 0)."""
+    tu, tf = (v / np.linalg.norm(v, axis=1, keepdims=True) for v in rng.normal(size=(2, n, 3)))
+    wu, wf = ((rng.random(n) > untracked).astype(float) for _ in range(2))
+    return tu * wu[:, None], tf * wf[:, None], wu + wf
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 60), side=st.sampled_from(["right", "left"]),
+       untracked=st.sampled_from([0.0, 0.1, 0.9]))
+def test_reduced_scores_equal_numpy_reductions_of_the_scores(kernels, robot, seed, n, side, untracked):
+    """The pitch-row minima and the best cell, computed per frame without storing the scores
+    (roll-major cells), and one row's scores again: equal to NumPy's reductions and indexing of
+    _score_chunk's full scores (untracked arms score 0 in every cell: ties everywhere)."""
+    from retarget.mapping import arm_seed
+
+    g = arm_seed.arm_grid(robot.model, side)
+    nP, nR = g.shape[:2]
+    rng = np.random.default_rng(seed)
+    tu, tf, w = _score_targets(rng, n, untracked)
+    full = arm_seed._score_chunk(g, tu, tf, w).reshape(n, nP, nR)
+    row_min, best = kernels.sinusoid_reduced(tu, tf, w, g.cell_u_rolls, g.cell_f_rolls, g.elbow_range, (nP, nR))
+    np.testing.assert_array_equal(row_min, full.min(axis=2))
+    np.testing.assert_array_equal(best, np.argmin(full.reshape(n, -1), axis=1))
+    rows = rng.integers(0, nP, n)
+    np.testing.assert_array_equal(
+        kernels.sinusoid_row_scores(tu, tf, w, g.cell_u, g.cell_f, g.elbow_range, (nP, nR), rows),
+        full[np.arange(n), rows])
+
+
+def test_reduced_scores_follow_numpy_on_nan_and_ties(kernels):
+    """A NaN score wins NumPy's min and argmin (the first NaN), equal scores go to the first
+    cell: the C reductions do the same (a 2 x 3 grid built so: cell scores ``w − U·tu``)."""
+    P, R = 2, 3
+    U = np.zeros((3, P * R), dtype=np.float32)
+    F = np.zeros((3, 3 * P * R), dtype=np.float32)
+    U[0] = [0.5, 0.25, 0.5, 0.5, 0.75, 0.75]  # scores 1 − U: row minima 0.5, 0.25; best cell 4
+    Ur, Fr = kernels.roll_major(U, F, (P, R))
+    tu, tf, w = np.array([[1.0, 0, 0]] * 3), np.zeros((3, 3)), np.ones(3)
+    tu[1, 0] = np.nan  # every cell NaN: minima NaN, best cell 0
+    row_min, best = kernels.sinusoid_reduced(tu, tf, w, Ur, Fr, (-1.5, -0.1), (P, R))
+    scores = (w[:, None] - tu[:, :1] * U[0][None]).astype(np.float32)  # the reference's numbers
+    np.testing.assert_array_equal(row_min, scores.reshape(3, P, R).min(axis=2))
+    np.testing.assert_array_equal(best, np.argmin(scores, axis=1))
+    assert best.tolist() == [4, 0, 4]
+
+
+def test_seed_stages_without_the_c_library_give_the_same_cells(robot, monkeypatch):
+    """_CellScores with the C library and without it (NumPy's reductions of the full scores)."""
+    from retarget.mapping import arm_seed
+    from solvers import chain_kernels
+
+    if not chain_kernels.wait_built():
+        pytest.skip("no C compiler on this machine")
+    rng = np.random.default_rng(3)
+    g = arm_seed.arm_grid(robot.model, "left")
+    tu, tf, w = _score_targets(rng, 80)
+    fast = arm_seed._CellScores(g, tu, tf, w)
+    rows = rng.integers(0, g.shape[0], 80)
+    fast_row = fast.row(rows)
+    monkeypatch.setattr(chain_kernels, "_library", lambda: None)
+    monkeypatch.setattr(chain_kernels, "sinusoid_scores", lambda *a: None)
+    slow = arm_seed._CellScores(g, tu, tf, w)
+    assert slow._scores is not None and fast._scores is None  # the two paths did run
+    np.testing.assert_array_equal(fast.row_min, slow.row_min)
+    np.testing.assert_array_equal(fast.best_cell, slow.best_cell)
+    np.testing.assert_array_equal(fast_row, slow.row(rows))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40))
+def test_head_yaw_rate_limit_in_c_equals_the_loop(seed, n):
+    """HeadYaw's velocity limit through the C step clamp and through its Python loop (the
+    fallback): the same numbers bit for bit, repeated and backward timestamps included."""
+    from retarget.mapping import head
+    from solvers import chain_kernels
+
+    if not chain_kernels.wait_built():
+        pytest.skip("no C compiler on this machine")
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(-1.5, 1.5, n)
+    times = np.cumsum(rng.choice([0.0, -0.01, 1 / 30, 0.2], n))
+    got = head._rate_limited(yaw, times, 0.8)
+    want = yaw.copy()
+    for k in range(1, n):
+        step = 0.8 * max(float(times[k] - times[k - 1]), 0.0)
+        want[k] = min(max(want[k], want[k - 1] - step), want[k - 1] + step)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_max_pitch_steps_of_many_intervals_equal_the_scalar_rule():
+    from retarget.mapping import arm_seed
+
+    dt = np.array([np.nan, -0.1, 0.0, 1e-3, 1 / 30, 0.05, 1.0, np.inf])
+    np.testing.assert_array_equal(arm_seed.max_pitch_steps_rad(dt),
+                                  [arm_seed.max_pitch_step_rad(float(x)) for x in dt])
+    assert arm_seed.max_pitch_steps_rad(dt.reshape(2, 4)).shape == (2, 4)
+
+
 @pytest.mark.parametrize("clip", ["bundled", pytest.param("msrc12", marks=requires_shared)])
 def test_one_frame_seed_equals_batch_path(robot, monkeypatch, clip):
     """The live step's scalar one-frame seed (arm_seed_frame) against the batch code on the

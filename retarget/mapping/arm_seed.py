@@ -112,7 +112,7 @@ def arm_step_bounds(turn_rad: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
     """Largest step (rad) of an arm joint into each frame: :data:`LINK_TURN_STEP_FACTOR` × the
     performer's link turn (:func:`link_turn_rad`), at least :data:`MIN_ARM_STEP_RAD`, at most
     :func:`max_pitch_step_rad` of the frame interval ``dt_s`` (same shape)."""
-    cap = np.array([max_pitch_step_rad(float(x)) for x in np.ravel(dt_s)]).reshape(np.shape(dt_s))
+    cap = max_pitch_steps_rad(dt_s)
     return np.minimum(np.maximum(LINK_TURN_STEP_FACTOR * np.asarray(turn_rad, dtype=float), MIN_ARM_STEP_RAD), cap)
 
 
@@ -197,6 +197,14 @@ def max_pitch_step_rad(dt_s: float) -> float:
     return min(MAX_PITCH_RATE_RAD_S * dt_s, MAX_PITCH_STEP_RAD)
 
 
+def max_pitch_steps_rad(dt_s: Any) -> np.ndarray:
+    """:func:`max_pitch_step_rad` of every frame interval in ``dt_s`` (s, any shape), at once
+    (the same operations on each element)."""
+    dt = np.asarray(dt_s, dtype=float)
+    dt = np.where(np.isfinite(dt) & (dt > 0), dt, 1.0 / 30.0)
+    return np.minimum(MAX_PITCH_RATE_RAD_S * dt, MAX_PITCH_STEP_RAD)
+
+
 @dataclass(frozen=True)
 class ArmOptimum:
     """The chosen best reachable pose of one arm per frame.
@@ -268,6 +276,10 @@ class _ArmGrid:
 
         self.cell_u = f32(u)
         self.cell_f = np.concatenate([f32(v - k0), f32(self.cell_axv), f32(k0)], axis=1)  # A | B | C0 terms
+        from solvers.chain_kernels import roll_major
+
+        #: the same with the cells in roll-major order (:func:`solvers.chain_kernels.sinusoid_reduced`)
+        self.cell_u_rolls, self.cell_f_rolls = roll_major(self.cell_u, self.cell_f, (len(axes[0]), len(axes[1])))
         e = axes[2][None, :, None]
         av = np.cross(a, v)[:, None]
         f = (v[:, None] * np.cos(e) + av * np.sin(e)
@@ -416,6 +428,41 @@ def _score_cells(g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> 
     return out
 
 
+class _CellScores:
+    """What the continuity passes use of one arm's :func:`_score_cells` over ``N`` frames:
+    :attr:`row_min` ``(N, pitch)`` each pitch row's best score, :attr:`best_cell` ``(N,)`` each
+    frame's best (pitch, roll) cell (flat index), :meth:`row` the scores along a chosen pitch
+    row. With the C library the ``(N, pitch, roll)`` scores are never stored (reduced per frame
+    while in cache, the chosen rows scored again: :func:`solvers.chain_kernels.sinusoid_reduced`);
+    without it NumPy reduces the full scores. Either way the same numbers (tests)."""
+
+    def __init__(self, g: _ArmGrid, tu: np.ndarray, tf: np.ndarray, w: np.ndarray) -> None:
+        from solvers.chain_kernels import sinusoid_reduced
+
+        self._g, self._targets = g, (tu, tf, w)
+        reduced = sinusoid_reduced(tu, tf, w, g.cell_u_rolls, g.cell_f_rolls, g.elbow_range, g.shape[:2])
+        self._scores: np.ndarray | None = None
+        if reduced is None:
+            self._scores = _score_cells(g, tu, tf, w)
+            self.row_min = self._scores.min(axis=2)
+            self.best_cell = np.argmin(self._scores.reshape(self._scores.shape[0], -1), axis=1)
+        else:
+            self.row_min, self.best_cell = reduced
+
+    def row(self, pitch_index: np.ndarray) -> np.ndarray:
+        """``(N, roll)`` float32 scores of the cells in pitch row ``pitch_index[k]`` of frame k."""
+        from solvers.chain_kernels import sinusoid_row_scores
+
+        g, (tu, tf, w) = self._g, self._targets
+        out = None if self._scores is not None else sinusoid_row_scores(
+            tu, tf, w, g.cell_u, g.cell_f, g.elbow_range, g.shape[:2], pitch_index)
+        if out is None:
+            if self._scores is None:
+                self._scores = _score_cells(g, tu, tf, w)
+            out = self._scores[np.arange(self._scores.shape[0]), pitch_index]
+        return out
+
+
 #: Frames scored at once (see :func:`_score_cells`).
 SCORE_CHUNK = 128
 
@@ -489,9 +536,9 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
         tu = _zero_nan(target_upper) * wu[:, None]
         tf = _zero_nan(target_fore) * wf[:, None]
         weighted.append((tu, tf, wu, wf))
-    costs = [_score_cells(g, tu, tf, wu + wf) for g, (tu, tf, wu, wf) in zip(grids, weighted)]
-    N = costs[0].shape[0]
-    global_cells = [np.argmin(c.reshape(N, -1), axis=1) for c in costs]  # each frame's own optimum
+    scores = [_CellScores(g, tu, tf, wu + wf) for g, (tu, tf, wu, wf) in zip(grids, weighted)]
+    N = scores[0].best_cell.shape[0]
+    global_cells = [s.best_cell for s in scores]  # each frame's own optimum
     cells = list(global_cells)
     if continuous and N > 0:
         dt = np.diff(np.asarray(times, dtype=float), prepend=np.nan)
@@ -499,19 +546,18 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
         bounds = [arm_step_bounds(link_turn_rad(np.asarray(t[0], dtype=float), np.asarray(t[1], dtype=float),
                                                 None if prev_t is None else prev_t), dt)
                   for t, prev_t in zip(targets, previous_targets or [None] * len(targets))]
-        same = all(c.shape == costs[0].shape and np.array_equal(g.pitch, grids[0].pitch)
-                   and np.array_equal(g.roll, grids[0].roll) for g, c in zip(grids, costs))
+        same = all(g.shape[:2] == grids[0].shape[:2] and np.array_equal(g.pitch, grids[0].pitch)
+                   and np.array_equal(g.roll, grids[0].roll) for g in grids)
         groups = [list(range(len(grids)))] if same else [[i] for i in range(len(grids))]
         for group in groups:
             g0 = grids[group[0]]
-            frames = np.arange(N)
             starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.pitch - previous[i][0])))
                       for i in group]
             steps = np.stack([bounds[i] for i in group])
-            p_idx = _viterbi(np.stack([costs[i].min(axis=2) for i in group]), g0.pitch, steps, starts)
+            p_idx = _viterbi(np.stack([scores[i].row_min for i in group]), g0.pitch, steps, starts)
             starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.roll - previous[i][1])))
                       for i in group]
-            r_idx = _viterbi(np.stack([costs[i][frames, p_idx[j]] for j, i in enumerate(group)]),
+            r_idx = _viterbi(np.stack([scores[i].row(p_idx[j]) for j, i in enumerate(group)]),
                              g0.roll, steps, starts)
             for j, i in enumerate(group):
                 cells[i] = p_idx[j] * g0.shape[1] + r_idx[j]

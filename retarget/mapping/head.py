@@ -95,6 +95,18 @@ def _position_yaw(demo: Any) -> np.ndarray | None:
 
 
 def _rate_limited(yaw: np.ndarray, times: np.ndarray, velocity: float) -> np.ndarray:
+    """``yaw`` with each step into frame k at most ``velocity`` × the frame interval (negative
+    intervals: 0), in time order from frame 0."""
+    from solvers import chain_kernels
+
+    if yaw.size > 1 and chain_kernels.available():
+        step = np.empty(yaw.size)
+        step[0] = 0.0  # (unused: frame 0 is kept)
+        step[1:] = velocity * np.maximum(np.diff(times), 0.0)
+        # the same comparisons as the loop below in one C pass; a NaN (which the loop's min/max
+        # pass over and the kernel does not) keeps the loop
+        if np.isfinite(step).all() and np.isfinite(yaw).all():
+            return chain_kernels.clamp_steps(yaw[:, None], step, None)[0][:, 0]
     out = yaw.copy()
     for k in range(1, out.size):
         step = velocity * max(float(times[k] - times[k - 1]), 0.0)
