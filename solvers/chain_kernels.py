@@ -12,7 +12,10 @@ The C source is compiled once per machine (:class:`solvers.codegen.SourceLibrary
 background); until then, or without a compiler, the NumPy references below run instead.
 Both give the same numbers bit for bit for NaN-free input: the C code does the same IEEE
 operations in the same order (the Viterbi skips only candidates that are ``+inf`` either
-way; the tests compare them on random input, ties and ``inf`` included).
+way; the tests compare them on random input, ties and ``inf`` included). The C code is
+vectorised where that keeps each element's operations: the grid scores across cells, the
+Viterbi stage across the rows of a transition table (along its diagonals), both also built for
+AVX2 where gcc can (chosen at load time by the CPU; no FMA, so the same roundings).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 _SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 
 /* The grid-scoring loops also in an AVX2 build, chosen at load time where the CPU has it (gcc's
    function multi-versioning, ELF ifuncs): twice the lanes of the baseline's SSE2, the same IEEE
@@ -36,52 +40,150 @@ _SOURCE = r"""
 #else
 #define WIDE_SIMD
 #endif
+/* Helpers of a WIDE_SIMD function are inlined into each of its builds (a static helper compiled
+   once would be the baseline's code in both). */
+#if defined(__GNUC__)
+#define INLINED static inline __attribute__((always_inline))
+#else
+#define INLINED static inline
+#endif
+
+/* Whether none of x[0..n) is NaN or -inf (then no candidate table + total is NaN). */
+static int no_nan_or_neginf_f(const float* x, int64_t n) {
+  int bad = 0;
+  for (int64_t i = 0; i < n; ++i) bad |= (x[i] != x[i]) | (x[i] == -INFINITY);
+  return !bad;
+}
+
+static int no_nan_or_neginf_d(const double* x, int64_t n) {
+  int bad = 0;
+  for (int64_t i = 0; i < n; ++i) bad |= (x[i] != x[i]) | (x[i] == -INFINITY);
+  return !bad;
+}
+
+/* The scan of every row of one stage, candidate by candidate (any input; a NaN wins). */
+static void stage_rows(const double* T, const int64_t* bd, const float* tot, const float* c, int64_t* b, float* out,
+                       int64_t P) {
+  for (int64_t to = 0; to < P; ++to) {
+    const double* row = T + to * P;
+    const int64_t lo = bd[2 * to], hi = bd[2 * to + 1];
+    double best = INFINITY;
+    int64_t arg = 0;
+    if (lo <= hi) {
+      best = row[lo] + (double)tot[lo];
+      arg = lo;
+      if (!isnan(best)) {
+        for (int64_t from = lo + 1; from <= hi; ++from) {
+          double v = row[from] + (double)tot[from];
+          if (v < best) { best = v; arg = from; }
+          else if (isnan(v)) { best = v; arg = from; break; }
+        }
+      }
+      if (best == INFINITY) arg = 0;
+    }
+    b[to] = arg;
+    out[to] = (float)(best + (double)c[to]);
+  }
+}
+
+/* The same stage along the table's diagonals (from = to + d), all rows at once per offset d:
+   vectorised across rows. Each row still meets its candidates in increasing `from` and keeps
+   the first strict minimum; without NaN candidates (the caller checked) that is stage_rows'
+   result: a row none of whose candidates is finite keeps best = inf, arg = 0. diag (nd, P):
+   diag[j][to] = T[to][to + dmin + j]. best, arg (P) work. */
+INLINED void stage_diagonals(const double* diag, int64_t dmin, int64_t nd, const float* tot, const float* c,
+                            int64_t* b, float* out, int64_t P, double* restrict best, int64_t* restrict arg) {
+  for (int64_t to = 0; to < P; ++to) { best[to] = INFINITY; arg[to] = 0; }
+  for (int64_t j = 0; j < nd; ++j) {
+    const int64_t d = dmin + j;
+    const int64_t first = d < 0 ? -d : 0, last = d > 0 ? P - d : P;
+    const double* restrict D = diag + j * P;
+    const float* restrict from_total = tot + d;
+    for (int64_t to = first; to < last; ++to) {
+      const double v = D[to] + (double)from_total[to];
+      const double bt = best[to];
+      const int64_t lower = -(int64_t)(v < bt);  /* all bits where v wins (a mask gcc vectorises) */
+      best[to] = v < bt ? v : bt;
+      arg[to] = (arg[to] & ~lower) | ((to + d) & lower);
+    }
+  }
+  for (int64_t to = 0; to < P; ++to) {
+    b[to] = arg[to];
+    out[to] = (float)(best[to] + (double)c[to]);
+  }
+}
 
 /* Min-plus Viterbi (see chain_kernels.bounded_viterbi). cost (S, N, P) float32; total
    (S, P) float32 in: stage 0's totals, out: the last stage's; tables (K, P, P) double laid
    out (to, from); which (S, N) int64: the table of each stage (entry 0 unused); back (N, S, P)
    int64 work; path (S, N) int64 out. Candidates are double (table + total), the argmin the
    first minimum (a NaN wins, as NumPy's), the new total float32 of (best + cost). */
-int bounded_viterbi(const float* cost, float* total, const double* tables, const int64_t* which,
-                    int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch,
-                    const int64_t* band, int64_t K) {
+WIDE_SIMD int bounded_viterbi(const float* cost, float* total, const double* tables, const int64_t* which,
+                              int64_t* back, int64_t* path, int64_t S, int64_t N, int64_t P, float* scratch,
+                              const int64_t* band, int64_t K, int64_t by_rows) {
   /* band (K, P, 2): per table row the first and last finite entry (first > last: none). Only
      those are scanned: an entry outside is +inf, a candidate inf + total (total > -inf, not
      NaN) = inf, which never beats a finite one and, when every candidate is inf, the full
-     scan's first minimum is index 0: the same result as scanning the whole row. */
-  (void)K;
+     scan's first minimum is index 0: the same result as scanning the whole row. Without NaN
+     or -inf anywhere (no candidate can be NaN) the rows are scanned along the diagonals
+     inside the bands (stage_diagonals), else (or with by_rows: the tests) one by one
+     (stage_rows). */
+  double* diag = NULL;
+  int64_t* dmin = NULL;
+  int64_t* nd = NULL;
+  int64_t* at = NULL;
+  double* best = NULL;
+  int64_t* arg = NULL;
+  if (!by_rows && N > 1 && P > 0 && no_nan_or_neginf_f(cost, S * N * P) && no_nan_or_neginf_f(total, S * P)
+      && no_nan_or_neginf_d(tables, K * P * P)) {
+    dmin = malloc(sizeof(int64_t) * K);
+    nd = malloc(sizeof(int64_t) * K);
+    at = malloc(sizeof(int64_t) * K);
+    best = malloc(sizeof(double) * P);
+    arg = malloc(sizeof(int64_t) * P);
+    int64_t size = 0;
+    if (dmin && nd && at && best && arg) {
+      for (int64_t t = 0; t < K; ++t) {  /* the offsets d = from - to inside any row's band */
+        const int64_t* bd = band + t * P * 2;
+        int64_t lo = P, hi = -P;
+        for (int64_t to = 0; to < P; ++to) {
+          if (bd[2 * to] > bd[2 * to + 1]) continue;
+          if (bd[2 * to] - to < lo) lo = bd[2 * to] - to;
+          if (bd[2 * to + 1] - to > hi) hi = bd[2 * to + 1] - to;
+        }
+        dmin[t] = lo;
+        nd[t] = hi >= lo ? hi - lo + 1 : 0;
+        at[t] = size;
+        size += nd[t] * P;
+      }
+      diag = malloc(sizeof(double) * (size > 0 ? size : 1));
+    }
+    if (diag) {
+      for (int64_t t = 0; t < K; ++t) {
+        const double* T = tables + t * P * P;
+        for (int64_t j = 0; j < nd[t]; ++j) {
+          const int64_t d = dmin[t] + j;
+          for (int64_t to = 0; to < P; ++to)
+            diag[at[t] + j * P + to] = (to + d >= 0 && to + d < P) ? T[to * P + to + d] : INFINITY;
+        }
+      }
+    }
+  }
   for (int64_t k = 1; k < N; ++k) {
     for (int64_t s = 0; s < S; ++s) {
       const int64_t t = which[s * N + k];
-      const double* T = tables + t * P * P;
-      const int64_t* bd = band + t * P * 2;
       const float* tot = total + s * P;
       const float* c = cost + (s * N + k) * P;
       int64_t* b = back + (k * S + s) * P;
       float* out = scratch + s * P;
-      for (int64_t to = 0; to < P; ++to) {
-        const double* row = T + to * P;
-        const int64_t lo = bd[2 * to], hi = bd[2 * to + 1];
-        double best = INFINITY;
-        int64_t arg = 0;
-        if (lo <= hi) {
-          best = row[lo] + (double)tot[lo];
-          arg = lo;
-          if (!isnan(best)) {
-            for (int64_t from = lo + 1; from <= hi; ++from) {
-              double v = row[from] + (double)tot[from];
-              if (v < best) { best = v; arg = from; }
-              else if (isnan(v)) { best = v; arg = from; break; }
-            }
-          }
-          if (best == INFINITY) arg = 0;
-        }
-        b[to] = arg;
-        out[to] = (float)(best + (double)c[to]);
-      }
+      if (diag)
+        stage_diagonals(diag + at[t], dmin[t], nd[t], tot, c, b, out, P, best, arg);
+      else
+        stage_rows(tables + t * P * P, band + t * P * 2, tot, c, b, out, P);
     }
     for (int64_t i = 0; i < S * P; ++i) total[i] = scratch[i];
   }
+  free(diag); free(dmin); free(nd); free(at); free(best); free(arg);
   for (int64_t s = 0; s < S; ++s) {
     const float* tot = total + s * P;
     int64_t arg = 0;
@@ -102,7 +204,7 @@ int bounded_viterbi(const float* cost, float* total, const double* tables, const
    (u0..u2, f0..f2, weight wi) into o[0 .. c_end - c_begin): float32 throughout, each operation
    rounded as NumPy's element-wise float32 ufuncs round it (chain_kernels.sinusoid_scores). The
    one definition of a cell's score: every kernel below scores through it. */
-static inline void score_cells(float u0, float u1, float u2, float f0, float f1, float f2, float wi,
+INLINED void score_cells(float u0, float u1, float u2, float f0, float f1, float f2, float wi,
                                const float* restrict U, const float* restrict F, int64_t C, int64_t c_begin,
                                int64_t c_end, float cl, float sl, float ch, float sh, float* restrict o) {
   for (int64_t c = c_begin; c < c_end; ++c) {
@@ -299,7 +401,7 @@ def _library() -> Any:
     lib = _LIBRARY.get()
     if lib is not None and not getattr(lib, "_typed", False):
         p, i = ctypes.c_void_p, ctypes.c_int64
-        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p, p, i]
+        lib.bounded_viterbi.argtypes = [p, p, p, p, p, p, i, i, i, p, p, i, i]
         lib.bounded_viterbi.restype = ctypes.c_int
         lib.clamp_steps.argtypes = [p, p, p, i, p, p, i, i]
         f = ctypes.c_float
@@ -329,7 +431,7 @@ def wait_built() -> bool:
 
 
 def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, which: np.ndarray, *,
-                    compiled: bool | None = None) -> np.ndarray:
+                    compiled: bool | None = None, by_rows: bool = False) -> np.ndarray:
     """Best state path of each of ``S`` chains: ``(S, N)`` state indices minimising
     ``Σ_k cost[s, k, x_k] + tables[which[s, k], x_k, x_{k−1}]``.
 
@@ -339,6 +441,8 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
         tables: ``(K, P, P)`` float64 transition costs laid out ``(to, from)``; ``inf`` forbids.
         which: ``(S, N)`` integer: the table into each stage (entry 0 unused).
         compiled: force the C (True) or NumPy (False) path; None: C when built.
+        by_rows: in C, scan the transition rows one by one, as it does where a NaN or -inf is
+            in the input, instead of along the tables' diagonals (the same result; tests).
 
     Totals are kept in float32 between stages (as the stage costs), candidates in float64;
     ties go to the lowest index.
@@ -363,7 +467,7 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
     if N:
         lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
                             back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data, band.ctypes.data,
-                            band.shape[0])
+                            band.shape[0], int(by_rows))
     return path.astype(np.intp, copy=False)
 
 

@@ -50,12 +50,17 @@ def test_bounded_viterbi_c_equals_numpy(kernels, seed, S, N, P, integer_costs):
     trans = 0.2 * d * d
     tables = np.stack([np.where(np.abs(d) > w, np.inf, trans) for w in (0.0, 0.3, 1.0, 10.0)])
     tables[0] = np.inf  # a stage where every transition is forbidden
+    if rng.random() < 0.3:  # forbidden transitions inside the bands too
+        tables[rng.random(tables.shape) < 0.15] = np.inf
     which = rng.integers(0, len(tables), (S, N))
     if rng.random() < 0.5:
         which[:] = which[:1]
     a = kernels.bounded_viterbi(cost, total0, tables, which, compiled=True)
     b = kernels.bounded_viterbi(cost, total0, tables, which, compiled=False)
     np.testing.assert_array_equal(a, b)
+    # the C pass along the tables' diagonals (above: no NaN in the input) and row by row
+    np.testing.assert_array_equal(a, kernels.bounded_viterbi(cost, total0, tables, which, compiled=True,
+                                                             by_rows=True))
 
 
 @settings(max_examples=40, deadline=None)
