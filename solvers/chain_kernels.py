@@ -430,8 +430,19 @@ def wait_built() -> bool:
     return _LIBRARY.get(wait=True) is not None
 
 
+def table_bands(tables: np.ndarray) -> np.ndarray:
+    """``(K, P, 2)`` int64: per row of each ``(K, P, P)`` transition table its first and last
+    finite entry (first > last: none), as :func:`bounded_viterbi` scans them."""
+    P = tables.shape[-1]
+    finite = np.isfinite(tables)  # (K, to, from)
+    has = finite.any(axis=2)
+    return np.stack([np.where(has, finite.argmax(axis=2), 1), np.where(has, P - 1 - finite[..., ::-1].argmax(axis=2), 0)],
+                    axis=-1).astype(np.int64)
+
+
 def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, which: np.ndarray, *,
-                    compiled: bool | None = None, by_rows: bool = False) -> np.ndarray:
+                    compiled: bool | None = None, by_rows: bool = False, band: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Best state path of each of ``S`` chains: ``(S, N)`` state indices minimising
     ``Σ_k cost[s, k, x_k] + tables[which[s, k], x_k, x_{k−1}]``.
 
@@ -443,6 +454,7 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
         compiled: force the C (True) or NumPy (False) path; None: C when built.
         by_rows: in C, scan the transition rows one by one, as it does where a NaN or -inf is
             in the input, instead of along the tables' diagonals (the same result; tests).
+        band: :func:`table_bands` of ``tables`` if the caller keeps it (tables reused).
 
     Totals are kept in float32 between stages (as the stage costs), candidates in float64;
     ties go to the lowest index.
@@ -460,10 +472,9 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
     back = np.empty((N, S, P), dtype=np.int64)
     path = np.empty((S, N), dtype=np.int64)
     scratch = np.empty((S, P), dtype=np.float32)
-    finite = np.isfinite(tables)  # (K, to, from): the rows' finite bands
-    has = finite.any(axis=2)
-    band = np.stack([np.where(has, finite.argmax(axis=2), 1), np.where(has, P - 1 - finite[..., ::-1].argmax(axis=2), 0)],
-                    axis=-1).astype(np.int64)
+    band = table_bands(tables) if band is None else np.ascontiguousarray(band, dtype=np.int64)
+    if band.shape != (tables.shape[0], P, 2):
+        raise ValueError(f"band of shape {band.shape} for {tables.shape[0]} tables of {P} states")
     if N:
         lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
                             back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data, band.ctypes.data,

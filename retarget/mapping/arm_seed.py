@@ -340,7 +340,8 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     Returns ``(S, N)``."""
     S, N, P = cost.shape
     max_step = np.broadcast_to(np.asarray(max_step, dtype=float), (S, N))
-    trans, absd, levels = _transition_tables(axis, weight)
+    tables = _bounded_tables(axis, weight)
+    trans, absd, levels = tables.trans, tables.absd, tables.levels
     total = cost[:, 0].copy()
     for i, start in enumerate(starts):
         if start is not None:
@@ -348,31 +349,64 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     if N == 1:  # one frame (live): its best state, no pass
         return np.argmin(total, axis=1)[:, None]
     # per step bound, the bounded transition costs laid out (to, from), keyed by how many
-    # distinct differences the bound allows (the bounds take few distinct grid widths)
-    keys, which = np.unique(np.searchsorted(levels, max_step, side="right"), return_inverse=True)
-    which = which.reshape(S, N)
-    masked = np.stack([np.where(absd > levels[k - 1], np.inf, trans) if k > 0 else np.full_like(trans, np.inf)
-                       for k in keys])
+    # distinct differences the bound allows (the bounds take few distinct grid widths):
+    # np.unique(level, return_inverse=True), by a table of the levels present
+    level = np.searchsorted(levels, max_step, side="right")
+    present = np.zeros(levels.size + 1, dtype=bool)
+    present[level] = True
+    keys = np.flatnonzero(present)
+    which = (np.cumsum(present) - 1)[level]
+    masked, band = tables.bounded(keys)
     # the pass over the frames is sequential: one compiled C loop (NumPy until it is built)
     from solvers.chain_kernels import bounded_viterbi
 
-    return bounded_viterbi(cost, total, masked, which)
+    return bounded_viterbi(cost, total, masked, which, band=band)
 
 
-_TRANSITIONS: dict[tuple[bytes, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+class _BoundedTables:
+    """An axis's transition costs ``weight·Δ²`` and ``|Δ|`` (``(to, from)``), its distinct
+    ``|Δ|`` levels, and per level count ``k`` the costs with every ``|Δ|`` above the k-th level
+    forbidden (``inf``; k = 0: all) and their rows' finite bands, each built once."""
+
+    def __init__(self, axis: np.ndarray, weight: float) -> None:
+        d = axis[:, None] - axis[None, :]
+        self.absd = np.abs(d)
+        self.trans = weight * d * d
+        self.levels = np.unique(self.absd)
+        self._bounded: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def bounded(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(K, P, P)`` bounded tables of the level counts ``keys`` and ``(K, P, 2)`` their bands."""
+        from solvers.chain_kernels import table_bands
+
+        for k in keys.tolist():
+            if k not in self._bounded:
+                t = (np.where(self.absd > self.levels[k - 1], np.inf, self.trans) if k > 0
+                     else np.full_like(self.trans, np.inf))
+                self._bounded[k] = (t, table_bands(t[None])[0])
+        chosen = [self._bounded[k] for k in keys.tolist()]
+        return np.stack([t for t, _ in chosen]), np.stack([b for _, b in chosen])
 
 
-def _transition_tables(axis: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``weight·Δ²`` and ``|Δ|`` between the values of ``axis`` (``(to, from)``) and the distinct
-    ``|Δ|``, per grid axis once (a live frame would otherwise rebuild them twice per arm)."""
+_TRANSITIONS: dict[tuple[bytes, float], _BoundedTables] = {}
+
+
+def _bounded_tables(axis: np.ndarray, weight: float) -> _BoundedTables:
+    """The :class:`_BoundedTables` of ``axis`` (rad) and ``weight``, per grid axis once (a live
+    frame would otherwise rebuild them twice per arm)."""
     key = (np.asarray(axis, dtype=float).tobytes(), float(weight))
     if key not in _TRANSITIONS:
         if len(_TRANSITIONS) > 64:
             _TRANSITIONS.clear()
-        d = axis[:, None] - axis[None, :]
-        absd = np.abs(d)
-        _TRANSITIONS[key] = (weight * d * d, absd, np.unique(absd))
+        _TRANSITIONS[key] = _BoundedTables(np.asarray(axis, dtype=float), float(weight))
     return _TRANSITIONS[key]
+
+
+def _transition_tables(axis: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``weight·Δ²`` and ``|Δ|`` between the values of ``axis`` (``(to, from)``) and the distinct
+    ``|Δ|`` (:func:`_bounded_tables`' arrays)."""
+    t = _bounded_tables(axis, weight)
+    return t.trans, t.absd, t.levels
 
 
 #: Below this amplitude of the forearm cost's elbow dependence (≈ sine of the angle between the
@@ -587,23 +621,14 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
         if moved.any():
             u, f = g.directions(q)
     elif continuous and bounds is not None and N > 0:
-        q_free, u_free, f_free = q, u, f
-        bounds = np.asarray(bounds, dtype=float).copy()
-        for _round in range(8):  # each round lowers the bounds of the needless steps it finds
-            q, moved = _clamp_steps(q_free, bounds, previous)
-            u, f = u_free.copy(), f_free.copy()
-            if moved.any():
-                u[moved], f[moved] = g.directions(q[moved])
-            step = np.zeros(N)
-            step[1:] = np.max(np.abs(np.diff(q, axis=0)), axis=1)
-            bad = robot_needless(step, link_turn_rad(u, f))
-            bad[0] = False
-            if not bad.any() or np.all(bounds[bad] <= MIN_ARM_STEP_RAD):
-                break
-            bounds[bad] = np.minimum(bounds[bad], MIN_ARM_STEP_RAD)
+        q, u, f = _bounded_steps(g, q, u, f, np.asarray(bounds, dtype=float), previous)
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
     # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
-    cu, cf = cosines if np.array_equal(cell, global_cell) else _cell_elbow(g, global_cell, tu, tf)[1]
+    cu, cf = cosines
+    other = np.flatnonzero(cell != global_cell)  # elsewhere the chosen cell is the global one
+    if other.size:
+        cu, cf = cu.copy(), cf.copy()
+        cu[other], cf[other] = _cell_elbow(g, global_cell[other], tu[other], tf[other])[1]
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
@@ -615,6 +640,30 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
                 q[k] = q[k - 1] if k > 0 else fill
         err[untracked] = gerr[untracked] = 0.0
     return ArmOptimum(q=q, error_deg=err, global_error_deg=gerr, held=err > gerr + 5.0)
+
+
+def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bounds: np.ndarray,
+                   previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Arm poses ``q (N, 3)`` (link directions ``u``, ``f``) with every step into frame k within
+    ``bounds[k]`` (rad; from ``previous`` for frame 0), and within :data:`MIN_ARM_STEP_RAD`
+    where a larger one would hardly turn the robot arm's links (:func:`robot_needless`); the
+    clamped poses' link directions by the grid's kinematics."""
+    N = q.shape[0]
+    bounds = bounds.copy()
+    q_free, u_free, f_free = q, u, f
+    for _round in range(8):  # each round lowers the bounds of the needless steps it finds
+        q, moved = _clamp_steps(q_free, bounds, previous)
+        u, f = u_free.copy(), f_free.copy()
+        if moved.any():
+            u[moved], f[moved] = g.directions(q[moved])
+        step = np.zeros(N)
+        step[1:] = np.max(np.abs(np.diff(q, axis=0)), axis=1)
+        bad = robot_needless(step, link_turn_rad(u, f))
+        bad[0] = False
+        if not bad.any() or np.all(bounds[bad] <= MIN_ARM_STEP_RAD):
+            break
+        bounds[bad] = np.minimum(bounds[bad], MIN_ARM_STEP_RAD)
+    return q, u, f
 
 
 def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray):
