@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.conftest import DATA, SAMPLE, requires_shared
 
@@ -159,3 +161,91 @@ def test_compiled_function_is_safe_across_threads(tmp_path, monkeypatch):
     want = np.stack([np.asarray(f(v)).ravel() for v in inputs])
     np.testing.assert_allclose(np.stack(singles), want, atol=1e-14)
     np.testing.assert_allclose(np.concatenate(stacks), want, atol=1e-14)
+
+
+# ----------------------------------------------------------------------------- the trajectory's warm start
+
+
+def _seeded_problem(robot, demo):
+    from retarget.mapping.arm_seed import optimiser_start
+    from retarget.mapping.links import prepare
+    from retarget.mapping.optimised.costs import Weights
+    from retarget.mapping.optimised.problem import Options, Problem, robot_parts
+
+    model, collision, q_home, limits = robot_parts(robot)
+    torso = prepare(demo)
+    q_start, _seed = optimiser_start(torso, model)
+    return Problem(torso, model=model, collision=collision, weights=Weights(), options=Options.from_mapping(None),
+                   q_linear=q_start, q_home=q_home, limits=limits)
+
+
+def test_every_frame_compiled_at_once_equals_the_numpy_blocks_and_contacts(robot):
+    """The warm start's one C loop over the frames (``CompiledFrame.evaluate_many`` with the
+    parameters built by whole columns) gives what the NumPy path gives frame by frame: the
+    Gauss-Newton blocks of the frame terms and every pair's distance and gradient."""
+    from retarget.mapping.optimised.compiled import CompiledFrame
+    from retarget.mapping.optimised.trajectory import TrajectorySolver
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+    from solvers import codegen
+
+    demo = demonstration_from_robot(robot.model, random_joint_path(robot.model, robot.collision_model, 12, seed=4))
+    p = _seeded_problem(robot, demo)
+    frame, params = TrajectorySolver(p)._compiled_frames()
+    terms = [*p.frame_costs, type(p.frame_costs[-1])("previous_frame", p.q_home, 0.0)]
+    for k in range(p.N):  # the columns are the per-frame parameter vectors
+        np.testing.assert_array_equal(params[k], CompiledFrame.parameters(terms, k))
+    frame._full_c.get(wait=True)
+    if frame._full_c.get() is None:
+        pytest.skip("no C compiler on this machine")
+    rng = np.random.default_rng(8)
+    Q = rng.uniform(p.lower, p.upper, size=(p.N, p.nq))
+    H, g, cost, d, J = frame.evaluate_many(Q, params)
+    kin = p.kin.compute(Q)
+    H0, g0, cost0 = p.frame_blocks(kin, np.arange(p.N))
+    np.testing.assert_allclose(H, H0, atol=1e-9)
+    np.testing.assert_allclose(g, g0, atol=1e-9)
+    np.testing.assert_allclose(cost, cost0, atol=1e-12)
+    n, i, d0, grad0 = p.checker.contact_arrays(Q, 10.0, kin)  # every pair of every frame
+    assert n.size == p.N * len(p.checker.margins)
+    np.testing.assert_allclose(d[n, i], d0, atol=1e-12)
+    np.testing.assert_allclose(J[n, i], grad0, atol=1e-9)
+    assert codegen.enabled()
+
+
+@requires_shared
+def test_trajectory_same_motion_with_and_without_the_compiled_warm_start(robot):
+    """The whole trajectory mode on a contact-heavy recording (many active rows, several
+    warm-start rounds): the compiled evaluation of every frame changes no frame."""
+    from retarget.mapping.optimised import retarget_optimised
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+    from solvers import codegen
+
+    file = DATA / "laban_kinect_v2" / "Ges01_wavehand.csv"
+    if not file.exists():
+        pytest.skip(f"{file} not found")
+    demo = clean(load(file))
+    fast_first = retarget_optimised(robot, demo.select_frames(slice(0, 3)), mode="trajectory")  # starts the builds
+    assert fast_first.positions.shape[0] == 3
+    codegen.wait_all()
+    fast = retarget_optimised(robot, demo, mode="trajectory")
+    slow = retarget_optimised(robot, demo, mode="trajectory", options={"compiled_streaming": False})
+    assert fast.diagnostics["warm_start_steps"] == slow.diagnostics["warm_start_steps"] > 3
+    err = np.abs(fast.positions - slow.positions).max(axis=1)
+    assert err.max() < 1e-6, f"frame {int(np.argmax(err))} differs by {err.max():.2e} rad"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 6), min_size=0, max_size=40), st.booleans())
+def test_sums_by_frame_equal_add_at(frames, in_time_order):
+    """The warm start's per-frame accumulation of contact terms equals ``np.add.at`` for
+    sorted frame lists (its reduceat path) and for any other order (its fallback)."""
+    from retarget.mapping.optimised.trajectory import _add_by_frame
+
+    idx = np.array(sorted(frames) if in_time_order else frames, dtype=int)
+    values = np.random.default_rng(len(frames)).normal(size=(idx.size, 3, 2))
+    want = np.ones((7, 3, 2))
+    np.add.at(want, idx, values)
+    got = np.ones((7, 3, 2))
+    _add_by_frame(got, idx, values)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)

@@ -51,6 +51,37 @@ class CompiledFrame:
         """Frame ``k``'s parameters: each term's :meth:`~.costs.FrameTerm.parameters`, then the weights."""
         return np.concatenate([*(t.parameters(k) for t in terms), [t.weight for t in terms]])
 
+    @staticmethod
+    def parameter_matrix(terms: Sequence[Any], frames: np.ndarray) -> np.ndarray:
+        """``(n, n_params)``: :meth:`parameters` of each of ``frames``, built by whole columns."""
+        frames = np.asarray(frames, dtype=int)
+        weights = np.broadcast_to(np.array([t.weight for t in terms], dtype=float), (frames.size, len(terms)))
+        return np.concatenate([*(t.parameter_rows(frames) for t in terms), weights], axis=1)
+
+    def evaluate_many(self, Q: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """:meth:`evaluate` of every row of ``Q (n, nq)`` with ``params (n, n_params)`` in one C
+        loop: ``(H (n, nq, nq), g (n, nq), cost (n,), d (n, P), ∂d/∂q (n, P, nq))``.
+
+        None when the generated C is not loaded yet (per row, CasADi's interpreter costs more
+        than the NumPy path) or where some frame's cores cross (the NumPy path decides there).
+        """
+        c = self._full_c.get()
+        if c is None:
+            return None
+        out = c.many(np.concatenate([np.asarray(Q, dtype=float), params], axis=1))
+        n, nq, P = out.shape[0], self.nq, self.P
+        o = nq * nq
+        if np.any(out[:, o + nq + 1 + P + P * nq:] > 0.5):
+            return None
+        H = out[:, :o].reshape(n, nq, nq).transpose(0, 2, 1)  # column-major blocks (symmetric anyway)
+        g = out[:, o: o + nq]
+        cost = out[:, o + nq]
+        o += nq + 1
+        d = out[:, o: o + P]
+        o += P
+        Jd = out[:, o: o + P * nq].reshape(n, nq, P).transpose(0, 2, 1)
+        return H, g, cost, d, Jd
+
     def evaluate(self, q: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, ...] | None:
         """``(H, g, cost, d (P,), ∂d/∂q (P, nq))``, or None where a pair's cores cross."""
         x = np.concatenate([q, params])

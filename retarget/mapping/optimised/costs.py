@@ -153,6 +153,14 @@ class FrameTerm:
         """``(parameter_size,)`` numbers of demonstration frame ``k`` for :meth:`expression`."""
         return np.zeros(self.parameter_size)
 
+    def parameter_rows(self, frames: np.ndarray) -> np.ndarray:
+        """``(n, parameter_size)``: :meth:`parameters` of each of ``frames`` (terms with
+        per-frame arrays override it with one indexing operation)."""
+        frames = np.asarray(frames, dtype=int)
+        if frames.size == 0:
+            return np.zeros((0, self.parameter_size))
+        return np.stack([self.parameters(int(k)) for k in frames])
+
     def expression(self, fk: Any, params: Any) -> Any:
         """The residual of one frame as a CasADi SX column (same order and units as
         :meth:`residuals`); ``params`` is the SX parameter vector. ``NotImplemented``: no
@@ -205,6 +213,10 @@ class DirectionCost(FrameTerm):
     def parameters(self, k: int) -> np.ndarray:
         """Frame ``k``'s targets ``(3·L)`` then per-link scales ``(L)``."""
         return np.concatenate([self.targets[k].ravel(), self.scale[k]])
+
+    def parameter_rows(self, frames: np.ndarray) -> np.ndarray:
+        frames = np.asarray(frames, dtype=int)
+        return np.concatenate([self.targets[frames].reshape(frames.size, -1), self.scale[frames]], axis=1)
 
     def expression(self, fk: Any, params: Any) -> Any:
         import casadi as ca
@@ -321,6 +333,10 @@ class KeypointCost(FrameTerm):
         """Frame ``k``'s four target offsets ``(12)`` then their masks ``(4)``."""
         return np.concatenate([self.targets[k].ravel(), self.mask[k]])
 
+    def parameter_rows(self, frames: np.ndarray) -> np.ndarray:
+        frames = np.asarray(frames, dtype=int)
+        return np.concatenate([self.targets[frames].reshape(frames.size, -1), self.mask[frames]], axis=1)
+
     def expression(self, fk: Any, params: Any) -> Any:
         import casadi as ca
 
@@ -367,6 +383,12 @@ class PostureCost(FrameTerm):
     def parameters(self, k: int) -> np.ndarray:
         """Frame ``k``'s reference configuration (rad)."""
         return self.reference[0] if self.reference.shape[0] == 1 else self.reference[k]
+
+    def parameter_rows(self, frames: np.ndarray) -> np.ndarray:
+        frames = np.asarray(frames, dtype=int)
+        if self.reference.shape[0] == 1:
+            return np.repeat(self.reference, frames.size, axis=0)
+        return self.reference[frames]
 
     def expression(self, fk: Any, params: Any) -> Any:
         import casadi as ca

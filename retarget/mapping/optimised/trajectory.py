@@ -68,6 +68,18 @@ def _block_pattern(p: Problem) -> np.ndarray:
     return mask
 
 
+def _add_by_frame(target: np.ndarray, frames: np.ndarray, values: np.ndarray) -> None:
+    """``np.add.at(target, frames, values)`` in place; frames in time order (as the contact
+    queries give them) are summed per frame by one ``reduceat`` (several times faster)."""
+    if frames.size == 0:
+        return
+    if frames.size > 1 and np.any(frames[1:] < frames[:-1]):
+        np.add.at(target, frames, values)
+        return
+    starts = np.flatnonzero(np.concatenate([[True], frames[1:] != frames[:-1]]))
+    target[frames[starts]] += np.add.reduceat(values, starts, axis=0)
+
+
 class TrajectorySolver:
     """Builds the path QP once for a problem and runs the SQP (the :class:`~.sqp.SQPModel`
     of a whole path)."""
@@ -210,28 +222,41 @@ class TrajectorySolver:
         target = p.checker.margins + opt.buffer_m  # (P,)
         multipliers = np.zeros((N, len(target)))
 
+        compiled = self._compiled_frames()
+
         def frame_terms(Qx: np.ndarray) -> tuple[Any, ...]:
+            """``(kin or None, H, g, cost, (d, ∂d/∂q) of every pair or None)`` at ``Qx``: one C
+            loop over the frames where the compiled linearisation is loaded, else NumPy."""
+            if compiled is not None:
+                out = compiled[0].evaluate_many(Qx, compiled[1])
+                if out is not None:
+                    H, g, cost, d_all, J_all = out
+                    return None, H, g, cost, (d_all, J_all)
             kin = p.kin.compute(Qx)
-            return (kin, *p.frame_blocks(kin, frames))
+            return (kin, *p.frame_blocks(kin, frames), None)
 
         def evaluate(Qx: np.ndarray, terms: tuple[Any, ...], known: tuple[Any, ...] | None = None):
             """Augmented Gauss-Newton blocks at Qx; ``known``: the near pairs of Qx found with
             a larger reach (the same arrays, filtered, without a new contact query)."""
-            kin, H, g, cost = terms
+            kin, H, g, cost, every_pair = terms
             H, g = H.copy(), g.copy()
             # only pairs whose augmented term can be active need rows: c + λ/μ > 0
             reach = opt.buffer_m + float(np.max(multipliers, initial=0.0)) / mu + 1e-3
             if known is not None and reach <= known[4]:
                 keep = known[2] - p.checker.margins[known[1]] < reach
                 n, i, d, grad = (x[keep] for x in known[:4])
+            elif every_pair is not None:  # the same closed form as the contact query, every pair
+                d_all, J_all = every_pair
+                n, i = np.nonzero(d_all - p.checker.margins < reach)
+                d, grad = d_all[n, i], J_all[n, i]
             else:
                 n, i, d, grad = p.checker.contact_arrays(Qx, reach, kin)
             c = target[i] - d  # > 0: violated
             r = c + multipliers[n, i] / mu
             on = r > 0
             n_on, r_on, grad_on = n[on], r[on], grad[on]
-            np.add.at(H, n_on, mu * grad_on[:, :, None] * grad_on[:, None, :])
-            np.add.at(g, n_on, -mu * r_on[:, None] * grad_on)
+            _add_by_frame(H, n_on, mu * grad_on[:, :, None] * grad_on[:, None, :])
+            _add_by_frame(g, n_on, -mu * r_on[:, None] * grad_on)
             Hq = self.H_path @ Qx.ravel()
             merit = float(np.sum(cost) + 0.5 * mu * np.sum(r_on * r_on) + 0.5 * Qx.ravel() @ Hq)
             return H, g.ravel() + Hq, merit, (n, i, c, d, grad, reach)
@@ -273,9 +298,29 @@ class TrajectorySolver:
             multipliers[n, i] = updated
             # same path: only the augmented term changed
             H, g, merit, near = evaluate(Q, terms, known=(n, i, d, grad, reach))
-        #: the kinematics of the returned path: its exact check and needless-step test reuse them
+        #: the kinematics of the returned path (None after the compiled evaluation): its exact
+        #: check and needless-step test reuse them
         self._kin_of = (Q.tobytes(), terms[0])
+        if terms[4] is not None:  # every pair's clearance of the returned path: the exact check's
+            p.checker.remember(Q, terms[4][0] - p.checker.margins)
         return Q, steps, worst
+
+    def _compiled_frames(self) -> tuple[Any, np.ndarray] | None:
+        """The streaming step's compiled linearisation (:mod:`.compiled`, the same function:
+        the frame terms and a previous-frame term of weight 0) and every frame's parameters,
+        or None where it does not apply (some term or pair without a closed form, or
+        ``StreamingOptions.compiled_streaming`` off)."""
+        p = self.p
+        if not p.options.streaming.compiled_streaming:
+            return None
+        from retarget.mapping.optimised.compiled import build
+        from retarget.mapping.optimised.costs import PostureCost
+
+        terms = [*p.frame_costs, PostureCost("previous_frame", p.q_home, 0.0)]
+        frame = build(p, terms)
+        if frame is None:
+            return None
+        return frame, frame.parameter_matrix(terms, np.arange(p.N))
 
     def run(self) -> tuple[np.ndarray, list[FrameReport], dict[str, Any]]:
         """Warm start, the SQP if it is needed, then the exact check and repair."""
