@@ -155,10 +155,23 @@ class QPLayout:
         self.n, self.m = N * nq, N * S
         self.warm_start = warm_start
         n, m = self.n, self.m
-        blocks = sps.kron(sps.eye(N), np.asarray(block_mask, dtype=float), format="csc")
         H_path = sps.csr_matrix((n, n)) if H_path is None else sps.csr_matrix(H_path)
         self.H_path = H_path
         self._has_path = bool(H_path.nnz)
+        self._g_slack = np.full(m, SLACK_LINEAR)
+        self._zeros_m, self._inf_m = np.zeros(m), np.full(m, INF)
+        #: one frame with DAQP: the dense QP goes to the daqp library directly (~9 µs a solve,
+        #: against ~200 µs through CasADi's plugin for the same problem), see :meth:`_solve_dense`
+        self._daqp = _daqp_module() if N == 1 and solver == "daqp" else None
+        if self._daqp is None:  # (the sparse pattern and CasADi's QP: ~3 ms, unused with daqp)
+            self._build_pattern(block_mask, solver)
+
+    def _build_pattern(self, block_mask: np.ndarray, solver: str) -> None:
+        """The sparse QP (CasADi conic) and where every number goes in it."""
+        import scipy.sparse as sps
+
+        N, S, nq, n, m, H_path = self.N, self.S, self.nq, self.n, self.m, self.H_path
+        blocks = sps.kron(sps.eye(N), np.asarray(block_mask, dtype=float), format="csc")
         pattern = sps.block_diag([blocks + abs(H_path) + sps.eye(n), sps.eye(m)], format="csc")
         pattern.data[:] = 1.0
         # distance-row slots: row (k, s) spans the columns of frames k and k+1
@@ -192,11 +205,6 @@ class QPLayout:
         self.a_pos[:, 0, :] = find_a(rows, cols).reshape(m, nq)
         has_next = frame_of_row < N - 1
         self.a_pos[:, 1, :].flat[np.flatnonzero(has_next)] = find_a(rows[has_next], cols[has_next] + nq)
-        self._g_slack = np.full(m, SLACK_LINEAR)
-        self._zeros_m, self._inf_m = np.zeros(m), np.full(m, INF)
-        #: one frame with DAQP: the dense QP goes to the daqp library directly (~9 µs a solve,
-        #: against ~200 µs through CasADi's plugin for the same problem), see :meth:`_solve_dense`
-        self._daqp = _daqp_module() if N == 1 and solver == "daqp" else None
 
     def place(self, rows: Rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rows]:
         """The ``rows_per_frame`` tightest rows of each frame in their slots:
