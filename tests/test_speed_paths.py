@@ -249,3 +249,27 @@ def test_sums_by_frame_equal_add_at(frames, in_time_order):
     got = np.ones((7, 3, 2))
     _add_by_frame(got, idx, values)
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(0.0, 0.2), min_size=1, max_size=30), st.integers(1, 8))
+def test_path_hessian_for_one_joint_spread_equals_the_whole_operator(steps, nq):
+    """The path terms' Hessian built for one joint and spread over the joints (A ⊗ I, and its
+    band) equals the one built from the whole-path operators, on irregular and repeated stamps."""
+    from retarget.mapping.optimised.costs import AccelerationCost, VelocityCost
+    from retarget.mapping.optimised.trajectory import _path_hessian
+
+    class Whole:  # the same terms without the promise: the generic construction
+        def __init__(self, term):
+            self.term, self.weight, self.name = term, term.weight, term.name
+
+        def operator(self, times, width):
+            return self.term.operator(times, width)
+
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    terms = [VelocityCost(0.7), AccelerationCost(2.5)]
+    bandwidth = 3 * nq - 1
+    H, ab = _path_hessian(terms, times, nq, bandwidth)
+    H0, ab0 = _path_hessian([Whole(t) for t in terms], times, nq, bandwidth)
+    np.testing.assert_allclose(H.toarray(), H0.toarray(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ab, ab0, rtol=1e-12, atol=1e-12)

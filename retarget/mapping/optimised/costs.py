@@ -178,7 +178,12 @@ FrameCost = FrameTerm
 
 @runtime_checkable
 class PathCost(Protocol):
-    """A residual ``r = D q`` over a stacked path (frames × nq, row-major)."""
+    """A residual ``r = D q`` over a stacked path (frames × nq, row-major).
+
+    A term whose ``D`` treats every joint alike (``D = D₁ ⊗ I`` for the one-joint operator
+    ``D₁ = operator(times, 1)``) may say so with a class attribute ``same_for_every_joint =
+    True``; the trajectory solver then builds its Hessian for one joint.
+    """
 
     name: str
     weight: float
@@ -453,6 +458,9 @@ class VelocityCost:
 
     name = "velocity"
 
+    #: the operator is the same for every joint (built for one, spread over all)
+    same_for_every_joint = True
+
     def __init__(self, weight: float) -> None:
         self.weight = weight
 
@@ -464,6 +472,9 @@ class AccelerationCost:
     """Finite-difference joint acceleration, rad per reference frame²."""
 
     name = "acceleration"
+
+    #: the operator is the same for every joint (built for one, spread over all)
+    same_for_every_joint = True
 
     def __init__(self, weight: float) -> None:
         self.weight = weight

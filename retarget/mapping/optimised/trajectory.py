@@ -80,6 +80,39 @@ def _add_by_frame(target: np.ndarray, frames: np.ndarray, values: np.ndarray) ->
     target[frames[starts]] += np.add.reduceat(values, starts, axis=0)
 
 
+def _path_hessian(path_costs: Any, times: np.ndarray, nq: int, bandwidth: int) -> tuple[Any, np.ndarray]:
+    """``Σ w DᵀD`` of the path terms: sparse ``(N·nq, N·nq)`` (frames × joints, row-major) and
+    its lower band ``(bandwidth + 1, N·nq)`` (entries farther out are dropped).
+
+    Terms that act alike on every joint (``same_for_every_joint``) are built for one joint,
+    ``A (N, N)``, and spread over the joints (``A ⊗ I``): the same numbers without building
+    the nq-times larger operators (~4 ms of sparse bookkeeping on 600 frames)."""
+    import scipy.sparse as sps
+
+    N = len(times)
+    n = N * nq
+    separable = all(getattr(term, "same_for_every_joint", False) for term in path_costs)
+    size, width = (N, 1) if separable else (n, nq)
+    H = sps.csr_matrix((size, size))
+    for term in path_costs:
+        D = term.operator(times, width)
+        if D.shape[0]:
+            H = H + term.weight * (D.T @ D)
+    H = H.tocsr()
+    ab = np.zeros((bandwidth + 1, n))
+    if separable:
+        for off in range(min(N, bandwidth // nq + 1)):
+            diagonal = H.diagonal(-off)  # A[l + off, l]: joint j of frame l+off with joint j of frame l
+            if diagonal.size:
+                ab[off * nq, : n - off * nq] = np.repeat(diagonal, nq)
+        return sps.kron(H, sps.eye(nq), format="csr"), ab
+    dia = H.todia()
+    for off, data in zip(dia.offsets, dia.data):
+        if 0 <= off <= bandwidth:
+            ab[off, : n - off] = data[off:]
+    return H, ab
+
+
 class TrajectorySolver:
     """Builds the path QP once for a problem and runs the SQP (the :class:`~.sqp.SQPModel`
     of a whole path)."""
@@ -91,20 +124,10 @@ class TrajectorySolver:
         self.options = opt = problem.options.trajectory
         N, nq = p.N, p.nq
         n = N * nq
-        H_path = sps.csr_matrix((n, n))
-        for term in p.path_costs:
-            D = term.operator(p.times, nq)
-            if D.shape[0]:
-                H_path = H_path + term.weight * (D.T @ D)
-        self.H_path = H_path.tocsr()
         # lower banded form of the path Hessian (LAPACK layout ab[i - j, j] = H[i, j]) for the
         # smoothed warm start: frames couple to their second neighbours at most
         self.bandwidth = 3 * nq - 1
-        self.ab_path = np.zeros((self.bandwidth + 1, n))
-        dia = self.H_path.todia()
-        for off, data in zip(dia.offsets, dia.data):
-            if 0 <= off <= self.bandwidth:
-                self.ab_path[off, : n - off] = data[off:]
+        self.H_path, self.ab_path = _path_hessian(p.path_costs, p.times, nq, self.bandwidth)
         self.n = n
         self.lower, self.upper = p.lower, p.upper
         self.joint_box = JointBox(p.lower, p.upper)
