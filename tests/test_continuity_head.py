@@ -101,6 +101,28 @@ def test_continuity_bounds_follow_the_performers_link_turn(model):
     assert np.all(b[:, list(model.joint_names).index("HeadYaw")] == MAX_PITCH_STEP_RAD)
 
 
+@pytest.mark.parametrize("untracked", [False, True])
+def test_continuity_bounds_from_given_directions_equal_their_own(model, collision, untracked):
+    """Given the problem's link directions (ALL_LINKS), the bounds are the ones computed from
+    the positions as recorded: the same directions where every joint is tracked, ignored (the
+    recorded positions read again) where one is not."""
+    from retarget.mapping.arm_seed import continuity_bounds
+    from retarget.mapping.links import ALL_LINKS, human_directions, prepare
+    from retarget.mapping.optimised.synthetic import demonstration_from_robot, random_joint_path
+
+    Q = random_joint_path(model, collision, 40, seed=2, speed=5.0)  # fast: bounds above the 10 deg floor
+    demo = prepare(demonstration_from_robot(model, Q))
+    if untracked:
+        valid = demo.valid.copy()
+        valid[10:14, demo.index("right_elbow")] = False
+        demo = demo.replace(valid=valid)
+    given = human_directions(demo, ALL_LINKS)
+    np.testing.assert_array_equal(continuity_bounds(demo, model, given), continuity_bounds(demo, model))
+    if untracked:  # the untracked elbow's NaN directions (turn 0 there) would have lowered them
+        wrong = continuity_bounds(demo.replace(valid=np.ones_like(demo.valid)), model, given)
+        assert not np.array_equal(wrong, continuity_bounds(demo, model))
+
+
 # ----------------------------------------------------------------------------- head yaw
 
 

@@ -116,19 +116,25 @@ def arm_step_bounds(turn_rad: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(LINK_TURN_STEP_FACTOR * np.asarray(turn_rad, dtype=float), MIN_ARM_STEP_RAD), cap)
 
 
-def continuity_bounds(demo: Any, model: Any) -> np.ndarray:
+def continuity_bounds(demo: Any, model: Any, directions: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> np.ndarray:
     """``(N, nq)`` largest change (rad) of each joint into each frame from its predecessor
     (entry 0 unused): arm joints by :func:`arm_step_bounds` of their arm's link turn (positions
     as recorded, low-confidence joints included, as the needless-step metric sees them), other
     joints :data:`MAX_PITCH_STEP_RAD` (the head's cap before issue 24). ``demo``: torso frame,
-    mirrored already if asked."""
+    mirrored already if asked. ``directions``: ``human_directions(demo, links)`` for links that
+    start with ``ARM_LINKS``, if the caller has it (used where every joint is tracked: then
+    they are the directions as recorded)."""
     from retarget.mapping.links import ARM_LINKS, human_directions
 
     names = list(model.joint_names)
     out = np.full((demo.n_frames, len(names)), MAX_PITCH_STEP_RAD)
     if demo.n_frames < 2:  # only entry 0, unused (a live frame)
         return out
-    dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
+    if directions is not None and np.all(demo.valid):
+        dirs = directions[0][:, :len(ARM_LINKS)]
+    else:
+        dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
     dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
     for k, side in enumerate(("right", "left")):
         b = arm_step_bounds(link_turn_rad(dirs[:, 2 * k], dirs[:, 2 * k + 1]), dt)

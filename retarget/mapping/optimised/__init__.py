@@ -135,7 +135,7 @@ def retarget_optimised(
     """
     from retarget.mapping.optimised.costs import Weights
     from retarget.mapping.optimised.problem import Options, Problem, robot_parts
-    from retarget.mapping.links import prepare
+    from retarget.mapping.links import ALL_LINKS, human_directions, prepare
     from retarget.mapping.arm_seed import optimiser_start, seed_collisions
 
     if mode not in MODES:
@@ -154,13 +154,15 @@ def retarget_optimised(
     hp = list(model.joint_names).index("HeadPitch")
     torso, head_neutral = apply_neutral_head(torso, neutral_head, head_range_deg=(
         float(np.degrees(model.lower[hp])), float(np.degrees(model.upper[hp]))))
+    # the performer's link directions, for the seed's arms and the problem's costs and step bounds
+    directions = human_directions(torso, ALL_LINKS)
     # start and pull target: each arm's global per-frame optimum, chosen continuously
-    q_start, seed = optimiser_start(torso, model)
+    q_start, seed = optimiser_start(torso, model, directions=directions)
     if opt.initial == "linear":  # the paper's mapping as start and pull target (as before the seed)
         q_start = _linear_guess(robot, torso, model)
     problem = Problem(torso, model=model, collision=collision, weights=w, options=opt,
                       q_linear=q_start, q_home=q_home, limits=limits,
-                      initial_guess=initial_guess, extra_terms=extra_terms)
+                      initial_guess=initial_guess, extra_terms=extra_terms, directions=directions)
     independent = demo.kind == "key_poses"
     Q, reports, summary = _solve(problem, mode, independent)
     start_collisions = summary.pop("start_collision_frames", None)  # of q_start, if the solver saw them

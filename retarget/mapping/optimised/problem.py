@@ -244,12 +244,14 @@ class Problem:
             ``options.initial`` (see :meth:`initial_guess`).
         extra_terms: further :class:`~.costs.FrameTerm` objects, added to the frame costs of
             every demonstration this problem is given (both solver paths use them).
+        directions: ``human_directions(demo, ALL_LINKS)`` if the caller has it already (the
+            seed's), else None.
     """
 
     def __init__(self, demo: Demonstration, *, model: Any, collision: Any, weights: Weights,
                  options: Options, q_linear: np.ndarray, q_home: np.ndarray, limits: Any,
                  initial_guess: Callable[["Problem", np.ndarray], np.ndarray] | None = None,
-                 extra_terms: Sequence[Any] = ()) -> None:
+                 extra_terms: Sequence[Any] = (), directions: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         if demo.n_frames == 0:
             raise InputError("demonstration has zero frames", file=demo.source or None)
         self.model = model
@@ -264,7 +266,7 @@ class Problem:
         self.extra_terms = list(extra_terms)
         self.checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model,
                                         segment_tolerance_m=self.options.segment_tolerance_m)
-        self.set_demonstration(demo, q_linear)
+        self.set_demonstration(demo, q_linear, directions)
         # one kinematics pass serves the costs and the collision rows
         frames = tuple(dict.fromkeys(robot_frames() + tuple(f for t in self.frame_costs for f in t.frames)
                                      + self.checker.links))
@@ -294,8 +296,10 @@ class Problem:
 
         #: ``(N, nq)`` rad: the largest step of each joint into each frame the seeded modes allow
         #: (:func:`retarget.mapping.arm_seed.continuity_bounds`; entry 0 unused)
-        self.step_bounds = continuity_bounds(demo, model)
-        targets, valid = human_directions(demo, ALL_LINKS) if directions is None else directions
+        if directions is None:
+            directions = human_directions(demo, ALL_LINKS)
+        self.step_bounds = continuity_bounds(demo, model, directions)
+        targets, valid = directions
         self.frame_costs: list[Any] = [
             DirectionCost(targets, valid, link_weights(weights), ALL_LINKS, weight=1.0)]
         if weights.keypoints > 0:
