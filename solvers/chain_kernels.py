@@ -390,6 +390,18 @@ int clamp_steps(const double* x, const double* b, const double* prev, int64_t ha
 
 _LIBRARY: Any = None
 
+_from_buffer, _addressof = ctypes.c_char.from_buffer, ctypes.addressof
+
+
+def _addr(a: np.ndarray) -> int:
+    """The address of ``a``'s data (C-contiguous): through the buffer protocol, a third of
+    ``a.ctypes.data``'s cost (~1 µs against ~3 µs, a dozen per kernel call), which read-only
+    and empty arrays keep."""
+    try:
+        return _addressof(_from_buffer(a))
+    except (TypeError, ValueError, BufferError):
+        return a.ctypes.data
+
 
 def _library() -> Any:
     """The loaded C library, or None (not built yet, no compiler, code generation off)."""
@@ -476,8 +488,8 @@ def bounded_viterbi(cost: np.ndarray, total0: np.ndarray, tables: np.ndarray, wh
     if band.shape != (tables.shape[0], P, 2):
         raise ValueError(f"band of shape {band.shape} for {tables.shape[0]} tables of {P} states")
     if N:
-        lib.bounded_viterbi(cost.ctypes.data, total.ctypes.data, tables.ctypes.data, which.ctypes.data,
-                            back.ctypes.data, path.ctypes.data, S, N, P, scratch.ctypes.data, band.ctypes.data,
+        lib.bounded_viterbi(_addr(cost), _addr(total), _addr(tables), _addr(which),
+                            _addr(back), _addr(path), S, N, P, _addr(scratch), _addr(band),
                             band.shape[0], int(by_rows))
     return path.astype(np.intp, copy=False)
 
@@ -532,8 +544,8 @@ def clamp_steps(x: np.ndarray, bounds: np.ndarray, previous: np.ndarray | None, 
     moved = np.empty(N, dtype=np.int8)
     prev = np.zeros(M) if previous is None else np.ascontiguousarray(previous, dtype=float).reshape(M)
     if N:
-        lib.clamp_steps(x.ctypes.data, b.ctypes.data, prev.ctypes.data, int(previous is not None),
-                        out.ctypes.data, moved.ctypes.data, N, M)
+        lib.clamp_steps(_addr(x), _addr(b), _addr(prev), int(previous is not None),
+                        _addr(out), _addr(moved), N, M)
     return out, moved.astype(bool)
 
 
@@ -559,8 +571,8 @@ def sinusoid_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.ndarray
     lo, hi = interval
     out = np.empty((n, C), dtype=np.float32)
     if n:  # (the float32 roundings of the interval's cosines and sines, as np.float32() rounds them)
-        lib.sinusoid_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
-                            math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), out.ctypes.data, n, C)
+        lib.sinusoid_scores(_addr(tu), _addr(tf), _addr(w), _addr(U), _addr(F),
+                            math.cos(lo), math.sin(lo), math.cos(hi), math.sin(hi), _addr(out), n, C)
     return out
 
 
@@ -611,8 +623,8 @@ def sinusoid_reduced(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U_roll_major
     best = np.empty(n, dtype=np.int64)
     scratch = np.empty(P * R, dtype=np.float32)  # one frame's scores, kept in cache
     if n:
-        lib.sinusoid_reduced(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
-                             *_trig(interval), n, P, R, scratch.ctypes.data, rowmin.ctypes.data, best.ctypes.data)
+        lib.sinusoid_reduced(_addr(tu), _addr(tf), _addr(w), _addr(U), _addr(F),
+                             *_trig(interval), n, P, R, _addr(scratch), _addr(rowmin), _addr(best))
     return rowmin, best.astype(np.intp, copy=False)
 
 
@@ -634,8 +646,8 @@ def sinusoid_row_scores(tu: np.ndarray, tf: np.ndarray, w: np.ndarray, U: np.nda
         raise ValueError(f"rows or grid shape {shape} do not match {U.shape[1]} cells of {n} frames")
     out = np.empty((n, R), dtype=np.float32)
     if n:
-        lib.sinusoid_row_scores(tu.ctypes.data, tf.ctypes.data, w.ctypes.data, U.ctypes.data, F.ctypes.data,
-                                *_trig(interval), n, P, R, rows.ctypes.data, out.ctypes.data)
+        lib.sinusoid_row_scores(_addr(tu), _addr(tf), _addr(w), _addr(U), _addr(F),
+                                *_trig(interval), n, P, R, _addr(rows), _addr(out))
     return out
 
 
@@ -679,10 +691,10 @@ class FrameCells:
         x[:3], x[3:6], x[6] = tu, tf, w
         if previous is not None:
             self._prev[:] = previous
-        lib.sinusoid_frame_cells(x.ctypes.data, x[3:].ctypes.data, x[6:].ctypes.data, self.U.ctypes.data,
-                                 self.F.ctypes.data, *self.trig, self.P, self.R, self.pitch.ctypes.data,
-                                 self.roll.ctypes.data, self._prev.ctypes.data, int(previous is not None),
-                                 float(bound), *(t.ctypes.data for t in self.tables), self.scores.ctypes.data,
-                                 self._work.ctypes.data, self._cells.ctypes.data)
+        lib.sinusoid_frame_cells(_addr(x), _addr(x[3:]), _addr(x[6:]), _addr(self.U),
+                                 _addr(self.F), *self.trig, self.P, self.R, _addr(self.pitch),
+                                 _addr(self.roll), _addr(self._prev), int(previous is not None),
+                                 float(bound), *(_addr(t) for t in self.tables), _addr(self.scores),
+                                 _addr(self._work), _addr(self._cells))
         g, p, r = self._cells.tolist()
         return g, p, r

@@ -241,6 +241,39 @@ def test_head_yaw_rate_limit_in_c_equals_the_loop(seed, n):
     np.testing.assert_array_equal(got, want)
 
 
+def _link_turn_reference(upper, fore, previous=None):
+    """link_turn_rad as first written (one link at a time, shifted copies)."""
+    out = np.zeros(upper.shape[0])
+    for k, cur in enumerate((np.asarray(upper, dtype=float), np.asarray(fore, dtype=float))):
+        before = np.empty_like(cur)
+        before[1:] = cur[:-1]
+        if before.shape[0]:
+            before[0] = np.nan if previous is None else np.asarray(previous[k], dtype=float).reshape(3)
+        with np.errstate(invalid="ignore"):
+            turn = np.arccos(np.clip(np.einsum("ij,ij->i", before, cur), -1.0, 1.0))
+        turn[np.isnan(turn)] = 0.0
+        out = np.maximum(out, turn)
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 30), with_previous=st.booleans())
+def test_link_turn_equals_the_link_by_link_reference(seed, n, with_previous):
+    from retarget.mapping.arm_seed import link_turn_rad
+
+    rng = np.random.default_rng(seed)
+    u, f = (v / np.linalg.norm(v, axis=-1, keepdims=True) for v in rng.normal(size=(2, n, 3)))
+    u[rng.random(n) < 0.2] = np.nan  # untracked links: turn 0 into and out of them
+    f[:: 3] = f[:: 3] * 0.0 + np.array([0.0, 0.0, 1.0])  # held links: turn 0 (cosine rounds to 1 or above)
+    previous = None
+    if with_previous:
+        previous = rng.normal(size=(2, 3))
+        previous /= np.linalg.norm(previous, axis=1, keepdims=True)
+        if rng.random() < 0.3:
+            previous[0] = np.nan
+    np.testing.assert_array_equal(link_turn_rad(u, f, previous), _link_turn_reference(u, f, previous))
+
+
 def test_max_pitch_steps_of_many_intervals_equal_the_scalar_rule():
     from retarget.mapping import arm_seed
 

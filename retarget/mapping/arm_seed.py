@@ -88,16 +88,16 @@ def link_turn_rad(upper: np.ndarray, fore: np.ndarray, previous: tuple[np.ndarra
     """``(N,)`` angle (rad) the arm's links turn into each frame: the larger of the upper arm's
     and the forearm's, from unit directions ``(N, 3)`` (NaN where unknown: turn 0); entry 0
     from ``previous`` (the directions before frame 0) or 0."""
-    out = np.zeros(upper.shape[0])
-    for k, cur in enumerate((np.asarray(upper, dtype=float), np.asarray(fore, dtype=float))):
-        before = np.empty_like(cur)
-        before[1:] = cur[:-1]
-        if before.shape[0]:
-            before[0] = np.nan if previous is None else np.asarray(previous[k], dtype=float).reshape(3)
-        with np.errstate(invalid="ignore"):
-            turn = np.arccos(np.clip(np.einsum("ij,ij->i", before, cur), -1.0, 1.0))
-        out = np.maximum(out, _zero_nan(turn))
-    return out
+    links = np.stack([np.asarray(upper, dtype=float), np.asarray(fore, dtype=float)])  # (2, N, 3)
+    N = links.shape[1]
+    cosine = np.empty((2, N))  # of each link's turn into each frame
+    cosine[:, 1:] = np.einsum("kij,kij->ki", links[:, :-1], links[:, 1:])
+    if N:
+        first = np.full((2, 3), np.nan) if previous is None else np.asarray(previous, dtype=float).reshape(2, 3)
+        cosine[:, 0] = np.einsum("kj,kj->k", first, links[:, 0])
+    cosine[np.isnan(cosine)] = 1.0  # unknown on either side: turn 0 (= arccos 1), no NaN reaches clip
+    turn = np.arccos(np.clip(cosine, -1.0, 1.0, out=cosine), out=cosine)
+    return np.maximum(turn[0], turn[1])
 
 
 def _zero_nan(x: Any) -> np.ndarray:
@@ -252,6 +252,8 @@ class _ArmGrid:
         self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, self.frames)
         self.nq = len(names)
         self.roll = axes[1]
+        #: the pitch and roll axes as bytes: grids with equal keys share their continuity passes
+        self.axes_key = (self.pitch.tobytes(), self.roll.tobytes())
         self.elbow_range = (float(axes[2][0]), float(axes[2][-1]))
         self.U, self.F = self._grid_directions(axes)
 
@@ -345,7 +347,9 @@ def _viterbi(cost: np.ndarray, axis: np.ndarray, max_step: np.ndarray, starts: l
     the step into frame k); ``starts`` the index before frame 0 per sequence (or None).
     Returns ``(S, N)``."""
     S, N, P = cost.shape
-    max_step = np.broadcast_to(np.asarray(max_step, dtype=float), (S, N))
+    max_step = np.asarray(max_step, dtype=float)
+    if max_step.shape != (S, N):
+        max_step = np.broadcast_to(max_step, (S, N))
     tables = _bounded_tables(axis, weight)
     trans, absd, levels = tables.trans, tables.absd, tables.levels
     total = cost[:, 0].copy()
@@ -380,18 +384,27 @@ class _BoundedTables:
         self.trans = weight * d * d
         self.levels = np.unique(self.absd)
         self._bounded: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._stacked: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def bounded(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(K, P, P)`` bounded tables of the level counts ``keys`` and ``(K, P, 2)`` their bands."""
+        """``(K, P, P)`` bounded tables of the level counts ``keys`` and ``(K, P, 2)`` their bands
+        (read only: kept for the next call with the same ``keys``)."""
         from solvers.chain_kernels import table_bands
 
-        for k in keys.tolist():
-            if k not in self._bounded:
-                t = (np.where(self.absd > self.levels[k - 1], np.inf, self.trans) if k > 0
-                     else np.full_like(self.trans, np.inf))
-                self._bounded[k] = (t, table_bands(t[None])[0])
-        chosen = [self._bounded[k] for k in keys.tolist()]
-        return np.stack([t for t, _ in chosen]), np.stack([b for _, b in chosen])
+        chosen = tuple(keys.tolist())
+        if chosen not in self._stacked:
+            for k in chosen:
+                if k not in self._bounded:
+                    t = (np.where(self.absd > self.levels[k - 1], np.inf, self.trans) if k > 0
+                         else np.full_like(self.trans, np.inf))
+                    self._bounded[k] = (t, table_bands(t[None])[0])
+            if len(self._stacked) > 32:
+                self._stacked.clear()
+            tables = np.stack([self._bounded[k][0] for k in chosen])
+            bands = np.stack([self._bounded[k][1] for k in chosen])
+            tables.flags.writeable = bands.flags.writeable = False
+            self._stacked[chosen] = (tables, bands)
+        return self._stacked[chosen]
 
 
 _TRANSITIONS: dict[tuple[bytes, float], _BoundedTables] = {}
@@ -581,13 +594,14 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
     global_cells = [s.best_cell for s in scores]  # each frame's own optimum
     cells = list(global_cells)
     if continuous and N > 0:
-        dt = np.diff(np.asarray(times, dtype=float), prepend=np.nan)
+        times = np.asarray(times, dtype=float)
+        dt = np.empty(N)  # the frame intervals (np.diff's subtraction), the first from the previous frame
+        dt[1:] = times[1:] - times[:-1]
         dt[0] = previous_dt_s
         bounds = [arm_step_bounds(link_turn_rad(np.asarray(t[0], dtype=float), np.asarray(t[1], dtype=float),
                                                 None if prev_t is None else prev_t), dt)
                   for t, prev_t in zip(targets, previous_targets or [None] * len(targets))]
-        same = all(g.shape[:2] == grids[0].shape[:2] and np.array_equal(g.pitch, grids[0].pitch)
-                   and np.array_equal(g.roll, grids[0].roll) for g in grids)
+        same = all(g.axes_key == grids[0].axes_key for g in grids)
         groups = [list(range(len(grids)))] if same else [[i] for i in range(len(grids))]
         for group in groups:
             g0 = grids[group[0]]
@@ -634,7 +648,7 @@ def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.
     other = np.flatnonzero(cell != global_cell)  # elsewhere the chosen cell is the global one
     if other.size:
         cu, cf = cu.copy(), cf.copy()
-        cu[other], cf[other] = _cell_elbow(g, global_cell[other], tu[other], tf[other])[1]
+        cu[other], cf[other] = _cell_elbow(g, global_cell[other], tu[other], tf[other], want_elbow=False)[1]
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
@@ -663,7 +677,8 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
         if moved.any():
             u[moved], f[moved] = g.directions(q[moved])
         step = np.zeros(N)
-        step[1:] = np.max(np.abs(np.diff(q, axis=0)), axis=1)
+        d = np.abs(q[1:] - q[:-1])  # each joint's step; the largest of the three (np.max's value)
+        np.maximum(np.maximum(d[:, 0], d[:, 1], out=step[1:]), d[:, 2], out=step[1:])
         bad = robot_needless(step, link_turn_rad(u, f))
         bad[0] = False
         if not bad.any() or np.all(bounds[bad] <= MIN_ARM_STEP_RAD):
@@ -672,13 +687,13 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
     return q, u, f
 
 
-def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray):
-    """Best elbow (rad) of each frame's (pitch, roll) cell, the cosines of its upper-arm and
-    forearm errors (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`), and the
-    forearm cost's elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
+def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray, want_elbow: bool = True):
+    """Best elbow (rad) of each frame's (pitch, roll) cell (None unless ``want_elbow``), the
+    cosines of its upper-arm and forearm errors (targets ``tu``/``tf`` as weighted in
+    :func:`best_arm_poses`), and the forearm cost's elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
     v, a, av, dot_av = g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell]
     C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
-    value, elbow = _best_on_interval(A, B, *g.elbow_range, True)
+    value, elbow = _best_on_interval(A, B, *g.elbow_range, want_elbow)
     return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value), (A, B)
 
 
