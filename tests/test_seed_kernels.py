@@ -274,6 +274,65 @@ def test_link_turn_equals_the_link_by_link_reference(seed, n, with_previous):
     np.testing.assert_array_equal(link_turn_rad(u, f, previous), _link_turn_reference(u, f, previous))
 
 
+def _human_directions_reference(demo, links):
+    """human_directions as first written (one link at a time)."""
+    from retarget.mapping.links import MIN_SEGMENT_M, SAGITTAL, pick_joint
+
+    N = demo.n_frames
+    dirs = np.full((N, len(links), 3), np.nan)
+    valid = np.zeros((N, len(links)), dtype=bool)
+    for k, link in enumerate(links):
+        a, b = pick_joint(demo, link.human_from), pick_joint(demo, link.human_to)
+        if a is None or b is None:
+            continue
+        v = b[0] - a[0]
+        if link.sagittal:
+            v = v * SAGITTAL
+        n = np.linalg.norm(v, axis=1)
+        ok = a[1] & b[1] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=1)
+        dirs[ok, k] = v[ok] / n[ok, None]
+        valid[:, k] = ok
+    return dirs, valid
+
+
+@pytest.mark.parametrize("clip", ["bundled", pytest.param("chicken", marks=requires_shared)])
+def test_human_directions_equal_the_link_by_link_reference(clip):
+    """All links at once, bit for bit as one at a time: on a recording (the chicken wing has
+    untracked joints), with NaN, zero-length and untracked segments added, and without the
+    neck (the head link falls back to the collar) or without a hand end (a link absent)."""
+    from retarget.mapping.links import ALL_LINKS, ARM_LINKS, human_directions, prepare
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    demo = prepare(clean(load(SAMPLE if clip == "bundled" else DATA / "laban_kinect_v2" / "Ges06_chickenwing.csv")))
+    pos, valid = demo.positions.copy(), demo.valid.copy()
+    pos[3, demo.index("right_elbow")] = np.nan
+    pos[5, demo.index("left_elbow")] = pos[5, demo.index("left_shoulder")]  # zero length
+    valid[7, demo.index("left_shoulder")] = False
+    cases = [demo, demo.replace(positions=pos, valid=valid)]
+    for drop in (("neck",), ("right_wrist", "right_hand")):
+        keep = [i for i, n in enumerate(demo.joint_names) if n not in drop]
+        cases.append(demo.replace(joint_names=tuple(demo.joint_names[i] for i in keep), positions=pos[:, keep],
+                                  valid=valid[:, keep], confidence=np.asarray(demo.confidence)[:, keep]))
+    for case in cases:
+        for links in (ALL_LINKS, ARM_LINKS, ALL_LINKS[-1:]):
+            got, want = human_directions(case, links), _human_directions_reference(case, links)
+            np.testing.assert_array_equal(got[1], want[1])
+            np.testing.assert_array_equal(got[0].view(np.uint64), want[0].view(np.uint64))  # NaNs alike too
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), ties=st.booleans())
+def test_head_offset_median_equals_numpys(seed, n, ties):
+    from retarget.mapping.head import _median_rows
+
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 0.05, (n, 2))
+    if ties:
+        x = np.round(x, 2)
+    np.testing.assert_array_equal(_median_rows(x), np.median(x, axis=0))
+
+
 def test_max_pitch_steps_of_many_intervals_equal_the_scalar_rule():
     from retarget.mapping import arm_seed
 

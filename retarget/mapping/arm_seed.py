@@ -256,6 +256,7 @@ class _ArmGrid:
         self.axes_key = (self.pitch.tobytes(), self.roll.tobytes())
         self.elbow_range = (float(axes[2][0]), float(axes[2][-1]))
         self.U, self.F = self._grid_directions(axes)
+        self.stacked_alone = _StackedCells([self])  # (its cell vectors as _arm_optima reads them)
 
     def _grid_directions(self, axes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Directions of every grid pose from the FK of the pitch × roll grid alone: the
@@ -617,49 +618,110 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
                 cells[i] = p_idx[j] * g0.shape[1] + r_idx[j]
     else:
         bounds = [None] * len(grids)
-    return [_arm_optimum(g, cell, global_cell, *w, continuous, prev, b)
-            for g, cell, global_cell, w, prev, b in zip(grids, cells, global_cells, weighted, previous, bounds)]
+    return _arm_optima(grids, cells, global_cells, weighted, continuous, previous, bounds)
 
 
-def _arm_optimum(g: _ArmGrid, cell: np.ndarray, global_cell: np.ndarray, tu: np.ndarray, tf: np.ndarray,
-                 wu: np.ndarray, wf: np.ndarray, continuous: bool, previous: np.ndarray | None,
-                 bounds: np.ndarray | None = None) -> ArmOptimum:
-    """The chosen cells' closed-form elbows, refined, with their errors and the global one's.
+def _arm_optima(grids: list[_ArmGrid], cells: list[np.ndarray], global_cells: list[np.ndarray],
+                weighted: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], continuous: bool,
+                previous: list[np.ndarray | None], bounds: list[np.ndarray | None]) -> list[ArmOptimum]:
+    """Per arm: the chosen cells' closed-form elbows, refined, with their errors and the global
+    one's (``weighted``: the arm's ``tu, tf, wu, wf`` of :func:`_best_arms`).
 
     With ``bounds`` (``(N,)`` rad, continuous only) every joint's step into frame k is at most
     ``bounds[k]`` (from ``previous`` for frame 0), and at most :data:`MIN_ARM_STEP_RAD` where a
     larger one would hardly turn the robot arm's links (:func:`robot_needless`): in time order,
-    causal, so live and offline agree."""
-    N, nR = cell.size, g.shape[1]
-    elbow, cosines, (A, B) = _cell_elbow(g, cell, tu, tf)
+    causal, so live and offline agree. Arms whose grids share their axes and elbow range go
+    through the frame-wise arithmetic together (their frames one after another: the same
+    numbers per frame, half the NumPy calls); the refinement and the step bounds per arm."""
+    g0 = grids[0]
+    if any(g.axes_key != g0.axes_key or g.elbow_range != g0.elbow_range for g in grids[1:]):
+        return [_arm_optima([g], [c], [gc], [w], continuous, [p], [b])[0]
+                for g, c, gc, w, p, b in zip(grids, cells, global_cells, weighted, previous, bounds)]
+    K, N, nR = len(grids), cells[0].size, g0.shape[1]
+    stacked = _stacked_cells(grids)
+
+    def joined(parts: list[np.ndarray]) -> np.ndarray:
+        return parts[0] if K == 1 else np.concatenate(parts)
+
+    arms = [slice(k * N, (k + 1) * N) for k in range(K)]
+    tu, tf, wu, wf = (joined([w[j] for w in weighted]) for j in range(4))
+    cell = joined(cells)
+    elbow, cosines, (A, B) = _cells_elbow(stacked, stacked.rows(cells), tu, tf, g0.elbow_range)
     if continuous and N > 0:
-        elbow = _hold_unobserved_elbow(g, elbow, previous, A, B)
-    q = np.stack([g.pitch[cell // nR], g.roll[cell % nR], elbow], axis=1)
-    q, u, f = _refine(g, q, tu, tf, wu, wf)  # and the refined pose's link directions
-    if continuous and bounds is not None and N == 1:  # one frame (live): no step inside to judge
-        q, moved = _clamp_steps(q, np.asarray(bounds, dtype=float), previous)
-        if moved.any():
-            u, f = g.directions(q)
-    elif continuous and bounds is not None and N > 0:
-        q, u, f = _bounded_steps(g, q, u, f, np.asarray(bounds, dtype=float), previous)
+        observed = np.hypot(A, B) >= ELBOW_FLAT
+        for k, g in enumerate(grids):
+            elbow[arms[k]] = _hold_unobserved_elbow(g, elbow[arms[k]], previous[k], observed[arms[k]])
+    q = np.stack([g0.pitch[cell // nR], g0.roll[cell % nR], elbow], axis=1)
+    u, f = np.empty_like(tu), np.empty_like(tf)
+    for k, g in enumerate(grids):
+        a = arms[k]
+        qk, uk, fk = _refine(g, q[a], tu[a], tf[a], wu[a], wf[a])  # and the refined pose's link directions
+        if continuous and bounds[k] is not None and N == 1:  # one frame (live): no step inside to judge
+            qk, moved = _clamp_steps(qk, np.asarray(bounds[k], dtype=float), previous[k])
+            if moved.any():
+                uk, fk = g.directions(qk)
+        elif continuous and bounds[k] is not None and N > 0:
+            qk, uk, fk = _bounded_steps(g, qk, uk, fk, np.asarray(bounds[k], dtype=float), previous[k])
+        q[a], u[a], f[a] = qk, uk, fk
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
     # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
     cu, cf = cosines
-    other = np.flatnonzero(cell != global_cell)  # elsewhere the chosen cell is the global one
+    other = np.flatnonzero(cell != joined(global_cells))  # elsewhere the chosen cell is the global one
     if other.size:
         cu, cf = cu.copy(), cf.copy()
-        cu[other], cf[other] = _cell_elbow(g, global_cell[other], tu[other], tf[other], want_elbow=False)[1]
+        cu[other], cf[other] = _cells_elbow(stacked, stacked.rows(global_cells)[other], tu[other], tf[other],
+                                            g0.elbow_range, want_elbow=False)[1]
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
-    if untracked.any():  # hold the last tracked pose
-        tracked = np.flatnonzero(~untracked)
-        fill = np.zeros(3) if tracked.size == 0 else q[tracked[0]]
-        for k in range(N):
-            if untracked[k]:
-                q[k] = q[k - 1] if k > 0 else fill
-        err[untracked] = gerr[untracked] = 0.0
-    return ArmOptimum(q=q, error_deg=err, global_error_deg=gerr, held=err > gerr + 5.0)
+    out = []
+    for a in arms:
+        qa, ea, ga, ua = q[a].copy(), err[a].copy(), gerr[a].copy(), untracked[a]
+        if ua.any():  # hold the last tracked pose
+            tracked = np.flatnonzero(~ua)
+            fill = np.zeros(3) if tracked.size == 0 else qa[tracked[0]]
+            for k in range(N):
+                if ua[k]:
+                    qa[k] = qa[k - 1] if k > 0 else fill
+            ea[ua] = ga[ua] = 0.0
+        out.append(ArmOptimum(q=qa, error_deg=ea, global_error_deg=ga, held=ea > ga + 5.0))
+    return out
+
+
+class _StackedCells:
+    """The per-cell vectors of several grids (:meth:`_ArmGrid._grid_directions`) one grid after
+    another: grid k's cell c is row ``offset[k] + c``."""
+
+    def __init__(self, grids: list[_ArmGrid]) -> None:
+        self.grids = tuple(grids)
+        self.offset = [0]
+        for g in grids[:-1]:
+            self.offset.append(self.offset[-1] + g.cell_v.shape[0])
+
+        def joined(name: str) -> np.ndarray:
+            parts = [getattr(g, name) for g in grids]
+            return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+        self.v, self.a, self.axv, self.dot, self.uu = (joined(n) for n in ("cell_v", "cell_a", "cell_axv",
+                                                                           "cell_dot", "cell_uu"))
+
+    def rows(self, cells: list[np.ndarray]) -> np.ndarray:
+        """The rows of each grid's cells (one array per grid, in order), one after another."""
+        if len(cells) == 1:
+            return cells[0]
+        return np.concatenate([c + o for c, o in zip(cells, self.offset)])
+
+
+def _stacked_cells(grids: list[_ArmGrid]) -> _StackedCells:
+    """:class:`_StackedCells` of ``grids``, kept on the first grid (the others are its model's)."""
+    if len(grids) == 1:
+        return grids[0].stacked_alone
+    kept = grids[0].__dict__.setdefault("_stacked_with", {})
+    key = tuple(id(g) for g in grids[1:])
+    entry = kept.get(key)
+    if entry is None or any(a is not b for a, b in zip(entry.grids, grids)):
+        entry = kept[key] = _StackedCells(grids)
+    return entry
 
 
 def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bounds: np.ndarray,
@@ -687,23 +749,24 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
     return q, u, f
 
 
-def _cell_elbow(g: _ArmGrid, cell: np.ndarray, tu: np.ndarray, tf: np.ndarray, want_elbow: bool = True):
-    """Best elbow (rad) of each frame's (pitch, roll) cell (None unless ``want_elbow``), the
-    cosines of its upper-arm and forearm errors (targets ``tu``/``tf`` as weighted in
-    :func:`best_arm_poses`), and the forearm cost's elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
-    v, a, av, dot_av = g.cell_v[cell], g.cell_a[cell], g.cell_axv[cell], g.cell_dot[cell]
+def _cells_elbow(cells: _StackedCells, rows: np.ndarray, tu: np.ndarray, tf: np.ndarray,
+                 elbow_range: tuple[float, float], want_elbow: bool = True):
+    """Best elbow (rad, within ``elbow_range``) of each frame's (pitch, roll) cell (``rows`` of
+    ``cells``; None unless ``want_elbow``), the cosines of its upper-arm and forearm errors
+    (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`), and the forearm cost's
+    elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
+    v, a, av, dot_av = cells.v[rows], cells.a[rows], cells.axv[rows], cells.dot[rows]
     C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
-    value, elbow = _best_on_interval(A, B, *g.elbow_range, want_elbow)
-    return elbow, (np.einsum("ij,ij->i", tu, g.cell_uu[cell]), C0 + value), (A, B)
+    value, elbow = _best_on_interval(A, B, *elbow_range, want_elbow)
+    return elbow, (np.einsum("ij,ij->i", tu, cells.uu[rows]), C0 + value), (A, B)
 
 
 def _hold_unobserved_elbow(g: _ArmGrid, elbow: np.ndarray, previous: np.ndarray | None,
-                           A: np.ndarray, B: np.ndarray) -> np.ndarray:
+                           observed: np.ndarray) -> np.ndarray:
     """Frames whose forearm target hardly depends on the elbow (along its axis, or untracked:
-    amplitude ``hypot(A, B)`` of the chosen cells' :func:`_elbow_terms` below
-    :data:`ELBOW_FLAT`) keep the last observed frame's elbow (``previous`` before the first,
-    else the first observed one): continuous where the choice is free."""
-    observed = np.hypot(A, B) >= ELBOW_FLAT
+    not ``observed``, the amplitude ``hypot(A, B)`` of the chosen cells' :func:`_elbow_terms`
+    below :data:`ELBOW_FLAT`) keep the last observed frame's elbow (``previous`` before the
+    first, else the first observed one): continuous where the choice is free."""
     if observed.all():
         return elbow
     idx = np.maximum.accumulate(np.where(observed, np.arange(elbow.size), -1))

@@ -55,7 +55,7 @@ def _best_index(total: np.ndarray, trans: np.ndarray, absd: np.ndarray, start: i
 
 
 def _elbow(g: Any, cell: int, tu: list[float], tf: list[float]) -> tuple[float, float, float, float]:
-    """Closed-form best elbow of a cell (:func:`~retarget.mapping.arm_seed._cell_elbow`): the
+    """Closed-form best elbow of a cell (:func:`~retarget.mapping.arm_seed._cells_elbow`): the
     elbow, the upper-arm and forearm cosines, and the amplitude ``hypot(A, B)``."""
     v, a, av = g.cell_v[cell].tolist(), g.cell_a[cell].tolist(), g.cell_axv[cell].tolist()
     dot_av = float(g.cell_dot[cell])

@@ -126,18 +126,32 @@ def human_directions(
     N = demo.n_frames
     dirs = np.full((N, len(links), 3), np.nan)
     valid = np.zeros((N, len(links)), dtype=bool)
-    for k, link in enumerate(links):
-        a, b = pick_joint(demo, link.human_from), pick_joint(demo, link.human_to)
-        if a is None or b is None:
-            continue
-        v = b[0] - a[0]
-        if link.sagittal:
-            v = v * SAGITTAL
-        n = np.linalg.norm(v, axis=1)
-        ok = a[1] & b[1] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=1)
-        dirs[ok, k] = v[ok] / n[ok, None]
-        valid[:, k] = ok
+    ends = [(_first_joint(demo, link.human_from), _first_joint(demo, link.human_to)) for link in links]
+    present = [k for k, (a, b) in enumerate(ends) if a is not None and b is not None]
+    if not present:
+        return dirs, valid
+    # every present link at once (the same operations per frame and link as one at a time)
+    start, end = [ends[k][0] for k in present], [ends[k][1] for k in present]
+    v = demo.positions[:, end] - demo.positions[:, start]  # (N, L', 3)
+    sagittal = [links[k].sagittal for k in present]
+    if any(sagittal):  # (the others times 1: unchanged)
+        v = v * np.where(np.array(sagittal)[:, None], SAGITTAL, 1.0)
+    n = np.linalg.norm(v, axis=-1)
+    ok = demo.valid[:, start] & demo.valid[:, end] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=-1)
+    found = dirs if len(present) == len(links) else np.full((N, len(present), 3), np.nan)
+    found[ok] = v[ok] / n[ok][:, None]
+    if found is not dirs:
+        dirs[:, present] = found
+    valid[:, present] = ok
     return dirs, valid
+
+
+def _first_joint(demo: Demonstration, names: Sequence[str]) -> int | None:
+    """Index of the first of ``names`` the demonstration has (as :func:`pick_joint` picks), or None."""
+    for name in names:
+        if demo.has(name):
+            return demo.index(name)
+    return None
 
 
 def robot_directions(kin: Any, links: Sequence[LinkCorrespondence] = ALL_LINKS) -> np.ndarray:
