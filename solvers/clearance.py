@@ -139,8 +139,13 @@ class BatchClearance:
         if Q.shape[0] > 2:
             last = self._path_bounds
             return last[1].copy() if last is not None and last[0] == Q.tobytes() else None
-        rows = [self._bounds_cache.get(q.tobytes()) for q in Q]
-        return None if any(r is None for r in rows) else np.stack(rows)
+        rows = self._cached_rows(Q)
+        return None if any(r is None for r in rows) else np.array(rows)
+
+    def _cached_rows(self, Q: np.ndarray) -> list[np.ndarray | None]:
+        """Per configuration of ``Q`` (a few rows), its remembered ``(P,)`` closed-form
+        clearances or None (see :meth:`_remember`)."""
+        return [self._bounds_cache.get(q.tobytes()) for q in Q]
 
     # ------------------------------------------------------------ geometry poses
     def _poses(self, Q: np.ndarray, kin: Any = None):

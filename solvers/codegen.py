@@ -30,7 +30,7 @@ import threading
 import time
 from pathlib import Path
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -63,6 +63,26 @@ _LOADED: dict[str, "CompiledFunction"] = {}
 #: (no compiler, failed) or a running build
 _MEMO: dict[tuple[Any, ...], tuple[Any, ...]] = {}
 _WARNED: set[str] = set()
+
+
+class CEntry(NamedTuple):
+    """What C code needs to call a generated function itself (see :meth:`CompiledFunction.c_entry`).
+
+    ``address``: of CasADi's ``int f(const casadi_real** arg, casadi_real** res, casadi_int* iw,
+    casadi_real* w, int mem)`` (``casadi_real`` double, ``casadi_int`` long long); ``n_arg``,
+    ``n_res``, ``n_iw``, ``n_w``: the lengths of its work arrays (``f_work``, at least 1 each);
+    ``n_in``, ``n_out``: the argument's and the result's rows; ``rows``: the result's structural
+    non-zero rows (``res[0]`` receives ``len(rows)`` values).
+    """
+
+    address: int
+    n_arg: int
+    n_res: int
+    n_iw: int
+    n_w: int
+    n_in: int
+    n_out: int
+    rows: np.ndarray
 
 
 def enabled() -> bool:
@@ -104,6 +124,7 @@ class CompiledFunction:
         work(*(ctypes.byref(s) for s in sizes))
         n_arg, n_res, n_iw, n_w = (max(int(s.value), 1) for s in sizes)
         self.n_in, self.n_out = n_in, n_out
+        self._work_sizes = (n_arg, n_res, n_iw, n_w)
         self._x = np.zeros(n_in)
         self._nz = np.zeros(max(len(out_rows), 1))
         self._iw = np.zeros(n_iw, dtype=np.int64)
@@ -127,6 +148,13 @@ class CompiledFunction:
         self._arg_b = (dbl * n_arg)()
         self._res_b = (dbl * n_res)()
         self._lock = threading.Lock()
+
+    def c_entry(self) -> CEntry:
+        """The C function's address and work sizes, for C code that calls it in its own loops
+        (with its own work arrays: the ones here serve :meth:`__call__` and :meth:`many`); valid
+        while this object (which keeps the library loaded) lives."""
+        address = ctypes.cast(self._fn, ctypes.c_void_p).value
+        return CEntry(int(address or 0), *self._work_sizes, self.n_in, self.n_out, self._rows.copy())
 
     def many(self, X: np.ndarray) -> np.ndarray:
         """``(n, n_out)`` outputs of the rows of ``X (n, n_in)``, in one C loop."""

@@ -77,6 +77,12 @@ class CompiledFrame:
         out = c(x) if c is not None else np.asarray(self._value(x)).ravel()
         return float(out[0]), out[1:]
 
+    @property
+    def compiled_distances(self) -> Any:
+        """``get()`` -> the generated-C ``q (nq,) -> d (P,)`` (:class:`solvers.codegen.CompiledFunction`)
+        once built, else None (the checker's compiled segment certificate calls it from C)."""
+        return self._distances_c
+
     def clearances(self, Q: np.ndarray) -> np.ndarray:
         """``(K, P)`` clearances (distance − margin) of configurations ``Q (K, nq)``."""
         Q = np.atleast_2d(Q)

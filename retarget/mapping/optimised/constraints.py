@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from solvers import segment_kernel
 from solvers.clearance import BatchClearance
 
 
@@ -190,6 +191,9 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.linalg.norm(c1 - c2, axis=-1)
 
 
+#: Levels of midpoints at most in the bisection of :meth:`CollisionChecker.segments_clearance`
+SEGMENT_DEPTH = 40
+
 #: Configurations up to which :meth:`CollisionChecker._pair_bounds` takes the compiled closed form
 COMPILED_BOUNDS_ROWS = 32
 
@@ -220,6 +224,10 @@ class CollisionChecker(BatchClearance):
             every other shape.
     """
 
+    #: take the compiled certificate when it applies (off: the NumPy bisection; benchmarks and
+    #: tests compare the two)
+    use_segment_kernel: bool = True
+
     def __init__(self, collision: Any, joint_names: tuple[str, ...], pin_model: Any, *,
                  segment_tolerance_m: float = 1e-4, reach_m: float | None = None,
                  fcl_everywhere: bool = False) -> None:
@@ -234,6 +242,11 @@ class CollisionChecker(BatchClearance):
         #: (nq,): the same for any geometry
         self.levers = levers.max(axis=0)
         self._pair_levers = levers[self.pa] + levers[self.pb]  # (P, nq)
+        #: optional compiled ``q (nq,) -> distances (P,)`` of the same closed form (an object
+        #: whose ``get()`` gives a :class:`solvers.codegen.CompiledFunction` or None, e.g. a
+        #: :class:`solvers.codegen.Lazy`): with it :meth:`segments_clearance` runs in one C call
+        self.compiled_distances: Any = None
+        self._kernel: Any = None
 
     def remember(self, Q: np.ndarray, clearances: np.ndarray) -> None:
         """Keep per-pair clearances ``(K, P)`` of ``Q`` computed elsewhere by the same closed
@@ -367,7 +380,11 @@ class CollisionChecker(BatchClearance):
         segment (capsule bounds: exact for sphere/capsule pairs, FCL values for other near pairs). Segments with a pair whose bound
         is negative are bisected (bounds at the midpoints) until certified, until a
         configuration with negative clearance is found, or until ``M_ab < tolerance_m``
-        (then the ends decide).
+        (then the ends decide). Levels are breadth-first: every open sub-segment's midpoint is
+        evaluated, the worst negative value of a level wins, and a segment stops opening once
+        one is found. Where every pair is exact and :attr:`compiled_distances` is there, the
+        bisection is one C call (:class:`solvers.segment_kernel.SegmentKernel`, the same
+        semantics), else NumPy (:meth:`_bisect`).
 
         Returns:
             ``(K-1,)`` per segment: ``+inf`` if certified clear, else the (negative)
@@ -376,13 +393,45 @@ class CollisionChecker(BatchClearance):
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         tolerance_m = self.segment_tolerance_m if tolerance_m is None else tolerance_m
         K = Q.shape[0]
-        worst = np.full(max(K - 1, 0), np.inf)
-        where = np.full(worst.shape, np.nan)
         if K < 2:
-            return worst, where
-        pair_levers = self._pair_levers
+            return np.full(0, np.inf), np.full(0, np.nan)
         refine = 0.02
-        c = self._pair_bounds(Q, refine)
+        kernel = self._segment_kernel()
+        if kernel is not None:  # the same bisection in one C call (all pairs exact: no refining)
+            # one segment: the ends' remembered clearances (the linearisation left them), the
+            # others computed in the same call and remembered
+            rows = self._cached_rows(Q) if K <= 2 else self._pair_bounds(Q, refine)
+            done = kernel(Q, rows, tolerance_m, SEGMENT_DEPTH)
+            if done is not None:
+                if K <= 2:
+                    for r, row in enumerate(rows):
+                        if row is None:
+                            self._remember(Q[r:r + 1], done.clearances[r:r + 1])
+                return done.worst, done.where
+        return self._bisect(Q, self._pair_bounds(Q, refine), tolerance_m, refine)
+
+    def _segment_kernel(self) -> Any:
+        """The compiled certificate (:class:`solvers.segment_kernel.SegmentKernel`) of
+        :attr:`compiled_distances`, or None where it does not apply: some pair's closed form is
+        not exact (the bisection refines those with FCL), no compiled function (yet), or
+        :attr:`use_segment_kernel` off."""
+        if not (self.use_segment_kernel and self.all_exact and self.compiled_distances is not None):
+            return None
+        function = self.compiled_distances.get()
+        if function is None or not segment_kernel.available():
+            return None
+        if self._kernel is None or self._kernel.distances is not function:
+            self._kernel = segment_kernel.SegmentKernel(function, self.margins, self._pair_levers)
+        return self._kernel
+
+    def _bisect(self, Q: np.ndarray, c: np.ndarray, tolerance_m: float, refine: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`segments_clearance` of ``Q (K, nq)`` from the clearance bounds ``c (K, P)`` of
+        its rows, in NumPy (the reference of the compiled certificate, and its fallback)."""
+        K = Q.shape[0]
+        worst = np.full(K - 1, np.inf)
+        where = np.full(worst.shape, np.nan)
+        pair_levers = self._pair_levers
         if K == 2:  # one segment (streaming): certified at once in the usual case
             if c.min() >= 0.0 and np.all(0.5 * (c[0] + c[1] - pair_levers @ np.abs(Q[1] - Q[0])) >= 0.0):
                 return worst, where
@@ -395,7 +444,7 @@ class CollisionChecker(BatchClearance):
             for k in np.flatnonzero(low < 0):
                 if low[k] < worst[k]:
                     worst[k], where[k] = low[k], t
-        for _depth in range(40):
+        for _depth in range(SEGMENT_DEPTH):
             M = np.abs(qb - qa) @ pair_levers.T  # (I, P)
             uncertain = (0.5 * (ca + cb - M) < 0.0) & (M >= tolerance_m)
             open_ = uncertain.any(axis=1) & (ca.min(axis=1) >= 0) & (cb.min(axis=1) >= 0)
@@ -418,5 +467,5 @@ class CollisionChecker(BatchClearance):
 
     def segment_clearance(self, qa: np.ndarray, qb: np.ndarray) -> tuple[float, float]:
         """:meth:`segments_clearance` of one segment: ``(+inf or negative clearance, fraction)``."""
-        w, t = self.segments_clearance(np.stack([np.asarray(qa, float), np.asarray(qb, float)]))
+        w, t = self.segments_clearance(np.array([qa, qb], dtype=float))  # (np.stack: 4 µs more)
         return float(w[0]), float(t[0])
