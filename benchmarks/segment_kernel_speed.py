@@ -9,6 +9,13 @@ them) through the compiled certificate (:mod:`solvers.segment_kernel`) and the N
 bisection, and prints the time per call of each and the largest difference of their
 answers. ``--numpy`` runs the trajectory mode with the NumPy bisection (the code before
 the compiled certificate), for the before/after comparison in one checkout.
+
+Measured (2 cores shared with two other workers, load ~0.8; the code before: this script run
+with ``PYTHONPATH`` on a checkout without :mod:`solvers.segment_kernel`), MSRC-12 P1_1_1_p19,
+600 frames, min of 3 runs, four alternating pairs: trajectory 104/93/92 -> 83/77/80 ms; its 51
+single-segment calls 15.7-18.9 -> 2.0-2.5 ms in all (308-370 -> 40-49 us a call inside the
+run). Replayed with the ends remembered, best of 20 per call: 2 levels (3 midpoints, 21 of
+the calls) 280 -> 22.7 us, one midpoint 175 -> 17.8 us, none 33 -> 14 us; the answers equal.
 """
 
 from __future__ import annotations
@@ -81,40 +88,42 @@ def main(argv: list[str] | None = None) -> None:
     if not calls:
         return
 
-    def replay(kernel: bool) -> tuple[float, list[tuple[float, float]]]:
+    def replay(kernel: bool) -> tuple[np.ndarray, list[tuple[float, float]]]:
+        """Per call, its best time of 20 (s), and the answers."""
         CollisionChecker.use_segment_kernel = kernel
-        best, out = np.inf, []
+        best, out = np.full(len(calls), np.inf), []
         try:
             for _ in range(20):
-                out, total = [], 0.0
-                for _t, Q, c, checker in calls:
+                out = []
+                for n, (_t, Q, c, checker) in enumerate(calls):
                     checker.remember(Q, c)  # (the cache keeps 16 configurations: just before)
                     t0 = time.perf_counter()
                     out.append(checker.segment_clearance(Q[0], Q[1]))
-                    total += time.perf_counter() - t0
-                best = min(best, total)
-            if kernel:
-                for _t, Q, c, checker in calls:
-                    checker.remember(Q, c)
-                    checker.segment_clearance(Q[0], Q[1])
-                    evaluations.append(checker._kernel.evaluations)
+                    best[n] = min(best[n], time.perf_counter() - t0)
         finally:
             CollisionChecker.use_segment_kernel = True
-        return 1e6 * best / len(calls), out
+        return best, out
 
-    evaluations: list[int] = []
-    numpy_us, numpy_out = replay(False)
-    kernel_us, kernel_out = replay(True) if built else (float("nan"), numpy_out)
+    numpy_s, numpy_out = replay(False)
+    kernel_s, kernel_out = replay(True) if built else (np.full(len(calls), np.nan), numpy_out)
     a, b = np.array(numpy_out), np.array(kernel_out)
     same_sign = bool(np.all((a[:, 0] < 0) == (b[:, 0] < 0)))
     finite = np.isfinite(a[:, 0])
     diff = float(np.max(np.abs(a[finite] - b[finite]), initial=0.0))
-    print(f"  replay of those segments (ends remembered), best of 20: NumPy {numpy_us:.1f} us/call, "
-          f"compiled {kernel_us:.1f} us/call; same verdicts {same_sign}, "
+    print(f"  replay of those segments (ends remembered), best of 20 per call, mean over calls: NumPy "
+          f"{1e6 * numpy_s.mean():.1f} us, compiled {1e6 * kernel_s.mean():.1f} us; same verdicts {same_sign}, "
           f"{int((~finite).sum())}/{len(a)} certified, largest difference {diff:.1e}")
-    if evaluations:
-        e = np.array(evaluations)
-        print(f"  midpoints per call: mean {e.mean():.1f}, median {np.median(e):.0f}, max {e.max()}")
+    if built:
+        midpoints = []
+        for _t, Q, c, checker in calls:
+            checker.remember(Q, c)
+            checker.segment_clearance(Q[0], Q[1])
+            midpoints.append(checker._kernel.evaluations)
+        m = np.array(midpoints)
+        for n in np.unique(m):
+            at = m == n
+            print(f"    {n} midpoints ({at.sum()} calls): NumPy {1e6 * numpy_s[at].mean():.1f} us, "
+                  f"compiled {1e6 * kernel_s[at].mean():.1f} us")
 
 
 if __name__ == "__main__":

@@ -107,16 +107,17 @@ def test_compiled_certificate_equals_numpy_on_random_paths(compiled_checker, ref
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), offset=st.floats(-3e-3, 3e-3), K=st.sampled_from([2, 3]))
 def test_compiled_certificate_equals_numpy_near_contact(compiled_checker, reference, model, seed, offset, K):
-    """Segments that end within a few mm (of joint travel) of a contact, and (K = 3) run on past
-    it toward another configuration: many levels of bisection, the verdict decided near zero."""
+    """Segments that end within ±0.3 % of their length of a contact (just clear or just
+    penetrating), and (K = 3) run on from there toward another configuration: many levels of
+    bisection, verdicts decided near zero."""
     rng = np.random.default_rng(seed)
     qa, qb, t_contact = _contact_segment(reference, model, rng)
     near = qa + float(np.clip(t_contact + offset, 0.0, 1.0)) * (qb - qa)
     Q = np.stack([qa, near] if K == 2 else [qa, near, rng.uniform(model.lower, model.upper)])
     got, want = _certify(compiled_checker, Q), reference.segments_clearance(Q)
     _assert_same(got, want)
-    if K == 2 and offset > 1e-4:  # the end is inside the obstacle: a violation at the end
-        assert got[0][0] < 0
+    if reference.clearance(near) < 0:  # a colliding end is a violation of both its segments
+        assert np.all(got[0] < 0)
 
 
 def test_segment_through_a_collision_has_negative_worst_inside(compiled_checker, reference, model):
