@@ -39,6 +39,12 @@ import numpy as np
 #: 18 s and 22 us, -O0 1.9 s and 34 us (gcc 12, loaded 2-core machine).
 CFLAGS: tuple[str, ...] = ("-Og", "-fPIC", "-shared", "-fno-math-errno")
 
+#: flags for small generated functions called many times each (``compiled(..., flags=...)``):
+#: the closed-form distances of QTrobot's 32 pairs (65 kB of C) compiled in ~1 s and ran in
+#: 1.8-2.7 us a call against -Og's 3.5 (gcc 12, loaded 2-core machine); no FMA contraction or
+#: other change of rounding
+SMALL_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off")
+
 #: appended to every generated source: the function over ``n`` stacked inputs in one call
 #: (``x`` rows of ``n_in``, ``y`` rows of the output's ``nnz``), without Python per row
 _BATCH_LOOP = """
@@ -226,20 +232,21 @@ def _sparsity(lib: Any, symbol: str) -> tuple[int, np.ndarray]:
     return nrow, np.array([sp[4 + i] for i in range(nnz)], dtype=np.int64)
 
 
-def compiled(function: Any, *, wait: bool = False) -> CompiledFunction | None:
+def compiled(function: Any, *, wait: bool = False, flags: tuple[str, ...] = CFLAGS) -> CompiledFunction | None:
     """``function`` (a CasADi ``Function`` of one dense column vector to one column vector)
     as compiled C, or None where that is not possible (see the module docstring).
 
     A library not in the cache yet is compiled in the background (a fresh machine's first
     run would otherwise wait ~2-8 s per function for the compiler): until it is there this
     returns None and callers use the CasADi/NumPy path, asking again on later calls (see
-    :class:`Lazy`). With ``wait`` it blocks until the library is built.
+    :class:`Lazy`). With ``wait`` it blocks until the library is built. ``flags``: the
+    compiler's (part of the cache key; :data:`CFLAGS` or :data:`SMALL_CFLAGS`).
     """
-    memo = ("function", id(function))
+    memo = ("function", id(function), flags)
     known = _MEMO.get(memo)
     if known is None or known[0] is not function:
-        known = (function, lambda: _digest(function.serialize()), lambda: function)
-    return _resolve(memo, function.name(), known, wait)
+        known = (function, lambda: _digest(function.serialize(), flags), lambda: function)
+    return _resolve(memo, function.name(), known, wait, flags)
 
 
 def compiled_by_key(name: str, key: str, build: Callable[[], Any], *, wait: bool = False
@@ -252,15 +259,16 @@ def compiled_by_key(name: str, key: str, build: Callable[[], Any], *, wait: bool
     return _resolve(memo, name, known, wait)
 
 
-def _digest(text: str) -> str:
-    return hashlib.sha256((f"{_VERSION}\0{' '.join(CFLAGS)}\0" + text).encode()).hexdigest()[:24]
+def _digest(text: str, flags: tuple[str, ...] = CFLAGS) -> str:
+    return hashlib.sha256((f"{_VERSION}\0{' '.join(flags)}\0" + text).encode()).hexdigest()[:24]
 
 
-def _resolve(memo: tuple[Any, ...], name: str, known: tuple[Any, ...], wait: bool) -> CompiledFunction | None:
+def _resolve(memo: tuple[Any, ...], name: str, known: tuple[Any, ...], wait: bool,
+             flags: tuple[str, ...] = CFLAGS) -> CompiledFunction | None:
     if not enabled():
         return None
     anchor, digest, build = known[:3]
-    result = known[3] if len(known) > 3 else _start(name, digest(), build)
+    result = known[3] if len(known) > 3 else _start(name, digest(), build, flags)
     if isinstance(result, _Build):
         result = result.result(wait)
     if len(_MEMO) > 256:
@@ -274,17 +282,17 @@ class Lazy:
     library is built, then kept: callers built while the compiler runs switch over when done."""
 
     def __init__(self, function: Any = None, *, name: str = "", key: str = "",
-                 build: Callable[[], Any] | None = None) -> None:
-        self.function, self.name, self.key, self.build = function, name, key, build
+                 build: Callable[[], Any] | None = None, flags: tuple[str, ...] = CFLAGS) -> None:
+        self.function, self.name, self.key, self.build, self.flags = function, name, key, build, flags
         self._result: CompiledFunction | None = None
         self._final = not enabled()
-        self._memo = ("function", id(function)) if function is not None else ("key", name, key)
+        self._memo = ("function", id(function), flags) if function is not None else ("key", name, key)
 
     def get(self, wait: bool = False) -> CompiledFunction | None:
         if self._final:
             return self._result
         if self.function is not None:
-            result = compiled(self.function, wait=wait)
+            result = compiled(self.function, wait=wait, flags=self.flags)
         else:
             result = compiled_by_key(self.name, self.key, self.build, wait=wait)
         entry = _MEMO.get(self._memo)
@@ -309,7 +317,8 @@ def _load(library: Path, name: str) -> CompiledFunction:
     return _LOADED[key]
 
 
-def _start(name: str, digest: str, build: Callable[[], Any]) -> "CompiledFunction | None | _Build":
+def _start(name: str, digest: str, build: Callable[[], Any], flags: tuple[str, ...] = CFLAGS
+           ) -> "CompiledFunction | None | _Build":
     """The loaded library if cached, else a :class:`_Build` compiling it, None without a compiler."""
     library = cache_dir() / f"{name}_{digest}.so"
     if library.exists():
@@ -327,7 +336,7 @@ def _start(name: str, digest: str, build: Callable[[], Any]) -> "CompiledFunctio
         raise ValueError("compiled() takes functions of one column vector to one column vector")
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
     generator.add(function)
-    return _compile(name, library, generator.dump() + _BATCH_LOOP.replace("NAME", name), CFLAGS, _load)
+    return _compile(name, library, generator.dump() + _BATCH_LOOP.replace("NAME", name), flags, _load)
 
 
 def _compile(name: str, library: Path, source: str, flags: tuple[str, ...],

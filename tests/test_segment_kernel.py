@@ -37,7 +37,7 @@ def compiled_checker(model, collision):
     from solvers import codegen, segment_kernel
 
     checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model)
-    lazy = codegen.Lazy(_distance_function(checker))
+    lazy = codegen.Lazy(_distance_function(checker), flags=codegen.SMALL_CFLAGS)  # as CompiledFrame
     function = lazy.get(wait=True)
     if function is None or not segment_kernel.wait_built():
         pytest.skip("no C compiler on this machine (the NumPy path is the only one)")

@@ -40,9 +40,11 @@ class CompiledFrame:
         self.margins = problem.checker.margins
         self._full, self._value, self._distances = functions
         # generated C (solvers.codegen) where a compiler is present: no per-call VM overhead
-        from solvers.codegen import Lazy
+        from solvers.codegen import SMALL_CFLAGS, Lazy
 
-        self._full_c, self._value_c, self._distances_c = (Lazy(f) for f in functions)
+        self._full_c, self._value_c = (Lazy(f) for f in functions[:2])
+        # the distances alone are small and called per midpoint of the segment certificate
+        self._distances_c = Lazy(functions[2], flags=SMALL_CFLAGS)
         self.n_params = n_params
         self.P = len(self.margins)
 
