@@ -170,4 +170,6 @@ def build(problem: Any, terms: Sequence[Any]) -> CompiledFrame | None:
     mkey = problem.checker.margins.tobytes()
     if mkey not in frames:
         frames[mkey] = CompiledFrame(problem, *built)
+    # the checker's segment certificate calls the same closed form from C (solvers.segment_kernel)
+    problem.checker.compiled_distances = frames[mkey].compiled_distances
     return frames[mkey]

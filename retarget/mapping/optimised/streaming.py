@@ -156,7 +156,6 @@ class StreamingSolver:
             self._compiled_for = self.p.frame_costs
             if self._compiled:
                 self.p.checker.bounds_function = self._compiled.clearances
-                self.p.checker.compiled_distances = self._compiled.compiled_distances
 
     def _step_bound(self, k: int, q_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
         """Largest per-joint change from the previous frame into frame ``k`` (rad), or None
@@ -412,8 +411,8 @@ class StreamingSolver:
         None for a kept frame, else the re-solve's; ``why`` the failed check ("" when kept).
         """
         p = self.p
-        # the compiled clearances and segment certificate serve the kept frames' checks too,
-        # not only those after the first re-solve (step() prepares them otherwise)
+        # the compiled clearances (and compiled.build's segment certificate) serve the kept
+        # frames' checks too, not only those after the first re-solve (step() prepares them)
         self.prepare()
         out: list[tuple[int, FrameReport | None, str]] = []
         first = int(np.argmax(unsafe))
