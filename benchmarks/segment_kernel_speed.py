@@ -10,12 +10,14 @@ bisection, and prints the time per call of each and the largest difference of th
 answers. ``--numpy`` runs the trajectory mode with the NumPy bisection (the code before
 the compiled certificate), for the before/after comparison in one checkout.
 
-Measured (2 cores shared with two other workers, load ~0.8; the code before: this script run
-with ``PYTHONPATH`` on a checkout without :mod:`solvers.segment_kernel`), MSRC-12 P1_1_1_p19,
-600 frames, min of 3 runs, four alternating pairs: trajectory 104/93/92 -> 83/77/80 ms; its 51
-single-segment calls 15.7-18.9 -> 2.0-2.5 ms in all (308-370 -> 40-49 us a call inside the
-run). Replayed with the ends remembered, best of 20 per call: 2 levels (3 midpoints, 21 of
-the calls) 280 -> 22.7 us, one midpoint 175 -> 17.8 us, none 33 -> 14 us; the answers equal.
+Measured (2 cores shared with two other workers, load ~0.9; the code before: this script run
+with ``PYTHONPATH`` on main at ff08af2, without :mod:`solvers.segment_kernel`), MSRC-12
+P1_1_1_p19, 600 frames, min of 3 runs, five alternating pairs: trajectory 83-90 ms (one
+outlier 128) -> 70-74 ms; its 51 single-segment calls 16-17 ms in all -> 2.0-2.3 ms (315-339
+-> 40-45 us a call inside the run, where the code is cold). Replayed with the ends remembered,
+best of 20 per call: 2 levels (3 midpoints, 21 of the calls) 280 -> 21 us, one midpoint 175 ->
+17.5 us, none 35 -> 14.5 us; the answers equal. The whole path's certificate (K = 600, its
+bounds given): NumPy bisection 2.2 ms, compiled 0.7 ms.
 """
 
 from __future__ import annotations
