@@ -128,8 +128,9 @@ class BatchClearance:
             return
         for q, row in zip(Q, lb):
             self._bounds_cache[q.tobytes()] = row
-        while len(self._bounds_cache) > _CACHE_SIZE:  # oldest first (dicts keep insertion order)
-            del self._bounds_cache[next(iter(self._bounds_cache))]
+        while len(self._bounds_cache) > _CACHE_SIZE:  # oldest first (dicts keep insertion order;
+            # pop: another thread may have dropped the same oldest entry meanwhile)
+            self._bounds_cache.pop(next(iter(self._bounds_cache)), None)
 
     def _cached_bounds(self, Q: np.ndarray) -> np.ndarray | None:
         """``(N, P)`` closed-form clearances of ``Q`` if cached: per configuration for small

@@ -247,12 +247,12 @@ class Certificate(NamedTuple):
             clearance found (m).
         where: ``(K-1,)`` the fraction of the segment where it was found (NaN if certified).
         clearances: ``(K, P)`` the clearances at the rows of ``Q`` (m), the given ones and
-            those computed here.
+            those computed here; None when none was computed here.
     """
 
     worst: np.ndarray
     where: np.ndarray
-    clearances: np.ndarray
+    clearances: np.ndarray | None
 
 
 class SegmentKernel:
@@ -327,13 +327,16 @@ class SegmentKernel:
         with self._lock:
             self._grow(K)
             self._Q[:K] = Q
+            filled = False
             if isinstance(clearances, np.ndarray):
                 self._C[:K] = clearances
                 self._fill[:K] = 0
             else:
                 for r, row in enumerate(clearances):
                     self._fill[r] = row is None
-                    if row is not None:
+                    if row is None:
+                        filled = True
+                    else:
                         self._C[r] = row
             job = self._job
             job.K, job.tolerance, job.max_depth = K, float(tolerance_m), int(max_depth)
@@ -343,4 +346,5 @@ class SegmentKernel:
             if status < 0:
                 return None
             self.evaluations = int(status)
-            return Certificate(self._worst[:K - 1].copy(), self._where[:K - 1].copy(), self._C[:K].copy())
+            return Certificate(self._worst[:K - 1].copy(), self._where[:K - 1].copy(),
+                               self._C[:K].copy() if filled else None)

@@ -379,3 +379,30 @@ def test_known_answer_levels_open_down_to_the_tolerance_and_the_depth():
                                         (1e-4, 3, 7), (1e-4, 40, 2**13 - 1)):
         out = kernel(Q, rows, tolerance, depth)
         assert np.isinf(out.worst[0]) and kernel.evaluations == 2 + midpoints, (tolerance, depth)
+
+
+def test_small_function_flags_are_their_own_library_with_the_same_numbers(compiled_checker, model):
+    """The distances compiled with SMALL_CFLAGS (as CompiledFrame compiles them) are a library
+    of their own (the flags are part of the cache key) and give the default build's numbers."""
+    from solvers import codegen
+
+    function = _distance_function(compiled_checker)
+    default = codegen.compiled(function, wait=True)
+    small = codegen.compiled(function, wait=True, flags=codegen.SMALL_CFLAGS)
+    assert default is not None and small is not None and default.library != small.library
+    X = np.random.default_rng(6).uniform(model.lower, model.upper, (200, model.nq))
+    np.testing.assert_allclose(small.many(X), default.many(X), rtol=0, atol=1e-12)
+
+
+def test_threads_share_a_kernel(compiled_checker, reference, model):
+    """Threads certifying through one checker (the studio's) get the answers of one thread."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(12)
+    paths = [np.clip(_home(model) + rng.normal(0.0, 0.6, (int(rng.integers(2, 7)), model.nq)),
+                     model.lower, model.upper) for _ in range(48)]
+    alone = [reference.segments_clearance(Q) for Q in paths]
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(compiled_checker.segments_clearance, paths))
+    for got, want in zip(together, alone):
+        _assert_same(got, want)
