@@ -1,16 +1,15 @@
 """The certificate of straight joint-space segments as one compiled call.
 
-:meth:`CollisionChecker.segments_clearance
-<retarget.mapping.optimised.constraints.CollisionChecker.segments_clearance>` certifies the
-segments between consecutive configurations by breadth-first bisection with a motion bound:
-per level, every open sub-segment is cut at its midpoint and the clearances there are
-computed. Near contact a single segment needs ~2 levels, and the NumPy version then spends
-its time in per-call overhead (a dozen small array operations and a compiled-function call
-per level), not arithmetic. :class:`SegmentKernel` does the whole certification in C: the
-bounds of each (sub-)segment, the bisection, the midpoints' clearances by calling the
-generated C of the closed-form distance function (:mod:`solvers.codegen`, CasADi's
-``int f(const double** arg, double** res, long long* iw, double* w, int mem)``) through its
-address, and the worst value and where it was found.
+The optimiser's collision checker (``segments_clearance``) certifies the segments between
+consecutive configurations by breadth-first bisection with a motion bound: per level, every
+open sub-segment is cut at its midpoint and the clearances there are computed. Near contact a
+single segment needs ~2 levels, and the NumPy version then spends its time in per-call
+overhead (a dozen small array operations and a compiled-function call per level), not
+arithmetic. :class:`SegmentKernel` does the whole certification in C: the clearances of the
+ends it is not given, the bounds of each (sub-)segment, the bisection, the midpoints'
+clearances by calling the generated C of the closed-form distance function
+(:mod:`solvers.codegen`, CasADi's ``int f(const double** arg, double** res, long long* iw,
+double* w, int mem)``) through its address, and the worst value and where it was found.
 
 Same semantics as the NumPy bisection, which stays the reference and the fallback (no
 compiler, library not built yet, ``RETARGET_CODEGEN=0``): segments are independent, so the
