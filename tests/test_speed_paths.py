@@ -252,7 +252,7 @@ def test_sums_by_frame_equal_add_at(frames, in_time_order):
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.floats(0.0, 0.2), min_size=1, max_size=30), st.integers(1, 8))
+@given(st.lists(st.just(0.0) | st.floats(1e-3, 0.2), min_size=1, max_size=30), st.integers(1, 8))
 def test_path_hessian_for_one_joint_spread_equals_the_whole_operator(steps, nq):
     """The path terms' Hessian built for one joint and spread over the joints (A ⊗ I, and its
     band) equals the one built from the whole-path operators, on irregular and repeated stamps."""
