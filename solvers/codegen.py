@@ -39,11 +39,13 @@ import numpy as np
 #: 18 s and 22 us, -O0 1.9 s and 34 us (gcc 12, loaded 2-core machine).
 CFLAGS: tuple[str, ...] = ("-Og", "-fPIC", "-shared", "-fno-math-errno")
 
-#: flags for small generated functions called many times each (``compiled(..., flags=...)``):
+#: flags for generated functions called many times per solve (``compiled(..., flags=...)``):
 #: the closed-form distances of QTrobot's 32 pairs (65 kB of C) compiled in ~1 s and ran in
-#: 1.8-2.7 us a call against -Og's 3.5 (gcc 12, loaded 2-core machine); no FMA contraction or
-#: other change of rounding
-SMALL_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off")
+#: 1.8-2.7 us a call against -Og's 3.5; the streaming linearisation over a whole path (the
+#: trajectory's warm start, one C loop) 5.5 us a frame against -Og's 7.3, compiled in ~11 s in
+#: the background (gcc 12, loaded 2-core machine; the same bits in both); no FMA contraction
+#: or other change of rounding
+HOT_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off")
 
 #: appended to every generated source: the function over ``n`` stacked inputs in one call
 #: (``x`` rows of ``n_in``, ``y`` rows of the output's ``nnz``), without Python per row
@@ -240,7 +242,7 @@ def compiled(function: Any, *, wait: bool = False, flags: tuple[str, ...] = CFLA
     run would otherwise wait ~2-8 s per function for the compiler): until it is there this
     returns None and callers use the CasADi/NumPy path, asking again on later calls (see
     :class:`Lazy`). With ``wait`` it blocks until the library is built. ``flags``: the
-    compiler's (part of the cache key; :data:`CFLAGS` or :data:`SMALL_CFLAGS`).
+    compiler's (part of the cache key; :data:`CFLAGS` or :data:`HOT_CFLAGS`).
     """
     memo = ("function", id(function), flags)
     known = _MEMO.get(memo)

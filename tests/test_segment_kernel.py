@@ -37,7 +37,7 @@ def compiled_checker(model, collision):
     from solvers import codegen, segment_kernel
 
     checker = CollisionChecker(collision, tuple(model.joint_names), model.pinocchio_model)
-    lazy = codegen.Lazy(_distance_function(checker), flags=codegen.SMALL_CFLAGS)  # as CompiledFrame
+    lazy = codegen.Lazy(_distance_function(checker), flags=codegen.HOT_CFLAGS)  # as CompiledFrame
     function = lazy.get(wait=True)
     if function is None or not segment_kernel.wait_built():
         pytest.skip("no C compiler on this machine (the NumPy path is the only one)")
@@ -382,13 +382,13 @@ def test_known_answer_levels_open_down_to_the_tolerance_and_the_depth():
 
 
 def test_small_function_flags_are_their_own_library_with_the_same_numbers(compiled_checker, model):
-    """The distances compiled with SMALL_CFLAGS (as CompiledFrame compiles them) are a library
+    """The distances compiled with HOT_CFLAGS (as CompiledFrame compiles them) are a library
     of their own (the flags are part of the cache key) and give the default build's numbers."""
     from solvers import codegen
 
     function = _distance_function(compiled_checker)
     default = codegen.compiled(function, wait=True)
-    small = codegen.compiled(function, wait=True, flags=codegen.SMALL_CFLAGS)
+    small = codegen.compiled(function, wait=True, flags=codegen.HOT_CFLAGS)
     assert default is not None and small is not None and default.library != small.library
     X = np.random.default_rng(6).uniform(model.lower, model.upper, (200, model.nq))
     np.testing.assert_allclose(small.many(X), default.many(X), rtol=0, atol=1e-12)

@@ -40,11 +40,11 @@ class CompiledFrame:
         self.margins = problem.checker.margins
         self._full, self._value, self._distances = functions
         # generated C (solvers.codegen) where a compiler is present: no per-call VM overhead
-        from solvers.codegen import SMALL_CFLAGS, Lazy
+        from solvers.codegen import HOT_CFLAGS, Lazy
 
-        self._full_c, self._value_c = (Lazy(f) for f in functions[:2])
-        # the distances alone are small and called per midpoint of the segment certificate
-        self._distances_c = Lazy(functions[2], flags=SMALL_CFLAGS)
+        # called per SQP iteration of every streaming frame, per frame of every warm-start pass
+        # and per midpoint of the segment certificate: optimised code (solvers.codegen.HOT_CFLAGS)
+        self._full_c, self._value_c, self._distances_c = (Lazy(f, flags=HOT_CFLAGS) for f in functions)
         self.n_params = n_params
         self.P = len(self.margins)
 
