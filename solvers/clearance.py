@@ -128,8 +128,9 @@ class BatchClearance:
             return
         for q, row in zip(Q, lb):
             self._bounds_cache[q.tobytes()] = row
-        while len(self._bounds_cache) > _CACHE_SIZE:  # oldest first (dicts keep insertion order)
-            del self._bounds_cache[next(iter(self._bounds_cache))]
+        while len(self._bounds_cache) > _CACHE_SIZE:  # oldest first (dicts keep insertion order;
+            # pop: another thread may have dropped the same oldest entry meanwhile)
+            self._bounds_cache.pop(next(iter(self._bounds_cache)), None)
 
     def _cached_bounds(self, Q: np.ndarray) -> np.ndarray | None:
         """``(N, P)`` closed-form clearances of ``Q`` if cached: per configuration for small
@@ -139,8 +140,13 @@ class BatchClearance:
         if Q.shape[0] > 2:
             last = self._path_bounds
             return last[1].copy() if last is not None and last[0] == Q.tobytes() else None
-        rows = [self._bounds_cache.get(q.tobytes()) for q in Q]
-        return None if any(r is None for r in rows) else np.stack(rows)
+        rows = self._cached_rows(Q)
+        return None if any(r is None for r in rows) else np.array(rows)
+
+    def _cached_rows(self, Q: np.ndarray) -> list[np.ndarray | None]:
+        """Per configuration of ``Q`` (a few rows), its remembered ``(P,)`` closed-form
+        clearances or None (see :meth:`_remember`)."""
+        return [self._bounds_cache.get(q.tobytes()) for q in Q]
 
     # ------------------------------------------------------------ geometry poses
     def _poses(self, Q: np.ndarray, kin: Any = None):

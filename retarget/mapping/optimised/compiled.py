@@ -40,9 +40,11 @@ class CompiledFrame:
         self.margins = problem.checker.margins
         self._full, self._value, self._distances = functions
         # generated C (solvers.codegen) where a compiler is present: no per-call VM overhead
-        from solvers.codegen import Lazy
+        from solvers.codegen import HOT_CFLAGS, Lazy
 
-        self._full_c, self._value_c, self._distances_c = (Lazy(f) for f in functions)
+        # called per SQP iteration of every streaming frame, per frame of every warm-start pass
+        # and per midpoint of the segment certificate: optimised code (solvers.codegen.HOT_CFLAGS)
+        self._full_c, self._value_c, self._distances_c = (Lazy(f, flags=HOT_CFLAGS) for f in functions)
         self.n_params = n_params
         self.P = len(self.margins)
 
@@ -108,6 +110,12 @@ class CompiledFrame:
         out = c(x) if c is not None else np.asarray(self._value(x)).ravel()
         return float(out[0]), out[1:]
 
+    @property
+    def compiled_distances(self) -> Any:
+        """``get()`` -> the generated-C ``q (nq,) -> d (P,)`` (:class:`solvers.codegen.CompiledFunction`)
+        once built, else None (the checker's compiled segment certificate calls it from C)."""
+        return self._distances_c
+
     def clearances(self, Q: np.ndarray) -> np.ndarray:
         """``(K, P)`` clearances (distance − margin) of configurations ``Q (K, nq)``."""
         Q = np.atleast_2d(Q)
@@ -162,4 +170,6 @@ def build(problem: Any, terms: Sequence[Any]) -> CompiledFrame | None:
     mkey = problem.checker.margins.tobytes()
     if mkey not in frames:
         frames[mkey] = CompiledFrame(problem, *built)
+    # the checker's segment certificate calls the same closed form from C (solvers.segment_kernel)
+    problem.checker.compiled_distances = frames[mkey].compiled_distances
     return frames[mkey]

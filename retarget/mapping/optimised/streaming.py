@@ -411,6 +411,9 @@ class StreamingSolver:
         None for a kept frame, else the re-solve's; ``why`` the failed check ("" when kept).
         """
         p = self.p
+        # the compiled clearances (and compiled.build's segment certificate) serve the kept
+        # frames' checks too, not only those after the first re-solve (step() prepares them)
+        self.prepare()
         out: list[tuple[int, FrameReport | None, str]] = []
         first = int(np.argmax(unsafe))
         self.q_previous = Q[first - 1].copy() if first > 0 else None
