@@ -195,23 +195,21 @@ class TrajectorySolver:
         p = self.p
         N, nq = Q.shape
         n_var = N * nq
-        if getattr(self, "_band_cols", None) is None or self._band_cols[0] != N:
-            frames = np.arange(N)
-            self._band_cols = (N, {u: (frames[:, None] * nq + np.arange(nq - u)[None]).ravel() for u in range(nq)})
-        cols = self._band_cols[1]
         ab = self.ab_path.copy()
-        for u in range(nq):  # the frame blocks' lower diagonals
-            i = np.arange(nq - u)
-            ab[u, cols[u]] += H[:, i + u, i].ravel()
+        for u in range(nq):  # the frame blocks' lower diagonals: row u holds H_k[i + u, i] at column k·nq + i
+            ab[u].reshape(N, nq)[:, : nq - u] += np.diagonal(H, -u, axis1=1, axis2=2)
         ab[0] += lam
+        if getattr(self, "_flat_limits", None) is None or self._flat_limits[0].size != n_var:
+            self._flat_limits = (np.tile(p.lower, N) + 1e-9, np.tile(p.upper, N) - 1e-9)
         q_flat = Q.ravel()
-        held = (((q_flat <= np.tile(p.lower, N) + 1e-9) & (g > 0))
-                | ((q_flat >= np.tile(p.upper, N) - 1e-9) & (g < 0)))
+        held = ((q_flat <= self._flat_limits[0]) & (g > 0)) | ((q_flat >= self._flat_limits[1]) & (g < 0))
         rhs = -g
         if held.any():
+            # a held joint's rows and columns leave the system: entry (c + u, c) of band row u
+            # stays only where both c and c + u are free (entries past the end are unused)
             free = (~held).astype(float)
-            for u in range(1, min(self.bandwidth, n_var - 1) + 1):  # short paths: fewer diagonals
-                ab[u, : n_var - u] *= free[: n_var - u] * free[u:]
+            padded = np.concatenate([free, np.zeros(self.bandwidth)])
+            ab[1:] *= free[None, :] * np.lib.stride_tricks.sliding_window_view(padded, n_var)[1: self.bandwidth + 1]
             ab[0, held] = 1.0
             rhs = np.where(held, 0.0, rhs)
         try:
