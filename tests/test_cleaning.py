@@ -478,3 +478,27 @@ def test_two_glitches_at_the_first_frames_are_blamed_on_their_joint(joint):
         pos[f, J(joint)] += 0.4 * d / np.linalg.norm(d)
     out = clean(demo.replace(positions=pos))
     assert {(r.frame, r.joint) for r in out.repairs if r.reason == "jump"} == {(0, joint), (2, joint)}
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 9), st.integers(1, 7), st.integers(0, 3), st.floats(0.0, 1.0), st.integers(0, 2 ** 31))
+def test_vectorised_nanmedians_equal_numpys_bit_for_bit(rows, width, extra, nan_fraction, seed):
+    """The jump detector's medians (over the last axis, and over the first) give
+    ``np.nanmedian``'s values exactly: odd and even counts, NaN anywhere, all-NaN rows, ties;
+    and the NaN-free shortcut the same as the general path."""
+    import warnings
+
+    from retarget.skeleton.jumps import _nanmedian_first, _nanmedian_last
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(rows, extra + 1, width))
+    a[rng.random(a.shape) < 0.3] = 0.5  # ties
+    a[rng.random(a.shape) < nan_fraction] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # numpy warns on all-NaN slices
+        want_last = np.nanmedian(a, axis=-1)
+        want_first = np.nanmedian(a, axis=0)
+    np.testing.assert_array_equal(_nanmedian_last(a), want_last)
+    np.testing.assert_array_equal(_nanmedian_first(a), want_first)
+    full = np.nan_to_num(a)
+    np.testing.assert_array_equal(_nanmedian_last(full), np.median(full, axis=-1))

@@ -8,7 +8,6 @@ finds both with robust statistics (medians, not means) on the kinematic tree
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -58,12 +57,22 @@ def parent_index(names: Sequence[str]) -> list[int]:
 
 
 def _nanmedian_last(a: np.ndarray) -> np.ndarray:
-    """Median over the last axis ignoring NaN (NaN where all are NaN); faster than np.nanmedian."""
+    """Median over the last axis ignoring NaN (NaN where all are NaN): the values of
+    ``np.nanmedian(a, axis=-1)`` bit for bit, without its per-row Python loop."""
     srt = np.sort(a, axis=-1)  # NaN sort last
     k = np.sum(~np.isnan(a), axis=-1)
+    W = a.shape[-1]
+    if W and k.size and int(k.min()) == W:  # no NaN anywhere (the usual case): the middle by slicing
+        return 0.5 * (srt[..., (W - 1) // 2] + srt[..., W // 2])
     lo = np.take_along_axis(srt, np.maximum((k - 1) // 2, 0)[..., None], axis=-1)[..., 0]
     hi = np.take_along_axis(srt, np.maximum(k // 2, 0)[..., None], axis=-1)[..., 0]
     return np.where(k > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _nanmedian_first(a: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(a, axis=0)``, bit for bit (see :func:`_nanmedian_last`), without a warning
+    for all-NaN columns (they give NaN)."""
+    return _nanmedian_last(np.moveaxis(a, 0, -1))
 
 
 def _windows(x: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
@@ -175,18 +184,14 @@ def detect_jumps(positions: np.ndarray, times: np.ndarray, names: Sequence[str],
     for j, p in enumerate(parents):
         if p >= 0:
             bone[:, j] = np.linalg.norm(x[:, j] - x[:, p], axis=-1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        bone_median = np.nanmedian(bone, axis=0)
+    bone_median = _nanmedian_first(bone)
     limb = np.where(np.isfinite(bone_median), bone_median, 0.0)
 
     # Hampel on positions, around the robust local linear trend (so that real motion,
     # also at the first and last frames where the window is one-sided, does not lag).
     ref = _rolling_trend(x, half)
     dev = np.linalg.norm(x - ref, axis=-1)  # NaN where not good
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        mad = 1.4826 * np.nanmedian(np.abs(dev - np.nanmedian(dev, axis=0)), axis=0)
+    mad = 1.4826 * _nanmedian_first(np.abs(dev - _nanmedian_first(dev)))
     floor = np.maximum(options.jump_min_m, options.jump_limb_fraction * limb)
     # A median filter lags real fast motion by up to ~half a window of travel, so the
     # allowance grows with the typical (median) per-frame travel of the joint and its
