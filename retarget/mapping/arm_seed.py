@@ -89,15 +89,20 @@ def link_turn_rad(upper: np.ndarray, fore: np.ndarray, previous: tuple[np.ndarra
     and the forearm's, from unit directions ``(N, 3)`` (NaN where unknown: turn 0); entry 0
     from ``previous`` (the directions before frame 0) or 0."""
     links = np.stack([np.asarray(upper, dtype=float), np.asarray(fore, dtype=float)])  # (2, N, 3)
-    N = links.shape[1]
-    cosine = np.empty((2, N))  # of each link's turn into each frame
+    turn = _link_turns(links, None if previous is None else np.asarray(previous, dtype=float).reshape(2, 3))
+    return np.maximum(turn[0], turn[1])
+
+
+def _link_turns(links: np.ndarray, first: np.ndarray | None) -> np.ndarray:
+    """``(L, N)`` angle (rad) each of ``L`` links (unit directions ``(L, N, 3)``, NaN unknown:
+    turn 0) turns into each frame, the first from ``first`` (``(L, 3)``; None or NaN rows: 0)."""
+    L, N = links.shape[:2]
+    cosine = np.empty((L, N))
     cosine[:, 1:] = np.einsum("kij,kij->ki", links[:, :-1], links[:, 1:])
     if N:
-        first = np.full((2, 3), np.nan) if previous is None else np.asarray(previous, dtype=float).reshape(2, 3)
-        cosine[:, 0] = np.einsum("kj,kj->k", first, links[:, 0])
+        cosine[:, 0] = np.nan if first is None else np.einsum("kj,kj->k", first, links[:, 0])
     cosine[np.isnan(cosine)] = 1.0  # unknown on either side: turn 0 (= arccos 1), no NaN reaches clip
-    turn = np.arccos(np.clip(cosine, -1.0, 1.0, out=cosine), out=cosine)
-    return np.maximum(turn[0], turn[1])
+    return np.arccos(np.clip(cosine, -1.0, 1.0, out=cosine), out=cosine)
 
 
 def _zero_nan(x: Any) -> np.ndarray:
@@ -111,7 +116,8 @@ def _zero_nan(x: Any) -> np.ndarray:
 def arm_step_bounds(turn_rad: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
     """Largest step (rad) of an arm joint into each frame: :data:`LINK_TURN_STEP_FACTOR` × the
     performer's link turn (:func:`link_turn_rad`), at least :data:`MIN_ARM_STEP_RAD`, at most
-    :func:`max_pitch_step_rad` of the frame interval ``dt_s`` (same shape)."""
+    :func:`max_pitch_step_rad` of the frame interval ``dt_s`` (same shape, or broadcast:
+    ``(arms, N)`` turns of ``(N,)`` intervals)."""
     cap = max_pitch_steps_rad(dt_s)
     return np.minimum(np.maximum(LINK_TURN_STEP_FACTOR * np.asarray(turn_rad, dtype=float), MIN_ARM_STEP_RAD), cap)
 
@@ -135,11 +141,14 @@ def continuity_bounds(demo: Any, model: Any, directions: tuple[np.ndarray, np.nd
         dirs = directions[0][:, :len(ARM_LINKS)]
     else:
         dirs, _ = human_directions(demo.replace(valid=np.ones_like(demo.valid, dtype=bool)), ARM_LINKS)
-    dt = np.diff(np.asarray(demo.times, dtype=float), prepend=np.nan)
+    times = np.asarray(demo.times, dtype=float)
+    dt = np.empty(times.size)  # (np.diff's subtraction; the first unused)
+    dt[0], dt[1:] = np.nan, times[1:] - times[:-1]
+    turn = _link_turns(np.ascontiguousarray(dirs[:, :4].transpose(1, 0, 2)), None)  # (4 links, N)
+    b = arm_step_bounds(np.maximum(turn[0::2], turn[1::2]), dt)  # (right, left)
     for k, side in enumerate(("right", "left")):
-        b = arm_step_bounds(link_turn_rad(dirs[:, 2 * k], dirs[:, 2 * k + 1]), dt)
         for j in ARM_JOINTS[side]:
-            out[:, names.index(j)] = b
+            out[:, names.index(j)] = b[k]
     return out
 
 
@@ -599,16 +608,24 @@ def _best_arms(grids: list[_ArmGrid], targets: list[tuple], times: np.ndarray, c
         dt = np.empty(N)  # the frame intervals (np.diff's subtraction), the first from the previous frame
         dt[1:] = times[1:] - times[:-1]
         dt[0] = previous_dt_s
-        bounds = [arm_step_bounds(link_turn_rad(np.asarray(t[0], dtype=float), np.asarray(t[1], dtype=float),
-                                                None if prev_t is None else prev_t), dt)
-                  for t, prev_t in zip(targets, previous_targets or [None] * len(targets))]
+        # every arm's link turns at once: (arms, N) step bounds, one row per arm
+        links = np.stack([np.asarray(t[j], dtype=float) for t in targets for j in (0, 1)])
+        first = None
+        if previous_targets is not None and any(p is not None for p in previous_targets):
+            first = np.full((links.shape[0], 3), np.nan)
+            for i, prev_t in enumerate(previous_targets):
+                if prev_t is not None:
+                    first[2 * i:2 * i + 2] = np.asarray(prev_t, dtype=float).reshape(2, 3)
+        turn = _link_turns(links, first)
+        all_bounds = arm_step_bounds(np.maximum(turn[0::2], turn[1::2]), dt)
+        bounds = list(all_bounds)
         same = all(g.axes_key == grids[0].axes_key for g in grids)
         groups = [list(range(len(grids)))] if same else [[i] for i in range(len(grids))]
         for group in groups:
             g0 = grids[group[0]]
             starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.pitch - previous[i][0])))
                       for i in group]
-            steps = np.stack([bounds[i] for i in group])
+            steps = all_bounds if len(group) == len(grids) else all_bounds[group]
             p_idx = _viterbi(np.stack([scores[i].row_min for i in group]), g0.pitch, steps, starts)
             starts = [None if previous[i] is None else int(np.argmin(np.abs(g0.roll - previous[i][1])))
                       for i in group]
