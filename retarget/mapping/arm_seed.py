@@ -752,12 +752,15 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
     q_free, u_free, f_free = q, u, f
     for _round in range(8):  # each round lowers the bounds of the needless steps it finds
         q, moved = _clamp_steps(q_free, bounds, previous)
-        u, f = u_free.copy(), f_free.copy()
+        u, f = u_free, f_free
         if moved.any():
+            u, f = u_free.copy(), f_free.copy()
             u[moved], f[moved] = g.directions(q[moved])
         step = np.zeros(N)
         d = np.abs(q[1:] - q[:-1])  # each joint's step; the largest of the three (np.max's value)
         np.maximum(np.maximum(d[:, 0], d[:, 1], out=step[1:]), d[:, 2], out=step[1:])
+        if not np.any(step > NEEDLESS_GUARD_RAD):  # no step large enough to be needless
+            break
         bad = robot_needless(step, link_turn_rad(u, f))
         bad[0] = False
         if not bad.any() or np.all(bounds[bad] <= MIN_ARM_STEP_RAD):
