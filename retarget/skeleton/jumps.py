@@ -59,13 +59,18 @@ def parent_index(names: Sequence[str]) -> list[int]:
 def _nanmedian_last(a: np.ndarray) -> np.ndarray:
     """Median over the last axis ignoring NaN (NaN where all are NaN): the values of
     ``np.nanmedian(a, axis=-1)`` bit for bit, without its per-row Python loop."""
+    W = a.shape[-1]
+    if W == 0:
+        return np.full(a.shape[:-1], np.nan)
     srt = np.sort(a, axis=-1)  # NaN sort last
     k = np.sum(~np.isnan(a), axis=-1)
-    W = a.shape[-1]
-    if W and k.size and int(k.min()) == W:  # no NaN anywhere (the usual case): the middle by slicing
-        return 0.5 * (srt[..., (W - 1) // 2] + srt[..., W // 2])
-    lo = np.take_along_axis(srt, np.maximum((k - 1) // 2, 0)[..., None], axis=-1)[..., 0]
-    hi = np.take_along_axis(srt, np.maximum(k // 2, 0)[..., None], axis=-1)[..., 0]
+    # rows without NaN (most): the middle by slicing; the others by their own count
+    lo, hi = srt[..., (W - 1) // 2].copy(), srt[..., W // 2].copy()
+    short = k < W
+    if short.any():
+        rows, kk = srt[short], k[short]
+        lo[short] = np.take_along_axis(rows, np.maximum((kk - 1) // 2, 0)[:, None], axis=-1)[:, 0]
+        hi[short] = np.take_along_axis(rows, np.maximum(kk // 2, 0)[:, None], axis=-1)[:, 0]
     return np.where(k > 0, 0.5 * (lo + hi), np.nan)
 
 
@@ -96,9 +101,20 @@ def _windows(x: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
     return win, offsets
 
 
+def _window_starts(n: int, half: int) -> np.ndarray | None:
+    """First sample of each row's window (see :func:`_windows`), or None when the recording is
+    shorter than a window (then every row has its own padded window)."""
+    W = 2 * half + 1
+    return None if n < W else np.clip(np.arange(n) - half, 0, n - W)
+
+
 def _rolling_nanmedian(x: np.ndarray, half: int) -> np.ndarray:
     """Rolling median along axis 0, ignoring NaN (windows of :func:`_windows`)."""
-    return _nanmedian_last(_windows(x, half)[0])
+    start = _window_starts(x.shape[0], half)
+    if start is None:
+        return _nanmedian_last(_windows(x, half)[0])
+    # each distinct window once (rows near the ends share theirs)
+    return _nanmedian_last(np.lib.stride_tricks.sliding_window_view(x, 2 * half + 1, axis=0))[start]
 
 
 def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
@@ -110,11 +126,17 @@ def _rolling_trend(x: np.ndarray, half: int) -> np.ndarray:
     """
     n = x.shape[0]
     win, offsets = _windows(x, half)
-    steps = np.diff(win, axis=-1)
-    v = _nanmedian_last(steps)
+    start = _window_starts(n, half)
+    if start is None:
+        v = _nanmedian_last(np.diff(win, axis=-1))
+    else:  # a window's steps are a window of the steps: each distinct window's median once
+        steps = np.lib.stride_tricks.sliding_window_view(np.diff(x, axis=0), 2 * half, axis=0)
+        v = _nanmedian_last(steps)[start]
     v = np.where(np.isfinite(v), v, 0.0)
     shape = (n,) + (1,) * (win.ndim - 2) + (offsets.shape[1],)
-    ref = _nanmedian_last(win - v[..., None] * offsets.reshape(shape))
+    moved = np.array(win, copy=True) if start is None else win  # (_windows copied the shifted rows)
+    moved -= v[..., None] * offsets.reshape(shape)
+    ref = _nanmedian_last(moved)
     assert ref.shape[0] == n
     return ref
 
