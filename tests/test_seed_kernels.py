@@ -333,6 +333,18 @@ def test_head_offset_median_equals_numpys(seed, n, ties):
     np.testing.assert_array_equal(_median_rows(x), np.median(x, axis=0))
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), shape=st.sampled_from([(0, 3), (1, 3), (40, 3), (9, 4, 3), (12, 2)]))
+def test_row_norms_equal_numpys_norm(seed, shape):
+    from retarget.mapping.links import row_norms
+
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=shape) * 10.0 ** rng.integers(-9, 9, shape)
+    if v.size:
+        v.flat[rng.integers(0, v.size)] = rng.choice([np.nan, np.inf, 0.0])
+    np.testing.assert_array_equal(row_norms(v), np.linalg.norm(v, axis=-1))
+
+
 def test_max_pitch_steps_of_many_intervals_equal_the_scalar_rule():
     from retarget.mapping import arm_seed
 

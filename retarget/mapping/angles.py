@@ -135,7 +135,9 @@ class HumanAngles:
 
 def _unit_links(v: np.ndarray, demo: Demonstration, joint: str) -> tuple[np.ndarray, np.ndarray]:
     """Row-normalised links and their lengths; raise on the first degenerate one."""
-    n = np.linalg.norm(v, axis=-1)
+    from retarget.mapping.links import row_norms
+
+    n = row_norms(v)
     bad = ~np.isfinite(n) | (n < MIN_LINK_M)
     if bad.any():
         f = int(np.argmax(bad))

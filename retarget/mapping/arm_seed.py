@@ -326,12 +326,16 @@ class _ArmGrid:
 
     def directions(self, arm_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit upper-arm and forearm directions ``(n, 3)`` of arm poses ``(n, 3)``."""
+        from retarget.mapping.links import row_norms
+
         out_u, out_f = [], []
         for start in range(0, arm_q.shape[0], 1024):
             p = self.kin.compute(self.full(arm_q[start:start + 1024])).positions
             u, f = p[:, 1] - p[:, 0], p[:, 2] - p[:, 1]
-            out_u.append(u / np.linalg.norm(u, axis=1, keepdims=True))
-            out_f.append(f / np.linalg.norm(f, axis=1, keepdims=True))
+            out_u.append(u / row_norms(u)[:, None])
+            out_f.append(f / row_norms(f)[:, None])
+        if len(out_u) == 1:
+            return out_u[0], out_f[0]
         return np.concatenate(out_u), np.concatenate(out_f)
 
 

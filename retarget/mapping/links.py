@@ -136,7 +136,7 @@ def human_directions(
     sagittal = [links[k].sagittal for k in present]
     if any(sagittal):  # (the others times 1: unchanged)
         v = v * np.where(np.array(sagittal)[:, None], SAGITTAL, 1.0)
-    n = np.linalg.norm(v, axis=-1)
+    n = row_norms(v)
     ok = demo.valid[:, start] & demo.valid[:, end] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=-1)
     found = dirs if len(present) == len(links) else np.full((N, len(present), 3), np.nan)
     found[ok] = v[ok] / n[ok][:, None]
@@ -144,6 +144,12 @@ def human_directions(
         dirs[:, present] = found
     valid[:, present] = ok
     return dirs, valid
+
+
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """Euclidean length along the last axis: ``np.linalg.norm(v, axis=-1)``'s own operations
+    (``sqrt`` of the sum of squares) without its argument handling (~5 us a call)."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1))
 
 
 def _first_joint(demo: Demonstration, names: Sequence[str]) -> int | None:
