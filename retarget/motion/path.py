@@ -379,6 +379,11 @@ def write_atomic(path: Path, text: str | Iterable[str], *, exclusive: bool = Fal
 
 def jsonable(x: Any) -> Any:
     """Convert numpy scalars/arrays and NaN/inf inside nested containers for JSON."""
+    kind = type(x)
+    if kind is str or kind is int or kind is bool or x is None:  # most leaves (diagnostics per frame)
+        return x
+    if kind is float:
+        return x if math.isfinite(x) else None
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
