@@ -399,7 +399,9 @@ class BatchKinematics:
         """
         k = self.frame_names.index(frame)
         _fid, parent, Rf, tf, ancestors = self._frames[k]
-        offsets = {jid: float(np.linalg.norm(tp)) for jid, _par, _R, tp, _ax in self._joints}
+        offsets = self.__dict__.get("_joint_offsets")
+        if offsets is None:  # each joint's offset from its parent (m), once per kinematics
+            offsets = self._joint_offsets = {jid: float(np.linalg.norm(tp)) for jid, _par, _R, tp, _ax in self._joints}
         tail = float(np.linalg.norm(tf + Rf @ np.asarray(local_point, dtype=float))) + radius
         out = np.zeros(self.nq)
         between = 0.0

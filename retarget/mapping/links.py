@@ -132,15 +132,18 @@ def human_directions(
         return dirs, valid
     # every present link at once (the same operations per frame and link as one at a time)
     start, end = [ends[k][0] for k in present], [ends[k][1] for k in present]
-    v = demo.positions[:, end] - demo.positions[:, start]  # (N, L', 3)
+    v = np.take(demo.positions, end, axis=1) - np.take(demo.positions, start, axis=1)  # (N, L', 3)
     sagittal = [links[k].sagittal for k in present]
     if any(sagittal):  # (the others times 1: unchanged)
         v = v * np.where(np.array(sagittal)[:, None], SAGITTAL, 1.0)
     n = row_norms(v)
-    ok = demo.valid[:, start] & demo.valid[:, end] & (n > MIN_SEGMENT_M) & np.all(np.isfinite(v), axis=-1)
-    found = dirs if len(present) == len(links) else np.full((N, len(present), 3), np.nan)
-    found[ok] = v[ok] / n[ok][:, None]
-    if found is not dirs:
+    ok = (np.take(demo.valid, start, axis=1) & np.take(demo.valid, end, axis=1) & (n > MIN_SEGMENT_M)
+          & np.isfinite(v[..., 0]) & np.isfinite(v[..., 1]) & np.isfinite(v[..., 2]))
+    # the kept segments divided by their lengths (the others by 1, then NaN: no warnings)
+    found = np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], np.nan)
+    if len(present) == len(links):
+        dirs = found
+    else:
         dirs[:, present] = found
     valid[:, present] = ok
     return dirs, valid

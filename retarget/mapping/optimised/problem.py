@@ -270,7 +270,7 @@ class Problem:
         # one kinematics pass serves the costs and the collision rows
         frames = tuple(dict.fromkeys(robot_frames() + tuple(f for t in self.frame_costs for f in t.frames)
                                      + self.checker.links))
-        self.kin = BatchKinematics(model.pinocchio_model, model.joint_names, frames)
+        self.kin = _shared_kinematics(model, frames)
         self.path_costs: list[Any] = []
         if weights.velocity > 0:
             self.path_costs.append(VelocityCost(weights.velocity))
@@ -359,6 +359,18 @@ class Problem:
                 cost += ct
         H += self.weights.damping * np.eye(self.nq)
         return H, g, cost
+
+
+def _shared_kinematics(model: Any, frames: tuple[str, ...]) -> BatchKinematics:
+    """The :class:`BatchKinematics` of ``model`` at ``frames``, kept with the model where it keeps
+    derived values (:mod:`solvers.derived`): every problem of one model and frame set shares it
+    (~0.2 ms to build from the Pinocchio model, once per run before)."""
+    def build() -> BatchKinematics:
+        return BatchKinematics(model.pinocchio_model, model.joint_names, frames)
+
+    if not hasattr(model, "derived"):
+        return build()
+    return model.derived(("problem_kinematics", tuple(model.joint_names), frames), build)
 
 
 def robot_parts(robot: Any, model: Any = None, collision: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
