@@ -345,6 +345,63 @@ def test_row_norms_equal_numpys_norm(seed, shape):
     np.testing.assert_array_equal(row_norms(v), np.linalg.norm(v, axis=-1))
 
 
+def _bounded_steps_reference(g, q, u, f, bounds, previous):
+    """arm_seed._bounded_steps as first written (every round's robot link turn in full)."""
+    from retarget.mapping import arm_seed as S
+
+    N = q.shape[0]
+    bounds = bounds.copy()
+    q_free, u_free, f_free = q, u, f
+    for _round in range(8):
+        q, moved = S._clamp_steps(q_free, bounds, previous)
+        u, f = u_free.copy(), f_free.copy()
+        if moved.any():
+            u[moved], f[moved] = g.directions(q[moved])
+        step = np.zeros(N)
+        step[1:] = np.max(np.abs(np.diff(q, axis=0)), axis=1)
+        bad = S.robot_needless(step, _link_turn_reference(u, f))
+        bad[0] = False
+        if not bad.any() or np.all(bounds[bad] <= S.MIN_ARM_STEP_RAD):
+            break
+        bounds[bad] = np.minimum(bounds[bad], S.MIN_ARM_STEP_RAD)
+    return q, u, f
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_bounded_steps_equal_the_first_form(robot, seed):
+    """The needless-step rounds with the link turn taken only where a step passes the guard:
+    the same poses and directions as computing it everywhere, on paths that spin the shoulder
+    pitch with the arm near the shoulder line (needless steps, several rounds) and clamp."""
+    from retarget.mapping import arm_seed as S
+
+    rng = np.random.default_rng(seed)
+    g = S.arm_grid(robot.model, "right")
+    n = 40
+    q = np.column_stack([np.cumsum(rng.choice([0.0, 0.0, 0.45, -0.45], n)), np.zeros(n),  # roll 0: the shoulder line
+                         np.full(n, g.upper[2] - 0.02)]) + rng.normal(0.0, 0.01, (n, 3))
+    q = np.clip(q, g.lower, g.upper)
+    u, f = g.directions(q)
+    bounds = rng.choice([0.2, 0.6], n)
+    previous = None if seed % 2 else q[0] + 0.3
+    flagged = []
+    original = S.robot_needless
+
+    def spy(step, turn):
+        out = original(step, turn)
+        flagged.append(int(out[1:].sum()))
+        return out
+
+    want = _bounded_steps_reference(g, q, u, f, bounds, previous)
+    try:
+        S.robot_needless = spy
+        got = S._bounded_steps(g, q, u, f, bounds, previous)
+    finally:
+        S.robot_needless = original
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+    assert sum(flagged) > 0  # needless steps were found and bounded
+
+
 def test_max_pitch_steps_of_many_intervals_equal_the_scalar_rule():
     from retarget.mapping import arm_seed
 

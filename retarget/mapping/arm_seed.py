@@ -101,6 +101,16 @@ def _link_turns(links: np.ndarray, first: np.ndarray | None) -> np.ndarray:
     cosine[:, 1:] = np.einsum("kij,kij->ki", links[:, :-1], links[:, 1:])
     if N:
         cosine[:, 0] = np.nan if first is None else np.einsum("kj,kj->k", first, links[:, 0])
+    return _turn_of_cosines(cosine)
+
+
+def _link_turns_between(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """``(L, n)`` angle (rad) between the unit directions ``before`` and ``after`` (``(L, n, 3)``;
+    NaN unknown: 0), as :func:`_link_turns` takes it between consecutive frames."""
+    return _turn_of_cosines(np.einsum("kij,kij->ki", before, after))
+
+
+def _turn_of_cosines(cosine: np.ndarray) -> np.ndarray:
     cosine[np.isnan(cosine)] = 1.0  # unknown on either side: turn 0 (= arccos 1), no NaN reaches clip
     return np.arccos(np.clip(cosine, -1.0, 1.0, out=cosine), out=cosine)
 
@@ -667,7 +677,16 @@ def _arm_optima(grids: list[_ArmGrid], cells: list[np.ndarray], global_cells: li
     arms = [slice(k * N, (k + 1) * N) for k in range(K)]
     tu, tf, wu, wf = (joined([w[j] for w in weighted]) for j in range(4))
     cell = joined(cells)
-    elbow, cosines, (A, B) = _cells_elbow(stacked, stacked.rows(cells), tu, tf, g0.elbow_range)
+    # the chosen cells' elbows and cosines, and after them the global cells' cosines where those
+    # differ (only reported: the grid cell, its best elbow): one pass over both
+    other = np.flatnonzero(cell != joined(global_cells))
+    rows, tu_x, tf_x = stacked.rows(cells), tu, tf
+    if other.size:
+        rows = np.concatenate([rows, stacked.rows(global_cells)[other]])
+        tu_x, tf_x = np.concatenate([tu, tu[other]]), np.concatenate([tf, tf[other]])
+    elbow, (cu, cf), (A, B) = _cells_elbow(stacked, rows, tu_x, tf_x, g0.elbow_range)
+    M = K * N
+    elbow, A, B = elbow[:M], A[:M], B[:M]
     if continuous and N > 0:
         observed = np.hypot(A, B) >= ELBOW_FLAT
         for k, g in enumerate(grids):
@@ -685,13 +704,11 @@ def _arm_optima(grids: list[_ArmGrid], cells: list[np.ndarray], global_cells: li
             qk, uk, fk = _bounded_steps(g, qk, uk, fk, np.asarray(bounds[k], dtype=float), previous[k])
         q[a], u[a], f[a] = qk, uk, fk
     err = _direction_errors_deg(u, f, tu, tf, wu, wf)
-    # the global optimum at grid resolution (only reported: the grid cell, its best elbow)
-    cu, cf = cosines
-    other = np.flatnonzero(cell != joined(global_cells))  # elsewhere the chosen cell is the global one
+    # the global optimum at grid resolution: the chosen cell's numbers where it is the global one
     if other.size:
-        cu, cf = cu.copy(), cf.copy()
-        cu[other], cf[other] = _cells_elbow(stacked, stacked.rows(global_cells)[other], tu[other], tf[other],
-                                            g0.elbow_range, want_elbow=False)[1]
+        cu_g, cf_g = cu[:M].copy(), cf[:M].copy()
+        cu_g[other], cf_g[other] = cu[M:], cf[M:]
+        cu, cf = cu_g, cf_g
     gerr = np.degrees(wu * np.arccos(np.clip(cu, -1, 1)) + wf * np.arccos(np.clip(cf, -1, 1)))
     gerr = np.minimum(gerr, err)
     untracked = (wu + wf) == 0
@@ -763,9 +780,13 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
         step = np.zeros(N)
         d = np.abs(q[1:] - q[:-1])  # each joint's step; the largest of the three (np.max's value)
         np.maximum(np.maximum(d[:, 0], d[:, 1], out=step[1:]), d[:, 2], out=step[1:])
-        if not np.any(step > NEEDLESS_GUARD_RAD):  # no step large enough to be needless
+        big = np.flatnonzero(step > NEEDLESS_GUARD_RAD)  # a step is needless only above the guard
+        if not big.size:
             break
-        bad = robot_needless(step, link_turn_rad(u, f))
+        turn = np.zeros(N)  # the robot arm's link turn into those frames (elsewhere unused)
+        links = np.stack([u, f])
+        turn[big] = np.max(_link_turns_between(links[:, big - 1], links[:, big]), axis=0)
+        bad = robot_needless(step, turn)
         bad[0] = False
         if not bad.any() or np.all(bounds[bad] <= MIN_ARM_STEP_RAD):
             break
@@ -774,14 +795,14 @@ def _bounded_steps(g: _ArmGrid, q: np.ndarray, u: np.ndarray, f: np.ndarray, bou
 
 
 def _cells_elbow(cells: _StackedCells, rows: np.ndarray, tu: np.ndarray, tf: np.ndarray,
-                 elbow_range: tuple[float, float], want_elbow: bool = True):
+                 elbow_range: tuple[float, float]):
     """Best elbow (rad, within ``elbow_range``) of each frame's (pitch, roll) cell (``rows`` of
-    ``cells``; None unless ``want_elbow``), the cosines of its upper-arm and forearm errors
-    (targets ``tu``/``tf`` as weighted in :func:`best_arm_poses`), and the forearm cost's
-    elbow terms ``(A, B)`` (:func:`_elbow_terms`)."""
+    ``cells``), the cosines of its upper-arm and forearm errors (targets ``tu``/``tf`` as
+    weighted in :func:`best_arm_poses`), and the forearm cost's elbow terms ``(A, B)``
+    (:func:`_elbow_terms`)."""
     v, a, av, dot_av = cells.v[rows], cells.a[rows], cells.axv[rows], cells.dot[rows]
     C0, A, B = _elbow_terms(tf, v, a, av, dot_av)
-    value, elbow = _best_on_interval(A, B, *elbow_range, want_elbow)
+    value, elbow = _best_on_interval(A, B, *elbow_range, True)
     return elbow, (np.einsum("ij,ij->i", tu, cells.uu[rows]), C0 + value), (A, B)
 
 
