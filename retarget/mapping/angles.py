@@ -135,6 +135,13 @@ class HumanAngles:
 
 def _unit_links(v: np.ndarray, demo: Demonstration, joint: str) -> tuple[np.ndarray, np.ndarray]:
     """Row-normalised links and their lengths; raise on the first degenerate one."""
+    n = _link_lengths(v, demo, joint)
+    return v / n[:, None], n
+
+
+def _link_lengths(v: np.ndarray, demo: Demonstration, joint: str) -> np.ndarray:
+    """Row lengths of links ``v``; raise on the first degenerate one (non-finite or shorter than
+    :data:`MIN_LINK_M`), naming its frame and ``joint``."""
     from retarget.mapping.links import row_norms
 
     n = row_norms(v)
@@ -145,7 +152,7 @@ def _unit_links(v: np.ndarray, demo: Demonstration, joint: str) -> tuple[np.ndar
         raise DegenerateSkeletonError(
             f"degenerate link at {joint} ({why}); clean the demonstration first",
             file=demo.source or None, frame=f, joint=joint)
-    return v / n[:, None], n
+    return n
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray, demo: Demonstration, joints: tuple[str, str]) -> np.ndarray:
@@ -298,7 +305,7 @@ def _signed_sagittal(a: np.ndarray, b: np.ndarray, demo: Demonstration, joint: s
     """Signed angle (deg) from a to b projected on the x-z plane, positive = b ahead of a."""
     ax, az, bx, bz = a[:, 0], a[:, 2], b[:, 0], b[:, 2]
     for v, name in ((np.stack([ax, az], 1), joint), (np.stack([bx, bz], 1), joint)):
-        _unit_links(v, demo, name)
+        _link_lengths(v, demo, name)
     return np.degrees(np.arctan2(az * bx - ax * bz, ax * bx + az * bz))
 
 
@@ -306,11 +313,12 @@ def _head_pitch(demo: Demonstration, collar: np.ndarray, head: np.ndarray) -> tu
     """Table I's HP (deg) of a torso-frame demonstration, and which links it came from."""
     if demo.has("neck"):
         neck = demo.joint("neck")
-        _unit_links(neck - collar, demo, "neck")
-        _unit_links(head - neck, demo, "head")
-        return _signed_sagittal(neck - collar, head - neck, demo, "neck"), "collar-neck-head"
+        lower, upper = neck - collar, head - neck
+        _link_lengths(lower, demo, "neck")
+        _link_lengths(upper, demo, "head")
+        return _signed_sagittal(lower, upper, demo, "neck"), "collar-neck-head"
     up = np.tile([0.0, 0.0, 1.0], (demo.n_frames, 1))
-    _unit_links(head - collar, demo, "head")
+    _link_lengths(head - collar, demo, "head")
     return _signed_sagittal(up, head - collar, demo, "head"), "torso-up-collar-head"
 
 

@@ -91,13 +91,15 @@ def _position_yaw(demo: Any) -> np.ndarray | None:
     weight = np.clip((length - MIN_OFFSET_M) / FULL_OFFSET_M, 0.0, 1.0) * ok
     angle = np.arctan2(v[:, 1], v[:, 0]) - math.atan2(ref[1], ref[0])
     angle = (angle + math.pi) % (2 * math.pi) - math.pi
-    yaw = np.nan_to_num(angle) * weight
+    yaw = np.where(np.isnan(angle), 0.0, angle) * weight  # (np.nan_to_num: the angle is never infinite)
     dt = np.diff(demo.times)
-    dt = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0 / 30.0
+    dt = dt[dt > 0]
+    dt = float(_median_rows(dt[:, None])[0]) if dt.size else 1.0 / 30.0
     width = max(1, int(round(SMOOTH_S / dt)))
     if width > 1 and yaw.size > 1:
         kernel = np.ones(width) / width
-        padded = np.pad(yaw, (width // 2, width - 1 - width // 2), mode="edge")
+        # the ends repeated (np.pad's "edge")
+        padded = np.concatenate([np.full(width // 2, yaw[0]), yaw, np.full(width - 1 - width // 2, yaw[-1])])
         yaw = np.convolve(padded, kernel, mode="valid")
     return yaw
 
