@@ -31,7 +31,10 @@ Speed: the scores, the continuity passes and the step clamp are compiled C loops
 compiler is present (:mod:`solvers.chain_kernels`: the same IEEE operations as the NumPy code
 here, which remains the fallback), the refinement generated C of the same steps
 (:func:`_refine_function`); a single continuous frame (a live step) goes through
-:mod:`retarget.mapping.arm_seed_frame`, the same seed in scalar arithmetic.
+:mod:`retarget.mapping.arm_seed_frame`, the same seed in scalar arithmetic. A whole recording's
+scores are reduced per frame in C to what the passes read (each pitch row's best score, the
+best cell; :class:`_CellScores`), never stored; both arms share the continuity passes and the
+frame-wise arithmetic after them (:func:`_arm_optima`). ``benchmarks/seed_speed.py`` times it.
 
 Collision margins are not considered here: the optimiser starts from this pose and keeps the
 margins; :func:`seed_collisions` lists the frames where the best pose itself violates one
