@@ -16,8 +16,9 @@ shared, so min and median are both shown.
 Measured (2 shared cores, AMD EPYC 2.45 GHz; the clock speed changes from minute to minute by
 up to 1.5x, so: min of 15 runs, best of five alternating runs of the code before and after
 issue 26's seed work): MSRC-12 P1_1_1_p19 (600 frames) optimiser_start 12.3 -> 5.2 ms,
-continuity_bounds 1.08 -> 0.31, Problem() 2.8 -> 1.6; Kinect v2 wave (154 frames) 4.3 -> 2.2 ms,
-0.48 -> 0.17, 1.8 -> 0.8. The seed's outputs are the same bits as before.
+continuity_bounds 1.08 -> 0.31, Problem() without the directions handed in 2.8 -> 1.6 (with
+them, as printed here and as retarget_optimised builds it, 0.76); Kinect v2 wave (154 frames)
+4.3 -> 2.2 ms, 0.48 -> 0.17, 1.8 -> 0.76 (0.67). The seed's outputs are the same bits as before.
 """
 
 from __future__ import annotations
