@@ -157,7 +157,6 @@ class BatchKinematics:
 
         self._pin = pin
         self.model = pin_model
-        self.data = pin_model.createData()
         self.joint_names = tuple(joint_names)
         self.frame_names = tuple(frame_names)
         self.nq = len(self.joint_names)
@@ -356,7 +355,10 @@ class BatchKinematics:
         joint Jacobian (``data.J``: twists at the world origin), vectorised over frames:
         ``J_lin(f) = support_f ⊙ (J_w,lin − [p_f]× J_w,ang)``, ``J_ang(f) = support_f ⊙ J_w,ang``
         (LOCAL_WORLD_ALIGNED, as ``getFrameJacobian`` gives; checked in the tests)."""
-        pin, model, data = self._pin, self.model, self.data
+        # a Data of this call's own: one kinematics object serves every problem of a model,
+        # from several threads too (the studio), and Pinocchio writes its results into the Data
+        pin, model = self._pin, self.model
+        data = model.createData()
         N, F = Q.shape[0], len(self._frames)
         pos = np.empty((N, F, 3))
         rot = np.empty((N, F, 3, 3))
@@ -364,18 +366,18 @@ class BatchKinematics:
         ja = np.empty((N, F, 3, self.nq))
         qp = np.zeros(model.nq)
         cols = self._pin_q_of_col
-        if not hasattr(self, "_support"):
+        if getattr(self, "_support_fids", None) is None:  # (one assignment: safe across threads)
             support = np.zeros((F, self.nq))
             for k, (_fid, _parent, _R, _t, ancestors) in enumerate(self._frames):
                 support[k, [self._col_of_joint[j] for j in ancestors]] = 1.0
-            self._support = support[:, None, :]  # (F, 1, nq)
-            self._fids = [fid for fid, *_rest in self._frames]
+            self._support_fids = (support[:, None, :], [fid for fid, *_rest in self._frames])  # (F, 1, nq)
+        support_of, fids = self._support_fids
         oMf = data.oMf
         for n in range(N):
             qp[cols] = Q[n]
             pin.computeJointJacobians(model, data, qp)
             pin.updateFramePlacements(model, data)
-            M = np.array([oMf[fid].homogeneous for fid in self._fids])  # (F, 4, 4)
+            M = np.array([oMf[fid].homogeneous for fid in fids])  # (F, 4, 4)
             rot[n] = M[:, :3, :3]
             p = M[:, :3, 3]
             pos[n] = p
@@ -384,8 +386,8 @@ class BatchKinematics:
             cross = np.stack([p[:, 1, None] * Ja[2] - p[:, 2, None] * Ja[1],
                               p[:, 2, None] * Ja[0] - p[:, 0, None] * Ja[2],
                               p[:, 0, None] * Ja[1] - p[:, 1, None] * Ja[0]], axis=1)  # [p]× J_ang
-            jl[n] = self._support * (Jl[None] - cross)
-            ja[n] = self._support * Ja[None]
+            jl[n] = support_of * (Jl[None] - cross)
+            ja[n] = support_of * Ja[None]
         return KinematicState(Q, self.frame_names, pos, rot, jl, ja)
 
     def lever_bounds(self, frame: str, local_point: np.ndarray, radius: float) -> np.ndarray:

@@ -143,3 +143,23 @@ def test_segment_parameters_are_the_same_formulas_symbolically():
     for c in cases:
         want = np.concatenate(closest_points_batch(c[0:3], c[3:6], c[6:9], c[9:12]))
         np.testing.assert_allclose(np.asarray(f(c)).ravel(), want, atol=1e-12)
+
+
+def test_one_kinematics_object_serves_several_threads(model):
+    """Problems of one model share one BatchKinematics (kept with the model): its Pinocchio
+    path (code generation off, or still compiling) must give every thread its own answers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from solvers.batch_kinematics import BatchKinematics
+
+    kin = BatchKinematics(model.pinocchio_model, model.joint_names, model.frame_names)
+    rng = np.random.default_rng(17)
+    Q = rng.uniform(model.lower, model.upper, size=(64, model.nq))
+    want = [kin._compute_pinocchio(q[None]) for q in Q]
+    fresh = BatchKinematics(model.pinocchio_model, model.joint_names, model.frame_names)  # lazy set-up raced too
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda q: fresh._compute_pinocchio(q[None]), np.repeat(Q, 4, axis=0)))
+    for k, state in enumerate(got):
+        ref = want[k // 4]
+        for name in ("positions", "rotations", "jac_linear", "jac_angular"):
+            np.testing.assert_array_equal(getattr(state, name), getattr(ref, name), err_msg=f"{name} of call {k}")
