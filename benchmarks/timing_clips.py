@@ -1,7 +1,7 @@
 """Timing on recordings not tuned on: the figures of issues 13 and 24.
 
 Run: python benchmarks/timing_clips.py [RECORDING ...] [--method optimised] [--work DIR]
-                                       [--save OUT.json] [--compare BEFORE.json] [--held-out]
+                                       [--save OUT.json] [--compare BEFORE.json] [--held-out] [--repeats 3]
 
 Per recording (default: two MSRC-12 clips, one MSR Action3D, one BVH from ../shared/data;
 ``--held-out``: recordings kept out of the development of issue 24, see HELD_OUT) the motion is
@@ -11,7 +11,8 @@ mapped once (``retarget run``, cached in ``--work``), then timed in this process
   T_human <= T_demonstrated <= T_human + T_optimal and T_optimal <= T_demonstrated;
 * lead-in and lead-out (``--transitions``: planned, time-optimal, margin-checked) in s;
 * wall time of collision-checked timing (``time --transitions`` as the CLI runs it) against
-  ``--no-collision-check`` in the same run, and their ratio;
+  ``--no-collision-check`` in the same run, and their ratio (min of ``--repeats`` alternating
+  runs of each, default 3);
 * the transition routes, samples inside a margin in the 5 ms playback, and the dense check.
 
 ``--save`` writes the numbers as JSON; ``--compare`` prints them next to an earlier run's (the
@@ -54,19 +55,21 @@ def mapped(recording: Path, method: str, work: Path) -> Path:
     return out
 
 
-def measure(path, robot, warm: bool) -> dict:
+def measure(path, robot, warm: bool, repeats: int = 3) -> dict:
     from retarget.motion.pipeline import time_pipeline
     from retarget.motion.timing import verify_motion
 
     cm, lim = robot.collision_model, robot.limits
     if warm:  # imports and first-call costs belong to neither column
         time_pipeline(path, limits=lim, collision_model=cm, transitions=True)
-    t0 = time.perf_counter()
-    time_pipeline(path, limits=lim, transitions=True)
-    unchecked = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res = time_pipeline(path, limits=lim, collision_model=cm, transitions=True)
-    checked = time.perf_counter() - t0
+    unchecked = checked = float("inf")
+    for _ in range(repeats):  # alternating, min of each (the machine may be shared)
+        t0 = time.perf_counter()
+        time_pipeline(path, limits=lim, transitions=True)
+        unchecked = min(unchecked, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        res = time_pipeline(path, limits=lim, collision_model=cm, transitions=True)
+        checked = min(checked, time.perf_counter() - t0)
     opt = time_pipeline(path, limits=lim).core.duration_s
     dem = time_pipeline(path, limits=lim, policy="demonstrated").core.duration_s
     parts = res.record.parts
@@ -85,6 +88,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, help="folder for the mapped motions (reused between runs)")
     ap.add_argument("--save", type=Path, help="write the numbers as JSON")
     ap.add_argument("--compare", type=Path, help="an earlier --save: print before -> after")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each column (min of them)")
     args = ap.parse_args()
     from retarget.motion.path import JointPath
     from retarget.robot import stock_robot
@@ -99,7 +103,7 @@ def main() -> None:
     print(f"{'recording':>30} {'T_h':>6} {'T_opt':>6} {'T_dem':>6} {'<=T_h+T_opt':>11} {'opt<=dem':>8} "
           f"{'in':>5} {'out':>5} {'chk s':>6} {'no s':>5} {'ratio':>5} {'margin':>6} ok  routes")
     for k, f in enumerate(files):
-        r = measure(JointPath.load(mapped(f, args.method, work)), robot, warm=k == 0)
+        r = measure(JointPath.load(mapped(f, args.method, work)), robot, warm=k == 0, repeats=args.repeats)
         results[f.name] = r
         inside = r["T_human"] - 1e-6 <= r["T_demonstrated"] <= r["T_human"] + r["T_optimal"] + 1e-6
         shortest = r["T_optimal"] <= r["T_demonstrated"] + 1e-6

@@ -265,6 +265,37 @@ class BatchClearance:
             best[n] = found
         return best, arg
 
+    def _compiled_distances(self) -> Any:
+        """Every pair's closed-form distance of one configuration, ``q (nq,) -> d (P,)``, as
+        generated C (:mod:`solvers.codegen`, optimised flags: a playback check evaluates it at
+        every 5 ms sample), or None: code generation off, no compiler, or still compiling (the
+        NumPy path gives the same numbers meanwhile). Cached on disk under the numbers it is
+        generated from, so a cached library loads without CasADi."""
+        lazy = self.__dict__.get("_distances_lazy", False)
+        if lazy is False:
+            from solvers import codegen
+
+            lazy = None
+            if codegen.enabled():
+                lazy = codegen.Lazy(name="pair_distances", key=self._distances_key(),
+                                    build=self._distances_function, flags=codegen.HOT_CFLAGS)
+            self._distances_lazy = lazy
+        return None if lazy is None else lazy.get()
+
+    def _distances_key(self) -> str:
+        """A text that determines :meth:`_distances_function` exactly: the kinematics' numbers
+        and each pair's capsules (links, offsets, half-axes, radii)."""
+        numbers = np.concatenate([self._t_local.ravel(), self._half_link.ravel(), self._capsule_radius.ravel()])
+        return "\n".join([self.kin.fingerprint(), repr((self.links, self._link_of.tolist(), self.pa.tolist(),
+                                                         self.pb.tolist())), numbers.tobytes().hex()])
+
+    def _distances_function(self) -> Any:
+        import casadi as ca
+
+        q = ca.SX.sym("q", self.kin.nq)
+        d, _crossing = self.symbolic_distances(self.kin.symbolic(q))
+        return ca.Function("pair_distances", [q], [d])
+
     def symbolic_distances(self, fk: Any, crossing_m: float = 1e-9) -> tuple[Any, Any]:
         """Every pair's capsule distance (m) as a CasADi expression of a symbolic configuration.
 
@@ -315,6 +346,10 @@ class BatchClearance:
         row minima of the result and of ``result - margins`` are exact.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if self.all_exact and Q.shape[0]:
+            compiled = self._compiled_distances()
+            if compiled is not None:  # the same closed form as generated C, one loop over the rows
+                return compiled.many(Q)
         _kin, R, p = self._poses(Q)
         dist = self._pair_contacts(R, p).distance
         if self.all_exact:

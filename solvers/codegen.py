@@ -251,14 +251,14 @@ def compiled(function: Any, *, wait: bool = False, flags: tuple[str, ...] = CFLA
     return _resolve(memo, function.name(), known, wait, flags)
 
 
-def compiled_by_key(name: str, key: str, build: Callable[[], Any], *, wait: bool = False
-                    ) -> CompiledFunction | None:
+def compiled_by_key(name: str, key: str, build: Callable[[], Any], *, wait: bool = False,
+                    flags: tuple[str, ...] = CFLAGS) -> CompiledFunction | None:
     """:func:`compiled` of the function ``build()`` returns, cached under ``key`` (a text
     that determines the function exactly, e.g. the numbers it is generated from): a cached
     library is then loaded without building the function or generating its source."""
-    memo = ("key", name, key)
-    known = _MEMO.get(memo) or (None, lambda: _digest(key), build)
-    return _resolve(memo, name, known, wait)
+    memo = ("key", name, key, flags)
+    known = _MEMO.get(memo) or (None, lambda: _digest(key, flags), build)
+    return _resolve(memo, name, known, wait, flags)
 
 
 def _digest(text: str, flags: tuple[str, ...] = CFLAGS) -> str:
@@ -288,7 +288,7 @@ class Lazy:
         self.function, self.name, self.key, self.build, self.flags = function, name, key, build, flags
         self._result: CompiledFunction | None = None
         self._final = not enabled()
-        self._memo = ("function", id(function), flags) if function is not None else ("key", name, key)
+        self._memo = ("function", id(function), flags) if function is not None else ("key", name, key, flags)
 
     def get(self, wait: bool = False) -> CompiledFunction | None:
         if self._final:
@@ -296,7 +296,7 @@ class Lazy:
         if self.function is not None:
             result = compiled(self.function, wait=wait, flags=self.flags)
         else:
-            result = compiled_by_key(self.name, self.key, self.build, wait=wait)
+            result = compiled_by_key(self.name, self.key, self.build, wait=wait, flags=self.flags)
         entry = _MEMO.get(self._memo)
         if result is not None or entry is None or not isinstance(entry[3], _Build):
             self._result, self._final = result, True

@@ -163,3 +163,27 @@ def test_one_kinematics_object_serves_several_threads(model):
         ref = want[k // 4]
         for name in ("positions", "rotations", "jac_linear", "jac_angular"):
             np.testing.assert_array_equal(getattr(state, name), getattr(ref, name), err_msg=f"{name} of call {k}")
+
+
+def test_compiled_pair_distances_are_the_closed_form(model, collision, monkeypatch):
+    """The playback check's generated-C distances (every pair, one C loop over the samples)
+    equal the NumPy closed form, penetrations included; with code generation off the NumPy
+    path answers."""
+    from solvers.clearance import BatchClearance
+
+    batch = BatchClearance(collision)
+    lazy = batch._compiled_distances() or batch._distances_lazy
+    if lazy is None or batch._distances_lazy.get(wait=True) is None:
+        pytest.skip("no C compiler on this machine")
+    Q = _random_q(model, 23, 400)
+    _kin, R, p = batch._poses(Q)
+    want = batch._pair_contacts(R, p).distance
+    assert (want < 0).any() and (want > 0).any()
+    got = batch.pair_distances(Q)
+    assert batch._compiled_distances() is not None  # the C path answered
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.argmin(got - batch.margins, axis=1), np.argmin(want - batch.margins, axis=1))
+    monkeypatch.setenv("RETARGET_CODEGEN", "0")
+    off = BatchClearance(collision)
+    np.testing.assert_allclose(off.pair_distances(Q[:5]), want[:5], rtol=0, atol=1e-12)
+    assert off._compiled_distances() is None
