@@ -113,7 +113,8 @@ def _compiled_kinematics(kin: "BatchKinematics") -> Any:
 
     if not codegen.enabled():
         return None
-    return codegen.Lazy(name="batch_kinematics", key=kin.fingerprint(), build=lambda: _kinematics_function(kin))
+    return codegen.Lazy(name="batch_kinematics", key=kin.fingerprint(), build=lambda: _kinematics_function(kin),
+                        flags=codegen.HOT_CFLAGS)
 
 
 def _kinematics_function(kin: "BatchKinematics") -> Any:

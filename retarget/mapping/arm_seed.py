@@ -328,8 +328,10 @@ class _ArmGrid:
             key = "\n".join([self.kin.fingerprint(), repr(self.cols.tolist()), self.lower.tobytes().hex(),
                              self.upper.tobytes().hex(),
                              repr((self.step_deg, REFINE_ITERATIONS, REFINE_PRIOR, self.frames, "v1"))])
+            # run over every frame of a recording: optimised code (the same bits, no contraction)
             lazy = self._refine_lazy = codegen.Lazy(name="arm_refine", key=key,
-                                                    build=lambda: _refine_function(self, REFINE_ITERATIONS))
+                                                    build=lambda: _refine_function(self, REFINE_ITERATIONS),
+                                                    flags=codegen.HOT_CFLAGS)
         return lazy.get()
 
     def full(self, arm_q: np.ndarray) -> np.ndarray:
