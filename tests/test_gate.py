@@ -216,6 +216,47 @@ def test_the_watchdog_runs_on_its_own_clock() -> None:
     assert len(sent) == 2 and np.array_equal(sent[0], sent[1])  # the hold
 
 
+def test_a_stop_whose_hold_cannot_be_sent_is_latched_without_a_traceback() -> None:
+    """The link closes (the command exiting) while the watchdog thread finds the same stale
+    readings: the stop is latched, the failed hold recorded, the thread ends quietly, and every
+    later command is refused."""
+    import threading
+
+    from retarget.backends.gate import GateRefused, SendGate
+
+    qt = stock_robot("v1")
+    state = {"age": 0.0, "closed": False}
+    sent: list[np.ndarray] = []
+    crashes: list[BaseException] = []
+
+    class Link:
+        def send_raw(self, q):
+            if state["closed"]:
+                raise RuntimeError("publish() to a closed topic")
+            sent.append(np.array(q))
+
+    previous_hook = threading.excepthook
+    threading.excepthook = lambda info: crashes.append(info.exc_value)
+    gate = SendGate(qt, Link(), rate_hz=RATE, reader=lambda: (np.array(qt.home), state["age"]))
+    try:
+        gate.arm(np.array(qt.home))
+        gate.send(np.array(qt.home))
+        gate.start_watchdog(period_s=0.01)
+        state["closed"], state["age"] = True, 0.5
+        deadline = time.monotonic() + 10.0
+        while gate.stopped is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.05)  # further watchdog rounds after the stop
+    finally:
+        gate.close()
+        threading.excepthook = previous_hook
+    assert gate.stopped is not None and "joint states 0.50 s old" in gate.stopped
+    assert gate.report.hold_failed is not None and "closed topic" in gate.report.hold_failed
+    assert crashes == [] and len(sent) == 1
+    with pytest.raises(GateRefused, match="stopped earlier"):
+        gate.send(np.array(qt.home) + 0.01)
+
+
 # ------------------------------------------------------------------ property
 _KINDS = st.sampled_from(["small", "fast", "jump", "nan", "same", "outside"])
 _DTS = st.sampled_from([0.0, 0.002, T * 0.5, T, T, 2 * T, 0.5])

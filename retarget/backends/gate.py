@@ -94,6 +94,8 @@ class GateReport:
     clearance_samples: int = 0
     min_clearance_m: float = math.inf
     stopped: str | None = None
+    #: why the hold after a stop could not be sent (the link was already closed or lost), or None
+    hold_failed: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dict(self.__dict__)
@@ -373,11 +375,19 @@ class SendGate:
         return v.copy()
 
     def _stop(self, reason: str) -> None:
-        """Latch the stop and hold the last command sent (if anything was sent)."""
+        """Latch the stop and hold the last command sent (if anything was sent).
+
+        The latch comes first and always holds: a hold the transport cannot send (its link
+        closed, e.g. the command exiting while the watchdog thread finds the same stale
+        readings) is recorded in :attr:`GateReport.hold_failed`, not raised, so that a stop
+        from the watchdog's thread never ends in a traceback and every later send is refused."""
         self._stopped = reason
         self.report.stopped = reason
         if self._last is not None and self._sent_any:
-            self._put(self._last, hold=True)
+            try:
+                self._put(self._last, hold=True)
+            except Exception as exc:  # noqa: BLE001 - any transport failure: the stop is latched anyway
+                self.report.hold_failed = f"{type(exc).__name__}: {exc}"
 
     def hold(self) -> np.ndarray | None:
         """Send the last command sent again (None: nothing sent yet)."""

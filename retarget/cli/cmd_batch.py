@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from retarget.cli import _numbers as num
 from retarget.cli._batch_args import add_engine_arguments, check_engine_arguments, engine_note

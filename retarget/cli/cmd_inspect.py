@@ -131,7 +131,7 @@ def _text(r: dict[str, Any]) -> str:
         lines.append(f"labels     {r['labels']} distinct")
     low = [f"{j} {100 * v:.0f}%" for j, v in r["valid_fraction"].items() if v < 0.999]
     lines.append(f"joints     {len(r['joints'])}: {', '.join(r['joints'])}")
-    lines.append(f"valid      all joints tracked in every frame" if not low else
+    lines.append("valid      all joints tracked in every frame" if not low else
                  f"valid      below 100%: {', '.join(low)}")
     if r["cleaning"] != "ran":
         lines.append(f"cleaning   {r['cleaning']}; no repairs reported")
@@ -159,8 +159,9 @@ def _text(r: dict[str, Any]) -> str:
 def _ranges(frames: list[int]) -> str:
     """``[0, 1, 2, 5]`` -> ``"0-2, 5"``."""
     out: list[str] = []
+    last: int | None = None
     for f in frames:
-        if out and f == last + 1:  # noqa: F821 - last is set below before it is read
+        if last is not None and f == last + 1:
             out[-1] = f"{out[-1].split('-')[0]}-{f}"
         else:
             out.append(str(f))

@@ -81,13 +81,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace, path, qt) -> int:  # noqa: ANN001 - JointPath, retarget.robot.Robot
-    from retarget.backends.ros.backend import DryRunRobot
-    from retarget.backends.ros.driver_sim import home_pose
     from retarget.backends.ros.limits import command_limits
-    from retarget.backends.ros.player import PidGains, play
-    from retarget.checks.verdict import check as verdict_check
-    from retarget.errors import VerificationError
-    from retarget.robot import profile_change_note
 
     limits = command_limits(qt)
     collision_model = qt.collision_model
@@ -141,6 +135,7 @@ def _play_on(args: argparse.Namespace, path, qt, limits, collision_model, v3) ->
         if not args.force:
             raise VerificationError(f"{args.motion} not played: {verdict.line()}; fix it or pass --force")
         print("check: --force given, playing anyway (commands are still clipped to the limits)")
+    owned = None  # a robot connection this command opened (and closes)
     if args.dry_run:
         robot = DryRunRobot(home_pose(qt), limits=limits, control_rate_hz=args.rate, robot=qt)
     elif v3 is not None:
@@ -160,57 +155,61 @@ def _play_on(args: argparse.Namespace, path, qt, limits, collision_model, v3) ->
         apply_master(args)
         from retarget.backends.ros.backend import RosRobot
 
-        robot = RosRobot(node_name="retarget_play", limits=limits, control_rate_hz=args.rate, robot=qt,  # claims it
-                         motor_mode=args.motor_mode or "detect")
+        robot = owned = RosRobot(node_name="retarget_play", limits=limits, control_rate_hz=args.rate, robot=qt,
+                                 motor_mode=args.motor_mode or "detect")  # claims the robot; closed below
         robot.wait_for_state()
         print(robot.motor_mode.line())
-    if args.velocity is not None:
-        path, stretch = slowed_for_velocity(path, args.velocity, limits.velocity)
-        if stretch > 1.0:
-            print(f"play: --velocity {args.velocity} %: motion slowed x{stretch:.2f} "
-                  f"({path.duration_s:.2f} s) to stay within {args.velocity} % of the joint speed limits")
-        args.transition_speed = min(args.transition_speed, args.velocity / 100.0)
-        robot.set_velocity(args.velocity)
-
-    if collision_model is None or args.force:
-        print("play: the transition to the first frame is NOT collision-checked"
-              + (" (--force)" if args.force else " (no collision model installed)"))
     try:
-        report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
-                      transition_speed=args.transition_speed,
-                      collision_model=None if args.force else collision_model, verify=not args.force)
-    except VerificationError as exc:
-        raise VerificationError(f"{exc}; move the robot clear of its body first "
-                                "(--force plays the straight move unchecked)") from None
-    move = report.transition
-    print(f"play: transition {move['duration_s']:.2f} s"
-          + (f" via {move['via']}" if move.get("via") else "")
-          + (", collision-checked" if move.get("collision_checked") else "")
-          + (f", leaving a colliding start pose in {move['escape_ticks']} ticks of rising clearance"
-             if move.get("escape_ticks") else ""))
-    summary = report.summary()
-    if report.interrupted:
-        print("play: interrupted, holding the current pose")
-    elif report.stopped is not None:
-        pass  # reported last, in one line
-    elif args.home_after:
-        robot.home()
-    print(f"play: {summary['ticks']} commands in {summary['duration_s']:.2f} s; "
-          f"tracking RMS {summary.get('tracking_rms_deg', float('nan')):.2f} deg, "
-          f"max {summary.get('tracking_max_deg', float('nan')):.2f} deg; "
-          f"clipped {summary['guard'].get('clipped_position', 0)} commands")
-    if args.report:
-        from retarget.motion.path import write_atomic
-        from pathlib import Path
+        if args.velocity is not None:
+            path, stretch = slowed_for_velocity(path, args.velocity, limits.velocity)
+            if stretch > 1.0:
+                print(f"play: --velocity {args.velocity} %: motion slowed x{stretch:.2f} "
+                      f"({path.duration_s:.2f} s) to stay within {args.velocity} % of the joint speed limits")
+            args.transition_speed = min(args.transition_speed, args.velocity / 100.0)
+            robot.set_velocity(args.velocity)
 
-        write_atomic(Path(args.report), json.dumps(summary, indent=1))
-    if args.dry_run:
-        print(f"play: dry run written to {robot.save(args.dry_run)}")
-    if report.stopped is not None:
-        print(f"play: STOPPED after {summary['ticks']} commands: {report.stopped}; "
-              "holding the last checked command", file=sys.stderr)
-        return EXIT_STOPPED
-    return 130 if report.interrupted else 0
+        if collision_model is None or args.force:
+            print("play: the transition to the first frame is NOT collision-checked"
+                  + (" (--force)" if args.force else " (no collision model installed)"))
+        try:
+            report = play(robot, path, limits=limits, pid=PidGains() if args.pid else None,
+                          transition_speed=args.transition_speed,
+                          collision_model=None if args.force else collision_model, verify=not args.force)
+        except VerificationError as exc:
+            raise VerificationError(f"{exc}; move the robot clear of its body first "
+                                    "(--force plays the straight move unchecked)") from None
+        move = report.transition
+        print(f"play: transition {move['duration_s']:.2f} s"
+              + (f" via {move['via']}" if move.get("via") else "")
+              + (", collision-checked" if move.get("collision_checked") else "")
+              + (f", leaving a colliding start pose in {move['escape_ticks']} ticks of rising clearance"
+                 if move.get("escape_ticks") else ""))
+        summary = report.summary()
+        if report.interrupted:
+            print("play: interrupted, holding the current pose")
+        elif report.stopped is not None:
+            pass  # reported last, in one line
+        elif args.home_after:
+            robot.home()
+        print(f"play: {summary['ticks']} commands in {summary['duration_s']:.2f} s; "
+              f"tracking RMS {summary.get('tracking_rms_deg', float('nan')):.2f} deg, "
+              f"max {summary.get('tracking_max_deg', float('nan')):.2f} deg; "
+              f"clipped {summary['guard'].get('clipped_position', 0)} commands")
+        if args.report:
+            from retarget.motion.path import write_atomic
+            from pathlib import Path
+
+            write_atomic(Path(args.report), json.dumps(summary, indent=1))
+        if args.dry_run:
+            print(f"play: dry run written to {robot.save(args.dry_run)}")
+        if report.stopped is not None:
+            print(f"play: STOPPED after {summary['ticks']} commands: {report.stopped}; "
+                  "holding the last checked command", file=sys.stderr)
+            return EXIT_STOPPED
+        return 130 if report.interrupted else 0
+    finally:
+        if owned is not None:  # the watchdog thread stops before the node's topics close at exit
+            owned.close()
 
 
 def _play_gesture(args: argparse.Namespace, robot, path, limits, collision_model) -> int:  # noqa: ANN001

@@ -122,7 +122,7 @@ def check_calibration(table: MotorTable, zero_offset_rad: np.ndarray, source: st
                          "robot already corrects itself (motor.list() calibration_offset); its positions are "
                          "calibrated angles: drop those offsets from the file")
     set_ = {n: round(float(o), 3) for n, o in zip(QT_JOINT_NAMES, offsets) if abs(o) > 1e-9}
-    lines = [f"robot calibration offsets (applied by the robot, not again here): "
+    lines = ["robot calibration offsets (applied by the robot, not again here): "
              + (", ".join(f"{n} {o:+g} deg" for n, o in set_.items()) if set_ else "none")]
     if np.any(np.abs(ours) > 1e-9):
         lines.append(f"calibration file {source}: zero offsets applied on the wire for "

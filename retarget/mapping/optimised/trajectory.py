@@ -118,8 +118,6 @@ class TrajectorySolver:
     of a whole path)."""
 
     def __init__(self, problem: Problem) -> None:
-        import scipy.sparse as sps
-
         self.p = p = problem
         self.options = opt = problem.options.trajectory
         N, nq = p.N, p.nq
