@@ -78,6 +78,48 @@ def linear_motion_file(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_code_built(tmp_path_factory) -> None:
+    """Build the generated C the suite runs on before its first test (a warm cache: ~1 s).
+
+    A library is compiled in the background on first use and a process switches from the
+    NumPy path to it when it is there: the same numbers to rounding, but a switch in the
+    middle of a test made results depend on the compiler's timing (the batch tests compare
+    a worker's JSON with this process's byte for byte). So every code path the tests share
+    runs once here -- both optimised modes, a live step, the comparison of one recording with
+    its checks and playback -- and the builds are waited for. Tests of the fallback switch code
+    generation off themselves (``RETARGET_CODEGEN=0``, their own cache folders)."""
+    from solvers import codegen
+
+    if not codegen.enabled():
+        return
+    from retarget.evaluation.compare import compare_files
+    from retarget.mapping.optimised import live_retargeter, retarget_optimised
+    from retarget.robot import stock_robot
+    from retarget.skeleton.cleaning import clean
+    from retarget.skeleton.readers import load
+
+    robot = stock_robot("v1")
+    demo = clean(load(SAMPLE)).select_frames(slice(0, 20))
+    folder = tmp_path_factory.mktemp("codegen_warm")
+    (folder / "in").mkdir()
+    (folder / "in" / SAMPLE.name).write_text("\n".join(SAMPLE.read_text().splitlines()[:20]) + "\n")
+    # twice: some kernels are asked for only once the functions they call are compiled (the
+    # segment certificate calls the generated distances)
+    for round_ in range(2):
+        for mode in ("trajectory", "streaming"):
+            retarget_optimised(robot, demo, mode=mode)
+        live = live_retargeter(robot)
+        for k in range(3):
+            live.step(demo.positions[k], demo.joint_names, float(demo.times[k]))
+        compare_files(robot, [folder / "in"], ("linear", "optimised"), workers=1, out_dir=folder / f"out{round_}")
+        codegen.wait_all()
+    # and the values derived on the way (some computed while the compiler ran, remembered per
+    # configuration) dropped: the tests start from what a fresh process would compute
+    robot.model.forget_derived()
+    robot.collision_model.forget_derived()
+
+
 def pytest_sessionfinish(session, exitstatus) -> None:  # noqa: ARG001 - pytest hook signature
     """Shut rospy down while the session's streams are still open, and drop its exit hook.
 
@@ -92,7 +134,12 @@ def pytest_sessionfinish(session, exitstatus) -> None:  # noqa: ARG001 - pytest 
     core = sys.modules.get("rospy.core")
     if core is None:
         return
+    import logging
+
+    # its log handlers may write to streams pytest has closed: no "--- Logging error ---" dump
+    raising, logging.raiseExceptions = logging.raiseExceptions, False
     try:
         core.signal_shutdown("pytest session finished")
     finally:
+        logging.raiseExceptions = raising
         atexit.unregister(core._ros_atexit)
