@@ -205,6 +205,13 @@ def test_short_mirrored_run_without_html(tmp_path) -> None:
     assert res.methods["optimised"]["collision_frames"] == 0
     text = format_summary(res)
     assert str(tmp_path / "short") in text and "optimised" in text and "scene.html" not in text
+    # the one verdict of each timed motion, as `retarget check` prints it for the written file
+    from retarget.checks.verdict import check
+
+    for name in ("linear", "optimised"):
+        written = check(stock_robot("v1"), JointPath.load(res.files[f"{name}_timed"]))
+        assert f"verdict ({name}, timed): {written.line()}" in text.splitlines()
+    assert res.checks["optimised_timed_verdict_safe"] is res.methods["optimised"]["verdict_safe"] is True
 
 
 @pytest.mark.parametrize("case", ["missing", "empty", "not_a_recording", "out_is_a_file"])

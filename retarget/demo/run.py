@@ -69,6 +69,7 @@ CHECK_TEXT: dict[str, str] = {
     "optimised_within_limits": "optimised motion: every joint inside its position limits",
     "timed_within_limits": "timed motions: position, velocity and acceleration limits on the dense samples",
     "optimised_timed_playback_collision_free": "timed optimised motion: no colliding sample in the 5 ms playback",
+    "optimised_timed_verdict_safe": "timed optimised motion: the one verdict (retarget check) says SAFE",
     "e_t_finite": "E_t (Alg. 1 and timed tracking) finite for both methods",
 }
 
@@ -385,6 +386,8 @@ def format_summary(result: DemoResult) -> str:
         m = result.methods[n]
         lines.append(f"  {n}: pose error {_cell(m, 'pose_error_deg_mean', '{:.1f}')} deg, "
                      f"{m.get('collision_frames')} collision frames (not timed)")
+    lines += [f"verdict ({n}, timed): {result.methods[n]['verdict']}" for n in TIMED_METHODS
+              if "verdict" in result.methods[n]]
     failed = [k for k, ok in result.checks.items() if not ok]
     lines.append("checks: all passed" if not failed else f"checks FAILED: {', '.join(failed)}")
     lines += [f"note: {n}" for n in result.notes]

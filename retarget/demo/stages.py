@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from retarget.checks.verdict import check as verdict_check
 from retarget.robot import Robot
 from retarget.errors import InputError, VerificationError
 from retarget.evaluation.compare import compare_file
@@ -212,6 +213,9 @@ def time_stage(mapped: Mapped, policy: str, methods: dict[str, dict[str, Any]], 
             raise VerificationError(f"timing the {name} motion: {exc}") from None
         notes += _smoothing_notes(name, timed[name])
         methods[name].update(_timed_metrics(timed[name], mapped.paths[name], reports[name], mapped.robot))
+        # the one verdict, as every stage prints it (the linear motion may collide by design)
+        verdict = verdict_check(mapped.robot, timed[name])
+        methods[name].update({"verdict": verdict.line(), "verdict_safe": bool(verdict.ok)})
         files[f"{name}_timed"] = str(timed[name].save(out / OUTPUT_FILES[f"{name}_timed"]))
     return timed, reports
 
@@ -278,6 +282,7 @@ def demo_checks(methods: dict[str, dict[str, Any]]) -> dict[str, bool]:
         "optimised_within_limits": methods["optimised"]["limit_violations"] == 0,
         "timed_within_limits": all(methods[n]["timed_ok"] for n in TIMED_METHODS),
         "optimised_timed_playback_collision_free": methods["optimised"]["timed_collision_samples"] == 0,
+        "optimised_timed_verdict_safe": methods["optimised"]["verdict_safe"],
         "e_t_finite": all(finite(methods[n][k]) for n in TIMED_METHODS
                           for k in ("alg1_e_t_deg_mean", "alg1_e_t_deg_std",
                                     "tracking_e_t_deg_mean", "tracking_e_t_deg_std")),
