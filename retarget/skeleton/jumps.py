@@ -91,11 +91,11 @@ def _windows(x: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
     one centred, NaN-padded window per row.
     """
     n, W = x.shape[0], 2 * half + 1
-    if n < W:
+    start = _window_starts(n, half)
+    if start is None:
         pad = np.full((half,) + x.shape[1:], np.nan)
         win = np.lib.stride_tricks.sliding_window_view(np.concatenate((pad, x, pad), axis=0), W, axis=0)
         return win, np.broadcast_to(np.arange(-half, half + 1, dtype=float), (n, W))
-    start = np.clip(np.arange(n) - half, 0, n - W)
     win = np.lib.stride_tricks.sliding_window_view(x, W, axis=0)[start]
     offsets = (start[:, None] + np.arange(W)[None, :] - np.arange(n)[:, None]).astype(float)
     return win, offsets
