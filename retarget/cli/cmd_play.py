@@ -157,9 +157,10 @@ def _play_on(args: argparse.Namespace, path, qt, limits, collision_model, v3) ->
 
         robot = owned = RosRobot(node_name="retarget_play", limits=limits, control_rate_hz=args.rate, robot=qt,
                                  motor_mode=args.motor_mode or "detect")  # claims the robot; closed below
-        robot.wait_for_state()
-        print(robot.motor_mode.line())
     try:
+        if owned is not None:  # (inside: a robot that never reports is released too)
+            owned.wait_for_state()
+            print(owned.motor_mode.line())
         if args.velocity is not None:
             path, stretch = slowed_for_velocity(path, args.velocity, limits.velocity)
             if stretch > 1.0:
