@@ -90,6 +90,8 @@ def main() -> None:
     ap.add_argument("--compare", type=Path, help="an earlier --save: print before -> after")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each column (min of them)")
     args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be at least 1")
     from retarget.motion.path import JointPath
     from retarget.robot import stock_robot
 
