@@ -265,24 +265,31 @@ class BatchClearance:
             best[n] = found
         return best, arg
 
-    def _compiled_distances(self) -> Any:
+    def distances_function(self) -> Any:
         """Every pair's closed-form distance of one configuration, ``q (nq,) -> d (P,)``, as
         generated C (:mod:`solvers.codegen`, optimised flags: a playback check evaluates it at
-        every 5 ms sample), or None: code generation off, no compiler, or still compiling (the
-        NumPy path gives the same numbers meanwhile). Cached on disk under the numbers it is
-        generated from, so a cached library loads without CasADi."""
+        every 5 ms sample): a :class:`solvers.codegen.Lazy` (``get()`` is None while it
+        compiles), or None with code generation off. Cached on disk under the numbers it is
+        generated from (:meth:`distances_key`), so a cached library loads without CasADi; the
+        optimiser's compiled frame calls the same library."""
         lazy = self.__dict__.get("_distances_lazy", False)
         if lazy is False:
             from solvers import codegen
 
             lazy = None
             if codegen.enabled():
-                lazy = codegen.Lazy(name="pair_distances", key=self._distances_key(),
+                lazy = codegen.Lazy(name="pair_distances", key=self.distances_key(),
                                     build=self._distances_function, flags=codegen.HOT_CFLAGS)
             self._distances_lazy = lazy
+        return lazy
+
+    def _compiled_distances(self) -> Any:
+        """:meth:`distances_function` once compiled, else None (the NumPy path gives the same
+        numbers meanwhile)."""
+        lazy = self.distances_function()
         return None if lazy is None else lazy.get()
 
-    def _distances_key(self) -> str:
+    def distances_key(self) -> str:
         """A text that determines :meth:`_distances_function` exactly: the kinematics' numbers
         and each pair's capsules (links, offsets, half-axes, radii)."""
         numbers = np.concatenate([self._t_local.ravel(), self._half_link.ravel(), self._capsule_radius.ravel()])

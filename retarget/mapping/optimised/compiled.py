@@ -44,7 +44,10 @@ class CompiledFrame:
 
         # called per SQP iteration of every streaming frame, per frame of every warm-start pass
         # and per midpoint of the segment certificate: optimised code (solvers.codegen.HOT_CFLAGS)
-        self._full_c, self._value_c, self._distances_c = (Lazy(f, flags=HOT_CFLAGS) for f in functions)
+        self._full_c, self._value_c = (Lazy(f, flags=HOT_CFLAGS) for f in functions[:2])
+        # the distances alone: the collision model's own library (its playback checks call it),
+        # the same closed form of the same numbers, so one build serves both
+        self._distances_c = _engine_distances(problem) or Lazy(functions[2], flags=HOT_CFLAGS)
         self.n_params = n_params
         self.P = len(self.margins)
 
@@ -124,6 +127,17 @@ class CompiledFrame:
             return c.many(Q) - self.margins
         f = c or (lambda q: np.asarray(self._distances(q)).ravel())
         return np.stack([f(q) for q in Q]) - self.margins
+
+
+def _engine_distances(problem: Any) -> Any:
+    """The compiled distances of the collision model's clearance engine for the problem's joint
+    order (:meth:`solvers.clearance.BatchClearance.distances_function`), or None where its
+    numbers are not the problem checker's (another kinematic model) or code generation is off."""
+    checker = problem.checker
+    engine = checker.collision.batch_clearance(tuple(problem.model.joint_names))
+    if engine.distances_key() != checker.distances_key():
+        return None
+    return engine.distances_function()
 
 
 def _functions(problem: Any, terms: Sequence[Any]) -> tuple[tuple[Any, ...], int] | None:
